@@ -1,0 +1,1 @@
+"""clamp_analysis: Measurement import, residuals, effect library, fitting and validation."""

@@ -1,0 +1,1 @@
+"""clamp_plant: Knee-lever clamp plant: kinematics, dynamics, clamping, actuators, effects, reduced model."""

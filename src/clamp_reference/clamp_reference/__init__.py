@@ -1,0 +1,1 @@
+"""clamp_reference: Zoned velocity reference profile generator."""

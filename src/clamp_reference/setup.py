@@ -1,0 +1,27 @@
+"""ament_python package clamp_reference: installs with colcon (ament index, lib/clamp_reference/<exe>) and with pip."""
+from setuptools import find_packages, setup
+
+package_name = 'clamp_reference'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={package_name: ['data/*.yaml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('lib/clamp_reference', ['launchers/reference']),
+    ],
+    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml'],
+    zip_safe=True,
+    maintainer='clamp emulator team',
+    maintainer_email='clamp-emulator@example.com',
+    description='Zoned velocity reference profile generator',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'reference = clamp_reference.node:main'
+        ],
+    },
+)
