@@ -1,0 +1,51 @@
+"""Die-kiss contact and clamping through the frame compliance (sections 2.4.3, 2.4.4, Table 3-1).
+
+When the LSP meets the mold (x_lsp below the contact position x_c set by the mold height adjustment),
+the interference delta = x_c - x_lsp(q) is taken up by springs in series: the tie bars ('holmrek',
+eq. 2.1), the four toggle-bar springs of L4 and L6 (eq. 2.2) and the die-kiss contact law of eq. 2.4,
+F = K_dk * d^0.5. For a series chain the force F satisfies
+
+    delta = F / K_lin + (F / K_dk)^2        (K_lin: tie bars in series with the toggle bars)
+
+whose positive root is F = 2 delta / (b + sqrt(b^2 + 4 a delta)), a = 1/K_dk^2, b = 1/K_lin.
+The chain is damped in parallel with time constant tau = c_tie / K_tie of the tie bars (Table 3-1:
+60 MNs/m / 8 GN/m = 7.5 ms), acting on the tangent stiffness; the contact pushes only (F >= 0).
+
+Mold height adjustment: x_c is placed so that the static clamp force at the lock position
+(spec clamping.lock_position, 1 mm) equals clamp_percent x 12000 kN.
+"""
+from __future__ import annotations
+
+import math
+
+from .errors import PlantError
+
+
+class ClampContact:
+    def __init__(self, compliance, clamping, x_lsp_at_lock_m: float, clamp_percent: float):
+        if not 0.0 < clamp_percent <= 100.0:
+            raise PlantError(f'clamp_percent must be in (0, 100], got {clamp_percent}')
+        self.a = 1.0 / compliance.die_kiss_stiffness ** 2
+        self.b = 1.0 / compliance.linear_stiffness_n_per_m
+        self.tau_s = compliance.tie_bar_damping_ns_per_m / compliance.tie_bar_stiffness_n_per_m
+        self.clamp_force_setpoint_n = clamp_percent / 100.0 * clamping.max_clamp_force_n
+        self.contact_position_m = x_lsp_at_lock_m + self.interference(self.clamp_force_setpoint_n)
+
+    def interference(self, force_n: float) -> float:
+        """delta(F) of the series chain [m]."""
+        return self.b * force_n + self.a * force_n * force_n
+
+    def elastic_force(self, delta_m: float) -> float:
+        if delta_m <= 0.0:
+            return 0.0
+        return 2.0 * delta_m / (self.b + math.sqrt(self.b * self.b + 4.0 * self.a * delta_m))
+
+    def force(self, x_lsp_m: float, v_lsp_mps: float) -> float:
+        """Clamp force [N] >= 0 on the LSP (pushes it open), for the kinematic LSP position and velocity."""
+        delta = self.contact_position_m - x_lsp_m
+        if delta <= 0.0:
+            return 0.0
+        f_el = 2.0 * delta / (self.b + math.sqrt(self.b * self.b + 4.0 * self.a * delta))
+        k_tan = 1.0 / (self.b + 2.0 * self.a * f_el)          # dF/d(delta)
+        f = f_el - self.tau_s * k_tan * v_lsp_mps             # d(delta)/dt = -v_lsp
+        return f if f > 0.0 else 0.0
