@@ -8,8 +8,10 @@ F = K_dk * d^0.5. For a series chain the force F satisfies
     delta = F / K_lin + (F / K_dk)^2        (K_lin: tie bars in series with the toggle bars)
 
 whose positive root is F = 2 delta / (b + sqrt(b^2 + 4 a delta)), a = 1/K_dk^2, b = 1/K_lin.
-The chain is damped in parallel with time constant tau = c_tie / K_tie of the tie bars (Table 3-1:
-60 MNs/m / 8 GN/m = 7.5 ms), acting on the tangent stiffness; the contact pushes only (F >= 0).
+Damping is of the Hunt-Crossley form F = F_el(delta) (1 + beta d(delta)/dt): it vanishes with the
+interference, so the force is continuous at the die-kiss instant (a Kelvin-Voigt damper on the tangent
+stiffness would jump by c v at contact and make the equations discontinuous). beta = 3 (1 - e) / (2 v_i)
+with restitution e = 0.5 at v_i = 0.1 m/s gives beta = 7.5 s/m. The contact pushes only (F >= 0).
 
 Mold height adjustment: x_c is placed so that the static clamp force at the lock position
 (spec clamping.lock_position, 1 mm) equals clamp_percent x 12000 kN.
@@ -27,7 +29,7 @@ class ClampContact:
             raise PlantError(f'clamp_percent must be in (0, 100], got {clamp_percent}')
         self.a = 1.0 / compliance.die_kiss_stiffness ** 2
         self.b = 1.0 / compliance.linear_stiffness_n_per_m
-        self.tau_s = compliance.tie_bar_damping_ns_per_m / compliance.tie_bar_stiffness_n_per_m
+        self.beta_s_per_m = 7.5
         self.clamp_force_setpoint_n = clamp_percent / 100.0 * clamping.max_clamp_force_n
         self.contact_position_m = x_lsp_at_lock_m + self.interference(self.clamp_force_setpoint_n)
 
@@ -46,6 +48,5 @@ class ClampContact:
         if delta <= 0.0:
             return 0.0
         f_el = 2.0 * delta / (self.b + math.sqrt(self.b * self.b + 4.0 * self.a * delta))
-        k_tan = 1.0 / (self.b + 2.0 * self.a * f_el)          # dF/d(delta)
-        f = f_el - self.tau_s * k_tan * v_lsp_mps             # d(delta)/dt = -v_lsp
+        f = f_el * (1.0 - self.beta_s_per_m * v_lsp_mps)      # d(delta)/dt = -v_lsp
         return f if f > 0.0 else 0.0

@@ -276,8 +276,13 @@ class MachineSpec:
             raise SpecError('machine spec: profile.open_position lies beyond cylinder.stroke')
         spec = cls(g, b, c, f, cl, cy, h, io, p, source=source, raw=t)
         # Import here: kinematics depends on this module's dataclasses only.
+        from .errors import AssemblyError
         from .kinematics import Kinematics
-        Kinematics(g).check_assembles(0.0, max(p.open_position_m, cy.stroke_m), key_hint='geometry')
+        try:
+            Kinematics(g).check_assembles(0.0, max(p.open_position_m, cy.stroke_m), key_hint='geometry')
+        except AssemblyError as exc:
+            msg = str(exc) if str(exc).startswith('machine spec') else f'machine spec geometry: {exc}'
+            raise SpecError(msg) from None
         return spec
 
     def with_changes(self, **sections) -> 'MachineSpec':
