@@ -278,3 +278,37 @@ def effect_from_dict(d: dict) -> Effect:
         return cls(**params)
     except TypeError as exc:
         raise EffectError(f"effect {d['class']}: {exc}") from None
+
+
+class Obstacle(Effect):
+    """An object between the mold halves (mold-protection scenario, section 2.2.2): a linear spring the
+    LSP meets `gap_m` before the mold, F = k (x_obstacle - x_lsp) >= 0, pushing the LSP open.
+
+    `gap_m` is measured from the die-kiss contact position of the clamp model (set by the plant).
+    """
+
+    category = 'obstacle'
+    has_force = True
+    name = 'obstacle'
+
+    def __init__(self, stiffness_n_per_m=50e6, gap_m=0.020):
+        self.k = _check('stiffness_n_per_m', stiffness_n_per_m, 1.0)
+        self.gap_m = _check('gap_m', gap_m, 0.0, 1.3)
+        self.x_obstacle_m = None   # set by bind()
+
+    def parameters(self):
+        return {'stiffness_n_per_m': self.k, 'gap_m': self.gap_m}
+
+    def bind(self, contact_position_m: float, kin) -> None:
+        self.x_obstacle_m = contact_position_m + self.gap_m
+        self._kin = kin
+
+    def force_on_lsp(self, x_lsp_m: float) -> float:
+        d = self.x_obstacle_m - x_lsp_m
+        return self.k * d if d > 0.0 else 0.0
+
+    def generalized_force(self, q, v, j, xs):
+        return self.force_on_lsp(self._kin.lsp_position(q)) * j, ()
+
+
+EFFECT_CLASSES['Obstacle'] = Obstacle

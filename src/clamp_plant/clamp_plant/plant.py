@@ -61,6 +61,9 @@ class PlantModel:
                                     self.kin.lsp_position(spec.clamping.lock_position_m), clamp_percent)
         self.actuator = actuator if actuator is not None else ThesisActuator(spec.cylinder)
         self.effects = tuple(effects)
+        for e in self.effects:
+            if hasattr(e, 'bind'):
+                e.bind(self.contact.contact_position_m, self.kin)
         g = spec.friction.g_mps2
         self.c_chd = spec.friction.mu_crosshead_s_per_m * spec.bodies.crosshead.mass_kg * g     # eq. 2.8
         self.c_lsp = spec.friction.mu_lsp_s_per_m * (spec.bodies.lsp.mass_kg + mold_mass_kg) * g

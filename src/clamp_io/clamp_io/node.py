@@ -1,0 +1,155 @@
+"""Thin rclpy node `io_rack`: maps the parameter table (clamp_io.params) and the topic table
+(clamp_io.topics) onto the IoRack core. Callbacks only store messages; `_tick(k)` calls the core.
+
+Modes:
+* real time (use_sim_time false): a wall timer at sample_rate_hz; k = ticks elapsed since start.
+* lockstep (use_sim_time true): every /clock message t_k = k T triggers `_tick(k)` with the latest
+  /plant/analog of tick <= k-1 (Y_{k-1}) and the commands received since the previous tick
+  (U_{k-1}). Every output carries the tick k (/io/valve and /io/measurement field `tick`,
+  /diagnostics/timing `tick`) so the harness can count them. /io/valve is published every tick;
+  /io/measurement only when there is one (no analog yet, or a telegram lost by fault injection).
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, String
+
+from clamp_io import topics
+from clamp_io.errors import IoError, TelegramError
+from clamp_io.paramtable import declare_on_node
+from clamp_io.params import RACK_PARAMS
+from clamp_io.rack import IoRack, RackConfig
+from clamp_io.telegram import pack, unpack
+
+NODE_NAME = 'io_rack'
+_NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
+_TICK = topics.ANALOG_FIELDS.index('tick')
+
+
+class IoRackNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_on_node(self, RACK_PARAMS)
+        self._config = RackConfig.from_params(values)
+        self._rack = IoRack(self._config)
+        self._period_ns = round(self._config.period_s * 1e9)
+        self._counters_every = max(1, round(self._config.sample_rate_hz / topics.IO_COUNTERS.rate_hz))
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._analog: tuple[int, list[float]] | None = None   # latest (tick, values)
+        self._commands = []
+        self._malformed = 0
+        self._last_k = -1
+
+        def pub(t, msg_type=Float64MultiArray):
+            return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
+        self._pub_measurement = pub(topics.IO_MEASUREMENT)
+        self._pub_valve = pub(topics.IO_VALVE)
+        self._pub_counters = pub(topics.IO_COUNTERS)
+        self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
+        self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
+        self.create_subscription(Float64MultiArray, topics.PLANT_ANALOG.name, self._on_analog,
+                                 topics.qos_profile(topics.PLANT_ANALOG.qos))
+        self.create_subscription(Float64MultiArray, topics.CONTROLLER_COMMAND.name, self._on_command,
+                                 topics.qos_profile(topics.CONTROLLER_COMMAND.qos))
+        if self._lockstep:
+            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+            self._t0_s = None
+        else:
+            self._t0_s = time.monotonic()
+            self.create_timer(self._config.period_s, self._on_timer)
+        self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
+                               f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
+                               f'DAC {self._config.dac_bits} bit')
+
+    # ---- callbacks: store only ----
+    def _on_analog(self, msg: Float64MultiArray):
+        if len(msg.data) != len(topics.ANALOG_FIELDS):
+            self._malformed += 1
+            return
+        self._analog = (int(msg.data[_TICK]), list(msg.data[_TICK + 1:]))
+
+    def _on_command(self, msg: Float64MultiArray):
+        try:
+            self._commands.append(unpack(msg.data, n_values=len(topics.COMMAND_FIELDS) - 2))
+        except TelegramError:
+            self._malformed += 1
+
+    def _on_clock(self, msg: Clock):
+        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        self._tick(round(ns / self._period_ns), time.monotonic())
+
+    def _on_timer(self):
+        now = time.monotonic()
+        self._tick(max(self._last_k + 1, int((now - self._t0_s) / self._config.period_s + 0.5)), now)
+
+    # ---- the tick ----
+    def _tick(self, k: int, started_s: float):
+        if k <= self._last_k:
+            return   # duplicate clock message
+        self._last_k = k
+        analog = self._analog[1] if self._analog is not None and self._analog[0] <= k - 1 else None
+        commands, self._commands = self._commands, []
+        try:
+            out = self._rack.step(k, analog, commands)
+        except IoError as exc:
+            self._publish_event(k, 'rack_error', {'message': str(exc)})
+            self.get_logger().error(f'tick {k}: {exc}')
+            return
+        if out.measurement is not None:
+            self._pub_measurement.publish(Float64MultiArray(data=pack(out.measurement)))
+        self._pub_valve.publish(Float64MultiArray(data=pack(out.valve_telegram)))
+        for event in out.events:
+            self._publish_event(k, event, {'valve_v': out.valve_v})
+        if k % self._counters_every == 0:
+            self._publish_counters(k)
+        done_s = time.monotonic()
+        lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._config.period_s)
+        self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
+                                                         done_s - started_s, lateness_s]))
+
+    def _publish_counters(self, k: int):
+        c = self._rack.counters
+        c['commands_rejected_malformed'] += self._malformed
+        row = {'tick': float(k), 'faulted': float(self._rack.faulted), **{n: float(v) for n, v in c.items()}}
+        self._pub_counters.publish(Float64MultiArray(data=[row[f] for f in topics.RACK_COUNTER_FIELDS]))
+
+    def _publish_event(self, k: int, event: str, detail: dict):
+        self._pub_events.publish(String(data=json.dumps(
+            {'tick': k, 'source': NODE_NAME, 'event': event, 'detail': detail})))
+        if event != 'rack_error':
+            self.get_logger().warn(f'tick {k}: {event}')
+
+    @property
+    def rack(self) -> IoRack:
+        return self._rack
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = IoRackNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (IoError, ParameterException) as exc:   # bad parameters: one clear message
+        print(f'io_rack: {exc}', flush=True)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,280 @@
+"""IoRack: the pure core of the I/O rack, step 1 of the tick schedule (docs/DESIGN.md).
+
+At tick k (period T, t_k = k T)::
+
+    V_k = DAC(U_{k-1})   held over [t_k, t_{k+1})      (valve voltage, analog wiring to the plant)
+    M_k = ADC(Y_{k-1})   telegram seq k, Y_{k-1} = y(t_k)
+
+``step(k, analog, command)`` is given Y_{k-1} (plant analog output of the previous tick) and the
+command telegram U_{k-1} (or None when it is missing). So a step of the analog position that the
+plant outputs in Y_{k-1} is in M_k, and the command the controller computed at tick k-1 is at
+the valve during [t_k, t_{k+1}). Together with the controller working on M_{k-1} at tick k
+(U_k = ctrl(M_{k-1})), this is the "1 ms each way" of section 2.6 / Table 2-3: one telegram hop
+of one period from rack to controller and one back. The hop itself is not delayed again inside
+the rack (a TelegramLink with zero jitter delivers in the tick it was sent); fault injection can
+add 0..N extra periods of jitter.
+
+Command handling: every arriving command telegram is classified by a SequenceMonitor
+(in order / late / duplicate, gaps counted lost). Of the in-order ones, a telegram whose
+valve_v or differential_on is non-finite is rejected (commands_rejected_nonfinite), one with
+|valve_v| > valve_range_v or differential_on not 0/1 is rejected (commands_rejected_range); the
+newest valid one is applied. After a rejection with nothing valid to apply, the valve holds
+its previous value (nan_policy 'hold') or goes to 0 V ('safe'); with no command at all it holds.
+Watchdog: armed by the first valid command (tick k0); when ``watchdog_periods`` periods have
+passed without a valid new command (k - k0 >= watchdog_periods, counted by tick difference so
+skipped ticks count too) it trips (latched): valve 0 V, differential off, until reset().
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Iterable
+
+import numpy as np
+
+from clamp_io import params as rack_params
+from clamp_io import topics
+from clamp_io.converters import Adc, Dac, check_finite
+from clamp_io.errors import ParamError, RackConfigError
+from clamp_io.telegram import Arrival, SequenceMonitor, Telegram, TelegramLink, sent_telegrams
+
+# A command telegram is a Telegram whose values start with (valve_v, differential_on), topics.COMMAND_FIELDS.
+CommandTelegram = Telegram
+
+_I_VALVE = topics.COMMAND_FIELDS.index('valve_v') - 2
+_I_DIFF = topics.COMMAND_FIELDS.index('differential_on') - 2
+_I_POS = topics.ANALOG_FIELDS.index('crosshead_position_m') - 1
+_I_PA = topics.ANALOG_FIELDS.index('p_a_pa') - 1
+_I_PB = topics.ANALOG_FIELDS.index('p_b_pa') - 1
+_I_F = topics.ANALOG_FIELDS.index('cylinder_force_n') - 1
+ANALOG_VALUES = topics.ANALOG_FIELDS[1:]   # what step() takes as `analog` (no tick)
+
+COUNTER_NAMES = tuple(f for f in topics.RACK_COUNTER_FIELDS if f not in ('tick', 'faulted'))
+
+
+@dataclass(frozen=True)
+class RackConfig:
+    """Validated rack configuration; field names and defaults are those of clamp_io.params.RACK_PARAMS."""
+
+    adc_bits: int = 12
+    dac_bits: int = 12
+    position_range_m: float = 2.0
+    pressure_range_pa: float = 250e5
+    force_range_n: float = 2e6
+    valve_range_v: float = 10.0
+    sample_rate_hz: float = 1000.0
+    watchdog_periods: int = 5
+    nan_policy: str = 'hold'
+    fault_seed: int = 0
+    fault_command_loss_fraction: float = 0.0
+    fault_measurement_loss_fraction: float = 0.0
+    fault_delay_jitter_periods: int = 0
+    fault_position_freeze_start_tick: int = -1
+    fault_position_freeze_ticks: int = 0
+    fault_position_spike_tick: int = -1
+    fault_position_spike_m: float = 0.1
+
+    def __post_init__(self):
+        try:
+            checked = rack_params.validate(asdict(self))
+        except ParamError as exc:
+            raise RackConfigError(str(exc)) from exc
+        for key, value in checked.items():
+            object.__setattr__(self, key, value)
+
+    @classmethod
+    def from_params(cls, values: dict | None = None) -> 'RackConfig':
+        """From a (partial) parameter dict; unknown keys are refused naming the key."""
+        try:
+            return cls(**rack_params.validate(values))
+        except ParamError as exc:
+            raise RackConfigError(str(exc)) from exc
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+
+@dataclass(frozen=True)
+class RackOutput:
+    """What the rack produces at tick k."""
+
+    tick: int
+    measurement: Telegram | None     # delivered to the controller at this tick (None: none, e.g. lost)
+    valve_v: float                   # V_k, DAC level, held over [t_k, t_{k+1})
+    differential_on: bool
+    faulted: bool                    # watchdog latched
+    events: tuple[str, ...] = ()     # e.g. 'watchdog_trip', 'command_rejected_nonfinite'
+    measurements: tuple[Telegram, ...] = field(default=(), repr=False)   # all delivered this tick (jitter)
+
+    @property
+    def valve_telegram(self) -> Telegram:
+        """The /io/valve payload [seq, tick, valve_v, differential_on] with seq = tick = k."""
+        return Telegram(self.tick, self.tick, (self.valve_v, 1.0 if self.differential_on else 0.0))
+
+
+def make_command(seq: int, tick: int, valve_v: float, differential_on: bool | float, extra=()) -> Telegram:
+    """A command telegram (topics.COMMAND_FIELDS layout, optional extra values)."""
+    return Telegram(seq, tick, (float(valve_v), float(differential_on), *extra))
+
+
+class IoRack:
+    """The I/O rack core. ``rng``: numpy Generator for fault injection (default: seeded by config.fault_seed)."""
+
+    def __init__(self, config: RackConfig | None = None, rng: np.random.Generator | None = None):
+        self.config = config if config is not None else RackConfig()
+        if not isinstance(self.config, RackConfig):
+            raise RackConfigError(f'config must be a RackConfig, got {type(self.config).__name__}')
+        c = self.config
+        self.position_adc = Adc(c.adc_bits, 0.0, c.position_range_m, 'crosshead_position_m')
+        self.pressure_a_adc = Adc(c.adc_bits, 0.0, c.pressure_range_pa, 'p_a_pa')
+        self.pressure_b_adc = Adc(c.adc_bits, 0.0, c.pressure_range_pa, 'p_b_pa')
+        self.force_adc = Adc(c.adc_bits, -c.force_range_n, c.force_range_n, 'cylinder_force_n')
+        self.valve_dac = Dac(c.dac_bits, -c.valve_range_v, c.valve_range_v, 'valve_v')
+        rng = rng if rng is not None else np.random.default_rng(c.fault_seed)
+        cmd_rng, meas_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, size=2))
+        self.command_link = TelegramLink(c.fault_command_loss_fraction, c.fault_delay_jitter_periods, cmd_rng)
+        self.measurement_link = TelegramLink(c.fault_measurement_loss_fraction, c.fault_delay_jitter_periods,
+                                             meas_rng)
+        self.monitor = SequenceMonitor()
+        self._count = dict.fromkeys(COUNTER_NAMES, 0)
+        self._valve_v = 0.0
+        self._differential_on = False
+        self._faulted = False
+        self._last_valid_k: int | None = None   # tick of the last valid command (None: watchdog not armed)
+        self._last_position_m: float | None = None
+        self._frozen_position_m: float | None = None
+        self._last_k: int | None = None
+
+    # ---- public state ----
+    @property
+    def counters(self) -> dict[str, int]:
+        """Copy of all counters (names: COUNTER_NAMES)."""
+        out = dict(self._count)
+        out['commands_received'] = self.monitor.received
+        out['commands_lost'] = self.monitor.lost
+        out['commands_late'] = self.monitor.late
+        out['commands_duplicate'] = self.monitor.duplicate
+        out['commands_dropped_injected'] = self.command_link.dropped
+        out['measurements_dropped_injected'] = self.measurement_link.dropped
+        return out
+
+    @property
+    def faulted(self) -> bool:
+        return self._faulted
+
+    def reset(self) -> None:
+        """Clear a latched watchdog fault; the valve stays at 0 V until a new valid command."""
+        self._faulted = False
+        if self._last_valid_k is not None and self._last_k is not None:
+            self._last_valid_k = self._last_k   # the watchdog counts periods again from the last tick
+        self._valve_v = 0.0
+        self._differential_on = False
+
+    # ---- the tick ----
+    def step(self, k: int, analog: np.ndarray | None,
+             command: CommandTelegram | Iterable[CommandTelegram] | None) -> RackOutput:
+        """Tick k: ``analog`` = Y_{k-1} values in the order ANALOG_VALUES (or None), ``command`` = U_{k-1}
+        (one telegram, the telegrams received since the last tick, or None)."""
+        if isinstance(k, bool) or int(k) != k or k < 0:
+            raise RackConfigError(f'tick k must be an integer >= 0, got {k!r}')
+        k = int(k)
+        if self._last_k is not None and k <= self._last_k:
+            raise RackConfigError(f'tick k must increase: got {k} after {self._last_k}')
+        self._last_k = k
+        events: list[str] = []
+        self._command_path(k, command, events)
+        delivered = self._measurement_path(k, analog)
+        return RackOutput(k, delivered[-1] if delivered else None, self._valve_v, self._differential_on,
+                          self._faulted, tuple(events), tuple(delivered))
+
+    def _command_path(self, k: int, command, events: list[str]) -> None:
+        for telegram in sent_telegrams(command):
+            self.command_link.send(k, telegram)
+        applied = None
+        rejected = False
+        for telegram in self.command_link.deliver(k):
+            if self.monitor.receive(telegram.seq) is not Arrival.IN_ORDER:
+                continue
+            if applied is not None:
+                self._count['commands_superseded'] += 1
+            verdict = self._check_command(telegram)
+            if verdict is None:
+                applied = telegram
+            else:
+                rejected = True
+                self._count[verdict] += 1
+                events.append(verdict.replace('commands_', 'command_'))
+        if applied is not None:
+            self._last_valid_k = k
+            if not self._faulted:
+                self._valve_v = self.valve_dac.quantize(applied.values[_I_VALVE])
+                self._differential_on = applied.values[_I_DIFF] == 1.0
+            return
+        if rejected and self.config.nan_policy == 'safe':
+            self._valve_v, self._differential_on = 0.0, False
+        # periods are counted by tick difference, so skipped ticks (real-time overrun) count too
+        if self._last_valid_k is not None and not self._faulted:
+            if k - self._last_valid_k >= self.config.watchdog_periods:
+                self._faulted = True
+                self._count['watchdog_trips'] += 1
+                events.append('watchdog_trip')
+                self._valve_v, self._differential_on = 0.0, False
+
+    def _check_command(self, telegram: Telegram) -> str | None:
+        """None if valid, else the name of the rejection counter."""
+        if len(telegram.values) < 2:
+            return 'commands_rejected_malformed'
+        valve_v, diff = telegram.values[_I_VALVE], telegram.values[_I_DIFF]
+        if not (math.isfinite(valve_v) and math.isfinite(diff)):
+            return 'commands_rejected_nonfinite'
+        if abs(valve_v) > self.config.valve_range_v or diff not in (0.0, 1.0):
+            return 'commands_rejected_range'
+        return None
+
+    def _measurement_path(self, k: int, analog) -> list[Telegram]:
+        if analog is None:
+            self._count['analog_missing'] += 1
+        else:
+            self.measurement_link.send(k, self._measure(k, analog))
+            self._count['measurements_sent'] += 1
+        return self.measurement_link.deliver(k)
+
+    def _measure(self, k: int, analog) -> Telegram:
+        a = np.asarray(analog, dtype=float).reshape(-1)
+        if a.size != len(ANALOG_VALUES):
+            raise RackConfigError(f'analog must hold {len(ANALOG_VALUES)} values {ANALOG_VALUES}, got {a.size}')
+        position_m = self._sensor_position(k, check_finite('crosshead_position_m', a[_I_POS]))
+        p_a, p_b, force = a[_I_PA], a[_I_PB], a[_I_F]
+        nan = float('nan')
+        if math.isnan(p_a) and math.isnan(p_b):
+            values = (nan, nan, self.force_adc.quantize(check_finite('cylinder_force_n', force)))
+        else:
+            values = (self.pressure_a_adc.quantize(check_finite('p_a_pa', p_a)),
+                      self.pressure_b_adc.quantize(check_finite('p_b_pa', p_b)), nan)
+        return Telegram(k, k, (self.position_adc.quantize(position_m), *values))
+
+    def _sensor_position(self, k: int, position_m: float) -> float:
+        """Position-sensor fault injection (frozen window, spike) on the analog value."""
+        c = self.config
+        start, n = c.fault_position_freeze_start_tick, c.fault_position_freeze_ticks
+        if start >= 0 and start <= k < start + n:
+            if self._frozen_position_m is None:
+                self._frozen_position_m = self._last_position_m if self._last_position_m is not None else position_m
+            out = self._frozen_position_m
+        else:
+            out = position_m
+        self._last_position_m = position_m
+        if k == c.fault_position_spike_tick:
+            out = out + c.fault_position_spike_m
+        return out
+
+
+def analog_vector(crosshead_position_m: float, p_a_pa: float = math.nan, p_b_pa: float = math.nan,
+                  cylinder_force_n: float = math.nan) -> np.ndarray:
+    """An ``analog`` argument for IoRack.step in the ANALOG_VALUES order."""
+    return np.array([crosshead_position_m, p_a_pa, p_b_pa, cylinder_force_n], dtype=float)
+
+
+def config_field_names() -> tuple[str, ...]:
+    return tuple(f.name for f in fields(RackConfig))

@@ -1,0 +1,177 @@
+"""THE topic table of the project: every topic, its message type, QoS profile, rate, fields and publisher.
+
+Other packages look names, field indices and QoS up here and never hard-code them::
+
+    from clamp_io import topics
+    i = topics.MEASUREMENT_FIELDS.index('crosshead_position_m')      # or topics.field_index(...)
+    pub = node.create_publisher(Float64MultiArray, topics.IO_MEASUREMENT.name,
+                                topics.qos_profile(topics.IO_MEASUREMENT.qos))
+
+Tick convention of the Float64MultiArray payloads (docs/DESIGN.md, tick schedule): the ``tick``
+field is the tick k at which the message was produced: /plant/analog with tick k holds
+Y_k = y(t_{k+1}); /io/measurement tick k is M_k = ADC(Y_{k-1}); /io/valve tick k is V_k =
+DAC(U_{k-1}); /controller/command tick k is U_k; /reference/setpoint tick k is R_k.
+"seq" is the sender's telegram sequence number (= tick for every publisher of this project).
+
+QoS of the 1 kHz loop ("loop"): RELIABLE, KEEP_LAST depth 10, VOLATILE. Reliable because in
+lockstep every tick's message must arrive exactly once -- best effort would silently drop
+samples under load and the lockstep would stall or, worse, run on with stale data; depth 10
+gives slack for a few ticks of scheduling jitter in real-time mode without unbounded queues;
+volatile because a late joiner must not receive old ticks. "events": reliable, depth 100,
+TRANSIENT_LOCAL so a recorder started late still sees supervisor events.
+rclpy is imported only inside :func:`qos_profile`, so this module stays pure.
+"""
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+
+from clamp_io.errors import TopicError
+
+FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+STRING = 'std_msgs/msg/String'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+CLOCK = 'rosgraph_msgs/msg/Clock'
+
+LOOP_RATE_HZ = 1000.0
+
+# ---- field layouts (Float64MultiArray.data); never hard-code indices elsewhere ----
+ANALOG_FIELDS = ('tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n')
+FORCES_FIELDS = ('tick', 'clamp_force_n', 'apl_force_n', 'cylinder_force_n')
+MEASUREMENT_FIELDS = ('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n')
+VALVE_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')
+COMMAND_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')   # required prefix; extra trailing values are ignored by the rack
+REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done')
+TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s')
+RACK_COUNTER_FIELDS = ('tick', 'commands_received', 'commands_lost', 'commands_late', 'commands_duplicate',
+                       'commands_superseded', 'commands_rejected_nonfinite', 'commands_rejected_range',
+                       'commands_rejected_malformed', 'watchdog_trips', 'commands_dropped_injected',
+                       'measurements_dropped_injected', 'measurements_sent', 'analog_missing', 'faulted')
+JOINT_NAMES = ('crosshead', 'lsp')   # /plant/state JointState.name
+EVENT_KEYS = ('tick', 'source', 'event', 'detail')   # /supervisor/events JSON object keys
+# phase_code in /reference/setpoint = index in PHASE_NAMES (append only, never reorder)
+PHASE_NAMES = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening', 'done')
+# node_code in /diagnostics/timing = index in NODE_NAMES (append only)
+NODE_NAMES = ('harness', 'plant', 'io_rack', 'reference', 'controller')
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as plain data (turned into rclpy's QoSProfile by :func:`qos_profile`)."""
+
+    reliability: str   # 'reliable' | 'best_effort'
+    durability: str    # 'volatile' | 'transient_local'
+    depth: int         # KEEP_LAST depth
+
+
+QOS_PROFILES = {
+    'loop': QosSpec('reliable', 'volatile', 10),
+    'clock': QosSpec('reliable', 'volatile', 10),   # harness clock master; rclpy's TimeSource (best effort) is compatible
+    'events': QosSpec('reliable', 'transient_local', 100),
+    'config': QosSpec('reliable', 'transient_local', 1),   # latched, one message per run
+}
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One row of the topic table."""
+
+    name: str
+    msg_type: str
+    qos: str
+    rate_hz: float          # nominal publish rate (0 = on event)
+    fields: tuple[str, ...]  # Float64MultiArray.data layout, JointState names, or JSON keys
+    description: str        # units / meaning of the fields
+    publisher: str          # node (or harness) that publishes it
+    subscribers: tuple[str, ...] = ()
+
+    @property
+    def latched(self) -> bool:
+        """True when the QoS profile is transient local (late joiners get the last message(s))."""
+        return QOS_PROFILES[self.qos].durability == 'transient_local'
+
+
+CLOCK_TOPIC = Topic('/clock', CLOCK, 'clock', LOOP_RATE_HZ, ('clock',),
+                    'simulated time t_k = k * 1 ms; one message per tick in lockstep', 'harness',
+                    ('plant', 'io_rack', 'reference', 'controller'))
+PLANT_ANALOG = Topic('/plant/analog', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, ANALOG_FIELDS,
+                     'Y_k = y(t_{k+1}) as analog signals: q [m], chamber gauge pressures [Pa] (NaN when the '
+                     'actuator model has none), cylinder force F_cyl = p_A A_A - p_B A_B [N]', 'plant', ('io_rack',))
+PLANT_STATE = Topic('/plant/state', JOINT_STATE, 'loop', LOOP_RATE_HZ, JOINT_NAMES,
+                    'true state at t_{k+1} (header.stamp): crosshead q [m], dq/dt [m/s], effort = F_cyl [N]; '
+                    'lsp x_lsp [m], dx_lsp/dt [m/s], effort = F_clamp [N]', 'plant', ('harness',))
+PLANT_FORCES = Topic('/plant/forces', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, FORCES_FIELDS,
+                     'true forces at t_{k+1} [N]: clamp (>= 0, pushes LSP open), APL (eq. 2.7), cylinder',
+                     'plant', ('harness',))
+IO_MEASUREMENT = Topic('/io/measurement', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, MEASUREMENT_FIELDS,
+                       'M_k = ADC(Y_{k-1}) telegram: q [m] (0..2 m ADC), p_A, p_B [Pa] (0..250 bar ADC) or NaN, '
+                       'F_cyl [N] (+-2 MN ADC) only when the pressures are NaN, else NaN', 'io_rack',
+                       ('reference', 'controller'))
+IO_VALVE = Topic('/io/valve', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, VALVE_FIELDS,
+                 'V_k = DAC(U_{k-1}) [V] (+-10 V, zero-order hold over [t_k, t_{k+1})), differential 0/1',
+                 'io_rack', ('plant',))
+IO_COUNTERS = Topic('/io/counters', FLOAT64_MULTI_ARRAY, 'loop', 10.0, RACK_COUNTER_FIELDS,
+                    'I/O rack counters (cumulative counts; faulted 0/1), every 100 ticks', 'io_rack', ('harness',))
+CONTROLLER_COMMAND = Topic('/controller/command', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, COMMAND_FIELDS,
+                           'U_k telegram: valve command [V] in [-10, 10], differential 0/1', 'controller',
+                           ('io_rack',))
+REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, REFERENCE_FIELDS,
+                           'R_k telegram: v_ref [m/s], a_ref [m/s^2], phase code (index in PHASE_NAMES), '
+                           'differential 0/1, done 0/1', 'reference', ('controller',))
+DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
+                           'per node and tick: node code (index in NODE_NAMES), tick, wall clock [s], '
+                           'step duration [s], lateness after the tick start [s]', 'every node', ('harness',))
+SUPERVISOR_EVENTS = Topic('/supervisor/events', STRING, 'events', 0.0, EVENT_KEYS,
+                          'JSON object {tick, source (node name), event (snake_case name), detail (object)}',
+                          'controller, io_rack', ('harness',))
+RUN_CONFIG = Topic('/run/config', STRING, 'config', 0.0, ('run', 'machine'),
+                   'JSON object of the run configuration, published once at t = 0', 'harness', ())
+
+TOPICS = (CLOCK_TOPIC, RUN_CONFIG, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
+          CONTROLLER_COMMAND, REFERENCE_SETPOINT, DIAGNOSTICS_TIMING, SUPERVISOR_EVENTS)
+_BY_NAME = {t.name: t for t in TOPICS}
+
+
+def _suggest(key: str, known) -> str:
+    close = difflib.get_close_matches(key, list(known), n=1, cutoff=0.5)
+    return f' (did you mean {close[0]!r}?)' if close else ''
+
+
+def topic(name: str) -> Topic:
+    """The table row of a topic name; TopicError with a suggestion for unknown names."""
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise TopicError(f'unknown topic {name!r}{_suggest(name, _BY_NAME)}') from None
+
+
+def field_index(fields: tuple[str, ...], name: str) -> int:
+    """Index of a field in a layout tuple; TopicError naming the field otherwise."""
+    try:
+        return fields.index(name)
+    except ValueError:
+        raise TopicError(f'unknown field {name!r} in {fields}{_suggest(name, fields)}') from None
+
+
+def phase_code(name: str) -> int:
+    return field_index(PHASE_NAMES, name)
+
+
+def phase_name(code: float) -> str:
+    c = int(code)
+    if c != code or not 0 <= c < len(PHASE_NAMES):
+        raise TopicError(f'unknown phase_code {code!r}; valid 0..{len(PHASE_NAMES) - 1}')
+    return PHASE_NAMES[c]
+
+
+def qos_profile(name: str):
+    """rclpy QoSProfile for a profile name of QOS_PROFILES (imports rclpy lazily)."""
+    try:
+        spec = QOS_PROFILES[name]
+    except KeyError:
+        raise TopicError(f'unknown QoS profile {name!r}{_suggest(name, QOS_PROFILES)}') from None
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        reliability={'reliable': ReliabilityPolicy.RELIABLE, 'best_effort': ReliabilityPolicy.BEST_EFFORT}[spec.reliability],
+        durability={'volatile': DurabilityPolicy.VOLATILE, 'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}[spec.durability])

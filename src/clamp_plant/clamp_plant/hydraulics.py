@@ -1,0 +1,269 @@
+"""Hydraulic actuator: proportional valve, cylinder chambers with oil compressibility, pump, differential.
+
+The thesis models the actuator as a force gain (Fig 2-15, section 2.5.4) and recommends modelling the
+hydraulic circuit (section 5.2.2). This module does that, from first principles:
+
+Valve (section 2.5.2, Table 2-1): 4/3 critically lapped spool, opening x in [-1, 1] (x > 0: P->A and
+B->T open, x < 0: P->B and A->T open, x = 0: every edge closed). Every edge is a turbulent metering orifice
+
+    Q_edge = K_edge |x| g(dp),   g(dp) = dp / (dp^2 + dp_lam^2)^(1/4)  ->  sign(dp) sqrt(|dp|) for |dp| >> dp_lam
+
+with K_edge = Q_nominal / sqrt(dp_nominal) (data sheet: flow per edge at 35 bar; the 5 bar figures of the
+measurement sidecars agree with Q ~ sqrt(dp) to 0.1 %). g is smooth and has the finite slope
+1/sqrt(dp_lam) at dp = 0 (a laminar region), so the ODE stays Lipschitz.
+Spool: first-order lag dx/dt = (clip(u / u_full, -1, 1) - x) / tau_spool (the clip is the saturation; x
+then never leaves [-1, 1]).
+
+Chambers (A = piston side, drives closing; B = rod side). With the DESIGN.md conventions (closing = q
+decreasing) V_A = V_dead_A + A_A (stroke - q), V_B = V_dead_B + A_B q, so dV_A/dt = -A_A v, dV_B/dt = A_B v.
+Mass conservation with an effective bulk modulus beta (d rho / rho = dp / beta):
+
+    dp_A/dt = beta / V_A (Q_in_A - dV_A/dt) = beta / V_A (Q_PA - Q_AT - Q_relief_A + A_A v)
+    dp_B/dt = beta / V_B (Q_in_B - dV_B/dt) = beta / V_B (Q_PB - Q_BT - Q_relief_B - A_B v)
+
+Pressures are gauge; a node at the cavitation floor (gas release, default -0.9 bar gauge, i.e. above 0 bar
+absolute) cannot fall further (its dp/dt is cut to 0 while negative; the value used is max(p, floor)).
+
+Pump line: pressure-compensated pump feeding a node of volume V_P (a state):
+
+    Q_pump = Q_max clip((p_s - p_P) / dp_band, 0, 1)     (compensator: dead-head at p_s, full flow at p_s - band)
+    dp_P/dt = beta / V_P (Q_pump - Q_PA - Q_PB + Q_diff - Q_relief_P)
+
+so the supply sits at p_s (minus the small droop) while the demand is below Q_max and falls when the demand
+exceeds it: the speed is then set by the pump flow (Q_max / A_A, or Q_max / (A_A - A_B) with the differential).
+
+Differential circuit (section 2.5.3, Fig 2-14): with differential_on the B->T edge discharges into the pump
+line through a check valve (cracking pressure dp_c) instead of the tank:
+Q_BT = K_BT x g(max(p_B - p_P - dp_c, 0)), which enters the pump-line balance as Q_diff.
+
+Force (eq. 2.5): F_cyl = p_A A_A - p_B A_B (gauge pressures, > 0 pushes towards closing).
+Port relief valves (A, B, pump line -> tank): Q = Q_max (p - p_relief) / dp_override for p > p_relief.
+An energy state integrates the pump's hydraulic power p_P Q_pump (gauge) for the energy bookkeeping.
+
+State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pump_j.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from .actuators import Actuator
+from .errors import PlantError
+
+ATMOSPHERIC_PA = 1.01325e5
+BAR = 1.0e5
+LPM = 1.0e-3 / 60.0
+
+# The parameter table of this model: (name, type, default, unit, (low, high), description).
+# `HydraulicParams` validates against it; the package params.py / the plant node can import it as is.
+HYDRAULIC_PARAMETERS = (
+    ('spool_time_constant_s', float, 0.010, 's', (1e-4, 0.2),
+     'first-order lag of the spool behind u / u_full; a 2245 l/min (35 bar) pilot-operated valve reaches '
+     '90 % of a full step in 20-40 ms (tau 10 ms, 2.3 tau = 23 ms)'),
+    ('bulk_modulus_pa', float, 1.0e9, 'Pa', (1e8, 2.0e9),
+     'effective bulk modulus of oil + hoses + entrained air (mineral oil alone 1.5-1.8e9 Pa)'),
+    ('dead_volume_a_m3', float, 5.0e-3, 'm^3', (1e-5, 0.1),
+     'oil volume of chamber A at q = stroke plus the A line (about 1 m of DN 80 pipe for 37 l/s at 7 m/s)'),
+    ('dead_volume_b_m3', float, 3.0e-3, 'm^3', (1e-5, 0.1),
+     'oil volume of chamber B at q = 0 plus the B line (half the flow of A: about 1 m of DN 60)'),
+    ('pump_line_volume_m3', float, 10.0e-3, 'm^3', (1e-4, 0.2),
+     'pump outlet to valve P port (about 3 m of DN 65 for 15 l/s), no accumulator'),
+    ('compensator_band_pa', float, 3.0 * BAR, 'Pa', (0.1 * BAR, 20.0 * BAR),
+     'pressure band of the compensator: dead-head at the supply setting, full flow this much below it '
+     '(typical droop of a pressure-compensated pump; it also sets the pump-line time constant)'),
+    ('laminar_dp_pa', float, 0.5 * BAR, 'Pa', (1.0e3, 5.0 * BAR),
+     'regularisation of sqrt(dp) near 0: flow error < 0.3 % above 5 bar, bounds the ODE stiffness'),
+    ('cavitation_pressure_pa', float, -0.9 * BAR, 'Pa gauge', (-ATMOSPHERIC_PA + 1.0, 0.0),
+     'pressure floor of every node (gas release / vapour cavity); must stay above 0 bar absolute'),
+    ('check_valve_cracking_pa', float, 0.5 * BAR, 'Pa', (0.0, 10.0 * BAR),
+     'cracking pressure of the differential check valve (weakest standard spring, to waste little pressure)'),
+    ('relief_pressure_pa', float, 250.0 * BAR, 'Pa gauge', (1.0 * BAR, 1000.0 * BAR),
+     'port relief of A, B and the pump line to the tank; above every pressure in the recordings (max 222 bar) '
+     'and at the end of the 0-250 bar sensor range'),
+    ('relief_override_pa', float, 10.0 * BAR, 'Pa', (0.1 * BAR, 100.0 * BAR),
+     'pressure rise over relief_pressure_pa at which a relief valve passes the pump flow'),
+    ('holding_pressure_a_pa', float, 10.0 * BAR, 'Pa gauge', (0.0, 140.0 * BAR),
+     'chamber A pressure of the initial rest state (B = A_A / A_B times it: zero net force); the recordings '
+     'M01-M05 start at 10 / 20 bar'),
+)
+
+
+@dataclass(frozen=True)
+class HydraulicParams:
+    """Parameters of `HydraulicActuator` (SI; ranges and reasons in `HYDRAULIC_PARAMETERS`)."""
+
+    spool_time_constant_s: float = 0.010
+    bulk_modulus_pa: float = 1.0e9
+    dead_volume_a_m3: float = 5.0e-3
+    dead_volume_b_m3: float = 3.0e-3
+    pump_line_volume_m3: float = 10.0e-3
+    compensator_band_pa: float = 3.0 * BAR
+    laminar_dp_pa: float = 0.5 * BAR
+    cavitation_pressure_pa: float = -0.9 * BAR
+    check_valve_cracking_pa: float = 0.5 * BAR
+    relief_pressure_pa: float = 250.0 * BAR
+    relief_override_pa: float = 10.0 * BAR
+    holding_pressure_a_pa: float = 10.0 * BAR
+
+    def __post_init__(self):
+        table = {row[0]: row for row in HYDRAULIC_PARAMETERS}
+        for f in fields(self):
+            name, _, _, unit, (low, high), _ = table[f.name]
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise PlantError(f'hydraulics.{name} must be a finite number [{unit}], got {value!r}')
+            if not low <= value <= high:
+                raise PlantError(f'hydraulics.{name} must be in [{low:g}, {high:g}] {unit}, got {value:g}')
+            object.__setattr__(self, f.name, float(value))
+
+
+@dataclass(frozen=True)
+class HydraulicOperatingPoint:
+    """Every flow and pressure at one state (diagnostics; the same function as the right-hand side)."""
+
+    spool: float
+    p_a_pa: float
+    p_b_pa: float
+    p_pump_pa: float
+    q_pa_m3s: float       # P -> A
+    q_at_m3s: float       # A -> T
+    q_pb_m3s: float       # P -> B
+    q_bt_m3s: float       # B out of the B->T edge (to the tank, or into the pump line with the differential)
+    q_pump_m3s: float
+    q_relief_m3s: float   # sum of the three relief valves
+    cylinder_force_n: float
+    pump_power_w: float   # p_P Q_pump (gauge)
+
+
+def orifice_flow(k: float, opening: float, dp: float, dp_lam2: float) -> float:
+    """Q = k opening dp / (dp^2 + dp_lam^2)^(1/4): turbulent orifice with a smooth laminar core."""
+    return k * opening * dp / math.sqrt(math.sqrt(dp * dp + dp_lam2))
+
+
+class HydraulicActuator(Actuator):
+    """Valve + cylinder + pump + differential circuit, as the plant's actuator (see the module docstring)."""
+
+    name = 'hydraulic'
+    n_states = 5
+    state_names = ('spool', 'p_a_pa', 'p_b_pa', 'p_pump_pa', 'w_pump_j')
+    zero_volt_meaning = ('spool centred: every valve edge closed (critically lapped, no leakage), the crosshead '
+                         'is held by the trapped, compressed oil in A and B')
+
+    def __init__(self, spec, params: HydraulicParams | None = None):
+        p = params if params is not None else HydraulicParams()
+        if not isinstance(p, HydraulicParams):
+            raise PlantError(f'params must be a HydraulicParams, got {type(p).__name__}')
+        cyl, hyd = spec.cylinder, spec.hydraulics
+        self.params = p
+        self.area_a_m2 = cyl.area_a_m2
+        self.area_b_m2 = cyl.area_b_m2
+        self.stroke_m = cyl.stroke_m
+        self.full_opening_v = cyl.input_limit_v
+        self.supply_pressure_pa = hyd.supply_pressure_pa
+        self.pump_max_flow_m3s = hyd.pump_max_flow_m3s
+        self.tank_pressure_pa = hyd.tank_pressure_pa
+        if p.relief_pressure_pa <= self.supply_pressure_pa:
+            raise PlantError(f'hydraulics.relief_pressure_pa ({p.relief_pressure_pa:g} Pa) must exceed the supply '
+                             f'pressure ({self.supply_pressure_pa:g} Pa)')
+        if p.holding_pressure_a_pa * self.area_a_m2 / self.area_b_m2 >= p.relief_pressure_pa:
+            raise PlantError('hydraulics.holding_pressure_a_pa: the B holding pressure A_A/A_B times it reaches '
+                             'relief_pressure_pa')
+        if self.tank_pressure_pa >= self.supply_pressure_pa:
+            raise PlantError('hydraulics.tank_pressure_bar must be below hydraulics.supply_pressure_bar')
+        root = math.sqrt(hyd.valve_nominal_dp_pa)
+        k = {edge: q / root for edge, q in hyd.valve_nominal_flow_m3s.items()}   # Q = K sqrt(dp)
+        self.k_pa, self.k_at, self.k_pb, self.k_bt = k['P_A'], k['A_T'], k['P_B'], k['B_T']
+        self.inv_tau = 1.0 / p.spool_time_constant_s
+        self.beta = p.bulk_modulus_pa
+        self.dp_lam2 = p.laminar_dp_pa ** 2
+        self.floor = p.cavitation_pressure_pa
+        self.relief_gain = self.pump_max_flow_m3s / p.relief_override_pa
+        self.inv_band = 1.0 / p.compensator_band_pa
+
+    # -- interface -------------------------------------------------------------------------------------
+    def initial_state(self, q: float, v: float) -> list:
+        """Rest with the spool centred: A at holding_pressure_a_pa, B at A_A/A_B times it (zero net force),
+        the pump line dead-headed at the supply pressure. (For v != 0 the same pressures are used: the state
+        is then not a steady one.)"""
+        p_a = self.params.holding_pressure_a_pa
+        return [0.0, p_a, p_a * self.area_a_m2 / self.area_b_m2, self.supply_pressure_pa, 0.0]
+
+    def force(self, q, v, xa, valve_v, differential_on):
+        r = self._evaluate(q, v, xa, valve_v, differential_on)
+        return r[0], r[1]
+
+    def pressures(self, q, v, xa):
+        fl = self.floor
+        return (xa[1] if xa[1] > fl else fl), (xa[2] if xa[2] > fl else fl)
+
+    # -- diagnostics ---------------------------------------------------------------------------------------
+    def operating_point(self, q, v, xa, valve_v=0.0, differential_on=False) -> HydraulicOperatingPoint:
+        f, _, extra = self._evaluate(q, v, xa, valve_v, differential_on, True)
+        return HydraulicOperatingPoint(xa[0], *extra, f, extra[2] * extra[7])
+
+    def chamber_volumes_m3(self, q: float):
+        """(V_A, V_B) [m^3] at crosshead position q."""
+        return (self.params.dead_volume_a_m3 + self.area_a_m2 * (self.stroke_m - q),
+                self.params.dead_volume_b_m3 + self.area_b_m2 * q)
+
+    # -- the right-hand side -------------------------------------------------------------------------------
+    def _evaluate(self, q, v, xa, valve_v, differential_on, want_extra=False):
+        x, p_a, p_b, p_p = xa[0], xa[1], xa[2], xa[3]
+        fl = self.floor
+        if p_a < fl:
+            p_a = fl
+        if p_b < fl:
+            p_b = fl
+        if p_p < fl:
+            p_p = fl
+        u = valve_v / self.full_opening_v
+        if u > 1.0:
+            u = 1.0
+        elif u < -1.0:
+            u = -1.0
+        dx = (u - x) * self.inv_tau
+        lam2 = self.dp_lam2
+        pt = self.tank_pressure_pa
+        q_pa = q_at = q_pb = q_bt = 0.0
+        q_diff = 0.0
+        if x > 0.0:                                     # P->A, B->T (Table 2-1, closing force)
+            dp = p_p - p_a
+            q_pa = self.k_pa * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+            if differential_on:                         # B->T edge into the pump line via the check valve
+                dp = p_b - p_p - self.params.check_valve_cracking_pa
+                if dp > 0.0:
+                    q_bt = self.k_bt * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+                    q_diff = q_bt
+            else:
+                dp = p_b - pt
+                q_bt = self.k_bt * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+        elif x < 0.0:                                   # P->B, A->T
+            dp = p_p - p_b
+            q_pb = -self.k_pb * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+            dp = p_a - pt
+            q_at = -self.k_at * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+        s = (self.supply_pressure_pa - p_p) * self.inv_band         # pressure compensator
+        q_pump = self.pump_max_flow_m3s * (0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s))
+        pr = self.params.relief_pressure_pa
+        g = self.relief_gain
+        r_a = g * (p_a - pr) if p_a > pr else 0.0
+        r_b = g * (p_b - pr) if p_b > pr else 0.0
+        r_p = g * (p_p - pr) if p_p > pr else 0.0
+        pr_ = self.params
+        v_a = pr_.dead_volume_a_m3 + self.area_a_m2 * (self.stroke_m - q)
+        v_b = pr_.dead_volume_b_m3 + self.area_b_m2 * q
+        beta = self.beta
+        dp_a = beta / v_a * (q_pa - q_at - r_a + self.area_a_m2 * v)
+        dp_b = beta / v_b * (q_pb - q_bt - r_b - self.area_b_m2 * v)
+        dp_p = beta / pr_.pump_line_volume_m3 * (q_pump - q_pa - q_pb + q_diff - r_p)
+        if xa[1] <= fl and dp_a < 0.0:                  # cavitation floor
+            dp_a = 0.0
+        if xa[2] <= fl and dp_b < 0.0:
+            dp_b = 0.0
+        if xa[3] <= fl and dp_p < 0.0:
+            dp_p = 0.0
+        f_cyl = p_a * self.area_a_m2 - p_b * self.area_b_m2       # eq. 2.5
+        dxa = (dx, dp_a, dp_b, dp_p, p_p * q_pump)
+        if want_extra:
+            return f_cyl, dxa, (p_a, p_b, p_p, q_pa, q_at, q_pb, q_bt, q_pump, r_a + r_b + r_p)
+        return f_cyl, dxa

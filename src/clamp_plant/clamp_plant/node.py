@@ -1,0 +1,137 @@
+"""Thin rclpy node `plant`: maps the plant parameter table and the topic table onto the Plant core.
+
+The plant is the analog world: it integrates one sample period per valve value (/io/valve tick k,
+held over [t_k, t_{k+1}); DESIGN tick schedule step 2) and publishes Y_k = y(t_{k+1}) on /plant/analog,
+the true state on /plant/state and /plant/forces. Lockstep: it steps when it has both /clock tick k
+and /io/valve tick k. Real time: every /io/valve telegram triggers one step.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from builtin_interfaces.msg import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from clamp_io import topics
+from clamp_io.paramtable import declare_on_node
+
+from .build import build_plant
+from .errors import PlantError
+from .params import PLANT_PARAMS
+
+NODE_NAME = 'plant'
+_NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
+_V_TICK = topics.VALVE_FIELDS.index('tick')
+_V_VALVE = topics.VALVE_FIELDS.index('valve_v')
+_V_DIFF = topics.VALVE_FIELDS.index('differential_on')
+
+
+def stamp(tick: int, period_ns: int) -> Time:
+    ns = max(0, (tick + 1) * period_ns)   # Y_k is the state at t_{k+1}
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class PlantNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._values = declare_on_node(self, PLANT_PARAMS, error=PlantError)
+        self._plant = build_plant(self._values)
+        self._period_ns = round(self._values['sample_period_s'] * 1e9)
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._clock_k = -1
+        self._valves = {}          # tick -> (valve_v, differential_on)
+        self._last_k = -1
+        self._failed = False
+
+        def pub(t, msg_type=Float64MultiArray):
+            return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
+        self._pub_analog = pub(topics.PLANT_ANALOG)
+        self._pub_state = pub(topics.PLANT_STATE, JointState)
+        self._pub_forces = pub(topics.PLANT_FORCES)
+        self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
+        self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
+        self.create_subscription(Float64MultiArray, topics.IO_VALVE.name, self._on_valve,
+                                 topics.qos_profile(topics.IO_VALVE.qos))
+        if self._lockstep:
+            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+        self.get_logger().info(f'plant: {self._values["actuator"]} actuator, mold {self._values["mold_mass_kg"]:g} kg, '
+                               f'clamp {self._values["clamp_percent"]:g} %, '
+                               f'{"lockstep" if self._lockstep else "real time"}')
+
+    # ---- callbacks: store, then try to step ----
+    def _on_clock(self, msg: Clock):
+        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        self._clock_k = max(self._clock_k, round(ns / self._period_ns))
+        self._advance()
+
+    def _on_valve(self, msg: Float64MultiArray):
+        if len(msg.data) != len(topics.VALVE_FIELDS):
+            return
+        self._valves[int(msg.data[_V_TICK])] = (float(msg.data[_V_VALVE]), msg.data[_V_DIFF] > 0.5)
+        self._advance()
+
+    def _advance(self):
+        while True:
+            k = self._last_k + 1
+            if k not in self._valves:
+                return
+            if self._lockstep and k > self._clock_k:
+                return
+            self._tick(k, *self._valves.pop(k))
+
+    # ---- the tick ----
+    def _tick(self, k: int, valve_v: float, differential_on: bool):
+        if self._failed:
+            return
+        started = time.monotonic()
+        try:
+            o = self._plant.step(valve_v, differential_on)
+        except PlantError as exc:
+            self._failed = True
+            self._pub_events.publish(String(data=json.dumps(
+                {'tick': k, 'source': NODE_NAME, 'event': 'plant_error', 'detail': {'message': str(exc)}})))
+            self.get_logger().error(f'tick {k}: {exc}')
+            raise
+        self._last_k = k
+        self._pub_analog.publish(Float64MultiArray(data=[float(k), o.crosshead_position_m, o.p_a_pa, o.p_b_pa,
+                                                         o.cylinder_force_n]))
+        js = JointState(name=list(topics.JOINT_NAMES), position=[o.crosshead_position_m, o.lsp_position_m],
+                        velocity=[o.crosshead_velocity_mps, o.lsp_velocity_mps],
+                        effort=[o.cylinder_force_n, o.clamp_force_n])
+        js.header.stamp = stamp(k, self._period_ns)
+        self._pub_state.publish(js)
+        self._pub_forces.publish(Float64MultiArray(data=[float(k), o.clamp_force_n, o.apl_force_n,
+                                                         o.cylinder_force_n]))
+        self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
+                                                         time.monotonic() - started, 0.0]))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (PlantError, ParameterException) as exc:
+        print(f'plant: {exc}', flush=True)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

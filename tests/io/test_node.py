@@ -1,0 +1,62 @@
+"""Smoke test of the thin node: parameters declared with ranges, lockstep ticks call the core."""
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+
+@pytest.fixture
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def _capture(node):
+    sent = {}
+    for attr in ('_pub_measurement', '_pub_valve', '_pub_timing', '_pub_events', '_pub_counters'):
+        sent[attr] = []
+        getattr(node, attr).publish = sent[attr].append
+    return sent
+
+
+def test_node_lockstep_tick(ros):
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from clamp_io.node import IoRackNode
+    from clamp_io.telegram import unpack
+    from clamp_io import topics
+    node = IoRackNode(parameter_overrides=[Parameter('use_sim_time', value=True),
+                                           Parameter('adc_bits', value=16)])
+    try:
+        assert node.rack.config.adc_bits == 16
+        d = node.describe_parameters(['adc_bits'])[0]
+        assert d.integer_range[0].from_value == 1 and d.integer_range[0].to_value == 24 and d.read_only
+        sent = _capture(node)
+        node._on_analog(Float64MultiArray(data=[4.0, 1.25, 50e5, 10e5, 0.0]))   # Y_4
+        node._on_command(Float64MultiArray(data=[4.0, 4.0, 2.5, 1.0]))          # U_4
+        node._on_command(Float64MultiArray(data=[1.0]))                          # malformed
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = 0, 5_000_000                      # t_5
+        node._on_clock(clock)
+        node._on_clock(clock)                                                    # duplicate ignored
+        m = unpack(sent['_pub_measurement'][0].data)
+        v = unpack(sent['_pub_valve'][0].data)
+        assert len(sent['_pub_valve']) == 1
+        assert (m.seq, m.tick) == (5, 5) and m.values[0] == pytest.approx(1.25, abs=2 / 2 ** 17)
+        assert (v.tick, v.values[1]) == (5, 1.0) and v.values[0] == pytest.approx(2.5, abs=0.003)
+        timing = sent['_pub_timing'][0].data
+        assert timing[topics.TIMING_FIELDS.index('tick')] == 5.0
+        assert node._malformed == 1
+    finally:
+        node.destroy_node()
+
+
+def test_node_refuses_bad_parameter(ros):
+    from rclpy.exceptions import ParameterException
+    from rclpy.parameter import Parameter
+
+    from clamp_io.node import IoRackNode
+    with pytest.raises(ParameterException):
+        IoRackNode(parameter_overrides=[Parameter('adc_bits', value=30)])
