@@ -3,9 +3,9 @@
 
 Modes:
 * real time (use_sim_time false): a wall timer at sample_rate_hz; k = ticks elapsed since start.
-* lockstep (use_sim_time true): every /clock message t_k = k T triggers `_tick(k)` with the latest
-  /plant/analog of tick <= k-1 (Y_{k-1}) and the commands received since the previous tick
-  (U_{k-1}). Every output carries the tick k (/io/valve and /io/measurement field `tick`,
+* lockstep (use_sim_time true): /clock t_k = k T makes tick k pending; it runs (`_tick(k)`) as soon
+  as /plant/analog tick k (Y_k = y(t_k)) and, for k >= 1, the command telegram of tick k-1 (U_{k-1})
+  are in (docs/DESIGN.md, graph protocol), so the run does not depend on message arrival order. Every output carries the tick k (/io/valve and /io/measurement field `tick`,
   /diagnostics/timing `tick`) so the harness can count them. /io/valve is published every tick;
   /io/measurement only when there is one (no analog yet, or a telegram lost by fault injection).
 """
@@ -44,7 +44,10 @@ class IoRackNode(Node):
         self._counters_every = max(1, round(self._config.sample_rate_hz / topics.IO_COUNTERS.rate_hz))
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._analog: tuple[int, list[float]] | None = None   # latest (tick, values)
+        self._analog_by_tick: dict[int, list[float]] = {}
         self._commands = []
+        self._newest_command_tick = -1
+        self._pending_k: int | None = None
         self._malformed = 0
         self._last_k = -1
 
@@ -76,16 +79,37 @@ class IoRackNode(Node):
             self._malformed += 1
             return
         self._analog = (int(msg.data[_TICK]), list(msg.data[_TICK + 1:]))
+        if self._lockstep:
+            self._analog_by_tick[self._analog[0]] = self._analog[1]
+            self._try_lockstep()
 
     def _on_command(self, msg: Float64MultiArray):
         try:
-            self._commands.append(unpack(msg.data, n_values=len(topics.COMMAND_FIELDS) - 2))
+            telegram = unpack(msg.data, n_values=len(topics.COMMAND_FIELDS) - 2)
         except TelegramError:
             self._malformed += 1
+            return
+        self._commands.append(telegram)
+        self._newest_command_tick = max(self._newest_command_tick, telegram.tick)
+        if self._lockstep:
+            self._try_lockstep()
 
     def _on_clock(self, msg: Clock):
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        self._tick(round(ns / self._period_ns), time.monotonic())
+        k = round(ns / self._period_ns)
+        if k > self._last_k:
+            self._pending_k = k
+            self._try_lockstep()
+
+    def _try_lockstep(self):
+        k = self._pending_k
+        if k is None or k not in self._analog_by_tick or (k >= 1 and self._newest_command_tick < k - 1):
+            return
+        self._pending_k = None
+        self._analog = (k, self._analog_by_tick.pop(k))
+        for t in [t for t in self._analog_by_tick if t < k]:
+            del self._analog_by_tick[t]
+        self._tick(k, time.monotonic())
 
     def _on_timer(self):
         now = time.monotonic()
@@ -96,8 +120,9 @@ class IoRackNode(Node):
         if k <= self._last_k:
             return   # duplicate clock message
         self._last_k = k
-        analog = self._analog[1] if self._analog is not None and self._analog[0] <= k - 1 else None
-        commands, self._commands = self._commands, []
+        analog = self._analog[1] if self._analog is not None and self._analog[0] <= k else None
+        commands = [c for c in self._commands if c.tick <= k - 1]          # U_{k-1} (and older)
+        self._commands = [c for c in self._commands if c.tick > k - 1]     # a U_k already in waits for k+1
         try:
             out = self._rack.step(k, analog, commands)
         except IoError as exc:

@@ -41,7 +41,8 @@ FORCES_FIELDS = ('tick', 'clamp_force_n', 'apl_force_n', 'cylinder_force_n')
 MEASUREMENT_FIELDS = ('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n')
 VALVE_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')
 COMMAND_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')   # required prefix; extra trailing values are ignored by the rack
-REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done')
+REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
+                    'target_position_m')   # target: NaN when the reference asks for no position loop
 TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s')
 RACK_COUNTER_FIELDS = ('tick', 'commands_received', 'commands_lost', 'commands_late', 'commands_duplicate',
                        'commands_superseded', 'commands_rejected_nonfinite', 'commands_rejected_range',
@@ -117,7 +118,7 @@ CONTROLLER_COMMAND = Topic('/controller/command', FLOAT64_MULTI_ARRAY, 'loop', L
                            ('io_rack',))
 REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, REFERENCE_FIELDS,
                            'R_k telegram: v_ref [m/s], a_ref [m/s^2], phase code (index in PHASE_NAMES), '
-                           'differential 0/1, done 0/1', 'reference', ('controller',))
+                           'differential 0/1, done 0/1, target position [m] of the final position loop (NaN: none)', 'reference', ('controller',))
 DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
                            'per node and tick: node code (index in NODE_NAMES), tick, wall clock [s], '
                            'step duration [s], lateness after the tick start [s]', 'every node', ('harness',))

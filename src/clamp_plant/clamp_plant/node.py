@@ -1,9 +1,9 @@
 """Thin rclpy node `plant`: maps the plant parameter table and the topic table onto the Plant core.
 
-The plant is the analog world: it integrates one sample period per valve value (/io/valve tick k,
-held over [t_k, t_{k+1}); DESIGN tick schedule step 2) and publishes Y_k = y(t_{k+1}) on /plant/analog,
-the true state on /plant/state and /plant/forces. Lockstep: it steps when it has both /clock tick k
-and /io/valve tick k. Real time: every /io/valve telegram triggers one step.
+The plant is the analog world (docs/DESIGN.md, tick schedule and graph protocol): /plant/analog tick k
+is y(t_k); on /io/valve tick k (held over [t_k, t_{k+1})) it integrates one period and publishes the
+true state at t_{k+1} on /plant/state and /plant/forces, and /plant/analog tick k+1. The first sample,
+tick 0, goes out on /clock 0 (lockstep) or on a 10 ms timer until the first valve telegram (real time).
 """
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ from clamp_io.paramtable import declare_on_node
 from .build import build_plant
 from .errors import PlantError
 from .params import PLANT_PARAMS
+from .telemetry import analog_row, forces_row, joint_state
 
 NODE_NAME = 'plant'
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
@@ -63,6 +64,9 @@ class PlantNode(Node):
         if self._lockstep:
             self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
+            self._first_timer = None
+        else:
+            self._first_timer = self.create_timer(0.01, self._publish_first_sample)
         self.get_logger().info(f'plant: {self._values["actuator"]} actuator, mold {self._values["mold_mass_kg"]:g} kg, '
                                f'clamp {self._values["clamp_percent"]:g} %, '
                                f'{"lockstep" if self._lockstep else "real time"}')
@@ -70,8 +74,15 @@ class PlantNode(Node):
     # ---- callbacks: store, then try to step ----
     def _on_clock(self, msg: Clock):
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        self._clock_k = max(self._clock_k, round(ns / self._period_ns))
+        k = round(ns / self._period_ns)
+        if k == 0 and self._clock_k < 0:
+            self._publish_first_sample()
+        self._clock_k = max(self._clock_k, k)
         self._advance()
+
+    def _publish_first_sample(self):
+        if self._last_k < 0:
+            self._pub_analog.publish(Float64MultiArray(data=analog_row(0, self._plant.output)))
 
     def _on_valve(self, msg: Float64MultiArray):
         if len(msg.data) != len(topics.VALVE_FIELDS):
@@ -102,15 +113,15 @@ class PlantNode(Node):
             self.get_logger().error(f'tick {k}: {exc}')
             raise
         self._last_k = k
-        self._pub_analog.publish(Float64MultiArray(data=[float(k), o.crosshead_position_m, o.p_a_pa, o.p_b_pa,
-                                                         o.cylinder_force_n]))
-        js = JointState(name=list(topics.JOINT_NAMES), position=[o.crosshead_position_m, o.lsp_position_m],
-                        velocity=[o.crosshead_velocity_mps, o.lsp_velocity_mps],
-                        effort=[o.cylinder_force_n, o.clamp_force_n])
+        if self._first_timer is not None:
+            self._first_timer.cancel()
+            self._first_timer = None
+        self._pub_analog.publish(Float64MultiArray(data=analog_row(k + 1, o)))
+        position, velocity, effort = joint_state(o)
+        js = JointState(name=list(topics.JOINT_NAMES), position=position, velocity=velocity, effort=effort)
         js.header.stamp = stamp(k, self._period_ns)
         self._pub_state.publish(js)
-        self._pub_forces.publish(Float64MultiArray(data=[float(k), o.clamp_force_n, o.apl_force_n,
-                                                         o.cylinder_force_n]))
+        self._pub_forces.publish(Float64MultiArray(data=forces_row(k, o)))
         self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
                                                          time.monotonic() - started, 0.0]))
 

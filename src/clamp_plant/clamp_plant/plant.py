@@ -222,6 +222,22 @@ class Plant:
         self.output = self._output(u)
         return self.output
 
+    def _fast_terms(self, q, v, u):
+        """The output terms of `plant_rhs` for the thesis actuator without effects (same equations)."""
+        m = self.model
+        tb = m.tables
+        i, f = tb.locate(q)
+        g = 1.0 - f
+        mass = g * tb.mass_kg[i] + f * tb.mass_kg[i + 1]
+        j = g * tb.j[i] + f * tb.j[i + 1]
+        x_lsp = g * tb.x_lsp_m[i] + f * tb.x_lsp_m[i + 1]
+        f_cyl, _ = m.actuator.force(q, v, (), u[0], u[1])
+        v_lsp = j * v
+        f_clamp = m.contact.force(x_lsp, v_lsp)
+        ffr = m.c_chd * v + m.c_lsp * j * v_lsp
+        a = (-f_cyl + f_clamp * j - ffr - 0.5 * (g * tb.dmass_kg_per_m[i] + f * tb.dmass_kg_per_m[i + 1]) * v * v) / mass
+        return mass, j, x_lsp, f_cyl, f_clamp, a, i, f
+
     def _rk4_thesis(self, x, u, h):
         """RK4 specialised to the thesis actuator without effects: the same equations as `plant_rhs`
         (the force is constant over the held step), written on scalars for the 1 kHz path."""
@@ -269,7 +285,10 @@ class Plant:
     def _output(self, u) -> PlantOutput:
         m = self.model
         x = self.x
-        dx, (mass, j, x_lsp, f_cyl, f_clamp, f_fric, a, i, f, u_eff) = plant_rhs(self.t_s, x, u, m, want_extra=True)
+        if self._fast:
+            mass, j, x_lsp, f_cyl, f_clamp, a, i, f = self._fast_terms(x[0], x[1], u)
+        else:
+            _, (mass, j, x_lsp, f_cyl, f_clamp, _, a, i, f, _) = plant_rhs(self.t_s, x, u, m, want_extra=True)
         q, v = x[0], x[1]
         tb = m.tables
         p_u = (1 - f) * tb.p_u[i] + f * tb.p_u[i + 1]

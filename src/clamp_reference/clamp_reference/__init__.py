@@ -1,1 +1,7 @@
-"""clamp_reference: Zoned velocity reference profile generator."""
+"""clamp_reference: zoned velocity reference profile generator (pure cores; thin node in node.py)."""
+from .errors import MarginError, ProfileError, ReferenceError, ScenarioError
+from .margins import Margins, ZoneMargin, closing_margins
+from .profile import PHASES, MachineLimits, ProfileGenerator, ProfileParams, Reference, phase_code
+
+__all__ = ['MachineLimits', 'MarginError', 'Margins', 'PHASES', 'ProfileError', 'ProfileGenerator', 'ProfileParams',
+           'Reference', 'ReferenceError', 'ScenarioError', 'ZoneMargin', 'closing_margins', 'phase_code']

@@ -1,0 +1,202 @@
+"""The clamp controller: estimator + velocity PID + feed-forward + supervisor (Fig. 4-4, 4-9).
+
+Per tick (period T, DESIGN tick schedule: called at tick k with M_{k-1}, R_{k-1})::
+
+    v_est  = estimator(q_meas)                                  # section 4.4, App. F
+    v_set  = v_ref [+ position PI(q_target - q_meas)]           # final positioning (lock / opening)
+    u_ff   = -model.force(q_meas, v_ref, a_ref) / gain(diff)    # eqs. 4.3-4.4 (if use_ff)
+    valve  = clip(u_ff + PID(v_est - v_set), +-u_max)           # PID on the valve axis
+
+Sign: a positive valve command pushes the crosshead towards -q (DESIGN.md), so the PID error on
+the valve axis is e = v_est - v_set (crosshead too fast in +q -> more closing force).
+
+Gain schedule (bumpless on every change): ``closing`` (q > x_mp), ``mold_protection``
+(closing, q <= x_mp), ``clamping`` (phases clamping, hold, easing), ``opening``; Kp times
+``kp_differential_factor`` while the differential circuit is on. Phases ``hold``, ``idle`` and
+``done`` without a target position (with ``hold_valve_zero``) let the valve decay to 0 V; with a
+target position the PI position loop runs (reference: lock at q_lock, configured opening). A supervisor STOP (obstacle, sensor fault)
+sets v_set = 0 without feed-forward until standstill, then lets the valve decay to 0 V; latched
+until :meth:`reset_stop`. Deterministic: no clock reads, no randomness.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from clamp_controller.errors import ControllerError
+from clamp_controller.estimators import make_estimator
+from clamp_controller.feedforward import Feedforward
+from clamp_controller.params import ControllerParams
+from clamp_controller.pid import Pid
+from clamp_controller.supervisor import Event, Supervisor
+
+PHASES = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening', 'done')   # = clamp_io.topics.PHASE_NAMES
+_ZERO_VALVE_PHASES = ('hold', 'idle', 'done')     # without a target position: valve decays to 0 V
+_VALVE_ZERO_SNAP_V = 1e-3     # a decaying valve command below this (< half a 12-bit DAC step) is 0 V
+
+
+@dataclass(frozen=True)
+class Command:
+    """Controller output of one tick (valve command [V] plus diagnostics)."""
+
+    valve_v: float
+    differential_on: bool
+    v_est_mps: float
+    u_pid_v: float
+    u_ff_v: float
+    events: tuple[Event, ...] = ()
+    v_set_mps: float = 0.0
+    segment: str = ''
+    stopped: bool = False
+
+
+def segment_for(phase: str, position_m: float, mold_protection_start_m: float) -> str:
+    """Gain-schedule segment of a reference phase at a measured position."""
+    if phase == 'opening':
+        return 'opening'
+    if phase in ('clamping', 'hold', 'easing'):
+        return 'clamping'
+    if phase == 'closing' and position_m <= mold_protection_start_m:
+        return 'mold_protection'
+    return 'closing'
+
+
+class Controller:
+    """``Controller(params, model=None)``; ``step(t_s, measured_position_m, reference, measured_force_n)``."""
+
+    def __init__(self, params: ControllerParams | Mapping[str, Any] | None = None, model=None):
+        if not isinstance(params, ControllerParams):
+            params = ControllerParams(params)
+        self.params = params
+        if params.use_ff and model is None:
+            raise ControllerError("controller parameter 'use_ff' is true but no reduced model was given")
+        self.feedforward = None if model is None else Feedforward(
+            model, params.cylinder_gain_n_per_v, params.cylinder_gain_differential_n_per_v,
+            grid_step_m=params.ff_grid_step_m, lookup=params.ff_lookup)
+        self.estimator = make_estimator(params.estimator, params.sample_time_s, params.stork_position_hz,
+                                        params.stork_velocity_hz, params.svf_hz, params.svf_damping)
+        self.supervisor = Supervisor(params.supervisor_limits())
+        self.velocity_pid = Pid(params.segment_gains('closing'))
+        self.position_pid = Pid(params.position_gains(opening=False))
+        self.position_pid.disable()
+        self._decay = math.exp(-params.sample_time_s / params.soft_stop_tau_s)
+        self._initialised = False
+        self._last_valve_v = 0.0
+        self._standstill_s = 0.0
+        self._stop_hold = False
+        self._stop_entered = False
+        self._gain_cache = {}
+
+    # ---- state ------------------------------------------------------------------------------
+    def reset(self, position_m: float):
+        """Standstill at ``position_m``: estimator without start-up transient, PIDs cleared."""
+        self.estimator.reset(float(position_m))
+        self.velocity_pid.reset()
+        self.position_pid.reset()
+        self.position_pid.disable()
+        self._last_valve_v = 0.0
+        self._standstill_s = 0.0
+        self._stop_hold = False
+        self._stop_entered = False
+        self._initialised = True
+
+    def reset_stop(self, t_s: float, position_m: float) -> tuple[Event, ...]:
+        """Operator reset of a latched supervisor stop."""
+        self._stop_hold = False
+        self._stop_entered = False
+        self._standstill_s = 0.0
+        return self.supervisor.reset_stop(self._tick(t_s), t_s, position_m)
+
+    @property
+    def stopped(self) -> bool:
+        return self.supervisor.stopped
+
+    def _tick(self, t_s: float) -> int:
+        return int(round(t_s / self.params.sample_time_s))
+
+    # ---- one tick ---------------------------------------------------------------------------
+    def step(self, t_s: float, measured_position_m: float, reference, measured_force_n: float = math.nan) -> Command:
+        p = self.params
+        dt = p.sample_time_s
+        q = float(measured_position_m)
+        if not math.isfinite(q):
+            raise ControllerError(f'measured_position_m = {measured_position_m!r} must be finite')
+        phase = getattr(reference, 'phase')
+        if phase not in PHASES:
+            raise ControllerError(f'reference phase {phase!r} is not one of {PHASES}')
+        v_ref = float(getattr(reference, 'v_ref_mps'))
+        a_ref = float(getattr(reference, 'a_ref_mps2', 0.0) or 0.0)
+        differential_on = bool(getattr(reference, 'differential_on', False))
+        target = getattr(reference, 'target_position_m', None)
+        has_target = target is not None and math.isfinite(float(target))
+
+        if not self._initialised:
+            self.reset(q)
+        v_est = self.estimator.step(q)
+        events = self.supervisor.step(self._tick(t_s), t_s, dt, q, v_est, v_ref, phase, float(measured_force_n))
+        segment = segment_for(phase, q, p.mold_protection_start_m)
+
+        if self.supervisor.stopped:
+            return self._stop_step(v_est, segment, events)
+        if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
+            return self._decay_step(v_est, segment, events, stopped=False, differential_on=differential_on)
+
+        # velocity set point, with the position loop for the final positioning
+        v_set = v_ref
+        if has_target:
+            gains = p.position_gains(opening=(phase == 'opening'))
+            if not self.position_pid.enabled:
+                self.position_pid.set_gains(gains, bumpless=False)
+                self.position_pid.enable(0.0, float(target) - q)
+            else:
+                self.position_pid.set_gains(gains)
+            v_set = v_ref + self.position_pid.step(float(target) - q, dt).command
+        elif self.position_pid.enabled:
+            self.position_pid.disable()
+
+        u_ff = 0.0
+        if p.use_ff and self.feedforward is not None:
+            u_ff = self.feedforward.valve_v(q, v_ref, a_ref, differential_on)
+        return self._pid_step(v_est, v_set, u_ff, segment, differential_on, events)
+
+    def _pid_step(self, v_est, v_set, u_ff, segment, differential_on, events, stopped=False) -> Command:
+        p = self.params
+        pid = self.velocity_pid
+        error = v_est - v_set                                    # valve axis (see module docstring)
+        derivative_error = v_est - p.derivative_setpoint_weight * v_set
+        key = (segment, differential_on)
+        if key not in self._gain_cache:
+            self._gain_cache[key] = p.segment_gains(segment, differential_on)
+        pid.set_gains(self._gain_cache[key])
+        if stopped and not self._stop_entered:    # FF drops out: re-initialise bumplessly
+            self._stop_entered = True
+            pid.disable()
+        if not pid.enabled:
+            pid.enable(self._last_valve_v, error, derivative_error, u_ff)
+        out = pid.step(error, p.sample_time_s, derivative_error, u_ff)
+        self._last_valve_v = out.command
+        return Command(out.command, differential_on, v_est, out.command - u_ff, u_ff, events, v_set, segment,
+                       stopped)
+
+    def _decay_step(self, v_est, segment, events, stopped, differential_on=False) -> Command:
+        self.velocity_pid.disable()
+        self.position_pid.disable()
+        valve = self._last_valve_v * self._decay
+        if abs(valve) < _VALVE_ZERO_SNAP_V:
+            valve = 0.0
+        self._last_valve_v = valve
+        return Command(valve, differential_on, v_est, valve, 0.0, events, 0.0, segment, stopped)
+
+    def _stop_step(self, v_est, segment, events) -> Command:
+        p = self.params
+        if abs(v_est) < p.standstill_speed_mps:
+            self._standstill_s += p.sample_time_s
+        else:
+            self._standstill_s = 0.0
+        if self._standstill_s >= p.standstill_time_s - 1e-12:
+            self._stop_hold = True
+        if self._stop_hold:
+            return self._decay_step(v_est, segment, events, stopped=True)
+        self.position_pid.disable()
+        return self._pid_step(v_est, 0.0, 0.0, segment, False, events, stopped=True)

@@ -1,0 +1,127 @@
+"""Thin rclpy node `controller` (ros2/demos talker style): /clock, /io/measurement, /reference/setpoint
+-> /controller/command (+ /supervisor/events, /diagnostics/timing).
+
+Parameters: THE table clamp_controller.params.PARAMS, declared up front with descriptors/ranges.
+Lockstep (use_sim_time true): clock tick k -> U_k = ctrl(M_{k-1}, R_{k-1}) as soon as both
+telegrams of tick k-1 are in (clamp_controller.lockstep). Real time: a 1 kHz wall timer with the
+newest telegrams. Callbacks only hand messages to the pure stepper and publish its results.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, String
+
+from clamp_io import topics
+from clamp_io.paramtable import declare_on_node
+
+from clamp_controller.controller import Controller
+from clamp_controller.errors import ControllerError, ControllerParamError
+from clamp_controller.lockstep import ControllerStepper
+from clamp_controller.params import PARAMS, ControllerParams
+
+NODE_NAME = 'controller'
+_NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
+
+
+def build_model(values):
+    """The reduced model of eq. 4.3 for the feed-forward (None when use_ff is off)."""
+    if not values['use_ff']:
+        return None
+    from clamp_plant.reduced import ReducedModel
+    from clamp_plant.spec import MachineSpec
+    spec = MachineSpec.load(values['machine_spec'] or None)
+    return ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg'])
+
+
+class ControllerNode(Node):
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_on_node(self, PARAMS, error=ControllerParamError)
+        params = ControllerParams(values)
+        self._stepper = ControllerStepper(Controller(params, build_model(values)), params.sample_time_s,
+                                          params.area_a_m2, params.area_b_m2)
+        self._period_s = params.sample_time_s
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._t0_s = None if self._lockstep else time.monotonic()
+        self._last_k = -1
+
+        def pub(t, msg_type=Float64MultiArray):
+            return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
+        self._pub_command = pub(topics.CONTROLLER_COMMAND)
+        self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
+        self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
+        self.create_subscription(Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
+                                 topics.qos_profile(topics.IO_MEASUREMENT.qos))
+        self.create_subscription(Float64MultiArray, topics.REFERENCE_SETPOINT.name, self._on_reference,
+                                 topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
+        if self._lockstep:
+            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+        else:
+            self.create_timer(self._period_s, self._on_timer)
+        self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, estimator '
+                               f'{params.estimator}, use_ff {params.use_ff}')
+
+    # ---- callbacks: hand over and publish ----
+    def _on_measurement(self, msg: Float64MultiArray):
+        self._guarded(self._stepper.on_measurement, msg.data)
+
+    def _on_reference(self, msg: Float64MultiArray):
+        self._guarded(self._stepper.on_reference, msg.data)
+
+    def _on_clock(self, msg: Clock):
+        k = round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) * 1e-9 / self._period_s)
+        self._guarded(self._stepper.on_clock, k)
+
+    def _on_timer(self):
+        k = max(self._last_k + 1, int((time.monotonic() - self._t0_s) / self._period_s + 0.5))
+        self._last_k = k
+        self._guarded(self._stepper.on_clock, k, False)
+
+    def _guarded(self, fn, *args):
+        started_s = time.monotonic()
+        try:
+            results = fn(*args)
+        except ControllerError as exc:
+            self.get_logger().error(str(exc))
+            return
+        for k, data, cmd in results:
+            self._pub_command.publish(Float64MultiArray(data=data))
+            for e in cmd.events:
+                self._pub_events.publish(String(data=json.dumps({
+                    'tick': e.tick, 'source': NODE_NAME, 'event': e.kind,
+                    'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})))
+                self.get_logger().warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})')
+            lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._period_s)
+            self._pub_timing.publish(Float64MultiArray(data=[
+                _NODE_CODE, float(k), time.time(), time.monotonic() - started_s, lateness_s]))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ControllerError, ParameterException, ValueError) as exc:   # bad parameters: one clear message
+        print(f'controller: {exc}', flush=True)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,151 @@
+"""THE parameter table of clamp_controller (used by the node and by the in-process harness).
+
+Default velocity-loop gains (rough justification, to be retuned by the lead once the plant runs):
+the thesis actuator is a force source F_cyl = 31300 N/V * u (differential off). The mass seen at
+the crosshead is m_act = m1 + n^2 m2 ~ 4 t (closed / open) .. 40 t (n = 1.5, heavy mold). With a
+P gain the velocity loop crosses over at w_c = Kp * 31300 / m_act: Kp = 6 V/(m/s) gives
+w_c ~ 47 rad/s at 4 t and ~4.7 rad/s at 40 t. The loop lag (2 x 1 ms I/O, ~2.5 ms moving
+difference, 2 x 40 Hz low passes ~ 8 ms) is ~12 ms, so at 47 rad/s it costs ~32 deg of phase.
+The PI zero 1/tau_i = 4 rad/s (tau_i = 0.25 s) sits near crossover only at the heavy end.
+On a fake force-source plant (tests/controller) Kp 3..15 were stable from 4 t to 40 t with the
+12-bit ADC; Kp 6 is the compromise between tracking and quantization noise on the valve
+(~20 mV std with the Stork estimator, ~80 mV with SVF2 50 Hz).
+The feed-forward (eq. 4.3) does most of the work; the PID corrects the rest. (The stock
+controller of the sidecars, Kp 1.5, Ti 0.02 s, is tuned for a flow-controlled hydraulic plant.)
+With the differential on the force gain drops to 14100 N/V, so Kp is multiplied by
+``kp_differential_factor`` = 31300/14100 to keep the loop gain. ``*_tau_i_s = 0`` means no integral.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+from clamp_io.paramtable import Param, validate_params
+
+from clamp_controller.errors import ControllerParamError
+from clamp_controller.estimators import ESTIMATORS
+from clamp_controller.pid import ANTI_WINDUP_MODES, PidGains
+from clamp_controller.supervisor import SupervisorLimits
+
+SEGMENTS = ('closing', 'mold_protection', 'clamping', 'opening')
+_SEGMENT_DEFAULTS = {   # kp [V/(m/s)], tau_i [s], tau_d [s], beta [-]
+    'closing': (6.0, 0.25, 0.0, 0.1),
+    'mold_protection': (6.0, 0.25, 0.0, 0.1),
+    'clamping': (3.0, 0.1, 0.0, 0.1),
+    'opening': (6.0, 0.25, 0.0, 0.1),
+}
+
+
+def _segment_params():
+    out = []
+    for seg, (kp, ti, td, beta) in _SEGMENT_DEFAULTS.items():
+        out += [
+            Param(f'{seg}_kp', float, kp, 'V/(m/s)', f'velocity PID proportional gain, segment {seg}', 0.0, 1000.0),
+            Param(f'{seg}_tau_i_s', float, ti, 's', f'velocity PID integral time, segment {seg} (0 = no integral)',
+                  0.0, 1000.0),
+            Param(f'{seg}_tau_d_s', float, td, 's', f'velocity PID derivative time, segment {seg}', 0.0, 10.0),
+            Param(f'{seg}_beta', float, beta, '1', f'velocity PID derivative filter (tameness), segment {seg}',
+                  1e-3, 1.0),
+        ]
+    return out
+
+
+PARAMS: tuple[Param, ...] = tuple([
+    Param('sample_time_s', float, 1e-3, 's', 'controller period T (DESIGN tick schedule)', 1e-5, 0.1),
+    Param('estimator', str, 'stork', '-', 'velocity estimator (App. F)', choices=ESTIMATORS),
+    Param('stork_position_hz', float, 40.0, 'Hz', 'Stork: 1st-order low pass on the position', 0.01, 400.0),
+    Param('stork_velocity_hz', float, 40.0, 'Hz', 'Stork: 1st-order low pass on the velocity', 0.01, 400.0),
+    Param('svf_hz', float, 50.0, 'Hz', 'SVF bandwidth (svf1: K = 2 pi f, eq. F.1; svf2: w, eq. F.7)', 0.01, 400.0),
+    Param('svf_damping', float, 0.7, '1', 'SVF2 damping zeta (eq. F.7)', 0.01, 5.0),
+    Param('use_ff', bool, True, '-', 'model-based feed-forward on (Fig. 4-9 useFF)'),
+    Param('ff_lookup', bool, True, '-', 'feed-forward from lookup tables of eq. 4.3 (else call the model each tick)'),
+    Param('ff_grid_step_m', float, 1e-3, 'm', 'feed-forward lookup-table grid step', 1e-5, 0.1),
+    Param('cylinder_gain_n_per_v', float, 31300.0, 'N/V', 'cylinder gain, differential off (eq. 4.4, Table 2-2)',
+          1.0, 1e7),
+    Param('cylinder_gain_differential_n_per_v', float, 14100.0, 'N/V',
+          'cylinder gain, differential on (eq. 4.4, Table 2-2)', 1.0, 1e7),
+    Param('u_max_v', float, 10.0, 'V', 'valve command limit +-u_max', 0.1, 10.0),
+    Param('anti_windup', str, 'back_calculation', '-', 'PID anti-windup', choices=ANTI_WINDUP_MODES),
+    Param('tt_s', float, 0.05, 's', 'back-calculation tracking time Tt', 1e-4, 100.0),
+    Param('derivative_setpoint_weight', float, 0.0, '1',
+          'setpoint weight c of the D term (D acts on c v_ref - v_est; 0 = on the measurement)', 0.0, 1.0),
+    Param('kp_differential_factor', float, 31300.0 / 14100.0, '1',
+          'Kp multiplier while the differential circuit is on', 0.01, 100.0),
+    *_segment_params(),
+    Param('position_kx_lock_per_s', float, 8.0, '1/s', 'position loop gain for the final lock positioning',
+          0.0, 1000.0),
+    Param('position_tau_i_lock_s', float, 0.3, 's', 'position loop integral time, lock (0 = none)', 0.0, 1000.0),
+    Param('position_kx_open_per_s', float, 10.0, '1/s', 'position loop gain at the configured opening',
+          0.0, 1000.0),
+    Param('position_tau_i_open_s', float, 0.3, 's', 'position loop integral time, opening (0 = none)', 0.0, 1000.0),
+    Param('position_v_max_mps', float, 0.2, 'm/s', 'limit of the position-loop velocity correction', 1e-3, 5.0),
+    Param('hold_valve_zero', bool, True, '-', 'phases hold / idle: valve decays to 0 V (toggle self-locking)'),
+    Param('soft_stop_tau_s', float, 0.02, 's', 'time constant of the valve decay to 0 V (hold, stop)', 1e-4, 10.0),
+    Param('standstill_speed_mps', float, 0.005, 'm/s', 'stop: |v_est| below this counts as standstill', 0.0, 1.0),
+    Param('standstill_time_s', float, 0.02, 's', 'stop: standstill duration before the valve goes to 0 V',
+          0.0, 10.0),
+    Param('mold_protection_start_m', float, 0.41, 'm', 'x_mp: mold-protection zone starts (closing)', 0.0, 2.0),
+    Param('mold_protection_speed_mps', float, 0.68, 'm/s', 'speed limit in the mold-protection zone', 0.0, 5.0),
+    Param('die_kiss_position_m', float, 0.27, 'm', 'x_dk: die-kiss zone starts (closing)', 0.0, 2.0),
+    Param('die_kiss_speed_mps', float, 0.24, 'm/s', 'speed limit from x_dk until die-kiss contact', 0.0, 5.0),
+    Param('mold_protection_force_n', float, 80.0e3, 'N', 'obstacle: cylinder force limit from x_mp to die-kiss',
+          0.0, 1e8),
+    Param('mold_protection_debounce_s', float, 0.003, 's', 'obstacle: force above the limit for this long',
+          0.0, 1.0),
+    Param('die_kiss_contact_force_n', float, 40.0e3, 'N', 'die-kiss contact: force rise below x_dk', 0.0, 1e8),
+    Param('plausibility_reference_speed_mps', float, 0.3, 'm/s', 'sensor check: |v_ref| above this ...',
+          0.0, 5.0),
+    Param('plausibility_min_speed_mps', float, 0.02, 'm/s', '... and |v_est| below this ...', 0.0, 5.0),
+    Param('plausibility_time_s', float, 0.05, 's', '... for longer than this -> sensor fault, stop', 0.0, 10.0),
+    Param('area_a_m2', float, 0.022698, 'm^2', 'piston area A (force from pressures if the telegram has them)',
+          1e-6, 10.0),
+    Param('area_b_m2', float, 0.011349, 'm^2', 'rod-side area B', 1e-6, 10.0),
+    # node only: what the feed-forward model is built from
+    Param('machine_spec', str, '', '-', 'machine YAML for the reduced model (empty = clamp_plant default)'),
+    Param('ff_mold_mass_kg', float, 0.0, 'kg', 'mold mass on the LSP assumed by the feed-forward model',
+          0.0, 15000.0),
+])
+
+
+class ControllerParams:
+    """Validated, complete set of controller parameters; attribute access by table name."""
+
+    def __init__(self, values: Mapping[str, Any] | None = None):
+        object.__setattr__(self, '_values', validate_params(PARAMS, values, ControllerParamError))
+
+    def __getattr__(self, name: str):
+        try:
+            return self.__dict__['_values'][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name, value):
+        raise AttributeError('ControllerParams is immutable; use replace()')
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self._values)
+
+    def replace(self, **changes) -> 'ControllerParams':
+        return ControllerParams({**self._values, **changes})
+
+    def segment_gains(self, segment: str, differential_on: bool = False) -> PidGains:
+        """PID gains of a schedule segment (closing, mold_protection, clamping, opening)."""
+        if segment not in SEGMENTS:
+            raise ControllerParamError(f'unknown gain-schedule segment {segment!r}; known: {SEGMENTS}')
+        v = self._values
+        kp = v[f'{segment}_kp'] * (v['kp_differential_factor'] if differential_on else 1.0)
+        ti = v[f'{segment}_tau_i_s']
+        return PidGains(kp=kp, tau_i=ti if ti > 0.0 else math.inf, tau_d=v[f'{segment}_tau_d_s'],
+                        beta=v[f'{segment}_beta'], u_max=v['u_max_v'], anti_windup=v['anti_windup'],
+                        tt=v['tt_s'])
+
+    def position_gains(self, opening: bool) -> PidGains:
+        v = self._values
+        kx = v['position_kx_open_per_s'] if opening else v['position_kx_lock_per_s']
+        ti = v['position_tau_i_open_s'] if opening else v['position_tau_i_lock_s']
+        return PidGains(kp=kx, tau_i=ti if ti > 0.0 else math.inf, tau_d=0.0, beta=1.0,
+                        u_max=v['position_v_max_mps'], anti_windup='back_calculation', tt=v['tt_s'])
+
+    def supervisor_limits(self) -> SupervisorLimits:
+        names = SupervisorLimits.__dataclass_fields__
+        return SupervisorLimits(**{n: self._values[n] for n in names})

@@ -1,0 +1,84 @@
+"""Thin rclpy node `reference` (ros2/demos talker style): /clock + /io/measurement -> /reference/setpoint.
+
+Lockstep (DESIGN tick schedule, step 3): at clock tick k it publishes R_k = ref(M_{k-1}, t_k) as
+soon as the measurement telegram of tick k-1 is in (see clamp_reference.setpoint). All logic is
+in the pure cores; this file only declares parameters, wires topics and logs.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+
+from clamp_io import topics
+from clamp_io.paramtable import declare_on_node
+from clamp_plant.spec import MachineSpec
+
+from .errors import ReferenceError
+from .params import PARAM_TABLE, ParamTableError, profile_values
+from .profile import MachineLimits, ProfileGenerator, ProfileParams
+from .setpoint import ReferenceStepper
+
+
+class ReferenceNode(Node):
+
+    def __init__(self):
+        super().__init__('reference')
+        values = declare_on_node(self, PARAM_TABLE, error=ParamTableError)
+        spec = MachineSpec.load(values['machine_spec'] or None)
+        params = ProfileParams.from_values(profile_values(values), MachineLimits.from_spec(spec))
+        scenario = values['scenario']
+        start_m = params.q_lock if scenario == 'opening' else params.q_open
+        self._stepper = ReferenceStepper(ProfileGenerator(params, scenario), 1.0 / spec.io.sample_rate_hz, start_m)
+        self._last_phase = None
+        self._pub = self.create_publisher(Float64MultiArray, topics.REFERENCE_SETPOINT.name,
+                                          topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
+        self.create_subscription(Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
+                                 topics.qos_profile(topics.IO_MEASUREMENT.qos))
+        self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+                                 topics.qos_profile(topics.CLOCK_TOPIC.qos))
+        self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}')
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+        self._publish(self._stepper.on_clock(t_s))
+
+    def _on_measurement(self, msg: Float64MultiArray) -> None:
+        try:
+            self._publish(self._stepper.on_measurement(msg.data))
+        except ReferenceError as exc:
+            self.get_logger().error(f'measurement rejected: {exc}')
+
+    def _publish(self, setpoints) -> None:
+        for data in setpoints:
+            self._pub.publish(Float64MultiArray(data=data))
+        ref = self._stepper.last_reference
+        if ref is not None and ref.phase != self._last_phase:
+            self._last_phase = ref.phase
+            self.get_logger().info(f'phase {ref.phase}')
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ReferenceNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:                 # bad parameters: one clear message naming the key
+        print(f'reference: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

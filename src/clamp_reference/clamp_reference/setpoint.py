@@ -1,0 +1,113 @@
+"""Transport side of the reference, pure (no rclpy): setpoint layout and the lockstep tick rule.
+
+DESIGN tick schedule, step 3: R_k = ref(M_{k-1}, t_k). :class:`ReferenceStepper` receives clock
+ticks and measurement telegrams in any order and emits R_k as soon as M_{k-1} is known. A
+measurement telegram with seq >= k proves M_{k-1} lost (in-order reliable transport); then the
+newest older measurement is used and ``stale_ticks`` counts it. Tick 0 (no M_{-1}) uses the
+scenario's start position.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from clamp_io import topics
+
+from .errors import ReferenceError
+from .profile import PHASES, ProfileGenerator, Reference
+
+#: /reference/setpoint payload: the topic table's layout, plus target_position_m (NaN = none)
+SETPOINT_FIELDS = topics.REFERENCE_FIELDS if 'target_position_m' in topics.REFERENCE_FIELDS \
+    else topics.REFERENCE_FIELDS + ('target_position_m',)
+
+_POSITION_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'crosshead_position_m')
+_SEQ_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'seq')
+
+
+def phases_agree_with_topic_table() -> bool:
+    """PHASES must extend clamp_io.topics.PHASE_NAMES (append only)."""
+    return PHASES[:len(topics.PHASE_NAMES)] == tuple(topics.PHASE_NAMES)
+
+
+def transport_phase_code(phase: str) -> int:
+    """phase_code on the wire: index in clamp_io.topics.PHASE_NAMES. A phase the topic table does not
+    (yet) know -- 'done' -- goes as 'idle' (the mechanism at rest); the ``done`` field carries it."""
+    names = tuple(topics.PHASE_NAMES)
+    return names.index(phase) if phase in names else names.index('idle')
+
+
+def pack_setpoint(seq: int, tick: int, ref: Reference) -> list[float]:
+    """R_k -> Float64MultiArray.data in :data:`SETPOINT_FIELDS` order."""
+    values = {'seq': float(seq), 'tick': float(tick), 'v_ref_mps': ref.v_ref_mps, 'a_ref_mps2': ref.a_ref_mps2,
+              'phase_code': float(transport_phase_code(ref.phase)), 'differential_on': 1.0 if ref.differential_on else 0.0,
+              'done': 1.0 if ref.done else 0.0,
+              'target_position_m': math.nan if ref.target_position_m is None else ref.target_position_m}
+    return [values[name] for name in SETPOINT_FIELDS]
+
+
+class ReferenceStepper:
+    """Lockstep wrapper of a ProfileGenerator: clock ticks + measurements in, packed setpoints out."""
+
+    def __init__(self, generator: ProfileGenerator, period_s: float, start_position_m: float):
+        if not (period_s > 0.0 and math.isfinite(period_s)):
+            raise ReferenceError(f'period_s must be > 0, got {period_s!r}')
+        self.generator = generator
+        self.period_s = float(period_s)
+        self.start_position_m = float(start_position_m)
+        self._positions: dict[int, float] = {}   # seq -> measured position
+        self._newest_seq = -1
+        self._pending: list[int] = []
+        self._last_tick = -1
+        self._last_position_m = self.start_position_m
+        self.stale_ticks = 0
+        self.last_reference: Reference | None = None
+
+    def tick_of(self, t_s: float) -> int:
+        return int(round(t_s / self.period_s))
+
+    def on_clock(self, t_s: float) -> list[list[float]]:
+        """A clock tick; returns the setpoints that can be computed now (usually this tick's)."""
+        k = self.tick_of(t_s)
+        if k > self._last_tick and k not in self._pending:
+            self._pending.append(k)
+        return self._drain()
+
+    def on_measurement(self, data: Sequence[float]) -> list[list[float]]:
+        """A measurement telegram ([seq, tick, ...] in topics.MEASUREMENT_FIELDS order)."""
+        if len(data) <= _POSITION_INDEX:
+            raise ReferenceError(f'measurement telegram too short: {len(data)} values, need {_POSITION_INDEX + 1}')
+        seq = int(data[_SEQ_INDEX])
+        q = float(data[_POSITION_INDEX])
+        if math.isfinite(q):
+            self._positions[seq] = q
+            self._newest_seq = max(self._newest_seq, seq)
+        return self._drain()
+
+    def _position_for(self, k: int) -> float | None:
+        """M_{k-1}, a stale stand-in when M_{k-1} is provably lost, or None (wait)."""
+        if k == 0:
+            return self.start_position_m
+        if k - 1 in self._positions:
+            return self._positions[k - 1]
+        if self._newest_seq >= k:            # M_{k-1} was lost: the newest older one (used last tick)
+            self.stale_ticks += 1
+            return self._last_position_m
+        return None
+
+    def _drain(self) -> list[list[float]]:
+        out = []
+        self._pending.sort()
+        while self._pending:
+            k = self._pending[0]
+            q = self._position_for(k)
+            if q is None:
+                break
+            self._pending.pop(0)
+            self._last_tick = k
+            self._last_position_m = q
+            ref = self.generator.step(k * self.period_s, q)
+            self.last_reference = ref
+            out.append(pack_setpoint(k, k, ref))
+            for s in [s for s in self._positions if s < k]:
+                del self._positions[s]
+        return out

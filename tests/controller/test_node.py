@@ -1,0 +1,112 @@
+"""Telegram decoding, the lockstep stepper (U_k from M_{k-1}, R_{k-1}) and a short rclpy smoke test."""
+import math
+import os
+import time
+
+import pytest
+
+from clamp_io import topics
+
+from clamp_controller.controller import Controller
+from clamp_controller.errors import TelegramLayoutError
+from clamp_controller.lockstep import ControllerStepper
+from clamp_controller.params import ControllerParams
+from clamp_controller.telegrams import COMMAND_DIAGNOSTIC_FIELDS, decode_measurement, decode_reference
+
+A_A, A_B = 0.022698, 0.011349
+
+
+def meas(tick, q, p_a=50e5, p_b=10e5, force=math.nan):
+    row = {'seq': tick, 'tick': tick, 'crosshead_position_m': q, 'p_a_pa': p_a, 'p_b_pa': p_b,
+           'cylinder_force_n': force}
+    return [float(row[f]) for f in topics.MEASUREMENT_FIELDS]
+
+
+def ref(tick, v=-0.2, phase='closing'):
+    row = {'seq': tick, 'tick': tick, 'v_ref_mps': v, 'a_ref_mps2': 0.0, 'phase_code': topics.phase_code(phase),
+           'differential_on': 0.0, 'done': 0.0, 'target_position_m': math.nan}
+    return [float(row[f]) for f in topics.REFERENCE_FIELDS]
+
+
+def test_decoding_force_from_pressures_or_the_force_field():
+    m = decode_measurement(meas(3, 1.0), A_A, A_B)
+    assert m.tick == 3 and m.cylinder_force_n == pytest.approx(50e5 * A_A - 10e5 * A_B)
+    m = decode_measurement(meas(3, 1.0, math.nan, math.nan, 1234.0), A_A, A_B)
+    assert m.cylinder_force_n == 1234.0
+    r = decode_reference(ref(4, -0.3, 'opening'))
+    assert r.phase == 'opening' and r.v_ref_mps == -0.3
+    with pytest.raises(TelegramLayoutError, match='phase_code'):
+        decode_reference(ref(4)[:4] + [99.0] + ref(4)[5:])
+    with pytest.raises(TelegramLayoutError, match='measurement'):
+        decode_measurement([1.0, 2.0], A_A, A_B)
+
+
+def _stepper():
+    ctrl = Controller(ControllerParams({'use_ff': False}))
+    return ControllerStepper(ctrl, 1e-3, A_A, A_B)
+
+
+def test_stepper_waits_for_the_telegrams_of_the_previous_tick():
+    st = _stepper()
+    assert st.on_clock(1) == []
+    assert st.on_measurement(meas(0, 1.0)) == []
+    out = st.on_reference(ref(0))
+    assert [k for k, _, _ in out] == [1]
+    assert st.on_measurement(meas(1, 1.0)) == []           # M_1 is for tick 2
+    assert st.on_clock(2) == []
+    out = st.on_reference(ref(1))
+    k, data, cmd = out[0]
+    assert k == 2 and data[topics.COMMAND_FIELDS.index('tick')] == 2.0
+    assert len(data) == len(topics.COMMAND_FIELDS) + len(COMMAND_DIAGNOSTIC_FIELDS)
+    assert data[topics.COMMAND_FIELDS.index('valve_v')] == cmd.valve_v
+
+
+def test_stepper_holds_the_last_telegram_when_one_is_lost():
+    st = _stepper()
+    st.on_measurement(meas(0, 1.0))
+    st.on_reference(ref(0))
+    assert len(st.on_clock(1)) == 1
+    st.on_reference(ref(1))                                 # M_1 lost
+    assert st.on_clock(2) == []
+    out = st.on_clock(3)                                    # the clock moved on: tick 2 with M_0
+    assert [k for k, _, _ in out] == [2] and st.stale_ticks == 1
+
+
+def test_rclpy_node_publishes_a_command_for_a_clock_tick():
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from clamp_controller.node import ControllerNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ.get('CLAMP_CONTROLLER_TEST_DOMAIN', '173')))
+    try:
+        node = ControllerNode(context=ctx, parameter_overrides=[
+            Parameter('use_sim_time', value=True), Parameter('use_ff', value=False)])
+        helper = rclpy.create_node('controller_test_helper', context=ctx)
+        got = []
+        helper.create_subscription(Float64MultiArray, topics.CONTROLLER_COMMAND.name,
+                                   lambda m: got.append(list(m.data)), topics.qos_profile('loop'))
+        pubs = {t.name: helper.create_publisher(Float64MultiArray if t is not topics.CLOCK_TOPIC else Clock,
+                                                t.name, topics.qos_profile(t.qos))
+                for t in (topics.IO_MEASUREMENT, topics.REFERENCE_SETPOINT, topics.CLOCK_TOPIC)}
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(helper)
+        deadline = time.monotonic() + 10.0
+        while not got and time.monotonic() < deadline:
+            pubs[topics.IO_MEASUREMENT.name].publish(Float64MultiArray(data=meas(0, 1.0)))
+            pubs[topics.REFERENCE_SETPOINT.name].publish(Float64MultiArray(data=ref(0)))
+            clock = Clock()
+            clock.clock.nanosec = 1_000_000
+            pubs[topics.CLOCK_TOPIC.name].publish(clock)
+            ex.spin_once(timeout_sec=0.05)
+        assert got and got[0][topics.COMMAND_FIELDS.index('tick')] == 1.0
+        ex.shutdown()
+        node.destroy_node()
+        helper.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -1,0 +1,64 @@
+"""Lockstep rule R_k = ref(M_{k-1}, t_k) and the /reference/setpoint layout."""
+import math
+
+import pytest
+
+from clamp_io import topics
+from clamp_reference.profile import ProfileGenerator
+from clamp_reference.setpoint import SETPOINT_FIELDS, ReferenceStepper, phases_agree_with_topic_table
+
+
+def _meas(seq, q):
+    data = [math.nan] * len(topics.MEASUREMENT_FIELDS)
+    data[topics.MEASUREMENT_FIELDS.index('seq')] = seq
+    data[topics.MEASUREMENT_FIELDS.index('tick')] = seq
+    data[topics.MEASUREMENT_FIELDS.index('crosshead_position_m')] = q
+    return data
+
+
+def test_layout_extends_the_topic_table():
+    assert SETPOINT_FIELDS[:len(topics.REFERENCE_FIELDS)] == topics.REFERENCE_FIELDS
+    assert 'target_position_m' in SETPOINT_FIELDS
+    assert phases_agree_with_topic_table()
+
+
+def test_tick_k_waits_for_the_measurement_of_tick_k_minus_1(stock):
+    st = ReferenceStepper(ProfileGenerator(stock, 'closing'), 1e-3, stock.q_open)
+    out = st.on_clock(0.0)                     # tick 0 needs no measurement
+    assert len(out) == 1 and out[0][SETPOINT_FIELDS.index('tick')] == 0
+    assert st.on_clock(0.001) == []            # tick 1 needs M_0
+    out = st.on_measurement(_meas(0, 1.62))
+    assert [o[SETPOINT_FIELDS.index('tick')] for o in out] == [1]
+    phase = out[0][SETPOINT_FIELDS.index('phase_code')]
+    assert topics.PHASE_NAMES[int(phase)] == 'closing'
+    assert math.isnan(out[0][SETPOINT_FIELDS.index('target_position_m')])
+    # a measurement that arrives before its clock tick is used at the next tick
+    st.on_measurement(_meas(1, 0.70))          # below q_dec1: the deceleration must start at tick 2
+    out = st.on_clock(0.002)
+    assert len(out) == 1 and st.last_reference.segment == 'dec1'
+
+
+def test_lost_measurement_uses_the_previous_one(stock):
+    st = ReferenceStepper(ProfileGenerator(stock, 'closing'), 1e-3, stock.q_open)
+    st.on_clock(0.0)
+    st.on_measurement(_meas(0, 1.62))
+    st.on_clock(0.001)
+    assert st.on_clock(0.002) == []            # waits for M_1 ...
+    out = st.on_measurement(_meas(2, 1.61))    # ... which is lost: M_2 arrived
+    assert len(out) == 1 and st.stale_ticks == 1
+    out = st.on_clock(0.003)                   # tick 3 uses M_2
+    assert len(out) == 1 and st.stale_ticks == 1
+
+
+def test_every_phase_decodes_with_the_topic_table(stock):
+    """Every transported phase_code is valid for clamp_io.topics.phase_name (done travels in 'done')."""
+    from clamp_reference.setpoint import pack_setpoint
+    from conftest import follow_ideally
+    run = follow_ideally(stock, 'cycle', stock.q_open)
+    seen = set()
+    for k, (_, _, ref) in enumerate(run):
+        data = pack_setpoint(k, k, ref)
+        name = topics.phase_name(data[SETPOINT_FIELDS.index('phase_code')])
+        assert name == ref.phase or (ref.phase == 'done' and data[SETPOINT_FIELDS.index('done')] == 1.0)
+        seen.add(ref.phase)
+    assert seen == {'closing', 'clamping', 'hold', 'easing', 'opening', 'done'}
