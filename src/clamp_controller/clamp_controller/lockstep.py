@@ -83,3 +83,15 @@ class ControllerStepper:
             for t in [t for t in store if t < k - 1]:
                 del store[t]
         return [(k, encode_command(k, cmd), cmd)]
+
+
+def build_stepper(values) -> ControllerStepper:
+    """The controller core for validated parameter values (one mapping for node.py and the harness)."""
+    from clamp_controller.params import ControllerParams
+    params = ControllerParams(values)
+    model = None
+    if values['use_ff']:
+        from clamp_plant.reduced import ReducedModel
+        from clamp_plant.spec import MachineSpec
+        model = ReducedModel(MachineSpec.load(values['machine_spec'] or None), mold_mass_kg=values['ff_mold_mass_kg'])
+    return ControllerStepper(Controller(params, model), params.sample_time_s, params.area_a_m2, params.area_b_m2)

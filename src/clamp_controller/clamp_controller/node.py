@@ -21,23 +21,13 @@ from std_msgs.msg import Float64MultiArray, String
 from clamp_io import topics
 from clamp_io.paramtable import declare_on_node
 
-from clamp_controller.controller import Controller
+
 from clamp_controller.errors import ControllerError, ControllerParamError
-from clamp_controller.lockstep import ControllerStepper
+from clamp_controller.lockstep import build_stepper
 from clamp_controller.params import PARAMS, ControllerParams
 
 NODE_NAME = 'controller'
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
-
-
-def build_model(values):
-    """The reduced model of eq. 4.3 for the feed-forward (None when use_ff is off)."""
-    if not values['use_ff']:
-        return None
-    from clamp_plant.reduced import ReducedModel
-    from clamp_plant.spec import MachineSpec
-    spec = MachineSpec.load(values['machine_spec'] or None)
-    return ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg'])
 
 
 class ControllerNode(Node):
@@ -46,8 +36,7 @@ class ControllerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         values = declare_on_node(self, PARAMS, error=ControllerParamError)
         params = ControllerParams(values)
-        self._stepper = ControllerStepper(Controller(params, build_model(values)), params.sample_time_s,
-                                          params.area_a_m2, params.area_b_m2)
+        self._stepper = build_stepper(values)
         self._period_s = params.sample_time_s
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._t0_s = None if self._lockstep else time.monotonic()

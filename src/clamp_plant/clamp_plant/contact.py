@@ -13,6 +13,14 @@ interference, so the force is continuous at the die-kiss instant (a Kelvin-Voigt
 stiffness would jump by c v at contact and make the equations discontinuous). beta = 3 (1 - e) / (2 v_i)
 with restitution e = 0.5 at v_i = 0.1 m/s gives beta = 7.5 s/m. The contact pushes only (F >= 0).
 
+Which compliances are in the chain (errata, README): Table 3-1's die-kiss stiffness K = 200 M in eq. 2.4
+has inconsistent units (N/m printed, N/m^0.5 needed). Taken literally it adds (F/K)^2 = 3.6 mm at 12000
+kN, and then the static cylinder force F_clamp(q) j(q) needed to push the toggle to the lock position
+peaks at 421 kN, above the 313 kN the thesis cylinder can give (Table 2-2) -- contradicting the
+thesis's own clamping simulations (Figs 2-23, 2-26). So the default chain is the frame of section 2.4.3
+(tie bars 1.5 mm + toggle bars 2 mm at 12000 kN, peak need 205 kN); `die_kiss_compliance=True` adds
+eq. 2.4 literally (a candidate for the validation's stiffness_error).
+
 Mold height adjustment: x_c is placed so that the static clamp force at the lock position
 (spec clamping.lock_position, 1 mm) equals clamp_percent x 12000 kN.
 """
@@ -24,11 +32,14 @@ from .errors import PlantError
 
 
 class ClampContact:
-    def __init__(self, compliance, clamping, x_lsp_at_lock_m: float, clamp_percent: float):
+    def __init__(self, compliance, clamping, x_lsp_at_lock_m: float, clamp_percent: float,
+                 die_kiss_compliance: bool = False, stiffness_scale: float = 1.0):
         if not 0.0 < clamp_percent <= 100.0:
             raise PlantError(f'clamp_percent must be in (0, 100], got {clamp_percent}')
-        self.a = 1.0 / compliance.die_kiss_stiffness ** 2
-        self.b = 1.0 / compliance.linear_stiffness_n_per_m
+        if not 0.1 <= stiffness_scale <= 10.0:
+            raise PlantError(f'stiffness_scale must be in [0.1, 10], got {stiffness_scale}')
+        self.a = 1.0 / compliance.die_kiss_stiffness ** 2 if die_kiss_compliance else 0.0
+        self.b = 1.0 / (compliance.linear_stiffness_n_per_m * stiffness_scale)
         self.beta_s_per_m = 7.5
         self.clamp_force_setpoint_n = clamp_percent / 100.0 * clamping.max_clamp_force_n
         self.contact_position_m = x_lsp_at_lock_m + self.interference(self.clamp_force_setpoint_n)
@@ -41,6 +52,17 @@ class ClampContact:
         if delta_m <= 0.0:
             return 0.0
         return 2.0 * delta_m / (self.b + math.sqrt(self.b * self.b + 4.0 * self.a * delta_m))
+
+    def crosshead_contact_position(self, kin, q_hi: float) -> float:
+        """Crosshead position q where x_lsp(q) equals the contact position (bisection)."""
+        lo, hi = 0.0, q_hi
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if kin.lsp_position(mid) < self.contact_position_m:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
 
     def force(self, x_lsp_m: float, v_lsp_mps: float) -> float:
         """Clamp force [N] >= 0 on the LSP (pushes it open), for the kinematic LSP position and velocity."""

@@ -82,6 +82,10 @@ class PlantModel:
         self.effect_offsets = tuple(offsets)
         self.n_states = k
 
+    def die_kiss_position_m(self) -> float:
+        """Crosshead position where the LSP meets the mold (x_lsp(q) = contact position)."""
+        return self.contact.crosshead_contact_position(self.kin, self.spec.profile.open_position_m)
+
 
 def plant_rhs(t, x, u, model: PlantModel, want_extra: bool = False):
     """dx/dt of the plant for the held input u = (valve_v, differential_on).

@@ -16,12 +16,10 @@ from std_msgs.msg import Float64MultiArray
 
 from clamp_io import topics
 from clamp_io.paramtable import declare_on_node
-from clamp_plant.spec import MachineSpec
 
 from .errors import ReferenceError
-from .params import PARAM_TABLE, ParamTableError, profile_values
-from .profile import MachineLimits, ProfileGenerator, ProfileParams
-from .setpoint import ReferenceStepper
+from .params import PARAM_TABLE, ParamTableError
+from .setpoint import build_stepper
 
 
 class ReferenceNode(Node):
@@ -29,11 +27,9 @@ class ReferenceNode(Node):
     def __init__(self):
         super().__init__('reference')
         values = declare_on_node(self, PARAM_TABLE, error=ParamTableError)
-        spec = MachineSpec.load(values['machine_spec'] or None)
-        params = ProfileParams.from_values(profile_values(values), MachineLimits.from_spec(spec))
+        self._stepper = build_stepper(values)
+        params = self._stepper.generator.params
         scenario = values['scenario']
-        start_m = params.q_lock if scenario == 'opening' else params.q_open
-        self._stepper = ReferenceStepper(ProfileGenerator(params, scenario), 1.0 / spec.io.sample_rate_hz, start_m)
         self._last_phase = None
         self._pub = self.create_publisher(Float64MultiArray, topics.REFERENCE_SETPOINT.name,
                                           topics.qos_profile(topics.REFERENCE_SETPOINT.qos))

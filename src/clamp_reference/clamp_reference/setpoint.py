@@ -111,3 +111,15 @@ class ReferenceStepper:
             for s in [s for s in self._positions if s < k]:
                 del self._positions[s]
         return out
+
+
+def build_stepper(values) -> ReferenceStepper:
+    """The reference core for validated parameter values (one mapping for node.py and the harness)."""
+    from clamp_plant.spec import MachineSpec
+    from .params import profile_values
+    from .profile import MachineLimits, ProfileParams
+    spec = MachineSpec.load(values['machine_spec'] or None)
+    params = ProfileParams.from_values(profile_values(values), MachineLimits.from_spec(spec))
+    scenario = values['scenario']
+    start_m = params.q_lock if scenario == 'opening' else params.q_open
+    return ReferenceStepper(ProfileGenerator(params, scenario), 1.0 / spec.io.sample_rate_hz, start_m)

@@ -1,0 +1,144 @@
+"""The in-process run: the four cores composed in one process on the tick schedule of docs/DESIGN.md.
+
+The cores are fed exactly the telegrams (lists of floats in the clamp_io.topics layouts) that the ROS
+nodes exchange, through the same steppers the nodes use (ReferenceStepper, ControllerStepper) and the
+same payload functions (clamp_plant.telemetry, clamp_io.telegram.pack), so a lockstep ROS run
+reproduces this run sample for sample. At tick k:
+
+    Y_k = y(t_k)  ->  rack: M_k = ADC(Y_k), V_k = DAC(U_{k-1})  ->  plant integrates [t_k, t_{k+1}] with V_k
+    R_k = ref(M_{k-1})        U_k = ctrl(M_{k-1}, R_{k-1})        (M_k, R_k, U_k delivered for tick k+1)
+"""
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+from clamp_controller.lockstep import build_stepper as build_controller
+from clamp_io import topics
+from clamp_io.rack import IoRack, RackConfig
+from clamp_io.telegram import pack, unpack
+from clamp_plant.build import build_plant
+from clamp_plant.telemetry import analog_row, forces_row, joint_state
+from clamp_reference.setpoint import build_stepper as build_reference
+
+from .scenarios import RunOptions, node_values
+
+PERIOD_NS = 1_000_000
+_N_CMD = len(topics.COMMAND_FIELDS) - 2
+_DONE = topics.REFERENCE_FIELDS.index('done')
+SETTLE_TICKS_AFTER_DONE = 5
+
+
+@dataclass
+class Recording:
+    """Messages of a run per topic: (stamp_ns, payload). Payload: list of floats (Float64MultiArray data),
+    (position, velocity, effort) for /plant/state, a JSON-able dict for /supervisor/events."""
+
+    rows: dict = field(default_factory=lambda: defaultdict(list))
+
+    def add(self, topic: str, stamp_ns: int, payload) -> None:
+        self.rows[topic].append((stamp_ns, payload))
+
+    def counts(self) -> dict:
+        return {t: len(v) for t, v in self.rows.items()}
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    values: dict
+    recording: Recording
+    ticks: int
+    failure: str | None = None
+    events: list = field(default_factory=list)
+
+
+class InProcessGraph:
+    """The four cores and the telegrams in flight between ticks."""
+
+    def __init__(self, values: dict, plant=None):
+        self.values = values
+        self.plant = plant if plant is not None else build_plant(values['plant'])
+        self.rack = IoRack(RackConfig.from_params(values['io_rack']))
+        self.reference = build_reference(values['reference'])
+        self.controller = build_controller(values['controller'])
+        self.period_s = self.plant.dt_s
+        self.commands = []          # command telegrams on their way to the rack
+        self.k = 0
+
+    def tick(self, rec: Recording | None = None):
+        """One tick k; returns (measurement row or None, setpoint rows, command results)."""
+        k = self.k
+        stamp = k * PERIOD_NS
+        y_row = analog_row(k, self.plant.output)
+        cmds = [c for c in self.commands if c.tick <= k - 1]
+        self.commands = [c for c in self.commands if c.tick > k - 1]
+        out = self.rack.step(k, y_row[1:], cmds)
+        m_row = pack(out.measurement) if out.measurement is not None else None
+        v_row = pack(out.valve_telegram)
+        o = self.plant.step(out.valve_v, out.differential_on)
+        setpoints = self.reference.on_clock(k * self.period_s)
+        commands = self.controller.on_clock(k)
+        # deliveries for tick k+1 (the ROS nodes' subscriptions)
+        if m_row is not None:
+            setpoints += self.reference.on_measurement(m_row)
+            commands += self.controller.on_measurement(m_row)
+        for sp in setpoints:
+            commands += self.controller.on_reference(sp)
+        for _, data, _ in commands:
+            self.commands.append(unpack(data, n_values=_N_CMD))
+        if rec is not None:
+            rec.add(topics.CLOCK_TOPIC.name, stamp, [float(k)])
+            rec.add(topics.PLANT_ANALOG.name, stamp, y_row)
+            if m_row is not None:
+                rec.add(topics.IO_MEASUREMENT.name, stamp, m_row)
+            rec.add(topics.IO_VALVE.name, stamp, v_row)
+            rec.add(topics.PLANT_STATE.name, stamp + PERIOD_NS, joint_state(o))
+            rec.add(topics.PLANT_FORCES.name, stamp, forces_row(k, o))
+            for sp in setpoints:
+                rec.add(topics.REFERENCE_SETPOINT.name, int(sp[1]) * PERIOD_NS, sp)
+            for kk, data, cmd in commands:
+                rec.add(topics.CONTROLLER_COMMAND.name, kk * PERIOD_NS, data)
+                for e in cmd.events:
+                    rec.add(topics.SUPERVISOR_EVENTS.name, kk * PERIOD_NS,
+                            {'tick': e.tick, 'source': 'controller', 'event': e.kind,
+                             'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})
+            for ev in out.events:
+                rec.add(topics.SUPERVISOR_EVENTS.name, stamp,
+                        {'tick': k, 'source': 'io_rack', 'event': ev, 'detail': {'valve_v': out.valve_v}})
+        self.k += 1
+        return m_row, setpoints, commands
+
+
+def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict | None = None,
+                   log=None, stop_flag=None) -> RunResult:
+    """Run a scenario with all cores in this process; ends `SETTLE_TICKS_AFTER_DONE` ticks after the
+    reference reports done, at `max_duration_s`, or when the plant fails (failure names it)."""
+    opts = opts or RunOptions()
+    if values is None:
+        probe = build_plant(node_values(scenario, opts)['plant'])
+        values = node_values(scenario, opts, probe.model.die_kiss_position_m())
+    graph = InProcessGraph(values)
+    rec = Recording()
+    max_ticks = int(round(opts.max_duration_s / graph.period_s))
+    done_at = None
+    failure = None
+    while graph.k < max_ticks:
+        if stop_flag is not None and stop_flag():
+            failure = 'interrupted'
+            break
+        try:
+            _, setpoints, _ = graph.tick(rec)
+        except ValueError as exc:     # PlantError / StateError: the plant failed
+            failure = f'plant: {exc}'
+            break
+        if done_at is None and any(sp[_DONE] > 0.5 for sp in setpoints):
+            done_at = graph.k
+        if done_at is not None and graph.k >= done_at + SETTLE_TICKS_AFTER_DONE:
+            break
+        if log is not None and graph.k % 1000 == 0:
+            log(f'tick {graph.k}: q = {graph.plant.output.crosshead_position_m:.4f} m')
+    if failure is None and done_at is None:
+        failure = f'scenario did not finish within {opts.max_duration_s:g} s'
+    return RunResult(scenario, values, rec, graph.k, failure)
