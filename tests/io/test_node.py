@@ -34,12 +34,13 @@ def test_node_lockstep_tick(ros):
         d = node.describe_parameters(['adc_bits'])[0]
         assert d.integer_range[0].from_value == 1 and d.integer_range[0].to_value == 24 and d.read_only
         sent = _capture(node)
-        node._on_analog(Float64MultiArray(data=[4.0, 1.25, 50e5, 10e5, 0.0]))   # Y_4
-        node._on_command(Float64MultiArray(data=[4.0, 4.0, 2.5, 1.0]))          # U_4
-        node._on_command(Float64MultiArray(data=[1.0]))                          # malformed
         clock = Clock()
-        clock.clock.sec, clock.clock.nanosec = 0, 5_000_000                      # t_5
+        clock.clock.sec, clock.clock.nanosec = 0, 5_000_000                      # t_5: tick 5 pending
         node._on_clock(clock)
+        node._on_analog(Float64MultiArray(data=[5.0, 1.25, 50e5, 10e5, 0.0]))   # Y_5 = y(t_5)
+        assert sent['_pub_valve'] == []                                          # still waits for U_4
+        node._on_command(Float64MultiArray(data=[1.0]))                          # malformed
+        node._on_command(Float64MultiArray(data=[4.0, 4.0, 2.5, 1.0]))          # U_4: tick 5 runs
         node._on_clock(clock)                                                    # duplicate ignored
         m = unpack(sent['_pub_measurement'][0].data)
         v = unpack(sent['_pub_valve'][0].data)
