@@ -18,7 +18,7 @@ from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
 from clamp_io.rack import IoRack, RackConfig
 from clamp_io.telegram import pack, unpack
-from clamp_plant.build import build_plant
+from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
 from clamp_reference.setpoint import build_stepper as build_reference
 
@@ -117,8 +117,7 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     reference reports done, at `max_duration_s`, or when the plant fails (failure names it)."""
     opts = opts or RunOptions()
     if values is None:
-        probe = build_plant(node_values(scenario, opts)['plant'])
-        values = node_values(scenario, opts, probe.model.die_kiss_position_m())
+        values = node_values(scenario, opts, die_kiss_position(node_values(scenario, opts)['plant']))
     graph = InProcessGraph(values)
     rec = Recording()
     max_ticks = int(round(opts.max_duration_s / graph.period_s))

@@ -110,7 +110,7 @@ class RackOutput:
     @property
     def valve_telegram(self) -> Telegram:
         """The /io/valve payload [seq, tick, valve_v, differential_on] with seq = tick = k."""
-        return Telegram(self.tick, self.tick, (self.valve_v, 1.0 if self.differential_on else 0.0))
+        return Telegram.trusted(self.tick, self.tick, (self.valve_v, 1.0 if self.differential_on else 0.0))
 
 
 def make_command(seq: int, tick: int, valve_v: float, differential_on: bool | float, extra=()) -> Telegram:
@@ -241,9 +241,9 @@ class IoRack:
         return self.measurement_link.deliver(k)
 
     def _measure(self, k: int, analog) -> Telegram:
-        a = np.asarray(analog, dtype=float).reshape(-1)
-        if a.size != len(ANALOG_VALUES):
-            raise RackConfigError(f'analog must hold {len(ANALOG_VALUES)} values {ANALOG_VALUES}, got {a.size}')
+        a = analog if isinstance(analog, (list, tuple)) else np.asarray(analog, dtype=float).reshape(-1)
+        if len(a) != len(ANALOG_VALUES):
+            raise RackConfigError(f'analog must hold {len(ANALOG_VALUES)} values {ANALOG_VALUES}, got {len(a)}')
         position_m = self._sensor_position(k, check_finite('crosshead_position_m', a[_I_POS]))
         p_a, p_b, force = a[_I_PA], a[_I_PB], a[_I_F]
         nan = float('nan')
@@ -252,7 +252,7 @@ class IoRack:
         else:
             values = (self.pressure_a_adc.quantize(check_finite('p_a_pa', p_a)),
                       self.pressure_b_adc.quantize(check_finite('p_b_pa', p_b)), nan)
-        return Telegram(k, k, (self.position_adc.quantize(position_m), *values))
+        return Telegram.trusted(k, k, (self.position_adc.quantize(position_m), *values))
 
     def _sensor_position(self, k: int, position_m: float) -> float:
         """Position-sensor fault injection (frozen window, spike) on the analog value."""

@@ -51,6 +51,16 @@ class Telegram:
             raise TelegramError(f'telegram values must be numbers: {exc}') from None
         object.__setattr__(self, 'values', values)
 
+    @classmethod
+    def trusted(cls, seq: int, tick: int, values: tuple) -> 'Telegram':
+        """A telegram built by this project's own code from already valid ints and a float tuple
+        (skips the checks of __post_init__; the 1 kHz path)."""
+        t = object.__new__(cls)
+        object.__setattr__(t, 'seq', seq)
+        object.__setattr__(t, 'tick', tick)
+        object.__setattr__(t, 'values', values)
+        return t
+
 
 def pack(telegram: Telegram) -> list[float]:
     """Telegram -> ``[seq, tick, *values]`` (the ``data`` of a Float64MultiArray)."""
@@ -100,7 +110,8 @@ class SequenceMonitor:
     _before_start: set = field(default_factory=set, repr=False)   # seqs < start that arrived
 
     def receive(self, seq: int) -> Arrival:
-        seq = _check_index('seq', seq)
+        if type(seq) is not int:
+            seq = _check_index('seq', seq)
         self.received += 1
         if self.next_expected is None:
             self.next_expected = seq
@@ -161,6 +172,10 @@ class TelegramLink:
     def send(self, k: int, telegram: Telegram) -> bool:
         """Hand a telegram to the link at tick k; False if the link dropped it."""
         self.sent += 1
+        if self._rng is None or (self.loss_fraction == 0.0 and self.max_jitter_periods == 0):
+            self._queue.append((k, self._order, telegram))     # nominal hop: arrives in order, this tick
+            self._order += 1
+            return True
         if self.loss_fraction > 0 and self._rng.random() < self.loss_fraction:
             self.dropped += 1
             return False
@@ -171,6 +186,10 @@ class TelegramLink:
 
     def deliver(self, k: int) -> list[Telegram]:
         """Telegrams arriving at tick k (all due by then), in arrival order."""
+        if self._rng is None or (self.loss_fraction == 0.0 and self.max_jitter_periods == 0):
+            out = [item[2] for item in self._queue]              # no faults: FIFO, all due now
+            self._queue.clear()
+            return out
         out = []
         while self._queue and self._queue[0][0] <= k:
             out.append(heapq.heappop(self._queue)[2])

@@ -52,3 +52,15 @@ def build_plant(values: dict | None = None) -> Plant:
     return Plant(spec, actuator=actuator, effects=effects,
                  mold_mass_kg=v['mold_mass_kg'] * v['lsp_mass_scale'], clamp_percent=v['clamp_percent'],
                  q0_m=v['initial_position_m'], dt_s=v['sample_period_s'], substeps=v['substeps'] or None)
+
+
+def die_kiss_position(values: dict | None = None) -> float:
+    """Crosshead position of die-kiss contact for plant parameters, without building the plant's tables."""
+    from .contact import ClampContact
+    from .kinematics import Kinematics
+    v = validate(values)
+    spec, _, _ = load_machine(v)
+    kin = Kinematics(spec.geometry)
+    contact = ClampContact(spec.compliance, spec.clamping, kin.lsp_position(spec.clamping.lock_position_m),
+                           v['clamp_percent'])
+    return contact.crosshead_contact_position(kin, spec.profile.open_position_m)

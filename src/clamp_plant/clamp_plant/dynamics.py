@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import StateError
 from .kinematics import Kinematics
 
@@ -72,13 +74,9 @@ class Tables:
         self.inv_dq = 1.0 / dq_m
         self.n = int(math.ceil((q_max_m - self.q0) / dq_m)) + 1
         self.q_max = self.q0 + (self.n - 1) * dq_m
-        cols = {f: [] for f in self.FIELDS}
-        for i in range(self.n):
-            t = exact_terms(kin, bodies, mold_mass_kg, self.q0 + i * dq_m)
-            for f in self.FIELDS:
-                cols[f].append(getattr(t, f))
+        t = exact_terms(kin, bodies, mold_mass_kg, self.q0 + np.arange(self.n) * dq_m)   # vectorised
         for f in self.FIELDS:
-            setattr(self, f, cols[f])
+            setattr(self, f, [float(x) for x in getattr(t, f)])   # plain floats for the scalar 1 kHz path
 
     def locate(self, q: float):
         """Index and fraction for interpolation; raises StateError outside the assembled range."""

@@ -299,16 +299,16 @@ class Obstacle(Effect):
     def parameters(self):
         return {'stiffness_n_per_m': self.k, 'gap_m': self.gap_m}
 
-    def bind(self, contact_position_m: float, kin) -> None:
+    def bind(self, contact_position_m: float, tables) -> None:
         self.x_obstacle_m = contact_position_m + self.gap_m
-        self._kin = kin
+        self._tables = tables
 
     def force_on_lsp(self, x_lsp_m: float) -> float:
         d = self.x_obstacle_m - x_lsp_m
         return self.k * d if d > 0.0 else 0.0
 
     def generalized_force(self, q, v, j, xs):
-        return self.force_on_lsp(self._kin.lsp_position(q)) * j, ()
+        return self.force_on_lsp(self._tables.at(q).x_lsp_m) * j, ()
 
 
 EFFECT_CLASSES['Obstacle'] = Obstacle

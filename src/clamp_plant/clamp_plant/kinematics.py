@@ -44,14 +44,14 @@ class Pose:
 
 
 def _angle(dx, dy, dx_u, dy_u, dx_uu, dy_uu):
-    """theta = atan2(dy, dx) and its first two derivatives."""
+    """theta = atan2(dy, dx) and its first two derivatives (scalars or arrays)."""
     n = dx * dx + dy * dy
     num = dx * dy_u - dy * dx_u
     num_u = dx * dy_uu - dy * dx_uu
     n_u = 2.0 * (dx * dx_u + dy * dy_u)
     th_u = num / n
     th_uu = (num_u * n - num * n_u) / (n * n)
-    return math.atan2(dy, dx), th_u, th_uu
+    return np.arctan2(dy, dx), th_u, th_uu
 
 
 class Kinematics:
@@ -64,42 +64,46 @@ class Kinematics:
 
     def check_assembles(self, q_lo: float, q_hi: float, key_hint: str = 'geometry', n: int = 341) -> None:
         """Raise AssemblyError naming `key_hint` if the linkage cannot assemble anywhere on [q_lo, q_hi]."""
-        for q in np.linspace(q_lo, q_hi, n):
-            try:
-                self.pose(float(q))
-            except AssemblyError as exc:
-                raise AssemblyError(f'machine spec {key_hint}: {exc}') from None
+        try:
+            self.pose(np.linspace(q_lo, q_hi, n))
+        except AssemblyError as exc:
+            raise AssemblyError(f'machine spec {key_hint}: {exc}') from None
 
-    def pose(self, q: float) -> Pose:
+    def pose(self, q) -> Pose:
+        """Configuration at q (a float or an array of positions; array in, arrays out)."""
         g = self.g
-        if not math.isfinite(q):
+        q = np.asarray(q, dtype=float) if not isinstance(q, float) else q
+        if not np.all(np.isfinite(q)):
             raise AssemblyError(f'crosshead position is not finite ({q})')
         u = g.x_offset_m - q                                   # eq. B.1
         h = g.y4_m - g.l1_m
         r2 = u * u + h * h
-        r = math.sqrt(r2)                                      # eq. B.2, L14
-        alpha = math.atan2(u, h)                               # eq. B.3 (atan(X1/(Y4-L1)), h > 0)
-        alpha_u = h / r2
+        r = np.sqrt(r2)                                        # eq. B.2, L14
+        alpha_u = h / r2                                       # eq. B.3: alpha = atan(X1/(Y4-L1)), h > 0
+        alpha = np.arctan2(u, h)
         alpha_uu = -2.0 * u * h / (r2 * r2)
         k = g.l4_m * g.l4_m - g.l2_m * g.l2_m
         c = (k + r2) / (2.0 * g.l4_m * r)                      # eq. B.4, cos(beta)
-        if not -1.0 < c < 1.0:
-            raise AssemblyError(f'knee-lever cannot assemble at crosshead position {q:.6g} m '
-                                f'(cos(beta) = {c:.6g} outside (-1, 1))')
+        bad = ~((c > -1.0) & (c < 1.0))
+        if np.any(bad):
+            qb = np.ravel(q)[np.argmax(np.ravel(bad))] if np.ndim(q) else q
+            cb = np.ravel(c)[np.argmax(np.ravel(bad))] if np.ndim(c) else c
+            raise AssemblyError(f'knee-lever cannot assemble at crosshead position {float(qb):.6g} m '
+                                f'(cos(beta) = {float(cb):.6g} outside (-1, 1))')
         r_u = u / r
         r_uu = h * h / (r2 * r)
         c_r = -k / (2.0 * g.l4_m * r2) + 1.0 / (2.0 * g.l4_m)
         c_rr = k / (g.l4_m * r2 * r)
         c_u = c_r * r_u
         c_uu = c_rr * r_u * r_u + c_r * r_uu
-        s = math.sqrt(1.0 - c * c)
-        beta = math.acos(c)                                    # '+acos' branch (spec geometry.beta_branch)
+        s = np.sqrt(1.0 - c * c)
+        beta = np.arccos(c)                                    # '+acos' branch (spec geometry.beta_branch)
         beta_u = -c_u / s
         beta_uu = -c_uu / s - c * c_u * c_u / (s * s * s)
         phi = alpha + beta
         phi_u = alpha_u + beta_u
         phi_uu = alpha_uu + beta_uu
-        sp, cp = math.sin(phi), math.cos(phi)
+        sp, cp = np.sin(phi), np.cos(phi)
         x2 = g.l4_m * sp                                       # eq. B.4
         y2 = g.y4_m - g.l4_m * cp
         x2_u = g.l4_m * cp * phi_u
@@ -107,10 +111,9 @@ class Kinematics:
         x2_uu = g.l4_m * (-sp * phi_u * phi_u + cp * phi_uu)
         y2_uu = g.l4_m * (cp * phi_u * phi_u + sp * phi_uu)
         d = y2 - g.y5_m
-        if abs(d) >= g.l6_m:
-            raise AssemblyError(f'knee-lever cannot assemble at crosshead position {q:.6g} m '
-                                f'(|Y2 - Y5| = {abs(d):.6g} m >= L6)')
-        w = math.sqrt(g.l6_m * g.l6_m - d * d)                 # L6 cos(arcsin((Y2 - Y5) / L6))
+        if np.any(np.abs(d) >= g.l6_m):
+            raise AssemblyError(f'knee-lever cannot assemble at crosshead position {q} m (|Y2 - Y5| >= L6)')
+        w = np.sqrt(g.l6_m * g.l6_m - d * d)                 # L6 cos(arcsin((Y2 - Y5) / L6))
         w_u = -d * y2_u / w
         w_uu = -(y2_u * y2_u + d * y2_uu) / w - d * d * y2_u * y2_u / (w * w * w)
         x5 = x2 + w                                            # eq. B.5

@@ -63,7 +63,7 @@ class PlantModel:
         self.effects = tuple(effects)
         for e in self.effects:
             if hasattr(e, 'bind'):
-                e.bind(self.contact.contact_position_m, self.kin)
+                e.bind(self.contact.contact_position_m, self.tables)
         g = spec.friction.g_mps2
         self.c_chd = spec.friction.mu_crosshead_s_per_m * spec.bodies.crosshead.mass_kg * g     # eq. 2.8
         self.c_lsp = spec.friction.mu_lsp_s_per_m * (spec.bodies.lsp.mass_kg + mold_mass_kg) * g
@@ -216,7 +216,7 @@ class Plant:
             k4 = plant_rhs(t + h, x4, u, model)
             x = [x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(n)]
             t += h
-        if not all(math.isfinite(xi) for xi in x):
+        if not math.isfinite(sum(x)):                   # NaN or inf anywhere in the state
             raise StateError(f'plant state became non-finite at t = {t:.6f} s')
         self.x = x
         self.step_index += 1

@@ -31,8 +31,9 @@ class ReducedModel:
                  mu_chd_s_per_m: float | None = None, mu_lsp_s_per_m: float | None = None):
         kin = Kinematics(spec.geometry)
         self.q_grid = np.arange(Q_MIN_M, spec.cylinder.stroke_m + 0.5 * grid_step_m, grid_step_m)
-        self.n_table = np.array([kin.transformation_ratio(float(q)) for q in self.q_grid])
-        self.dn_table = np.array([kin.transformation_ratio_slope(float(q)) for q in self.q_grid])
+        pose = kin.pose(self.q_grid)
+        self.n_table = pose.x5_u                      # j = dX5/dX1
+        self.dn_table = -pose.x5_uu                   # dj/dq
         g = spec.friction.g_mps2
         self.m1 = spec.bodies.crosshead.mass_kg if m1_kg is None else float(m1_kg)
         self.m2 = spec.bodies.lsp.mass_kg + mold_mass_kg if m2_kg is None else float(m2_kg)
