@@ -3,11 +3,10 @@
 At tick k (period T, t_k = k T)::
 
     V_k = DAC(U_{k-1})   held over [t_k, t_{k+1})      (valve voltage, analog wiring to the plant)
-    M_k = ADC(Y_{k-1})   telegram seq k, Y_{k-1} = y(t_k)
+    M_k = ADC(Y_k)       telegram seq k, Y_k = y(t_k) the plant's analog output at t_k
 
-``step(k, analog, command)`` is given Y_{k-1} (plant analog output of the previous tick) and the
-command telegram U_{k-1} (or None when it is missing). So a step of the analog position that the
-plant outputs in Y_{k-1} is in M_k, and the command the controller computed at tick k-1 is at
+``step(k, analog, command)`` is given Y_k and the command telegram U_{k-1} (or None when it is
+missing). So the analog sample of t_k is in M_k, and the command the controller computed at tick k-1 is at
 the valve during [t_k, t_{k+1}). Together with the controller working on M_{k-1} at tick k
 (U_k = ctrl(M_{k-1})), this is the "1 ms each way" of section 2.6 / Table 2-3: one telegram hop
 of one period from rack to controller and one back. The hop itself is not delayed again inside
@@ -174,7 +173,7 @@ class IoRack:
     # ---- the tick ----
     def step(self, k: int, analog: np.ndarray | None,
              command: CommandTelegram | Iterable[CommandTelegram] | None) -> RackOutput:
-        """Tick k: ``analog`` = Y_{k-1} values in the order ANALOG_VALUES (or None), ``command`` = U_{k-1}
+        """Tick k: ``analog`` = Y_k values in the order ANALOG_VALUES (or None), ``command`` = U_{k-1}
         (one telegram, the telegrams received since the last tick, or None)."""
         if isinstance(k, bool) or int(k) != k or k < 0:
             raise RackConfigError(f'tick k must be an integer >= 0, got {k!r}')

@@ -9,7 +9,7 @@ Other packages look names, field indices and QoS up here and never hard-code the
 
 Tick convention of the Float64MultiArray payloads (docs/DESIGN.md, tick schedule): the ``tick``
 field is the tick k at which the message was produced: /plant/analog with tick k holds
-Y_k = y(t_{k+1}); /io/measurement tick k is M_k = ADC(Y_{k-1}); /io/valve tick k is V_k =
+Y_k = y(t_k); /io/measurement tick k is M_k = ADC(Y_k); /io/valve tick k is V_k =
 DAC(U_{k-1}); /controller/command tick k is U_k; /reference/setpoint tick k is R_k.
 "seq" is the sender's telegram sequence number (= tick for every publisher of this project).
 
@@ -96,16 +96,16 @@ CLOCK_TOPIC = Topic('/clock', CLOCK, 'clock', LOOP_RATE_HZ, ('clock',),
                     'simulated time t_k = k * 1 ms; one message per tick in lockstep', 'harness',
                     ('plant', 'io_rack', 'reference', 'controller'))
 PLANT_ANALOG = Topic('/plant/analog', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, ANALOG_FIELDS,
-                     'Y_k = y(t_{k+1}) as analog signals: q [m], chamber gauge pressures [Pa] (NaN when the '
+                     'Y_k = y(t_k) as analog signals: q [m], chamber gauge pressures [Pa] (NaN when the '
                      'actuator model has none), cylinder force F_cyl = p_A A_A - p_B A_B [N]', 'plant', ('io_rack',))
 PLANT_STATE = Topic('/plant/state', JOINT_STATE, 'loop', LOOP_RATE_HZ, JOINT_NAMES,
                     'true state at t_{k+1} (header.stamp): crosshead q [m], dq/dt [m/s], effort = F_cyl [N]; '
                     'lsp x_lsp [m], dx_lsp/dt [m/s], effort = F_clamp [N]', 'plant', ('harness',))
 PLANT_FORCES = Topic('/plant/forces', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, FORCES_FIELDS,
-                     'true forces at t_{k+1} [N]: clamp (>= 0, pushes LSP open), APL (eq. 2.7), cylinder',
+                     'tick k: true forces at t_{k+1} [N] (after integrating V_k): clamp (>= 0, pushes LSP open), APL (eq. 2.7), cylinder',
                      'plant', ('harness',))
 IO_MEASUREMENT = Topic('/io/measurement', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, MEASUREMENT_FIELDS,
-                       'M_k = ADC(Y_{k-1}) telegram: q [m] (0..2 m ADC), p_A, p_B [Pa] (0..250 bar ADC) or NaN, '
+                       'M_k = ADC(Y_k) telegram: q [m] (0..2 m ADC), p_A, p_B [Pa] (0..250 bar ADC) or NaN, '
                        'F_cyl [N] (+-2 MN ADC) only when the pressures are NaN, else NaN', 'io_rack',
                        ('reference', 'controller'))
 IO_VALVE = Topic('/io/valve', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, VALVE_FIELDS,
