@@ -53,7 +53,11 @@ def test_colcon_layout_and_run(colcon_install):
         assert path is not None, f'{pkg}/{exe} not found as ros2 run would'
         assert (colcon_install / pkg / 'share' / pkg / 'package.xml').exists()
     path = ros2_run(prefixes, 'clamp_plant', 'plant')
-    _start_refuses(path, 'clamp_plant')
+    env = dict(os.environ)        # what `source install/setup.bash` sets up for the packages
+    sites = [str(p) for pkg in prefixes for p in pkg.glob('lib/python*/site-packages')]
+    env['PYTHONPATH'] = os.pathsep.join(sites + [env.get('PYTHONPATH', '')])
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(str(p) for p in prefixes)
+    _start_refuses(path, 'clamp_plant', env)
 
 
 def test_pip_install_carries_ament_layout(tmp_path):
