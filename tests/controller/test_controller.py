@@ -71,7 +71,9 @@ def test_bumpless_segment_change_at_mold_protection_start():
     assert jumps[k - 3:k + 3].max() < 3 * np.median(jumps[200:]) + 0.02
 
 
-def test_obstacle_stops_the_crosshead_and_holds_valve_zero():
+def test_obstacle_stop_with_valve_release_mode():
+    """stop_hold_velocity=false: after the obstacle stop the valve is released to 0 V (the default holds the
+    crosshead with a v = 0 loop instead, tested on the real plant in tests/control)."""
     model = FakeReducedModel()
     plant = FakePlant(model, q0=0.45)
     q_obstacle = 0.38
@@ -85,7 +87,7 @@ def test_obstacle_stops_the_crosshead_and_holds_valve_zero():
     def cylinder_force(plant):   # thesis actuator: F_cyl = gain * valve; measured through the rack
         return plant.last_force if hasattr(plant, 'last_force') else 0.0
 
-    ctrl = Controller(ControllerParams(), model)
+    ctrl = Controller(ControllerParams({'stop_hold_velocity': False}), model)
     orig_step = plant.step
 
     def step(valve, diff, dt=1e-3):

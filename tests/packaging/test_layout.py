@@ -62,7 +62,7 @@ def test_colcon_layout_and_run(colcon_install):
 
 def test_pip_install_carries_ament_layout(tmp_path):
     prefix = tmp_path / 'prefix'
-    proc = subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--no-build-isolation',
+    proc = subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--no-build-isolation', '--ignore-installed',
                            '--prefix', str(prefix), str(ROOT / 'src' / 'clamp_io')],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]

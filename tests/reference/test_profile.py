@@ -9,7 +9,7 @@ from clamp_reference.errors import ProfileError, ScenarioError
 from clamp_reference.profile import (PHASES, MachineLimits, PositionSCurve, ProfileGenerator, ProfileParams,
                                      TimeRamp)
 
-from conftest import PERIOD_S, follow_ideally
+from reference_helpers import PERIOD_S, follow_ideally
 
 
 # ---------------------------------------------------------------- ramp derivatives
@@ -39,7 +39,7 @@ def test_position_s_curve_a_is_dv_dq_times_v():
     assert curve.at(1.0)[0] == 1.0 and curve.at(1.7)[0] == pytest.approx(0.2)
 
 
-def test_generator_a_ref_matches_numerical_derivative_along_an_ideal_run(ideal_cycle):
+def test_generator_a_ref_matches_numerical_derivative_along_an_ideal_run(ideal_cycle, stock):
     """a_ref vs the central difference of v_ref, wherever three consecutive ticks share a segment."""
     v = np.array([r.v_ref_mps for _, _, r in ideal_cycle])
     a = np.array([r.a_ref_mps2 for _, _, r in ideal_cycle])
@@ -48,10 +48,13 @@ def test_generator_a_ref_matches_numerical_derivative_along_an_ideal_run(ideal_c
     same = np.array([seg[i] == seg[i + 1] == seg[i + 2] for i in range(len(v) - 2)])
     err = np.abs(numeric - a[1:-1])[same]
     assert same.sum() > 0.9 * len(same)
-    # time ramps: O(T^2) error; position laws: the ideal follower lags one tick -> O(T) relative error
-    assert np.max(err) < 0.03 * np.max(np.abs(a)), np.max(err)
+    # time ramps: O(T^2) error; position laws v = -k (q - q_end): the ideal follower lags one tick, a
+    # relative error of order k T (k_lock = 20 1/s: 2 %); bound 2 k T, at least 3 %
+    bound = max(0.03, 2.0 * max(stock.k_lock, 1.0 / stock.d_pos_open * stock.v_open_low) * PERIOD_S)
+    assert np.max(err) < bound * np.max(np.abs(a)), np.max(err)
     time_ramp = np.array([s.split('/')[1] in ('acc', 'dec1', 'dec2', 'clamp_acc', 'ease') for s in seg[1:-1]]) & same
-    assert np.max(np.abs(numeric - a[1:-1])[time_ramp]) < 1e-3
+    # central difference of v on a cycloidal time ramp: error T^2/6 |a''| ~ 3e-4 of max|a| at 0.1 s ramps
+    assert np.max(np.abs(numeric - a[1:-1])[time_ramp]) < 1e-3 * np.max(np.abs(a))
 
 
 # ---------------------------------------------------------------- phase sequence and zones

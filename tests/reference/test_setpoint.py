@@ -53,7 +53,7 @@ def test_lost_measurement_uses_the_previous_one(stock):
 def test_every_phase_decodes_with_the_topic_table(stock):
     """Every transported phase_code is valid for clamp_io.topics.phase_name (done travels in 'done')."""
     from clamp_reference.setpoint import pack_setpoint
-    from conftest import follow_ideally
+    from reference_helpers import follow_ideally
     run = follow_ideally(stock, 'cycle', stock.q_open)
     seen = set()
     for k, (_, _, ref) in enumerate(run):

@@ -51,6 +51,11 @@ class Command:
     stopped: bool = False
 
 
+def _replace_gains(gains, **changes):
+    from dataclasses import replace
+    return replace(gains, **changes)
+
+
 def segment_for(phase: str, position_m: float, mold_protection_start_m: float) -> str:
     """Gain-schedule segment of a reference phase at a measured position."""
     if phase == 'opening':
@@ -65,7 +70,11 @@ def segment_for(phase: str, position_m: float, mold_protection_start_m: float) -
 class Controller:
     """``Controller(params, model=None)``; ``step(t_s, measured_position_m, reference, measured_force_n)``."""
 
-    def __init__(self, params: ControllerParams | Mapping[str, Any] | None = None, model=None):
+    def __init__(self, params: ControllerParams | Mapping[str, Any] | None = None, model=None, spec=None,
+                 mass_model=None):
+        """``model``: eq. 4.3 feed-forward model (needed when use_ff); ``spec``: machine spec for the
+        clamp-load model (clamp_ff); ``mass_model``: object with ``mass(q) -> kg`` (m_act of eq. 4.1)
+        for the gain schedule (default: ``model``)."""
         if not isinstance(params, ControllerParams):
             params = ControllerParams(params)
         self.params = params
@@ -87,6 +96,11 @@ class Controller:
         self._stop_hold = False
         self._stop_entered = False
         self._gain_cache = {}
+        self.spec = spec
+        if mass_model is None and callable(getattr(model, 'mass', None)):
+            mass_model = model
+        self.mass_model = mass_model
+        self.clamp_model = None
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -134,6 +148,7 @@ class Controller:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
+        q_fine = q   # QuantizedPositionTracker (estimators) did not improve the lock with the 12-bit ADC
         events = self.supervisor.step(self._tick(t_s), t_s, dt, q, v_est, v_ref, phase, float(measured_force_n))
         segment = segment_for(phase, q, p.mold_protection_start_m)
 
@@ -147,20 +162,40 @@ class Controller:
         if has_target:
             gains = p.position_gains(opening=(phase == 'opening'))
             if not self.position_pid.enabled:
+                # continuous with the reference's final law v = -k (q - q_target): start with the
+                # P term acting and an empty integrator (a zero start would stall the last millimetres)
                 self.position_pid.set_gains(gains, bumpless=False)
-                self.position_pid.enable(0.0, float(target) - q)
+                self.position_pid.enable(gains.kp * (float(target) - q_fine), float(target) - q_fine)
             else:
                 self.position_pid.set_gains(gains)
-            v_set = v_ref + self.position_pid.step(float(target) - q, dt).command
+            v_set = v_ref + self.position_pid.step(float(target) - q_fine, dt).command
         elif self.position_pid.enabled:
             self.position_pid.disable()
 
         u_ff = 0.0
         if p.use_ff and self.feedforward is not None:
             u_ff = self.feedforward.valve_v(q, v_ref, a_ref, differential_on)
-        return self._pid_step(v_est, v_set, u_ff, segment, differential_on, events)
+        u_ff += self._clamp_valve_v(phase, q, differential_on)
+        return self._pid_step(v_est, v_set, u_ff, segment, differential_on, events, q=q)
 
-    def _pid_step(self, v_est, v_set, u_ff, segment, differential_on, events, stopped=False) -> Command:
+    def _clamp_valve_v(self, phase: str, q: float, differential_on: bool) -> float:
+        """Clamp-load compensation (feedforward.ClampLoadModel) from the clamping phase on."""
+        p = self.params
+        if not p.clamp_ff or self.spec is None:
+            return 0.0
+        if phase in ('clamping', 'hold', 'easing', 'done'):
+            if self.clamp_model is None and phase == 'clamping':
+                from clamp_controller.feedforward import ClampLoadModel
+                q_c = p.clamp_contact_position_m if p.clamp_contact_position_m > 0.0 else q - p.clamp_contact_margin_m
+                self.clamp_model = ClampLoadModel(self.spec, q_c)
+            if self.clamp_model is not None:
+                gain = p.cylinder_gain_differential_n_per_v if differential_on else p.cylinder_gain_n_per_v
+                return self.clamp_model.load_n(q) / gain
+        elif phase in ('opening', 'closing', 'idle'):
+            self.clamp_model = None       # next closing: new contact position
+        return 0.0
+
+    def _pid_step(self, v_est, v_set, u_ff, segment, differential_on, events, stopped=False, q=None) -> Command:
         p = self.params
         pid = self.velocity_pid
         error = v_est - v_set                                    # valve axis (see module docstring)
@@ -168,7 +203,14 @@ class Controller:
         key = (segment, differential_on)
         if key not in self._gain_cache:
             self._gain_cache[key] = p.segment_gains(segment, differential_on)
-        pid.set_gains(self._gain_cache[key])
+        gains = self._gain_cache[key]
+        if p.velocity_crossover_rad_s > 0.0 and self.mass_model is not None and q is not None:
+            # constant crossover w_c = Kp gain / m_act(q) (loop_analysis): Kp follows the mass
+            gain_n_per_v = p.cylinder_gain_differential_n_per_v if differential_on else p.cylinder_gain_n_per_v
+            kp = p.velocity_crossover_rad_s * float(self.mass_model.mass(q)) / gain_n_per_v
+            if kp > gains.kp:
+                gains = _replace_gains(gains, kp=round(kp, 3))
+        pid.set_gains(gains)
         if stopped and not self._stop_entered:    # FF drops out: re-initialise bumplessly
             self._stop_entered = True
             pid.disable()
@@ -196,7 +238,10 @@ class Controller:
             self._standstill_s = 0.0
         if self._standstill_s >= p.standstill_time_s - 1e-12:
             self._stop_hold = True
-        if self._stop_hold:
+        hold_velocity = p.stop_hold_velocity and self.supervisor.stop_reason == 'obstacle'
+        if self._stop_hold and not hold_velocity:
             return self._decay_step(v_est, segment, events, stopped=True)
         self.position_pid.disable()
+        if not self._stop_entered and self.supervisor.stop_reason == 'obstacle':
+            self._last_valve_v = 0.0     # relieve the obstacle at once; the v = 0 loop then holds it
         return self._pid_step(v_est, 0.0, 0.0, segment, False, events, stopped=True)

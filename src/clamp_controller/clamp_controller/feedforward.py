@@ -118,3 +118,41 @@ class Feedforward:
 
     def valve_v(self, q_m: float, v_ref_mps: float, a_ref_mps2: float, differential_on: bool) -> float:
         return self.terms(q_m, v_ref_mps, a_ref_mps2, differential_on).valve_v
+
+
+class ClampLoadModel:
+    """Static clamp load on the crosshead after die-kiss (sections 2.4.3, 2.4.4), for the clamping phase.
+
+    From the machine data only: the frame compliance chain (tie bars + toggle bars, K_lin) and the
+    die-kiss crosshead position q_c (the mold height setting). Interference delta = x_lsp(q_c) -
+    x_lsp(q), clamp force F = K_lin delta (the plant's default chain), generalized force on q
+    G(q) = F j(q) (pushes +q). The cylinder force that balances it is F_cyl = G, so
+
+        valve_clamp = G(q) / gain(differential_on)          (eq. 4.4 applied to the clamp load)
+
+    Without it the velocity PID's integrator has to carry the load peak (~195 kN at q ~ 0.14 m)
+    and cannot unwind fast enough when G falls towards the stretched toggle (negative stiffness
+    ~1.4 MN/m): the crosshead snaps through the lock position.
+    """
+
+    def __init__(self, spec, contact_position_q_m: float, grid_step_m: float = 2.5e-4):
+        from clamp_plant.kinematics import Kinematics
+        if not (math.isfinite(contact_position_q_m) and 0.0 < contact_position_q_m < spec.cylinder.stroke_m):
+            raise FeedforwardError(f"clamp load model: 'clamp_contact_position_m' = {contact_position_q_m!r} "
+                                   f'must lie in (0, {spec.cylinder.stroke_m}) m')
+        kin = Kinematics(spec.geometry)
+        k_lin = spec.compliance.linear_stiffness_n_per_m
+        self.contact_position_q_m = float(contact_position_q_m)
+        x_c = kin.lsp_position(self.contact_position_q_m)
+        self._grid = np.arange(-0.015, self.contact_position_q_m + grid_step_m, grid_step_m)
+        x = np.array([kin.lsp_position(float(q)) for q in self._grid])
+        j = np.array([kin.transformation_ratio(float(q)) for q in self._grid])
+        self._clamp_force = k_lin * np.maximum(x_c - x, 0.0)
+        self._load = self._clamp_force * j
+
+    def clamp_force_n(self, q_m: float) -> float:
+        return float(np.interp(q_m, self._grid, self._clamp_force, right=0.0))
+
+    def load_n(self, q_m: float) -> float:
+        """G(q) [N], generalized force of the clamp on q (>= 0, pushes open)."""
+        return float(np.interp(q_m, self._grid, self._load, right=0.0))

@@ -89,9 +89,10 @@ def build_stepper(values) -> ControllerStepper:
     """The controller core for validated parameter values (one mapping for node.py and the harness)."""
     from clamp_controller.params import ControllerParams
     params = ControllerParams(values)
-    model = None
-    if values['use_ff']:
-        from clamp_plant.reduced import ReducedModel
-        from clamp_plant.spec import MachineSpec
-        model = ReducedModel(MachineSpec.load(values['machine_spec'] or None), mold_mass_kg=values['ff_mold_mass_kg'])
-    return ControllerStepper(Controller(params, model), params.sample_time_s, params.area_a_m2, params.area_b_m2)
+    from clamp_plant.reduced import ReducedModel
+    from clamp_plant.spec import MachineSpec
+    spec = MachineSpec.load(values['machine_spec'] or None)
+    reduced = ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg'])   # FF model and gain-schedule mass
+    model = reduced if values['use_ff'] else None
+    controller = Controller(params, model, spec=spec, mass_model=reduced)
+    return ControllerStepper(controller, params.sample_time_s, params.area_a_m2, params.area_b_m2)

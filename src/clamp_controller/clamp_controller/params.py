@@ -31,7 +31,7 @@ SEGMENTS = ('closing', 'mold_protection', 'clamping', 'opening')
 _SEGMENT_DEFAULTS = {   # kp [V/(m/s)], tau_i [s], tau_d [s], beta [-]
     'closing': (6.0, 0.25, 0.0, 0.1),
     'mold_protection': (6.0, 0.25, 0.0, 0.1),
-    'clamping': (3.0, 0.1, 0.0, 0.1),
+    'clamping': (5.0, 0.05, 0.0, 0.1),
     'opening': (6.0, 0.25, 0.0, 0.1),
 }
 
@@ -72,7 +72,16 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('kp_differential_factor', float, 31300.0 / 14100.0, '1',
           'Kp multiplier while the differential circuit is on', 0.01, 100.0),
     *_segment_params(),
-    Param('position_kx_lock_per_s', float, 8.0, '1/s', 'position loop gain for the final lock positioning',
+    Param('velocity_crossover_rad_s', float, 60.0, 'rad/s',
+          'gain schedule: Kp(q) = max(segment Kp, w_c m_act(q) / cylinder gain) (constant velocity-loop '
+          'crossover over the stroke, see loop_analysis; 0 = fixed segment gains)', 0.0, 500.0),
+    Param('clamp_ff', bool, True, '-', 'clamp-load compensation G(q)/gain in clamping/hold/easing '
+          '(ClampLoadModel; independent of use_ff, which is eq. 4.3)'),
+    Param('clamp_contact_position_m', float, 0.0, 'm', 'crosshead position of die-kiss contact for the clamp-load '
+          'model (0 = the position where the clamping phase starts minus clamp_contact_margin_m)', 0.0, 1.7),
+    Param('clamp_contact_margin_m', float, 0.003, 'm', 'see clamp_contact_position_m (= reference clamp_margin)',
+          0.0, 0.1),
+    Param('position_kx_lock_per_s', float, 30.0, '1/s', 'position loop gain for the final lock positioning',
           0.0, 1000.0),
     Param('position_tau_i_lock_s', float, 0.3, 's', 'position loop integral time, lock (0 = none)', 0.0, 1000.0),
     Param('position_kx_open_per_s', float, 10.0, '1/s', 'position loop gain at the configured opening',
@@ -81,6 +90,8 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('position_v_max_mps', float, 0.2, 'm/s', 'limit of the position-loop velocity correction', 1e-3, 5.0),
     Param('hold_valve_zero', bool, True, '-', 'phases hold / idle: valve decays to 0 V (toggle self-locking)'),
     Param('soft_stop_tau_s', float, 0.02, 's', 'time constant of the valve decay to 0 V (hold, stop)', 1e-4, 10.0),
+    Param('stop_hold_velocity', bool, True, '-', 'after an obstacle stop keep the velocity loop at v = 0 (hold '
+          'against the obstacle, which pushes back); false (and on a sensor fault): valve decays to 0 V at standstill'),
     Param('standstill_speed_mps', float, 0.005, 'm/s', 'stop: |v_est| below this counts as standstill', 0.0, 1.0),
     Param('standstill_time_s', float, 0.02, 's', 'stop: standstill duration before the valve goes to 0 V',
           0.0, 10.0),

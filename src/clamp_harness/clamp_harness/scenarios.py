@@ -69,6 +69,7 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
     values['reference'].update(scenario=scenario)
     if die_kiss_position_m is not None:
         values['reference'].setdefault('q_contact', die_kiss_position_m)
+        values['controller'].setdefault('clamp_contact_position_m', die_kiss_position_m)
     values['controller'].update(use_ff=opts.use_ff, estimator=opts.velocity_estimator,
                                 ff_mold_mass_kg=opts.mold_mass_kg)
     if opts.svf_hz is not None:

@@ -21,8 +21,11 @@ Mass conservation with an effective bulk modulus beta (d rho / rho = dp / beta):
     dp_A/dt = beta / V_A (Q_in_A - dV_A/dt) = beta / V_A (Q_PA - Q_AT - Q_relief_A + A_A v)
     dp_B/dt = beta / V_B (Q_in_B - dV_B/dt) = beta / V_B (Q_PB - Q_BT - Q_relief_B - A_B v)
 
-Pressures are gauge; a node at the cavitation floor (gas release, default -0.9 bar gauge, i.e. above 0 bar
-absolute) cannot fall further (its dp/dt is cut to 0 while negative; the value used is max(p, floor)).
+Pressures are gauge. Cavitation: the pressure that acts (flows, force, sensors) is max(p, p_floor), p_floor =
+-0.9 bar gauge by default (above 0 bar absolute). The state itself keeps integrating the mass balance below
+the floor, where it encodes the vapour cavity, V_cavity = (p_floor - p) V / beta: the cavity has to be refilled
+before the pressure rises again. This keeps the right-hand side continuous (a hard cut of dp/dt at the floor
+is discontinuous and stalls the variable-step reference integrators).
 
 Pump line: pressure-compensated pump feeding a node of volume V_P (a state):
 
@@ -48,6 +51,7 @@ import math
 from dataclasses import dataclass, fields
 
 from .actuators import Actuator
+from .dynamics import Q_MIN_M
 from .errors import PlantError
 
 ATMOSPHERIC_PA = 1.01325e5
@@ -168,6 +172,9 @@ class HydraulicActuator(Actuator):
         if p.holding_pressure_a_pa * self.area_a_m2 / self.area_b_m2 >= p.relief_pressure_pa:
             raise PlantError('hydraulics.holding_pressure_a_pa: the B holding pressure A_A/A_B times it reaches '
                              'relief_pressure_pa')
+        if p.dead_volume_b_m3 + self.area_b_m2 * Q_MIN_M <= 0.0:
+            raise PlantError(f'hydraulics.dead_volume_b_m3 ({p.dead_volume_b_m3:g} m^3) leaves no oil in B at the '
+                             f'end of the assembled range q = {Q_MIN_M} m')
         if self.tank_pressure_pa >= self.supply_pressure_pa:
             raise PlantError('hydraulics.tank_pressure_bar must be below hydraulics.supply_pressure_bar')
         root = math.sqrt(hyd.valve_nominal_dp_pa)
@@ -244,24 +251,18 @@ class HydraulicActuator(Actuator):
             q_at = -self.k_at * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
         s = (self.supply_pressure_pa - p_p) * self.inv_band         # pressure compensator
         q_pump = self.pump_max_flow_m3s * (0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s))
-        pr = self.params.relief_pressure_pa
+        par = self.params
+        p_rel = par.relief_pressure_pa                              # port relief valves to the tank
         g = self.relief_gain
-        r_a = g * (p_a - pr) if p_a > pr else 0.0
-        r_b = g * (p_b - pr) if p_b > pr else 0.0
-        r_p = g * (p_p - pr) if p_p > pr else 0.0
-        pr_ = self.params
-        v_a = pr_.dead_volume_a_m3 + self.area_a_m2 * (self.stroke_m - q)
-        v_b = pr_.dead_volume_b_m3 + self.area_b_m2 * q
+        r_a = g * (p_a - p_rel) if p_a > p_rel else 0.0
+        r_b = g * (p_b - p_rel) if p_b > p_rel else 0.0
+        r_p = g * (p_p - p_rel) if p_p > p_rel else 0.0
+        v_a = par.dead_volume_a_m3 + self.area_a_m2 * (self.stroke_m - q)   # dV_A/dt = -A_A v
+        v_b = par.dead_volume_b_m3 + self.area_b_m2 * q                     # dV_B/dt = +A_B v
         beta = self.beta
         dp_a = beta / v_a * (q_pa - q_at - r_a + self.area_a_m2 * v)
         dp_b = beta / v_b * (q_pb - q_bt - r_b - self.area_b_m2 * v)
-        dp_p = beta / pr_.pump_line_volume_m3 * (q_pump - q_pa - q_pb + q_diff - r_p)
-        if xa[1] <= fl and dp_a < 0.0:                  # cavitation floor
-            dp_a = 0.0
-        if xa[2] <= fl and dp_b < 0.0:
-            dp_b = 0.0
-        if xa[3] <= fl and dp_p < 0.0:
-            dp_p = 0.0
+        dp_p = beta / par.pump_line_volume_m3 * (q_pump - q_pa - q_pb + q_diff - r_p)
         f_cyl = p_a * self.area_a_m2 - p_b * self.area_b_m2       # eq. 2.5
         dxa = (dx, dp_a, dp_b, dp_p, p_p * q_pump)
         if want_extra:

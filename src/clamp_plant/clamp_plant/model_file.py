@@ -6,7 +6,7 @@ Written by clamp_analysis (`clamp validate`), read by the plant node and the con
      "machine_spec": {"path": str, "sha256": hex, "copy": {...the YAML as a mapping...}},
      "effects": [{"name", "class" (clamp_plant.effects class or null for a spec change), "category",
                   "channel", "parameters" (constructor kwargs), "fitted_parameters", "uncertainty" (1-sigma,
-                  same keys as fitted_parameters), optional "spec_changes", optional "weight_proportional"}],
+                  same keys as fitted_parameters; null = not determined by the data), optional "spec_changes", optional "weight_proportional"}],
      "provenance": {"recordings": [..], "holdout": [..], "command": str, "date": ISO 8601,
                     "package_version": str, ...}}
 
@@ -74,10 +74,12 @@ def save_fitted_model(path, spec_path, effects, provenance: dict) -> Path:
     return path
 
 
-def _num_map(d, where):
+def _num_map(d, where, allow_null=False):
     if not isinstance(d, dict):
         raise ModelFileError(f'{where} must be a mapping')
     for k, v in d.items():
+        if v is None and allow_null:          # an uncertainty the data do not determine
+            continue
         if isinstance(v, list):
             if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
                 raise ModelFileError(f'{where}.{k} must be numbers')
@@ -126,7 +128,7 @@ def _validate(doc):
         if e['class'] is None and 'spec_changes' not in e and 'actuator_parameters' not in e:
             raise ModelFileError(f'model file: {w} has neither a class, spec_changes nor actuator_parameters')
         _num_map(e['parameters'], f'{w}.parameters')
-        _num_map(e['uncertainty'], f'{w}.uncertainty')
+        _num_map(e['uncertainty'], f'{w}.uncertainty', allow_null=True)
         for k in e.get('spec_changes', {}):
             if k not in SPEC_CHANGE_KEYS:
                 raise ModelFileError(f'model file: unknown key {w}.spec_changes.{k}')

@@ -27,7 +27,7 @@ SCENARIOS = ('closing', 'opening', 'cycle')
 
 PROFILE_TABLE: tuple[Param, ...] = (
     # ---- closing, zone A -> B (section 2.2.2), differential circuit on ----
-    Param('v_fast', float, 1.1, 'm/s', 'closing top speed |dq/dt| with the differential circuit on', 0.01, 3.0),
+    Param('v_fast', float, 1.25, 'm/s', 'closing top speed |dq/dt| with the differential circuit on', 0.01, 3.0),
     Param('t_acc', float, 0.3, 's', 'closing acceleration time 0 -> v_fast (cycloidal ramp in time)', 0.001, 5.0),
     Param('q_dec1', float, 0.75, 'm', 'crosshead position where the deceleration v_fast -> v_mp starts (tunable)', 0.0, 2.0),
     Param('v_mp', float, 0.66, 'm/s', 'mold-protection speed reference (zone B -> C), <= the zone limit', 0.01, 3.0),
@@ -36,15 +36,15 @@ PROFILE_TABLE: tuple[Param, ...] = (
           '(it also goes off when the deceleration to v_dk starts)', 0.0, 2.0),
     Param('q_dec2', float, 0.5, 'm', 'crosshead position where the deceleration v_mp -> v_dk starts (tunable)', 0.0, 2.0),
     Param('v_dk', float, 0.225, 'm/s', 'die-kiss entry speed reference, <= the die-kiss limit', 0.001, 3.0),
-    Param('t_dec2', float, 0.2, 's', 'deceleration time v_mp -> v_dk (cycloidal ramp in time)', 0.001, 5.0),
+    Param('t_dec2', float, 0.36, 's', 'deceleration time v_mp -> v_dk (cycloidal ramp in time)', 0.001, 5.0),
     # ---- clamping, zone C -> D ----
     Param('q_contact', float, 0.1751, 'm', 'crosshead position of die-kiss contact (mold halves touch); depends on the '
           'mold height set for the clamp force (M01/M02/M04/M05 at 100 %: 0.1751, M03 at 60 %: 0.1466)', 0.0, 2.0),
     Param('clamp_margin', float, 0.003, 'm', 'clamping starts when q <= q_contact + clamp_margin (or on a contact flag)',
           0.0, 0.1),
-    Param('v_clamp', float, 0.5, 'm/s', 'clamping speed that builds the clamp force', 0.001, 3.0),
-    Param('t_clamp_acc', float, 0.15, 's', 'acceleration time v_dk -> v_clamp (cycloidal ramp in time)', 0.001, 5.0),
-    Param('k_lock', float, 8.0, '1/s', 'lock approach: |v_ref| = min(v_clamp, k_lock (q - q_lock))', 0.01, 1000.0),
+    Param('v_clamp', float, 0.6, 'm/s', 'clamping speed that builds the clamp force', 0.001, 3.0),
+    Param('t_clamp_acc', float, 0.1, 's', 'acceleration time v_dk -> v_clamp (cycloidal ramp in time)', 0.001, 5.0),
+    Param('k_lock', float, 20.0, '1/s', 'lock approach: |v_ref| = min(v_clamp, k_lock (q - q_lock))', 0.01, 1000.0),
     Param('q_lock', float, 0.001, 'm', 'lock position (toggle just below stretched), final position when clamped',
           0.0, 0.1),
     Param('d_pos_lock', float, 0.003, 'm', 'last distance before q_lock positioned by the controller PI position loop '

@@ -113,7 +113,7 @@ class ProfileParams:
     loads the machine spec shipped with clamp_plant.
     """
 
-    v_fast: float = 1.1
+    v_fast: float = 1.25
     t_acc: float = 0.3
     q_dec1: float = 0.75
     v_mp: float = 0.66
@@ -121,12 +121,12 @@ class ProfileParams:
     q_diff_off: float = 0.45
     q_dec2: float = 0.5
     v_dk: float = 0.225
-    t_dec2: float = 0.2
+    t_dec2: float = 0.36
     q_contact: float = 0.1751
     clamp_margin: float = 0.003
-    v_clamp: float = 0.5
-    t_clamp_acc: float = 0.15
-    k_lock: float = 8.0
+    v_clamp: float = 0.6
+    t_clamp_acc: float = 0.1
+    k_lock: float = 20.0
     q_lock: float = 0.001
     d_pos_lock: float = 0.003
     t_hold: float = 1.0

@@ -1,0 +1,529 @@
+"""Library of candidate effects, one class per physical effect, each in the category of the CLI contract.
+
+A candidate has named parameters with bounds and an initial value, and belongs to one residual channel:
+
+- mechanics: `delta(prep, theta)` is the change of the inverse-dynamics cylinder force the effect causes
+  for the measured motion. With a generalized force Q_e on q the model force becomes
+  F_cyl = -(M a + 1/2 M' v^2 + friction - F_clamp j - Q_e) (eq. 4.2), so delta = Q_e for forces and
+  delta = -(dM a + 1/2 dM' v^2) for mass errors.
+- actuator: a stage of the actuator chain u -> deadband -> extra delay -> lag -> clip*gain(diff) -> + force
+  terms (see `actuator_force`).
+
+`fit(preps, channel, [(candidate, theta0), ...])` fits all parameters of the given effects jointly by
+scipy.optimize.least_squares with bounds (a problem linear in the parameters converges in one
+Gauss-Newton step, so linear candidates are solved exactly); the covariance is s^2 (J^T J)^-1 inflated by
+N / N_eff (residual autocorrelation, Bartlett), giving 95 % confidence intervals.
+`to_effect(theta, mold_mass_kg)` turns a fitted candidate into a clamp_plant effect dict for the model file.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, signal
+
+from .errors import FitError
+from .residuals import delayed, effective_sample_size
+
+V_EPS_MPS = 0.005
+
+
+class Candidate:
+    name = 'candidate'
+    grid: tuple = ()               # alternative start vectors for the last (new) effect of a fit
+    category = 'unexplained'
+    channel = 'mechanics'
+    stage = 0                      # actuator chain position
+    param_names: tuple = ()
+    units: tuple = ()
+    x0: tuple = ()
+    lower: tuple = ()
+    upper: tuple = ()
+
+    @property
+    def n_params(self):
+        return len(self.param_names)
+
+    def delta(self, prep, theta):
+        raise NotImplementedError
+
+    def params_dict(self, theta):
+        return {f'{n}': float(t) for n, t in zip(self.param_names, theta)}
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        """{'class', 'parameters'} for clamp_plant.effects.effect_from_dict, or {'spec_changes': ...}."""
+        return {'class': None, 'parameters': self.params_dict(theta)}
+
+
+# ------------------------------------------------------------------------------------------- mechanics
+class CoulombCrosshead(Candidate):
+    name = 'coulomb_crosshead'
+    category = 'coulomb_friction'
+    param_names = ('force_n',)
+    units = ('N',)
+    x0, lower, upper = (1.0e3,), (0.0,), (3.0e5,)
+
+    def delta(self, prep, theta):
+        return -theta[0] * np.tanh(prep.v_mps / V_EPS_MPS)
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'CoulombFriction', 'parameters': {'body': 'crosshead', 'force_n': float(theta[0]),
+                                                             'v_eps_mps': V_EPS_MPS}}
+
+
+class CoulombLsp(Candidate):
+    """Dry friction of the LSP (+ mold) on its guides, proportional to its weight: F = mu (m_lsp + m_mold) g."""
+
+    name = 'coulomb_lsp'
+    category = 'coulomb_friction'
+    param_names = ('friction_coefficient',)
+    units = ('1',)
+    x0, lower, upper = (0.01,), (0.0,), (1.0,)
+
+    def __init__(self, spec):
+        self.m_lsp = spec.bodies.lsp.mass_kg
+        self.g = spec.friction.g_mps2
+
+    def delta(self, prep, theta):
+        fc = theta[0] * (self.m_lsp + prep.mold_mass_kg) * self.g
+        j = prep.comps['j']
+        return -fc * j * np.tanh(j * prep.v_mps / V_EPS_MPS)
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        fc = float(theta[0]) * (self.m_lsp + mold_mass_kg) * self.g
+        return {'class': 'CoulombFriction', 'parameters': {'body': 'lsp', 'force_n': fc, 'v_eps_mps': V_EPS_MPS},
+                'weight_proportional': {'force_n': float(theta[0])}}
+
+
+class ViscousCrosshead(Candidate):
+    name = 'viscous_crosshead'
+    category = 'viscous_friction'
+    param_names = ('coefficient_ns_per_m',)
+    units = ('N s/m',)
+    x0, lower, upper = (0.0,), (-1.0e6,), (1.0e6,)
+
+    def delta(self, prep, theta):
+        return -theta[0] * prep.v_mps
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'ViscousFriction', 'parameters': {'body': 'crosshead', 'coefficient_ns_per_m': float(theta[0])}}
+
+
+class ViscousLsp(Candidate):
+    name = 'viscous_lsp'
+    category = 'viscous_friction'
+    param_names = ('coefficient_ns_per_m',)
+    units = ('N s/m',)
+    x0, lower, upper = (0.0,), (-1.0e6,), (1.0e6,)
+
+    def delta(self, prep, theta):
+        j = prep.comps['j']
+        return -theta[0] * j * j * prep.v_mps
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'ViscousFriction', 'parameters': {'body': 'lsp', 'coefficient_ns_per_m': float(theta[0])}}
+
+
+class StribeckCrosshead(Candidate):
+    name = 'stribeck_crosshead'
+    category = 'stribeck_friction'
+    param_names = ('coulomb_n', 'static_n', 'stribeck_velocity_mps')
+    units = ('N', 'N', 'm/s')
+    x0, lower, upper = (1.0e3, 2.0e3, 0.05), (0.0, 0.0, 0.002), (3.0e5, 6.0e5, 0.5)
+
+    def delta(self, prep, theta):
+        fc, fs, vs = theta
+        v = prep.v_mps
+        return -(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.tanh(v / V_EPS_MPS)
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'StribeckFriction', 'parameters': {
+            'body': 'crosshead', 'coulomb_n': float(theta[0]), 'static_n': float(theta[1]),
+            'stribeck_velocity_mps': float(theta[2]), 'v_eps_mps': V_EPS_MPS}}
+
+
+class PositionFriction(Candidate):
+    """Viscous crosshead friction whose coefficient is piecewise linear along the stroke (5 knots)."""
+
+    name = 'position_friction'
+    category = 'position_dependent_friction'
+    knots_m = (0.0, 0.4, 0.8, 1.2, 1.62)
+
+    def __init__(self):
+        self.param_names = tuple(f'c_at_{k:.2f}_m' for k in self.knots_m)
+        self.units = ('N s/m',) * len(self.knots_m)
+        self.x0 = (0.0,) * len(self.knots_m)
+        self.lower = (-1.0e6,) * len(self.knots_m)
+        self.upper = (1.0e6,) * len(self.knots_m)
+
+    def hats(self, q):
+        k = np.asarray(self.knots_m)
+        out = []
+        for i in range(k.size):
+            e = np.zeros(k.size)
+            e[i] = 1.0
+            out.append(np.interp(q, k, e))
+        return np.array(out)
+
+    def delta(self, prep, theta):
+        return -(np.asarray(theta) @ self.hats(prep.q_m)) * prep.v_mps
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'PositionDependentFriction', 'parameters': {
+            'positions_m': list(self.knots_m), 'coefficients_ns_per_m': [float(t) for t in theta]}}
+
+
+class MassErrorCandidate(Candidate):
+    name = 'mass_error'
+    category = 'mass_error'
+    param_names = ('crosshead_kg', 'lsp_kg')
+    units = ('kg', 'kg')
+    x0, lower, upper = (0.0, 0.0), (-3000.0, -14000.0), (20000.0, 40000.0)
+
+    def delta(self, prep, theta):
+        j, dj = prep.comps['j'], prep.comps['dj_per_m']
+        v, a = prep.v_mps, prep.a_mps2
+        # dM = dm_chd + dm_lsp j^2, dM' = 2 dm_lsp j j'
+        return -(theta[0] * a + theta[1] * (j * j * a + j * dj * v * v))
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'MassError', 'parameters': {'crosshead_kg': float(theta[0]), 'lsp_kg': float(theta[1])}}
+
+
+def _contact_force(contact, x_lsp, v_lsp, a=None, b=None, x_c=None):
+    """clamp_plant's ClampContact.force over arrays, for a copy of `contact` with a, b, x_c replaced
+    (the plant's own contact law, so a change there is followed here)."""
+    c = copy.copy(contact)
+    if a is not None:
+        c.a = a
+    if b is not None:
+        c.b = b
+    if x_c is not None:
+        c.contact_position_m = x_c
+    out = np.zeros(np.shape(x_lsp))
+    idx = np.flatnonzero(np.asarray(x_lsp) < c.contact_position_m)
+    for i in idx:
+        out.flat[i] = c.force(float(x_lsp.flat[i]), float(v_lsp.flat[i]))
+    return out
+
+
+class StiffnessError(Candidate):
+    """Scale of the frame/toggle (linear) stiffness and of the die-kiss stiffness K (eq. 2.4), with the mold
+    height re-adjusted so that the static clamp force at the lock position stays at the set point."""
+
+    name = 'stiffness_error'
+    category = 'stiffness_error'
+    param_names = ('linear_stiffness_scale', 'die_kiss_stiffness_scale')
+    units = ('1', '1')
+    x0, lower, upper = (1.0, 1.0), (0.05, 0.05), (20.0, 1000.0)
+
+    def contact(self, prep, s_lin, s_dk):
+        c = prep.inverse.contact
+        a = c.a / (s_dk * s_dk)
+        b = c.b / s_lin
+        f_set = c.clamp_force_setpoint_n
+        x_lock = c.contact_position_m - c.interference(f_set)
+        x_c = x_lock + b * f_set + a * f_set * f_set
+        j = prep.comps['j']
+        return _contact_force(c, prep.comps['x_lsp_m'], j * prep.v_mps, a, b, x_c)
+
+    def delta(self, prep, theta):
+        f_new = self.contact(prep, theta[0], theta[1])
+        return (f_new - prep.comps['clamp_force_n']) * prep.comps['j']
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        c = spec.compliance
+        return {'class': None, 'spec_changes': {
+            'compliance.die_kiss_stiffness': c.die_kiss_stiffness * float(theta[1]),
+            'compliance.linear_stiffness_scale': float(theta[0])}, 'parameters': self.params_dict(theta)}
+
+
+class ContactOffset(Candidate):
+    """Clearance/backlash in the clamp chain (APL adjustment, App. A): the contact starts `offset_m` later
+    in x_lsp than the mold height adjustment assumes (no re-adjustment)."""
+
+    name = 'contact_offset'
+    category = 'clearance_backlash'
+    param_names = ('offset_m',)
+    units = ('m',)
+    x0, lower, upper = (0.0,), (-0.01, ), (0.01,)
+
+    def delta(self, prep, theta):
+        c = prep.inverse.contact
+        j = prep.comps['j']
+        f_new = _contact_force(c, prep.comps['x_lsp_m'] + theta[0], j * prep.v_mps)
+        return (f_new - prep.comps['clamp_force_n']) * j
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': None, 'spec_changes': {'contact_offset_m': float(theta[0])},
+                'parameters': self.params_dict(theta)}
+
+
+# -------------------------------------------------------------------------------------------- actuator
+class ActuatorCandidate(Candidate):
+    channel = 'actuator'
+
+    def command(self, prep, u, theta):          # stage < 3: transform the command
+        return u
+
+    def gain_scale(self, prep, theta):          # stage 3
+        return 1.0
+
+    def force_term(self, prep, u_eff, theta):   # stage 4
+        return 0.0
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        """Candidates without a clamp_plant effect class become actuator parameters (HydraulicActuator)."""
+        return {'class': None, 'actuator_parameters': {self.name: self.params_dict(theta)},
+                'parameters': self.params_dict(theta)}
+
+
+class TransportDelayCandidate(ActuatorCandidate):
+    name = 'transport_delay'
+    category = 'transport_delay'
+    stage = 1
+    param_names = ('delay_s',)
+    units = ('s',)
+    x0, lower, upper = (0.005,), (0.0,), (0.15,)
+    grid = tuple((d,) for d in np.arange(0.0, 0.1001, 0.004))
+
+    def command(self, prep, u, theta):
+        d = theta[0] * prep.fs_hz
+        k = np.arange(u.size, dtype=float)
+        return np.interp(k - d, k, u)
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'TransportDelay', 'parameters': {'delay_steps': int(round(theta[0] * 1000.0))}}
+
+
+class ValveDeadbandCandidate(ActuatorCandidate):
+    name = 'valve_deadband'
+    category = 'valve_deadband'
+    stage = 0
+    param_names = ('deadband_v',)
+    units = ('V',)
+    x0, lower, upper = (0.2,), (0.0,), (4.0,)
+    grid = tuple((d,) for d in (0.05, 0.2, 0.5, 1.0, 1.5, 2.5))
+
+    def command(self, prep, u, theta):
+        db = theta[0]
+        a = np.abs(u)
+        return np.where(a <= db, 0.0, np.sign(u) * (a - db) * 10.0 / (10.0 - db))
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'ValveDeadband', 'parameters': {'deadband_v': float(theta[0])}}
+
+
+class ActuatorLagCandidate(ActuatorCandidate):
+    name = 'actuator_lag'
+    category = 'actuator_lag'
+    stage = 2
+    param_names = ('tau_s',)
+    units = ('s',)
+    x0, lower, upper = (0.01,), (1e-4,), (0.5,)
+    grid = tuple((d,) for d in (0.002, 0.005, 0.01, 0.02, 0.05, 0.1))
+
+    def command(self, prep, u, theta):
+        alpha = math.exp(-1.0 / (prep.fs_hz * theta[0]))
+        y, _ = signal.lfilter([1.0 - alpha], [1.0, -alpha], u, zi=[alpha * u[0]])
+        return y
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'ActuatorLag', 'parameters': {'tau_s': float(theta[0])}}
+
+
+class DifferentialGainCandidate(ActuatorCandidate):
+    name = 'differential_gain'
+    category = 'differential_circuit_gain'
+    stage = 3
+    param_names = ('scale',)
+    units = ('1',)
+    x0, lower, upper = (1.0,), (0.1,), (3.0,)
+
+    def gain_scale(self, prep, theta):
+        return np.where(delayed(prep.differential_on, prep.command_delay), theta[0], 1.0)
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'DifferentialGainError', 'parameters': {'scale': float(theta[0])}}
+
+
+class ValvePressureFlowCandidate(ActuatorCandidate):
+    """Orifice pressure drop (Q = K u sqrt(dp)): the force the valve can deliver falls with the flow the
+    motion demands, dF = -k v|v| / u_eff^2 (sign: against the motion), u_eff >= 0.5 V."""
+
+    name = 'valve_pressure_flow'
+    category = 'valve_pressure_flow'
+    stage = 4
+    param_names = ('k_n_v2_s2_per_m2',)
+    units = ('N V^2 s^2/m^2',)
+    x0, lower, upper = (0.0,), (0.0,), (1.0e8,)
+
+    def force_term(self, prep, u_eff, theta):
+        ue = np.maximum(np.abs(u_eff), 0.5)
+        return theta[0] * prep.v_mps * np.abs(prep.v_mps) / (ue * ue)
+
+
+class PumpFlowLimitCandidate(ActuatorCandidate):
+    """Pump flow limit: when the flow A_eff |v| exceeds Q_max the pressure collapses, the force falls by
+    k (A_eff |v| - Q_max) against the motion."""
+
+    name = 'pump_flow_limit'
+    category = 'pump_flow_limit'
+    stage = 4
+    param_names = ('max_flow_m3s', 'k_n_s_per_m3')
+    units = ('m^3/s', 'N s/m^3')
+    x0, lower, upper = (0.015, 0.0), (0.001, 0.0), (0.05, 1.0e9)
+    grid = tuple((qm, k) for qm in (0.003, 0.006, 0.01, 0.015, 0.02) for k in (1e6, 1e7))
+
+    def __init__(self, spec):
+        self.a_a = spec.cylinder.area_a_m2
+        self.a_b = spec.cylinder.area_b_m2
+
+    def force_term(self, prep, u_eff, theta):
+        dif = delayed(prep.differential_on, prep.command_delay)
+        area = np.where(dif, self.a_a - self.a_b, self.a_a)
+        flow = area * np.abs(prep.v_mps)
+        return theta[1] * np.maximum(flow - theta[0], 0.0) * np.sign(prep.v_mps)
+
+
+class HydraulicComplianceCandidate(ActuatorCandidate):
+    """Oil compliance: the force follows the command with a first-order lag whose time constant grows with
+    the oil volume of chamber A, tau = c V_A(q), V_A = A_A (q_end - q) + V_0 (V_0 = 10 % of full)."""
+
+    name = 'hydraulic_compliance'
+    category = 'hydraulic_compliance'
+    stage = 2
+    param_names = ('tau_per_m3_s',)
+    units = ('s/m^3',)
+    x0, lower, upper = (0.2,), (1e-3,), (20.0,)
+
+    def __init__(self, spec):
+        self.a_a = spec.cylinder.area_a_m2
+        self.q_end = spec.cylinder.stroke_m
+
+    def command(self, prep, u, theta):
+        vol = self.a_a * (self.q_end - prep.q_m) + 0.1 * self.a_a * self.q_end
+        tau = np.maximum(theta[0] * vol, 1e-4)
+        alpha = np.exp(-1.0 / (prep.fs_hz * tau))
+        y = np.empty_like(u)
+        s = float(u[0])
+        for k in range(u.size):
+            s = alpha[k] * s + (1.0 - alpha[k]) * u[k]
+            y[k] = s
+        return y
+
+
+def library(spec):
+    """All candidates (fresh instances)."""
+    return [CoulombCrosshead(), CoulombLsp(spec), ViscousCrosshead(), ViscousLsp(), StribeckCrosshead(),
+            PositionFriction(), MassErrorCandidate(), StiffnessError(), ContactOffset(),
+            TransportDelayCandidate(), ValveDeadbandCandidate(), ActuatorLagCandidate(),
+            DifferentialGainCandidate(), ValvePressureFlowCandidate(), PumpFlowLimitCandidate(spec),
+            HydraulicComplianceCandidate(spec)]
+
+
+# ---------------------------------------------------------------------------------------- model eval
+def actuator_force(prep, spec, effects):
+    """Thesis actuator (Table 2-2) with the actuator-channel effects applied in chain order."""
+    cyl = spec.cylinder
+    u = delayed(prep.valve_v, prep.command_delay).astype(float)
+    effects = sorted(effects, key=lambda e: e[0].stage)
+    for c, th in effects:
+        if c.stage < 3:
+            u = c.command(prep, u, th)
+    gain = np.where(delayed(prep.differential_on, prep.command_delay), cyl.gain_differential_n_per_v,
+                    cyl.gain_n_per_v)
+    for c, th in effects:
+        if c.stage == 3:
+            gain = gain * c.gain_scale(prep, th)
+    u_c = np.clip(u, -cyl.input_limit_v, cyl.input_limit_v)
+    f = u_c * gain
+    for c, th in effects:
+        if c.stage == 4:
+            f = f + c.force_term(prep, u_c, th)
+    return prep.smooth(f)          # the same zero-phase smoothing as the measured force
+
+
+def model_force(prep, spec, channel, effects):
+    if channel == 'mechanics':
+        f = prep.force_model_n.copy()
+        for c, th in effects:
+            f = f + c.delta(prep, th)
+        return f
+    return actuator_force(prep, spec, effects)
+
+
+@dataclass
+class FitResult:
+    thetas: list              # per effect, np.ndarray
+    stderr: list              # per effect, np.ndarray
+    cost: float
+    n_samples: int
+    n_eff: float
+
+
+def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) -> FitResult:
+    """Joint bounded least squares of all parameters of `effects` [(candidate, theta0)] on `preps`."""
+    if not effects:
+        raise FitError('fit needs at least one effect')
+    cands = [c for c, _ in effects]
+    sizes = [c.n_params for c in cands]
+    x0 = np.concatenate([np.asarray(t, dtype=float) for _, t in effects])
+    lo = np.concatenate([np.asarray(c.lower, dtype=float) for c in cands])
+    hi = np.concatenate([np.asarray(c.upper, dtype=float) for c in cands])
+    x0 = np.clip(x0, lo, hi)
+    span = hi - lo
+    x0 = np.where(x0 <= lo, lo + 1e-6 * span, np.where(x0 >= hi, hi - 1e-6 * span, x0))
+    scale = np.maximum(np.abs(x0), 1e-3 * span)
+    sel = [np.flatnonzero(p.mask)[::decimation] for p in preps]
+    n = sum(s.size for s in sel)
+    if n < 10 * x0.size:
+        raise FitError(f'only {n} samples for {x0.size} parameters')
+
+    def split(x):
+        out, k = [], 0
+        for s in sizes:
+            out.append(x[k:k + s])
+            k += s
+        return out
+
+    def resid(x):
+        th = split(x)
+        parts = []
+        for p, s in zip(preps, sel):
+            f = model_force(p, spec, channel, list(zip(cands, th)))
+            parts.append((p.force_n - f)[s])
+        return np.concatenate(parts) * 1e-3        # kN: better conditioned
+
+    last = cands[-1]
+    if last.grid:                  # multi-start over the new effect's grid (non-convex: delay, deadband, ...)
+        k0 = x0.size - last.n_params
+        best = (float(np.sum(resid(x0) ** 2)), x0)
+        for g in last.grid:
+            xg = x0.copy()
+            xg[k0:] = np.clip(np.asarray(g, dtype=float), lo[k0:], hi[k0:])
+            cost = float(np.sum(resid(xg) ** 2))
+            if cost < best[0]:
+                best = (cost, xg)
+        x0 = best[1]
+        scale = np.maximum(np.abs(x0), 1e-3 * span)
+    res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, method='trf',
+                                 max_nfev=max_nfev * x0.size, diff_step=1e-4)
+    r = res.fun
+    dof = max(1, r.size - x0.size)
+    s2 = float(r @ r) / dof
+    n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
+    infl = r.size / max(n_eff, 1.0)
+    J = res.jac
+    try:
+        jtj = J.T @ J
+        cov = np.linalg.pinv(jtj) * s2 * infl
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        # a parameter the data do not determine (zero Jacobian column, e.g. at a bound) has no finite CI
+        weak = np.diag(jtj) <= 1e-12 * max(float(np.max(np.diag(jtj))), 1e-300)
+        se[weak] = np.inf
+    except np.linalg.LinAlgError:
+        se = np.full(x0.size, np.nan)
+    return FitResult(split(res.x), split(se), float(r @ r) * 1e6, int(r.size), float(n_eff))
