@@ -1,0 +1,93 @@
+"""Flatten messages (rosbags dataclasses or rclpy messages, same attribute names) to named numbers.
+
+Used for CSV export, bag comparison and the lockstep tick bookkeeping. See topic_table for the
+Float64MultiArray layout convention.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+from .topic_table import CLOCK, FLOAT64_ARRAY, JOINT_STATE, STRING, TICK_FIELD
+
+NS_PER_TICK = 1_000_000  # T = 1 ms (DESIGN.md, the tick schedule)
+
+
+def array_labels(msg: Any, fields: Sequence[str] | None = None) -> list[str]:
+    """Column names of a Float64MultiArray's data (see topic_table for the convention)."""
+    count = len(msg.data)
+    dims = list(msg.layout.dim)
+    if fields and len(fields) == count:
+        return list(fields)
+    if fields and len(fields) < count and not dims:   # the table's fields are a required prefix
+        return list(fields) + [f'data_{i}' for i in range(len(fields), count)]
+    if len(dims) == 1 and ',' in dims[0].label:
+        labels = [s.strip() for s in dims[0].label.split(',')]
+        if len(labels) == count:
+            return labels
+    if dims and len(dims) == count and all(int(d.size) == 1 for d in dims):
+        return [d.label or f'data_{i}' for i, d in enumerate(dims)]
+    return [f'data_{i}' for i in range(count)]
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _walk(prefix: str, value: Any, out: dict[str, float]) -> None:
+    if isinstance(value, bool):
+        out[prefix] = float(value)
+    elif isinstance(value, (int, float)):
+        out[prefix] = float(value)
+    elif isinstance(value, str):
+        return
+    elif hasattr(value, '__dataclass_fields__') or hasattr(value, 'get_fields_and_field_types'):
+        names = (list(value.__dataclass_fields__) if hasattr(value, '__dataclass_fields__')
+                 else list(value.get_fields_and_field_types()))
+        for name in names:
+            if name.startswith('__'):
+                continue
+            _walk(f'{prefix}/{name}' if prefix else name, getattr(value, name), out)
+    else:
+        try:
+            items = list(value)
+        except TypeError:
+            return
+        for i, item in enumerate(items):
+            _walk(f'{prefix}/{i}', item, out)
+
+
+def flatten(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> dict[str, float]:
+    """Named numeric values of one message (strings are left out)."""
+    if msg_type == FLOAT64_ARRAY:
+        return {label: float(v) for label, v in zip(array_labels(msg, fields), msg.data)}
+    if msg_type == CLOCK:
+        return {'clock_ns': float(_stamp_ns(msg.clock))}
+    if msg_type == JOINT_STATE:
+        out = {'stamp_ns': float(_stamp_ns(msg.header.stamp))}
+        for attr in ('position', 'velocity', 'effort'):
+            values = list(getattr(msg, attr))
+            for i, value in enumerate(values):
+                name = msg.name[i] if i < len(msg.name) else str(i)
+                out[f'{name}/{attr}'] = float(value)
+        return out
+    if msg_type == STRING:
+        return {}
+    out: dict[str, float] = {}
+    _walk('', msg, out)
+    return out
+
+
+def tick_of(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> int | None:
+    """The tick number k a message belongs to (DESIGN.md Graph protocol), or None."""
+    if msg_type == FLOAT64_ARRAY:
+        labels = array_labels(msg, fields)
+        if TICK_FIELD in labels:
+            value = float(msg.data[labels.index(TICK_FIELD)])
+            return int(round(value)) if math.isfinite(value) else None
+        return None
+    if msg_type == CLOCK:
+        return int(round(_stamp_ns(msg.clock) / NS_PER_TICK))
+    if msg_type == JOINT_STATE:
+        return int(round(_stamp_ns(msg.header.stamp) / NS_PER_TICK))
+    return None

@@ -1,0 +1,87 @@
+"""A graph run's bag as the lead's RunResult (clamp_harness.loop), so one run summary serves both."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from .bags import read_bag
+from .topic_table import FLOAT64_ARRAY, JOINT_STATE, STRING
+
+
+def recording_from_bag(bag: str | Path):
+    """loop.Recording with the payload shapes of the in-process loop (lists, JointState triples, dicts)."""
+    from .bags import bag_types  # noqa: PLC0415
+    from .loop import Recording  # noqa: PLC0415
+    types = bag_types(bag)
+    rec = Recording()
+    for topic, (stamps, msgs) in read_bag(bag).items():
+        kind = types[topic]
+        for stamp, msg in zip(stamps.tolist(), msgs):
+            if kind == FLOAT64_ARRAY:
+                payload: Any = [float(v) for v in msg.data]
+            elif kind == JOINT_STATE:
+                payload = ([float(v) for v in msg.position], [float(v) for v in msg.velocity],
+                           [float(v) for v in msg.effort])
+            elif kind == STRING:
+                try:
+                    payload = json.loads(msg.data)
+                except json.JSONDecodeError:
+                    payload = msg.data
+            else:
+                continue
+            rec.add(topic, int(stamp), payload)
+    return rec
+
+
+def summary_from_bag(bag: str | Path, scenario: str, values: dict) -> dict:
+    """The contract's run summary of a recorded graph run."""
+    from .loop import RunResult  # noqa: PLC0415
+    from .summary import run_summary  # noqa: PLC0415
+    rec = recording_from_bag(bag)
+    ticks = len(rec.rows.get('/clock', []))
+    return run_summary(RunResult(scenario, values, rec, ticks))
+
+
+def bag_from_recording(recording, bag: str | Path, run_config: dict | None = None,
+                       machine: dict | None = None) -> dict:
+    """Write an in-process loop.Recording as a bag with the graph's topics and message layouts.
+
+    Float64MultiArray payloads get an empty layout (as the nodes publish them), /plant/state a
+    JointState (names from the topic table, header stamp = the row stamp), /clock a Clock,
+    String topics the JSON of the payload. Returns {bag, messages}.
+    """
+    from .bags import BagRecorder, typestore  # noqa: PLC0415
+    from .topic_table import CLOCK, project_topics  # noqa: PLC0415
+    specs = {t.name: t for t in project_topics()}
+    types = typestore().types
+    count = 0
+    with BagRecorder(bag, topics=list(specs.values()), run_config=run_config, machine=machine) as rec:
+        rows = sorted(((stamp, topic, payload) for topic, items in recording.rows.items()
+                       for stamp, payload in items), key=lambda r: r[0])
+        for stamp, topic, payload in rows:
+            spec = specs.get(topic)
+            if spec is None:
+                continue
+            time_msg = types['builtin_interfaces/msg/Time'](sec=stamp // 10**9, nanosec=stamp % 10**9)
+            if spec.msg_type == FLOAT64_ARRAY:
+                layout = types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0)
+                import numpy as np  # noqa: PLC0415
+                msg = types[FLOAT64_ARRAY](layout=layout, data=np.asarray(payload, dtype=np.float64))
+            elif spec.msg_type == JOINT_STATE:
+                import numpy as np  # noqa: PLC0415
+                header = types['std_msgs/msg/Header'](stamp=time_msg, frame_id='')
+                position, velocity, effort = payload
+                msg = types[JOINT_STATE](header=header, name=list(spec.fields or ()),
+                                         position=np.asarray(position, dtype=np.float64),
+                                         velocity=np.asarray(velocity, dtype=np.float64),
+                                         effort=np.asarray(effort, dtype=np.float64))
+            elif spec.msg_type == CLOCK:
+                msg = types[CLOCK](clock=time_msg)
+            elif spec.msg_type == STRING:
+                msg = types[STRING](data=payload if isinstance(payload, str) else json.dumps(payload))
+            else:
+                continue
+            rec.write(topic, stamp, msg)
+            count += 1
+    return {'bag': str(bag), 'messages': count}

@@ -1,0 +1,610 @@
+"""Run the node graph, one OS process per node, with the harness as clock master and recorder.
+
+Graph protocol (DESIGN.md): in lockstep the harness publishes /clock = k ms, waits until every node
+has published its tick-k answers (NodeSpec.answers; the `tick` field of the Float64MultiArray layout
+in clamp_io.topics) and only then publishes k+1. A node that does not answer within
+`tick_timeout_s` (1 s wall) or whose process exits is named, the others are stopped and the run
+fails (RunFailed, exit 1); the bag is closed and readable in every case. SIGINT/SIGTERM to the
+harness stop every child (process groups), finalize the bag and raise Interrupted (exit 1).
+
+Each run uses one ROS_DOMAIN_ID (1..100) derived from the harness PID and reserved with a lock file
+so that parallel runs do not see each other; discovery is restricted to localhost.
+"""
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import yaml
+
+from .bags import BagRecorder
+from .errors import ConfigError, Interrupted, RunFailed
+from .fields import NS_PER_TICK, array_labels, tick_of
+from .timing import lockstep_timing, realtime_timing
+from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, TIMING_TOPIC, TopicSpec, project_topics
+
+MODES = ('lockstep', 'realtime')
+DOMAIN_LOCK_DIR = Path('/tmp')
+_PR_SET_PDEATHSIG = 1
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node process: ROS node name, argv before --ros-args, per-tick answers, subscriptions.
+
+    On /clock k the harness waits for a message with tick >= k + answer_offsets.get(topic, 0) on every
+    topic of `answers` (the plant answers /clock k with /plant/analog tick k+1 = y(t_{k+1})).
+    """
+
+    name: str
+    command: tuple[str, ...]
+    answers: tuple[str, ...]
+    listens: tuple[str, ...] = (CLOCK_TOPIC,)
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    answer_offsets: Mapping[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.name.isidentifier():
+            raise ConfigError(f'node name {self.name!r} is not a valid ROS node name')
+        if not self.command:
+            raise ConfigError(f'node {self.name}: empty command')
+
+
+def module_node(name: str, module: str, answers: Sequence[str], listens: Sequence[str] = (CLOCK_TOPIC,),
+                parameters: Mapping[str, Any] | None = None,
+                answer_offsets: Mapping[str, int] | None = None) -> NodeSpec:
+    """A node started as `python -m <module>` with the harness's interpreter."""
+    return NodeSpec(name, (sys.executable, '-m', module), tuple(answers), tuple(listens),
+                    dict(parameters or {}), dict(answer_offsets or {}))
+
+
+def with_parameters(spec: NodeSpec, parameters: Mapping[str, Any]) -> NodeSpec:
+    """The same node with (more) parameters."""
+    return replace(spec, parameters={**dict(spec.parameters), **dict(parameters)})
+
+
+# The real nodes of the project (package node modules expose main() and run it under __main__).
+# io_rack: /io/measurement is recorded but not awaited (fault injection may drop a telegram).
+# plant: /plant/analog tick k is y(t_k): the sample y(t_0) goes out on /clock 0, the answer to
+# /clock k (after integrating V_k) is tick k+1.
+NODE_TABLE: tuple[NodeSpec, ...] = (
+    module_node('io_rack', 'clamp_io.node', ('/io/valve',),
+                (CLOCK_TOPIC, '/plant/analog', '/controller/command')),
+    module_node('plant', 'clamp_plant.node', ('/plant/analog',), (CLOCK_TOPIC, '/io/valve'),
+                answer_offsets={'/plant/analog': 1}),
+    module_node('reference', 'clamp_reference.node', ('/reference/setpoint',),
+                (CLOCK_TOPIC, '/io/measurement')),
+    module_node('controller', 'clamp_controller.node', ('/controller/command',),
+                (CLOCK_TOPIC, '/io/measurement', '/reference/setpoint')),
+)
+
+
+@dataclass
+class LaunchConfig:
+    """Everything one graph run needs."""
+
+    bag: Path
+    mode: str = 'lockstep'
+    nodes: Sequence[NodeSpec] = NODE_TABLE
+    topics: Sequence[TopicSpec] | None = None          # recorded topics (default: project table)
+    max_ticks: int = 10_000
+    stop_topic: str | None = '/reference/setpoint'     # the run ends after the tick where
+    stop_field: str | None = 'done'                    # stop_topic's stop_field >= 0.5
+    run_config: Mapping[str, Any] = field(default_factory=dict)
+    machine: Mapping[str, Any] = field(default_factory=dict)
+    tick_timeout_s: float = 1.0
+    discovery_timeout_s: float = 30.0
+    settle_s: float = 0.3
+    startup_s: float = 5.0                             # real time: epoch = launch + startup_s
+    clock_driver: Callable[[int], Sequence[tuple[str, Any]]] | None = None  # play: extra msgs per tick
+    publish_topics: Sequence[str] = ()                 # topics the clock_driver publishes
+    domain_id: int | None = None                       # None: reserve a free one (1..100) for the run
+    pace_s: float = 0.0                                # lockstep: at least this wall time per tick
+    log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
+
+    def __post_init__(self) -> None:
+        self.bag = Path(self.bag)
+        if self.mode not in MODES:
+            raise ConfigError(f'--mode must be one of {", ".join(MODES)}, not {self.mode!r}')
+        if self.max_ticks <= 0:
+            raise ConfigError(f'max_ticks must be positive, got {self.max_ticks}')
+        names = [n.name for n in self.nodes]
+        if len(set(names)) != len(names):
+            raise ConfigError(f'node names must be unique: {names}')
+
+
+@dataclass
+class LaunchResult:
+    bag: str
+    mode: str
+    ticks: int
+    timing: dict[str, Any]
+    messages: dict[str, int]
+    domain_id: int
+    stopped_by: str
+
+
+# ------------------------------------------------------------------------------------ domain ids
+@contextmanager
+def reserved_domain_id(preferred: int | None = None) -> Iterator[int]:
+    """A ROS_DOMAIN_ID in 1..100 (from the PID) held by an flock for the duration of the run.
+
+    `preferred` (e.g. the domain of a graph that runs already) is used as is, without a lock.
+    """
+    if preferred is not None:
+        yield int(preferred)
+        return
+    start = os.getpid() % 100 + 1
+    for offset in range(100):
+        candidate = (start - 1 + offset) % 100 + 1
+        path = DOMAIN_LOCK_DIR / f'clamp_ros_domain_{candidate}.lock'
+        handle = path.open('a')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield candidate
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise RunFailed('no free ROS_DOMAIN_ID in 1..100 (100 clamp runs in parallel?)')
+
+
+def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    env = dict(os.environ if base is None else base)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1')
+    # ROS_LOCALHOST_ONLY is deprecated in Jazzy (a warning per process) and superseded by the
+    # discovery range above; set it only for older distributions.
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+@contextmanager
+def _harness_environment(env: Mapping[str, str]) -> Iterator[None]:
+    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS')
+    saved = {k: os.environ.get(k) for k in keys}
+    try:
+        for key in keys:
+            if key in env:
+                os.environ[key] = env[key]
+            else:
+                os.environ.pop(key, None)
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+# ------------------------------------------------------------------------------------- processes
+def _die_with_parent() -> None:
+    """preexec: the child gets SIGTERM if the harness dies (no orphans even after SIGKILL)."""
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+class NodeProcess:
+    """One child process in its own process group, output to a log file."""
+
+    def __init__(self, spec: NodeSpec, argv: list[str], env: Mapping[str, str], log_path: Path) -> None:
+        self.spec = spec
+        self.log_path = log_path
+        self._log = log_path.open('wb')
+        self.popen = subprocess.Popen(argv, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, start_new_session=True,
+                                      preexec_fn=_die_with_parent)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def poll(self) -> int | None:
+        return self.popen.poll()
+
+    def describe_exit(self) -> str:
+        code = self.popen.returncode
+        if code is None:
+            return 'running'
+        if code < 0:
+            return f'killed by {signal.Signals(-code).name}'
+        return f'exited with code {code}'
+
+    def tail(self, lines: int = 8) -> str:
+        try:
+            text = self.log_path.read_text(errors='replace').rstrip().splitlines()
+        except OSError:
+            return ''
+        return '\n'.join(text[-lines:])
+
+    def stop(self, grace_s: float = 3.0) -> None:
+        """SIGINT to the process group, SIGKILL after grace_s; always reaps."""
+        if self.popen.poll() is None:
+            try:
+                os.killpg(self.popen.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                self.popen.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                pass
+        try:  # also members of the group that outlived the leader
+            os.killpg(self.popen.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            self.popen.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            pass
+        self._log.close()
+
+
+def node_argv(spec: NodeSpec, params_file: Path, sim_time: bool) -> list[str]:
+    return [*spec.command, '--ros-args', '-p', f'use_sim_time:={"true" if sim_time else "false"}',
+            '--params-file', str(params_file), '-r', f'__node:={spec.name}']
+
+
+def write_params_file(path: Path, nodes: Sequence[NodeSpec], common: Mapping[str, Any]) -> None:
+    """One ROS 2 parameter file with a section per node (node parameters + common ones)."""
+    doc = {f'/{n.name}': {'ros__parameters': {**common, **dict(n.parameters)}} for n in nodes}
+    path.write_text(yaml.safe_dump(doc, sort_keys=True))
+
+
+# ---------------------------------------------------------------------------------- signal guard
+class _SignalGuard:
+    """Turns SIGINT/SIGTERM into a flag checked by the loop (main thread only)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._saved: dict[int, Any] = {}
+
+    def __enter__(self) -> '_SignalGuard':
+        import threading  # noqa: PLC0415
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._saved[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        self.received = signum
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+
+    def check(self) -> None:
+        if self.received is not None:
+            raise Interrupted(f'harness received {signal.Signals(self.received).name}: run stopped')
+
+
+# ------------------------------------------------------------------------------------ the master
+def _msg_class(msg_type: str):
+    import importlib  # noqa: PLC0415
+    pkg, _, name = msg_type.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def _rclpy_qos(spec: TopicSpec):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(spec.depth, 100),
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+def make_executor(context):
+    """rclpy's C++ EventsExecutor when available (several times less overhead per callback)."""
+    try:
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
+class ClockMaster:
+    """The harness node: /clock publisher, recorder subscriptions, per-tick answer bookkeeping."""
+
+    def __init__(self, context, topics: Sequence[TopicSpec], recorder: BagRecorder, nodes: Sequence[NodeSpec],
+                 mode: str, stop_topic: str | None, stop_field: str | None,
+                 publish_topics: Sequence[str] = ()) -> None:
+        import rclpy  # noqa: PLC0415
+        from rclpy.serialization import serialize_message  # noqa: PLC0415
+        from rosgraph_msgs.msg import Clock  # noqa: PLC0415
+        self._serialize = serialize_message
+        self._clock_cls = Clock
+        self.node = rclpy.create_node('clamp_harness', context=context,
+                                      start_parameter_services=False, enable_rosout=False)
+        self.executor = make_executor(context)
+        self.executor.add_node(self.node)
+        self.recorder = recorder
+        self.mode = mode
+        self.current_tick = -1
+        self.epoch_ns = 0
+        self.stop_topic, self.stop_field = stop_topic, stop_field
+        self.stop_requested_tick: int | None = None
+        self._owner = {t: n.name for n in nodes for t in n.answers}
+        self._offset = {t: int(n.answer_offsets.get(t, 0)) for n in nodes for t in n.answers}
+        self.seen: dict[str, int] = {}
+        self.pending: set[str] = set()
+        self.answered_at: dict[int, float] = {}
+        self.timing_ticks: list[int] = []
+        self.timing_lateness: list[float] = []
+        self.receive_offsets_s: list[float] = []
+        self.specs = {t.name: t for t in topics}
+        self.publishers: dict[str, Any] = {}
+        clock_spec = self.specs.get(CLOCK_TOPIC, TopicSpec(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
+        self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
+        for name in publish_topics:
+            self.publisher(self.specs[name])
+        self.subscriptions = {}
+        for spec in topics:
+            if spec.name in (CLOCK_TOPIC, '/run/config'):
+                continue
+            self.subscriptions[spec.name] = self.node.create_subscription(
+                _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec))
+
+    def _callback(self, spec: TopicSpec):
+        def on_message(msg: Any) -> None:
+            now_ns = time.time_ns()
+            tick = tick_of(spec.msg_type, msg, spec.fields)
+            if self.mode == 'lockstep':
+                stamp = (tick if tick is not None else max(self.current_tick, 0)) * NS_PER_TICK
+            else:
+                stamp = now_ns - self.epoch_ns
+            if self.recorder.is_open:
+                self.recorder.write_raw(spec.name, stamp, self._serialize(msg))
+            if spec.name == TIMING_TOPIC and spec.msg_type == FLOAT64_ARRAY:
+                labels = array_labels(msg, spec.fields)
+                if 'lateness_s' in labels and tick is not None:
+                    self.timing_ticks.append(tick)
+                    self.timing_lateness.append(float(msg.data[labels.index('lateness_s')]))
+            if spec.name in self._owner and tick is not None:
+                self.seen[spec.name] = max(tick, self.seen.get(spec.name, tick))
+                if self.mode == 'lockstep' and tick >= self.current_tick + self._offset[spec.name]:
+                    self.pending.discard(spec.name)
+                elif self.mode == 'realtime':
+                    self.receive_offsets_s.append((now_ns - self.epoch_ns) / 1e9 - tick * 1e-3)
+            if spec.name == self.stop_topic and self.stop_field and spec.msg_type == FLOAT64_ARRAY:
+                labels = array_labels(msg, spec.fields)
+                if self.stop_field in labels and msg.data[labels.index(self.stop_field)] >= 0.5:
+                    if self.stop_requested_tick is None:
+                        self.stop_requested_tick = tick
+        return on_message
+
+    def publisher(self, spec: TopicSpec):
+        if spec.name not in self.publishers:
+            self.publishers[spec.name] = self.node.create_publisher(
+                _msg_class(spec.msg_type), spec.name, _rclpy_qos(spec))
+        return self.publishers[spec.name]
+
+    def publish_clock(self, tick: int) -> None:
+        from builtin_interfaces.msg import Time  # noqa: PLC0415
+        ns = tick * NS_PER_TICK
+        msg = self._clock_cls(clock=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
+        self.current_tick = tick
+        self.pending = {t for t in self._owner if self.seen.get(t, -1) < tick + self._offset[t]}
+        if self.recorder.is_open:
+            self.recorder.write_raw(CLOCK_TOPIC, ns, self._serialize(msg))
+        self.clock_pub.publish(msg)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def missing_nodes(self) -> dict[str, list[str]]:
+        out: dict[str, list[str]] = {}
+        for topic in sorted(self.pending):
+            out.setdefault(self._owner[topic], []).append(topic)
+        return out
+
+    def graph_missing(self, nodes: Sequence[NodeSpec]) -> list[str]:
+        """Nodes whose publishers/subscriptions are not yet in the harness's view of the graph."""
+        missing = []
+        for spec in nodes:
+            ok = all(any(i.node_name == spec.name for i in self.node.get_publishers_info_by_topic(t))
+                     for t in spec.answers)
+            ok = ok and all(any(i.node_name == spec.name
+                                for i in self.node.get_subscriptions_info_by_topic(t))
+                            for t in spec.listens)
+            if not ok:
+                missing.append(spec.name)
+        if not missing:
+            # every endpoint in the graph is matched with the harness's own endpoints
+            for topic in {t for n in nodes for t in n.answers}:
+                in_graph = len(self.node.get_publishers_info_by_topic(topic))
+                if self.subscriptions[topic].get_publisher_count() < in_graph:
+                    missing.append(self._owner[topic])
+            pubs = {CLOCK_TOPIC: self.clock_pub, **self.publishers}
+            for topic, pub in pubs.items():
+                if pub.get_subscription_count() < len(self.node.get_subscriptions_info_by_topic(topic)):
+                    missing.append(f'subscribers of {topic}')
+        return missing
+
+    def destroy(self) -> None:
+        self.executor.remove_node(self.node)
+        self.executor.shutdown(timeout_sec=0.5)
+        self.node.destroy_node()
+
+
+class GraphRun:
+    """One graph run (use run_graph())."""
+
+    def __init__(self, config: LaunchConfig) -> None:
+        self.config = config
+        self.processes: list[NodeProcess] = []
+        self.log = config.log
+
+    def _check_processes(self, tick: int) -> None:
+        for proc in self.processes:
+            if proc.poll() is not None:
+                tail = proc.tail()
+                raise RunFailed(f'node {proc.name} {proc.describe_exit()} at tick {tick}'
+                                + (f'; last output:\n{tail}' if tail else ''), node=proc.name)
+
+    def _wait_discovery(self, master: ClockMaster, guard: _SignalGuard) -> None:
+        deadline = time.monotonic() + self.config.discovery_timeout_s
+        nodes = self.config.nodes
+        if self.config.mode == 'realtime':   # no /clock in real time
+            nodes = [replace(n, listens=tuple(t for t in n.listens if t != CLOCK_TOPIC)) for n in nodes]
+        missing = [n.name for n in nodes]
+        while time.monotonic() < deadline:
+            guard.check()
+            self._check_processes(-1)
+            master.spin_once(0.05)
+            missing = master.graph_missing(nodes)
+            if not missing:
+                settle_end = time.monotonic() + self.config.settle_s
+                while time.monotonic() < settle_end:
+                    master.spin_once(0.02)
+                return
+        raise RunFailed(f'discovery timed out after {self.config.discovery_timeout_s:.0f} s; '
+                        f'not matched: {", ".join(missing)}', node=missing[0] if missing else None)
+
+    def _lockstep(self, master: ClockMaster, guard: _SignalGuard) -> tuple[int, dict[str, Any], str]:
+        cfg = self.config
+        trips: list[float] = []
+        wall_start = time.perf_counter()
+        last_flush = wall_start
+        ticks = 0
+        stopped_by = 'max_ticks'
+        for tick in range(cfg.max_ticks):
+            guard.check()
+            if cfg.clock_driver is not None:
+                for topic, msg in cfg.clock_driver(tick):
+                    master.publisher(master.specs[topic]).publish(msg)
+            if cfg.pace_s > 0:
+                while (wait := wall_start + tick * cfg.pace_s - time.perf_counter()) > 0:
+                    master.spin_once(wait)
+            t0 = time.perf_counter()
+            master.publish_clock(tick)
+            deadline = t0 + cfg.tick_timeout_s
+            while master.pending:
+                master.spin_once(0.005)
+                now = time.perf_counter()
+                if master.pending and now > deadline:
+                    self._check_processes(tick)
+                    missing = master.missing_nodes()
+                    names = ', '.join(f'{n} ({", ".join(t)})' for n, t in missing.items())
+                    raise RunFailed(f'tick {tick}: no answer within {cfg.tick_timeout_s:g} s from {names}',
+                                    node=next(iter(missing)))
+                if guard.received is not None:
+                    guard.check()
+                if master.pending and now - t0 > 0.05:
+                    self._check_processes(tick)
+            trips.append(time.perf_counter() - t0)
+            ticks = tick + 1
+            if t0 - last_flush > 0.5:
+                master.recorder.flush()
+                self._check_processes(tick)
+                last_flush = t0
+            if master.stop_requested_tick is not None:
+                stopped_by = f'{cfg.stop_topic}:{cfg.stop_field}'
+                break
+        # collect stragglers (e.g. /plant/state of the last tick) for a moment
+        end = time.perf_counter() + 0.05
+        while time.perf_counter() < end:
+            master.spin_once(0.01)
+        return ticks, lockstep_timing(trips, time.perf_counter() - wall_start), stopped_by
+
+    def _realtime(self, master: ClockMaster, guard: _SignalGuard, epoch_ns: int) -> tuple[int, dict, str]:
+        cfg = self.config
+        if time.time_ns() > epoch_ns:
+            raise RunFailed(f'discovery took longer than startup_s = {cfg.startup_s} s; raise it')
+        while time.time_ns() < epoch_ns:
+            guard.check()
+            master.spin_once(0.01)
+        wall_start = time.perf_counter()
+        end_ns = epoch_ns + cfg.max_ticks * NS_PER_TICK
+        stopped_by = 'max_ticks'
+        last_check = wall_start
+        while time.time_ns() < end_ns:
+            guard.check()
+            master.spin_once(0.01)
+            now = time.perf_counter()
+            if now - last_check > 0.2:
+                self._check_processes(int((time.time_ns() - epoch_ns) // NS_PER_TICK))
+                master.recorder.flush()
+                last_check = now
+            if master.stop_requested_tick is not None:
+                stopped_by = f'{cfg.stop_topic}:{cfg.stop_field}'
+                break
+        wall_s = time.perf_counter() - wall_start
+        ticks = min(cfg.max_ticks, int(round(wall_s * 1e3)))
+        timing = realtime_timing(master.timing_ticks, master.timing_lateness, ticks, wall_s,
+                                 master.receive_offsets_s)
+        return ticks, timing, stopped_by
+
+    def run(self) -> LaunchResult:
+        import rclpy  # noqa: PLC0415
+        from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
+        cfg = self.config
+        BagRecorder.check_new(cfg.bag)
+        topics = list(project_topics() if cfg.topics is None else cfg.topics)
+        sim_time = cfg.mode == 'lockstep'
+        with _SignalGuard() as guard, reserved_domain_id(cfg.domain_id) as domain_id:
+            env = graph_environment(domain_id)
+            epoch_ns = time.time_ns() + int(cfg.startup_s * 1e9)
+            run_config = {**dict(cfg.run_config), 'mode': cfg.mode, 'domain_id': domain_id,
+                          'nodes': [n.name for n in cfg.nodes],
+                          'start_time_ns': epoch_ns if cfg.mode == 'realtime' else None}
+            recorder = BagRecorder(cfg.bag, topics=topics, run_config=run_config, machine=cfg.machine)
+            recorder.open()
+            context = None
+            master = None
+            try:
+                launch_dir = cfg.bag / 'launch'
+                launch_dir.mkdir()
+                params_file = launch_dir / 'params.yaml'
+                common: dict[str, Any] = {}
+                if cfg.mode == 'realtime':
+                    common['start_time_ns'] = epoch_ns
+                write_params_file(params_file, cfg.nodes, common)
+                for spec in cfg.nodes:
+                    self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
+                                                      launch_dir / f'{spec.name}.log'))
+                with _harness_environment(env):
+                    context = rclpy.Context()
+                    rclpy.init(context=context, domain_id=domain_id,
+                               signal_handler_options=SignalHandlerOptions.NO)
+                    master = ClockMaster(context, topics, recorder, cfg.nodes, cfg.mode,
+                                         cfg.stop_topic, cfg.stop_field, cfg.publish_topics)
+                master.epoch_ns = epoch_ns if cfg.mode == 'realtime' else 0
+                self.log(f'clamp launch: domain {domain_id}, waiting for {len(cfg.nodes)} nodes')
+                self._wait_discovery(master, guard)
+                self.log(f'clamp launch: graph matched, running {cfg.mode}')
+                if cfg.mode == 'lockstep':
+                    ticks, timing, stopped_by = self._lockstep(master, guard)
+                else:
+                    ticks, timing, stopped_by = self._realtime(master, guard, epoch_ns)
+                return LaunchResult(str(cfg.bag), cfg.mode, ticks, timing, dict(recorder.counts),
+                                    domain_id, stopped_by)
+            finally:
+                for proc in self.processes:
+                    proc.stop()
+                if master is not None:
+                    master.destroy()
+                if context is not None and context.ok():
+                    context.try_shutdown()
+                recorder.close()
+
+
+def run_graph(config: LaunchConfig) -> LaunchResult:
+    """Start the graph, run it in lockstep or real time, record everything into config.bag."""
+    return GraphRun(config).run()

@@ -1,0 +1,335 @@
+"""Cycle-to-cycle (C2C) tuning of the deceleration points (thesis section 4.7.1), automatic.
+
+The thesis's engineer starts from a safe deceleration point, looks where the lower speed was reached
+and moves the point so that next cycle it is reached a little later, "until the specified velocity
+is reached within a safe margin before the configured start of a safety zone". Here:
+
+* points and margins (sign convention DESIGN.md; margins clamp_reference.margins, from the TRUE
+  plant q, v -- the same signals the limit violations are judged on):
+    closing ``q_dec1`` -> mold-protection margin (0.68 m/s reached before 0.41 m), target 30 mm;
+    closing ``q_dec2`` -> die-kiss margin (0.24 m/s reached before 0.27 m), target 20 mm;
+    opening ``q_open_dec`` -> opening margin: |v| <= ``open_limit_mps`` (default 1.5 v_open_low)
+    reached before the final positioning starts at q_open - d_pos_open, target 20 mm (the thesis
+    names no opening limit speed: "the lower velocity is reached 145 mm too early", tuned to 45 mm;
+    1.5 v_open_low lies on the steep part of the S-curve: at 1.25 v_open_low the crossing scattered
+    +-3 mm from cycle to cycle under +-5 % friction, at 1.5 v_open_low +-0.3 mm).
+* "later" = towards the zone: q_dec1/q_dec2 down, q_open_dec up. Local model per point from the
+  last two cycles: margin(d) = m_last - s d, d = displacement towards the zone, s > 0 the margin
+  lost per metre (prior ``StepRule.prior_slope`` until two distinct points exist; clamped to
+  [min_slope, max_slope] against noise). Step d = (m_last - target) / s, at most ``max_step_m``.
+* never unsafe (``is_step_safe``): a step is taken only if the PESSIMISTIC prediction
+  m_last - s (1 + slope_uncertainty) d - k_sigma sigma stays >= ``guard_m`` (sigma: the cycle-to-cycle
+  scatter of the margin, at least ``sigma_floor_m``); else the step is shortened to the largest safe
+  one or refused. A measured margin below the guard moves the point back (earlier).
+* a moved profile is re-validated (ProfileParams: zones, ramp distances); a step the profile
+  refuses is halved until it is accepted.
+* stop when every margin is within ``tol_m`` (2 mm) of its target.
+* cycle-to-cycle variation (``CycleVariation``): per cycle seeded +-5 % friction (plant
+  friction_scale), +-2 % supply/gain (gain_scale), Gaussian position-sensor noise (io_rack
+  position_noise_m, own seed per cycle).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import sys
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from clamp_reference.margins import closing_margins, opening_margin
+from clamp_reference.params import profile_values
+from clamp_reference.profile import ProfileParams
+
+from .errors import ConfigError
+from .loop import run_in_process
+from .scenarios import RunOptions, node_values
+from .summary import run_summary, run_trace
+
+#: point -> (margin key, sign of dq for "later" (towards the zone))
+POINTS = {'q_dec1': ('mold_protection', -1.0), 'q_dec2': ('die_kiss', -1.0), 'q_open_dec': ('opening', +1.0)}
+OPEN_LIMIT_FACTOR = 1.5
+SCENARIO_POINTS = {'closing': ('q_dec1', 'q_dec2'), 'opening': ('q_open_dec',),
+                   'cycle': ('q_dec1', 'q_dec2', 'q_open_dec')}
+
+
+def stderr_printer(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+class TuneError(ConfigError):
+    """Bad tuner input (the message names the argument)."""
+
+
+# ------------------------------------------------------------------------------------------ rule
+@dataclass(frozen=True)
+class StepRule:
+    """The C2C step rule (see the module docstring)."""
+
+    max_step_m: float = 0.06
+    prior_slope: float = 1.5          # margin lost per metre of "later" before it is measured (pessimistic)
+    min_slope: float = 0.2
+    max_slope: float = 4.0
+    slope_uncertainty: float = 0.5    # pessimistic slope = s (1 + value)
+    k_sigma: float = 2.0
+    sigma_floor_m: float = 0.0015
+    guard_m: float = 0.006            # the pessimistic predicted margin must stay >= this
+    min_distinct_m: float = 0.001     # two points closer than this give no slope
+
+    def __post_init__(self):
+        for name in ('max_step_m', 'prior_slope', 'min_slope', 'max_slope', 'sigma_floor_m'):
+            if not getattr(self, name) > 0.0:
+                raise TuneError(f'StepRule.{name} must be > 0, got {getattr(self, name)!r}')
+        for name in ('slope_uncertainty', 'k_sigma', 'guard_m', 'min_distinct_m'):
+            if not getattr(self, name) >= 0.0:
+                raise TuneError(f'StepRule.{name} must be >= 0, got {getattr(self, name)!r}')
+        if self.min_slope > self.max_slope:
+            raise TuneError(f'StepRule.min_slope {self.min_slope} must not exceed max_slope {self.max_slope}')
+
+
+@dataclass(frozen=True)
+class Model:
+    """Local linear model of one point: margin(d) = margin_m - slope d (d: metres towards the zone)."""
+
+    margin_m: float
+    slope: float
+    sigma_m: float
+    measured_slope: bool
+
+
+def local_model(history: list[tuple[float, float]], later_sign: float, rule: StepRule) -> Model:
+    """Model from the history [(point_m, margin_m), ...] of one point (last entry = last cycle)."""
+    if not history:
+        raise TuneError('history must hold at least one cycle')
+    q_last, m_last = history[-1]
+    slope, measured = rule.prior_slope, False
+    for q_prev, m_prev in reversed(history[:-1]):          # the latest cycle with a distinct point
+        dd = later_sign * (q_last - q_prev)
+        if abs(dd) >= rule.min_distinct_m:
+            s = -(m_last - m_prev) / dd
+            slope, measured = (min(max(s, rule.min_slope), rule.max_slope) if s > 0 else rule.prior_slope), s > 0
+            break
+    # scatter: repeated points (same q) or residuals of the model over the last cycles
+    res = [m - (m_last - slope * later_sign * (q - q_last)) for q, m in history[-4:-1]]
+    sigma = max(rule.sigma_floor_m, float(np.std(res + [0.0])) if len(res) >= 2 else 0.0)
+    return Model(margin_m=m_last, slope=slope, sigma_m=sigma, measured_slope=measured)
+
+
+def pessimistic_margin(model: Model, d_m: float, rule: StepRule) -> float:
+    """Lower bound of the next margin after moving d_m towards the zone (d_m < 0: away)."""
+    s = model.slope * (1.0 + rule.slope_uncertainty) if d_m > 0 else model.slope / (1.0 + rule.slope_uncertainty)
+    return model.margin_m - s * d_m - rule.k_sigma * model.sigma_m
+
+
+def is_step_safe(model: Model, d_m: float, rule: StepRule) -> bool:
+    """The step rule: a move towards the zone is allowed only if its pessimistic margin stays >= guard."""
+    if d_m <= 0.0:
+        return True            # moving away from the zone (earlier) only adds margin
+    return pessimistic_margin(model, d_m, rule) >= rule.guard_m
+
+
+@dataclass(frozen=True)
+class Proposal:
+    d_m: float                 # signed displacement towards the zone
+    wanted_d_m: float          # before the safety/step limits
+    limited_by: str            # '' | 'max_step' | 'safety' | 'refused' | 'back_off'
+    predicted_margin_m: float  # nominal
+
+
+def propose(model: Model, target_m: float, rule: StepRule) -> Proposal:
+    """The step for one point (displacement towards the zone; never predicted unsafe)."""
+    wanted = (model.margin_m - target_m) / model.slope
+    d, why = wanted, ''
+    if abs(d) > rule.max_step_m:
+        d, why = math.copysign(rule.max_step_m, d), 'max_step'
+    if model.margin_m < rule.guard_m:
+        why = 'back_off'       # measured below the guard: back away (d < 0 since target > guard)
+    elif d > 0.0 and not is_step_safe(model, d, rule):
+        s_pess = model.slope * (1.0 + rule.slope_uncertainty)
+        d_max = (model.margin_m - rule.k_sigma * model.sigma_m - rule.guard_m) / s_pess
+        d, why = (d_max, 'safety') if d_max > 0.0 else (0.0, 'refused')
+    return Proposal(d_m=d, wanted_d_m=wanted, limited_by=why, predicted_margin_m=model.margin_m - model.slope * d)
+
+
+# ------------------------------------------------------------------------------------- variation
+@dataclass(frozen=True)
+class CycleVariation:
+    """Seeded per-cycle variation: uniform +-friction/gain/mass fractions, Gaussian position noise."""
+
+    friction_fraction: float = 0.05
+    gain_fraction: float = 0.02
+    mass_fraction: float = 0.0
+    position_noise_m: float = 1e-4
+
+    def draw(self, rng: np.random.Generator) -> dict:
+        """Overrides {node: {param: value}} for one cycle."""
+        u = rng.uniform(-1.0, 1.0, size=3)
+        plant = {'friction_scale': 1.0 + self.friction_fraction * u[0],
+                 'gain_scale': 1.0 + self.gain_fraction * u[1]}
+        if self.mass_fraction > 0.0:
+            plant['lsp_mass_scale'] = 1.0 + self.mass_fraction * u[2]
+        rack = {'fault_seed': int(rng.integers(0, 2**31))}
+        if self.position_noise_m > 0.0:
+            rack['position_noise_m'] = self.position_noise_m
+        return {'plant': plant, 'io_rack': rack}
+
+
+NO_VARIATION = CycleVariation(0.0, 0.0, 0.0, 0.0)
+
+
+def _merged(opts: RunOptions, extra: dict) -> RunOptions:
+    ov = copy.deepcopy(opts.overrides)
+    for node, d in extra.items():
+        ov.setdefault(node, {}).update(d)
+    return replace(opts, overrides=ov)
+
+
+# ----------------------------------------------------------------------------------- one cycle
+def measure(result, end_position_m: float | None, open_limit_mps: float | None = None) -> dict:
+    """Run summary of one cycle plus the opening margin (when the run opens)."""
+    kw = {} if end_position_m is None else {'end_position_m': end_position_m}
+    s = run_summary(result, **kw)
+    margins = dict(s.get('margins_m', {})) if result.scenario != 'opening' else {}
+    violations = list(s['limit_violations'])
+    if result.scenario in ('opening', 'cycle'):
+        ref = result.values['reference']
+        zone_m = ref['q_open'] - ref['d_pos_open']
+        limit = open_limit_mps if open_limit_mps is not None else OPEN_LIMIT_FACTOR * ref['v_open_low']
+        tr = run_trace(result)
+        start = int(np.argmax(tr.phase == 'easing')) if np.any(tr.phase == 'easing') else 0
+        try:
+            m = opening_margin(tr.t_s[start:] + 1e-3, tr.q_m[start:], tr.v_mps[start:], zone_m, limit)
+            margins['opening'] = m.margin_m
+            if not math.isfinite(m.margin_m) or m.margin_m < 0.0:
+                violations.append({'kind': 'opening_low_speed', 'position_m': zone_m,
+                                   'speed_mps': m.speed_at_zone_mps, 'limit_mps': limit})
+        except ValueError:
+            margins['opening'] = math.nan
+    if result.failure:
+        violations.append({'kind': 'run_failed', 'detail': result.failure})
+    s['margins_m'] = margins
+    s['limit_violations'] = violations
+    return s
+
+
+def _profile(values: dict) -> ProfileParams:
+    return ProfileParams.from_values(profile_values(values['reference']))
+
+
+# ----------------------------------------------------------------------------------------- tune
+def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed: int = 0,
+         targets: tuple[float, float] = (0.030, 0.020), open_target_m: float = 0.020, tol_m: float = 0.002,
+         rule: StepRule = StepRule(), variation: CycleVariation = CycleVariation(),
+         end_position_m: float | None = None, open_limit_mps: float | None = None,
+         start_points: dict | None = None) -> dict:
+    """Tune the deceleration points of ``scenario`` over at most ``cycles`` cycles (cli-contract
+    tuning summary). Starts from the profile's (stock, safe) points or ``start_points``; stops when
+    every margin is within ``tol_m`` of its target. Ctrl-C returns the cycles finished so far."""
+    if scenario not in SCENARIO_POINTS:
+        raise TuneError(f'scenario {scenario!r}: choose one of {", ".join(SCENARIO_POINTS)}')
+    if not isinstance(cycles, int) or isinstance(cycles, bool) or cycles < 1:
+        raise TuneError(f'cycles must be an integer >= 1, got {cycles!r}')
+    names = SCENARIO_POINTS[scenario]
+    target = {'q_dec1': targets[0], 'q_dec2': targets[1], 'q_open_dec': open_target_m}
+    base_values = node_values(scenario, opts)
+    profile = _profile(base_values)
+    points = {n: profile.decel_points_m[n] for n in names}
+    if start_points:
+        points.update({n: float(v) for n, v in start_points.items() if n in names})
+    _profile({'reference': {**base_values['reference'], **points}})   # the start must be a valid profile
+    rng = np.random.default_rng(seed)
+    history = {n: [] for n in names}
+    rows, converged_at, interrupted = [], None, False
+    try:
+        for c in range(cycles):
+            run_opts = _merged(opts, {**variation.draw(rng), 'reference': dict(points)})
+            result = run_in_process(scenario, run_opts)
+            s = measure(result, end_position_m, open_limit_mps)
+            margins = {n: s['margins_m'].get(POINTS[n][0], math.nan) for n in names}
+            row = {'cycle': c + 1, 'duration_s': s['duration_s'], 'decel_points_m': dict(points),
+                   'margins_m': {POINTS[n][0]: margins[n] for n in names},
+                   'violations': len(s['limit_violations']), 'violation_details': s['limit_violations'],
+                   'lock_position_m': s.get('lock_position_m', math.nan)}
+            rows.append(row)
+            log(f'cycle {c + 1}/{cycles}: {s["duration_s"]:.4f} s, '
+                + ', '.join(f'{n} = {points[n]:.4f} m (margin {1e3 * margins[n]:.1f} mm)' for n in names)
+                + (f', VIOLATIONS {len(s["limit_violations"])}' if s['limit_violations'] else ''))
+            if not all(math.isfinite(m) for m in margins.values()):
+                log('  a margin could not be measured; tuning stopped')
+                break
+            for n in names:
+                history[n].append((points[n], margins[n]))
+            if all(abs(margins[n] - target[n]) <= tol_m for n in names):
+                converged_at = c + 1
+                log(f'  converged: every margin within {1e3 * tol_m:.0f} mm of its target')
+                break
+            if c == cycles - 1:
+                break
+            points = _next_points(points, history, target, rule, base_values, log)
+    except KeyboardInterrupt:
+        interrupted = True
+        log('interrupted: returning the finished cycles')
+    return _summary(rows, converged_at, interrupted, names, target)
+
+
+def _next_points(points, history, target, rule, base_values, log) -> dict:
+    moves = {}
+    for n, (_, later) in ((n, POINTS[n]) for n in points):
+        model = local_model(history[n], later, rule)
+        p = propose(model, target[n], rule)
+        moves[n] = later * p.d_m
+        if p.limited_by:
+            log(f'  {n}: step {1e3 * p.d_m:+.1f} mm towards the zone ({p.limited_by}; wanted '
+                f'{1e3 * p.wanted_d_m:+.1f} mm, slope {model.slope:.2f})')
+    for _ in range(10):                      # the moved profile must be valid: halve refused steps
+        new = {n: points[n] + moves[n] for n in points}
+        try:
+            _profile({'reference': {**base_values['reference'], **new}})
+            return new
+        except ValueError as exc:
+            bad = getattr(exc, 'parameter', None)
+            for n in moves:
+                if bad is None or bad == n or bad.startswith('t_'):
+                    moves[n] *= 0.5
+            log(f'  profile refused the step ({exc}); halved')
+    return dict(points)
+
+
+def _summary(rows, converged_at, interrupted, names, target) -> dict:
+    base = rows[0]['duration_s'] if rows else math.nan
+    final = rows[-1]['duration_s'] if rows else math.nan
+    return {'cycles': rows, 'baseline_duration_s': base, 'final_duration_s': final,
+            'reduction_percent': 100.0 * (base - final) / base if rows and base > 0 else math.nan,
+            'violations': int(sum(r['violations'] for r in rows)),
+            'converged': converged_at is not None, 'converged_cycle': converged_at, 'interrupted': interrupted,
+            'final_decel_points_m': dict(rows[-1]['decel_points_m']) if rows else {},
+            'targets_m': {POINTS[n][0]: target[n] for n in names}}
+
+
+# ------------------------------------------------------------------------------------ Monte Carlo
+def monte_carlo(scenario: str, opts: RunOptions, points: dict, n: int, seed: int = 0,
+                variation: CycleVariation = CycleVariation(friction_fraction=0.10, gain_fraction=0.0,
+                                                           mass_fraction=0.05, position_noise_m=1e-4),
+                end_position_m: float | None = None, log=None) -> dict:
+    """``n`` seeded cycles with fixed deceleration points and random variation: durations, violations,
+    lock positions."""
+    rng = np.random.default_rng(seed)
+    durations, locks, margins, violations = [], [], [], 0
+    for i in range(n):
+        result = run_in_process(scenario, _merged(opts, {**variation.draw(rng), 'reference': dict(points)}))
+        s = measure(result, end_position_m)
+        durations.append(s['duration_s'])
+        locks.append(s.get('lock_position_m', math.nan))
+        margins.append(s['margins_m'])
+        violations += len(s['limit_violations'])
+        if log is not None:
+            log(f'mc {i + 1}/{n}: {s["duration_s"]:.4f} s, violations {len(s["limit_violations"])}')
+    d = np.array(durations)
+    lk = np.array(locks, dtype=float)
+    keys = sorted({k for m in margins for k in m})
+    return {'n': n, 'violations': violations, 'duration_mean_s': float(d.mean()), 'duration_std_s': float(d.std()),
+            'duration_min_s': float(d.min()), 'duration_max_s': float(d.max()),
+            'lock_position_mean_m': float(np.nanmean(lk)) if np.isfinite(lk).any() else math.nan,
+            'lock_position_min_m': float(np.nanmin(lk)) if np.isfinite(lk).any() else math.nan,
+            'lock_position_max_m': float(np.nanmax(lk)) if np.isfinite(lk).any() else math.nan,
+            'margin_min_m': {k: float(min(m.get(k, math.nan) for m in margins)) for k in keys}}

@@ -1,0 +1,81 @@
+"""The clamp command: exit codes, one stderr message on bad input, one JSON object with --json."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from clamp_harness import bags
+from clamp_harness.topic_table import TopicSpec
+
+
+def clamp(*args):
+    return subprocess.run([sys.executable, '-m', 'clamp_harness.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=60)
+
+
+def _bag(path, ticks=50, offset=0.0):
+    topics = [TopicSpec('/plant/analog', 'std_msgs/msg/Float64MultiArray')]
+    with bags.BagRecorder(path, topics=topics) as rec:
+        for k in range(ticks):
+            rec.write_array('/plant/analog', k * 1_000_000, [k, np.cos(k) + offset], ['tick', 'x_m'])
+
+
+def _one_error_line(proc):
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    return lines[0]
+
+
+def test_unknown_scenario_exits_2_with_one_message(tmp_path):
+    proc = clamp('launch', 'sideways', '--bag', tmp_path / 'x')
+    assert proc.returncode == 2
+    assert 'sideways' in _one_error_line(proc)
+    assert proc.stdout == ''
+    assert not (tmp_path / 'x').exists()
+
+
+def test_existing_bag_dir_exits_2_and_is_untouched(tmp_path):
+    (tmp_path / 'taken').mkdir()
+    proc = clamp('launch', 'closing', '--bag', tmp_path / 'taken', '--json')
+    assert proc.returncode == 2
+    assert 'exists already' in _one_error_line(proc)
+    assert proc.stdout == ''
+    assert list((tmp_path / 'taken').iterdir()) == []
+
+
+def test_unknown_params_key_exits_2_naming_it(tmp_path):
+    params = tmp_path / 'bad.yaml'
+    params.write_text('controller:\n  ros__parameters:\n    no_such_gain_xyz: 1.0\n')
+    proc = clamp('launch', 'closing', '--params', params, '--bag', tmp_path / 'run')
+    assert proc.returncode == 2, proc.stderr
+    assert 'no_such_gain_xyz' in _one_error_line(proc)
+    assert not (tmp_path / 'run').exists()
+    params.write_text('gripper:\n  ros__parameters:\n    kp: 1.0\n')
+    proc = clamp('launch', 'closing', '--params', params, '--bag', tmp_path / 'run')
+    assert proc.returncode == 2
+    assert 'gripper' in _one_error_line(proc)
+
+
+def test_compare_export_reindex_print_one_json_object(tmp_path):
+    _bag(tmp_path / 'a')
+    _bag(tmp_path / 'b')
+    _bag(tmp_path / 'c', offset=0.25)
+    proc = clamp('compare', tmp_path / 'a', tmp_path / 'b', '--json')
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)['identical'] is True
+    proc = clamp('compare', tmp_path / 'a', tmp_path / 'c', '--json')
+    result = json.loads(proc.stdout)
+    assert result['identical'] is False
+    assert abs(result['signals']['/plant/analog/x_m']['max_abs'] - 0.25) < 1e-12
+    proc = clamp('export', tmp_path / 'a', '--csv', tmp_path / 'csv', '--json')
+    files = json.loads(proc.stdout)['files']
+    assert len(files) == 2 and all(f.endswith('.csv') for f in files)
+    (tmp_path / 'a' / 'metadata.yaml').unlink()
+    proc = clamp('reindex', tmp_path / 'a', '--json')
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out['messages'] == 51 and out['bag'] == str(tmp_path / 'a')
+    proc = clamp('compare', tmp_path / 'a', tmp_path / 'missing')
+    assert proc.returncode == 2
+    assert 'missing' in _one_error_line(proc)
