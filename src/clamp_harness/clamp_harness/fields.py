@@ -5,6 +5,7 @@ Float64MultiArray layout convention.
 """
 from __future__ import annotations
 
+import json
 import math
 from typing import Any, Sequence
 
@@ -90,4 +91,10 @@ def tick_of(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> int
         return int(round(_stamp_ns(msg.clock) / NS_PER_TICK))
     if msg_type == JOINT_STATE:
         return int(round(_stamp_ns(msg.header.stamp) / NS_PER_TICK))
+    if msg_type == STRING:                  # /supervisor/events: JSON object with its tick
+        try:
+            value = json.loads(msg.data).get('tick')
+        except (ValueError, AttributeError):
+            return None
+        return int(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
     return None

@@ -10,13 +10,12 @@ reproduces this run sample for sample. At tick k:
 """
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from dataclasses import dataclass, field
 
 from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
-from clamp_io.rack import IoRack, RackConfig
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due
 from clamp_io.telegram import pack, unpack
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
@@ -27,7 +26,7 @@ from .scenarios import RunOptions, node_values
 PERIOD_NS = 1_000_000
 _N_CMD = len(topics.COMMAND_FIELDS) - 2
 _DONE = topics.REFERENCE_FIELDS.index('done')
-SETTLE_TICKS_AFTER_DONE = 5
+SETTLE_TICKS_AFTER_DONE = 0     # stop at the tick the reference reports done (as the launcher)
 
 
 @dataclass
@@ -90,7 +89,11 @@ class InProcessGraph:
             self.commands.append(unpack(data, n_values=_N_CMD))
         if rec is not None:
             rec.add(topics.CLOCK_TOPIC.name, stamp, [float(k)])
-            rec.add(topics.PLANT_ANALOG.name, stamp, y_row)
+            if k == 0:                                   # the plant node publishes y(t_0) on /clock 0 ...
+                rec.add(topics.PLANT_ANALOG.name, stamp, y_row)
+            rec.add(topics.PLANT_ANALOG.name, stamp + PERIOD_NS, analog_row(k + 1, o))   # ... and y(t_{k+1}) after each step
+            if counters_due(k, self.rack.config.sample_rate_hz):
+                rec.add(topics.IO_COUNTERS.name, stamp, counter_row(self.rack, k))
             if m_row is not None:
                 rec.add(topics.IO_MEASUREMENT.name, stamp, m_row)
             rec.add(topics.IO_VALVE.name, stamp, v_row)
@@ -141,3 +144,19 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     if failure is None and done_at is None:
         failure = f'scenario did not finish within {opts.max_duration_s:g} s'
     return RunResult(scenario, values, rec, graph.k, failure)
+
+
+def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, values: dict | None = None) -> dict:
+    """`clamp simulate`: the in-process run, recorded as a bag with the graph's layout, and its summary."""
+    from .graph_result import bag_from_recording
+    from .summary import run_summary
+    opts = opts or RunOptions()
+    result = run_in_process(scenario, opts, values=values, log=log)
+    summary = run_summary(result)
+    if bag is not None:
+        run_config = {'scenario': scenario, 'values': result.values, 'mode': 'in-process'}
+        bag_from_recording(result.recording, bag, run_config)
+        summary['bag'] = str(bag)
+    if result.failure:
+        summary['failure'] = result.failure
+    return summary

@@ -25,7 +25,7 @@ from clamp_io import topics
 from clamp_io.errors import IoError, TelegramError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
-from clamp_io.rack import IoRack, RackConfig
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due
 from clamp_io.telegram import pack, unpack
 
 NODE_NAME = 'io_rack'
@@ -41,7 +41,6 @@ class IoRackNode(Node):
         self._config = RackConfig.from_params(values)
         self._rack = IoRack(self._config)
         self._period_ns = round(self._config.period_s * 1e9)
-        self._counters_every = max(1, round(self._config.sample_rate_hz / topics.IO_COUNTERS.rate_hz))
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._analog: tuple[int, list[float]] | None = None   # latest (tick, values)
         self._analog_by_tick: dict[int, list[float]] = {}
@@ -134,18 +133,12 @@ class IoRackNode(Node):
         self._pub_valve.publish(Float64MultiArray(data=pack(out.valve_telegram)))
         for event in out.events:
             self._publish_event(k, event, {'valve_v': out.valve_v})
-        if k % self._counters_every == 0:
-            self._publish_counters(k)
+        if counters_due(k, self._config.sample_rate_hz):
+            self._pub_counters.publish(Float64MultiArray(data=counter_row(self._rack, k, self._malformed)))
         done_s = time.monotonic()
         lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._config.period_s)
         self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
                                                          done_s - started_s, lateness_s]))
-
-    def _publish_counters(self, k: int):
-        c = self._rack.counters
-        c['commands_rejected_malformed'] += self._malformed
-        row = {'tick': float(k), 'faulted': float(self._rack.faulted), **{n: float(v) for n, v in c.items()}}
-        self._pub_counters.publish(Float64MultiArray(data=[row[f] for f in topics.RACK_COUNTER_FIELDS]))
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(String(data=json.dumps(

@@ -72,6 +72,7 @@ class RackConfig:
     fault_position_freeze_ticks: int = 0
     fault_position_spike_tick: int = -1
     fault_position_spike_m: float = 0.1
+    position_noise_m: float = 0.0
 
     def __post_init__(self):
         try:
@@ -135,6 +136,8 @@ class IoRack:
         self.command_link = TelegramLink(c.fault_command_loss_fraction, c.fault_delay_jitter_periods, cmd_rng)
         self.measurement_link = TelegramLink(c.fault_measurement_loss_fraction, c.fault_delay_jitter_periods,
                                              meas_rng)
+        # sensor noise: its own stream (seeded by fault_seed) so the fault-injection draws are unchanged
+        self._noise_rng = np.random.default_rng((c.fault_seed, 0x6E6F697365)) if c.position_noise_m > 0.0 else None
         self.monitor = SequenceMonitor()
         self._count = dict.fromkeys(COUNTER_NAMES, 0)
         self._valve_v = 0.0
@@ -266,7 +269,23 @@ class IoRack:
         self._last_position_m = position_m
         if k == c.fault_position_spike_tick:
             out = out + c.fault_position_spike_m
+        if self._noise_rng is not None:
+            out = out + c.position_noise_m * float(self._noise_rng.standard_normal())
         return out
+
+
+def counter_row(rack: 'IoRack', k: int, malformed: int = 0) -> list[float]:
+    """/io/counters payload at tick k (topics.RACK_COUNTER_FIELDS); `malformed` counts telegrams the
+    transport could not even parse (the node's own count)."""
+    c = rack.counters
+    c['commands_rejected_malformed'] += malformed
+    row = {'tick': float(k), 'faulted': float(rack.faulted), **{n: float(v) for n, v in c.items()}}
+    return [row[f] for f in topics.RACK_COUNTER_FIELDS]
+
+
+def counters_due(k: int, sample_rate_hz: float) -> bool:
+    """/io/counters goes out every sample_rate / counters-rate ticks (every 100 ticks at 1 kHz)."""
+    return k % max(1, round(sample_rate_hz / topics.IO_COUNTERS.rate_hz)) == 0
 
 
 def analog_vector(crosshead_position_m: float, p_a_pa: float = math.nan, p_b_pa: float = math.nan,

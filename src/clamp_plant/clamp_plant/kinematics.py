@@ -163,3 +163,14 @@ class Kinematics:
             p = self.pose(float(q))
             rows.append({'x_chd_m': float(q), 'x_lsp_m': self._x5_closed - p.x5, 'j': p.x5_u, 'dj_dx': -p.x5_uu})
         return rows
+
+
+def kinematics_table(at=None, spec_path=None, step_m: float = 0.01) -> list:
+    """`clamp kinematics`: rows {x_chd_m, x_lsp_m, j, dj_dx} at `at` (default 0..1.62 m every 10 mm)."""
+    from .spec import MachineSpec
+    spec = MachineSpec.load(spec_path)
+    kin = Kinematics(spec.geometry)
+    if at is None:
+        n = int(round(spec.profile.open_position_m / step_m))
+        at = [round(i * step_m, 10) for i in range(n + 1)]
+    return kin.table([float(q) for q in at])
