@@ -90,8 +90,9 @@ class ControllerNode(Node):
                     'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})))
                 self.get_logger().warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})')
             lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._period_s)
-            self._pub_timing.publish(Float64MultiArray(data=[
-                _NODE_CODE, float(k), time.time(), time.monotonic() - started_s, lateness_s]))
+            if not self._lockstep or k % topics.TIMING_LOCKSTEP_EVERY == 0:
+                self._pub_timing.publish(Float64MultiArray(data=[
+                    _NODE_CODE, float(k), time.time(), time.monotonic() - started_s, lateness_s]))
 
 
 def main(args=None):

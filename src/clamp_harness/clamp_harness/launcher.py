@@ -28,7 +28,7 @@ import yaml
 
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
-from .fields import NS_PER_TICK, array_labels, tick_of
+from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
 from .timing import lockstep_timing, realtime_timing
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, TIMING_TOPIC, TopicSpec, project_topics
 
@@ -326,9 +326,10 @@ class ClockMaster:
                  mode: str, stop_topic: str | None, stop_field: str | None,
                  publish_topics: Sequence[str] = ()) -> None:
         import rclpy  # noqa: PLC0415
-        from rclpy.serialization import serialize_message  # noqa: PLC0415
+        from rclpy.serialization import deserialize_message, serialize_message  # noqa: PLC0415
         from rosgraph_msgs.msg import Clock  # noqa: PLC0415
         self._serialize = serialize_message
+        self._deserialize = deserialize_message
         self._clock_cls = Clock
         self.node = rclpy.create_node('clamp_harness', context=context,
                                       start_parameter_services=False, enable_rosout=False)
@@ -359,18 +360,25 @@ class ClockMaster:
             if spec.name in (CLOCK_TOPIC, '/run/config'):
                 continue
             self.subscriptions[spec.name] = self.node.create_subscription(
-                _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec))
+                _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec), raw=True)
 
     def _callback(self, spec: TopicSpec):
-        def on_message(msg: Any) -> None:
+        cls = _msg_class(spec.msg_type)
+
+        def on_message(raw: bytes) -> None:
+            # raw CDR: recorded as received (no deserialize/serialize round trip); the few fields the
+            # clock master needs are read from it directly (fields.parse_raw) for the 1 kHz topics
             now_ns = time.time_ns()
+            msg = parse_raw(spec.msg_type, raw)
+            if msg is None:
+                msg = self._deserialize(raw, cls)
             tick = tick_of(spec.msg_type, msg, spec.fields)
             if self.mode == 'lockstep':
                 stamp = (tick if tick is not None else max(self.current_tick, 0)) * NS_PER_TICK
             else:
                 stamp = now_ns - self.epoch_ns
             if self.recorder.is_open:
-                self.recorder.write_raw(spec.name, stamp, self._serialize(msg))
+                self.recorder.write_raw(spec.name, stamp, raw)
             if spec.name == TIMING_TOPIC and spec.msg_type == FLOAT64_ARRAY:
                 labels = array_labels(msg, spec.fields)
                 if 'lateness_s' in labels and tick is not None:

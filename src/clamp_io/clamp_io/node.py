@@ -137,8 +137,9 @@ class IoRackNode(Node):
             self._pub_counters.publish(Float64MultiArray(data=counter_row(self._rack, k, self._malformed)))
         done_s = time.monotonic()
         lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._config.period_s)
-        self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
-                                                         done_s - started_s, lateness_s]))
+        if not self._lockstep or k % topics.TIMING_LOCKSTEP_EVERY == 0:
+            self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
+                                                             done_s - started_s, lateness_s]))
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(String(data=json.dumps(

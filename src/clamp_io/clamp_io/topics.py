@@ -34,6 +34,9 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
 
 LOOP_RATE_HZ = 1000.0
+# /diagnostics/timing: every tick in real time; in lockstep (wall-clock lateness meaningless, compute time
+# still informative) every TIMING_LOCKSTEP_EVERY ticks, so that the lockstep tick carries only loop traffic
+TIMING_LOCKSTEP_EVERY = 50
 
 # ---- field layouts (Float64MultiArray.data); never hard-code indices elsewhere ----
 ANALOG_FIELDS = ('tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n')

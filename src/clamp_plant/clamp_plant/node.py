@@ -122,8 +122,9 @@ class PlantNode(Node):
         js.header.stamp = stamp(k, self._period_ns)
         self._pub_state.publish(js)
         self._pub_forces.publish(Float64MultiArray(data=forces_row(k, o)))
-        self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
-                                                         time.monotonic() - started, 0.0]))
+        if not self._lockstep or k % topics.TIMING_LOCKSTEP_EVERY == 0:
+            self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
+                                                             time.monotonic() - started, 0.0]))
 
 
 def main(args=None):
