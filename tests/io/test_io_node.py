@@ -35,20 +35,20 @@ def test_node_lockstep_tick(ros):
         assert d.integer_range[0].from_value == 1 and d.integer_range[0].to_value == 24 and d.read_only
         sent = _capture(node)
         clock = Clock()
-        clock.clock.sec, clock.clock.nanosec = 0, 5_000_000                      # t_5: tick 5 pending
+        clock.clock.sec, clock.clock.nanosec = 0, 50_000_000                     # t_50: tick 50 pending
         node._on_clock(clock)
-        node._on_analog(Float64MultiArray(data=[5.0, 1.25, 50e5, 10e5, 0.0]))   # Y_5 = y(t_5)
-        assert sent['_pub_valve'] == []                                          # still waits for U_4
+        node._on_analog(Float64MultiArray(data=[50.0, 1.25, 50e5, 10e5, 0.0]))  # Y_50 = y(t_50)
+        assert sent['_pub_valve'] == []                                          # still waits for U_49
         node._on_command(Float64MultiArray(data=[1.0]))                          # malformed
-        node._on_command(Float64MultiArray(data=[4.0, 4.0, 2.5, 1.0]))          # U_4: tick 5 runs
+        node._on_command(Float64MultiArray(data=[49.0, 49.0, 2.5, 1.0]))        # U_49: tick 50 runs
         node._on_clock(clock)                                                    # duplicate ignored
         m = unpack(sent['_pub_measurement'][0].data)
         v = unpack(sent['_pub_valve'][0].data)
         assert len(sent['_pub_valve']) == 1
-        assert (m.seq, m.tick) == (5, 5) and m.values[0] == pytest.approx(1.25, abs=2 / 2 ** 17)
-        assert (v.tick, v.values[1]) == (5, 1.0) and v.values[0] == pytest.approx(2.5, abs=0.003)
+        assert (m.seq, m.tick) == (50, 50) and m.values[0] == pytest.approx(1.25, abs=2 / 2 ** 17)
+        assert (v.tick, v.values[1]) == (50, 1.0) and v.values[0] == pytest.approx(2.5, abs=0.003)
         timing = sent['_pub_timing'][0].data
-        assert timing[topics.TIMING_FIELDS.index('tick')] == 5.0
+        assert timing[topics.TIMING_FIELDS.index('tick')] == 50.0   # lockstep: every TIMING_LOCKSTEP_EVERY ticks
         assert node._malformed == 1
     finally:
         node.destroy_node()
