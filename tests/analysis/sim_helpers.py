@@ -33,12 +33,13 @@ def reference(t, v_fast, t_acc=0.3):
 
 
 def simulate(effects=(), mold_mass_kg=0.0, v_fast=0.8, kp_v_per_mps=30.0, seed=0, differential=False,
-             extra_force=None):
+             extra_force=None, plant=None):
     n = int((1.22 / v_fast + 0.3 + 0.35) * 1000)
     t = np.arange(n) * 1e-3
     v_ref = reference(t, v_fast)
-    plant = Plant(SPEC, effects=[fx.effect_from_dict(e) for e in effects], mold_mass_kg=mold_mass_kg,
-                  q0_m=Q_START)
+    if plant is None:
+        plant = Plant(SPEC, effects=[fx.effect_from_dict(e) for e in effects], mold_mass_kg=mold_mass_kg,
+                      q0_m=Q_START)
     q_rows = np.empty(n)
     f_rows = np.empty(n)
     u_rows = np.zeros(n)
@@ -63,6 +64,7 @@ def simulate(effects=(), mold_mass_kg=0.0, v_fast=0.8, kp_v_per_mps=30.0, seed=0
 
 
 def make_measurement(rid, effects=(), mold_mass_kg=0.0, v_fast=0.8, **kw) -> Measurement:
+    """A synthetic recording; `plant=` (a built Plant starting at Q_START) replaces the effects."""
     t, q, f, u, v_ref = simulate(tuple(effects), mold_mass_kg, v_fast, **kw)
     n = t.size
     return Measurement(recording_id=rid, path=f'<synthetic {rid}>', sidecar={}, t_s=t, crosshead_position_m=q,

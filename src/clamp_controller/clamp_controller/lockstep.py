@@ -94,5 +94,10 @@ def build_stepper(values) -> ControllerStepper:
     spec = MachineSpec.load(values['machine_spec'] or None)
     reduced = ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg'])   # FF model and gain-schedule mass
     model = reduced if values['use_ff'] else None
+    if values['use_ff'] and values.get('ff_model_file'):      # FF from a fitted model (clamp validate)
+        from clamp_plant.model_file import fitted_feedforward_model
+        model = fitted_feedforward_model(values['ff_model_file'], mold_mass_kg=values['ff_mold_mass_kg'])
+        params = params.replace(cylinder_gain_n_per_v=model.cylinder_gain(False),         # eq. 4.4 with the
+                                cylinder_gain_differential_n_per_v=model.cylinder_gain(True))  # fitted gains
     controller = Controller(params, model, spec=spec, mass_model=reduced)
     return ControllerStepper(controller, params.sample_time_s, params.area_a_m2, params.area_b_m2)

@@ -20,6 +20,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from clamp_io import topics
 from clamp_io.paramtable import declare_on_node
+from clamp_io.timing import StepTimer
 
 
 from clamp_controller.errors import ControllerError, ControllerParamError
@@ -39,8 +40,8 @@ class ControllerNode(Node):
         self._stepper = build_stepper(values)
         self._period_s = params.sample_time_s
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
-        self._t0_s = None if self._lockstep else time.monotonic()
         self._last_k = -1
+        self._timer = StepTimer(NODE_NAME, topics.TIMING_LOCKSTEP_EVERY)
 
         def pub(t, msg_type=Float64MultiArray):
             return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
@@ -54,14 +55,21 @@ class ControllerNode(Node):
         if self._lockstep:
             self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
-        else:
-            self.create_timer(self._period_s, self._on_timer)
+        # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
+        # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)
         self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, estimator '
                                f'{params.estimator}, use_ff {params.use_ff}')
 
     # ---- callbacks: hand over and publish ----
     def _on_measurement(self, msg: Float64MultiArray):
         self._guarded(self._stepper.on_measurement, msg.data)
+        if not self._lockstep and msg.data:
+            k_due = int(msg.data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
+            if self._last_k < 0:
+                self._last_k = k_due - 1          # the loop starts with the first measurement
+            for k in range(self._last_k + 1, k_due + 1):
+                self._guarded(self._stepper.on_clock, k)
+            self._last_k = max(self._last_k, k_due)
 
     def _on_reference(self, msg: Float64MultiArray):
         self._guarded(self._stepper.on_reference, msg.data)
@@ -69,11 +77,6 @@ class ControllerNode(Node):
     def _on_clock(self, msg: Clock):
         k = round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) * 1e-9 / self._period_s)
         self._guarded(self._stepper.on_clock, k)
-
-    def _on_timer(self):
-        k = max(self._last_k + 1, int((time.monotonic() - self._t0_s) / self._period_s + 0.5))
-        self._last_k = k
-        self._guarded(self._stepper.on_clock, k, False)
 
     def _guarded(self, fn, *args):
         started_s = time.monotonic()
@@ -89,10 +92,10 @@ class ControllerNode(Node):
                     'tick': e.tick, 'source': NODE_NAME, 'event': e.kind,
                     'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})))
                 self.get_logger().warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})')
-            lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._period_s)
-            if not self._lockstep or k % topics.TIMING_LOCKSTEP_EVERY == 0:
-                self._pub_timing.publish(Float64MultiArray(data=[
-                    _NODE_CODE, float(k), time.time(), time.monotonic() - started_s, lateness_s]))
+            lateness_s = 0.0          # event-driven: the I/O rack's timer carries the loop's lateness
+            row = self._timer.record(k, time.time(), time.monotonic() - started_s, lateness_s)
+            if row is not None:
+                self._pub_timing.publish(Float64MultiArray(data=row))
 
 
 def main(args=None):

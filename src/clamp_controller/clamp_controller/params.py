@@ -113,6 +113,8 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('area_b_m2', float, 0.011349, 'm^2', 'rod-side area B', 1e-6, 10.0),
     # node only: what the feed-forward model is built from
     Param('machine_spec', str, '', '-', 'machine YAML for the reduced model (empty = clamp_plant default)'),
+    Param('ff_model_file', str, '', '-', 'fitted-model file (clamp validate) for the feed-forward model '
+          '(empty = the thesis reduced model, eq. 4.3; a fitted model with dry friction needs ff_lookup=false)'),
     Param('ff_mold_mass_kg', float, 0.0, 'kg', 'mold mass on the LSP assumed by the feed-forward model',
           0.0, 15000.0),
 ])

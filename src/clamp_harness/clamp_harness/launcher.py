@@ -262,8 +262,9 @@ def node_argv(spec: NodeSpec, params_file: Path, sim_time: bool) -> list[str]:
 
 
 def write_params_file(path: Path, nodes: Sequence[NodeSpec], common: Mapping[str, Any]) -> None:
-    """One ROS 2 parameter file with a section per node (node parameters + common ones)."""
-    doc = {f'/{n.name}': {'ros__parameters': {**common, **dict(n.parameters)}} for n in nodes}
+    """One ROS 2 parameter file with a section per node (node parameters; the run's common ones, such as
+    the real-time epoch, override a node's default)."""
+    doc = {f'/{n.name}': {'ros__parameters': {**dict(n.parameters), **common}} for n in nodes}
     path.write_text(yaml.safe_dump(doc, sort_keys=True))
 
 
@@ -348,6 +349,8 @@ class ClockMaster:
         self.answered_at: dict[int, float] = {}
         self.timing_ticks: list[int] = []
         self.timing_lateness: list[float] = []
+        self.timing_nodes: list[int] = []
+        self.timing_steps: list[float] = []
         self.receive_offsets_s: list[float] = []
         self.specs = {t.name: t for t in topics}
         self.publishers: dict[str, Any] = {}
@@ -384,6 +387,8 @@ class ClockMaster:
                 if 'lateness_s' in labels and tick is not None:
                     self.timing_ticks.append(tick)
                     self.timing_lateness.append(float(msg.data[labels.index('lateness_s')]))
+                    self.timing_nodes.append(int(msg.data[labels.index('node_code')]))
+                    self.timing_steps.append(float(msg.data[labels.index('step_duration_s')]))
             if spec.name in self._owner and tick is not None:
                 self.seen[spec.name] = max(tick, self.seen.get(spec.name, tick))
                 if self.mode == 'lockstep' and tick >= self.current_tick + self._offset[spec.name]:
@@ -556,7 +561,7 @@ class GraphRun:
         wall_s = time.perf_counter() - wall_start
         ticks = min(cfg.max_ticks, int(round(wall_s * 1e3)))
         timing = realtime_timing(master.timing_ticks, master.timing_lateness, ticks, wall_s,
-                                 master.receive_offsets_s)
+                                 master.receive_offsets_s, master.timing_nodes, master.timing_steps)
         return ticks, timing, stopped_by
 
     def run(self) -> LaunchResult:

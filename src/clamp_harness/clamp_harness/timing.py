@@ -14,6 +14,9 @@ from typing import Iterable, Sequence
 import numpy as np
 
 LATE_THRESHOLD_S = 0.5e-3
+# node codes as in clamp_io.topics.NODE_NAMES (the I/O rack is the real-time loop's clock)
+NODE_NAMES = ('harness', 'plant', 'io_rack', 'reference', 'controller')
+CLOCK_MASTER_CODE = NODE_NAMES.index('io_rack')
 PERIOD_S = 1e-3
 
 
@@ -36,14 +39,31 @@ def lockstep_timing(round_trips_s: Sequence[float], wall_s: float) -> dict[str, 
 
 
 def realtime_timing(node_ticks: Iterable[int], node_lateness_s: Iterable[float], ticks: int,
-                    wall_s: float, receive_offsets_s: Sequence[float] = ()) -> dict[str, float | int]:
-    """node_ticks/node_lateness_s: one entry per /diagnostics/timing message (any node).
+                    wall_s: float, receive_offsets_s: Sequence[float] = (), node_codes: Sequence[int] = (),
+                    step_durations_s: Sequence[float] = ()) -> dict[str, float | int]:
+    """node_ticks/node_lateness_s (/node_codes/step_durations_s): one entry per /diagnostics/timing row.
 
-    Without diagnostics, the harness's receive offsets (receive time - t_k of the answer's tick) are used.
+    The loop's clock is the I/O rack's timer (node code CLOCK_MASTER_CODE), which reports every tick: a
+    tick is late when the rack woke up more than LATE_THRESHOLD_S after t_k, or missed when the rack has
+    no row for it (its timer skipped it). Without rack rows, any node's rows or the harness's receive
+    offsets are used. Per node: the worst step duration and how many rows exceeded the 500 us budget.
     """
     tick_arr = np.asarray(list(node_ticks), dtype=np.int64)
     late_arr = np.asarray(list(node_lateness_s), dtype=float)
-    if late_arr.size:
+    codes = np.asarray(list(node_codes), dtype=np.int64)
+    steps = np.asarray(list(step_durations_s), dtype=float)
+    out: dict = {}
+    master = codes == CLOCK_MASTER_CODE if codes.size == tick_arr.size and codes.size else None
+    if master is not None and np.any(master):
+        mt, ml = tick_arr[master], late_arr[master]
+        span = int(mt.max() - mt.min() + 1)
+        missed = span - int(np.unique(mt).size)
+        late_ticks = int(np.unique(mt[ml > LATE_THRESHOLD_S]).size) + missed
+        jitter = _p99_ms(ml - np.median(ml))
+        source = 'io_rack'
+        out.update(missed_ticks=missed, late_fraction=late_ticks / span, rack_ticks=span,
+                   p99_lateness_ms=float(np.percentile(ml, 99) * 1e3))
+    elif late_arr.size:
         late_ticks = int(np.unique(tick_arr[late_arr > LATE_THRESHOLD_S]).size)
         jitter = _p99_ms(late_arr - np.median(late_arr))
         source = 'diagnostics'
@@ -53,6 +73,10 @@ def realtime_timing(node_ticks: Iterable[int], node_lateness_s: Iterable[float],
         late_ticks = int(np.count_nonzero(deviation > LATE_THRESHOLD_S))
         jitter = _p99_ms(deviation)
         source = 'harness_receive'
+    if steps.size == codes.size and codes.size:
+        out['compute'] = {NODE_NAMES[c]: {'worst_step_ms': float(steps[codes == c].max() * 1e3),
+                                          'rows_over_budget': int(np.count_nonzero(steps[codes == c] > 500e-6))}
+                          for c in np.unique(codes) if 0 <= c < len(NODE_NAMES)}
     return {
         'ticks': int(ticks),
         'late_ticks': late_ticks,
@@ -60,4 +84,5 @@ def realtime_timing(node_ticks: Iterable[int], node_lateness_s: Iterable[float],
         'wall_s': float(wall_s),
         'realtime_factor': float(ticks * PERIOD_S / wall_s) if wall_s > 0 else 0.0,
         'timing_source': source,
+        **out,
     }

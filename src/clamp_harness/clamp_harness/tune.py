@@ -23,7 +23,8 @@ is reached within a safe margin before the configured start of a safety zone". H
   one or refused. A measured margin below the guard moves the point back (earlier).
 * a moved profile is re-validated (ProfileParams: zones, ramp distances); a step the profile
   refuses is halved until it is accepted.
-* stop when every margin is within ``tol_m`` (2 mm) of its target.
+* stop when every margin is within ``tol_m`` (2 mm) of its target: the last cycle's margin, or when
+  the point has not moved, the mean over the cycles at that point (cycle-to-cycle scatter).
 * cycle-to-cycle variation (``CycleVariation``): per cycle seeded +-5 % friction (plant
   friction_scale), +-2 % supply/gain (gain_scale), Gaussian position-sensor noise (io_rack
   position_noise_m, own seed per cycle).
@@ -259,7 +260,7 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
                 break
             for n in names:
                 history[n].append((points[n], margins[n]))
-            if all(abs(margins[n] - target[n]) <= tol_m for n in names):
+            if all(abs(_settled_margin(history[n]) - target[n]) <= tol_m for n in names):
                 converged_at = c + 1
                 log(f'  converged: every margin within {1e3 * tol_m:.0f} mm of its target')
                 break
@@ -272,6 +273,18 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     return _summary(rows, converged_at, interrupted, names, target)
 
 
+def _settled_margin(history: list[tuple[float, float]], n_max: int = 3) -> float:
+    """The margin estimate of the current point: the mean of the last cycles (at most n_max) run at
+    that same point (one cycle after a move), i.e. averaged over the cycle-to-cycle variation."""
+    q_last = history[-1][0]
+    same = []
+    for q, m in reversed(history):
+        if abs(q - q_last) > 1e-9 or len(same) == n_max:
+            break
+        same.append(m)
+    return float(np.mean(same))
+
+
 def _next_points(points, history, target, rule, base_values, log) -> dict:
     moves = {}
     for n, (_, later) in ((n, POINTS[n]) for n in points):
@@ -281,18 +294,25 @@ def _next_points(points, history, target, rule, base_values, log) -> dict:
         if p.limited_by:
             log(f'  {n}: step {1e3 * p.d_m:+.1f} mm towards the zone ({p.limited_by}; wanted '
                 f'{1e3 * p.wanted_d_m:+.1f} mm, slope {model.slope:.2f})')
-    for _ in range(10):                      # the moved profile must be valid: halve refused steps
-        new = {n: points[n] + moves[n] for n in points}
-        try:
-            _profile({'reference': {**base_values['reference'], **new}})
-            return new
-        except ValueError as exc:
-            bad = getattr(exc, 'parameter', None)
-            for n in moves:
-                if bad is None or bad == n or bad.startswith('t_'):
-                    moves[n] *= 0.5
-            log(f'  profile refused the step ({exc}); halved')
-    return dict(points)
+    new = dict(points)                       # the moved profile must be valid: bisect refused steps
+    for n in moves:
+        def valid(f, n=n):
+            try:
+                _profile({'reference': {**base_values['reference'], **new, n: points[n] + f * moves[n]}})
+                return True
+            except ValueError:
+                return False
+        if valid(1.0):
+            new[n] = points[n] + moves[n]
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if valid(mid) else (lo, mid)
+        new[n] = points[n] + lo * moves[n]
+        log(f'  {n}: the profile validation limits the step to {1e3 * lo * moves[n]:+.1f} mm '
+            f'(of {1e3 * moves[n]:+.1f} mm)')
+    return new
 
 
 def _summary(rows, converged_at, interrupted, names, target) -> dict:
@@ -315,6 +335,16 @@ def monte_carlo(scenario: str, opts: RunOptions, points: dict, n: int, seed: int
     lock positions."""
     rng = np.random.default_rng(seed)
     durations, locks, margins, violations = [], [], [], 0
+    centre_kg = opts.mold_mass_kg
+    if variation.mass_fraction > 0.0 and opts.mold_mass_kg > 0.0:
+        from clamp_plant.spec import MachineSpec
+        max_kg = MachineSpec.load().bodies.mold_max_on_lsp_kg
+        if opts.mold_mass_kg * (1.0 + variation.mass_fraction) > max_kg:   # the plant refuses > max mold
+            centre_kg = max_kg / (1.0 + variation.mass_fraction)
+            opts = replace(opts, mold_mass_kg=centre_kg)
+            if log is not None:
+                log(f'mold mass centred at {centre_kg:.0f} kg so that +{100 * variation.mass_fraction:.0f} % '
+                    f'stays within the {max_kg:.0f} kg limit')
     for i in range(n):
         result = run_in_process(scenario, _merged(opts, {**variation.draw(rng), 'reference': dict(points)}))
         s = measure(result, end_position_m)
@@ -327,7 +357,7 @@ def monte_carlo(scenario: str, opts: RunOptions, points: dict, n: int, seed: int
     d = np.array(durations)
     lk = np.array(locks, dtype=float)
     keys = sorted({k for m in margins for k in m})
-    return {'n': n, 'violations': violations, 'duration_mean_s': float(d.mean()), 'duration_std_s': float(d.std()),
+    return {'n': n, 'mold_mass_centre_kg': centre_kg, 'violations': violations, 'duration_mean_s': float(d.mean()), 'duration_std_s': float(d.std()),
             'duration_min_s': float(d.min()), 'duration_max_s': float(d.max()),
             'lock_position_mean_m': float(np.nanmean(lk)) if np.isfinite(lk).any() else math.nan,
             'lock_position_min_m': float(np.nanmin(lk)) if np.isfinite(lk).any() else math.nan,

@@ -27,6 +27,7 @@ from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due
 from clamp_io.telegram import pack, unpack
+from clamp_io.timing import StepTimer
 
 NODE_NAME = 'io_rack'
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
@@ -47,6 +48,7 @@ class IoRackNode(Node):
         self._commands = []
         self._newest_command_tick = -1
         self._pending_k: int | None = None
+        self._timer = StepTimer(NODE_NAME, topics.TIMING_LOCKSTEP_EVERY if self._lockstep else 1)
         self._malformed = 0
         self._last_k = -1
 
@@ -64,9 +66,8 @@ class IoRackNode(Node):
         if self._lockstep:
             self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
-            self._t0_s = None
-        else:
-            self._t0_s = time.monotonic()
+        else:   # real time: this timer is the loop's clock; ticks counted from the shared epoch
+            self._t0_ns = self._config.start_time_ns or time.time_ns()
             self.create_timer(self._config.period_s, self._on_timer)
         self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
@@ -111,11 +112,14 @@ class IoRackNode(Node):
         self._tick(k, time.monotonic())
 
     def _on_timer(self):
-        now = time.monotonic()
-        self._tick(max(self._last_k + 1, int((now - self._t0_s) / self._config.period_s + 0.5)), now)
+        now_ns = time.time_ns()
+        k = round((now_ns - self._t0_ns) / self._period_ns)
+        if k < 0 or k <= self._last_k:
+            return                                   # before the epoch, or this tick is done already
+        self._tick(k, time.monotonic(), (now_ns - (self._t0_ns + k * self._period_ns)) * 1e-9)
 
     # ---- the tick ----
-    def _tick(self, k: int, started_s: float):
+    def _tick(self, k: int, started_s: float, lateness_s: float = 0.0):
         if k <= self._last_k:
             return   # duplicate clock message
         self._last_k = k
@@ -136,10 +140,9 @@ class IoRackNode(Node):
         if counters_due(k, self._config.sample_rate_hz):
             self._pub_counters.publish(Float64MultiArray(data=counter_row(self._rack, k, self._malformed)))
         done_s = time.monotonic()
-        lateness_s = 0.0 if self._t0_s is None else started_s - (self._t0_s + k * self._config.period_s)
-        if not self._lockstep or k % topics.TIMING_LOCKSTEP_EVERY == 0:
-            self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
-                                                             done_s - started_s, lateness_s]))
+        row = self._timer.record(k, time.time(), done_s - started_s, lateness_s)
+        if row is not None:
+            self._pub_timing.publish(Float64MultiArray(data=row))
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(String(data=json.dumps(

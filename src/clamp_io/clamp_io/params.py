@@ -29,6 +29,8 @@ RACK_PARAMS = (
           'the valve is latched to 0 V until reset', 1, 100000),
     Param('nan_policy', str, 'hold', '-', 'valve output after a rejected (non-finite / out-of-range) command: '
           'hold the previous value or go to 0 V (safe)', choices=NAN_POLICIES),
+    Param('start_time_ns', int, 0, 'ns', 'real time: wall-clock epoch (time.time_ns) of tick 0 shared by the '
+          'harness; 0 = when the node starts', 0, 2**63 - 1),
     Param('fault_seed', int, 0, '-', 'seed of the fault-injection random generator', 0, 2**63 - 1),
     Param('fault_command_loss_fraction', float, 0.0, '1', 'fraction of command telegrams lost controller->rack',
           0.0, 0.99),
@@ -42,6 +44,8 @@ RACK_PARAMS = (
     Param('fault_position_spike_tick', int, -1, 'tick', 'tick of a position-sensor spike (-1 = off)', -1, 2**53),
     Param('fault_position_spike_m', float, 0.1, 'm', 'spike added to the analog position at that tick',
           -100.0, 100.0),
+    Param('position_noise_m', float, 0.0, 'm', 'standard deviation of Gaussian sensor noise added to the analog '
+          'position before the ADC (seeded by fault_seed; 0 = off; cycle-to-cycle variation)', 0.0, 0.1),
 )
 
 

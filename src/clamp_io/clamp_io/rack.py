@@ -64,6 +64,7 @@ class RackConfig:
     sample_rate_hz: float = 1000.0
     watchdog_periods: int = 5
     nan_policy: str = 'hold'
+    start_time_ns: int = 0
     fault_seed: int = 0
     fault_command_loss_fraction: float = 0.0
     fault_measurement_loss_fraction: float = 0.0

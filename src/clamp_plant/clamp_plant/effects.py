@@ -9,6 +9,8 @@ An effect is one small class; the plant never changes its equations of motion fo
                                                   derivatives of the effect's own states `xs`
 - `mass(q, j) -> (dM_kg, dM_dq)`                  an addition to the generalized mass M(q) and dM/dq
 - `lag_tau_s`                                     first-order actuator lag on the command (state in the ODE)
+- `adjust_contact(contact)`                       a parameter change of the clamp contact (applied once when
+                                                  the plant is built: clearance, frame stiffness)
 
 `category` is one of the validation categories of the CLI contract. Parameters are SI and validated.
 """
@@ -261,9 +263,56 @@ class DifferentialGainError(Effect):
         return valve_v * self.scale if differential_on else valve_v
 
 
+class ContactOffset(Effect):
+    """Clearance / backlash in the clamp chain (APL adjustment, App. A): the die-kiss contact starts
+    `offset_m` later in x_lsp than the mold height adjustment assumes, F_clamp'(x_lsp) = F_clamp(x_lsp + offset).
+
+    A parameter of the clamp contact, not a force term: `adjust_contact(contact)` moves the contact
+    position of a `ClampContact` once (clamp_plant.build applies it to the plant's contact). Positive
+    offset: contact later (nearer the closed end), less clamp force at the lock position.
+    """
+
+    category = 'clearance_backlash'
+    name = 'contact_offset'
+
+    def __init__(self, offset_m=0.0):
+        self.offset_m = _check('offset_m', offset_m, -0.02, 0.02)
+
+    def parameters(self):
+        return {'offset_m': self.offset_m}
+
+    def adjust_contact(self, contact) -> None:
+        contact.contact_position_m -= self.offset_m      # delta = x_c - (x_lsp + offset)
+
+
+class ContactStiffnessError(Effect):
+    """Scale of the frame (tie bars + toggle bars) stiffness, a parameter of the clamp contact.
+
+    `adjust_contact(contact)` rescales the linear compliance b = 1/K_lin and re-runs the mold height
+    adjustment (the static clamp force at the lock position stays at the set point), exactly as a spec
+    with every frame stiffness scaled would. Used when a fitted model is applied to a spec that is not
+    the model file's own (the model file itself applies the scale to the embedded spec).
+    """
+
+    category = 'stiffness_error'
+    name = 'contact_stiffness'
+
+    def __init__(self, linear_stiffness_scale=1.0):
+        self.scale = _check('linear_stiffness_scale', linear_stiffness_scale, 0.1, 10.0)
+
+    def parameters(self):
+        return {'linear_stiffness_scale': self.scale}
+
+    def adjust_contact(self, contact) -> None:
+        f_set = contact.clamp_force_setpoint_n
+        x_lock = contact.contact_position_m - contact.interference(f_set)
+        contact.b = contact.b / self.scale
+        contact.contact_position_m = x_lock + contact.interference(f_set)
+
+
 EFFECT_CLASSES = {cls.__name__: cls for cls in (
     CoulombFriction, StribeckFriction, PositionDependentFriction, ViscousFriction, MassError,
-    TransportDelay, ValveDeadband, ActuatorLag, DifferentialGainError)}
+    TransportDelay, ValveDeadband, ActuatorLag, DifferentialGainError, ContactOffset, ContactStiffnessError)}
 
 
 def effect_from_dict(d: dict) -> Effect:

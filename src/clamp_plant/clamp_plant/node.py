@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from clamp_io import topics
 from clamp_io.paramtable import declare_on_node
+from clamp_io.timing import StepTimer
 
 from .build import build_plant
 from .errors import PlantError
@@ -51,6 +52,7 @@ class PlantNode(Node):
         self._valves = {}          # tick -> (valve_v, differential_on)
         self._last_k = -1
         self._failed = False
+        self._timer = StepTimer(NODE_NAME, topics.TIMING_LOCKSTEP_EVERY)
 
         def pub(t, msg_type=Float64MultiArray):
             return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
@@ -91,11 +93,22 @@ class PlantNode(Node):
         self._advance()
 
     def _advance(self):
+        if not self._lockstep:
+            # real time: the valve holds its value (zero-order hold) over periods whose telegram is
+            # missing; the first telegram starts the plant's time at its tick
+            for k in sorted(self._valves):
+                valve = self._valves.pop(k)
+                if k <= self._last_k:
+                    continue
+                if self._last_k < 0:
+                    self._last_k = k - 1
+                for missed in range(self._last_k + 1, k):
+                    self._tick(missed, self._plant.last_valve_v, self._plant.last_differential)
+                self._tick(k, *valve)
+            return
         while True:
             k = self._last_k + 1
-            if k not in self._valves:
-                return
-            if self._lockstep and k > self._clock_k:
+            if k not in self._valves or k > self._clock_k:
                 return
             self._tick(k, *self._valves.pop(k))
 
@@ -122,9 +135,9 @@ class PlantNode(Node):
         js.header.stamp = stamp(k, self._period_ns)
         self._pub_state.publish(js)
         self._pub_forces.publish(Float64MultiArray(data=forces_row(k, o)))
-        if not self._lockstep or k % topics.TIMING_LOCKSTEP_EVERY == 0:
-            self._pub_timing.publish(Float64MultiArray(data=[_NODE_CODE, float(k), time.time(),
-                                                             time.monotonic() - started, 0.0]))
+        row = self._timer.record(k, time.time(), time.monotonic() - started)
+        if row is not None:
+            self._pub_timing.publish(Float64MultiArray(data=row))
 
 
 def main(args=None):

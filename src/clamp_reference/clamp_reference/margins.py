@@ -118,3 +118,25 @@ def closing_margins(t_s, position_m, velocity_mps, x_mp_m: float = 0.41, v_mp_li
     q, s = q[:end], np.abs(v[:end])
     return Margins(mold_protection=zone_margin(q, s, x_mp_m, v_mp_limit_mps, zone_end_m=x_dk_m),
                    die_kiss=zone_margin(q, s, x_dk_m, v_dk_limit_mps))
+
+
+def opening_margin(t_s, position_m, velocity_mps, zone_start_m: float, speed_limit_mps: float) -> ZoneMargin:
+    """Margin of the opening movement (q increasing): the crosshead must be down to ``speed_limit_mps``
+    before the final positioning starts at ``zone_start_m`` (q_open - d_pos_open). Mirror image of
+    :func:`zone_margin` (q -> -q): margin = zone_start_m - position where |v| <= limit from then on;
+    positive = the low speed was reached that far before the final positioning (thesis 4.8.2: "the
+    lower velocity is reached 145 mm too early"). Only the opening stroke: samples up to the first
+    maximum of the position."""
+    t = _as_array('t_s', t_s)
+    q = _as_array('position_m', position_m)
+    v = _as_array('velocity_mps', velocity_mps)
+    if not (len(t) == len(q) == len(v)):
+        raise MarginError(f't_s, position_m, velocity_mps must have equal lengths, got {len(t)}, {len(q)}, {len(v)}')
+    if len(t) < 2:
+        raise MarginError('a recorded run needs at least 2 samples')
+    end = int(np.argmax(q)) + 1
+    m = zone_margin(-q[:end], np.abs(v[:end]), -zone_start_m, speed_limit_mps)
+    return ZoneMargin(zone_start_m=zone_start_m, speed_limit_mps=speed_limit_mps,
+                      reached_position_m=-m.reached_position_m, margin_m=m.margin_m,
+                      speed_at_zone_mps=m.speed_at_zone_mps, max_speed_in_zone_mps=m.max_speed_in_zone_mps,
+                      violated=m.violated)

@@ -35,9 +35,13 @@ class ReferenceNode(Node):
                                           topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
         self.create_subscription(Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
                                  topics.qos_profile(topics.IO_MEASUREMENT.qos))
-        self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
-                                 topics.qos_profile(topics.CLOCK_TOPIC.qos))
-        self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}')
+        self._lockstep = bool(self.get_parameter('use_sim_time').value)
+        self._next_k = 0
+        if self._lockstep:
+            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+        self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
+                               f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
     def _on_clock(self, msg: Clock) -> None:
         t_s = msg.clock.sec + msg.clock.nanosec * 1e-9
@@ -48,6 +52,14 @@ class ReferenceNode(Node):
             self._publish(self._stepper.on_measurement(msg.data))
         except ReferenceError as exc:
             self.get_logger().error(f'measurement rejected: {exc}')
+            return
+        if not self._lockstep and msg.data:
+            # real time: M_j arrived during period j, so R_{j+1} = ref(M_j) is due now (the I/O rack's
+            # timer is the clock of the loop; DESIGN.md graph protocol)
+            k_due = int(msg.data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
+            for k in range(self._next_k, k_due + 1):
+                self._publish(self._stepper.on_clock(k * self._stepper.period_s))
+            self._next_k = max(self._next_k, k_due + 1)
 
     def _publish(self, setpoints) -> None:
         for data in setpoints:

@@ -28,9 +28,14 @@ SCENARIOS = ('closing', 'opening', 'cycle')
 PROFILE_TABLE: tuple[Param, ...] = (
     # ---- closing, zone A -> B (section 2.2.2), differential circuit on ----
     Param('v_fast', float, 1.25, 'm/s', 'closing top speed |dq/dt| with the differential circuit on', 0.01, 3.0),
-    Param('t_acc', float, 0.3, 's', 'closing acceleration time 0 -> v_fast (cycloidal ramp in time)', 0.001, 5.0),
+    Param('t_acc', float, 0.25, 's', 'closing acceleration time 0 -> v_fast (cycloidal ramp in time); 0.25 s '
+          '(sidecar 0.3, peak 2 v_fast / t_acc = 10 m/s^2): the empty machine reaches the valve limit +-10 V in 16 % '
+          'of the ramp, i.e. it accelerates at the maximum possible (section 4.7); a 15 t mold saturates the valve '
+          'with any ramp and keeps 92 / 125 mm margins', 0.001, 5.0),
     Param('q_dec1', float, 0.75, 'm', 'crosshead position where the deceleration v_fast -> v_mp starts (tunable)', 0.0, 2.0),
-    Param('v_mp', float, 0.66, 'm/s', 'mold-protection speed reference (zone B -> C), <= the zone limit', 0.01, 3.0),
+    Param('v_mp', float, 0.64, 'm/s', 'mold-protection speed reference (zone B -> C), <= the zone limit; 0.64 '
+          '(sidecar 0.66): 0.66 leaves 0.02 m/s to the 0.68 limit, less than the velocity tracking error, so the '
+          'plateau overshoots crossed the limit before the zone', 0.01, 3.0),
     Param('t_dec1', float, 0.25, 's', 'deceleration time v_fast -> v_mp (cycloidal ramp in time)', 0.001, 5.0),
     Param('q_diff_off', float, 0.45, 'm', 'position at which the differential circuit is switched off at the latest '
           '(it also goes off when the deceleration to v_dk starts)', 0.0, 2.0),

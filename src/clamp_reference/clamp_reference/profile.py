@@ -114,9 +114,9 @@ class ProfileParams:
     """
 
     v_fast: float = 1.25
-    t_acc: float = 0.3
+    t_acc: float = 0.25     # the machine's maximum acceleration: the valve just saturates (see params.py)
     q_dec1: float = 0.75
-    v_mp: float = 0.66
+    v_mp: float = 0.64      # 0.04 m/s below the 0.68 limit (sidecar 0.66; see params.py)
     t_dec1: float = 0.25
     q_diff_off: float = 0.45
     q_dec2: float = 0.5
@@ -235,9 +235,6 @@ class ProfileParams:
         checks = (
             ('t_acc', self.v_fast / 2.0 * self.t_acc, self.q_open - self.q_dec1,
              f'the acceleration to v_fast must end before q_dec1 = {self.q_dec1} m'),
-            ('t_dec1', (self.v_fast + self.v_mp) / 2.0 * self.t_dec1, self.q_dec1 - max(self.q_dec2, lim.x_mp_m),
-             f'the deceleration to v_mp starting at q_dec1 = {self.q_dec1} m must end before '
-             f'{max(self.q_dec2, lim.x_mp_m)} m (q_dec2 / mold protection zone)'),
             ('t_dec2', (self.v_mp + self.v_dk) / 2.0 * self.t_dec2, self.q_dec2 - lim.x_dk_m,
              f'the deceleration to v_dk starting at q_dec2 = {self.q_dec2} m must end before the die-kiss '
              f'position {lim.x_dk_m} m'),
@@ -254,6 +251,40 @@ class ProfileParams:
         for name, needed_m, available_m, what in checks:
             if needed_m > available_m:
                 raise ProfileError(name, f'{what}: the ramp needs {needed_m:.4f} m, only {available_m:.4f} m available')
+        self._check_reference_at_zone()
+
+    def _reference_speed_at_zone(self, interrupt: bool, dt_s: float = 1e-3) -> float:
+        """|v_ref| at the mold protection zone start when the reference is followed ideally from q_dec1
+        at v_fast (q' = -v_ref(t), 1 ms steps); ``interrupt``: q_dec2 starts the ramp to v_dk from the
+        current value, as the generator does."""
+        lim = self.limits
+        dec1 = TimeRamp(0.0, self.t_dec1, self.v_fast, self.v_mp)
+        ramp, q_m, t_s, v = dec1, self.q_dec1, 0.0, self.v_fast
+        while q_m > lim.x_mp_m:
+            if interrupt and ramp is dec1 and q_m <= self.q_dec2:
+                ramp = TimeRamp(t_s, self.t_dec2, v, self.v_dk)
+            v = ramp.at(t_s)[0]
+            q_m -= v * dt_s
+            t_s += dt_s
+        return v
+
+    def _check_reference_at_zone(self):
+        """The reference must be down to the zone limit v_mp_limit when the mold protection zone starts
+        (the ramp to v_mp may still be finishing there, between v_mp and the limit); q_dec2 may interrupt
+        the unfinished dec1 ramp (the generator then ramps from the current value to v_dk, as the stock
+        controller does) and must not leave the reference above the limit at the zone either."""
+        lim = self.limits
+        v = self._reference_speed_at_zone(interrupt=False)
+        if v > lim.v_mp_limit_mps + 1e-9:
+            raise ProfileError('t_dec1', f'the deceleration to v_mp starting at q_dec1 = {self.q_dec1} m leaves the '
+                                         f'reference at {v:.4f} m/s > the limit {lim.v_mp_limit_mps} m/s at the mold '
+                                         f'protection zone ({lim.x_mp_m} m)')
+        if self.q_dec2 > lim.x_mp_m:
+            v = self._reference_speed_at_zone(interrupt=True)
+            if v > lim.v_mp_limit_mps + 1e-9:
+                raise ProfileError('q_dec2', f'{self.q_dec2} m interrupts the deceleration to v_mp so early that the '
+                                             f'reference is still {v:.4f} m/s > the limit {lim.v_mp_limit_mps} m/s at '
+                                             f'the mold protection zone ({lim.x_mp_m} m)')
 
     # ---- construction helpers ----
     @classmethod
