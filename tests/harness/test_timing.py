@@ -2,16 +2,33 @@
 import numpy as np
 import pytest
 
-from clamp_harness.timing import lockstep_timing, realtime_timing
+from clamp_harness.timing import TimingRow, lockstep_timing, realtime_timing
 
 
-def test_realtime_late_ticks_count_ticks_with_any_late_node():
-    ticks = [0, 0, 1, 1, 2, 2, 3]
-    lateness = [0.1e-3, 0.6e-3, 0.2e-3, 0.3e-3, 0.7e-3, 0.9e-3, 0.0]
-    out = realtime_timing(ticks, lateness, ticks=4, wall_s=0.004)
-    assert out['late_ticks'] == 2            # ticks 0 and 2
+def test_realtime_late_and_missed_ticks_from_rack_rows():
+    """The rack's rows list each tick's lateness; skipped ticks count as late (missed deadlines)."""
+    from clamp_io.timing import StepTimer
+    from clamp_harness.fields import array_labels
+    from clamp_io import topics
+    rack = StepTimer('io_rack', every=4, keep_lateness=True)
+    plant = StepTimer('plant', every=4)
+    lateness = {0: 0.1e-3, 1: 0.6e-3, 2: 0.2e-3, 4: 0.9e-3, 5: 0.0, 6: 0.1e-3, 7: 0.2e-3, 8: 0.3e-3}  # tick 3 missed
+    rows = []
+    for k, late in lateness.items():
+        for timer, step in ((rack, 0.1e-3), (plant, 0.7e-3 if k == 5 else 0.2e-3)):
+            data = timer.record(k, 0.0, step, late)
+            if data is not None:
+                labels = list(topics.TIMING_FIELDS) + [f'data_{i}' for i in range(len(topics.TIMING_FIELDS), len(data))]
+                assert array_labels(type('M', (), {'data': data, 'layout': type('L', (), {'dim': []})()})(),
+                                    topics.TIMING_FIELDS) == labels
+                rows.append(TimingRow.from_data(data, labels))
+    out = realtime_timing(rows, ticks=9, wall_s=0.009)
+    assert out['missed_ticks'] == 1
+    assert out['late_ticks'] == 3            # ticks 1 and 4 late, tick 3 missed
+    assert out['compute']['plant']['steps_over_500us'] == 1
     assert out['realtime_factor'] == pytest.approx(1.0)
-    dev = np.abs(np.array(lateness) - np.median(lateness))
+    samples = np.array([lateness[k] for k in sorted(lateness)])
+    dev = np.abs(samples - np.median(samples))
     assert out['p99_jitter_ms'] == pytest.approx(np.percentile(dev, 99) * 1e3)
 
 

@@ -26,7 +26,6 @@ def test_node_lockstep_tick(ros):
 
     from clamp_io.node import IoRackNode
     from clamp_io.telegram import unpack
-    from clamp_io import topics
     node = IoRackNode(parameter_overrides=[Parameter('use_sim_time', value=True),
                                            Parameter('adc_bits', value=16)])
     try:
@@ -47,8 +46,7 @@ def test_node_lockstep_tick(ros):
         assert len(sent['_pub_valve']) == 1
         assert (m.seq, m.tick) == (50, 50) and m.values[0] == pytest.approx(1.25, abs=2 / 2 ** 17)
         assert (v.tick, v.values[1]) == (50, 1.0) and v.values[0] == pytest.approx(2.5, abs=0.003)
-        timing = sent['_pub_timing'][0].data
-        assert timing[topics.TIMING_FIELDS.index('tick')] == 50.0   # lockstep: every TIMING_LOCKSTEP_EVERY ticks
+        assert sent['_pub_timing'] == [] and node._timer.steps == 1   # one row per window of 50 steps
         assert node._malformed == 1
     finally:
         node.destroy_node()

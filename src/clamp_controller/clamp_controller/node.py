@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
-from clamp_io import topics
+from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
 from clamp_io.timing import StepTimer
 
@@ -41,19 +41,19 @@ class ControllerNode(Node):
         self._period_s = params.sample_time_s
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._last_k = -1
-        self._timer = StepTimer(NODE_NAME, topics.TIMING_LOCKSTEP_EVERY)
+        self._timer = StepTimer(NODE_NAME)
 
         def pub(t, msg_type=Float64MultiArray):
-            return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
+            return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
         self._pub_command = pub(topics.CONTROLLER_COMMAND)
         self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
-        self.create_subscription(Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
+        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
                                  topics.qos_profile(topics.IO_MEASUREMENT.qos))
-        self.create_subscription(Float64MultiArray, topics.REFERENCE_SETPOINT.name, self._on_reference,
+        endpoints.subscription(self, Float64MultiArray, topics.REFERENCE_SETPOINT.name, self._on_reference,
                                  topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
         if self._lockstep:
-            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
         # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)

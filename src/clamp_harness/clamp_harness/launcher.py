@@ -29,7 +29,7 @@ import yaml
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
 from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
-from .timing import lockstep_timing, realtime_timing
+from .timing import TimingRow, lockstep_timing, realtime_timing
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, TIMING_TOPIC, TopicSpec, project_topics
 
 MODES = ('lockstep', 'realtime')
@@ -109,6 +109,7 @@ class LaunchConfig:
     publish_topics: Sequence[str] = ()                 # topics the clock_driver publishes
     domain_id: int | None = None                       # None: reserve a free one (1..100) for the run
     pace_s: float = 0.0                                # lockstep: at least this wall time per tick
+    rt_priority: int = 50                              # real time: SCHED_FIFO priority of the nodes (0: off)
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
 
     def __post_init__(self) -> None:
@@ -201,16 +202,30 @@ def _die_with_parent() -> None:
         pass
 
 
+def set_realtime_priority(pid: int, priority: int) -> int:
+    """SCHED_FIFO at `priority` for a real-time run (as ros2_control's RT loop; needs root or
+    CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on)."""
+    if priority <= 0:
+        return 0
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError):
+        return 0
+    return priority
+
+
 class NodeProcess:
     """One child process in its own process group, output to a log file."""
 
-    def __init__(self, spec: NodeSpec, argv: list[str], env: Mapping[str, str], log_path: Path) -> None:
+    def __init__(self, spec: NodeSpec, argv: list[str], env: Mapping[str, str], log_path: Path,
+                 rt_priority: int = 0) -> None:
         self.spec = spec
         self.log_path = log_path
         self._log = log_path.open('wb')
         self.popen = subprocess.Popen(argv, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, start_new_session=True,
                                       preexec_fn=_die_with_parent)
+        self.rt_priority = set_realtime_priority(self.popen.pid, rt_priority)
 
     @property
     def name(self) -> str:
@@ -327,8 +342,10 @@ class ClockMaster:
                  mode: str, stop_topic: str | None, stop_field: str | None,
                  publish_topics: Sequence[str] = ()) -> None:
         import rclpy  # noqa: PLC0415
+        from clamp_io import endpoints  # noqa: PLC0415  (rclpy-dependent)
         from rclpy.serialization import deserialize_message, serialize_message  # noqa: PLC0415
         from rosgraph_msgs.msg import Clock  # noqa: PLC0415
+        self._endpoints = endpoints
         self._serialize = serialize_message
         self._deserialize = deserialize_message
         self._clock_cls = Clock
@@ -347,23 +364,20 @@ class ClockMaster:
         self.seen: dict[str, int] = {}
         self.pending: set[str] = set()
         self.answered_at: dict[int, float] = {}
-        self.timing_ticks: list[int] = []
-        self.timing_lateness: list[float] = []
-        self.timing_nodes: list[int] = []
-        self.timing_steps: list[float] = []
+        self.timing_rows: list[TimingRow] = []
         self.receive_offsets_s: list[float] = []
         self.specs = {t.name: t for t in topics}
         self.publishers: dict[str, Any] = {}
         clock_spec = self.specs.get(CLOCK_TOPIC, TopicSpec(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
-        self.clock_pub = self.node.create_publisher(Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
+        self.clock_pub = endpoints.publisher(self.node, Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
         for name in publish_topics:
             self.publisher(self.specs[name])
         self.subscriptions = {}
         for spec in topics:
             if spec.name in (CLOCK_TOPIC, '/run/config'):
                 continue
-            self.subscriptions[spec.name] = self.node.create_subscription(
-                _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec), raw=True)
+            self.subscriptions[spec.name] = endpoints.subscription(
+                self.node, _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec), raw=True)
 
     def _callback(self, spec: TopicSpec):
         cls = _msg_class(spec.msg_type)
@@ -384,11 +398,8 @@ class ClockMaster:
                 self.recorder.write_raw(spec.name, stamp, raw)
             if spec.name == TIMING_TOPIC and spec.msg_type == FLOAT64_ARRAY:
                 labels = array_labels(msg, spec.fields)
-                if 'lateness_s' in labels and tick is not None:
-                    self.timing_ticks.append(tick)
-                    self.timing_lateness.append(float(msg.data[labels.index('lateness_s')]))
-                    self.timing_nodes.append(int(msg.data[labels.index('node_code')]))
-                    self.timing_steps.append(float(msg.data[labels.index('step_duration_s')]))
+                if 'window_ticks' in labels and tick is not None:
+                    self.timing_rows.append(TimingRow.from_data(msg.data, labels))
             if spec.name in self._owner and tick is not None:
                 self.seen[spec.name] = max(tick, self.seen.get(spec.name, tick))
                 if self.mode == 'lockstep' and tick >= self.current_tick + self._offset[spec.name]:
@@ -404,8 +415,8 @@ class ClockMaster:
 
     def publisher(self, spec: TopicSpec):
         if spec.name not in self.publishers:
-            self.publishers[spec.name] = self.node.create_publisher(
-                _msg_class(spec.msg_type), spec.name, _rclpy_qos(spec))
+            self.publishers[spec.name] = self._endpoints.publisher(
+                self.node, _msg_class(spec.msg_type), spec.name, _rclpy_qos(spec))
         return self.publishers[spec.name]
 
     def publish_clock(self, tick: int) -> None:
@@ -538,6 +549,19 @@ class GraphRun:
 
     def _realtime(self, master: ClockMaster, guard: _SignalGuard, epoch_ns: int) -> tuple[int, dict, str]:
         cfg = self.config
+        # the recorder runs at the nodes' priority: a starved recorder would lose messages
+        saved_policy = os.sched_getscheduler(0), os.sched_getparam(0)
+        set_realtime_priority(0, cfg.rt_priority)
+        try:
+            return self._realtime_run(master, guard, epoch_ns)
+        finally:
+            try:
+                os.sched_setscheduler(0, *saved_policy)
+            except OSError:
+                pass
+
+    def _realtime_run(self, master: ClockMaster, guard: _SignalGuard, epoch_ns: int) -> tuple[int, dict, str]:
+        cfg = self.config
         if time.time_ns() > epoch_ns:
             raise RunFailed(f'discovery took longer than startup_s = {cfg.startup_s} s; raise it')
         while time.time_ns() < epoch_ns:
@@ -560,8 +584,7 @@ class GraphRun:
                 break
         wall_s = time.perf_counter() - wall_start
         ticks = min(cfg.max_ticks, int(round(wall_s * 1e3)))
-        timing = realtime_timing(master.timing_ticks, master.timing_lateness, ticks, wall_s,
-                                 master.receive_offsets_s, master.timing_nodes, master.timing_steps)
+        timing = realtime_timing(master.timing_rows, ticks, wall_s, master.receive_offsets_s)
         return ticks, timing, stopped_by
 
     def run(self) -> LaunchResult:
@@ -591,7 +614,8 @@ class GraphRun:
                 write_params_file(params_file, cfg.nodes, common)
                 for spec in cfg.nodes:
                     self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
-                                                      launch_dir / f'{spec.name}.log'))
+                                                      launch_dir / f'{spec.name}.log',
+                                                      rt_priority=0 if sim_time else cfg.rt_priority))
                 with _harness_environment(env):
                     context = rclpy.Context()
                     rclpy.init(context=context, domain_id=domain_id,

@@ -9,7 +9,8 @@ p99_jitter_ms: 99th percentile of |lateness - median lateness| (real time) or of
 """
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -38,45 +39,64 @@ def lockstep_timing(round_trips_s: Sequence[float], wall_s: float) -> dict[str, 
     }
 
 
-def realtime_timing(node_ticks: Iterable[int], node_lateness_s: Iterable[float], ticks: int,
-                    wall_s: float, receive_offsets_s: Sequence[float] = (), node_codes: Sequence[int] = (),
-                    step_durations_s: Sequence[float] = ()) -> dict[str, float | int]:
-    """node_ticks/node_lateness_s (/node_codes/step_durations_s): one entry per /diagnostics/timing row.
+@dataclass(frozen=True)
+class TimingRow:
+    """One /diagnostics/timing row (clamp_io.timing.StepTimer): a window of a node's steps."""
 
-    The loop's clock is the I/O rack's timer (node code CLOCK_MASTER_CODE), which reports every tick: a
-    tick is late when the rack woke up more than LATE_THRESHOLD_S after t_k, or missed when the rack has
-    no row for it (its timer skipped it). Without rack rows, any node's rows or the harness's receive
-    offsets are used. Per node: the worst step duration and how many rows exceeded the 500 us budget.
+    node_code: int
+    tick: int
+    worst_step_s: float
+    worst_lateness_s: float
+    window_ticks: int
+    over_budget: int
+    missed: int
+    lateness_s: tuple = ()
+
+    @classmethod
+    def from_data(cls, data, labels) -> 'TimingRow':
+        i = labels.index
+        n_fixed = labels.index('window_missed') + 1
+        return cls(int(data[i('node_code')]), int(data[i('tick')]), float(data[i('step_duration_s')]),
+                   float(data[i('lateness_s')]), int(data[i('window_ticks')]), int(data[i('window_over_budget')]),
+                   int(data[i('window_missed')]), tuple(float(x) for x in data[n_fixed:]))
+
+
+def realtime_timing(rows: Sequence[TimingRow], ticks: int, wall_s: float,
+                    receive_offsets_s: Sequence[float] = ()) -> dict:
+    """Real-time figures from the nodes' timing rows.
+
+    The loop's clock is the I/O rack's timer, whose rows list every tick's lateness: a tick is late when
+    the rack woke up more than LATE_THRESHOLD_S after t_k, or missed when the rack skipped it. Per node:
+    the worst step duration and the steps over the 500 us budget of Table 2-3. Without rack rows the
+    harness's receive offsets (receive time - t_k of the answers) are used.
     """
-    tick_arr = np.asarray(list(node_ticks), dtype=np.int64)
-    late_arr = np.asarray(list(node_lateness_s), dtype=float)
-    codes = np.asarray(list(node_codes), dtype=np.int64)
-    steps = np.asarray(list(step_durations_s), dtype=float)
+    rack = [r for r in rows if r.node_code == CLOCK_MASTER_CODE]
+    samples = np.asarray([x for r in rack for x in r.lateness_s], dtype=float)
     out: dict = {}
-    master = codes == CLOCK_MASTER_CODE if codes.size == tick_arr.size and codes.size else None
-    if master is not None and np.any(master):
-        mt, ml = tick_arr[master], late_arr[master]
-        span = int(mt.max() - mt.min() + 1)
-        missed = span - int(np.unique(mt).size)
-        late_ticks = int(np.unique(mt[ml > LATE_THRESHOLD_S]).size) + missed
-        jitter = _p99_ms(ml - np.median(ml))
+    if samples.size:
+        missed = sum(r.missed for r in rack)
+        late_ticks = int(np.count_nonzero(samples > LATE_THRESHOLD_S)) + missed
+        jitter = _p99_ms(samples - np.median(samples))
         source = 'io_rack'
+        span = samples.size + missed
         out.update(missed_ticks=missed, late_fraction=late_ticks / span, rack_ticks=span,
-                   p99_lateness_ms=float(np.percentile(ml, 99) * 1e3))
-    elif late_arr.size:
-        late_ticks = int(np.unique(tick_arr[late_arr > LATE_THRESHOLD_S]).size)
-        jitter = _p99_ms(late_arr - np.median(late_arr))
-        source = 'diagnostics'
+                   p99_lateness_ms=float(np.percentile(samples, 99) * 1e3))
     else:
         offsets = np.asarray(receive_offsets_s, dtype=float)
         deviation = offsets - np.median(offsets) if offsets.size else offsets
         late_ticks = int(np.count_nonzero(deviation > LATE_THRESHOLD_S))
         jitter = _p99_ms(deviation)
         source = 'harness_receive'
-    if steps.size == codes.size and codes.size:
-        out['compute'] = {NODE_NAMES[c]: {'worst_step_ms': float(steps[codes == c].max() * 1e3),
-                                          'rows_over_budget': int(np.count_nonzero(steps[codes == c] > 500e-6))}
-                          for c in np.unique(codes) if 0 <= c < len(NODE_NAMES)}
+    compute = {}
+    for code in sorted({r.node_code for r in rows}):
+        mine = [r for r in rows if r.node_code == code]
+        name = NODE_NAMES[code] if 0 <= code < len(NODE_NAMES) else str(code)
+        compute[name] = {'steps': sum(r.window_ticks for r in mine),
+                         'worst_step_ms': max(r.worst_step_s for r in mine) * 1e3,
+                         'steps_over_500us': sum(r.over_budget for r in mine),
+                         'missed': sum(r.missed for r in mine)}
+    if compute:
+        out['compute'] = compute
     return {
         'ticks': int(ticks),
         'late_ticks': late_ticks,

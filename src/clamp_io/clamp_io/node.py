@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
-from clamp_io import topics
+from clamp_io import endpoints, topics
 from clamp_io.errors import IoError, TelegramError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
@@ -48,23 +48,23 @@ class IoRackNode(Node):
         self._commands = []
         self._newest_command_tick = -1
         self._pending_k: int | None = None
-        self._timer = StepTimer(NODE_NAME, topics.TIMING_LOCKSTEP_EVERY if self._lockstep else 1)
+        self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._malformed = 0
         self._last_k = -1
 
         def pub(t, msg_type=Float64MultiArray):
-            return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
+            return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
         self._pub_measurement = pub(topics.IO_MEASUREMENT)
         self._pub_valve = pub(topics.IO_VALVE)
         self._pub_counters = pub(topics.IO_COUNTERS)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
         self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        self.create_subscription(Float64MultiArray, topics.PLANT_ANALOG.name, self._on_analog,
+        endpoints.subscription(self, Float64MultiArray, topics.PLANT_ANALOG.name, self._on_analog,
                                  topics.qos_profile(topics.PLANT_ANALOG.qos))
-        self.create_subscription(Float64MultiArray, topics.CONTROLLER_COMMAND.name, self._on_command,
+        endpoints.subscription(self, Float64MultiArray, topics.CONTROLLER_COMMAND.name, self._on_command,
                                  topics.qos_profile(topics.CONTROLLER_COMMAND.qos))
         if self._lockstep:
-            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
         else:   # real time: this timer is the loop's clock; ticks counted from the shared epoch
             self._t0_ns = self._config.start_time_ns or time.time_ns()

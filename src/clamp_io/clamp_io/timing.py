@@ -1,34 +1,56 @@
 """Per-node timing rows for /diagnostics/timing (pure; the node passes the times in).
 
-The loop's clock master (the I/O rack in real time) reports every tick: its lateness is the loop's. Every
-other node, and every node in lockstep, reports every `every` ticks the worst step duration and lateness
-of the window, so the 1 kHz tick carries loop traffic only (topics.TIMING_LOCKSTEP_EVERY).
+Every node reports once per window of `every` ticks (topics.TIMING_LOCKSTEP_EVERY): the worst step
+duration and lateness of the window, how many steps exceeded the 500 us processing budget of Table 2-3,
+and how many ticks it missed (a tick number skipped). The real-time clock master (the I/O rack's timer)
+also appends each tick's lateness, so the harness gets the full distribution at 1/every of the messages.
 """
 from __future__ import annotations
 
 from clamp_io import topics
 
+BUDGET_S = 500e-6
+
 
 class StepTimer:
-    def __init__(self, node_name: str, every: int = 1):
+    def __init__(self, node_name: str, every: int = topics.TIMING_LOCKSTEP_EVERY, keep_lateness: bool = False):
         if every < 1:
             raise ValueError(f'every must be >= 1, got {every}')
         self.node_code = float(topics.NODE_NAMES.index(node_name))
         self.every = every
+        self.keep_lateness = keep_lateness
+        self._reset()
+        self._last_k = None
+        self.steps = 0
+        self.over_budget = 0
+        self.missed = 0
+
+    def _reset(self):
         self._worst_step_s = 0.0
         self._worst_late_s = float('-inf')
-        self.steps = 0
-        self.over_budget = 0                 # steps longer than the 500 us budget of Table 2-3
+        self._n = 0
+        self._n_over = 0
+        self._n_missed = 0
+        self._lateness = []
 
     def record(self, k: int, wall_s: float, step_s: float, lateness_s: float = 0.0) -> list | None:
-        """Account one step; the /diagnostics/timing row (topics.TIMING_FIELDS) when one is due."""
+        """Account the step of tick k; the /diagnostics/timing row when the window is complete."""
+        if self._last_k is not None and k > self._last_k + 1:
+            self._n_missed += k - self._last_k - 1
+            self.missed += k - self._last_k - 1
+        self._last_k = k
         self.steps += 1
-        if step_s > 500e-6:
+        self._n += 1
+        if step_s > BUDGET_S:
+            self._n_over += 1
             self.over_budget += 1
         self._worst_step_s = max(self._worst_step_s, step_s)
         self._worst_late_s = max(self._worst_late_s, lateness_s)
-        if k % self.every:
+        if self.keep_lateness:
+            self._lateness.append(lateness_s)
+        if self._n < self.every:
             return None
-        row = [self.node_code, float(k), wall_s, self._worst_step_s, self._worst_late_s]
-        self._worst_step_s, self._worst_late_s = 0.0, float('-inf')
+        row = [self.node_code, float(k), wall_s, self._worst_step_s, self._worst_late_s, float(self._n),
+               float(self._n_over), float(self._n_missed), *self._lateness]
+        self._reset()
         return row

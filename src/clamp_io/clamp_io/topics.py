@@ -34,8 +34,9 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
 
 LOOP_RATE_HZ = 1000.0
-# /diagnostics/timing: every tick in real time; in lockstep (wall-clock lateness meaningless, compute time
-# still informative) every TIMING_LOCKSTEP_EVERY ticks, so that the lockstep tick carries only loop traffic
+# /diagnostics/timing: one row per node every TIMING_LOCKSTEP_EVERY ticks (window of that many ticks: worst
+# step duration and lateness, steps over the 500 us budget, ticks the node missed; the real-time clock
+# master appends every tick's lateness), so that the 1 kHz tick carries only loop traffic
 TIMING_LOCKSTEP_EVERY = 50
 
 # ---- field layouts (Float64MultiArray.data); never hard-code indices elsewhere ----
@@ -46,7 +47,8 @@ VALVE_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')
 COMMAND_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')   # required prefix; extra trailing values are ignored by the rack
 REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
                     'target_position_m')   # target: NaN when the reference asks for no position loop
-TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s')
+TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s', 'window_ticks',
+                 'window_over_budget', 'window_missed')   # then, from the clock master, one lateness [s] per tick
 RACK_COUNTER_FIELDS = ('tick', 'commands_received', 'commands_lost', 'commands_late', 'commands_duplicate',
                        'commands_superseded', 'commands_rejected_nonfinite', 'commands_rejected_range',
                        'commands_rejected_malformed', 'watchdog_trips', 'commands_dropped_injected',
@@ -123,8 +125,10 @@ REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', L
                            'R_k telegram: v_ref [m/s], a_ref [m/s^2], phase code (index in PHASE_NAMES), '
                            'differential 0/1, done 0/1, target position [m] of the final position loop (NaN: none)', 'reference', ('controller',))
 DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
-                           'per node and tick: node code (index in NODE_NAMES), tick, wall clock [s], '
-                           'step duration [s], lateness after the tick start [s]', 'every node', ('harness',))
+                           'per node every 50 ticks: node code (index in NODE_NAMES), last tick, wall clock [s], worst '
+                           'step duration [s] and lateness after t_k [s] of the window, window ticks, steps over the '
+                           '500 us budget, missed ticks; the I/O rack in real time then lists each tick\'s lateness [s]',
+                           'every node', ('harness',))
 SUPERVISOR_EVENTS = Topic('/supervisor/events', STRING, 'events', 0.0, EVENT_KEYS,
                           'JSON object {tick, source (node name), event (snake_case name), detail (object)}',
                           'controller, io_rack', ('harness',))

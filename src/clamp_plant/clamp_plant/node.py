@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from clamp_io import topics
+from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
 from clamp_io.timing import StepTimer
 
@@ -52,19 +52,19 @@ class PlantNode(Node):
         self._valves = {}          # tick -> (valve_v, differential_on)
         self._last_k = -1
         self._failed = False
-        self._timer = StepTimer(NODE_NAME, topics.TIMING_LOCKSTEP_EVERY)
+        self._timer = StepTimer(NODE_NAME)
 
         def pub(t, msg_type=Float64MultiArray):
-            return self.create_publisher(msg_type, t.name, topics.qos_profile(t.qos))
+            return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
         self._pub_analog = pub(topics.PLANT_ANALOG)
         self._pub_state = pub(topics.PLANT_STATE, JointState)
         self._pub_forces = pub(topics.PLANT_FORCES)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
         self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        self.create_subscription(Float64MultiArray, topics.IO_VALVE.name, self._on_valve,
+        endpoints.subscription(self, Float64MultiArray, topics.IO_VALVE.name, self._on_valve,
                                  topics.qos_profile(topics.IO_VALVE.qos))
         if self._lockstep:
-            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
             self._first_timer = None
         else:

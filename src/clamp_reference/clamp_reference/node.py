@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from clamp_io import topics
+from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
 
 from .errors import ReferenceError
@@ -31,14 +31,14 @@ class ReferenceNode(Node):
         params = self._stepper.generator.params
         scenario = values['scenario']
         self._last_phase = None
-        self._pub = self.create_publisher(Float64MultiArray, topics.REFERENCE_SETPOINT.name,
+        self._pub = endpoints.publisher(self, Float64MultiArray, topics.REFERENCE_SETPOINT.name,
                                           topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
-        self.create_subscription(Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
+        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
                                  topics.qos_profile(topics.IO_MEASUREMENT.qos))
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._next_k = 0
         if self._lockstep:
-            self.create_subscription(Clock, topics.CLOCK_TOPIC.name, self._on_clock,
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
                                      topics.qos_profile(topics.CLOCK_TOPIC.qos))
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')

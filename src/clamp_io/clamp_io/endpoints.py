@@ -1,0 +1,21 @@
+"""Publishers and subscriptions of the project's nodes (rclpy; imported by the thin nodes only).
+
+Same signatures as Node.create_publisher / create_subscription, but without rclpy's default QoS event
+handlers: each of those is a waitable that the executor adds to its wait set on every spin iteration, and
+at 1 kHz that bookkeeping dominated the nodes' CPU time (profiled: 16 handlers per io_rack iteration).
+The default handlers only log incompatible-QoS warnings; every QoS here comes from the one topic table
+(clamp_io.topics), so publishers and subscribers cannot be incompatible.
+"""
+from __future__ import annotations
+
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+
+
+def publisher(node, msg_type, topic: str, qos):
+    return node.create_publisher(msg_type, topic, qos,
+                                 event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+
+
+def subscription(node, msg_type, topic: str, callback, qos, raw: bool = False):
+    return node.create_subscription(msg_type, topic, callback, qos, raw=raw,
+                                    event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
