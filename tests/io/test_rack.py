@@ -140,13 +140,19 @@ def test_watchdog_trips_after_n_periods_latches_and_resets(n):
     assert rack.counters['watchdog_trips'] == 2
 
 
-def test_watchdog_not_armed_before_first_command_and_rejections_count_as_missing():
+def test_watchdog_armed_by_an_established_stream_and_rejections_count_as_missing():
+    from clamp_io.rack import WATCHDOG_ARM_COMMANDS
     rack = IoRack(RackConfig(watchdog_periods=3))
     a = analog_vector(1.0, 0.0, 0.0)
     for k in range(20):
         assert not rack.step(k, a, None).faulted
-    rack.step(20, a, make_command(0, 20, 1.0, 0))
-    outs = [rack.step(k, a, make_command(k - 20, k, math.nan, 0)) for k in range(21, 25)]
+    rack.step(20, a, make_command(0, 20, 1.0, 0))          # one command, then silence: not armed yet
+    assert not any(rack.step(k, a, None).faulted for k in range(21, 40))
+    n = WATCHDOG_ARM_COMMANDS
+    for i, k in enumerate(range(40, 40 + n)):              # an established stream arms it
+        rack.step(k, a, make_command(1 + i, k, 1.0, 0))
+    k0 = 40 + n
+    outs = [rack.step(k, a, make_command(1 + n + k - k0, k, math.nan, 0)) for k in range(k0, k0 + 4)]
     assert [o.faulted for o in outs] == [False, False, True, True]
 
 

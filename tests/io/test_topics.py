@@ -36,7 +36,7 @@ def test_unknown_names_suggest():
 def test_qos_profiles_build_with_rclpy():
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
     loop = topics.qos_profile('loop')
-    assert loop.reliability == ReliabilityPolicy.RELIABLE and loop.depth == 10
+    assert loop.reliability == ReliabilityPolicy.RELIABLE and loop.depth == 100
     assert loop.history == HistoryPolicy.KEEP_LAST and loop.durability == DurabilityPolicy.VOLATILE
     assert topics.qos_profile('events').durability == DurabilityPolicy.TRANSIENT_LOCAL
 

@@ -19,7 +19,8 @@ valve_v or differential_on is non-finite is rejected (commands_rejected_nonfinit
 |valve_v| > valve_range_v or differential_on not 0/1 is rejected (commands_rejected_range); the
 newest valid one is applied. After a rejection with nothing valid to apply, the valve holds
 its previous value (nan_policy 'hold') or goes to 0 V ('safe'); with no command at all it holds.
-Watchdog: armed by the first valid command (tick k0); when ``watchdog_periods`` periods have
+Watchdog: armed once the command stream is established (WATCHDOG_ARM_COMMANDS consecutive valid
+commands, so a slow start of the graph does not trip it; tick k0 = the last of them); when ``watchdog_periods`` periods have
 passed without a valid new command (k - k0 >= watchdog_periods, counted by tick difference so
 skipped ticks count too) it trips (latched): valve 0 V, differential off, until reset().
 """
@@ -48,6 +49,7 @@ _I_PB = topics.ANALOG_FIELDS.index('p_b_pa') - 1
 _I_F = topics.ANALOG_FIELDS.index('cylinder_force_n') - 1
 ANALOG_VALUES = topics.ANALOG_FIELDS[1:]   # what step() takes as `analog` (no tick)
 
+WATCHDOG_ARM_COMMANDS = 10     # consecutive valid commands that arm the watchdog
 COUNTER_NAMES = tuple(f for f in topics.RACK_COUNTER_FIELDS if f not in ('tick', 'faulted'))
 
 
@@ -145,6 +147,8 @@ class IoRack:
         self._differential_on = False
         self._faulted = False
         self._last_valid_k: int | None = None   # tick of the last valid command (None: watchdog not armed)
+        self._prev_valid_k: int | None = None
+        self._valid_run = 0                      # consecutive ticks with a valid command (arming)
         self._last_position_m: float | None = None
         self._frozen_position_m: float | None = None
         self._last_k: int | None = None
@@ -209,7 +213,10 @@ class IoRack:
                 self._count[verdict] += 1
                 events.append(verdict.replace('commands_', 'command_'))
         if applied is not None:
-            self._last_valid_k = k
+            self._valid_run = self._valid_run + 1 if self._prev_valid_k == k - 1 else 1
+            self._prev_valid_k = k
+            if self._last_valid_k is not None or self._valid_run >= WATCHDOG_ARM_COMMANDS:
+                self._last_valid_k = k
             if not self._faulted:
                 self._valve_v = self.valve_dac.quantize(applied.values[_I_VALVE])
                 self._differential_on = applied.values[_I_DIFF] == 1.0

@@ -13,10 +13,11 @@ Y_k = y(t_k); /io/measurement tick k is M_k = ADC(Y_k); /io/valve tick k is V_k 
 DAC(U_{k-1}); /controller/command tick k is U_k; /reference/setpoint tick k is R_k.
 "seq" is the sender's telegram sequence number (= tick for every publisher of this project).
 
-QoS of the 1 kHz loop ("loop"): RELIABLE, KEEP_LAST depth 10, VOLATILE. Reliable because in
+QoS of the 1 kHz loop ("loop"): RELIABLE, KEEP_LAST depth 100, VOLATILE. Reliable because in
 lockstep every tick's message must arrive exactly once -- best effort would silently drop
-samples under load and the lockstep would stall or, worse, run on with stale data; depth 10
-gives slack for a few ticks of scheduling jitter in real-time mode without unbounded queues;
+samples under load and the lockstep would stall or, worse, run on with stale data; depth 100
+(0.1 s of a 1 kHz topic) absorbs a scheduling hiccup of the recorder in real time without losing a
+sample and without unbounded queues;
 volatile because a late joiner must not receive old ticks. "events": reliable, depth 100,
 TRANSIENT_LOCAL so a recorder started late still sees supervisor events.
 rclpy is imported only inside :func:`qos_profile`, so this module stays pure.
@@ -71,7 +72,7 @@ class QosSpec:
 
 
 QOS_PROFILES = {
-    'loop': QosSpec('reliable', 'volatile', 10),
+    'loop': QosSpec('reliable', 'volatile', 100),
     'clock': QosSpec('reliable', 'volatile', 10),   # harness clock master; rclpy's TimeSource (best effort) is compatible
     'events': QosSpec('reliable', 'transient_local', 100),
     'config': QosSpec('reliable', 'transient_local', 1),   # latched, one message per run
