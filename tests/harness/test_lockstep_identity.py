@@ -1,0 +1,59 @@
+"""Issue 3, must-show 1 and 4: `clamp launch closing --mode lockstep` reproduces `clamp simulate closing`
+sample for sample (`clamp compare` identical), and the bag opens with rosbags' AnyReader in a fresh
+process listing every topic with the expected message counts (1 kHz x duration)."""
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+
+def _clamp(*args, timeout=300):
+    proc = subprocess.run([sys.executable, '-m', 'clamp_harness.cli', *args, '--json'], capture_output=True,
+                          text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    base = tmp_path_factory.mktemp('identity')
+    sim = _clamp('simulate', 'closing', '--bag', str(base / 'sim'))
+    launch = _clamp('launch', 'closing', '--mode', 'lockstep', '--bag', str(base / 'lockstep'))
+    return base, sim, launch
+
+
+def test_lockstep_launch_is_identical_to_in_process(bags):
+    base, sim, launch = bags
+    assert sim['limit_violations'] == [] and launch['limit_violations'] == []
+    out = _clamp('compare', str(base / 'sim'), str(base / 'lockstep'))
+    assert out['identical'] is True
+    assert all(v['max_abs'] == 0.0 for v in out['signals'].values() if v['samples'])
+    assert sim['duration_s'] == launch['duration_s']
+
+
+def test_bag_opens_in_a_fresh_process_with_expected_counts(bags):
+    base, _, launch = bags
+    code = textwrap.dedent(f'''
+        import json
+        from pathlib import Path
+        from rosbags.highlevel import AnyReader
+        with AnyReader([Path({str(base / 'lockstep')!r})]) as reader:
+            counts = {{}}
+            for c in reader.connections:
+                counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+        print(json.dumps(counts))
+    ''')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    counts = json.loads(proc.stdout)
+    ticks = launch['timing']['ticks']
+    assert ticks > 2000
+    for topic in ('/clock', '/io/valve', '/io/measurement', '/reference/setpoint', '/controller/command',
+                  '/plant/state', '/plant/forces'):
+        assert counts[topic] == ticks, (topic, counts[topic], ticks)
+    assert counts['/plant/analog'] == ticks + 1          # y(t_0) .. y(t_ticks)
+    assert counts['/run/config'] == 1
