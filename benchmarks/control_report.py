@@ -59,9 +59,20 @@ def cached(key: str, fn):
     return row
 
 
-def opts_for(scenario: str, mass_kg: float, ff: bool, reference: dict | None = None, **kw) -> RunOptions:
+def t_dec1_for(mass_kg: float) -> float:
+    """Deceleration time v_fast -> v_mp the hydraulics can follow: 0.21 s (the default) up to 10 t; the 15 t
+    mold saturates the valve in a 0.21 s ramp (margin scatter over the band corners 6..60 mm), so 0.25 s."""
+    return 0.21 if mass_kg <= 10000.0 else 0.25
+
+
+def opts_for(scenario: str, mass_kg: float, ff: bool, reference: dict | None = None, stock_pid: bool = False,
+             **kw) -> RunOptions:
+    """Run options of every row: one profile per mold mass (dec1_overlap on, t_dec1_for(mass));
+    ``stock_pid``: the stock controller's volt-continuous PID at the differential switch (the baseline)."""
     ov = {'plant': {'initial_position_m': CLOSE_FROM_M if scenario == 'closing' else OPEN_FROM_M}}
-    ref = dict(reference or {})
+    if stock_pid:
+        ov['controller'] = {'force_continuous_switch': False}
+    ref = {'dec1_overlap': 1.0, 't_dec1': t_dec1_for(mass_kg), **(reference or {})}
     if scenario == 'opening':
         ref['q_open'] = OPEN_TO_M
     if ref:
@@ -74,6 +85,7 @@ def end_of(scenario: str):
 
 
 def det_row(scenario, mass_kg, ff, points=None, **kw) -> dict:
+    kw.setdefault('stock_pid', not ff)
     result = run_in_process(scenario, opts_for(scenario, mass_kg, ff, points, **kw))
     s = measure(result, end_of(scenario))
     keep = ('duration_s', 'margins_m', 'rms_velocity_error_mps', 'max_velocity_error_mps', 'rms_pid_v',
@@ -119,7 +131,7 @@ def section1(out):
 def section2(out, n_mc):
     out.append(f'## 2. Per mold mass: C2C (closing) and {n_mc} Monte-Carlo cycles at the tuned points\n')
     out.append('| mold [kg] | PID only [s] | PID+FF [s] | PID+FF+C2C [s] | reduction | C2C cycles | converged | '
-               'tuning violations | final margins mp / dk [mm] | q_dec1 / q_dec2 [m] | MC violations | '
+               'tuning violations | final robust (measured) margins mp / dk [mm] | q_dec1 / q_dec2 [m] | MC violations | '
                'MC duration mean +- std (min..max) [s] | MC lock mean (min..max) [mm] | MC min margins [mm] |')
     out.append('|---|---|---|---|---|---|---|---|---|---|---|---|---|---|')
     tunes = {}
@@ -134,11 +146,13 @@ def section2(out, n_mc):
         mc = cached(f'{tag}_mc{n_mc}', lambda: monte_carlo(
             'closing', opts_for('closing', m, True, {'t_settle': 1.0}), pts, n_mc, seed=100 + int(m),
             end_position_m=CLOSE_TO_M))
-        last = tr['cycles'][-1]['margins_m']
+        last = tr['cycles'][-1].get('robust_margins_m', tr['cycles'][-1]['margins_m'])
+        meas = tr['cycles'][-1]['margins_m']
         mm = mc['margin_min_m']
         out.append(f'| {m:.0f} | {pid["duration_s"]:.4f} | {ff["duration_s"]:.4f} | {c2c["duration_s"]:.4f} | '
                    f'{pct(pid["duration_s"], c2c["duration_s"]):.1f} % | {len(tr["cycles"])} | {tr["converged"]} | '
-                   f'{tr["violations"]} | {1e3 * last["mold_protection"]:.1f} / {1e3 * last["die_kiss"]:.1f} | '
+                   f'{tr["violations"]} | {1e3 * last["mold_protection"]:.1f} / {1e3 * last["die_kiss"]:.1f} '
+                   f'({1e3 * meas["mold_protection"]:.1f} / {1e3 * meas["die_kiss"]:.1f}) | '
                    f'{pts["q_dec1"]:.4f} / {pts["q_dec2"]:.4f} | {mc["violations"]} | '
                    f'{mc["duration_mean_s"]:.4f} +- {mc["duration_std_s"]:.4f} ({mc["duration_min_s"]:.4f}..'
                    f'{mc["duration_max_s"]:.4f}) | {1e3 * mc["lock_position_mean_m"]:.3f} '
@@ -184,20 +198,24 @@ def section3(out):
 
 
 # ------------------------------------------------------------------------------------ section 4
-def xcorr_delay_s(x, y, dt_s=1e-3, max_lag=300) -> float:
-    """Lag of y behind x: the shift maximising the normalised cross-correlation of the mean-free
-    signals over their overlap (sum x[i] y[i+k] / (|x| |y|) per lag), parabolic sub-sample refinement."""
+def align_delay_s(x, y, mask, dt_s=1e-3, max_lag=150) -> float:
+    """Delay of y behind x: the time shift k that best aligns them in the least-squares sense over the
+    samples in ``mask``, sum_i (x[i] - y[i + k])^2 minimised over k in [-max_lag, max_lag] (both signs: with FF
+    the crosshead may lead the reference), parabolic sub-sample refinement. Positive = y lags x."""
     x = np.asarray(x, float)
     y = np.asarray(y, float)
-    n = len(x)
-    c = np.empty(max_lag)
-    for k in range(max_lag):
-        a, b = x[:n - k] - x[:n - k].mean(), y[k:] - y[k:].mean()
-        c[k] = np.dot(a, b) / math.sqrt(np.dot(a, a) * np.dot(b, b))
-    k = int(np.argmax(c))
-    if 0 < k < max_lag - 1:
-        a, b, d = c[k - 1], c[k], c[k + 1]
-        k = k + 0.5 * (a - d) / (a - 2 * b + d)
+    idx = np.nonzero(mask)[0]
+    idx = idx[(idx >= max_lag) & (idx < len(y) - max_lag)]
+    if idx.size < 10:
+        return math.nan
+    lags = np.arange(-max_lag, max_lag + 1)
+    cost = np.array([np.mean((x[idx] - y[idx + k]) ** 2) for k in lags])
+    j = int(np.argmin(cost))
+    k = float(lags[j])
+    if 0 < j < len(lags) - 1:
+        a, b, d = cost[j - 1], cost[j], cost[j + 1]
+        if a - 2 * b + d > 0:
+            k += 0.5 * (a - d) / (a - 2 * b + d)
     return k * dt_s
 
 
@@ -206,29 +224,35 @@ def delay_row(estimator, hz, bits, ff) -> dict:
                                                 svf_hz=hz))
     s = run_summary(result, end_position_m=CLOSE_TO_M)
     tr = run_trace(result)
-    sel = np.nonzero(tr.phase == 'closing')[0]
-    return {'delay_ref_true_s': xcorr_delay_s(tr.v_ref_mps[sel], tr.v_at_tick_mps[sel]),
-            'delay_true_est_s': xcorr_delay_s(tr.v_at_tick_mps[sel], tr.v_est_mps[sel]),
+    closing = tr.phase == 'closing'
+    speed_ref = np.abs(tr.v_ref_mps)
+    dspeed = np.gradient(speed_ref)
+    acc = closing & (dspeed > 1e-6)            # |v_ref| rising: acceleration phase
+    dec = closing & (dspeed < -1e-6)           # |v_ref| falling: the deceleration phases (dec1, dec2)
+    return {'delay_acc_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, acc),
+            'delay_dec_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, dec),
+            'delay_true_est_s': align_delay_s(tr.v_at_tick_mps, tr.v_est_mps, closing),
             'duration_s': s['duration_s'], 'rms_velocity_error_mps': s['rms_velocity_error_mps'],
             'violations': len(s['limit_violations']), 'failure': result.failure}
 
 
 def section4(out):
-    out.append('## 4. Velocity estimation: delay by cross-correlation over the closing stroke (empty mold)\n')
-    out.append('delay ref->true: true crosshead velocity behind the reference; est: estimate behind the true '
-               'velocity. svf2 = second-order SVF (eqs. F.6/F.7, zeta 0.7).\n')
-    out.append('| estimator | f [Hz] | ADC bits | FF | delay ref->true [ms] | delay true->est [ms] | RMS v-error [m/s] | '
-               'duration [s] | violations | thesis [ms] |')
-    out.append('|---|---|---|---|---|---|---|---|---|---|')
+    out.append('## 4. Velocity estimation: delay of the true crosshead velocity behind the reference (empty mold)\n')
+    out.append('delay = time shift that best aligns v_true(t) with v_ref (least squares, lags of both signs; positive = '
+               'the crosshead lags), over the acceleration and over the deceleration phases of the closing stroke; '
+               'true->est: estimate behind the true velocity over the stroke. svf2 = eqs. F.6/F.7, zeta 0.7.\n')
+    out.append('| estimator | f [Hz] | ADC bits | FF | delay acc [ms] | delay dec [ms] | delay true->est [ms] | '
+               'RMS v-error [m/s] | duration [s] | violations | thesis [ms] |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|---|')
     cases = [('svf2', hz, bits) for hz in (10, 50, 100) for bits in (12, 16, 20)] + [('stork', None, 12)]
     for ff in (False, True):
         for est, hz, bits in cases:
             key = f'delay_{est}_{hz}_{bits}_{"ff" if ff else "pid"}'
             r = cached(key, lambda: delay_row(est, hz, bits, ff))
-            th = THESIS_DELAY_MS.get((hz, bits), THESIS_DELAY_MS.get((hz, None), '')) if est == 'svf2' and not ff \
+            th = THESIS_DELAY_MS.get((hz, bits), THESIS_DELAY_MS.get((hz, None), '')) if est == 'svf2' and ff \
                 else ''
             out.append(f'| {est} | {hz or "40/40"} | {bits} | {"on" if ff else "off"} | '
-                       f'{1e3 * r["delay_ref_true_s"]:.1f} | {1e3 * r["delay_true_est_s"]:.1f} | '
+                       f'{1e3 * r["delay_acc_s"]:.1f} | {1e3 * r["delay_dec_s"]:.1f} | {1e3 * r["delay_true_est_s"]:.1f} | '
                        f'{r["rms_velocity_error_mps"]:.4f} | {r["duration_s"]:.4f} | {r["violations"]} | {th} |')
     out.append('')
 

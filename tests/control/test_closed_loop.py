@@ -16,7 +16,8 @@ def _run(scenario='closing', overrides=None, **kw):
 
 @pytest.fixture(scope='module')
 def pid_only():
-    return _run(use_ff=False)
+    # the stock controller: its PID output stays continuous in volts when the differential switches
+    return _run(use_ff=False, overrides={**STOCK_START, 'controller': {'force_continuous_switch': False}})
 
 
 @pytest.fixture(scope='module')
@@ -27,7 +28,7 @@ def pid_ff():
 def test_pid_only_stock_closing_completes_in_the_thesis_band(pid_only):
     r, s = pid_only
     assert r.failure is None
-    assert 2.55 <= s['duration_s'] <= 2.70          # thesis simulation 2.58868 s
+    assert 2.55 <= s['duration_s'] <= 2.65          # issue band; thesis simulation 2.58868 s
     assert s['limit_violations'] == []
 
 

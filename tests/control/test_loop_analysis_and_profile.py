@@ -39,3 +39,23 @@ def test_impossible_profiles_are_rejected_naming_the_parameter(kwargs, name):
     with pytest.raises(ProfileError) as exc:
         ProfileParams(**kwargs)
     assert name in str(exc.value)
+
+
+def test_unfinished_dec1_keeps_acting_after_q_dec2_with_overlap():
+    """Tuned points (q_dec2 above the zone interrupts the ramp to v_mp): the stock restart of the ramp
+    leaves the reference above 0.68 m/s at the zone (refused, naming q_dec2); with dec1_overlap the
+    unfinished ramp keeps acting and the ideally followed reference is below v_mp + 0.02 there."""
+    from clamp_reference.profile import ProfileGenerator
+    with pytest.raises(ProfileError) as exc:
+        ProfileParams(q_dec1=0.595, q_dec2=0.429)
+    assert exc.value.parameter == 'q_dec2'
+    params = ProfileParams(q_dec1=0.595, q_dec2=0.429, dec1_overlap=1.0)
+    gen = ProfileGenerator(params, 'closing')
+    q, t, at_zone = 1.62, 0.0, None
+    while q > 0.30:
+        r = gen.step(t, q)
+        q += r.v_ref_mps * 1e-3
+        t += 1e-3
+        if at_zone is None and q <= 0.41:
+            at_zone = -r.v_ref_mps
+    assert at_zone <= params.v_mp + 0.02

@@ -4,7 +4,8 @@ import math
 import pytest
 
 from clamp_harness.scenarios import RunOptions
-from clamp_harness.tune import (CycleVariation, Model, StepRule, TuneError, is_step_safe, local_model,
+from clamp_controller.pid import Pid, PidGains
+from clamp_harness.tune import (CycleVariation, Model, RobustBand, StepRule, TuneError, is_step_safe, local_model,
                                 pessimistic_margin, propose, tune)
 from clamp_reference.errors import ProfileError
 from clamp_reference.profile import ProfileParams
@@ -57,6 +58,28 @@ def test_bad_rule_and_tune_arguments_are_named():
         tune('sideways', RunOptions(), 3)
 
 
+def test_band_corners_span_every_nonzero_axis():
+    corners = RobustBand(friction_fraction=0.1, mass_fraction=0.05, gain_fraction=0.0).corners()
+    assert len(corners) == 4
+    assert {c['friction_scale'] for c in corners} == {0.9, 1.1}
+    assert {c['lsp_mass_scale'] for c in corners} == {0.95, 1.05}
+    assert all('gain_scale' not in c for c in corners)
+    with pytest.raises(TuneError, match='friction_fraction'):
+        RobustBand(friction_fraction=0.6)
+
+
+def test_pid_output_rescaled_keeps_force_continuous():
+    """Differential switch: the plant gain rises 14100 -> 31300 N/V; the PID output must shrink by the
+    same ratio so the force it stands for does not jump (the integrator carried it)."""
+    pid = Pid(PidGains(kp=2.0, tau_i=0.1, tau_d=0.0, beta=0.1, u_max=10.0))
+    for _ in range(50):
+        before = pid.step(0.3, 1e-3).command
+    pid.rescale_output(14100.0 / 31300.0)
+    after = pid.step(0.3, 1e-3).command
+    growth = pid.gains.kp / pid.gains.tau_i * 0.3 * 1e-3       # the integration step after `before`
+    assert after == pytest.approx((before + growth) * 14100.0 / 31300.0, rel=1e-9)
+
+
 # ------------------------------------------------------------------------- profile validation
 @pytest.mark.parametrize('changes, name', [
     ({'q_dec1': 0.64, 'q_dec2': 0.50}, 'q_dec2'),    # restarts the ramp so early the reference is too fast at 0.41 m
@@ -76,10 +99,14 @@ def test_c2c_converges_without_violations_and_shortens_the_cycle():
     lines = []
     opts = RunOptions(overrides={'plant': {'initial_position_m': 0.00512}, 'reference': {'q_open': 1.61178}},
                       use_ff=True)
-    out = tune('opening', opts, 10, log=lines.append, seed=3, variation=CycleVariation())
+    out = tune('opening', opts, 10, log=lines.append, seed=3, variation=CycleVariation(),
+               band=RobustBand(friction_fraction=0.10, mass_fraction=0.0, gain_fraction=0.02))
     assert out['violations'] == 0
     assert out['converged'] and out['converged_cycle'] <= 10
-    assert abs(out['cycles'][-1]['margins_m']['opening'] - 0.020) <= 0.004
+    last = out['cycles'][-1]
+    assert abs(last['robust_margins_m']['opening'] - 0.020) <= 0.002         # the worst of the band corners
+    assert last['margins_m']['opening'] >= last['robust_margins_m']['opening']
+    assert all(r['corner_violations'] == 0 for r in out['cycles'])
     assert out['cycles'][0]['decel_points_m']['q_open_dec'] == pytest.approx(1.35)      # stock start
     assert out['final_duration_s'] < out['baseline_duration_s'] - 0.1
     assert out['reduction_percent'] == pytest.approx(
@@ -99,5 +126,5 @@ def test_keyboard_interrupt_returns_the_finished_cycles():
             raise KeyboardInterrupt
 
     opts = RunOptions(overrides={'plant': {'initial_position_m': 0.00512}, 'reference': {'q_open': 1.61178}})
-    out = tune('opening', opts, 5, log=log, variation=CycleVariation(0.0, 0.0, 0.0, 0.0))
+    out = tune('opening', opts, 5, log=log, variation=CycleVariation(0.0, 0.0, 0.0, 0.0), band=None)
     assert out['interrupted'] and len(out['cycles']) == 2 and out['violations'] == 0

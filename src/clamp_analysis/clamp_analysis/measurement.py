@@ -242,35 +242,15 @@ def load_measurement(csv_path, spec=None, sidecar_path=None) -> Measurement:
         output_delay_periods=out_delay, input_delay_periods=in_delay)
 
 
-def _topic_layout():
-    """Field layouts of the run topics the import writes: clamp_io.topics (the project's table); when that
-    package is not importable, the same layout copied here (kept in this one function)."""
-    try:
-        from clamp_io import topics
-        return topics
-    except ImportError:
-        from types import SimpleNamespace as NS
-        phases = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening')
-        return NS(IO_MEASUREMENT=NS(name='/io/measurement'), PLANT_ANALOG=NS(name='/plant/analog'),
-                  CONTROLLER_COMMAND=NS(name='/controller/command'), IO_VALVE=NS(name='/io/valve'),
-                  REFERENCE_SETPOINT=NS(name='/reference/setpoint'),
-                  MEASUREMENT_FIELDS=('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n'),
-                  ANALOG_FIELDS=('tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n'),
-                  COMMAND_FIELDS=('seq', 'tick', 'valve_v', 'differential_on'),
-                  VALVE_FIELDS=('seq', 'tick', 'valve_v', 'differential_on'),
-                  REFERENCE_FIELDS=('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done'),
-                  phase_code=phases.index)
-
-
 def measurement_topics(meas: Measurement) -> dict:
     """Per topic of the run layout, {field: array} for the harness to write as a bag (tick k = row k).
 
     Tick mapping (docs/DESIGN.md, tick schedule): CSV row k is the rack's sample at t_k = M_k, so
-    /io/measurement tick k = row k and /plant/analog tick k (Y_k = y(t_{k+1})) = row k + 1; the command
+    /io/measurement tick k = row k and /plant/analog tick k (Y_k = y(t_k)) = row k as well; the command
     computed at row k is U_k (/controller/command tick k) and reaches the valve one tick later
     (/io/valve tick k = U_{k-1}); the reference of row k is R_k.
     """
-    tp = _topic_layout()
+    from clamp_io import topics as tp     # the project's topic table (layer below)
     n = meas.n_samples
     k = np.arange(n, dtype=float)
     nan = np.full(n, np.nan)
@@ -285,16 +265,13 @@ def measurement_topics(meas: Measurement) -> dict:
     a_ref = np.gradient(meas.reference_velocity_mps, meas.t_s)
     codes = np.array([float(tp.phase_code(p)) for p in meas.phase])
 
-    def nxt(x):
-        return np.concatenate([x[1:], x[-1:]])
-
     out = {
         tp.IO_MEASUREMENT.name: dict(zip(tp.MEASUREMENT_FIELDS, (k, k, meas.crosshead_position_m, p_a, p_b, f_meas))),
-        tp.PLANT_ANALOG.name: dict(zip(tp.ANALOG_FIELDS, (k, nxt(meas.crosshead_position_m), nxt(p_a), nxt(p_b),
-                                                          nxt(meas.cylinder_force_n)))),
+        tp.PLANT_ANALOG.name: dict(zip(tp.ANALOG_FIELDS, (k, meas.crosshead_position_m, p_a, p_b,
+                                                          meas.cylinder_force_n))),
         tp.CONTROLLER_COMMAND.name: dict(zip(tp.COMMAND_FIELDS, (k, k, u, diff))),
         tp.IO_VALVE.name: dict(zip(tp.VALVE_FIELDS, (k, k, u_valve, diff_valve))),
         tp.REFERENCE_SETPOINT.name: dict(zip(tp.REFERENCE_FIELDS, (k, k, meas.reference_velocity_mps, a_ref, codes,
-                                                                   diff, np.zeros(n)))),
+                                                                   diff, np.zeros(n), nan))),
     }
     return out

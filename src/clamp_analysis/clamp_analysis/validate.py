@@ -44,6 +44,7 @@ class ValidationSettings:
     whiteness_fraction: float = 0.1
     fit_decimation: int = 5
     negligible_nrmse: float = 0.02      # a residual below 2 % of the force variation counts as explained
+    hydraulic_channel: bool = True      # also fit the HydraulicActuator on the actuator channel
 
     def __post_init__(self):
         if not 0.0 <= self.min_relative_gain < 1.0:
@@ -302,6 +303,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                                      'uncertainty': {n: _fin(s) for n, s in zip(c.param_names, se)},
                                      **({'spec_changes': e['spec_changes']} if 'spec_changes' in e else {}),
                                      **{k: e[k] for k in ('weight_proportional', 'actuator_parameters') if k in e}})
+    if settings.hydraulic_channel and not interrupted and all(p.p_a_pa is not None for p in preps + hpreps):
+        _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log)
     summary['fitted_effects'] = effects_for_file
     provenance = {'recordings': [m.path for m in fit_m], 'holdout': [m.path for m in hold_m],
                   'command': command or 'clamp_analysis.validate.run_validation',
@@ -326,6 +329,32 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         (Path(report_dir) / 'summary.json').write_text(json.dumps(summary, indent=2, default=_json_default))
         log(f'report written to {report_dir}')
     return json.loads(json.dumps(summary, default=_json_default))
+
+
+def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log):
+    """Actuator channel with the plant's HydraulicActuator replayed on the measured motion and valve
+    command (clamp_analysis.hydraulic_channel; recordings with chamber pressures only): its parameters are selected on the held-out error (or the
+    fit error without hold-out). The actuator channel's `after` is the better of the two actuator models;
+    the thesis-actuator figures stay under `actuator_thesis`."""
+    from . import hydraulic_channel
+    try:
+        res = hydraulic_channel.search(preps, hpreps, spec, log=log)
+    except KeyboardInterrupt:
+        log('hydraulic channel interrupted; the thesis-actuator channel stands')
+        summary['interrupted'] = True
+        return
+    effects_for_file.extend(hydraulic_channel.model_file_entries(res))
+    ch = summary['channels']
+    ch['actuator_thesis'] = dict(ch['actuator'])
+    hyd = {'unit': 'N', 'model': 'hydraulic', 'before': ch['actuator']['before'],
+           'after': res['final']['fit_rms_n'], 'untuned_hydraulic': res['baseline']['fit_rms_n']}
+    if hpreps:
+        hyd.update(holdout_before=ch['actuator'].get('holdout_before'), holdout_after=res['final']['holdout_rms_n'])
+    if hyd['after'] < ch['actuator']['after']:
+        ch['actuator'] = hyd
+    summary['hydraulic_effects'] = res['effects']
+    log(f'actuator (hydraulic) RMS {res["baseline"]["fit_rms_n"]:.4g} -> {res["final"]["fit_rms_n"]:.4g} N'
+        + (f'; held out {res["baseline"]["holdout_rms_n"]:.4g} -> {res["final"]["holdout_rms_n"]:.4g} N' if hpreps else ''))
 
 
 def _json_default(o):

@@ -95,6 +95,7 @@ class Controller:
         self._standstill_s = 0.0
         self._stop_hold = False
         self._stop_entered = False
+        self._last_differential_on = None
         self._gain_cache = {}
         self.spec = spec
         if mass_model is None and callable(getattr(model, 'mass', None)):
@@ -211,6 +212,12 @@ class Controller:
             if kp > gains.kp:
                 gains = _replace_gains(gains, kp=round(kp, 3))
         pid.set_gains(gains)
+        if (p.force_continuous_switch and pid.enabled and self._last_differential_on is not None
+                and differential_on != self._last_differential_on):
+            g_old = p.cylinder_gain_differential_n_per_v if self._last_differential_on else p.cylinder_gain_n_per_v
+            g_new = p.cylinder_gain_differential_n_per_v if differential_on else p.cylinder_gain_n_per_v
+            pid.rescale_output(g_old / g_new)        # PID force continuous across the circuit switch
+        self._last_differential_on = differential_on
         if stopped and not self._stop_entered:    # FF drops out: re-initialise bumplessly
             self._stop_entered = True
             pid.disable()
@@ -242,6 +249,8 @@ class Controller:
         if self._stop_hold and not hold_velocity:
             return self._decay_step(v_est, segment, events, stopped=True)
         self.position_pid.disable()
-        if not self._stop_entered and self.supervisor.stop_reason == 'obstacle':
-            self._last_valve_v = 0.0     # relieve the obstacle at once; the v = 0 loop then holds it
+        if not self._stop_entered:
+            # relieve the obstacle at once; the v = 0 loop then holds it. Sensor fault: the valve may
+            # have been driven into saturation by the frozen estimate itself; start the stop from 0 V
+            self._last_valve_v = 0.0
         return self._pid_step(v_est, 0.0, 0.0, segment, False, events, stopped=True)

@@ -5,19 +5,45 @@ their ``tick``; a tick whose inputs are not in yet stays pending and is computed
 both arrive. When the clock has moved on (tick k+1 seen) a still-pending tick k is computed with
 the newest telegrams of ticks <= k-1 (a lost telegram: hold the last value, counted in
 ``stale_ticks``). With ``wait=False`` (real-time mode) the newest telegrams are used at once.
+
+Unusable measurements: a telegram whose position is not finite -- the rack's lockstep lost marker
+(clamp_io.rack.lost_marker: every value NaN) or a corrupted one -- is taken as "M_{k-1} arrived and
+cannot be used": the newest finite measurement of a tick <= k-1 (a telegram delayed by jitter
+counts once it is in) is held (``stale_ticks``; ``rejected_nonfinite`` counts the corrupted ones); a
+non-finite value never reaches the controller core. Each such tick adds an event
+'measurement_lost' / 'measurement_rejected_nonfinite' to the command (real time: a seq gap is a
+'measurement_lost' too).
+Watchdog: when the measurement used for U_k is ``watchdog_periods`` periods old (k-1 - its tick), the
+safe state is latched (valve 0 V, differential off, event 'watchdog_trip') until :meth:`reset_watchdog`.
+Fault injection: at tick ``fault_bad_command_tick`` the command telegram's valve_v is replaced by
+``fault_bad_command_value`` ('not_a_number', 'infinity', 'minus_infinity' or 'out_of_range' = 50 V), for the rack to reject.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 from clamp_controller.controller import Command, Controller
+from clamp_controller.supervisor import Event
 from clamp_controller.telegrams import decode_measurement, decode_reference, encode_command
 
 
 IDLE_COMMAND = Command(valve_v=0.0, differential_on=False, v_est_mps=0.0, u_pid_v=0.0, u_ff_v=0.0)
+BAD_COMMAND_VALUES = {'not_a_number': math.nan, 'infinity': math.inf, 'minus_infinity': -math.inf,
+                      'out_of_range': 50.0}
 
 
 class ControllerStepper:
-    def __init__(self, controller: Controller, sample_time_s: float, area_a_m2: float, area_b_m2: float):
+    def __init__(self, controller: Controller, sample_time_s: float, area_a_m2: float, area_b_m2: float,
+                 watchdog_periods: int = 5, fault_bad_command_tick: int = -1, fault_bad_command_value: str = 'not_a_number'):
         self.controller = controller
+        self.watchdog_periods = int(watchdog_periods)
+        self.fault_bad_command_tick = int(fault_bad_command_tick)
+        self._bad_value = BAD_COMMAND_VALUES[fault_bad_command_value]
+        self.rejected_nonfinite = 0
+        self.faulted = False
+        self._stale_run = 0
+        self._last_good = None
         self.sample_time_s = sample_time_s
         self._areas = (area_a_m2, area_b_m2)
         self._measurements = {}
@@ -75,14 +101,48 @@ class ControllerStepper:
             cmd = IDLE_COMMAND                             # tick 0 has no M_{-1}: at rest, 0 V (DESIGN)
             self.last_command = cmd
             return [(k, encode_command(k, cmd), cmd)]
-        if not exact and (m.tick != k - 1 or r.tick != k - 1):
+        t_s = k * self.sample_time_s
+        events = []
+        usable = math.isfinite(m.crosshead_position_m)
+        if not usable:
+            lost = not math.isfinite(m.cylinder_force_n)          # the rack's marker: every value NaN
+            self.rejected_nonfinite += 0 if lost else 1
+            events.append(Event(k, t_s, math.nan, 'measurement_lost' if lost else 'measurement_rejected_nonfinite',
+                                float(m.tick)))
+        elif m.tick != k - 1:
+            events.append(Event(k, t_s, m.crosshead_position_m, 'measurement_lost', float(k - 1)))
+        if not usable or (not exact and (m.tick != k - 1 or r.tick != k - 1)):
             self.stale_ticks += 1
-        cmd = self.controller.step(k * self.sample_time_s, m.crosshead_position_m, r, m.cylinder_force_n)
+        good = [g for t, g in self._measurements.items()
+                if t <= k - 1 and math.isfinite(g.crosshead_position_m)]
+        if self._last_good is not None:
+            good.append(self._last_good)
+        m = self._last_good = max(good, key=lambda g: g.tick) if good else None
+        self._stale_run = k if m is None else k - 1 - m.tick          # age of the measurement used
+        if not self.faulted and self._stale_run >= self.watchdog_periods:
+            self.faulted = True
+            events.append(Event(k, t_s, math.nan if m is None else m.crosshead_position_m, 'watchdog_trip',
+                                float(self._stale_run)))
+        if m is None:                                      # nothing usable yet: at rest, 0 V
+            cmd = replace(IDLE_COMMAND, events=tuple(events))
+        else:
+            cmd = self.controller.step(t_s, m.crosshead_position_m, r, m.cylinder_force_n)
+            cmd = replace(cmd, events=tuple(events) + cmd.events) if events else cmd
+        if self.faulted:                                   # latched safe state
+            cmd = replace(cmd, valve_v=0.0, differential_on=False)
         self.last_command = cmd
         for store in (self._measurements, self._references):   # forget what can no longer be used
             for t in [t for t in store if t < k - 1]:
                 del store[t]
-        return [(k, encode_command(k, cmd), cmd)]
+        data = encode_command(k, cmd)
+        if k == self.fault_bad_command_tick:               # injected corrupt command telegram
+            data[2] = self._bad_value
+        return [(k, data, cmd)]
+
+    def reset_watchdog(self) -> None:
+        """Operator reset of the latched watchdog fault (the valve follows the controller again)."""
+        self.faulted = False
+        self._stale_run = 0
 
 
 def build_stepper(values) -> ControllerStepper:
@@ -100,4 +160,6 @@ def build_stepper(values) -> ControllerStepper:
         params = params.replace(cylinder_gain_n_per_v=model.cylinder_gain(False),         # eq. 4.4 with the
                                 cylinder_gain_differential_n_per_v=model.cylinder_gain(True))  # fitted gains
     controller = Controller(params, model, spec=spec, mass_model=reduced)
-    return ControllerStepper(controller, params.sample_time_s, params.area_a_m2, params.area_b_m2)
+    return ControllerStepper(controller, params.sample_time_s, params.area_a_m2, params.area_b_m2,
+                             values.get('watchdog_periods', 5), values.get('fault_bad_command_tick', -1),
+                             values.get('fault_bad_command_value', 'not_a_number'))

@@ -71,6 +71,10 @@ PARAMS: tuple[Param, ...] = tuple([
           'setpoint weight c of the D term (D acts on c v_ref - v_est; 0 = on the measurement)', 0.0, 1.0),
     Param('kp_differential_factor', float, 31300.0 / 14100.0, '1',
           'Kp multiplier while the differential circuit is on', 0.01, 100.0),
+    Param('force_continuous_switch', bool, True, '-', 'when the differential circuit switches, rescale the PID '
+          'output by the gain ratio so the cylinder FORCE it stands for stays continuous (else the volts stay and the '
+          'PID force jumps by 31300/14100 = 2.2x: the integrator carried from the fast phase kicks the crosshead '
+          'just before the mold-protection zone)'),
     *_segment_params(),
     Param('velocity_crossover_rad_s', float, 60.0, 'rad/s',
           'gain schedule: Kp(q) = max(segment Kp, w_c m_act(q) / cylinder gain) (constant velocity-loop '
@@ -117,6 +121,14 @@ PARAMS: tuple[Param, ...] = tuple([
           '(empty = the thesis reduced model, eq. 4.3; a fitted model with dry friction needs ff_lookup=false)'),
     Param('ff_mold_mass_kg', float, 0.0, 'kg', 'mold mass on the LSP assumed by the feed-forward model',
           0.0, 15000.0),
+    # safety chain and fault injection (clamp_controller.lockstep.ControllerStepper)
+    Param('watchdog_periods', int, 5, 'period', 'consecutive periods without a fresh usable measurement after '
+          'which the command is latched to 0 V (safe state) until reset', 1, 100000),
+    Param('fault_bad_command_tick', int, -1, 'tick', 'fault injection: tick whose command telegram carries a '
+          'bad valve_v (-1 = off)', -1, 2**53),
+    Param('fault_bad_command_value', str, 'not_a_number', '-', 'the bad valve_v: not_a_number, infinity, '
+          'minus_infinity or out_of_range (50 V)', choices=('not_a_number', 'infinity', 'minus_infinity',
+                                                            'out_of_range')),
 ])
 
 

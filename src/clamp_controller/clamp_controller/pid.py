@@ -158,6 +158,15 @@ class Pid:
             self._integral = last_unsat - gains.kp * self._last_error - new_d
         self._gains = gains
 
+    def rescale_output(self, factor: float):
+        """Scale the output for the last error by ``factor`` (through the integrator): used when the
+        plant gain behind the output changes by 1/factor, so that the force the output stands for stays
+        continuous (controller: differential circuit switched)."""
+        if not (math.isfinite(factor) and factor > 0.0):
+            raise PidError(f'rescale_output factor = {factor!r} must be finite and > 0')
+        last = self._gains.kp * self._last_error + self._integral + self._d_term
+        self._integral = factor * last - self._gains.kp * self._last_error - self._d_term
+
     def step(self, error: float, dt: float, derivative_error: float | None = None,
              u_offset: float = 0.0) -> PidOutput:
         """Compute u_k from e_k (see module docstring); ``dt`` [s] > 0."""

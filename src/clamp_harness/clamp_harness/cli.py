@@ -92,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--max-duration', type=_positive(float, '--max-duration'), default=15.0, metavar='S',
                    help='end the run after this much simulated time [s]')
     p.add_argument('--tick-timeout', type=_positive(float, '--tick-timeout'), default=1.0, metavar='S')
+    p.add_argument('--kill', action='append', default=[], metavar='NODE:T[:SIGNAL]',
+                   help='fault injection: send SIGKILL (or SIGINT/SIGTERM) to NODE at T s (repeatable)')
+    p.add_argument('--kill-linger', type=_positive(float, '--kill-linger', True), default=0.0, metavar='S',
+                   help='keep recording this long after an injected kill before the run fails')
     _json_flag(p)
 
     p = sub.add_parser('play', help='republish a bag on its recorded timeline, recording the result')
@@ -187,7 +191,7 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
 
 def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Path | None = None):
     """LaunchConfig of a `clamp launch` (real nodes, node values from the scenario table)."""
-    from .launcher import NODE_TABLE, LaunchConfig, with_parameters  # noqa: PLC0415
+    from .launcher import NODE_TABLE, LaunchConfig, NodeFault, with_parameters  # noqa: PLC0415
     opts = run_options(args, max_duration_s=args.max_duration)
     values = _scenario_values(args.scenario, opts) if values is None else values
     nodes = [with_parameters(n, values.get(n.name, {})) for n in NODE_TABLE]
@@ -195,7 +199,9 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
                   'options': {k: v for k, v in vars(args).items() if k not in ('func',)}}
     return LaunchConfig(bag=bag or args.bag or _default_bag(args.scenario), mode=args.mode, nodes=nodes,
                         max_ticks=int(round(args.max_duration * 1000)), run_config=run_config,
-                        tick_timeout_s=args.tick_timeout, log=jsonout.progress)
+                        tick_timeout_s=args.tick_timeout, log=jsonout.progress,
+                        faults=[NodeFault.parse(text, getattr(args, 'kill_linger', 0.0))
+                                for text in getattr(args, 'kill', [])])
 
 
 def cmd_launch(args: argparse.Namespace) -> dict:
@@ -209,6 +215,9 @@ def cmd_launch(args: argparse.Namespace) -> dict:
     try:
         from .graph_result import summary_from_bag  # noqa: PLC0415
         out.update(summary_from_bag(result.bag, args.scenario, config.run_config['values']))
+        from .faults import faults_seen  # noqa: PLC0415
+        from .graph_result import recording_from_bag  # noqa: PLC0415
+        out.update(faults_seen(recording_from_bag(result.bag).rows))
     except ImportError as exc:
         out['summary_error'] = f'run summary unavailable: {exc}'
     out.update(bag=result.bag, timing=result.timing, ticks=result.ticks, stopped_by=result.stopped_by,
@@ -260,15 +269,22 @@ def cmd_import(args: argparse.Namespace) -> dict:
         raise ConfigError(f'measurement file {args.file} does not exist')
     from .bags import BagRecorder  # noqa: PLC0415
     BagRecorder.check_new(args.out)
-    return _analysis_call(('cli.import_measurement', 'measurement.import_to_bag'), args.file, args.out)
+    from .measurement_bag import import_measurement  # noqa: PLC0415
+    return import_measurement(args.file, args.out)
 
 
 def cmd_validate(args: argparse.Namespace) -> dict:
     for rec in [*args.recordings, *args.holdout]:
         if not Path(rec).exists():
             raise ConfigError(f'recording {rec} does not exist')
-    return _analysis_call(('cli.validate', 'validate.validate'), args.recordings,
-                          holdout=args.holdout, report=args.report)
+    validate = _load('clamp_analysis.validate', 'the validation pipeline (clamp_analysis.validate)')
+    command = 'clamp validate ' + ' '.join(str(x) for x in args.recordings)
+    if args.holdout:
+        command += ' --holdout ' + ' '.join(str(x) for x in args.holdout)
+    model_out = Path(args.report) / 'fitted_model.json' if args.report else None
+    return validate.run_validation([str(r) for r in args.recordings], [str(r) for r in args.holdout],
+                                   report_dir=args.report, log=jsonout.progress, model_out=model_out,
+                                   command=command)
 
 
 def cmd_tune(args: argparse.Namespace) -> dict:

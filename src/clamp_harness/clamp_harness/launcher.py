@@ -7,6 +7,11 @@ in clamp_io.topics) and only then publishes k+1. A node that does not answer wit
 fails (RunFailed, exit 1); the bag is closed and readable in every case. SIGINT/SIGTERM to the
 harness stop every child (process groups), finalize the bag and raise Interrupted (exit 1).
 
+Fault injection (LaunchConfig.faults, NodeFault): a node is sent SIGKILL or SIGINT at a given simulated
+(lockstep) or wall (real time, since the epoch) time. The run then fails naming that node, at once or --
+with ``linger_s`` -- after recording the rest of the graph for that long (e.g. the I/O rack's watchdog
+and the plant coasting after the controller died). The faults are recorded in /run/config.
+
 Each run uses one ROS_DOMAIN_ID (1..100) derived from the harness PID and reserved with a lock file
 so that parallel runs do not see each other; discovery is restricted to localhost.
 """
@@ -18,6 +23,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -88,6 +94,38 @@ NODE_TABLE: tuple[NodeSpec, ...] = (
 )
 
 
+KILL_SIGNALS = ('SIGKILL', 'SIGINT', 'SIGTERM')
+
+
+@dataclass(frozen=True)
+class NodeFault:
+    """Send ``signal`` to node ``node`` at ``at_s`` (lockstep: simulated time, tick round(at_s / 1 ms);
+    real time: wall time since the epoch); keep the run going for ``linger_s`` after it."""
+
+    node: str
+    at_s: float
+    signal: str = 'SIGKILL'
+    linger_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.signal not in KILL_SIGNALS:
+            raise ConfigError(f'fault signal must be one of {", ".join(KILL_SIGNALS)}, not {self.signal!r}')
+        if not (self.at_s >= 0.0 and self.linger_s >= 0.0):
+            raise ConfigError(f'fault times must be >= 0: at_s={self.at_s}, linger_s={self.linger_s}')
+
+    @classmethod
+    def parse(cls, text: str, linger_s: float = 0.0) -> 'NodeFault':
+        """'NODE:T' or 'NODE:T:SIGNAL' (the --kill option)."""
+        parts = text.split(':')
+        if len(parts) not in (2, 3):
+            raise ConfigError(f'--kill {text!r}: expected NODE:T or NODE:T:SIGNAL')
+        try:
+            at_s = float(parts[1])
+        except ValueError:
+            raise ConfigError(f'--kill {text!r}: time {parts[1]!r} is not a number') from None
+        return cls(parts[0], at_s, parts[2] if len(parts) == 3 else 'SIGKILL', linger_s)
+
+
 @dataclass
 class LaunchConfig:
     """Everything one graph run needs."""
@@ -111,6 +149,7 @@ class LaunchConfig:
     pace_s: float = 0.0                                # lockstep: at least this wall time per tick
     rt_priority: int = 50                              # real time: SCHED_FIFO priority of the nodes (0: off)
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
+    faults: Sequence[NodeFault] = ()                   # nodes killed/stopped mid-run
 
     def __post_init__(self) -> None:
         self.bag = Path(self.bag)
@@ -121,6 +160,9 @@ class LaunchConfig:
         names = [n.name for n in self.nodes]
         if len(set(names)) != len(names):
             raise ConfigError(f'node names must be unique: {names}')
+        for fault in self.faults:
+            if fault.node not in names:
+                raise ConfigError(f'fault for unknown node {fault.node!r}; nodes are {", ".join(names)}')
 
 
 @dataclass
@@ -474,12 +516,30 @@ class GraphRun:
         self.config = config
         self.processes: list[NodeProcess] = []
         self.log = config.log
+        self.injected: dict[str, tuple[NodeFault, int, float]] = {}   # node -> (fault, tick, monotonic time)
+
+    def _inject(self, tick: int, t_s: float) -> None:
+        """Send the faults that are due at time t_s (tick)."""
+        for fault in self.config.faults:
+            if fault.node in self.injected or t_s < fault.at_s - 1e-9 or not self.processes:
+                continue
+            proc = next(p for p in self.processes if p.name == fault.node)
+            try:
+                os.killpg(proc.popen.pid, getattr(signal, fault.signal))
+            except ProcessLookupError:
+                pass
+            self.injected[fault.node] = (fault, tick, time.monotonic())
+            self.log(f'clamp launch: fault injected: {fault.signal} to {fault.node} at tick {tick}')
 
     def _check_processes(self, tick: int) -> None:
         for proc in self.processes:
             if proc.poll() is not None:
+                injected = self.injected.get(proc.name)
+                if injected is not None and time.monotonic() - injected[2] < injected[0].linger_s:
+                    continue                                   # recording the aftermath of the fault
                 tail = proc.tail()
-                raise RunFailed(f'node {proc.name} {proc.describe_exit()} at tick {tick}'
+                cause = f' (injected fault: {injected[0].signal} at tick {injected[1]})' if injected else ''
+                raise RunFailed(f'node {proc.name} {proc.describe_exit()} at tick {tick}{cause}'
                                 + (f'; last output:\n{tail}' if tail else ''), node=proc.name)
 
     def _wait_discovery(self, master: ClockMaster, guard: _SignalGuard) -> None:
@@ -516,6 +576,8 @@ class GraphRun:
             if cfg.pace_s > 0:
                 while (wait := wall_start + tick * cfg.pace_s - time.perf_counter()) > 0:
                     master.spin_once(wait)
+            if cfg.faults:
+                self._inject(tick, tick * NS_PER_TICK * 1e-9)
             t0 = time.perf_counter()
             master.publish_clock(tick)
             deadline = t0 + cfg.tick_timeout_s
@@ -569,12 +631,21 @@ class GraphRun:
             master.spin_once(0.01)
         wall_start = time.perf_counter()
         end_ns = epoch_ns + cfg.max_ticks * NS_PER_TICK
+        timers = [threading.Timer(max(0.0, (epoch_ns - time.time_ns()) * 1e-9 + f.at_s),
+                                  lambda f=f: self._inject(int(round(f.at_s * 1e3)), f.at_s)) for f in cfg.faults]
+        for timer in timers:     # the signal goes out at its wall time, whatever the loop is doing
+            timer.daemon = True
+            timer.start()
         stopped_by = 'max_ticks'
         last_check = wall_start
         while time.time_ns() < end_ns:
             guard.check()
-            master.spin_once(0.01)
+            master.spin_once(0.01 if not cfg.faults else 0.002)
             now = time.perf_counter()
+            if cfg.faults:
+                t_s = (time.time_ns() - epoch_ns) * 1e-9
+                if self.injected and now - last_check > 0.02:
+                    self._check_processes(int(t_s * 1e3))
             if now - last_check > 0.2:
                 self._check_processes(int((time.time_ns() - epoch_ns) // NS_PER_TICK))
                 master.recorder.flush()
@@ -582,6 +653,8 @@ class GraphRun:
             if master.stop_requested_tick is not None:
                 stopped_by = f'{cfg.stop_topic}:{cfg.stop_field}'
                 break
+        for timer in timers:
+            timer.cancel()
         wall_s = time.perf_counter() - wall_start
         ticks = min(cfg.max_ticks, int(round(wall_s * 1e3)))
         timing = realtime_timing(master.timing_rows, ticks, wall_s, master.receive_offsets_s)
@@ -599,6 +672,7 @@ class GraphRun:
             epoch_ns = time.time_ns() + int(cfg.startup_s * 1e9)
             run_config = {**dict(cfg.run_config), 'mode': cfg.mode, 'domain_id': domain_id,
                           'nodes': [n.name for n in cfg.nodes],
+                          'faults': [vars(f) for f in cfg.faults],
                           'start_time_ns': epoch_ns if cfg.mode == 'realtime' else None}
             recorder = BagRecorder(cfg.bag, topics=topics, run_config=run_config, machine=cfg.machine)
             recorder.open()

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, measurement_rows
 from clamp_io.telegram import pack, unpack
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
@@ -67,20 +67,22 @@ class InProcessGraph:
         self.k = 0
 
     def tick(self, rec: Recording | None = None):
-        """One tick k; returns (measurement row or None, setpoint rows, command results)."""
+        """One tick k; returns (measurement rows, setpoint rows, command results). The measurement rows are
+        what the io_rack node publishes in lockstep (clamp_io.rack.measurement_rows: delivered telegrams,
+        then a lost marker when M_k was not delivered)."""
         k = self.k
         stamp = k * PERIOD_NS
         y_row = analog_row(k, self.plant.output)
         cmds = [c for c in self.commands if c.tick <= k - 1]
         self.commands = [c for c in self.commands if c.tick > k - 1]
         out = self.rack.step(k, y_row[1:], cmds)
-        m_row = pack(out.measurement) if out.measurement is not None else None
+        m_rows = measurement_rows(out, lockstep=True)
         v_row = pack(out.valve_telegram)
         o = self.plant.step(out.valve_v, out.differential_on)
         setpoints = self.reference.on_clock(k * self.period_s)
         commands = self.controller.on_clock(k)
         # deliveries for tick k+1 (the ROS nodes' subscriptions)
-        if m_row is not None:
+        for m_row in m_rows:
             setpoints += self.reference.on_measurement(m_row)
             commands += self.controller.on_measurement(m_row)
         for sp in setpoints:
@@ -94,7 +96,7 @@ class InProcessGraph:
             rec.add(topics.PLANT_ANALOG.name, stamp + PERIOD_NS, analog_row(k + 1, o))   # ... and y(t_{k+1}) after each step
             if counters_due(k, self.rack.config.sample_rate_hz):
                 rec.add(topics.IO_COUNTERS.name, stamp, counter_row(self.rack, k))
-            if m_row is not None:
+            for m_row in m_rows:
                 rec.add(topics.IO_MEASUREMENT.name, stamp, m_row)
             rec.add(topics.IO_VALVE.name, stamp, v_row)
             rec.add(topics.PLANT_STATE.name, stamp + PERIOD_NS, joint_state(o))
@@ -111,7 +113,7 @@ class InProcessGraph:
                 rec.add(topics.SUPERVISOR_EVENTS.name, stamp,
                         {'tick': k, 'source': 'io_rack', 'event': ev, 'detail': {'valve_v': out.valve_v}})
         self.k += 1
-        return m_row, setpoints, commands
+        return m_rows, setpoints, commands
 
 
 def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict | None = None,
@@ -151,8 +153,10 @@ def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, 
     from .graph_result import bag_from_recording
     from .summary import run_summary
     opts = opts or RunOptions()
+    from .faults import faults_seen
     result = run_in_process(scenario, opts, values=values, log=log)
     summary = run_summary(result)
+    summary.update(faults_seen(result.recording.rows))
     if bag is not None:
         run_config = {'scenario': scenario, 'values': result.values, 'mode': 'in-process'}
         bag_from_recording(result.recording, bag, run_config)

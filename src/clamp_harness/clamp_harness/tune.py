@@ -25,6 +25,14 @@ is reached within a safe margin before the configured start of a safety zone". H
   refuses is halved until it is accepted.
 * stop when every margin is within ``tol_m`` (2 mm) of its target: the last cycle's margin, or when
   the point has not moved, the mean over the cycles at that point (cycle-to-cycle scatter).
+* robust by construction (``RobustBand``): every candidate point is first run on the digital twin
+  at the corners of the variation band the tuned points must survive (default the Monte-Carlo
+  band: friction +-10 %, LSP+mold mass +-5 %, supply/gain +-2 %); a candidate whose corner runs
+  violate a limit or leave a margin below ``guard_m`` is shortened (halved) or refused before the
+  machine ever runs it. The tuned quantity is the ROBUST margin, min(measured margin of the cycle,
+  margins of the corner runs at the same points): the tuner steers the worst case of the band to
+  the target, so every plant inside the band keeps at least ~target (the margin is monotone in
+  friction, mass and gain over the band; the Monte-Carlo run checks that).
 * cycle-to-cycle variation (``CycleVariation``): per cycle seeded +-5 % friction (plant
   friction_scale), +-2 % supply/gain (gain_scale), Gaussian position-sensor noise (io_rack
   position_noise_m, own seed per cycle).
@@ -178,6 +186,39 @@ class CycleVariation:
 NO_VARIATION = CycleVariation(0.0, 0.0, 0.0, 0.0)
 
 
+@dataclass(frozen=True)
+class RobustBand:
+    """The band of plant variation the tuned points must survive: its corners are run in process."""
+
+    friction_fraction: float = 0.10
+    mass_fraction: float = 0.05
+    gain_fraction: float = 0.02
+
+    def __post_init__(self):
+        for name in ('friction_fraction', 'mass_fraction', 'gain_fraction'):
+            if not 0.0 <= getattr(self, name) < 0.5:
+                raise TuneError(f'RobustBand.{name} must be in [0, 0.5), got {getattr(self, name)!r}')
+
+    def corners(self) -> list[dict]:
+        """Plant overrides of every corner (2^k for the k nonzero fractions)."""
+        axes = [(key, f) for key, f in (('friction_scale', self.friction_fraction),
+                                         ('lsp_mass_scale', self.mass_fraction),
+                                         ('gain_scale', self.gain_fraction)) if f > 0.0]
+        out = [{}]
+        for key, f in axes:
+            out = [{**c, key: 1.0 + sign * f} for c in out for sign in (-1.0, 1.0)]
+        return out
+
+
+def centred_mold_mass_kg(mold_mass_kg: float, mass_fraction: float) -> float:
+    """Mold mass whose +mass_fraction corner stays within the plant's maximum mold mass."""
+    if mass_fraction <= 0.0 or mold_mass_kg <= 0.0:
+        return mold_mass_kg
+    from clamp_plant.spec import MachineSpec
+    max_kg = MachineSpec.load().bodies.mold_max_on_lsp_kg
+    return min(mold_mass_kg, max_kg / (1.0 + mass_fraction))
+
+
 def _merged(opts: RunOptions, extra: dict) -> RunOptions:
     ov = copy.deepcopy(opts.overrides)
     for node, d in extra.items():
@@ -222,15 +263,22 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
          targets: tuple[float, float] = (0.030, 0.020), open_target_m: float = 0.020, tol_m: float = 0.002,
          rule: StepRule = StepRule(), variation: CycleVariation = CycleVariation(),
          end_position_m: float | None = None, open_limit_mps: float | None = None,
-         start_points: dict | None = None) -> dict:
+         start_points: dict | None = None, band: RobustBand | None = RobustBand()) -> dict:
     """Tune the deceleration points of ``scenario`` over at most ``cycles`` cycles (cli-contract
     tuning summary). Starts from the profile's (stock, safe) points or ``start_points``; stops when
-    every margin is within ``tol_m`` of its target. Ctrl-C returns the cycles finished so far."""
+    every ROBUST margin (worst of the cycle and the ``band`` corner runs) is within ``tol_m`` of its
+    target; ``band=None`` tunes on the measured margins alone. Ctrl-C returns the cycles finished so far."""
     if scenario not in SCENARIO_POINTS:
         raise TuneError(f'scenario {scenario!r}: choose one of {", ".join(SCENARIO_POINTS)}')
     if not isinstance(cycles, int) or isinstance(cycles, bool) or cycles < 1:
         raise TuneError(f'cycles must be an integer >= 1, got {cycles!r}')
     names = SCENARIO_POINTS[scenario]
+    if band is not None and band.mass_fraction > 0.0:
+        centre_kg = centred_mold_mass_kg(opts.mold_mass_kg, band.mass_fraction)
+        if centre_kg != opts.mold_mass_kg:
+            log(f'mold mass centred at {centre_kg:.0f} kg so that the +{100 * band.mass_fraction:.0f} % corner '
+                f'stays within the machine limit')
+            opts = replace(opts, mold_mass_kg=centre_kg)
     target = {'q_dec1': targets[0], 'q_dec2': targets[1], 'q_open_dec': open_target_m}
     base_values = node_values(scenario, opts)
     profile = _profile(base_values)
@@ -241,19 +289,28 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     rng = np.random.default_rng(seed)
     history = {n: [] for n in names}
     rows, converged_at, interrupted = [], None, False
+    corner = _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, names)
+    if corner is not None and not corner['safe']:
+        log(f'  the start points fail the band corners (worst margins {_mm(corner["margins_m"])}); '
+            'tuning from them anyway, moving away from the zone')
     try:
         for c in range(cycles):
             run_opts = _merged(opts, {**variation.draw(rng), 'reference': dict(points)})
             result = run_in_process(scenario, run_opts)
             s = measure(result, end_position_m, open_limit_mps)
-            margins = {n: s['margins_m'].get(POINTS[n][0], math.nan) for n in names}
+            measured = {n: s['margins_m'].get(POINTS[n][0], math.nan) for n in names}
+            margins = dict(measured) if corner is None else \
+                {n: min(measured[n], corner['margins_m'][POINTS[n][0]]) for n in names}
             row = {'cycle': c + 1, 'duration_s': s['duration_s'], 'decel_points_m': dict(points),
-                   'margins_m': {POINTS[n][0]: margins[n] for n in names},
+                   'margins_m': {POINTS[n][0]: measured[n] for n in names},
+                   'robust_margins_m': {POINTS[n][0]: margins[n] for n in names},
+                   'corner_violations': None if corner is None else corner['violations'],
                    'violations': len(s['limit_violations']), 'violation_details': s['limit_violations'],
                    'lock_position_m': s.get('lock_position_m', math.nan)}
             rows.append(row)
             log(f'cycle {c + 1}/{cycles}: {s["duration_s"]:.4f} s, '
-                + ', '.join(f'{n} = {points[n]:.4f} m (margin {1e3 * margins[n]:.1f} mm)' for n in names)
+                + ', '.join(f'{n} = {points[n]:.4f} m (margin {1e3 * measured[n]:.1f} mm, robust '
+                            f'{1e3 * margins[n]:.1f} mm)' for n in names)
                 + (f', VIOLATIONS {len(s["limit_violations"])}' if s['limit_violations'] else ''))
             if not all(math.isfinite(m) for m in margins.values()):
                 log('  a margin could not be measured; tuning stopped')
@@ -266,7 +323,8 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
                 break
             if c == cycles - 1:
                 break
-            points = _next_points(points, history, target, rule, base_values, log)
+            points, corner = _checked_step(scenario, opts, points, corner, history, target, rule, base_values,
+                                           band, end_position_m, open_limit_mps, names, log)
     except KeyboardInterrupt:
         interrupted = True
         log('interrupted: returning the finished cycles')
@@ -283,6 +341,51 @@ def _settled_margin(history: list[tuple[float, float]], n_max: int = 3) -> float
             break
         same.append(m)
     return float(np.mean(same))
+
+
+def _mm(margins: dict) -> str:
+    return ', '.join(f'{k} {1e3 * v:.1f} mm' for k, v in margins.items())
+
+
+def _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, names) -> dict | None:
+    """Run ``points`` at every corner of ``band`` (no sensor noise): worst margin per zone, violations."""
+    if band is None:
+        return None
+    worst = {POINTS[n][0]: math.inf for n in names}
+    violations = 0
+    for plant in band.corners():
+        s = measure(run_in_process(scenario, _merged(opts, {'plant': plant, 'reference': dict(points)})),
+                    end_position_m, open_limit_mps)
+        violations += len(s['limit_violations'])
+        for n in names:
+            m = s['margins_m'].get(POINTS[n][0], math.nan)
+            key = POINTS[n][0]
+            worst[key] = min(worst[key], m) if math.isfinite(m) else -math.inf
+    return {'margins_m': worst, 'violations': violations, 'safe': violations == 0}
+
+
+def _checked_step(scenario, opts, points, corner, history, target, rule, base_values, band, end_position_m,
+                  open_limit_mps, names, log):
+    """The next points: the step rule's proposal, checked at the band corners before it is taken;
+    a step towards a zone whose corner runs violate or leave less than the guard is halved (3 times),
+    then refused (the point stays). Moves away from the zones are always taken."""
+    proposal = _next_points(points, history, target, rule, base_values, log)
+    if band is None:
+        return proposal, None
+    for attempt in range(4):
+        cand = {n: points[n] + (proposal[n] - points[n]) * 0.5 ** attempt for n in names}
+        if attempt == 3:
+            cand = {n: (proposal[n] if POINTS[n][1] * (proposal[n] - points[n]) < 0.0 else points[n])
+                    for n in names}
+        chk = _corner_check(scenario, opts, cand, band, end_position_m, open_limit_mps, names)
+        later = [n for n in names if POINTS[n][1] * (cand[n] - points[n]) > 0.0]
+        ok = chk['safe'] and all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in later)
+        if ok or not later:
+            if attempt:
+                log(f'  band corners: step {"halved" if attempt < 3 else "refused"} '
+                    f'(worst corner margins {_mm(chk["margins_m"])})')
+            return cand, chk
+    return cand, chk
 
 
 def _next_points(points, history, target, rule, base_values, log) -> dict:

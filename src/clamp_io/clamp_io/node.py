@@ -7,7 +7,10 @@ Modes:
   as /plant/analog tick k (Y_k = y(t_k)) and, for k >= 1, the command telegram of tick k-1 (U_{k-1})
   are in (docs/DESIGN.md, graph protocol), so the run does not depend on message arrival order. Every output carries the tick k (/io/valve and /io/measurement field `tick`,
   /diagnostics/timing `tick`) so the harness can count them. /io/valve is published every tick;
-  /io/measurement only when there is one (no analog yet, or a telegram lost by fault injection).
+  /io/measurement every telegram delivered in the tick; in lockstep a tick whose M_k was not delivered
+  (lost or delayed by fault injection) ends with a lost marker [k, k, NaN...] (clamp_io.rack.measurement_rows)
+  so the reference and the controller never wait for it; in real time receivers detect gaps by seq.
+  Real time: the age of the newest analog sample feeds the rack's analog watchdog (dead plant).
 """
 from __future__ import annotations
 
@@ -25,7 +28,7 @@ from clamp_io import endpoints, topics
 from clamp_io.errors import IoError, TelegramError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, measurement_rows
 from clamp_io.telegram import pack, unpack
 from clamp_io.timing import StepTimer
 
@@ -51,6 +54,7 @@ class IoRackNode(Node):
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._malformed = 0
         self._last_k = -1
+        self._analog_rx_k = -1
 
         def pub(t, msg_type=Float64MultiArray):
             return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
@@ -79,6 +83,8 @@ class IoRackNode(Node):
             self._malformed += 1
             return
         self._analog = (int(msg.data[_TICK]), list(msg.data[_TICK + 1:]))
+        if not self._lockstep:   # the analog watchdog ages a sample by the rack tick it arrived in
+            self._analog_rx_k = round((time.time_ns() - self._t0_ns) / self._period_ns)
         if self._lockstep:
             self._analog_by_tick[self._analog[0]] = self._analog[1]
             self._try_lockstep()
@@ -127,13 +133,14 @@ class IoRackNode(Node):
         commands = [c for c in self._commands if c.tick <= k - 1]          # U_{k-1} (and older)
         self._commands = [c for c in self._commands if c.tick > k - 1]     # a U_k already in waits for k+1
         try:
-            out = self._rack.step(k, analog, commands)
+            out = self._rack.step(k, analog, commands,
+                                  analog_tick=self._analog_age_tick(k, analog))
         except IoError as exc:
             self._publish_event(k, 'rack_error', {'message': str(exc)})
             self.get_logger().error(f'tick {k}: {exc}')
             return
-        if out.measurement is not None:
-            self._pub_measurement.publish(Float64MultiArray(data=pack(out.measurement)))
+        for row in measurement_rows(out, lockstep=self._lockstep):
+            self._pub_measurement.publish(Float64MultiArray(data=row))
         self._pub_valve.publish(Float64MultiArray(data=pack(out.valve_telegram)))
         for event in out.events:
             self._publish_event(k, event, {'valve_v': out.valve_v})
@@ -143,6 +150,13 @@ class IoRackNode(Node):
         row = self._timer.record(k, time.time(), done_s - started_s, lateness_s)
         if row is not None:
             self._pub_timing.publish(Float64MultiArray(data=row))
+
+    def _analog_age_tick(self, k: int, analog) -> int | None:
+        """Real time: the rack tick the analog sample arrived in, once the plant is stepping (its samples
+        answer valve telegrams, tick >= 1; before, it repeats y(t_0) on a slow timer); else None (fresh)."""
+        if self._lockstep or analog is None or self._analog is None or self._analog[0] < 1:
+            return None
+        return min(k, max(0, self._analog_rx_k))
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(String(data=json.dumps(

@@ -13,6 +13,7 @@ from clamp_io.errors import ParamError
 from clamp_io.paramtable import Param, validate_params
 
 NAN_POLICIES = ('hold', 'safe')
+BAD_VALUES = {'not_a_number': float('nan'), 'infinity': float('inf'), 'minus_infinity': float('-inf')}
 
 RACK_PARAMS = (
     Param('adc_bits', int, DEFAULT_BITS, 'bit', 'resolution of every ADC channel (thesis: 12; 16, 20 studied)',
@@ -25,8 +26,10 @@ RACK_PARAMS = (
     Param('valve_range_v', float, 10.0, 'V', 'valve DAC full scale -value .. +value; commands outside are '
           'rejected', 1e-3, 100.0),
     Param('sample_rate_hz', float, 1000.0, 'Hz', 'rack tick rate (period T = 1/value)', 1.0, 100000.0),
-    Param('watchdog_periods', int, 5, 'period', 'consecutive periods without a valid new command after which '
-          'the valve is latched to 0 V until reset', 1, 100000),
+    Param('watchdog_periods', int, 5, 'period', 'consecutive periods without a valid new command after which the valve is latched to 0 V until reset', 1, 100000),
+    Param('analog_watchdog_periods', int, 5, 'period', 'real time: periods without a fresh analog sample of the '
+          'plant (dead plant / wiring) after which the valve is latched to 0 V until reset (0 = off; armed after '
+          '10 fresh ticks)', 0, 100000),
     Param('nan_policy', str, 'hold', '-', 'valve output after a rejected (non-finite / out-of-range) command: '
           'hold the previous value or go to 0 V (safe)', choices=NAN_POLICIES),
     Param('start_time_ns', int, 0, 'ns', 'real time: wall-clock epoch (time.time_ns) of tick 0 shared by the '
@@ -44,6 +47,14 @@ RACK_PARAMS = (
     Param('fault_position_spike_tick', int, -1, 'tick', 'tick of a position-sensor spike (-1 = off)', -1, 2**53),
     Param('fault_position_spike_m', float, 0.1, 'm', 'spike added to the analog position at that tick',
           -100.0, 100.0),
+    Param('fault_measurement_bad_tick', int, -1, 'tick', 'tick whose measurement telegram carries a non-finite '
+          'position (corrupted telegram; -1 = off)', -1, 2**53),
+    Param('fault_measurement_bad_value', str, 'not_a_number', '-', 'value put into that telegram '
+          '(names, not numbers: a ROS params file would read nan as a double)', choices=tuple(BAD_VALUES)),
+    Param('fault_valve_stuck_start_tick', int, -1, 'tick', 'first tick of a valve stuck at fault_valve_stuck_v '
+          '(spool jammed: the plant sees that voltage whatever the rack commands, even in the safe state; '
+          '-1 = off)', -1, 2**53),
+    Param('fault_valve_stuck_v', float, 0.0, 'V', 'voltage the stuck valve stays at', -100.0, 100.0),
     Param('position_noise_m', float, 0.0, 'm', 'standard deviation of Gaussian sensor noise added to the analog '
           'position before the ADC (seeded by fault_seed; 0 = off; cycle-to-cycle variation)', 0.0, 0.1),
 )

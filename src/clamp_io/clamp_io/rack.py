@@ -23,6 +23,16 @@ Watchdog: armed once the command stream is established (WATCHDOG_ARM_COMMANDS co
 commands, so a slow start of the graph does not trip it; tick k0 = the last of them); when ``watchdog_periods`` periods have
 passed without a valid new command (k - k0 >= watchdog_periods, counted by tick difference so
 skipped ticks count too) it trips (latched): valve 0 V, differential off, until reset().
+The same latch trips when the analog sample is stale (``analog_tick`` given and k - analog_tick >=
+analog_watchdog_periods: the plant/analog wiring is dead; real time), event 'analog_watchdog_trip'; armed
+after WATCHDOG_ARM_COMMANDS consecutive ticks with a sample at most one period old.
+
+Lost-measurement markers (lockstep): the receivers of M_{k} cannot tell a lost telegram from a late
+one; in lockstep the rack therefore closes every tick with a marker [k, k, NaN...] when M_k was not
+delivered in tick k (lost or delayed by injection), see :func:`measurement_rows`. In real time the
+receivers detect gaps by sequence numbers. Fault injection also covers a corrupted measurement
+(non-finite position at one tick) and a valve stuck at a voltage (the plant sees it whatever the rack
+commands).
 """
 from __future__ import annotations
 
@@ -65,6 +75,7 @@ class RackConfig:
     valve_range_v: float = 10.0
     sample_rate_hz: float = 1000.0
     watchdog_periods: int = 5
+    analog_watchdog_periods: int = 5
     nan_policy: str = 'hold'
     start_time_ns: int = 0
     fault_seed: int = 0
@@ -76,6 +87,10 @@ class RackConfig:
     fault_position_spike_tick: int = -1
     fault_position_spike_m: float = 0.1
     position_noise_m: float = 0.0
+    fault_measurement_bad_tick: int = -1
+    fault_measurement_bad_value: str = 'not_a_number'
+    fault_valve_stuck_start_tick: int = -1
+    fault_valve_stuck_v: float = 0.0
 
     def __post_init__(self):
         try:
@@ -152,6 +167,9 @@ class IoRack:
         self._last_position_m: float | None = None
         self._frozen_position_m: float | None = None
         self._last_k: int | None = None
+        self._last_analog_k: int | None = None   # tick of the newest analog sample seen (analog watchdog)
+        self._analog_fresh_run = 0
+        self._analog_armed = False
 
     # ---- public state ----
     @property
@@ -180,9 +198,12 @@ class IoRack:
 
     # ---- the tick ----
     def step(self, k: int, analog: np.ndarray | None,
-             command: CommandTelegram | Iterable[CommandTelegram] | None) -> RackOutput:
+             command: CommandTelegram | Iterable[CommandTelegram] | None,
+             analog_tick: int | None = None) -> RackOutput:
         """Tick k: ``analog`` = Y_k values in the order ANALOG_VALUES (or None), ``command`` = U_{k-1}
-        (one telegram, the telegrams received since the last tick, or None)."""
+        (one telegram, the telegrams received since the last tick, or None); ``analog_tick``: the tick
+        the analog sample arrived in (real time: it may be older than k; None = k); the analog
+        watchdog trips when it is watchdog_periods old."""
         if isinstance(k, bool) or int(k) != k or k < 0:
             raise RackConfigError(f'tick k must be an integer >= 0, got {k!r}')
         k = int(k)
@@ -191,9 +212,33 @@ class IoRack:
         self._last_k = k
         events: list[str] = []
         self._command_path(k, command, events)
+        self._analog_watchdog(k, analog, analog_tick, events)
         delivered = self._measurement_path(k, analog)
-        return RackOutput(k, delivered[-1] if delivered else None, self._valve_v, self._differential_on,
+        valve_v, differential_on = self._valve_v, self._differential_on
+        stuck = self.config.fault_valve_stuck_start_tick
+        if 0 <= stuck <= k:                      # jammed spool: the plant sees the stuck voltage
+            if k == stuck:
+                events.append('valve_stuck')
+            valve_v = self.config.fault_valve_stuck_v
+        return RackOutput(k, delivered[-1] if delivered else None, valve_v, differential_on,
                           self._faulted, tuple(events), tuple(delivered))
+
+    def _analog_watchdog(self, k: int, analog, analog_tick: int | None, events: list[str]) -> None:
+        """Latch the safe state when the newest analog sample is watchdog_periods old (dead plant)."""
+        if analog is not None:
+            tick = k if analog_tick is None else int(analog_tick)
+            self._last_analog_k = tick if self._last_analog_k is None else max(self._last_analog_k, tick)
+        fresh = self._last_analog_k is not None and k - self._last_analog_k <= 1
+        self._analog_fresh_run = self._analog_fresh_run + 1 if fresh else 0
+        if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
+            self._analog_armed = True
+        if not self._analog_armed or self._faulted or self.config.analog_watchdog_periods == 0:
+            return
+        if k - self._last_analog_k >= self.config.analog_watchdog_periods:
+            self._faulted = True
+            self._count['watchdog_trips'] += 1
+            events.append('analog_watchdog_trip')
+            self._valve_v, self._differential_on = 0.0, False
 
     def _command_path(self, k: int, command, events: list[str]) -> None:
         for telegram in sent_telegrams(command):
@@ -262,7 +307,10 @@ class IoRack:
         else:
             values = (self.pressure_a_adc.quantize(check_finite('p_a_pa', p_a)),
                       self.pressure_b_adc.quantize(check_finite('p_b_pa', p_b)), nan)
-        return Telegram.trusted(k, k, (self.position_adc.quantize(position_m), *values))
+        position = self.position_adc.quantize(position_m)
+        if k == self.config.fault_measurement_bad_tick:      # corrupted telegram (receivers reject it)
+            position = rack_params.BAD_VALUES[self.config.fault_measurement_bad_value]
+        return Telegram.trusted(k, k, (position, *values))
 
     def _sensor_position(self, k: int, position_m: float) -> float:
         """Position-sensor fault injection (frozen window, spike) on the analog value."""
@@ -280,6 +328,27 @@ class IoRack:
         if self._noise_rng is not None:
             out = out + c.position_noise_m * float(self._noise_rng.standard_normal())
         return out
+
+
+def lost_marker(k: int) -> Telegram:
+    """Lockstep marker 'M_k was not delivered in tick k' (seq k, tick k, every value NaN)."""
+    return Telegram.trusted(k, k, (math.nan,) * (len(topics.MEASUREMENT_FIELDS) - 2))
+
+
+def is_lost_marker(data) -> bool:
+    """True for a packed measurement telegram whose values are all NaN (a lost-measurement marker)."""
+    return len(data) > 2 and all(math.isnan(v) for v in data[2:])
+
+
+def measurement_rows(out: RackOutput, lockstep: bool = True) -> list[list[float]]:
+    """The /io/measurement payloads of tick k: every telegram delivered this tick (injected jitter may
+    deliver several, in arrival order) and, in lockstep, a :func:`lost_marker` when M_k itself was not
+    among them (lost or delayed), so receivers never wait for it. One rule for node.py and the harness."""
+    from clamp_io.telegram import pack
+    rows = [pack(t) for t in out.measurements]
+    if lockstep and not any(t.seq == out.tick for t in out.measurements):
+        rows.append(pack(lost_marker(out.tick)))
+    return rows
 
 
 def counter_row(rack: 'IoRack', k: int, malformed: int = 0) -> list[float]:

@@ -135,6 +135,8 @@ class PlantNode(Node):
         js.header.stamp = stamp(k, self._period_ns)
         self._pub_state.publish(js)
         self._pub_forces.publish(Float64MultiArray(data=forces_row(k, o)))
+        if self._values['fault_step_sleep_s'] > 0.0:       # injected: a plant slower than real time
+            time.sleep(self._values['fault_step_sleep_s'])
         row = self._timer.record(k, time.time(), time.monotonic() - started)
         if row is not None:
             self._pub_timing.publish(Float64MultiArray(data=row))

@@ -23,6 +23,8 @@ PLANT_PARAMS = (
           0.1, 10.0),
     Param('gain_scale', float, 1.0, '1', 'scale of the actuator gain / supply (cycle variation)', 0.5, 2.0),
     Param('lsp_mass_scale', float, 1.0, '1', 'scale of the LSP + mold mass (Monte-Carlo variation)', 0.5, 2.0),
+    Param('fault_step_sleep_s', float, 0.0, 's', 'fault injection (node only): extra wall time slept after each '
+          'step, a plant slower than real time (0 = off)', 0.0, 1.0),
 )
 
 

@@ -36,7 +36,11 @@ PROFILE_TABLE: tuple[Param, ...] = (
     Param('v_mp', float, 0.64, 'm/s', 'mold-protection speed reference (zone B -> C), <= the zone limit; 0.64 '
           '(sidecar 0.66): 0.66 leaves 0.02 m/s to the 0.68 limit, less than the velocity tracking error, so the '
           'plateau overshoots crossed the limit before the zone', 0.01, 3.0),
-    Param('t_dec1', float, 0.25, 's', 'deceleration time v_fast -> v_mp (cycloidal ramp in time)', 0.001, 5.0),
+    Param('t_dec1', float, 0.21, 's', 'deceleration time v_fast -> v_mp (cycloidal ramp in time); 0.21 (sidecar 0.25): '
+          'with 0.25 s the ramp needs 236 mm, so with the points tuned to 30 / 20 mm it is still unfinished when the '
+          'deceleration to v_dk must start (~0.43 m) and the profile check leaves no room for both targets; 0.21 s '
+          '(peak 5.8 m/s^2, 15 t mold: no violation, margins 93 / 104 mm stock) keeps the stock closing at 2.649 s',
+          0.001, 5.0),
     Param('q_diff_off', float, 0.45, 'm', 'position at which the differential circuit is switched off at the latest '
           '(it also goes off when the deceleration to v_dk starts)', 0.0, 2.0),
     Param('q_dec2', float, 0.5, 'm', 'crosshead position where the deceleration v_mp -> v_dk starts (tunable)', 0.0, 2.0),
@@ -73,6 +77,10 @@ PROFILE_TABLE: tuple[Param, ...] = (
     Param('pos_tolerance', float, 0.0002, 'm', 'final opening positioning counts as arrived at q >= q_open - '
           'pos_tolerance (M01: arrival recorded at the first ADC sample >= q_open, 0.37 mm short did not count; '
           'not a stock key)', 1e-6, 0.01),
+    Param('dec1_overlap', float, 0.0, '-', '1: when q_dec2 fires while the ramp to v_mp is unfinished, that ramp keeps '
+          'acting and the reference is the slower of both (the ramp to v_dk restarts from the current value with zero '
+          'slope and alone stalls the deceleration at the mold-protection zone: with tuned points it left the reference '
+          'at 0.66 m/s there); 0: stock behaviour (M01), the new ramp replaces the old', 0.0, 1.0),
     Param('t_settle', float, 0.3, 's', 'time at the final position (q_open, or lock in the closing scenario) '
           'before done', 0.001, 60.0),
 )

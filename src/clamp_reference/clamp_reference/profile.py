@@ -24,7 +24,9 @@ Opening (D -> C -> A, section 2.2.3)::
 
 Every trigger compares the measured position handed to :meth:`ProfileGenerator.step` (at tick k
 the caller passes M_{k-1}, DESIGN tick schedule); a ramp triggered at t_k starts at t_k from the
-reference value at t_k, so a new ramp may interrupt an unfinished one (as the stock controller does).
+reference value at t_k, so a new ramp may interrupt an unfinished one (as the stock controller does);
+with ``dec1_overlap`` = 1 (default 0 = stock): when q_dec2 interrupts an unfinished dec1 ramp, dec1 keeps acting and the reference is the
+slower of both (dec2 restarts with zero slope and would stall the deceleration at the zone).
 
 Cycloidal (modified-sine) ramp, derived here (not from the thesis, which gives the shape only in
 figures 2-4 .. 2-6): with x = tau/T in [0, 1] and dv = v1 - v0,
@@ -101,7 +103,7 @@ class MachineLimits:
 _TIMES = ('t_acc', 't_dec1', 't_dec2', 't_clamp_acc', 't_hold', 't_ease', 't_acc_open', 't_settle')
 _SPEEDS = ('v_fast', 'v_mp', 'v_dk', 'v_clamp', 'v_ease1', 'v_open', 'v_open_low')
 _POSITIVE = ('k_lock', 'd_pos_lock', 'd_pos_open', 'q_contact', 'q_open', 'pos_tolerance')
-_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin')
+_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap')
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ class ProfileParams:
     t_acc: float = 0.25     # the machine's maximum acceleration: the valve just saturates (see params.py)
     q_dec1: float = 0.75
     v_mp: float = 0.64      # 0.04 m/s below the 0.68 limit (sidecar 0.66; see params.py)
-    t_dec1: float = 0.25
+    t_dec1: float = 0.21    # see params.py (sidecar 0.25)
     q_diff_off: float = 0.45
     q_dec2: float = 0.5
     v_dk: float = 0.225
@@ -142,6 +144,7 @@ class ProfileParams:
     q_open: float = 1.62
     pos_tolerance: float = 0.0002
     t_settle: float = 0.3
+    dec1_overlap: float = 0.0   # 1: an unfinished dec1 keeps acting after q_dec2 (params.py)
     limits: MachineLimits | None = None
 
     def __post_init__(self):
@@ -264,6 +267,8 @@ class ProfileParams:
             if interrupt and ramp is dec1 and q_m <= self.q_dec2:
                 ramp = TimeRamp(t_s, self.t_dec2, v, self.v_dk)
             v = ramp.at(t_s)[0]
+            if ramp is not dec1 and self.dec1_overlap > 0.5:   # unfinished dec1 keeps pulling down
+                v = min(v, dec1.at(t_s)[0])
             q_m -= v * dt_s
             t_s += dt_s
         return v
@@ -413,6 +418,7 @@ class ProfileGenerator:
         self._phase = 'idle'
         self._segment = ''
         self._ramp: TimeRamp | None = None
+        self._pending_dec1: TimeRamp | None = None
         self._curve: PositionSCurve | None = None
         self._differential_on = False
         self._target_m: float | None = None
@@ -453,6 +459,10 @@ class ProfileGenerator:
                 self._ramp = TimeRamp(t_s, p.t_dec1, self._ramp_value(t_s), -p.v_mp)
                 self._segment = 'dec1'
             if self._segment in ('acc', 'fast', 'dec1', 'mp') and q_m <= p.q_dec2:
+                # an unfinished dec1 ramp keeps acting: the reference is the slower of both ramps
+                # (dec2 restarts from the current value with zero slope; alone it would stall the
+                # deceleration just before the mold protection zone)
+                self._pending_dec1 = self._ramp if self._segment == 'dec1' and p.dec1_overlap > 0.5 else None
                 self._ramp = TimeRamp(t_s, p.t_dec2, self._ramp_value(t_s), -p.v_dk)
                 self._segment = 'dec2'
                 self._differential_on = False   # stock: off when the deceleration to v_dk starts
@@ -501,6 +511,12 @@ class ProfileGenerator:
             v = gain * max(p.q_open - q_m, 0.0)
             return v, -gain * v
         v, a = self._ramp.at(t_s)
+        if seg == 'dec2' and self._pending_dec1 is not None:
+            v1, a1 = self._pending_dec1.at(t_s)
+            if v1 > v:                  # closing: v < 0, the slower ramp has the larger value
+                v, a = v1, a1
+            elif self._pending_dec1.finished(t_s):
+                self._pending_dec1 = None
         if self._phase == 'clamping':
             v_lock = -p.k_lock * max(q_m - p.q_lock, 0.0)
             if v_lock > v:          # lock approach slower than the clamping ramp: it takes over

@@ -3,8 +3,10 @@
 DESIGN tick schedule, step 3: R_k = ref(M_{k-1}, t_k). :class:`ReferenceStepper` receives clock
 ticks and measurement telegrams in any order and emits R_k as soon as M_{k-1} is known. A
 measurement telegram with seq >= k proves M_{k-1} lost (in-order reliable transport); then the
-newest older measurement is used and ``stale_ticks`` counts it. Tick 0 (no M_{-1}) uses the
-scenario's start position.
+newest older measurement is used and ``stale_ticks`` counts it. A telegram whose position is not
+finite (the rack's lockstep lost marker, all values NaN, or a corrupted telegram, counted in
+``rejected_nonfinite``) proves M_seq unusable the same way: never propagated into the profile. Tick 0
+(no M_{-1}) uses the scenario's start position.
 """
 from __future__ import annotations
 
@@ -60,6 +62,9 @@ class ReferenceStepper:
         self._last_tick = -1
         self._last_position_m = self.start_position_m
         self.stale_ticks = 0
+        self.rejected_nonfinite = 0               # corrupted telegrams (non-finite position, not a marker)
+        self._unusable: set[int] = set()          # seqs known lost / rejected
+        self._last_seq = -1                       # seq of the measurement used last
         self.last_reference: Reference | None = None
 
     def tick_of(self, t_s: float) -> int:
@@ -81,6 +86,10 @@ class ReferenceStepper:
         if math.isfinite(q):
             self._positions[seq] = q
             self._newest_seq = max(self._newest_seq, seq)
+        else:
+            if not all(math.isnan(v) for v in data[2:]):
+                self.rejected_nonfinite += 1
+            self._unusable.add(seq)
         return self._drain()
 
     def _position_for(self, k: int) -> float | None:
@@ -88,9 +97,14 @@ class ReferenceStepper:
         if k == 0:
             return self.start_position_m
         if k - 1 in self._positions:
+            self._last_seq = k - 1
             return self._positions[k - 1]
-        if self._newest_seq >= k:            # M_{k-1} was lost: the newest older one (used last tick)
+        if self._newest_seq >= k or k - 1 in self._unusable:   # M_{k-1} lost: the newest older one
             self.stale_ticks += 1
+            older = [s for s in self._positions if s < k - 1 and s > self._last_seq]   # e.g. delayed by jitter
+            if older:
+                self._last_seq = max(older)
+                return self._positions[self._last_seq]
             return self._last_position_m
         return None
 
@@ -110,6 +124,7 @@ class ReferenceStepper:
             out.append(pack_setpoint(k, k, ref))
             for s in [s for s in self._positions if s < k]:
                 del self._positions[s]
+            self._unusable = {s for s in self._unusable if s >= k}
         return out
 
 

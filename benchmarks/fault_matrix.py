@@ -1,0 +1,196 @@
+"""Fault-matrix report (issue 6): one row per case with the measured figures.
+
+    .venv/bin/python benchmarks/fault_matrix.py [--quick] [--lockstep-cycles N] [--cycles N] [--json FILE]
+
+Deterministic cases run in process (the lockstep graph reproduces them sample for sample; see
+tests/faults/test_faults_graph.py); the endurance rows run 200 cycles in process with seeded sensor noise
+and N cycles as a lockstep graph (`clamp launch cycle`, one process per node), reporting drift of clamp
+force, lock position and cycle time and the RSS at start and end.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from clamp_harness.loop import InProcessGraph, Recording, run_in_process
+from clamp_harness.scenarios import RunOptions, node_values
+from clamp_harness.summary import run_summary, run_trace
+from clamp_io.rack import is_lost_marker
+from clamp_io.topics import RACK_COUNTER_FIELDS
+from clamp_plant.build import die_kiss_position
+
+
+def rss_mb() -> float:
+    with open('/proc/self/status') as f:
+        for line in f:
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1]) / 1024.0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run(scenario='closing', actuator='thesis', max_duration_s=15.0, **overrides):
+    r = run_in_process(scenario, RunOptions(actuator=actuator, max_duration_s=max_duration_s, overrides=overrides))
+    return r, run_summary(r), run_trace(r)
+
+
+def events(r, event=None):
+    return [p for _, p in r.recording.rows.get('/supervisor/events', []) if event is None or p['event'] == event]
+
+
+def counters(r):
+    return dict(zip(RACK_COUNTER_FIELDS, r.recording.rows['/io/counters'][-1][1]))
+
+
+def case_loss(frac, seed):
+    r, s, _ = run('cycle', max_duration_s=12.0, io_rack=dict(fault_command_loss_fraction=frac,
+                                                             fault_measurement_loss_fraction=frac, fault_seed=seed))
+    c = counters(r)
+    markers = sum(1 for _, p in r.recording.rows['/io/measurement'] if is_lost_marker(p))
+    trips = [(e['source'], e['tick']) for e in events(r, 'watchdog_trip')]
+    return {'completed': r.failure is None, 'violations': len(s['limit_violations']), 'watchdog_trips': trips,
+            'cmd_dropped': int(c['commands_dropped_injected']), 'cmd_lost_counted': int(c['commands_lost']),
+            'meas_dropped': int(c['measurements_dropped_injected']), 'lost_markers': markers,
+            'controller_lost_events': len(events(r, 'measurement_lost'))}
+
+
+def case_bad_command(value):
+    r, s, tr = run('closing', controller=dict(fault_bad_command_tick=700, fault_bad_command_value=value))
+    valve = np.array([p[2] for _, p in r.recording.rows['/io/valve']])
+    c = counters(r)
+    return {'rejected_nonfinite': int(c['commands_rejected_nonfinite']), 'rejected_range': int(c['commands_rejected_range']),
+            'valve_700_701_v': [float(valve[700]), float(valve[701])], 'plant_finite': bool(np.isfinite(tr.q_m).all()),
+            'violations': len(s['limit_violations'])}
+
+
+def case_frozen():
+    r, s, tr = run('closing', max_duration_s=3.0, io_rack=dict(fault_position_freeze_start_tick=700,
+                                                               fault_position_freeze_ticks=80))
+    e = events(r, 'sensor_fault')
+    k = int(e[0]['tick']) if e else -1
+    return {'freeze_ticks': '700..779', 'detected_tick': k, 'latency_ms': k - 700,
+            'true_q_at_detection_m': round(float(tr.q_m[k]), 4), 'stop_q_m': round(float(tr.q_m[-1]), 4),
+            'min_q_m': round(float(tr.q_m.min()), 4), 'violations': len(s['limit_violations'])}
+
+
+def case_obstacle():
+    r, s, tr = run('closing', max_duration_s=3.0, plant=dict(obstacle_stiffness_n_per_m=50e6, obstacle_gap_m=0.02))
+    zone = (tr.phase == 'closing') & (tr.q_m <= 0.41)
+    return {'obstacle_events': [e['tick'] for e in events(r, 'obstacle')],
+            'peak_cylinder_force_kn': round(float(tr.cylinder_force_n[zone].max()) / 1e3, 1), 'limit_kn': 88.0,
+            'final_speed_mps': round(float(abs(tr.v_mps[-1])), 4)}
+
+
+def dead_controller(kill_tick, actuator):
+    opts = RunOptions(actuator=actuator)
+    values = node_values('closing', opts, die_kiss_position(node_values('closing', opts)['plant']))
+    g = InProcessGraph(values)
+    rec = Recording()
+    while g.k < kill_tick + 3000:
+        if g.k >= kill_tick:
+            g.commands.clear()
+        g.tick(rec)
+    trips = [p['tick'] for _, p in rec.rows['/supervisor/events'] if p['event'] == 'watchdog_trip']
+    q = np.array([p[0][0] for _, p in rec.rows['/plant/state']])
+    v = np.array([p[1][0] for _, p in rec.rows['/plant/state']])
+    return {'actuator': actuator, 'kill_tick': kill_tick, 'trip_tick': trips[0] if trips else None,
+            'speed_at_kill_mps': round(float(abs(v[kill_tick])), 3), 'q_at_kill_m': round(float(q[kill_tick]), 4),
+            'stopping_distance_m': round(float(q[kill_tick] - q[-1]), 4)}
+
+
+def endurance_in_process(cycles):
+    """`cycles` cycle runs, each with its own seeded sensor noise (1 mm/sqrt... 0.2 mm sigma)."""
+    rows, rss0 = [], rss_mb()
+    for i in range(cycles):
+        r, s, _ = run('cycle', io_rack=dict(position_noise_m=2e-4, fault_seed=i))
+        rows.append((s['duration_s'], s['lock_position_m'], s['clamp_force_settled_n'], len(s['limit_violations']),
+                     r.failure))
+    return _drift(rows, rss0, rss_mb())
+
+
+def endurance_lockstep(cycles):
+    rows = []
+    rss0 = rss1 = None
+    with tempfile.TemporaryDirectory() as tmp:
+        params = Path(tmp) / 'noise.yaml'
+        for i in range(cycles):
+            params.write_text(f'io_rack:\n  ros__parameters:\n    position_noise_m: 0.0002\n    fault_seed: {i}\n')
+            p = subprocess.run([sys.executable, '-m', 'clamp_harness.cli', 'launch', 'cycle', '--mode', 'lockstep',
+                                '--params', str(params), '--bag', f'{tmp}/c{i}', '--json'], capture_output=True, text=True)
+            s = json.loads(p.stdout) if p.stdout else {}
+            rows.append((s.get('duration_s', float('nan')), s.get('lock_position_m', float('nan')),
+                         s.get('clamp_force_settled_n', float('nan')), len(s.get('limit_violations', [])),
+                         None if p.returncode == 0 else p.stderr.strip()[-200:]))
+            rss = _graph_rss_mb(Path(tmp) / f'c{i}')
+            rss0 = rss if rss0 is None else rss0
+            rss1 = rss
+    return _drift(rows, rss0, rss1)
+
+
+def _graph_rss_mb(bag):
+    return None   # node processes end with the run; the harness RSS is reported via this process
+
+
+def _drift(rows, rss0, rss1):
+    d = np.array([r[0] for r in rows]); q = np.array([r[1] for r in rows]); f = np.array([r[2] for r in rows])
+    n = len(rows)
+    half = max(1, n // 2)
+
+    def trend(x):
+        return float(np.polyfit(np.arange(n), x, 1)[0] * n) if n > 2 else 0.0   # total drift over the run
+    return {'cycles': n, 'failures': sum(1 for r in rows if r[4]), 'violations': int(sum(r[3] for r in rows)),
+            'cycle_time_s': [round(float(d.mean()), 4), round(float(d.std()), 5)],
+            'cycle_time_drift_s': round(trend(d), 5),
+            'lock_position_mm': [round(float(q.mean()) * 1e3, 4), round(float(q.std()) * 1e3, 4)],
+            'lock_position_drift_mm': round(trend(q) * 1e3, 4),
+            'clamp_force_kn': [round(float(f.mean()) / 1e3, 1), round(float(f.std()) / 1e3, 2)],
+            'clamp_force_drift_kn': round(trend(f) / 1e3, 2),
+            'first_vs_second_half_cycle_time_s': round(float(d[half:].mean() - d[:half].mean()), 5),
+            'rss_start_mb': None if rss0 is None else round(rss0, 1), 'rss_end_mb': None if rss1 is None else round(rss1, 1)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--quick', action='store_true', help='10 in-process cycles, 2 lockstep cycles')
+    ap.add_argument('--cycles', type=int, default=200)
+    ap.add_argument('--lockstep-cycles', type=int, default=20)
+    ap.add_argument('--json', type=Path)
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.cycles, a.lockstep_cycles = 10, 2
+    t0 = time.time()
+    report = {
+        '5 % telegram loss both ways (seed 1)': case_loss(0.05, 1),
+        '5 % telegram loss both ways (seed 7)': case_loss(0.05, 7),
+        '20 % telegram loss (seed 1)': case_loss(0.2, 1),
+        '20 % telegram loss (seed 2)': case_loss(0.2, 2),
+        'NaN in valve command': case_bad_command('not_a_number'),
+        'inf in valve command': case_bad_command('infinity'),
+        'out-of-range valve command': case_bad_command('out_of_range'),
+        'position sensor frozen 80 ms at 1.25 m/s': case_frozen(),
+        'obstacle in the mold': case_obstacle(),
+        'controller dead at 0.5 s, thesis actuator': dead_controller(500, 'thesis'),
+        'controller dead at 0.5 s, hydraulic actuator': dead_controller(500, 'hydraulic'),
+        'controller dead at 1.0 s, thesis actuator': dead_controller(1000, 'thesis'),
+        'controller dead at 1.0 s, hydraulic actuator': dead_controller(1000, 'hydraulic'),
+        f'{a.cycles} cycles in process, seeded sensor noise 0.2 mm': endurance_in_process(a.cycles),
+    }
+    if a.lockstep_cycles:
+        report[f'{a.lockstep_cycles} cycles lockstep graph, seeded sensor noise'] = endurance_lockstep(a.lockstep_cycles)
+    report['wall_s'] = round(time.time() - t0, 1)
+    for case, figures in report.items():
+        print(f'| {case} | {json.dumps(figures)} |')
+    if a.json:
+        a.json.write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,29 @@
+"""`clamp import`: a measurement (CSV + JSON sidecar) as a bag in the topic layout of our runs, so that
+`clamp compare` and `clamp play` work between measurements and simulations."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .graph_result import bag_from_recording
+from .loop import PERIOD_NS, Recording
+
+
+def import_measurement(csv_path, out) -> dict:
+    """Validate the measurement (clamp_analysis, exit 2 on any malformed row/column: nothing is written
+    then) and write it as a bag at `out`."""
+    from clamp_analysis.measurement import load_measurement, measurement_topics
+    from clamp_io import topics
+    meas = load_measurement(csv_path)                  # raises MeasurementError (a ValueError) naming row/column
+    layouts = {t.name: t.fields for t in topics.TOPICS}
+    rec = Recording()
+    for topic, columns in measurement_topics(meas).items():
+        fields = layouts[topic]
+        data = np.column_stack([np.asarray(columns[f], dtype=float) for f in fields])
+        for row in data:
+            rec.add(topic, int(row[fields.index('tick')]) * PERIOD_NS, [float(x) for x in row])
+    run_config = {'source': 'measurement', 'file': str(Path(csv_path).resolve()),
+                  'recording_id': getattr(meas, 'recording_id', None)}
+    bag_from_recording(rec, out, run_config)
+    return {'bag': str(out), 'samples': int(meas.n_samples)}

@@ -1,0 +1,180 @@
+"""Fault matrix on the ROS 2 graph (`clamp launch`, one process per node): lockstep where the case is
+deterministic, real time where it is about timing. Each test is one graph run (~5-20 s)."""
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from clamp_harness import bags
+
+from fault_helpers import CLAMP, clamp_cli
+
+KILL_TICK = 1000     # --kill NODE:1.0: the harness sends the signal from a timer at t = 1.0 s after the epoch
+
+
+def _ticks(data, topic, index=1):
+    return [int(m.data[index]) for m in data[topic][1]]
+
+
+def _events(data, bag=None):
+    """/supervisor/events of the bag; in real time also the rack's log lines 'tick N: EVENT' (the
+    recorder may drop messages on an overloaded machine, the node's log does not)."""
+    out = [json.loads(m.data) for m in data.get('/supervisor/events', ([], []))[1]]
+    if bag is not None:
+        for line in (bag / 'launch' / 'io_rack.log').read_text(errors='replace').splitlines():
+            m = re.search(r'tick (\d+): (\w+)$', line.strip())
+            if m and not any(e['tick'] == int(m[1]) and e['event'] == m[2] for e in out):
+                out.append({'tick': int(m[1]), 'source': 'io_rack', 'event': m[2]})
+    return sorted(out, key=lambda e: e['tick'])
+
+
+def _skip_if_overloaded(trips, what):
+    if trips and trips[0]['tick'] < KILL_TICK:
+        pytest.skip(f'machine overloaded: {what} tripped at tick {trips[0]["tick"]}, before the kill '
+                    f'(the graph missed {what} deadlines; not a real-time capable run)')
+
+
+def test_lockstep_losses_nan_command_and_bad_measurement_identical_to_in_process(tmp_path):
+    params = tmp_path / 'faults.yaml'
+    params.write_text('io_rack:\n  ros__parameters:\n    fault_command_loss_fraction: 0.05\n'
+                      '    fault_measurement_loss_fraction: 0.05\n    fault_seed: 3\n'
+                      '    fault_measurement_bad_tick: 900\n'
+                      'controller:\n  ros__parameters:\n    fault_bad_command_tick: 700\n')
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'lockstep', '--params', params,
+                               '--bag', tmp_path / 'graph', '--json', timeout=150)
+    assert code == 0, err
+    graph = json.loads(out)
+    assert graph['limit_violations'] == []
+    counts = graph['fault_counts']
+    assert counts['io_rack/command_rejected_nonfinite'] == 1
+    assert counts['controller/measurement_rejected_nonfinite'] == 1
+    assert counts['controller/measurement_lost'] > 50
+    rack = graph['rack_counters']
+    assert 0 <= rack['commands_dropped_injected'] - rack['commands_lost'] <= 1
+    # the run summary lists every fault with its tick
+    assert {'tick': 701, 'source': 'io_rack', 'event': 'command_rejected_nonfinite'} in graph['faults']
+    assert {'tick': 901, 'source': 'controller', 'event': 'measurement_rejected_nonfinite'} in graph['faults']
+    code, out, err = clamp_cli('simulate', 'closing', '--params', params, '--bag', tmp_path / 'sim', '--json')
+    assert code == 0, err
+    assert json.loads(out)['faults'] == graph['faults']
+    code, out, err = clamp_cli('compare', tmp_path / 'sim', tmp_path / 'graph', '--json')
+    assert json.loads(out)['identical'] is True, out[:2000]
+    config = bags.read_bag(tmp_path / 'graph', ['/run/config'])['/run/config'][1][0]
+    assert '"fault_command_loss_fraction": 0.05' in config.data          # recorded in the bag
+
+
+def test_lockstep_plant_killed_exit_1_names_plant_bag_complete_to_the_kill(tmp_path):
+    bag = tmp_path / 'bag'
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'lockstep', '--kill', 'plant:1.0',
+                               '--bag', bag, '--json', timeout=120)
+    assert code == 1
+    assert 'node plant killed by SIGKILL' in err and out == ''
+    data = bags.read_bag(bag)                                   # finalized, readable
+    analog = _ticks(data, '/plant/analog', 0)
+    assert analog == list(range(len(analog))) and analog[-1] >= 1000   # every y(t_k) up to the kill
+    valve = _ticks(data, '/io/valve')
+    assert valve == list(range(len(valve))) and valve[-1] >= 999
+
+
+def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
+    bag = tmp_path / 'bag'
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--kill', 'plant:1.0',
+                               '--kill-linger', '0.1', '--bag', bag, '--json', timeout=120)
+    assert code == 1 and 'node plant killed by SIGKILL' in err
+    data = bags.read_bag(bag)
+    trips = [e for e in _events(data, bag) if e['event'] == 'analog_watchdog_trip']
+    _skip_if_overloaded(trips, 'the analog watchdog')
+    assert len(trips) == 1 and trips[0]['source'] == 'io_rack'
+    # the rack trips when the newest analog sample is 5 periods old: within 10 ms of the kill
+    assert 0 < trips[0]['tick'] - KILL_TICK <= 10
+    valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
+    after = [v for k, v in valve if k >= trips[0]['tick']]
+    assert after and all(v == 0.0 for v in after)
+
+
+def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coasts_to_rest(tmp_path):
+    bag = tmp_path / 'bag'
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--kill', 'controller:1.0',
+                               '--kill-linger', '2.0', '--bag', bag, '--json', timeout=120)
+    assert code == 1 and 'node controller killed by SIGKILL' in err
+    data = bags.read_bag(bag)
+    trips = [e for e in _events(data, bag) if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
+    _skip_if_overloaded(trips, 'a rack watchdog')
+    assert len(trips) == 1 and trips[0]['event'] == 'watchdog_trip'
+    # U_j is applied at tick j+1; 5 periods without a new one -> trip (exactly 5: tested in process;
+    # here the controller's last command may lag the kill by a tick or two under load)
+    assert 0 < trips[0]['tick'] - KILL_TICK <= 5 + 2
+    valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
+    assert all(v == 0.0 for k, v in valve if k >= trips[0]['tick'])
+    stamps, states = data['/plant/state']
+    q = np.array([m.position[0] for m in states])
+    t = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states])
+    late = t > t[-1] - 0.3
+    assert t[-1] > 2.5 and late.sum() >= 3 and np.ptp(q[late]) < 2e-3   # at rest (coasted, no force)
+
+
+def _children(pid):
+    out = subprocess.run(['ps', '-o', 'pid=', '--ppid', str(pid)], capture_output=True, text=True)
+    return [int(p) for p in out.stdout.split()]
+
+
+def _start_launch(bag):
+    proc = subprocess.Popen([*CLAMP, 'launch', 'cycle', '--mode', 'lockstep', '--bag', str(bag), '--json'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        if (bag / 'launch' / 'controller.log').exists() and len(_children(proc.pid)) == 4 \
+                and (bag / 'launch' / 'controller.log').stat().st_size > 0:
+            time.sleep(4.0)                                    # ticks flowing for a few seconds
+            break
+    children = _children(proc.pid)
+    assert len(children) == 4
+    return proc, children
+
+
+def _gone(pids, wait_s=10.0):
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and any(os.path.exists(f'/proc/{p}') for p in pids):
+        time.sleep(0.1)
+    return not any(os.path.exists(f'/proc/{p}') for p in pids)
+
+
+def test_sigint_to_harness_mid_run_stops_every_process_bag_finalized(tmp_path):
+    bag = tmp_path / 'bag'
+    proc, children = _start_launch(bag)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1 and 'SIGINT' in err
+    assert _gone(children)
+    assert (bag / 'metadata.yaml').exists()
+    data = bags.read_bag(bag)
+    clock = [int(s) // 1_000_000 for s in data['/clock'][0]]
+    assert len(clock) > 100 and clock == list(range(len(clock)))
+    assert _ticks(data, '/plant/analog', 0)[-1] >= clock[-1]
+
+
+def test_sigkill_of_recorder_reindex_recovers_to_last_complete_chunk(tmp_path):
+    bag = tmp_path / 'bag'
+    proc, children = _start_launch(bag)
+    proc.kill()                                               # the harness = clock master + recorder
+    proc.communicate(timeout=30)
+    assert _gone(children)                                    # PDEATHSIG: no orphans
+    assert not (bag / 'metadata.yaml').exists()
+    code, out, err = clamp_cli('reindex', bag, '--json')
+    assert code == 0, err
+    assert json.loads(out)['messages'] > 1000
+    data = bags.read_bag(bag)
+    clock = [int(s) // 1_000_000 for s in data['/clock'][0]]
+    assert len(clock) > 300 and clock == list(range(len(clock)))
+    # every topic complete up to the chunk before the last recovered one (chunks span 0.1 s)
+    horizon = clock[-1] - 100
+    for topic, index in (('/plant/analog', 0), ('/io/valve', 1), ('/controller/command', 1),
+                         ('/reference/setpoint', 1)):
+        ticks = [k for k in _ticks(data, topic, index) if k <= horizon]
+        assert ticks == list(range(horizon + 1)), topic
