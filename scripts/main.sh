@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The main job (set-up included): bash scripts/main.sh
+# Runs the emulator end to end and leaves bags in bags/ and reports in reports/:
+#   1. the knee-lever table (clamp kinematics)
+#   2. a full cycle in process (clamp simulate) and the same cycle as a ROS 2 lockstep graph (clamp launch),
+#      compared sample for sample (clamp compare)
+#   3. a real-time closing run of the graph with its timing
+#   4. the validation loop on the measurements in ../shared/measurements (clamp validate)
+#   5. cycle-to-cycle tuning of the closing deceleration points (clamp tune)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+CLAMP=.venv/bin/clamp
+stamp=$(date +%Y%m%d-%H%M%S)
+mkdir -p bags reports
+echo "== 1. kinematics (Table D-1 points)"
+$CLAMP kinematics --at 1.59 1.304 0.89 0.6136 0.4529 0.005
+echo "== 2. cycle in process and as a lockstep graph"
+$CLAMP simulate cycle --bag "bags/cycle-sim-$stamp"
+$CLAMP launch cycle --mode lockstep --bag "bags/cycle-lockstep-$stamp"
+$CLAMP compare "bags/cycle-sim-$stamp" "bags/cycle-lockstep-$stamp"
+echo "== 3. closing in real time"
+$CLAMP launch closing --mode realtime --bag "bags/closing-realtime-$stamp" || echo "(real-time run failed: see its summary)"
+MEAS=../shared/measurements
+if [ -d "$MEAS" ]; then
+  echo "== 4. validation: fit M01 M03 M05, hold out M02 M04"
+  $CLAMP validate "$MEAS/M01.csv" "$MEAS/M03.csv" "$MEAS/M05.csv" --holdout "$MEAS/M02.csv" "$MEAS/M04.csv" \
+    --report "reports/validation-$stamp"
+fi
+echo "== 5. cycle-to-cycle tuning of the closing"
+$CLAMP tune closing --cycles 10
