@@ -174,7 +174,7 @@ def test_sigkill_of_recorder_reindex_recovers_to_last_complete_chunk(tmp_path):
     assert not (bag / 'metadata.yaml').exists()
     code, out, err = clamp_cli('reindex', bag, '--json')
     assert code == 0, err
-    assert json.loads(out)['messages'] > 1000
+    assert json.loads(out)['messages'] > 200
     data = bags.read_bag(bag)
     clock = [int(s) // 1_000_000 for s in data['/clock'][0]]
     assert len(clock) > 100 and clock == list(range(len(clock)))

@@ -210,7 +210,11 @@ class Controller:
             gain_n_per_v = p.cylinder_gain_differential_n_per_v if differential_on else p.cylinder_gain_n_per_v
             kp = p.velocity_crossover_rad_s * float(self.mass_model.mass(q)) / gain_n_per_v
             if kp > gains.kp:
-                gains = _replace_gains(gains, kp=round(kp, 3))
+                kp_key = (key, round(kp, 3))
+                scheduled = self._gain_cache.get(kp_key)
+                if scheduled is None:
+                    scheduled = self._gain_cache[kp_key] = _replace_gains(gains, kp=kp_key[1])
+                gains = scheduled
         pid.set_gains(gains)
         if (p.force_continuous_switch and pid.enabled and self._last_differential_on is not None
                 and differential_on != self._last_differential_on):

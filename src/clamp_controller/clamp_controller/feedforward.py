@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clamp_plant.lookup import UniformTable
+
 from clamp_controller.errors import FeedforwardError
 
 # the one place where the cylinder's sign convention enters the controller (DESIGN.md)
@@ -85,6 +87,9 @@ class Feedforward:
         self._m_act = fa - f0
         self._c1 = 0.5 * (fp - fm)
         self._c2 = 0.5 * (fp + fm) - f0
+        # scalar lookups for the 1 kHz path (same piecewise-linear values as np.interp on the grid)
+        self._t_m_act, self._t_c2, self._t_c1, self._t_f0 = (UniformTable.on_grid(self._grid, c) for c in
+                                                             (self._m_act, self._c2, self._c1, self._f0))
         # the lookup is only valid for models of the eq. 4.3 structure: check at other (v, a)
         scale = max(1.0, float(np.max(np.abs(self._m_act))) * 1.0)
         for x in q[:: max(1, len(q) // 7)]:
@@ -104,11 +109,10 @@ class Feedforward:
     def terms(self, q_m: float, v_ref_mps: float, a_ref_mps2: float, differential_on: bool) -> FeedforwardTerms:
         """The feed-forward terms at the measured position and the reference velocity / acceleration."""
         if self.lookup:
-            q = self._grid
-            inertia = float(np.interp(q_m, q, self._m_act)) * a_ref_mps2
-            velocity = float(np.interp(q_m, q, self._c2)) * v_ref_mps * v_ref_mps
-            friction = float(np.interp(q_m, q, self._c1)) * v_ref_mps
-            static = float(np.interp(q_m, q, self._f0))
+            inertia = self._t_m_act(q_m) * a_ref_mps2
+            velocity = self._t_c2(q_m) * v_ref_mps * v_ref_mps
+            friction = self._t_c1(q_m) * v_ref_mps
+            static = self._t_f0(q_m)
             force = inertia + velocity + friction + static
         else:
             force = self._force(q_m, v_ref_mps, a_ref_mps2)
@@ -149,10 +153,12 @@ class ClampLoadModel:
         j = np.array([kin.transformation_ratio(float(q)) for q in self._grid])
         self._clamp_force = k_lin * np.maximum(x_c - x, 0.0)
         self._load = self._clamp_force * j
+        self._t_clamp = UniformTable.on_grid(self._grid, self._clamp_force, right=0.0)
+        self._t_load = UniformTable.on_grid(self._grid, self._load, right=0.0)
 
     def clamp_force_n(self, q_m: float) -> float:
-        return float(np.interp(q_m, self._grid, self._clamp_force, right=0.0))
+        return self._t_clamp(q_m)
 
     def load_n(self, q_m: float) -> float:
         """G(q) [N], generalized force of the clamp on q (>= 0, pushes open)."""
-        return float(np.interp(q_m, self._grid, self._load, right=0.0))
+        return self._t_load(q_m)

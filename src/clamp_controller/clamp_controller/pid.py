@@ -147,7 +147,7 @@ class Pid:
         if not isinstance(gains, PidGains):
             raise PidError(f'gains must be a PidGains, got {type(gains).__name__}')
         old = self._gains
-        if gains == old:
+        if gains is old or gains == old:
             return
         if bumpless and self._enabled:
             # D_k is kept as a filtered derivative of ed scaled by Kp tau_d: rescale it.

@@ -23,6 +23,7 @@ import numpy as np
 from .contact import ClampContact
 from .dynamics import Q_MIN_M, Tables
 from .kinematics import Kinematics
+from .lookup import UniformTable
 
 
 class ReducedModel:
@@ -34,6 +35,7 @@ class ReducedModel:
         pose = kin.pose(self.q_grid)
         self.n_table = pose.x5_u                      # j = dX5/dX1
         self.dn_table = -pose.x5_uu                   # dj/dq
+        self._n_lookup = UniformTable.on_grid(self.q_grid, self.n_table)
         g = spec.friction.g_mps2
         self.m1 = spec.bodies.crosshead.mass_kg if m1_kg is None else float(m1_kg)
         self.m2 = spec.bodies.lsp.mass_kg + mold_mass_kg if m2_kg is None else float(m2_kg)
@@ -51,8 +53,8 @@ class ReducedModel:
         return np.interp(q, self.q_grid, self.dn_table)
 
     def mass(self, q):
-        """m_act(x) of eq. 4.1."""
-        n = self.n(q)
+        """m_act(x) of eq. 4.1 (scalar q: the table lookup of the 1 kHz path)."""
+        n = self._n_lookup(q) if isinstance(q, float) else self.n(q)
         return self.m1 + n * n * self.m2
 
     def force(self, q, v, a):
