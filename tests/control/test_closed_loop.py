@@ -78,3 +78,19 @@ def test_obstacle_stops_before_threshold_plus_ten_percent():
     assert peak_cylinder_force_n < 1.1 * 80e3
     # standstill and held (no bounce back at speed) at the end
     assert abs(tr.v_mps[-1]) < 0.01 and s['limit_violations'] == []
+
+
+def test_half_clamp_force_and_apl_force_over_the_run():
+    """Issue 2, must-show 5: at 50 % the clamp force settles at 6000 kN +- 2 %; the total APL force (eq. 2.7)
+    is recorded over the run: about the cylinder force in free motion, about the clamp force when clamped."""
+    import numpy as np
+    r, s = _run('closing', overrides={}, clamp_percent=50.0)
+    assert r.failure is None and s['limit_violations'] == []
+    assert abs(s['clamp_force_settled_n'] - 6.0e6) <= 0.02 * 6.0e6
+    forces = np.array([p for _, p in r.recording.rows['/plant/forces']])
+    clamp, apl, cyl = forces[:, 1], forces[:, 2], forces[:, 3]
+    free = clamp == 0.0
+    assert np.max(np.abs(apl[free])) < 400e3                     # free motion: of the order of the cylinder force
+    assert np.max(np.abs(apl[free] - cyl[free])) < 0.5 * np.max(np.abs(cyl[free]))
+    clamped = clamp > 5.0e6
+    assert np.max(np.abs(apl[clamped] - clamp[clamped]) / clamp[clamped]) < 0.03

@@ -361,3 +361,57 @@ class Obstacle(Effect):
 
 
 EFFECT_CLASSES['Obstacle'] = Obstacle
+
+
+class AplClearance(Effect):
+    """Clearance of the APL adjustment mechanism (section 2.4.2, App. A: 2 mm), the APL as a body.
+
+    The APL (mass from Table 3-1) can shift by x_apl in [0, clearance] towards the VSP between its stops
+    (stiff seats, 100 GN/m, critically damped: the tie bars are already in the clamp chain); the total force on it (eq. 2.7, > 0 pushes it back onto the
+    rear stop) drives it: m_apl x_apl'' = -F_APL + F_stop. The plant's F_APL of the previous sample is used
+    (explicit coupling over one 1 ms period; the APL's own motion is slow against it). Shifting the APL
+    forward shifts the whole linkage towards the mold: the clamp interference grows by x_apl, so contact
+    comes earlier while the APL is pulled forward (deceleration), as the thesis warns for the deceleration
+    points. The back-reaction of the APL's acceleration on the linkage is neglected.
+    """
+
+    category = 'clearance_backlash'
+    has_force = True
+    n_states = 2
+    name = 'apl_clearance'
+
+    def __init__(self, clearance_m=0.002, apl_mass_kg=16940.0, stop_stiffness_n_per_m=1.0e11):
+        self.c = _check('clearance_m', clearance_m, 0.0, 0.01)
+        self.m = _check('apl_mass_kg', apl_mass_kg, 1.0)
+        self.k = _check('stop_stiffness_n_per_m', stop_stiffness_n_per_m, 1.0)
+        self.d = 2.0 * math.sqrt(self.k * self.m)          # critically damped stops
+        self.f_apl_n = 0.0
+        self._model = None
+
+    def parameters(self):
+        return {'clearance_m': self.c, 'apl_mass_kg': self.m, 'stop_stiffness_n_per_m': self.k}
+
+    def bind_model(self, model) -> None:
+        self._model = model
+
+    def observe(self, output) -> None:
+        """The plant's output of the last sample (F_APL of eq. 2.7)."""
+        self.f_apl_n = output.apl_force_n
+
+    def generalized_force(self, q, v, j, xs):
+        x, xd = xs[0], xs[1]
+        if x < 0.0:                                        # rear stop: pushes forward only (unilateral)
+            f_stop = max(0.0, -self.k * x - self.d * xd)
+        elif x > self.c:                                   # front stop: pushes back only
+            f_stop = min(0.0, -self.k * (x - self.c) - self.d * xd)
+        else:
+            f_stop = 0.0
+        a_apl = (-self.f_apl_n + f_stop) / self.m
+        m = self._model
+        x_lsp = m.tables.at(q).x_lsp_m
+        shift = min(max(x, 0.0), self.c)
+        extra = m.contact.force(x_lsp - shift, j * v) - m.contact.force(x_lsp, j * v)
+        return extra * j, (xd, a_apl)
+
+
+EFFECT_CLASSES['AplClearance'] = AplClearance

@@ -64,6 +64,9 @@ class PlantModel:
         for e in self.effects:
             if hasattr(e, 'bind'):
                 e.bind(self.contact.contact_position_m, self.tables)
+            if hasattr(e, 'bind_model'):
+                e.bind_model(self)
+        self.observers = tuple(e for e in self.effects if hasattr(e, 'observe'))
         g = spec.friction.g_mps2
         self.c_chd = spec.friction.mu_crosshead_s_per_m * spec.bodies.crosshead.mass_kg * g     # eq. 2.8
         self.c_lsp = spec.friction.mu_lsp_s_per_m * (spec.bodies.lsp.mass_kg + mold_mass_kg) * g
@@ -195,6 +198,8 @@ class Plant:
     def step(self, valve_v: float, differential_on: bool = False) -> PlantOutput:
         if not math.isfinite(valve_v):
             raise PlantError(f'valve command must be finite, got {valve_v}')
+        for e in self.model.observers:
+            e.observe(self.output)
         u_v = valve_v
         for e in self.model.command_effects:
             u_v = e.command(u_v, self.step_index, differential_on)
