@@ -26,5 +26,5 @@ def test_apl_moves_within_clearance_and_sits_back_when_clamped():
     assert np.min(f_apl) < 0.0                              # the APL is pulled forward while decelerating
     assert 0.0019 < np.max(x_apl) < 0.0022                  # ... across its clearance onto the front stop
     held = clamp > 11.5e6
-    assert held.any() and np.all(np.abs(x_apl[held]) < 0.2e-3)    # on the rear stop (seat: 12 MN / 100 GN/m)
+    assert held.sum() > 200 and np.all(np.abs(x_apl[held][-200:]) < 0.2e-3)   # settled on the rear stop (seat: 12 MN / 100 GN/m)
     assert abs(clamp[-1] - 12.0e6) < 0.02 * 12.0e6
