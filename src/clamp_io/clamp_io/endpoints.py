@@ -19,3 +19,33 @@ def publisher(node, msg_type, topic: str, qos):
 def subscription(node, msg_type, topic: str, callback, qos, raw: bool = False):
     return node.create_subscription(msg_type, topic, callback, qos, raw=raw,
                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+
+
+def run_node(node_factory, name: str, args=None) -> int:
+    """The `main()` of every node of the project (ros2/demos style): init, spin, destroy, try_shutdown.
+
+    Bad input (a ValueError from a package's parameter table or core, or rclpy's ParameterException) is one
+    clear line on stderr naming the offending parameter and exit code 2; Ctrl-C / external shutdown end
+    the node normally (exit 0).
+    """
+    import sys
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -17,9 +17,6 @@ from __future__ import annotations
 import json
 import time
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
@@ -170,21 +167,7 @@ class IoRackNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = IoRackNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (IoError, ParameterException) as exc:   # bad parameters: one clear message
-        print(f'io_rack: {exc}', flush=True)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return endpoints.run_node(IoRackNode, 'io_rack', args)
 
 
 if __name__ == '__main__':

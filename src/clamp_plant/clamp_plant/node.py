@@ -10,9 +10,6 @@ from __future__ import annotations
 import json
 import time
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
@@ -143,21 +140,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PlantError, ParameterException) as exc:
-        print(f'plant: {exc}', flush=True)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return endpoints.run_node(PlantNode, 'plant', args)
 
 
 if __name__ == '__main__':
