@@ -62,8 +62,9 @@ def test_colcon_layout_and_run(colcon_install):
 
 def test_pip_install_carries_ament_layout(tmp_path):
     prefix = tmp_path / 'prefix'
+    source = shutil.copytree(ROOT / 'src' / 'clamp_io', tmp_path / 'clamp_io')   # no build/ left in the tree
     proc = subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--no-build-isolation', '--ignore-installed',
-                           '--prefix', str(prefix), str(ROOT / 'src' / 'clamp_io')],
+                           '--prefix', str(prefix), str(source)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     path = ros2_run([prefix], 'clamp_io', 'io_rack')
