@@ -149,7 +149,6 @@ class Controller:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
-        q_fine = q   # QuantizedPositionTracker (estimators) did not improve the lock with the 12-bit ADC
         events = self.supervisor.step(self._tick(t_s), t_s, dt, q, v_est, v_ref, phase, float(measured_force_n))
         segment = segment_for(phase, q, p.mold_protection_start_m)
 
@@ -166,10 +165,10 @@ class Controller:
                 # continuous with the reference's final law v = -k (q - q_target): start with the
                 # P term acting and an empty integrator (a zero start would stall the last millimetres)
                 self.position_pid.set_gains(gains, bumpless=False)
-                self.position_pid.enable(gains.kp * (float(target) - q_fine), float(target) - q_fine)
+                self.position_pid.enable(gains.kp * (float(target) - q), float(target) - q)
             else:
                 self.position_pid.set_gains(gains)
-            v_set = v_ref + self.position_pid.step(float(target) - q_fine, dt).command
+            v_set = v_ref + self.position_pid.step(float(target) - q, dt).command
         elif self.position_pid.enabled:
             self.position_pid.disable()
 

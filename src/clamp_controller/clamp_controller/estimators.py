@@ -191,47 +191,6 @@ class Svf2:
         return np.roots(self.transfer_function(sample_time_s)[1])
 
 
-class QuantizedPositionTracker:
-    """Sub-LSB position for the final positioning: a quantized reading jumps when the true position
-    crosses a cell boundary, so at a change of the reading the true position is (almost exactly)
-    the boundary, the midpoint of the two readings. Between changes the position is dead-reckoned
-    with the estimated velocity and kept inside the current cell [reading -+ LSB/2].
-
-    The LSB is learnt as the smallest change of the reading seen (no ADC parameter needed); until a
-    change has been seen the tracker returns the reading itself.
-    """
-
-    def __init__(self, sample_time_s: float = 1e-3):
-        self.sample_time_s = _positive('sample_time_s', sample_time_s)
-        self.reset(math.nan)
-
-    def reset(self, position_m: float):
-        self._reading = float(position_m)
-        self._x = float(position_m)
-        self._lsb = math.inf
-
-    @property
-    def position_m(self) -> float:
-        return self._x
-
-    def step(self, reading_m: float, velocity_mps: float) -> float:
-        reading_m = float(reading_m)
-        if not math.isfinite(self._reading):
-            self.reset(reading_m)
-            return self._x
-        change = reading_m - self._reading
-        if change != 0.0:
-            self._lsb = min(self._lsb, abs(change))
-            self._x = 0.5 * (self._reading + reading_m) if abs(change) <= 1.5 * self._lsb else reading_m
-            self._reading = reading_m
-            return self._x
-        if not math.isfinite(self._lsb):
-            return reading_m
-        half = 0.5 * self._lsb
-        self._x = min(max(self._x + self.sample_time_s * float(velocity_mps), reading_m - half), reading_m + half)
-        return self._x
-
-
 def make_estimator(kind: str, sample_time_s: float, stork_position_hz: float = 40.0,
                    stork_velocity_hz: float = 40.0, svf_hz: float = 50.0, svf_damping: float = 0.7):
     """Factory for the ``estimator`` parameter: 'stork' | 'svf1' | 'svf2'."""
