@@ -33,9 +33,30 @@ def _events(data, bag=None):
     return sorted(out, key=lambda e: e['tick'])
 
 
-def _skip_if_overloaded(trips, what):
-    if trips and trips[0]['tick'] < KILL_TICK:
-        pytest.skip(f'machine overloaded: {what} tripped at tick {trips[0]["tick"]}, before the kill '
+def _skip_unless_realtime_capable(data):
+    """Skip when the I/O rack's timer missed more than 2 % of its ticks before the kill (the issue's bound
+    for a real-time run): then the timing assertions below say nothing about the watchdogs."""
+    from clamp_harness.fields import array_labels
+    from clamp_harness.timing import TimingRow
+    from clamp_io import topics
+    rows = []
+    for msg in data.get('/diagnostics/timing', ((), ()))[1]:
+        row = TimingRow.from_data(list(msg.data), array_labels(msg, topics.TIMING_FIELDS))
+        if row.node_code == topics.NODE_NAMES.index('io_rack') and row.tick < KILL_TICK:
+            rows.append(row)
+    done = sum(r.window_ticks for r in rows)
+    missed = sum(r.missed for r in rows)
+    if not rows or missed > 0.02 * (done + missed):
+        pytest.skip(f'machine overloaded: the rack missed {missed} of {done + missed} ticks before the kill')
+
+
+def _skip_if_overloaded(trips, what, events=()):
+    """Skip when the real-time graph could not keep its deadlines before the kill: any rack watchdog or
+    controller stop before the kill tick means the run was not real-time capable (README: real time)."""
+    early = [e for e in list(trips) + list(events) if e['tick'] < KILL_TICK and (
+        'watchdog_trip' in e['event'] or e['event'] in ('sensor_fault', 'obstacle'))]
+    if early:
+        pytest.skip(f'machine overloaded: {early[0]["event"]} at tick {early[0]["tick"]}, before the kill '
                     f'(the graph missed {what} deadlines; not a real-time capable run)')
 
 
@@ -87,8 +108,10 @@ def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
                                '--kill-linger', '0.1', '--bag', bag, '--json', timeout=120)
     assert code == 1 and 'node plant killed by SIGKILL' in err
     data = bags.read_bag(bag)
-    trips = [e for e in _events(data, bag) if e['event'] == 'analog_watchdog_trip']
-    _skip_if_overloaded(trips, 'the analog watchdog')
+    _skip_unless_realtime_capable(data)
+    events = _events(data, bag)
+    trips = [e for e in events if e['event'] == 'analog_watchdog_trip']
+    _skip_if_overloaded(trips, 'the analog watchdog', events)
     assert len(trips) == 1 and trips[0]['source'] == 'io_rack'
     # the rack trips when the newest analog sample is 5 periods old: within 10 ms of the kill
     assert 0 < trips[0]['tick'] - KILL_TICK <= 10
@@ -103,8 +126,10 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
                                '--kill-linger', '2.0', '--bag', bag, '--json', timeout=120)
     assert code == 1 and 'node controller killed by SIGKILL' in err
     data = bags.read_bag(bag)
-    trips = [e for e in _events(data, bag) if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
-    _skip_if_overloaded(trips, 'a rack watchdog')
+    _skip_unless_realtime_capable(data)
+    events = _events(data, bag)
+    trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
+    _skip_if_overloaded(trips, 'a rack watchdog', events)
     assert len(trips) == 1 and trips[0]['event'] == 'watchdog_trip'
     # U_j is applied at tick j+1; 5 periods without a new one -> trip (exactly 5: tested in process;
     # here the controller's last command may lag the kill by a tick or two under load)

@@ -88,7 +88,9 @@ class ControllerNode(Node):
                 self._pub_events.publish(String(data=json.dumps({
                     'tick': e.tick, 'source': NODE_NAME, 'event': e.kind,
                     'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})))
-                self.get_logger().warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})')
+                # logged at most once a second per kind: a burst of telegram losses must not stall the loop
+                self.get_logger().warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})',
+                                       throttle_duration_sec=1.0)
             lateness_s = 0.0          # event-driven: the I/O rack's timer carries the loop's lateness
             row = self._timer.record(k, time.time(), time.monotonic() - started_s, lateness_s)
             if row is not None:

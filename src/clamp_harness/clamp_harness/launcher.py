@@ -611,9 +611,13 @@ class GraphRun:
 
     def _realtime(self, master: ClockMaster, guard: _SignalGuard, epoch_ns: int) -> tuple[int, dict, str]:
         cfg = self.config
-        # the recorder runs at the nodes' priority: a starved recorder would lose messages
+        # the recorder runs at the nodes' priority: a recorder left at normal (or lower) priority is starved
+        # by the loop and loses messages once the 0.1 s QoS history overflows
         saved_policy = os.sched_getscheduler(0), os.sched_getparam(0)
         set_realtime_priority(0, cfg.rt_priority)
+        import gc
+        gc.collect()
+        gc.freeze()
         try:
             return self._realtime_run(master, guard, epoch_ns)
         finally:

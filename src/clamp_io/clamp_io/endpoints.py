@@ -27,6 +27,11 @@ def run_node(node_factory, name: str, args=None) -> int:
     Bad input (a ValueError from a package's parameter table or core, or rclpy's ParameterException) is one
     clear line on stderr naming the offending parameter and exit code 2; Ctrl-C / external shutdown end
     the node normally (exit 0).
+
+    Executor: rclpy's C++ EventsExecutor (measured here: lockstep 600-725 ticks/s against ~300 with the
+    SingleThreadedExecutor, whose wait-set rebuild per callback dominated the nodes' CPU; real time: the
+    rack's timer misses ~2 % of its ticks instead of 7-27 %). It is driven with spin_once, as its spin()
+    did not return on shutdown in this rclpy build. CLAMP_EXECUTOR=single selects rclpy.spin.
     """
     import sys
 
@@ -34,11 +39,24 @@ def run_node(node_factory, name: str, args=None) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
+    import gc
+    import os
     rclpy.init(args=args)
     node = None
     try:
         node = node_factory()
-        rclpy.spin(node)
+        # everything built so far lives for the whole run: move it out of the cyclic collector's reach so
+        # a full collection cannot pause the 1 kHz loop for milliseconds
+        gc.collect()
+        gc.freeze()
+        if os.environ.get('CLAMP_EXECUTOR', 'events') == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:

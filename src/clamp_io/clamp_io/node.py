@@ -159,7 +159,7 @@ class IoRackNode(Node):
         self._pub_events.publish(String(data=json.dumps(
             {'tick': k, 'source': NODE_NAME, 'event': event, 'detail': detail})))
         if event != 'rack_error':
-            self.get_logger().warn(f'tick {k}: {event}')
+            self.get_logger().warn(f'tick {k}: {event}', throttle_duration_sec=1.0)
 
     @property
     def rack(self) -> IoRack:

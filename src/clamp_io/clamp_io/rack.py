@@ -162,12 +162,14 @@ class IoRack:
         self._differential_on = False
         self._faulted = False
         self._last_valid_k: int | None = None   # tick of the last valid command (None: watchdog not armed)
+        self._periods_without_command = 0        # rack periods since the last valid command
         self._prev_valid_k: int | None = None
         self._valid_run = 0                      # consecutive ticks with a valid command (arming)
         self._last_position_m: float | None = None
         self._frozen_position_m: float | None = None
         self._last_k: int | None = None
         self._last_analog_k: int | None = None   # tick of the newest analog sample seen (analog watchdog)
+        self._periods_without_analog = 0
         self._analog_fresh_run = 0
         self._analog_armed = False
 
@@ -193,6 +195,7 @@ class IoRack:
         self._faulted = False
         if self._last_valid_k is not None and self._last_k is not None:
             self._last_valid_k = self._last_k   # the watchdog counts periods again from the last tick
+            self._periods_without_command = 0
         self._valve_v = 0.0
         self._differential_on = False
 
@@ -225,16 +228,18 @@ class IoRack:
 
     def _analog_watchdog(self, k: int, analog, analog_tick: int | None, events: list[str]) -> None:
         """Latch the safe state when the newest analog sample is watchdog_periods old (dead plant)."""
+        previous = self._last_analog_k
         if analog is not None:
             tick = k if analog_tick is None else int(analog_tick)
             self._last_analog_k = tick if self._last_analog_k is None else max(self._last_analog_k, tick)
-        fresh = self._last_analog_k is not None and k - self._last_analog_k <= 1
+        fresh = self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
         self._analog_fresh_run = self._analog_fresh_run + 1 if fresh else 0
+        self._periods_without_analog = 0 if fresh else self._periods_without_analog + 1
         if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
             self._analog_armed = True
         if not self._analog_armed or self._faulted or self.config.analog_watchdog_periods == 0:
             return
-        if k - self._last_analog_k >= self.config.analog_watchdog_periods:
+        if self._periods_without_analog >= self.config.analog_watchdog_periods:   # rack periods, as above
             self._faulted = True
             self._count['watchdog_trips'] += 1
             events.append('analog_watchdog_trip')
@@ -262,15 +267,18 @@ class IoRack:
             self._prev_valid_k = k
             if self._last_valid_k is not None or self._valid_run >= WATCHDOG_ARM_COMMANDS:
                 self._last_valid_k = k
+                self._periods_without_command = 0
             if not self._faulted:
                 self._valve_v = self.valve_dac.quantize(applied.values[_I_VALVE])
                 self._differential_on = applied.values[_I_DIFF] == 1.0
             return
         if rejected and self.config.nan_policy == 'safe':
             self._valve_v, self._differential_on = 0.0, False
-        # periods are counted by tick difference, so skipped ticks (real-time overrun) count too
+        # periods are the rack's executed periods: the partner's silence, not the rack's own overrun (its
+        # missed ticks are reported as timing); a lockstep run executes every tick, so both counts agree there
         if self._last_valid_k is not None and not self._faulted:
-            if k - self._last_valid_k >= self.config.watchdog_periods:
+            self._periods_without_command += 1
+            if self._periods_without_command >= self.config.watchdog_periods:
                 self._faulted = True
                 self._count['watchdog_trips'] += 1
                 events.append('watchdog_trip')
