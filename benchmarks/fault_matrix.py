@@ -106,12 +106,34 @@ def dead_controller(kill_tick, actuator):
 
 
 def endurance_in_process(cycles):
-    """`cycles` cycle runs, each with its own seeded sensor noise (1 mm/sqrt... 0.2 mm sigma)."""
-    rows, rss0 = [], rss_mb()
+    """`cycles` consecutive cycles of one machine in process (plant, rack, controller carry their state from
+    cycle to cycle; the reference starts the next cycle when one is done), seeded sensor noise 0.2 mm."""
+    from clamp_harness.loop import InProcessGraph, Recording, RunResult
+    from clamp_harness.scenarios import RunOptions, node_values
+    from clamp_harness.summary import run_summary
+    from clamp_plant.build import die_kiss_position
+    opts = RunOptions(overrides={'io_rack': {'position_noise_m': 2e-4, 'fault_seed': 1}})
+    values = node_values('cycle', opts, die_kiss_position(node_values('cycle', opts)['plant']))
+    graph = InProcessGraph(values)
+    from clamp_io import topics
+    done_i = topics.REFERENCE_FIELDS.index('done')
+    rows, rss0 = [], None
     for i in range(cycles):
-        r, s, _ = run('cycle', io_rack=dict(position_noise_m=2e-4, fault_seed=i))
+        rec = Recording()
+        start = graph.k
+        while graph.k - start < 15000:
+            _, setpoints, _ = graph.tick(rec)
+            if any(sp[done_i] > 0.5 for sp in setpoints):
+                break
+        s = run_summary(RunResult('cycle', values, rec, graph.k - start))
         rows.append((s['duration_s'], s['lock_position_m'], s['clamp_force_settled_n'], len(s['limit_violations']),
-                     r.failure))
+                     s.get('failure')))
+        graph.reference.generator.reset()
+        if i == 0:
+            rss0 = rss_mb()                       # after the first cycle: tables and caches are built
+        if (i + 1) % 10 == 0:
+            print(f'in-process cycle {i + 1}/{cycles}: {s["duration_s"]:.4f} s, lock {s["lock_position_m"] * 1e3:.3f} mm, '
+                  f'RSS {rss_mb():.1f} MB', file=sys.stderr, flush=True)
     return _drift(rows, rss0, rss_mb())
 
 
@@ -128,14 +150,12 @@ def endurance_lockstep(cycles):
             rows.append((s.get('duration_s', float('nan')), s.get('lock_position_m', float('nan')),
                          s.get('clamp_force_settled_n', float('nan')), len(s.get('limit_violations', [])),
                          None if p.returncode == 0 else p.stderr.strip()[-200:]))
-            rss = _graph_rss_mb(Path(tmp) / f'c{i}')
+            rss = sum((s.get('timing', {}).get('rss_mb') or {}).values() or [float('nan')])   # all four nodes
             rss0 = rss if rss0 is None else rss0
             rss1 = rss
+            print(f'lockstep cycle {i + 1}/{cycles}: {s.get("duration_s")} s, nodes {rss:.1f} MB', file=sys.stderr,
+                  flush=True)
     return _drift(rows, rss0, rss1)
-
-
-def _graph_rss_mb(bag):
-    return None   # node processes end with the run; the harness RSS is reported via this process
 
 
 def _drift(rows, rss0, rss1):

@@ -276,6 +276,16 @@ class NodeProcess:
     def poll(self) -> int | None:
         return self.popen.poll()
 
+    def rss_mb(self) -> float | None:
+        """Resident memory of the running node [MB] (/proc; None once it has exited)."""
+        try:
+            for line in Path(f'/proc/{self.popen.pid}/status').read_text().splitlines():
+                if line.startswith('VmRSS:'):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+        except OSError:
+            return None
+        return None
+
     def describe_exit(self) -> str:
         code = self.popen.returncode
         if code is None:
@@ -708,6 +718,7 @@ class GraphRun:
                     ticks, timing, stopped_by = self._lockstep(master, guard)
                 else:
                     ticks, timing, stopped_by = self._realtime(master, guard, epoch_ns)
+                timing['rss_mb'] = {p.name: p.rss_mb() for p in self.processes}   # end of run, before stop
                 return LaunchResult(str(cfg.bag), cfg.mode, ticks, timing, dict(recorder.counts),
                                     domain_id, stopped_by)
             finally:
