@@ -149,8 +149,8 @@ class ClampLoadModel:
         self.contact_position_q_m = float(contact_position_q_m)
         x_c = kin.lsp_position(self.contact_position_q_m)
         self._grid = np.arange(-0.015, self.contact_position_q_m + grid_step_m, grid_step_m)
-        x = np.array([kin.lsp_position(float(q)) for q in self._grid])
-        j = np.array([kin.transformation_ratio(float(q)) for q in self._grid])
+        x = kin.lsp_position(self._grid)                 # vectorised over the grid
+        j = kin.transformation_ratio(self._grid)
         self._clamp_force = k_lin * np.maximum(x_c - x, 0.0)
         self._load = self._clamp_force * j
         self._t_clamp = UniformTable.on_grid(self._grid, self._clamp_force, right=0.0)

@@ -136,13 +136,9 @@ class ControllerParams:
     """Validated, complete set of controller parameters; attribute access by table name."""
 
     def __init__(self, values: Mapping[str, Any] | None = None):
-        object.__setattr__(self, '_values', validate_params(PARAMS, values, ControllerParamError))
-
-    def __getattr__(self, name: str):
-        try:
-            return self.__dict__['_values'][name]
-        except KeyError:
-            raise AttributeError(name) from None
+        checked = validate_params(PARAMS, values, ControllerParamError)
+        object.__setattr__(self, '_values', checked)
+        self.__dict__.update(checked)          # plain attributes: the 1 kHz path reads them every tick
 
     def __setattr__(self, name, value):
         raise AttributeError('ControllerParams is immutable; use replace()')

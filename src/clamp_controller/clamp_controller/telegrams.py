@@ -44,39 +44,39 @@ class ReferenceSample:
     target_position_m: float | None = None
 
 
-def _field(fields, name):
-    return fields.index(name)
+# field indices, looked up once in the topic table
+_M = {n: i for i, n in enumerate(topics.MEASUREMENT_FIELDS)}
+_M_LEN = len(topics.MEASUREMENT_FIELDS)
+_R = {n: i for i, n in enumerate(topics.REFERENCE_FIELDS)}
 
 
 def decode_measurement(data: Sequence[float], area_a_m2: float, area_b_m2: float) -> Measurement:
-    f = topics.MEASUREMENT_FIELDS
-    if len(data) < len(f):
+    if len(data) < _M_LEN:
+        f = topics.MEASUREMENT_FIELDS
         raise TelegramLayoutError(f'/io/measurement telegram has {len(data)} values, expected {len(f)} {f}')
-    p_a, p_b = data[_field(f, 'p_a_pa')], data[_field(f, 'p_b_pa')]
+    p_a, p_b = data[_M['p_a_pa']], data[_M['p_b_pa']]
     if math.isfinite(p_a) and math.isfinite(p_b):
         force = p_a * area_a_m2 - p_b * area_b_m2
     else:
-        force = data[_field(f, 'cylinder_force_n')]
-    return Measurement(int(data[_field(f, 'seq')]), int(data[_field(f, 'tick')]),
-                       float(data[_field(f, 'crosshead_position_m')]), float(force))
+        force = data[_M['cylinder_force_n']]
+    return Measurement(int(data[_M['seq']]), int(data[_M['tick']]), float(data[_M['crosshead_position_m']]),
+                       float(force))
 
 
 def decode_reference(data: Sequence[float]) -> ReferenceSample:
     f = topics.REFERENCE_FIELDS
     if len(data) < len(f):
         raise TelegramLayoutError(f'/reference/setpoint telegram has {len(data)} values, expected {len(f)} {f}')
-    code = data[_field(f, 'phase_code')]
+    code = data[_R['phase_code']]
     try:
         phase = topics.phase_name(code)
     except ValueError as exc:
         raise TelegramLayoutError(f'/reference/setpoint: {exc}') from None
-    target = None
-    if 'target_position_m' in f:
-        value = float(data[_field(f, 'target_position_m')])
-        target = value if math.isfinite(value) else None
-    return ReferenceSample(int(data[_field(f, 'seq')]), int(data[_field(f, 'tick')]),
-                           float(data[_field(f, 'v_ref_mps')]), float(data[_field(f, 'a_ref_mps2')]), phase,
-                           bool(data[_field(f, 'differential_on')]), bool(data[_field(f, 'done')]), target)
+    value = float(data[_R['target_position_m']])
+    target = value if math.isfinite(value) else None
+    return ReferenceSample(int(data[_R['seq']]), int(data[_R['tick']]), float(data[_R['v_ref_mps']]),
+                           float(data[_R['a_ref_mps2']]), phase, bool(data[_R['differential_on']]),
+                           bool(data[_R['done']]), target)
 
 
 def encode_command(tick: int, command) -> list[float]:
