@@ -57,3 +57,14 @@ def test_bag_opens_in_a_fresh_process_with_expected_counts(bags):
         assert counts[topic] == ticks, (topic, counts[topic], ticks)
     assert counts['/plant/analog'] == ticks + 1          # y(t_0) .. y(t_ticks)
     assert counts['/run/config'] == 1
+
+
+def test_replayed_valve_command_drives_the_real_plant_node_to_the_recorded_motion(bags):
+    """Issue 3: `clamp play BAG --topics /io/valve` drives the plant node alone with a recorded run's valve
+    command and gets the recorded motion back, sample for sample."""
+    base, _, _ = bags
+    out = _clamp('play', str(base / 'sim'), '--topics', '/io/valve', '--record', str(base / 'replayed'))
+    assert out['counts']['/plant/state'] == out['ticks'] > 2000
+    cmp = _clamp('compare', str(base / 'sim'), str(base / 'replayed'))
+    plant = {k: v for k, v in cmp['signals'].items() if k.startswith('/plant/') and v['samples']}
+    assert plant and all(v['max_abs'] == 0.0 for v in plant.values())
