@@ -32,7 +32,7 @@ import numpy as np
 from clamp_harness.loop import run_in_process
 from clamp_harness.scenarios import RunOptions
 from clamp_harness.summary import run_summary, run_trace
-from clamp_harness.tune import measure, monte_carlo, tune
+from clamp_harness.tune import deceleration_time_s, measure, monte_carlo, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = ROOT / 'reports' / 'control'
@@ -60,9 +60,7 @@ def cached(key: str, fn):
 
 
 def t_dec1_for(mass_kg: float) -> float:
-    """Deceleration time v_fast -> v_mp the hydraulics can follow: 0.21 s (the default) up to 10 t; the 15 t
-    mold saturates the valve in a 0.21 s ramp (margin scatter over the band corners 6..60 mm), so 0.25 s."""
-    return 0.21 if mass_kg <= 10000.0 else 0.25
+    return deceleration_time_s(mass_kg)
 
 
 def opts_for(scenario: str, mass_kg: float, ff: bool, reference: dict | None = None, stock_pid: bool = False,

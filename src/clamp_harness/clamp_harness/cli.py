@@ -289,7 +289,10 @@ def cmd_validate(args: argparse.Namespace) -> dict:
 
 def cmd_tune(args: argparse.Namespace) -> dict:
     tune = _load('clamp_harness.tune', 'the tuner (clamp_harness.tune)')
-    return tune.tune(args.scenario, run_options(args), cycles=args.cycles, log=jsonout.progress)
+    opts = run_options(args)
+    reference = {**tune.tuning_profile(opts.mold_mass_kg), **opts.overrides.get('reference', {})}
+    opts.overrides = {**opts.overrides, 'reference': reference}
+    return tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], dict]] = {

@@ -42,11 +42,11 @@ from __future__ import annotations
 import copy
 import math
 import sys
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from clamp_reference.margins import closing_margins, opening_margin
+from clamp_reference.margins import opening_margin
 from clamp_reference.params import profile_values
 from clamp_reference.profile import ProfileParams
 
@@ -259,6 +259,19 @@ def _profile(values: dict) -> ProfileParams:
 
 
 # ----------------------------------------------------------------------------------------- tune
+def deceleration_time_s(mold_mass_kg: float) -> float:
+    """Deceleration time v_fast -> v_mp the hydraulics can follow (reference t_dec1): 0.21 s up to 10 t; a
+    15 t mold saturates the valve in a 0.21 s ramp (margins scatter 6..60 mm over the band corners; with
+    0.25 s C2C still did not converge in 10 cycles), so 0.35 s: the valve stays below its limit."""
+    return 0.21 if mold_mass_kg <= 10000.0 else 0.35
+
+
+def tuning_profile(mold_mass_kg: float) -> dict:
+    """Reference parameters the tuner works with: an unfinished ramp to v_mp keeps acting after q_dec2
+    (dec1_overlap), and the deceleration time for the mold mass."""
+    return {'dec1_overlap': 1.0, 't_dec1': deceleration_time_s(mold_mass_kg)}
+
+
 def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed: int = 0,
          targets: tuple[float, float] = (0.030, 0.020), open_target_m: float = 0.020, tol_m: float = 0.002,
          rule: StepRule = StepRule(), variation: CycleVariation = CycleVariation(),
