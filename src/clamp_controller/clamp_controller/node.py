@@ -41,17 +41,14 @@ class ControllerNode(Node):
         self._timer = StepTimer(NODE_NAME)
 
         def pub(t, msg_type=Float64MultiArray):
-            return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
+            return endpoints.publisher(self, msg_type, t)
         self._pub_command = pub(topics.CONTROLLER_COMMAND)
         self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
-        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
-                                 topics.qos_profile(topics.IO_MEASUREMENT.qos))
-        endpoints.subscription(self, Float64MultiArray, topics.REFERENCE_SETPOINT.name, self._on_reference,
-                                 topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
+        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT, self._on_measurement)
+        endpoints.subscription(self, Float64MultiArray, topics.REFERENCE_SETPOINT, self._on_reference)
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
-                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
         # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)
         self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, estimator '

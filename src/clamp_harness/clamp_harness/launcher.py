@@ -421,14 +421,14 @@ class ClockMaster:
         self.specs = {t.name: t for t in topics}
         self.publishers: dict[str, Any] = {}
         clock_spec = self.specs.get(CLOCK_TOPIC, TopicSpec(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
-        self.clock_pub = endpoints.publisher(self.node, Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
+        self.clock_pub = endpoints.create_publisher(self.node, Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
         for name in publish_topics:
             self.publisher(self.specs[name])
         self.subscriptions = {}
         for spec in topics:
             if spec.name in (CLOCK_TOPIC, '/run/config'):
                 continue
-            self.subscriptions[spec.name] = endpoints.subscription(
+            self.subscriptions[spec.name] = endpoints.create_subscription(
                 self.node, _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec), raw=True)
 
     def _callback(self, spec: TopicSpec):
@@ -467,7 +467,7 @@ class ClockMaster:
 
     def publisher(self, spec: TopicSpec):
         if spec.name not in self.publishers:
-            self.publishers[spec.name] = self._endpoints.publisher(
+            self.publishers[spec.name] = self._endpoints.create_publisher(
                 self.node, _msg_class(spec.msg_type), spec.name, _rclpy_qos(spec))
         return self.publishers[spec.name]
 

@@ -11,14 +11,26 @@ from __future__ import annotations
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
 
-def publisher(node, msg_type, topic: str, qos):
-    return node.create_publisher(msg_type, topic, qos,
+def create_publisher(node, msg_type, name: str, qos):
+    return node.create_publisher(msg_type, name, qos,
                                  event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
 
 
-def subscription(node, msg_type, topic: str, callback, qos, raw: bool = False):
-    return node.create_subscription(msg_type, topic, callback, qos, raw=raw,
+def create_subscription(node, msg_type, name: str, callback, qos, raw: bool = False):
+    return node.create_subscription(msg_type, name, callback, qos, raw=raw,
                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+
+
+def publisher(node, msg_type, topic):
+    """A publisher for a row of the topic table (clamp_io.topics): its name and QoS profile."""
+    from clamp_io.topics import qos_profile
+    return create_publisher(node, msg_type, topic.name, qos_profile(topic.qos))
+
+
+def subscription(node, msg_type, topic, callback):
+    """A subscription for a row of the topic table (clamp_io.topics): its name and QoS profile."""
+    from clamp_io.topics import qos_profile
+    return create_subscription(node, msg_type, topic.name, callback, qos_profile(topic.qos))
 
 
 def run_node(node_factory, name: str, args=None) -> int:

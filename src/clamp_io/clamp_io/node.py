@@ -54,19 +54,16 @@ class IoRackNode(Node):
         self._analog_rx_k = -1
 
         def pub(t, msg_type=Float64MultiArray):
-            return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
+            return endpoints.publisher(self, msg_type, t)
         self._pub_measurement = pub(topics.IO_MEASUREMENT)
         self._pub_valve = pub(topics.IO_VALVE)
         self._pub_counters = pub(topics.IO_COUNTERS)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
         self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        endpoints.subscription(self, Float64MultiArray, topics.PLANT_ANALOG.name, self._on_analog,
-                                 topics.qos_profile(topics.PLANT_ANALOG.qos))
-        endpoints.subscription(self, Float64MultiArray, topics.CONTROLLER_COMMAND.name, self._on_command,
-                                 topics.qos_profile(topics.CONTROLLER_COMMAND.qos))
+        endpoints.subscription(self, Float64MultiArray, topics.PLANT_ANALOG, self._on_analog)
+        endpoints.subscription(self, Float64MultiArray, topics.CONTROLLER_COMMAND, self._on_command)
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
-                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         else:   # real time: this timer is the loop's clock; ticks counted from the shared epoch
             self._t0_ns = self._config.start_time_ns or time.time_ns()
             self.create_timer(self._config.period_s, self._on_timer)

@@ -52,17 +52,15 @@ class PlantNode(Node):
         self._timer = StepTimer(NODE_NAME)
 
         def pub(t, msg_type=Float64MultiArray):
-            return endpoints.publisher(self, msg_type, t.name, topics.qos_profile(t.qos))
+            return endpoints.publisher(self, msg_type, t)
         self._pub_analog = pub(topics.PLANT_ANALOG)
         self._pub_state = pub(topics.PLANT_STATE, JointState)
         self._pub_forces = pub(topics.PLANT_FORCES)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
         self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        endpoints.subscription(self, Float64MultiArray, topics.IO_VALVE.name, self._on_valve,
-                                 topics.qos_profile(topics.IO_VALVE.qos))
+        endpoints.subscription(self, Float64MultiArray, topics.IO_VALVE, self._on_valve)
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
-                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
             self._first_timer = None
         else:
             self._first_timer = self.create_timer(0.01, self._publish_first_sample)

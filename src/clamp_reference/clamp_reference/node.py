@@ -29,15 +29,12 @@ class ReferenceNode(Node):
         params = self._stepper.generator.params
         scenario = values['scenario']
         self._last_phase = None
-        self._pub = endpoints.publisher(self, Float64MultiArray, topics.REFERENCE_SETPOINT.name,
-                                          topics.qos_profile(topics.REFERENCE_SETPOINT.qos))
-        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT.name, self._on_measurement,
-                                 topics.qos_profile(topics.IO_MEASUREMENT.qos))
+        self._pub = endpoints.publisher(self, Float64MultiArray, topics.REFERENCE_SETPOINT)
+        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT, self._on_measurement)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._next_k = 0
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC.name, self._on_clock,
-                                     topics.qos_profile(topics.CLOCK_TOPIC.qos))
+            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
