@@ -244,6 +244,17 @@ def _die_with_parent() -> None:
         pass
 
 
+def realtime_cpus(node_name: str) -> set | None:
+    """CPU of a node in a real-time run: the rack and the plant (the analog loop) share CPU 0, reference and
+    controller (the digital side) CPU 1, the recorder the last CPU; None on a single-CPU machine. Measured
+    here (2 cores): the closing completes in real time only with the nodes pinned."""
+    n = os.cpu_count() or 1
+    if n < 2:
+        return None
+    plan = {'io_rack': 0, 'plant': 0, 'reference': 1, 'controller': 1, 'harness': n - 1}
+    return {plan[node_name] % n} if node_name in plan else None
+
+
 def set_realtime_priority(pid: int, priority: int) -> int:
     """SCHED_FIFO at `priority` for a real-time run (as ros2_control's RT loop; needs root or
     CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on)."""
@@ -260,13 +271,21 @@ class NodeProcess:
     """One child process in its own process group, output to a log file."""
 
     def __init__(self, spec: NodeSpec, argv: list[str], env: Mapping[str, str], log_path: Path,
-                 rt_priority: int = 0) -> None:
+                 rt_priority: int = 0, cpus: set | None = None) -> None:
         self.spec = spec
         self.log_path = log_path
         self._log = log_path.open('wb')
+
+        def child_setup() -> None:
+            _die_with_parent()
+            if cpus:                     # before exec: every thread of the node (DDS ones too) inherits it
+                try:
+                    os.sched_setaffinity(0, cpus)
+                except OSError:
+                    pass
         self.popen = subprocess.Popen(argv, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, start_new_session=True,
-                                      preexec_fn=_die_with_parent)
+                                      preexec_fn=child_setup)
         self.rt_priority = set_realtime_priority(self.popen.pid, rt_priority)
 
     @property
@@ -624,7 +643,10 @@ class GraphRun:
         # the recorder runs at the nodes' priority: a recorder left at normal (or lower) priority is starved
         # by the loop and loses messages once the 0.1 s QoS history overflows
         saved_policy = os.sched_getscheduler(0), os.sched_getparam(0)
+        saved_cpus = os.sched_getaffinity(0)
         set_realtime_priority(0, cfg.rt_priority)
+        if realtime_cpus('harness'):
+            os.sched_setaffinity(0, realtime_cpus('harness'))
         import gc
         gc.collect()
         gc.freeze()
@@ -633,6 +655,7 @@ class GraphRun:
         finally:
             try:
                 os.sched_setscheduler(0, *saved_policy)
+                os.sched_setaffinity(0, saved_cpus)
             except OSError:
                 pass
 
@@ -703,7 +726,8 @@ class GraphRun:
                 for spec in cfg.nodes:
                     self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
                                                       launch_dir / f'{spec.name}.log',
-                                                      rt_priority=0 if sim_time else cfg.rt_priority))
+                                                      rt_priority=0 if sim_time else cfg.rt_priority,
+                                                      cpus=None if sim_time else realtime_cpus(spec.name)))
                 with _harness_environment(env):
                     context = rclpy.Context()
                     rclpy.init(context=context, domain_id=domain_id,
