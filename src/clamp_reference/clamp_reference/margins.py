@@ -96,13 +96,8 @@ def zone_margin(position_m: np.ndarray, speed_mps: np.ndarray, zone_start_m: flo
                       violated=violated)
 
 
-def closing_margins(t_s, position_m, velocity_mps, x_mp_m: float = 0.41, v_mp_limit_mps: float = 0.68,
-                    x_dk_m: float = 0.27, v_dk_limit_mps: float = 0.24) -> Margins:
-    """Margins of the mold-protection and die-kiss zones from a recorded run (true q and v arrays).
-
-    ``t_s`` must be increasing (it orders the samples); pass the zone data of the machine spec
-    (``MachineLimits``: x_mp_m, v_mp_limit_mps, x_dk_m, v_dk_limit_mps) for other machines.
-    """
+def _recorded_run(t_s, position_m, velocity_mps):
+    """The (t, q, v) arrays of a recorded run, checked: equal lengths, at least two samples."""
     t = _as_array('t_s', t_s)
     q = _as_array('position_m', position_m)
     v = _as_array('velocity_mps', velocity_mps)
@@ -110,6 +105,17 @@ def closing_margins(t_s, position_m, velocity_mps, x_mp_m: float = 0.41, v_mp_li
         raise MarginError(f't_s, position_m, velocity_mps must have equal lengths, got {len(t)}, {len(q)}, {len(v)}')
     if len(t) < 2:
         raise MarginError('a recorded run needs at least 2 samples')
+    return t, q, v
+
+
+def closing_margins(t_s, position_m, velocity_mps, x_mp_m: float = 0.41, v_mp_limit_mps: float = 0.68,
+                    x_dk_m: float = 0.27, v_dk_limit_mps: float = 0.24) -> Margins:
+    """Margins of the mold-protection and die-kiss zones from a recorded run (true q and v arrays).
+
+    ``t_s`` must be increasing (it orders the samples); pass the zone data of the machine spec
+    (``MachineLimits``: x_mp_m, v_mp_limit_mps, x_dk_m, v_dk_limit_mps) for other machines.
+    """
+    t, q, v = _recorded_run(t_s, position_m, velocity_mps)
     if np.any(np.diff(t) <= 0.0):
         raise MarginError('t_s must be strictly increasing')
     if not x_dk_m < x_mp_m:
@@ -127,13 +133,7 @@ def opening_margin(t_s, position_m, velocity_mps, zone_start_m: float, speed_lim
     positive = the low speed was reached that far before the final positioning (thesis 4.8.2: "the
     lower velocity is reached 145 mm too early"). Only the opening stroke: samples up to the first
     maximum of the position."""
-    t = _as_array('t_s', t_s)
-    q = _as_array('position_m', position_m)
-    v = _as_array('velocity_mps', velocity_mps)
-    if not (len(t) == len(q) == len(v)):
-        raise MarginError(f't_s, position_m, velocity_mps must have equal lengths, got {len(t)}, {len(q)}, {len(v)}')
-    if len(t) < 2:
-        raise MarginError('a recorded run needs at least 2 samples')
+    t, q, v = _recorded_run(t_s, position_m, velocity_mps)
     end = int(np.argmax(q)) + 1
     m = zone_margin(-q[:end], np.abs(v[:end]), -zone_start_m, speed_limit_mps)
     return ZoneMargin(zone_start_m=zone_start_m, speed_limit_mps=speed_limit_mps,
