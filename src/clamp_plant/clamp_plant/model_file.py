@@ -91,15 +91,21 @@ def _num_map(d, where, allow_null=False):
             raise ModelFileError(f'{where}.{k} must be a finite number, got {v!r}')
 
 
+def _keys(mapping, known, required, where: str) -> None:
+    """Refuse unknown and missing keys of one mapping of the file, naming them with their path."""
+    prefix = f'{where}.' if where else ''
+    for k in mapping:
+        if k not in known:
+            raise ModelFileError(f'model file: unknown key {prefix}{k}' if where else f'model file: unknown key {k!r}')
+    for k in required:
+        if k not in mapping:
+            raise ModelFileError(f'model file: missing key {prefix}{k}' if where else f'model file: missing key {k!r}')
+
+
 def _validate(doc):
     if not isinstance(doc, dict):
         raise ModelFileError('model file: top level must be a mapping')
-    for k in doc:
-        if k not in TOP_KEYS:
-            raise ModelFileError(f'model file: unknown key {k!r}')
-    for k in TOP_KEYS:
-        if k not in doc:
-            raise ModelFileError(f'model file: missing key {k!r}')
+    _keys(doc, TOP_KEYS, TOP_KEYS, '')
     if doc['format'] != FORMAT:
         raise ModelFileError(f"model file: 'format' must be {FORMAT!r}, got {doc['format']!r}")
     if doc['version'] != VERSION:
@@ -107,24 +113,14 @@ def _validate(doc):
     ms = doc['machine_spec']
     if not isinstance(ms, dict):
         raise ModelFileError("model file: 'machine_spec' must be a mapping")
-    for k in ms:
-        if k not in SPEC_KEYS:
-            raise ModelFileError(f'model file: unknown key machine_spec.{k}')
-    for k in SPEC_KEYS:
-        if k not in ms:
-            raise ModelFileError(f'model file: missing key machine_spec.{k}')
+    _keys(ms, SPEC_KEYS, SPEC_KEYS, 'machine_spec')
     if not isinstance(doc['effects'], list):
         raise ModelFileError("model file: 'effects' must be a list")
     for i, e in enumerate(doc['effects']):
         w = f'effects[{i}]'
         if not isinstance(e, dict):
             raise ModelFileError(f'model file: {w} must be a mapping')
-        for k in e:
-            if k not in EFFECT_KEYS:
-                raise ModelFileError(f'model file: unknown key {w}.{k}')
-        for k in EFFECT_REQUIRED:
-            if k not in e:
-                raise ModelFileError(f'model file: missing key {w}.{k}')
+        _keys(e, EFFECT_KEYS, EFFECT_REQUIRED, w)
         if e['category'] not in CATEGORIES:
             raise ModelFileError(f"model file: {w}.category {e['category']!r} is not a contract category")
         if (e['class'] is None and 'spec_changes' not in e and 'actuator_parameters' not in e
