@@ -310,8 +310,3 @@ class Plant:
         p_a, p_b = m.actuator.pressures(q, v, x[nb:nb + m.n_act])
         return PlantOutput(self.t_s, q, v, a, x_lsp, x[2], j * v, f_cyl, f_clamp, f_apl, f_apl - f_cyl,
                            p_a, p_b, u[0], 0.5 * mass * v * v, x[3], x[4], x[5], f_clamp > 0.0)
-
-    def analog(self):
-        """What the I/O rack can sample: (crosshead_position_m, p_a_pa, p_b_pa, cylinder_force_n)."""
-        o = self.output
-        return (o.crosshead_position_m, o.p_a_pa, o.p_b_pa, o.cylinder_force_n)
