@@ -72,6 +72,21 @@ def test_stepper_holds_the_last_telegram_when_one_is_lost():
     assert [k for k, _, _ in out] == [2] and st.stale_ticks == 1
 
 
+def test_real_time_stepper_stays_bounded_while_the_reference_is_missing():
+    """Real time (wait=False): measurements keep coming but no reference ever does -- no command can be
+    computed, and the stored telegrams must not pile up (each tick would scan them all: a CPU hog at
+    SCHED_FIFO, seen once in a real-time run)."""
+    st = _stepper()
+    for k in range(1, 2001):
+        st.on_measurement(meas(k - 1, 1.0))
+        assert st.on_clock(k, wait=False) == []
+    assert len(st._measurements) <= 2 and st._pending == []
+    st.on_reference(ref(2000))
+    st.on_measurement(meas(2000, 1.0))
+    [(k, _, _)] = st.on_clock(2001, wait=False)           # and it works again once the reference is in
+    assert k == 2001
+
+
 def test_rclpy_node_publishes_a_command_for_a_clock_tick():
     rclpy = pytest.importorskip('rclpy')
     from rclpy.executors import SingleThreadedExecutor

@@ -38,3 +38,23 @@ def test_lockstep_round_trips():
     assert out['ticks'] == 100 and out['late_ticks'] == 2
     assert out['ticks_per_s'] == pytest.approx(200.0)
     assert out['realtime_factor'] == pytest.approx(0.2)
+
+
+def test_cpu_latency_request_is_held_only_inside_the_block():
+    """The real-time run's PM QoS request: /dev/cpu_dma_latency reads 0 while held (when permitted), and the
+    previous value is back once the block ends."""
+    import os
+    import struct
+    from clamp_harness.launcher import cpu_latency_request
+
+    def current():
+        with open('/dev/cpu_dma_latency', 'rb') as f:
+            return struct.unpack('i', f.read(4))[0]
+    readable = os.access('/dev/cpu_dma_latency', os.R_OK)
+    before = current() if readable else None
+    with cpu_latency_request() as held:
+        assert isinstance(held, bool)
+        if held and readable:
+            assert current() == 0
+    if readable:
+        assert current() == before

@@ -97,6 +97,7 @@ class ControllerStepper:
         r = self._references.get(k - 1) if exact else self._latest(self._references, k - 1)
         if m is None or r is None:
             if k != 0:
+                self._forget_before(k - 2)                 # bounded while the other input is missing
                 return []                                  # nothing received yet: no command
             cmd = IDLE_COMMAND                             # tick 0 has no M_{-1}: at rest, 0 V (DESIGN)
             self.last_command = cmd
@@ -138,6 +139,17 @@ class ControllerStepper:
         if k == self.fault_bad_command_tick:               # injected corrupt command telegram
             data[2] = self._bad_value
         return [(k, data, cmd)]
+
+    def _forget_before(self, tick: int) -> None:
+        """Drop telegrams older than ``tick`` except the newest of each store (what can no longer be used;
+        keeps the stores bounded even while the other input is missing)."""
+        for store in (self._measurements, self._references):
+            old = [t for t in store if t < tick]
+            if old:
+                keep = max(store)
+                for t in old:
+                    if t != keep:
+                        del store[t]
 
     def reset_watchdog(self) -> None:
         """Operator reset of the latched watchdog fault (the valve follows the controller again)."""

@@ -3,8 +3,10 @@
 
 Parameters: THE table clamp_controller.params.PARAMS, declared up front with descriptors/ranges.
 Lockstep (use_sim_time true): clock tick k -> U_k = ctrl(M_{k-1}, R_{k-1}) as soon as both
-telegrams of tick k-1 are in (clamp_controller.lockstep). Real time: a 1 kHz wall timer with the
-newest telegrams. Callbacks only hand messages to the pure stepper and publish its results.
+telegrams of tick k-1 are in (clamp_controller.lockstep). Real time: driven by /io/measurement (the I/O
+rack's timer is the loop's clock): M_j makes tick j+1 due, computed at once with the newest telegrams;
+ticks skipped by a stall are not caught up (the rack applies the newest command). Callbacks only hand
+messages to the pure stepper and publish its results.
 """
 from __future__ import annotations
 
@@ -61,8 +63,8 @@ class ControllerNode(Node):
             k_due = int(msg.data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
             if self._last_k < 0:
                 self._last_k = k_due - 1          # the loop starts with the first measurement
-            for k in range(self._last_k + 1, k_due + 1):
-                self._guarded(self._stepper.on_clock, k)
+            if k_due > self._last_k:           # only the tick due now: the rack applies the newest command,
+                self._guarded(self._stepper.on_clock, k_due, False)   # so skipped ticks are not caught up
             self._last_k = max(self._last_k, k_due)
 
     def _on_reference(self, msg: Float64MultiArray):

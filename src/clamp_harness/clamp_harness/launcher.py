@@ -255,6 +255,23 @@ def realtime_cpus(node_name: str) -> set | None:
     return {plan[node_name] % n} if node_name in plan else None
 
 
+@contextmanager
+def cpu_latency_request() -> Iterator[bool]:
+    """Hold /dev/cpu_dma_latency at 0 us for a real-time run (the PM QoS request cyclictest makes): the idle
+    CPUs poll instead of halting. Measured on this VM (haltpoll cpuidle): a 1 kHz sleep loop wakes 65 -> 21 us
+    late (median), p99 0.69 -> 0.13 ms, at 45 -> 26 us CPU per wake-up. Yields False when not permitted."""
+    try:
+        fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY)
+        os.write(fd, (0).to_bytes(4, sys.byteorder, signed=True))
+    except OSError:
+        fd = None
+    try:
+        yield fd is not None
+    finally:
+        if fd is not None:
+            os.close(fd)
+
+
 def set_realtime_priority(pid: int, priority: int) -> int:
     """SCHED_FIFO at `priority` for a real-time run (as ros2_control's RT loop; needs root or
     CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on)."""
@@ -641,7 +658,8 @@ class GraphRun:
     def _realtime(self, master: ClockMaster, guard: _SignalGuard, epoch_ns: int) -> tuple[int, dict, str]:
         cfg = self.config
         # the recorder runs at the nodes' priority: a recorder left at normal (or lower) priority is starved
-        # by the loop and loses messages once the 0.1 s QoS history overflows
+        # by the loop and loses messages once the 0.1 s QoS history overflows; below them, a node that hogs
+        # its CPU would also keep the harness from stopping the run (seen once: 15 min until killed)
         saved_policy = os.sched_getscheduler(0), os.sched_getparam(0)
         saved_cpus = os.sched_getaffinity(0)
         set_realtime_priority(0, cfg.rt_priority)
@@ -651,7 +669,10 @@ class GraphRun:
         gc.collect()
         gc.freeze()
         try:
-            return self._realtime_run(master, guard, epoch_ns)
+            with cpu_latency_request() as held:
+                ticks, timing, stopped_by = self._realtime_run(master, guard, epoch_ns)
+            timing['cpu_dma_latency_held'] = held
+            return ticks, timing, stopped_by
         finally:
             try:
                 os.sched_setscheduler(0, *saved_policy)
