@@ -94,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--tick-timeout', type=_positive(float, '--tick-timeout'), default=1.0, metavar='S')
     p.add_argument('--kill', action='append', default=[], metavar='NODE:T[:SIGNAL]',
                    help='fault injection: send SIGKILL (or SIGINT/SIGTERM) to NODE at T s (repeatable)')
+    p.add_argument('--no-cpu-latency', dest='cpu_latency', action='store_false',
+                   help='real time: do not hold /dev/cpu_dma_latency at 0 during the run')
     p.add_argument('--kill-linger', type=_positive(float, '--kill-linger', True), default=0.0, metavar='S',
                    help='keep recording this long after an injected kill before the run fails')
     _json_flag(p)
@@ -200,6 +202,7 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
     return LaunchConfig(bag=bag or args.bag or _default_bag(args.scenario), mode=args.mode, nodes=nodes,
                         max_ticks=int(round(args.max_duration * 1000)), run_config=run_config,
                         tick_timeout_s=args.tick_timeout, log=jsonout.progress,
+                        cpu_latency=getattr(args, 'cpu_latency', True),
                         faults=[NodeFault.parse(text, getattr(args, 'kill_linger', 0.0))
                                 for text in getattr(args, 'kill', [])])
 

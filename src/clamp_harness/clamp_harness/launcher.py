@@ -148,6 +148,7 @@ class LaunchConfig:
     domain_id: int | None = None                       # None: reserve a free one (1..100) for the run
     pace_s: float = 0.0                                # lockstep: at least this wall time per tick
     rt_priority: int = 50                              # real time: SCHED_FIFO priority of the nodes (0: off)
+    cpu_latency: bool = True                           # real time: hold /dev/cpu_dma_latency at 0 (cpu_latency_request)
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
     faults: Sequence[NodeFault] = ()                   # nodes killed/stopped mid-run
 
@@ -256,10 +257,15 @@ def realtime_cpus(node_name: str) -> set | None:
 
 
 @contextmanager
-def cpu_latency_request() -> Iterator[bool]:
+def cpu_latency_request(wanted: bool = True) -> Iterator[bool]:
     """Hold /dev/cpu_dma_latency at 0 us for a real-time run (the PM QoS request cyclictest makes): the idle
     CPUs poll instead of halting. Measured on this VM (haltpoll cpuidle): a 1 kHz sleep loop wakes 65 -> 21 us
-    late (median), p99 0.69 -> 0.13 ms, at 45 -> 26 us CPU per wake-up. Yields False when not permitted."""
+    late (median), p99 0.69 -> 0.13 ms, at 45 -> 26 us CPU per wake-up; but a CPU that never halts here is
+taken away by the hypervisor for longer (benchmarks/vcpu_stalls.py). Yields False when not permitted or
+not wanted."""
+    if not wanted:
+        yield False
+        return
     try:
         fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY)
         os.write(fd, (0).to_bytes(4, sys.byteorder, signed=True))
@@ -669,7 +675,7 @@ class GraphRun:
         gc.collect()
         gc.freeze()
         try:
-            with cpu_latency_request() as held:
+            with cpu_latency_request(cfg.cpu_latency) as held:
                 ticks, timing, stopped_by = self._realtime_run(master, guard, epoch_ns)
             timing['cpu_dma_latency_held'] = held
             return ticks, timing, stopped_by
