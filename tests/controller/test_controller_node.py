@@ -87,6 +87,20 @@ def test_real_time_stepper_stays_bounded_while_the_reference_is_missing():
     assert k == 2001
 
 
+def test_real_time_stepper_holds_a_late_reference():
+    """Real time: the reference telegrams stop for a few ticks (its node delayed) while measurements go on:
+    every tick still gets a command, computed with the newest reference (seen as a burst of missing
+    commands that tripped the rack's watchdog)."""
+    st = _stepper()
+    st.on_reference(ref(0))
+    for k in range(1, 12):
+        st.on_measurement(meas(k - 1, 1.0))
+        if k < 3:
+            st.on_reference(ref(k))
+        out = st.on_clock(k, wait=False)
+        assert [t for t, _, _ in out] == [k], k
+
+
 def test_rclpy_node_publishes_a_command_for_a_clock_tick():
     rclpy = pytest.importorskip('rclpy')
     from rclpy.executors import SingleThreadedExecutor

@@ -132,9 +132,7 @@ class ControllerStepper:
         if self.faulted:                                   # latched safe state
             cmd = replace(cmd, valve_v=0.0, differential_on=False)
         self.last_command = cmd
-        for store in (self._measurements, self._references):   # forget what can no longer be used
-            for t in [t for t in store if t < k - 1]:
-                del store[t]
+        self._forget_before(k - 1)   # what can no longer be used; the newest stays (real time: a late R holds)
         data = encode_command(k, cmd)
         if k == self.fault_bad_command_tick:               # injected corrupt command telegram
             data[2] = self._bad_value

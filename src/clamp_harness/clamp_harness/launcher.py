@@ -148,7 +148,7 @@ class LaunchConfig:
     domain_id: int | None = None                       # None: reserve a free one (1..100) for the run
     pace_s: float = 0.0                                # lockstep: at least this wall time per tick
     rt_priority: int = 50                              # real time: SCHED_FIFO priority of the nodes (0: off)
-    cpu_latency: bool = True                           # real time: hold /dev/cpu_dma_latency at 0 (cpu_latency_request)
+    cpu_latency: bool = True                           # real time: the loop's CPU polls when idle (cpu_latency_request)
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
     faults: Sequence[NodeFault] = ()                   # nodes killed/stopped mid-run
 
@@ -252,30 +252,39 @@ def realtime_cpus(node_name: str) -> set | None:
     n = os.cpu_count() or 1
     if n < 2:
         return None
-    plan = {'io_rack': 0, 'plant': 0, 'reference': 1, 'controller': 1, 'harness': n - 1}
+    plan = {'io_rack': LOOP_CPU, 'plant': LOOP_CPU, 'controller': LOOP_CPU, 'reference': 1, 'harness': n - 1}
     return {plan[node_name] % n} if node_name in plan else None
 
 
+LOOP_CPU = 0   # real time: the CPU of the loop's watchdog pairs (rack + plant + controller), kept polling
+
+
 @contextmanager
-def cpu_latency_request(wanted: bool = True) -> Iterator[bool]:
-    """Hold /dev/cpu_dma_latency at 0 us for a real-time run (the PM QoS request cyclictest makes): the idle
-    CPUs poll instead of halting. Measured on this VM (haltpoll cpuidle): a 1 kHz sleep loop wakes 65 -> 21 us
-    late (median), p99 0.69 -> 0.13 ms, at 45 -> 26 us CPU per wake-up; but a CPU that never halts here is
-taken away by the hypervisor for longer (benchmarks/vcpu_stalls.py). Yields False when not permitted or
-not wanted."""
-    if not wanted:
-        yield False
-        return
+def cpu_latency_request(wanted: bool = True, cpus=(LOOP_CPU,)) -> Iterator[bool]:
+    """Keep the loop's CPU out of its idle halt for a real-time run (per-CPU PM QoS resume latency 'n/a':
+    the idle loop polls), restoring the old setting afterwards. Measured on this VM (haltpoll cpuidle), a bare
+    1 kHz SCHED_FIFO loop on that CPU: wake-up 76 -> 20 us late (median), p99 0.9 -> 0.03 ms, none over
+    0.5 ms in 15 s (benchmarks/vcpu_stalls.py). Only that CPU: with every CPU polling (/dev/cpu_dma_latency 0)
+    the hypervisor takes a CPU away for up to 100 ms several times in 15 s. Yields False when not
+    permitted or not wanted."""
+    saved = {}
+    if wanted:
+        for cpu in cpus:
+            path = Path(f'/sys/devices/system/cpu/cpu{cpu}/power/pm_qos_resume_latency_us')
+            try:
+                old = path.read_text().strip()
+                path.write_text('n/a')
+            except OSError:
+                continue
+            saved[path] = old
     try:
-        fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY)
-        os.write(fd, (0).to_bytes(4, sys.byteorder, signed=True))
-    except OSError:
-        fd = None
-    try:
-        yield fd is not None
+        yield bool(saved)
     finally:
-        if fd is not None:
-            os.close(fd)
+        for path, old in saved.items():
+            try:
+                path.write_text(old)
+            except OSError:
+                pass
 
 
 def set_realtime_priority(pid: int, priority: int) -> int:
@@ -677,7 +686,7 @@ class GraphRun:
         try:
             with cpu_latency_request(cfg.cpu_latency) as held:
                 ticks, timing, stopped_by = self._realtime_run(master, guard, epoch_ns)
-            timing['cpu_dma_latency_held'] = held
+            timing['loop_cpu_polling'] = held
             return ticks, timing, stopped_by
         finally:
             try:
