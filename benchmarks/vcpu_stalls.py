@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark (issue 3, real time): how late a bare 1 kHz loop wakes up on this machine, one loop pinned to each
-CPU at SCHED_FIFO, with and without the /dev/cpu_dma_latency = 0 request the harness makes for real-time runs.
+CPU at SCHED_FIFO: CPUs halting when idle; the loop's CPU polling (the per-CPU PM QoS request the harness
+makes for real-time runs, clamp_harness.launcher.cpu_latency_request); every CPU polling (/dev/cpu_dma_latency 0).
 
 This is the floor under every real-time figure of the node graph: a CPU that the hypervisor takes away for
 5 ms or more silences every node on it for the watchdogs' 5 periods, whatever the nodes do.
@@ -14,9 +15,26 @@ import multiprocessing as mp
 import os
 import time
 
+from contextlib import contextmanager
+
 import numpy as np
 
 from clamp_harness.launcher import cpu_latency_request
+
+
+@contextmanager
+def every_cpu_polling():
+    """/dev/cpu_dma_latency held at 0: no CPU halts when idle."""
+    try:
+        fd = os.open('/dev/cpu_dma_latency', os.O_WRONLY)
+        os.write(fd, (0).to_bytes(4, 'little', signed=True))
+    except OSError:
+        fd = None
+    try:
+        yield fd is not None
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def _loop(cpu: int, seconds: float, out) -> None:
@@ -52,16 +70,18 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--seconds', type=float, default=15.0)
     a = ap.parse_args()
-    for label in ('no latency request', 'cpu_dma_latency 0'):
-        if label.startswith('cpu'):
-            with cpu_latency_request() as held:
+    settings = (('idle CPUs halt', None), ('loop CPU polls', cpu_latency_request),
+                ('every CPU polls', every_cpu_polling))
+    for label, request in settings:
+        if request is None:
+            res = run(a.seconds)
+        else:
+            with request() as held:
                 res = run(a.seconds)
             label += '' if held else ' (not permitted)'
-        else:
-            res = run(a.seconds)
         for cpu, late, start in res:
             stalls = (np.arange(late.size)[late > 5.0] * 1e-3)
-            print(f'{label:28s} CPU{cpu}: wake-up lateness p50 {np.median(late) * 1e3:.0f} us, p99 '
+            print(f'{label:24s} CPU{cpu}: wake-up lateness p50 {np.median(late) * 1e3:.0f} us, p99 '
                   f'{np.percentile(late, 99):.2f} ms, max {late.max():.1f} ms; > 0.5 ms {np.mean(late > 0.5) * 100:.2f} %, '
                   f'> 5 ms {int(np.sum(late > 5.0))} ticks at t = {np.unique(np.round(stalls, 1))[:8].tolist()} s',
                   flush=True)

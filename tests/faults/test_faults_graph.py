@@ -131,9 +131,11 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
     assert len(trips) == 1 and trips[0]['event'] == 'watchdog_trip'
-    # U_j is applied at tick j+1; 5 periods without a new one -> trip (exactly 5: tested in process;
-    # here the controller's last command may lag the kill by a tick or two under load)
-    assert 0 < trips[0]['tick'] - KILL_TICK <= 5 + 2
+    # U_j is applied at tick j+1; 5 rack periods without a new one -> trip at j+6 (exactly: tested in
+    # process); the kill itself lands within a few ticks of 1.0 s (the harness's timer thread)
+    last_command = max(int(m.data[1]) for m in data['/controller/command'][1])
+    assert KILL_TICK - 2 <= last_command <= KILL_TICK + 10
+    assert 6 <= trips[0]['tick'] - last_command <= 6 + 2
     valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
     assert all(v == 0.0 for k, v in valve if k >= trips[0]['tick'])
     stamps, states = data['/plant/state']

@@ -41,20 +41,17 @@ def test_lockstep_round_trips():
 
 
 def test_cpu_latency_request_is_held_only_inside_the_block():
-    """The real-time run's PM QoS request: /dev/cpu_dma_latency reads 0 while held (when permitted), and the
-    previous value is back once the block ends."""
-    import os
-    import struct
-    from clamp_harness.launcher import cpu_latency_request
-
-    def current():
-        with open('/dev/cpu_dma_latency', 'rb') as f:
-            return struct.unpack('i', f.read(4))[0]
-    readable = os.access('/dev/cpu_dma_latency', os.R_OK)
-    before = current() if readable else None
+    """The real-time run's PM QoS request: the loop CPU's resume latency reads 'n/a' (idle polls) while held
+    (when permitted), and the previous value is back once the block ends."""
+    from pathlib import Path
+    from clamp_harness.launcher import LOOP_CPU, cpu_latency_request
+    path = Path(f'/sys/devices/system/cpu/cpu{LOOP_CPU}/power/pm_qos_resume_latency_us')
+    before = path.read_text().strip() if path.exists() else None
     with cpu_latency_request() as held:
         assert isinstance(held, bool)
-        if held and readable:
-            assert current() == 0
-    if readable:
-        assert current() == before
+        if held:
+            assert path.read_text().strip() == 'n/a'
+    if before is not None:
+        assert path.read_text().strip() == before
+    with cpu_latency_request(False) as held:
+        assert held is False

@@ -246,9 +246,11 @@ def _die_with_parent() -> None:
 
 
 def realtime_cpus(node_name: str) -> set | None:
-    """CPU of a node in a real-time run: the rack and the plant (the analog loop) share CPU 0, reference and
-    controller (the digital side) CPU 1, the recorder the last CPU; None on a single-CPU machine. Measured
-    here (2 cores): the closing completes in real time only with the nodes pinned."""
+    """CPU of a node in a real-time run; None on a single-CPU machine. The rack and both partners its
+    watchdogs watch (plant: analog, controller: commands) share LOOP_CPU, which polls when idle
+    (cpu_latency_request); the reference and the recorder the last CPU. Measured here (2 cores): a CPU the
+    hypervisor withdraws for 5 ms or more freezes a co-located pair together (the watchdogs count executed
+    periods), while a pair split over two CPUs trips; 13 of 15 closings completed this way, 2 of 5 split."""
     n = os.cpu_count() or 1
     if n < 2:
         return None
