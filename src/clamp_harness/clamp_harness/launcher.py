@@ -289,6 +289,18 @@ def cpu_latency_request(wanted: bool = True, cpus=(LOOP_CPU,)) -> Iterator[bool]
                 pass
 
 
+PLANT_PRIORITY_ABOVE = 5   # real time: the plant runs this far above the other nodes (as the rack's clock)
+
+
+def realtime_priority(node_name: str, base: int) -> int:
+    """SCHED_FIFO priority of a node in a real-time run: the plant -- the analog world, whose Y_{k+1} must be
+    in before the rack samples at t_{k+1} -- at the level of the rack's clock thread, above the controller on
+    the same CPU, whose U_{k+1} is not needed before t_{k+2} (0: real time off)."""
+    if base <= 0:
+        return 0
+    return base + PLANT_PRIORITY_ABOVE if node_name == 'plant' else base
+
+
 def set_realtime_priority(pid: int, priority: int) -> int:
     """SCHED_FIFO at `priority` for a real-time run (as ros2_control's RT loop; needs root or
     CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on)."""
@@ -764,7 +776,8 @@ class GraphRun:
                 for spec in cfg.nodes:
                     self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
                                                       launch_dir / f'{spec.name}.log',
-                                                      rt_priority=0 if sim_time else cfg.rt_priority,
+                                                      rt_priority=0 if sim_time else
+                                                      realtime_priority(spec.name, cfg.rt_priority),
                                                       cpus=None if sim_time else realtime_cpus(spec.name)))
                 with _harness_environment(env):
                     context = rclpy.Context()

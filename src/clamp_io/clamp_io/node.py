@@ -2,7 +2,11 @@
 (clamp_io.topics) onto the IoRack core. Callbacks only store messages; `_tick(k)` calls the core.
 
 Modes:
-* real time (use_sim_time false): a wall timer at sample_rate_hz; k = ticks elapsed since start.
+* real time (use_sim_time false): a clock thread sleeps until t_k + TIMER_PHASE_S on the grid of the shared
+  epoch (start_time_ns) and runs tick k itself, under a lock shared with the subscription callbacks (which
+  only store); a rclpy timer kept the arbitrary phase of its start, and near half a period jitter made the
+  tick attribution skip or repeat ticks (measured: up to 9 % "missed" ticks). rclpy's EventsExecutor takes
+  no guard conditions, so the thread cannot hand the tick to the executor.
 * lockstep (use_sim_time true): /clock t_k = k T makes tick k pending; it runs (`_tick(k)`) as soon
   as /plant/analog tick k (Y_k = y(t_k)) and, for k >= 1, the command telegram of tick k-1 (U_{k-1})
   are in (docs/DESIGN.md, graph protocol), so the run does not depend on message arrival order. Every output carries the tick k (/io/valve and /io/measurement field `tick`,
@@ -15,6 +19,8 @@ Modes:
 from __future__ import annotations
 
 import json
+import sys
+import threading
 import time
 
 from rclpy.node import Node
@@ -30,8 +36,26 @@ from clamp_io.telegram import pack, unpack
 from clamp_io.timing import StepTimer
 
 NODE_NAME = 'io_rack'
+TIMER_PHASE_S = 50e-6   # real time: the rack samples this long after t_k
+CLOCK_PRIORITY_ABOVE = 5   # real time: the clock thread's SCHED_FIFO priority over the nodes
+GIL_SWITCH_S = 50e-6    # real time: how soon the executor thread hands the GIL to the waiting clock thread
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 _TICK = topics.ANALOG_FIELDS.index('tick')
+
+
+def raise_thread_priority(above: int) -> int:
+    """Real time: put the calling thread `above` SCHED_FIFO levels over its process (only the clock thread:
+    its work per period is bounded, so it cannot starve the nodes sharing its CPU; the whole rack process
+    above them starved their callbacks). Nothing unless the process runs SCHED_FIFO. Returns the priority."""
+    import os
+    if os.sched_getscheduler(0) != os.SCHED_FIFO:
+        return 0
+    priority = min(os.sched_get_priority_max(os.SCHED_FIFO), os.sched_getparam(0).sched_priority + above)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        return 0
+    return priority
 
 
 class IoRackNode(Node):
@@ -50,6 +74,7 @@ class IoRackNode(Node):
         self._pending_k: int | None = None
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._malformed = 0
+        self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
         self._last_k = -1
         self._analog_rx_k = -1
 
@@ -66,24 +91,35 @@ class IoRackNode(Node):
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         else:   # real time: this timer is the loop's clock; ticks counted from the shared epoch
             self._t0_ns = self._config.start_time_ns or time.time_ns()
-            self.create_timer(self._config.period_s, self._on_timer)
+            # the clock thread must not wait the default 5 ms for the GIL while a callback runs
+            sys.setswitchinterval(GIL_SWITCH_S)
+            threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True).start()
         self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
                                f'DAC {self._config.dac_bits} bit')
 
     # ---- callbacks: store only ----
     def _on_analog(self, msg: Float64MultiArray):
+        with self._lock:
+            self._store_analog(msg)
+
+    def _store_analog(self, msg: Float64MultiArray):
         if len(msg.data) != len(topics.ANALOG_FIELDS):
             self._malformed += 1
             return
         self._analog = (int(msg.data[_TICK]), list(msg.data[_TICK + 1:]))
         if not self._lockstep:   # the analog watchdog ages a sample by the rack tick it arrived in
-            self._analog_rx_k = round((time.time_ns() - self._t0_ns) / self._period_ns)
+            # the first rack tick that sees it (the rack samples at t_k + TIMER_PHASE_S)
+            self._analog_rx_k = (time.time_ns() - self._t0_ns - round(TIMER_PHASE_S * 1e9)) // self._period_ns + 1
         if self._lockstep:
             self._analog_by_tick[self._analog[0]] = self._analog[1]
             self._try_lockstep()
 
     def _on_command(self, msg: Float64MultiArray):
+        with self._lock:
+            self._store_command(msg)
+
+    def _store_command(self, msg: Float64MultiArray):
         try:
             telegram = unpack(msg.data, n_values=len(topics.COMMAND_FIELDS) - 2)
         except TelegramError:
@@ -95,6 +131,10 @@ class IoRackNode(Node):
             self._try_lockstep()
 
     def _on_clock(self, msg: Clock):
+        with self._lock:
+            self._clock_tick(msg)
+
+    def _clock_tick(self, msg: Clock):
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         k = round(ns / self._period_ns)
         if k > self._last_k:
@@ -111,12 +151,26 @@ class IoRackNode(Node):
             del self._analog_by_tick[t]
         self._tick(k, time.monotonic())
 
-    def _on_timer(self):
-        now_ns = time.time_ns()
-        k = round((now_ns - self._t0_ns) / self._period_ns)
-        if k < 0 or k <= self._last_k:
-            return                                   # before the epoch, or this tick is done already
-        self._tick(k, time.monotonic(), (now_ns - (self._t0_ns + k * self._period_ns)) * 1e-9)
+    def _run_clock(self):
+        """Real time, own thread: wake at t_k + TIMER_PHASE_S for k = 0, 1, ... and run tick k (a wake-up after
+        the next tick's time skips to the tick due then; the StepTimer counts the skipped ones)."""
+        phase_ns = round(TIMER_PHASE_S * 1e9)
+        raise_thread_priority(CLOCK_PRIORITY_ABOVE)
+        k = 0
+        while self.context.ok():
+            delay = self._t0_ns + k * self._period_ns + phase_ns - time.time_ns()
+            if delay > 0:
+                time.sleep(delay * 1e-9)
+            now_ns = time.time_ns()
+            k = max(k, (now_ns - self._t0_ns - phase_ns) // self._period_ns)
+            try:
+                with self._lock:
+                    self._tick(k, time.monotonic(), (now_ns - (self._t0_ns + k * self._period_ns)) * 1e-9)
+            except Exception as exc:    # noqa: BLE001 -- e.g. the node destroyed at shutdown: the clock ends
+                if self.context.ok():
+                    self.get_logger().error(f'clock thread: {exc}')
+                return
+            k += 1
 
     # ---- the tick ----
     def _tick(self, k: int, started_s: float, lateness_s: float = 0.0):
