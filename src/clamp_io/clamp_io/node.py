@@ -19,6 +19,7 @@ Modes:
 from __future__ import annotations
 
 import json
+import os
 import sys
 import threading
 import time
@@ -47,7 +48,6 @@ def raise_thread_priority(above: int) -> int:
     """Real time: put the calling thread `above` SCHED_FIFO levels over its process (only the clock thread:
     its work per period is bounded, so it cannot starve the nodes sharing its CPU; the whole rack process
     above them starved their callbacks). Nothing unless the process runs SCHED_FIFO. Returns the priority."""
-    import os
     if os.sched_getscheduler(0) != os.SCHED_FIFO:
         return 0
     priority = min(os.sched_get_priority_max(os.SCHED_FIFO), os.sched_getparam(0).sched_priority + above)
@@ -89,7 +89,7 @@ class IoRackNode(Node):
         endpoints.subscription(self, Float64MultiArray, topics.CONTROLLER_COMMAND, self._on_command)
         if self._lockstep:
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
-        else:   # real time: this timer is the loop's clock; ticks counted from the shared epoch
+        else:   # real time: the clock thread is the loop's clock; ticks counted from the shared epoch
             self._t0_ns = self._config.start_time_ns or time.time_ns()
             # the clock thread must not wait the default 5 ms for the GIL while a callback runs
             sys.setswitchinterval(GIL_SWITCH_S)
