@@ -130,13 +130,18 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     events = _events(data, bag)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
-    assert len(trips) == 1 and trips[0]['event'] == 'watchdog_trip'
-    # U_j is applied at tick j+1; 5 rack periods without a new one -> trip at j+6 (exactly: tested in
-    # process); the kill itself lands within a few ticks of 1.0 s (the harness's timer thread)
-    last_command = max(int(m.data[1]) for m in data['/controller/command'][1])
-    assert KILL_TICK - 2 <= last_command <= KILL_TICK + 10
-    assert 6 <= trips[0]['tick'] - last_command <= 6 + 2
+    # one latch: the command watchdog, or -- seen in about 1 run of 6, at the same tick -- the analog one, the
+    # plant's samples stopping with the controller's death (closing note); either holds the valve at 0 V
+    assert len(trips) == 1 and trips[0]['event'] in ('watchdog_trip', 'analog_watchdog_trip')
+    # the last new command the rack applied shows as the last change of its valve output before the trip
+    # (the bag may miss the controller's last telegrams: it was killed while sending them); then 5 rack
+    # periods without a new one -> trip (exactly 5: tested in process); the kill lands within a few ticks
+    # of 1.0 s (the harness's timer thread)
     valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
+    trip = trips[0]['tick']
+    last_applied = max(k for (k, v), (_, v_before) in zip(valve[1:], valve) if k < trip and v != v_before)
+    assert KILL_TICK - 2 <= last_applied <= KILL_TICK + 10
+    assert 5 <= trip - last_applied <= 5 + 2
     assert all(v == 0.0 for k, v in valve if k >= trips[0]['tick'])
     stamps, states = data['/plant/state']
     q = np.array([m.position[0] for m in states])
