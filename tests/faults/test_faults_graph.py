@@ -130,7 +130,7 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     events = _events(data, bag)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
-    # one latch: the command watchdog, or -- seen in about 1 run of 6, at the same tick -- the analog one, the
+    # one latch: the command watchdog, or -- seen once on 2026-12-13, at the same tick -- the analog one, the
     # plant's samples stopping with the controller's death (closing note); either holds the valve at 0 V
     assert len(trips) == 1 and trips[0]['event'] in ('watchdog_trip', 'analog_watchdog_trip')
     # the last new command the rack applied shows as the last change of its valve output before the trip
