@@ -102,14 +102,20 @@ def test_lockstep_plant_killed_exit_1_names_plant_bag_complete_to_the_kill(tmp_p
     assert valve == list(range(len(valve))) and valve[-1] >= 999
 
 
-def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
+def _realtime_kill(tmp_path, node: str, linger_s: float):
+    """A real-time closing with `node` SIGKILLed at 1.0 s: (bag data, supervisor events); the harness must exit 1
+    naming the node; skipped when the graph was not real-time capable before the kill."""
     bag = tmp_path / 'bag'
-    code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--kill', 'plant:1.0',
-                               '--kill-linger', '0.1', '--bag', bag, '--json', timeout=120)
-    assert code == 1 and 'node plant killed by SIGKILL' in err
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--kill', f'{node}:1.0',
+                               '--kill-linger', str(linger_s), '--bag', bag, '--json', timeout=120)
+    assert code == 1 and f'node {node} killed by SIGKILL' in err
     data = bags.read_bag(bag)
     _skip_unless_realtime_capable(data)
-    events = _events(data, bag)
+    return data, _events(data, bag)
+
+
+def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
+    data, events = _realtime_kill(tmp_path, 'plant', 0.1)
     trips = [e for e in events if e['event'] == 'analog_watchdog_trip']
     _skip_if_overloaded(trips, 'the analog watchdog', events)
     assert len(trips) == 1 and trips[0]['source'] == 'io_rack'
@@ -121,13 +127,7 @@ def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
 
 
 def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coasts_to_rest(tmp_path):
-    bag = tmp_path / 'bag'
-    code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--kill', 'controller:1.0',
-                               '--kill-linger', '2.0', '--bag', bag, '--json', timeout=120)
-    assert code == 1 and 'node controller killed by SIGKILL' in err
-    data = bags.read_bag(bag)
-    _skip_unless_realtime_capable(data)
-    events = _events(data, bag)
+    data, events = _realtime_kill(tmp_path, 'controller', 2.0)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
     # one latch: the command watchdog, or -- seen once on 2026-12-13, at the same tick -- the analog one, the
