@@ -130,18 +130,22 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     data, events = _realtime_kill(tmp_path, 'controller', 2.0)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
-    # one latch: the command watchdog, or -- seen once on 2026-12-13, at the same tick -- the analog one, the
-    # plant's samples stopping with the controller's death (closing note); either holds the valve at 0 V
+    # one latch: the command watchdog, or -- seen twice on 2026-12-13 -- the analog one, the plant's samples
+    # stopping with the controller's death (not explained; closing note); either holds the valve at 0 V
     assert len(trips) == 1 and trips[0]['event'] in ('watchdog_trip', 'analog_watchdog_trip')
-    # the last new command the rack applied shows as the last change of its valve output before the trip
-    # (the bag may miss the controller's last telegrams: it was killed while sending them); then 5 rack
-    # periods without a new one -> trip (exactly 5: tested in process); the kill lands within a few ticks
-    # of 1.0 s (the harness's timer thread)
+    # the trip event names the tick the rack applied its last valid command at (the bag may miss the
+    # controller's last telegrams: it was killed while sending them); 5 rack periods without a new one ->
+    # trip (exactly 5 rack periods: tested in process; skipped rack ticks do not count, hence the slack); the
+    # kill lands within a few ticks of 1.0 s (the harness's timer thread)
     valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
     trip = trips[0]['tick']
-    last_applied = max(k for (k, v), (_, v_before) in zip(valve[1:], valve) if k < trip and v != v_before)
+    last_applied = trips[0].get('detail', {}).get('last_command_tick')   # None: only in the node's log
+    assert last_applied is not None
     assert KILL_TICK - 2 <= last_applied <= KILL_TICK + 10
-    assert 5 <= trip - last_applied <= 5 + 2
+    if trips[0]['event'] == 'watchdog_trip':
+        assert 5 <= trip - last_applied <= 5 + 2
+    else:   # the analog latch (above) counts the plant's silence: at most as late as the command one
+        assert 0 < trip - last_applied <= 5 + 2
     assert all(v == 0.0 for k, v in valve if k >= trips[0]['tick'])
     stamps, states = data['/plant/state']
     q = np.array([m.position[0] for m in states])

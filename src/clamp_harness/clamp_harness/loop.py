@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, measurement_rows
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
 from clamp_io.telegram import pack, unpack
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
@@ -111,7 +111,7 @@ class InProcessGraph:
                              'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})
             for ev in out.events:
                 rec.add(topics.SUPERVISOR_EVENTS.name, stamp,
-                        {'tick': k, 'source': 'io_rack', 'event': ev, 'detail': {'valve_v': out.valve_v}})
+                        {'tick': k, 'source': 'io_rack', 'event': ev, 'detail': event_detail(self.rack, out)})
         self.k += 1
         return m_rows, setpoints, commands
 

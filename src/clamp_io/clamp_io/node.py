@@ -32,7 +32,7 @@ from clamp_io import endpoints, topics
 from clamp_io.errors import IoError, TelegramError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, measurement_rows
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
 from clamp_io.telegram import pack, unpack
 from clamp_io.timing import StepTimer
 
@@ -191,7 +191,7 @@ class IoRackNode(Node):
             self._pub_measurement.publish(Float64MultiArray(data=row))
         self._pub_valve.publish(Float64MultiArray(data=pack(out.valve_telegram)))
         for event in out.events:
-            self._publish_event(k, event, {'valve_v': out.valve_v})
+            self._publish_event(k, event, event_detail(self._rack, out))
         if counters_due(k, self._config.sample_rate_hz):
             self._pub_counters.publish(Float64MultiArray(data=counter_row(self._rack, k, self._malformed)))
         done_s = time.monotonic()

@@ -200,6 +200,11 @@ class IoRack:
         self._differential_on = False
 
     # ---- the tick ----
+    @property
+    def last_command_tick(self) -> int | None:
+        """Tick at which the last valid command was applied (None: the command watchdog is not armed yet)."""
+        return self._last_valid_k
+
     def step(self, k: int, analog: np.ndarray | None,
              command: CommandTelegram | Iterable[CommandTelegram] | None,
              analog_tick: int | None = None) -> RackOutput:
@@ -357,6 +362,12 @@ def measurement_rows(out: RackOutput, lockstep: bool = True) -> list[list[float]
     if lockstep and not any(t.seq == out.tick for t in out.measurements):
         rows.append(pack(lost_marker(out.tick)))
     return rows
+
+
+def event_detail(rack: 'IoRack', out: 'RackOutput') -> dict:
+    """Detail of a /supervisor/events message of the rack at a tick: the valve output and the tick of the
+    last valid command applied (None before the watchdog is armed) - one definition for node and loop."""
+    return {'valve_v': out.valve_v, 'last_command_tick': rack.last_command_tick}
 
 
 def counter_row(rack: 'IoRack', k: int, malformed: int = 0) -> list[float]:
