@@ -111,23 +111,27 @@ def _realtime_kill(tmp_path, node: str, linger_s: float):
     assert code == 1 and f'node {node} killed by SIGKILL' in err
     data = bags.read_bag(bag)
     _skip_unless_realtime_capable(data)
-    return data, _events(data, bag)
+    sent = re.search(rf'fault injected: SIGKILL to {node} at tick (\d+)', err)
+    assert sent, err[-2000:]
+    return data, _events(data, bag), int(sent.group(1))
 
 
 def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
-    data, events = _realtime_kill(tmp_path, 'plant', 0.1)
+    data, events, kill_tick = _realtime_kill(tmp_path, 'plant', 0.1)
     trips = [e for e in events if e['event'] == 'analog_watchdog_trip']
     _skip_if_overloaded(trips, 'the analog watchdog', events)
     assert len(trips) == 1 and trips[0]['source'] == 'io_rack'
-    # the rack trips when the newest analog sample is 5 periods old: within 10 ms of the kill
-    assert 0 < trips[0]['tick'] - KILL_TICK <= 10
+    # the rack trips when the newest analog sample is 5 periods old: within 10 ms of the kill (the tick the
+    # harness sent SIGKILL in; its timer thread may send it a few ticks after the 1.0 s asked for)
+    assert KILL_TICK <= kill_tick <= KILL_TICK + 20
+    assert 0 < trips[0]['tick'] - kill_tick <= 10
     valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
     after = [v for k, v in valve if k >= trips[0]['tick']]
     assert after and all(v == 0.0 for v in after)
 
 
 def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coasts_to_rest(tmp_path):
-    data, events = _realtime_kill(tmp_path, 'controller', 2.0)
+    data, events, kill_tick = _realtime_kill(tmp_path, 'controller', 2.0)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
     # one latch: the command watchdog, or -- seen twice on 2026-12-13 -- the analog one, the plant's samples
@@ -141,7 +145,7 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     trip = trips[0]['tick']
     last_applied = trips[0].get('detail', {}).get('last_command_tick')   # None: only in the node's log
     assert last_applied is not None
-    assert KILL_TICK - 2 <= last_applied <= KILL_TICK + 10
+    assert KILL_TICK <= kill_tick <= KILL_TICK + 20 and kill_tick - 2 <= last_applied <= kill_tick + 10
     if trips[0]['event'] == 'watchdog_trip':
         assert 5 <= trip - last_applied <= 5 + 2
     else:   # the analog latch (above) counts the plant's silence: at most as late as the command one

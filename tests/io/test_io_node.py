@@ -22,8 +22,6 @@ def _capture(node):
 def test_node_lockstep_tick(ros):
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64MultiArray
-
     from clamp_io.node import IoRackNode
     from clamp_io.telegram import unpack
     node = IoRackNode(parameter_overrides=[Parameter('use_sim_time', value=True),
@@ -36,13 +34,13 @@ def test_node_lockstep_tick(ros):
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = 0, 50_000_000                     # t_50: tick 50 pending
         node._on_clock(clock)
-        node._on_analog(Float64MultiArray(data=[50.0, 1.25, 50e5, 10e5, 0.0]))  # Y_50 = y(t_50)
+        node._on_analog([50.0, 1.25, 50e5, 10e5, 0.0])                          # Y_50 = y(t_50)
         assert sent['_pub_valve'] == []                                          # still waits for U_49
-        node._on_command(Float64MultiArray(data=[1.0]))                          # malformed
-        node._on_command(Float64MultiArray(data=[49.0, 49.0, 2.5, 1.0]))        # U_49: tick 50 runs
+        node._on_command([1.0])                                                  # malformed
+        node._on_command([49.0, 49.0, 2.5, 1.0])                                # U_49: tick 50 runs
         node._on_clock(clock)                                                    # duplicate ignored
-        m = unpack(sent['_pub_measurement'][0].data)
-        v = unpack(sent['_pub_valve'][0].data)
+        m = unpack(sent['_pub_measurement'][0])
+        v = unpack(sent['_pub_valve'][0])
         assert len(sent['_pub_valve']) == 1
         assert (m.seq, m.tick) == (50, 50) and m.values[0] == pytest.approx(1.25, abs=2 / 2 ** 17)
         assert (v.tick, v.values[1]) == (50, 1.0) and v.values[0] == pytest.approx(2.5, abs=0.003)
@@ -59,3 +57,25 @@ def test_node_refuses_bad_parameter(ros):
     from clamp_io.node import IoRackNode
     with pytest.raises(ParameterException):
         IoRackNode(parameter_overrides=[Parameter('adc_bits', value=30)])
+
+
+def test_loop_logger_throttles_per_key_on_the_clock_it_is_given(ros, capfd):
+    from rclpy.node import Node
+
+    from clamp_io.endpoints import LoopLogger
+    node = Node('loop_logger_test')
+    now = [0.0]
+    log = LoopLogger(node, clock=lambda: now[0])
+    try:
+        log.warn('tick 1: watchdog_trip', key='trip', every_s=1.0)
+        log.warn('tick 2: watchdog_trip', key='trip', every_s=1.0)      # same key within 1 s: dropped
+        log.warn('tick 2: other', key='other', every_s=1.0)
+        now[0] = 1.5
+        log.warn('tick 1502: watchdog_trip', key='trip', every_s=1.0)
+        log.info('phase closing')
+        err = capfd.readouterr().err
+        assert [line.split(']: ')[-1] for line in err.splitlines() if 'loop_logger_test' in line] == [
+            'tick 1: watchdog_trip', 'tick 2: other', 'tick 1502: watchdog_trip', 'phase closing']
+        assert '[WARN]' in err and '[INFO]' in err
+    finally:
+        node.destroy_node()

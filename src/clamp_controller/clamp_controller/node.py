@@ -15,7 +15,7 @@ import time
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 
 from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
@@ -41,14 +41,13 @@ class ControllerNode(Node):
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._last_k = -1
         self._timer = StepTimer(NODE_NAME)
+        self._log = endpoints.LoopLogger(self)
 
-        def pub(t, msg_type=Float64MultiArray):
-            return endpoints.publisher(self, msg_type, t)
-        self._pub_command = pub(topics.CONTROLLER_COMMAND)
-        self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
-        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT, self._on_measurement)
-        endpoints.subscription(self, Float64MultiArray, topics.REFERENCE_SETPOINT, self._on_reference)
+        self._pub_command = endpoints.array_publisher(self, topics.CONTROLLER_COMMAND)
+        self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
+        self._pub_timing = endpoints.array_publisher(self, topics.DIAGNOSTICS_TIMING)
+        endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
+        endpoints.array_subscription(self, topics.REFERENCE_SETPOINT, self._on_reference)
         if self._lockstep:
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
@@ -57,18 +56,18 @@ class ControllerNode(Node):
                                f'{params.estimator}, use_ff {params.use_ff}')
 
     # ---- callbacks: hand over and publish ----
-    def _on_measurement(self, msg: Float64MultiArray):
-        self._guarded(self._stepper.on_measurement, msg.data)
-        if not self._lockstep and msg.data:
-            k_due = int(msg.data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
+    def _on_measurement(self, data: list):
+        self._guarded(self._stepper.on_measurement, data)
+        if not self._lockstep and data:
+            k_due = int(data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
             if self._last_k < 0:
                 self._last_k = k_due - 1          # the loop starts with the first measurement
             if k_due > self._last_k:           # only the tick due now: the rack applies the newest command,
                 self._guarded(self._stepper.on_clock, k_due, False)   # so skipped ticks are not caught up
             self._last_k = max(self._last_k, k_due)
 
-    def _on_reference(self, msg: Float64MultiArray):
-        self._guarded(self._stepper.on_reference, msg.data)
+    def _on_reference(self, data: list):
+        self._guarded(self._stepper.on_reference, data)
 
     def _on_clock(self, msg: Clock):
         k = round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) * 1e-9 / self._period_s)
@@ -79,21 +78,21 @@ class ControllerNode(Node):
         try:
             results = fn(*args)
         except ControllerError as exc:
-            self.get_logger().error(str(exc))
+            self._log.error(str(exc), key='controller_error', every_s=1.0)
             return
         for k, data, cmd in results:
-            self._pub_command.publish(Float64MultiArray(data=data))
+            self._pub_command.publish(data)
             for e in cmd.events:
                 self._pub_events.publish(String(data=json.dumps({
                     'tick': e.tick, 'source': NODE_NAME, 'event': e.kind,
                     'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})))
                 # logged at most once a second per kind: a burst of telegram losses must not stall the loop
-                self.get_logger().warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})',
-                                       throttle_duration_sec=1.0)
+                self._log.warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})',
+                               key=e.kind, every_s=1.0)
             lateness_s = 0.0          # event-driven: the I/O rack's timer carries the loop's lateness
             row = self._timer.record(k, time.time(), time.monotonic() - started_s, lateness_s)
             if row is not None:
-                self._pub_timing.publish(Float64MultiArray(data=row))
+                self._pub_timing.publish(row)
 
 
 def main(args=None):

@@ -11,6 +11,9 @@ import struct
 from types import SimpleNamespace
 from typing import Any, Sequence
 
+from clamp_io import cdr
+from clamp_io.errors import CdrError
+
 from .topic_table import CLOCK, FLOAT64_ARRAY, JOINT_STATE, STRING, TICK_FIELD
 
 NS_PER_TICK = 1_000_000  # T = 1 ms (DESIGN.md, the tick schedule)
@@ -108,15 +111,17 @@ _EMPTY_LAYOUT = SimpleNamespace(dim=(), data_offset=0)
 def parse_raw(msg_type: str, raw: bytes):
     """A light stand-in (same attributes the harness reads) parsed straight from little-endian CDR for
     the 1 kHz topics, or None (then the caller deserializes). Float64MultiArray with an empty layout:
-    4-byte encapsulation, dim count, data_offset, data count, 4 bytes padding, float64 data from byte 20.
+    read by clamp_io.cdr (the nodes send it so).
     JointState: header stamp sec/nanosec at bytes 4..11."""
     if len(raw) < 12 or raw[1] != 1:            # not CDR little endian
         return None
     if msg_type == FLOAT64_ARRAY:
-        n_dims, _, n = struct.unpack_from('<III', raw, 4)
-        if n_dims != 0 or len(raw) < 20 + 8 * n:
+        if raw[4:8] != b'\x00\x00\x00\x00':           # labelled dimensions: the caller deserializes
             return None
-        return SimpleNamespace(layout=_EMPTY_LAYOUT, data=struct.unpack_from(f'<{n}d', raw, 20))
+        try:
+            return SimpleNamespace(layout=_EMPTY_LAYOUT, data=cdr.float64_values(raw))
+        except CdrError:
+            return None
     if msg_type == JOINT_STATE:
         sec, nanosec = struct.unpack_from('<iI', raw, 4)
         return SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec)))

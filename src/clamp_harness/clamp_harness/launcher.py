@@ -314,6 +314,21 @@ def set_realtime_priority(pid: int, priority: int) -> int:
     return priority
 
 
+def own_threads() -> list[int]:
+    """The thread ids of this process (Linux /proc; just this thread elsewhere)."""
+    try:
+        return [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        return [0]
+
+
+def _set_affinity(tid: int, cpus) -> None:
+    try:
+        os.sched_setaffinity(tid, cpus)
+    except OSError:          # a thread that ended meanwhile
+        pass
+
+
 class NodeProcess:
     """One child process in its own process group, output to a log file."""
 
@@ -692,9 +707,13 @@ class GraphRun:
         # its CPU would also keep the harness from stopping the run (seen once: 15 min until killed)
         saved_policy = os.sched_getscheduler(0), os.sched_getparam(0)
         saved_cpus = os.sched_getaffinity(0)
-        set_realtime_priority(0, cfg.rt_priority)
-        if realtime_cpus('harness'):
-            os.sched_setaffinity(0, realtime_cpus('harness'))
+        # every thread of the harness, the recorder's DDS threads included: they were started with the node,
+        # before this, and a Linux thread keeps its own policy and CPU set (ftrace showed the recorder's
+        # shared-memory listener at normal priority on the loop CPU, starved there for up to 0.3 s)
+        for tid in own_threads():
+            set_realtime_priority(tid, cfg.rt_priority)
+            if realtime_cpus('harness'):
+                _set_affinity(tid, realtime_cpus('harness'))
         import gc
         gc.collect()
         gc.freeze()
@@ -704,11 +723,12 @@ class GraphRun:
             timing['loop_cpu_polling'] = held
             return ticks, timing, stopped_by
         finally:
-            try:
-                os.sched_setscheduler(0, *saved_policy)
-                os.sched_setaffinity(0, saved_cpus)
-            except OSError:
-                pass
+            for tid in own_threads():
+                try:
+                    os.sched_setscheduler(tid, *saved_policy)
+                except OSError:
+                    pass
+                _set_affinity(tid, saved_cpus)
 
     def _realtime_run(self, master: ClockMaster, guard: _SignalGuard, epoch_ns: int) -> tuple[int, dict, str]:
         cfg = self.config
@@ -720,7 +740,8 @@ class GraphRun:
         wall_start = time.perf_counter()
         end_ns = epoch_ns + cfg.max_ticks * NS_PER_TICK
         timers = [threading.Timer(max(0.0, (epoch_ns - time.time_ns()) * 1e-9 + f.at_s),
-                                  lambda f=f: self._inject(int(round(f.at_s * 1e3)), f.at_s)) for f in cfg.faults]
+                                  lambda f=f: self._inject(int((time.time_ns() - epoch_ns) // NS_PER_TICK), f.at_s))
+                  for f in cfg.faults]   # the tick the signal actually goes out in (the timer thread may be late)
         for timer in timers:     # the signal goes out at its wall time, whatever the loop is doing
             timer.daemon = True
             timer.start()

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
+from clamp_io import cdr
+from clamp_io.errors import CdrError
+
 
 def create_publisher(node, msg_type, name: str, qos):
     return node.create_publisher(msg_type, name, qos,
@@ -31,6 +34,84 @@ def subscription(node, msg_type, topic, callback):
     """A subscription for a row of the topic table (clamp_io.topics): its name and QoS profile."""
     from clamp_io.topics import qos_profile
     return create_subscription(node, msg_type, topic.name, callback, qos_profile(topic.qos))
+
+
+class ArrayPublisher:
+    """A std_msgs/Float64MultiArray publisher that takes the row (a sequence of floats) and sends it
+    serialized (clamp_io.cdr): no Python message object per tick."""
+
+    def __init__(self, pub):
+        self._pub = pub
+
+    def publish(self, values) -> None:
+        self._pub.publish(cdr.float64_array(values))
+
+
+def array_publisher(node, topic) -> ArrayPublisher:
+    """An ArrayPublisher for a Float64MultiArray row of the topic table."""
+    from std_msgs.msg import Float64MultiArray
+    return ArrayPublisher(publisher(node, Float64MultiArray, topic))
+
+
+def array_subscription(node, topic, callback):
+    """A raw subscription to a Float64MultiArray row of the topic table: `callback(values)` gets the data as
+    a list of floats, an empty list when the bytes were not a Float64MultiArray (the receiving node counts
+    that as malformed, as it does a row of the wrong length)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from clamp_io.topics import qos_profile
+
+    def on_bytes(buf: bytes) -> None:
+        try:
+            values = cdr.float64_values(buf)
+        except CdrError:
+            values = []
+        callback(values)
+    return create_subscription(node, Float64MultiArray, topic.name, on_bytes, qos_profile(topic.qos), raw=True)
+
+
+class LoopLogger:
+    """Logging for the 1 kHz path of a node: the node's rcutils logger (console, log file and /rosout as
+    with `node.get_logger()`), without rclpy's per-call caller lookup. Measured here: `get_logger().warn()`
+    takes 18 ms the first time and 1.3-1.6 ms after (inspect.getframeinfo reads the source file); in the
+    controller at die-kiss that first warning held the loop CPU for 6 ms and the rack's analog watchdog
+    tripped. This call takes 4-10 us. `every_s` > 0 logs a key at most once per that many seconds."""
+
+    def __init__(self, node, clock=None):
+        import time
+
+        from rclpy.logging import LoggingSeverity
+        self._name = node.get_logger().name
+        self._fallback = node.get_logger()
+        self._severity = LoggingSeverity
+        self._clock = clock or time.monotonic
+        self._last: dict = {}
+        try:
+            from rclpy.impl.implementation_singleton import rclpy_implementation
+            self._log = rclpy_implementation.rclpy_logging_rcutils_log
+        except (ImportError, AttributeError):     # another rclpy: its own logger, slow but correct
+            self._log = None
+
+    def _emit(self, severity, message: str, key, every_s: float) -> None:
+        if every_s > 0.0:
+            now = self._clock()
+            key = key if key is not None else message
+            if now - self._last.get(key, -1e300) < every_s:
+                return
+            self._last[key] = now
+        if self._log is None:
+            self._fallback.log(message, severity)
+        elif self._fallback.is_enabled_for(severity):
+            self._log(severity, self._name, message, 'loop', __file__, 0)
+
+    def info(self, message: str, key=None, every_s: float = 0.0) -> None:
+        self._emit(self._severity.INFO, message, key, every_s)
+
+    def warn(self, message: str, key=None, every_s: float = 0.0) -> None:
+        self._emit(self._severity.WARN, message, key, every_s)
+
+    def error(self, message: str, key=None, every_s: float = 0.0) -> None:
+        self._emit(self._severity.ERROR, message, key, every_s)
 
 
 def run_node(node_factory, name: str, args=None) -> int:

@@ -36,3 +36,7 @@ class TopicError(IoError):
 
 class RackConfigError(IoError):
     """The I/O rack was configured inconsistently or stepped with bad arguments."""
+
+
+class CdrError(IoError):
+    """A serialized message could not be read or written (wrong encapsulation, truncated, wrong sizes)."""

@@ -26,7 +26,7 @@ import time
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 
 from clamp_io import endpoints, topics
 from clamp_io.errors import IoError, TelegramError
@@ -73,20 +73,21 @@ class IoRackNode(Node):
         self._newest_command_tick = -1
         self._pending_k: int | None = None
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
+        self._log = endpoints.LoopLogger(self)
         self._malformed = 0
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
         self._last_k = -1
         self._analog_rx_k = -1
 
-        def pub(t, msg_type=Float64MultiArray):
-            return endpoints.publisher(self, msg_type, t)
+        def pub(t):
+            return endpoints.array_publisher(self, t)
         self._pub_measurement = pub(topics.IO_MEASUREMENT)
         self._pub_valve = pub(topics.IO_VALVE)
         self._pub_counters = pub(topics.IO_COUNTERS)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
-        self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        endpoints.subscription(self, Float64MultiArray, topics.PLANT_ANALOG, self._on_analog)
-        endpoints.subscription(self, Float64MultiArray, topics.CONTROLLER_COMMAND, self._on_command)
+        self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
+        endpoints.array_subscription(self, topics.PLANT_ANALOG, self._on_analog)
+        endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
         if self._lockstep:
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         else:   # real time: the clock thread is the loop's clock; ticks counted from the shared epoch
@@ -99,15 +100,15 @@ class IoRackNode(Node):
                                f'DAC {self._config.dac_bits} bit')
 
     # ---- callbacks: store only ----
-    def _on_analog(self, msg: Float64MultiArray):
+    def _on_analog(self, data: list):
         with self._lock:
-            self._store_analog(msg)
+            self._store_analog(data)
 
-    def _store_analog(self, msg: Float64MultiArray):
-        if len(msg.data) != len(topics.ANALOG_FIELDS):
+    def _store_analog(self, data: list):
+        if len(data) != len(topics.ANALOG_FIELDS):
             self._malformed += 1
             return
-        self._analog = (int(msg.data[_TICK]), list(msg.data[_TICK + 1:]))
+        self._analog = (int(data[_TICK]), data[_TICK + 1:])
         if not self._lockstep:   # the analog watchdog ages a sample by the rack tick it arrived in
             # the first rack tick that sees it (the rack samples at t_k + TIMER_PHASE_S)
             self._analog_rx_k = (time.time_ns() - self._t0_ns - round(TIMER_PHASE_S * 1e9)) // self._period_ns + 1
@@ -115,13 +116,13 @@ class IoRackNode(Node):
             self._analog_by_tick[self._analog[0]] = self._analog[1]
             self._try_lockstep()
 
-    def _on_command(self, msg: Float64MultiArray):
+    def _on_command(self, data: list):
         with self._lock:
-            self._store_command(msg)
+            self._store_command(data)
 
-    def _store_command(self, msg: Float64MultiArray):
+    def _store_command(self, data: list):
         try:
-            telegram = unpack(msg.data, n_values=len(topics.COMMAND_FIELDS) - 2)
+            telegram = unpack(data, n_values=len(topics.COMMAND_FIELDS) - 2)
         except TelegramError:
             self._malformed += 1
             return
@@ -185,19 +186,19 @@ class IoRackNode(Node):
                                   analog_tick=self._analog_age_tick(k, analog))
         except IoError as exc:
             self._publish_event(k, 'rack_error', {'message': str(exc)})
-            self.get_logger().error(f'tick {k}: {exc}')
+            self._log.error(f'tick {k}: {exc}', key='rack_error', every_s=1.0)
             return
         for row in measurement_rows(out, lockstep=self._lockstep):
-            self._pub_measurement.publish(Float64MultiArray(data=row))
-        self._pub_valve.publish(Float64MultiArray(data=pack(out.valve_telegram)))
+            self._pub_measurement.publish(row)
+        self._pub_valve.publish(pack(out.valve_telegram))
         for event in out.events:
             self._publish_event(k, event, event_detail(self._rack, out))
         if counters_due(k, self._config.sample_rate_hz):
-            self._pub_counters.publish(Float64MultiArray(data=counter_row(self._rack, k, self._malformed)))
+            self._pub_counters.publish(counter_row(self._rack, k, self._malformed))
         done_s = time.monotonic()
         row = self._timer.record(k, time.time(), done_s - started_s, lateness_s)
         if row is not None:
-            self._pub_timing.publish(Float64MultiArray(data=row))
+            self._pub_timing.publish(row)
 
     def _analog_age_tick(self, k: int, analog) -> int | None:
         """Real time: the rack tick the analog sample arrived in, once the plant is stepping (its samples
@@ -210,7 +211,7 @@ class IoRackNode(Node):
         self._pub_events.publish(String(data=json.dumps(
             {'tick': k, 'source': NODE_NAME, 'event': event, 'detail': detail})))
         if event != 'rack_error':
-            self.get_logger().warn(f'tick {k}: {event}', throttle_duration_sec=1.0)
+            self._log.warn(f'tick {k}: {event}', key=event, every_s=1.0)
 
     @property
     def rack(self) -> IoRack:

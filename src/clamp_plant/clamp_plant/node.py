@@ -11,12 +11,12 @@ import json
 import time
 
 from rclpy.node import Node
-from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 
 from clamp_io import endpoints, topics
+from clamp_io.cdr import JointStateEncoder
 from clamp_io.paramtable import declare_on_node
 from clamp_io.timing import StepTimer
 
@@ -32,9 +32,10 @@ _V_VALVE = topics.VALVE_FIELDS.index('valve_v')
 _V_DIFF = topics.VALVE_FIELDS.index('differential_on')
 
 
-def stamp(tick: int, period_ns: int) -> Time:
-    ns = max(0, (tick + 1) * period_ns)   # Y_k is the state at t_{k+1}
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def stamp(tick: int, period_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of /plant/state after tick k: Y_k is the state at t_{k+1}."""
+    ns = max(0, (tick + 1) * period_ns)
+    return ns // 1_000_000_000, ns % 1_000_000_000
 
 
 class PlantNode(Node):
@@ -50,15 +51,15 @@ class PlantNode(Node):
         self._last_k = -1
         self._failed = False
         self._timer = StepTimer(NODE_NAME)
+        self._log = endpoints.LoopLogger(self)
 
-        def pub(t, msg_type=Float64MultiArray):
-            return endpoints.publisher(self, msg_type, t)
-        self._pub_analog = pub(topics.PLANT_ANALOG)
-        self._pub_state = pub(topics.PLANT_STATE, JointState)
-        self._pub_forces = pub(topics.PLANT_FORCES)
-        self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
-        self._pub_events = pub(topics.SUPERVISOR_EVENTS, String)
-        endpoints.subscription(self, Float64MultiArray, topics.IO_VALVE, self._on_valve)
+        self._pub_analog = endpoints.array_publisher(self, topics.PLANT_ANALOG)
+        self._pub_state = endpoints.publisher(self, JointState, topics.PLANT_STATE)   # serialized (clamp_io.cdr)
+        self._joint_state = JointStateEncoder(topics.JOINT_NAMES)
+        self._pub_forces = endpoints.array_publisher(self, topics.PLANT_FORCES)
+        self._pub_timing = endpoints.array_publisher(self, topics.DIAGNOSTICS_TIMING)
+        self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
+        endpoints.array_subscription(self, topics.IO_VALVE, self._on_valve)
         if self._lockstep:
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
             self._first_timer = None
@@ -79,12 +80,12 @@ class PlantNode(Node):
 
     def _publish_first_sample(self):
         if self._last_k < 0:
-            self._pub_analog.publish(Float64MultiArray(data=analog_row(0, self._plant.output)))
+            self._pub_analog.publish(analog_row(0, self._plant.output))
 
-    def _on_valve(self, msg: Float64MultiArray):
-        if len(msg.data) != len(topics.VALVE_FIELDS):
+    def _on_valve(self, data: list):
+        if len(data) != len(topics.VALVE_FIELDS):
             return
-        self._valves[int(msg.data[_V_TICK])] = (float(msg.data[_V_VALVE]), msg.data[_V_DIFF] > 0.5)
+        self._valves[int(data[_V_TICK])] = (data[_V_VALVE], data[_V_DIFF] > 0.5)
         self._advance()
 
     def _advance(self):
@@ -118,23 +119,20 @@ class PlantNode(Node):
             self._failed = True
             self._pub_events.publish(String(data=json.dumps(
                 {'tick': k, 'source': NODE_NAME, 'event': 'plant_error', 'detail': {'message': str(exc)}})))
-            self.get_logger().error(f'tick {k}: {exc}')
+            self._log.error(f'tick {k}: {exc}')
             raise
         self._last_k = k
         if self._first_timer is not None:
             self._first_timer.cancel()
             self._first_timer = None
-        self._pub_analog.publish(Float64MultiArray(data=analog_row(k + 1, o)))
-        position, velocity, effort = joint_state(o)
-        js = JointState(name=list(topics.JOINT_NAMES), position=position, velocity=velocity, effort=effort)
-        js.header.stamp = stamp(k, self._period_ns)
-        self._pub_state.publish(js)
-        self._pub_forces.publish(Float64MultiArray(data=forces_row(k, o)))
+        self._pub_analog.publish(analog_row(k + 1, o))
+        self._pub_state.publish(self._joint_state.encode(*stamp(k, self._period_ns), *joint_state(o)))
+        self._pub_forces.publish(forces_row(k, o))
         if self._values['fault_step_sleep_s'] > 0.0:       # injected: a plant slower than real time
             time.sleep(self._values['fault_step_sleep_s'])
         row = self._timer.record(k, time.time(), time.monotonic() - started)
         if row is not None:
-            self._pub_timing.publish(Float64MultiArray(data=row))
+            self._pub_timing.publish(row)
 
 
 def main(args=None):

@@ -10,7 +10,6 @@ import sys
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
 
 from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
@@ -29,8 +28,9 @@ class ReferenceNode(Node):
         params = self._stepper.generator.params
         scenario = values['scenario']
         self._last_phase = None
-        self._pub = endpoints.publisher(self, Float64MultiArray, topics.REFERENCE_SETPOINT)
-        endpoints.subscription(self, Float64MultiArray, topics.IO_MEASUREMENT, self._on_measurement)
+        self._log = endpoints.LoopLogger(self)
+        self._pub = endpoints.array_publisher(self, topics.REFERENCE_SETPOINT)
+        endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._next_k = 0
         if self._lockstep:
@@ -42,27 +42,27 @@ class ReferenceNode(Node):
         t_s = msg.clock.sec + msg.clock.nanosec * 1e-9
         self._publish(self._stepper.on_clock(t_s))
 
-    def _on_measurement(self, msg: Float64MultiArray) -> None:
+    def _on_measurement(self, data: list) -> None:
         try:
-            self._publish(self._stepper.on_measurement(msg.data))
+            self._publish(self._stepper.on_measurement(data))
         except ReferenceError as exc:
-            self.get_logger().error(f'measurement rejected: {exc}')
+            self._log.error(f'measurement rejected: {exc}', key='rejected', every_s=1.0)
             return
-        if not self._lockstep and msg.data:
+        if not self._lockstep and data:
             # real time: M_j arrived during period j, so R_{j+1} = ref(M_j) is due now (the I/O rack's
             # timer is the clock of the loop; DESIGN.md graph protocol)
-            k_due = int(msg.data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
+            k_due = int(data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
             for k in range(self._next_k, k_due + 1):
                 self._publish(self._stepper.on_clock(k * self._stepper.period_s))
             self._next_k = max(self._next_k, k_due + 1)
 
     def _publish(self, setpoints) -> None:
         for data in setpoints:
-            self._pub.publish(Float64MultiArray(data=data))
+            self._pub.publish(data)
         ref = self._stepper.last_reference
         if ref is not None and ref.phase != self._last_phase:
             self._last_phase = ref.phase
-            self.get_logger().info(f'phase {ref.phase}')
+            self._log.info(f'phase {ref.phase}')
 
 
 def main(args=None):

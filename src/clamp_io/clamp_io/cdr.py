@@ -1,0 +1,123 @@
+"""The serialized (CDR) form of the two message types the 1 kHz loop carries, written and read directly.
+
+Why: in real time every node's CPU per tick is mostly message handling (measured on this machine, two rclpy
+processes on one CPU: a Float64MultiArray of 20 values costs the publisher 48 us and the subscriber 41 us as
+a Python message, 37 us and 29 us as bytes), and the rack, the plant and the controller share one CPU.
+rclpy publishes `bytes` as a serialized message and hands raw subscriptions the bytes, so the nodes skip
+the Python message classes; the bytes are the standard type's CDR, so every other ROS tool (the recorder,
+`ros2 topic echo`, rosbags) sees ordinary std_msgs/Float64MultiArray and sensor_msgs/JointState.
+
+Format (OMG CDR, as rmw_fastrtps_cpp writes it): a 4-byte encapsulation header (0x00 0x01 = little endian,
+then two option bytes), then the fields in order; a primitive of size n sits at an offset (from the end of
+the header) that is a multiple of n; a sequence is a uint32 count then its elements; a string is a uint32
+length counting its terminating NUL, then the bytes and the NUL. Padding is written as zeros.
+
+    Float64MultiArray: layout.dim (sequence of {string label, uint32 size, uint32 stride}),
+                       layout.data_offset (uint32), data (sequence of float64)
+    JointState:        header {stamp {int32 sec, uint32 nanosec}, string frame_id}, name (sequence of
+                       string), position, velocity, effort (sequences of float64)
+
+Pure: no rclpy import. tests/io/test_cdr.py checks both directions against rclpy's own serialization.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Sequence
+
+from clamp_io.errors import CdrError
+
+HEADER_LE = b'\x00\x01\x00\x00'     # CDR_LE encapsulation, no options
+_ENDIAN = {0: '>', 1: '<'}          # encapsulation kind (second byte): CDR_BE, CDR_LE
+_NO_LAYOUT = b'\x00' * 8            # empty dim sequence, data_offset 0
+_ARRAY_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _array_struct(n: int) -> struct.Struct:
+    s = _ARRAY_STRUCTS.get(n)
+    if s is None:
+        # body: dim count (0) + data_offset (0) = 8 bytes, data count at 8, pad to 16, n doubles
+        s = _ARRAY_STRUCTS[n] = struct.Struct(f'<4s8sI4x{n}d')
+    return s
+
+
+def float64_array(values: Sequence[float]) -> bytes:
+    """A std_msgs/msg/Float64MultiArray with an empty layout and `values` as data, serialized."""
+    return _array_struct(len(values)).pack(HEADER_LE, _NO_LAYOUT, len(values), *values)
+
+
+def _align(pos: int, n: int) -> int:
+    """`pos` (a buffer offset) moved up to a multiple of n counted from the end of the header."""
+    return pos + (-(pos - 4)) % n
+
+
+def float64_values(buf: bytes) -> list:
+    """The data of a serialized std_msgs/msg/Float64MultiArray (any layout, either byte order), as floats.
+    Raises CdrError naming what was wrong when `buf` is not one."""
+    b = memoryview(buf)
+    if len(b) < 16:
+        raise CdrError(f'Float64MultiArray: {len(b)} bytes is shorter than the smallest message (16)')
+    if b[0] != 0 or b[1] not in _ENDIAN:
+        raise CdrError(f'Float64MultiArray: unknown encapsulation {bytes(b[:2]).hex()} (want CDR 0001 or 0000)')
+    e = _ENDIAN[b[1]]
+    try:
+        if b[1] == 1 and b[4:12] == _NO_LAYOUT:          # what every node of the project sends
+            (n,) = struct.unpack_from('<I', b, 12)
+            pos = 20
+        else:
+            (ndim,) = struct.unpack_from(e + 'I', b, 4)
+            pos = 8
+            for _ in range(ndim):
+                (length,) = struct.unpack_from(e + 'I', b, pos)
+                pos = _align(pos + 4 + length, 4) + 8      # label, then size and stride
+            pos = _align(pos, 4) + 4                      # data_offset
+            (n,) = struct.unpack_from(e + 'I', b, pos)
+            pos = _align(pos + 4, 8)
+        if pos + 8 * n > len(b):
+            raise CdrError(f'Float64MultiArray: {n} values announced, {max(0, (len(b) - pos) // 8)} present')
+        return list(struct.unpack_from(f'{e}{n}d', b, pos))
+    except struct.error as exc:
+        raise CdrError(f'Float64MultiArray: truncated message ({exc})') from None
+
+
+def _string(s: str) -> bytes:
+    raw = s.encode() + b'\x00'
+    return struct.pack('<I', len(raw)) + raw
+
+
+class JointStateEncoder:
+    """sensor_msgs/msg/JointState with fixed joint names and an empty frame_id, serialized; the name block is
+    built once, so a 1 kHz publisher only packs the stamp and the three value sequences."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = ''):
+        if not names:
+            raise CdrError('JointState: at least one joint name')
+        self.n = len(names)
+        head = bytearray(HEADER_LE)
+        head += b'\x00' * 8                          # stamp, packed per message
+        head += _string(frame_id)
+        head += b'\x00' * ((-(len(head) - 4)) % 4)
+        head += struct.pack('<I', self.n)
+        for name in names:
+            head += _string(name)
+            head += b'\x00' * ((-(len(head) - 4)) % 4)
+        self._head_tail = bytes(head[12:])           # after the stamp
+        # position count at the current offset, then doubles on 8; each later count lands on a multiple of 4
+        pos = len(head)
+        fmt = '<'
+        for _ in range(3):
+            pad = (-(pos - 4)) % 4
+            fmt += f'{pad}xI'
+            pos += pad + 4
+            pad = (-(pos - 4)) % 8
+            fmt += f'{pad}x{self.n}d'
+            pos += pad + 8 * self.n
+        self._values = struct.Struct(fmt)
+        self._stamp = struct.Struct('<iI')
+
+    def encode(self, sec: int, nanosec: int, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> bytes:
+        n = self.n
+        if not (len(position) == len(velocity) == len(effort) == n):
+            raise CdrError(f'JointState: {n} joints, got {len(position)}/{len(velocity)}/{len(effort)} values')
+        return b''.join((HEADER_LE, self._stamp.pack(sec, nanosec), self._head_tail,
+                         self._values.pack(n, *position, n, *velocity, n, *effort)))

@@ -1,0 +1,63 @@
+"""The hand-written CDR of clamp_io.cdr against rclpy's own (de)serialization of the standard types."""
+import math
+
+import pytest
+
+from clamp_io import cdr
+from clamp_io.errors import CdrError
+
+serialization = pytest.importorskip('rclpy.serialization')
+
+
+@pytest.mark.parametrize('n', [0, 1, 2, 5, 20])
+def test_float64_array_both_ways(n):
+    from std_msgs.msg import Float64MultiArray
+    values = [i * 0.37 - 1.0 for i in range(n)] + ([math.nan, math.inf] if n else [])
+    back = serialization.deserialize_message(cdr.float64_array(values), Float64MultiArray)
+    assert list(back.data)[:n] == values[:n] and list(back.layout.dim) == [] and back.layout.data_offset == 0
+    assert [v for v in back.data[n:] if not math.isnan(v)] == [math.inf][:len(values) - n - 1]
+    read = cdr.float64_values(serialization.serialize_message(Float64MultiArray(data=values)))
+    assert read[:n] == values[:n] and len(read) == len(values)
+
+
+@pytest.mark.parametrize('labels', [['a'], ['ab', 'cde'], ['', 'x' * 7, 'yyyy']])
+def test_float64_values_reads_any_layout(labels):
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    msg = Float64MultiArray(data=[1.5, -2.0, 3.25])
+    msg.layout.dim = [MultiArrayDimension(label=s, size=3, stride=3) for s in labels]
+    msg.layout.data_offset = 7
+    assert cdr.float64_values(serialization.serialize_message(msg)) == [1.5, -2.0, 3.25]
+
+
+def test_float64_values_names_what_is_wrong():
+    good = cdr.float64_array([1.0, 2.0])
+    with pytest.raises(CdrError, match='shorter'):
+        cdr.float64_values(good[:10])
+    with pytest.raises(CdrError, match='2 values announced, 1 present'):
+        cdr.float64_values(good[:-8])
+    with pytest.raises(CdrError, match='encapsulation'):
+        cdr.float64_values(b'\x00\x07' + good[2:])
+
+
+def test_joint_state_encoder_matches_the_type():
+    from sensor_msgs.msg import JointState
+    enc = cdr.JointStateEncoder(['crosshead', 'lsp'])
+    raw = enc.encode(3, 999_999_999, [1.0, 2.0], [3.0, -4.0], [5e6, 6e-3])
+    msg = serialization.deserialize_message(raw, JointState)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (3, 999_999_999, '')
+    assert list(msg.name) == ['crosshead', 'lsp']
+    assert (list(msg.position), list(msg.velocity), list(msg.effort)) == ([1.0, 2.0], [3.0, -4.0], [5e6, 6e-3])
+    ref = JointState(name=['crosshead', 'lsp'], position=[1.0, 2.0], velocity=[3.0, -4.0], effort=[5e6, 6e-3])
+    ref.header.stamp.sec, ref.header.stamp.nanosec = 3, 999_999_999
+    assert len(raw) == len(serialization.serialize_message(ref))
+    with pytest.raises(CdrError, match='2 joints'):
+        enc.encode(0, 0, [1.0], [1.0], [1.0])
+
+
+@pytest.mark.parametrize('names', [['q'], ['abc', 'de', 'fghij'], ['crosshead', 'lsp', 'x', 'yy']])
+def test_joint_state_alignment_for_any_names(names):
+    from sensor_msgs.msg import JointState
+    n = len(names)
+    values = [[float(i + j * n) for i in range(n)] for j in range(3)]
+    msg = serialization.deserialize_message(cdr.JointStateEncoder(names).encode(1, 2, *values), JointState)
+    assert list(msg.name) == names and [list(msg.position), list(msg.velocity), list(msg.effort)] == values
