@@ -290,16 +290,19 @@ def cpu_latency_request(wanted: bool = True, cpus=(LOOP_CPU,)) -> Iterator[bool]
                 pass
 
 
-PLANT_PRIORITY_ABOVE = 5   # real time: the plant runs this far above the other nodes (as the rack's clock)
-
-
 def realtime_priority(node_name: str, base: int) -> int:
-    """SCHED_FIFO priority of a node in a real-time run: the plant -- the analog world, whose Y_{k+1} must be
-    in before the rack samples at t_{k+1} -- at the level of the rack's clock thread, above the controller on
-    the same CPU, whose U_{k+1} is not needed before t_{k+2} (0: real time off)."""
+    """SCHED_FIFO priority of a node in a real-time run (0: real time off): every node at `base`, the rack's
+    clock thread too. Equal FIFO priorities do not preempt each other, so on the shared loop CPU each
+    thread runs its bounded work per period in turn and none is starved while another is slowed; the
+    watchdogs count executed rack periods, so a slowed loop is late (reported) rather than tripped.
+    Measured on this VM (`benchmarks/realtime_runs.py --runs 10`, 2026-12-13): equal priorities 9 of 10
+    closings clean, late ticks 0.03-1.93 %; plant and rack clock 5 above the controller 6 of 8 (command and
+    analog watchdog trips: the lower one starved for 5 ms while the host slowed the CPU 2-10x); plant and
+    controller above the rack 5 of 10 (the rack's callbacks starved: analog watchdog)."""
+    del node_name        # one level for all; kept in the signature for a per-node plan
     if base <= 0:
         return 0
-    return base + PLANT_PRIORITY_ABOVE if node_name == 'plant' else base
+    return base
 
 
 def set_realtime_priority(pid: int, priority: int) -> int:

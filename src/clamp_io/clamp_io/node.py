@@ -19,7 +19,6 @@ Modes:
 from __future__ import annotations
 
 import json
-import os
 import sys
 import threading
 import time
@@ -38,24 +37,9 @@ from clamp_io.timing import StepTimer
 
 NODE_NAME = 'io_rack'
 TIMER_PHASE_S = 50e-6   # real time: the rack samples this long after t_k
-CLOCK_PRIORITY_ABOVE = 5   # real time: the clock thread's SCHED_FIFO priority over the nodes
 GIL_SWITCH_S = 50e-6    # real time: how soon the executor thread hands the GIL to the waiting clock thread
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 _TICK = topics.ANALOG_FIELDS.index('tick')
-
-
-def raise_thread_priority(above: int) -> int:
-    """Real time: put the calling thread `above` SCHED_FIFO levels over its process (only the clock thread:
-    its work per period is bounded, so it cannot starve the nodes sharing its CPU; the whole rack process
-    above them starved their callbacks). Nothing unless the process runs SCHED_FIFO. Returns the priority."""
-    if os.sched_getscheduler(0) != os.SCHED_FIFO:
-        return 0
-    priority = min(os.sched_get_priority_max(os.SCHED_FIFO), os.sched_getparam(0).sched_priority + above)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError:
-        return 0
-    return priority
 
 
 class IoRackNode(Node):
@@ -156,7 +140,6 @@ class IoRackNode(Node):
         """Real time, own thread: wake at t_k + TIMER_PHASE_S for k = 0, 1, ... and run tick k (a wake-up after
         the next tick's time skips to the tick due then; the StepTimer counts the skipped ones)."""
         phase_ns = round(TIMER_PHASE_S * 1e9)
-        raise_thread_priority(CLOCK_PRIORITY_ABOVE)
         k = 0
         while self.context.ok():
             delay = self._t0_ns + k * self._period_ns + phase_ns - time.time_ns()
