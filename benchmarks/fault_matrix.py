@@ -70,14 +70,16 @@ def case_bad_command(value):
             'violations': len(s['limit_violations'])}
 
 
-def case_frozen():
-    r, s, tr = run('closing', max_duration_s=3.0, io_rack=dict(fault_position_freeze_start_tick=700,
-                                                               fault_position_freeze_ticks=80))
+def case_frozen(ticks=50, actuator='thesis'):
+    r, s, tr = run('closing', actuator=actuator, max_duration_s=3.0,
+                   io_rack=dict(fault_position_freeze_start_tick=700, fault_position_freeze_ticks=ticks))
     e = events(r, 'sensor_fault')
     k = int(e[0]['tick']) if e else -1
-    return {'freeze_ticks': '700..779', 'detected_tick': k, 'latency_ms': k - 700,
-            'true_q_at_detection_m': round(float(tr.q_m[k]), 4), 'stop_q_m': round(float(tr.q_m[-1]), 4),
-            'min_q_m': round(float(tr.q_m.min()), 4), 'violations': len(s['limit_violations'])}
+    return {'freeze_ticks': f'700..{699 + ticks}', 'detected_tick': k, 'latency_ms': k - 700,
+            'true_q_at_detection_m': round(float(tr.q_m[k]), 4), 'speed_at_detection_mps': round(float(tr.v_mps[k]), 3),
+            'stop_q_m': round(float(tr.q_m[-1]), 4), 'min_q_m': round(float(tr.q_m.min()), 4),
+            'mold_protection_starts_m': 0.41, 'q_range_last_0_3_s_mm': round(float(np.ptp(tr.q_m[-300:])) * 1e3, 2),
+            'violations': len(s['limit_violations'])}
 
 
 def case_obstacle():
@@ -182,6 +184,8 @@ def main(argv=None):
     ap.add_argument('--cycles', type=int, default=200)
     ap.add_argument('--lockstep-cycles', type=int, default=20)
     ap.add_argument('--json', type=Path)
+    ap.add_argument('--md', type=Path, help='write the report as a Markdown table')
+    ap.add_argument('--no-graph', action='store_true', help='skip the rows that start the node graph / clamp CLI')
     a = ap.parse_args(argv)
     if a.quick:
         a.cycles, a.lockstep_cycles = 10, 2
@@ -194,7 +198,9 @@ def main(argv=None):
         'NaN in valve command': case_bad_command('not_a_number'),
         'inf in valve command': case_bad_command('infinity'),
         'out-of-range valve command': case_bad_command('out_of_range'),
-        'position sensor frozen 80 ms at 1.25 m/s': case_frozen(),
+        'position sensor frozen 50 ms at 1.25 m/s, thesis actuator': case_frozen(50, 'thesis'),
+        'position sensor frozen 200 ms at 1.25 m/s, thesis actuator': case_frozen(200, 'thesis'),
+        'position sensor frozen 50 ms at 1.25 m/s, hydraulic actuator': case_frozen(50, 'hydraulic'),
         'obstacle in the mold': case_obstacle(),
         'controller dead at 0.5 s, thesis actuator': dead_controller(500, 'thesis'),
         'controller dead at 0.5 s, hydraulic actuator': dead_controller(500, 'hydraulic'),
@@ -204,9 +210,17 @@ def main(argv=None):
     }
     if a.lockstep_cycles:
         report[f'{a.lockstep_cycles} cycles lockstep graph, seeded sensor noise'] = endurance_lockstep(a.lockstep_cycles)
+    if not a.no_graph:
+        from fault_matrix_graph import graph_rows
+        report.update(graph_rows())
     report['wall_s'] = round(time.time() - t0, 1)
-    for case, figures in report.items():
-        print(f'| {case} | {json.dumps(figures)} |')
+    lines = [f'| {case} | {json.dumps(figures)} |' for case, figures in report.items()]
+    for line in lines:
+        print(line)
+    if a.md:
+        a.md.write_text('# Fault matrix (issue 6)\n\nWritten by `.venv/bin/python benchmarks/fault_matrix.py --md '
+                        f'{a.md}` on {time.strftime("%Y-%m-%d")}; one row per case, the figures as measured.\n\n'
+                        '| case | figures |\n|---|---|\n' + '\n'.join(lines) + '\n')
     if a.json:
         a.json.write_text(json.dumps(report, indent=1))
     return 0

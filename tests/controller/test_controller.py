@@ -125,7 +125,7 @@ def test_frozen_sensor_gives_sensor_fault_and_stop():
     events = [e for r in rows for e in r[9]]
     assert [e.kind for e in events] == ['sensor_fault']
     t_freeze = next(r[0] for r in rows if r[1] < 1.3)
-    assert 0.05 < events[0].t_s - t_freeze < 0.08
+    assert 0.02 < events[0].t_s - t_freeze < 0.05      # the 20 ms plausibility time + the estimator's decay
     assert arr(rows)[-1, 4] == 0.0
 
 

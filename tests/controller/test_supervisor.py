@@ -55,13 +55,13 @@ def test_no_obstacle_outside_the_zone_or_after_the_clamping_phase_started():
     assert not Supervisor().stopped
 
 
-def test_frozen_position_sensor_is_a_sensor_fault_after_50_ms():
+def test_frozen_position_sensor_is_a_sensor_fault_after_20_ms():
     sup = Supervisor()
-    assert run(sup, [(1.0, 0.0, -0.5, 'closing', 0.0)] * 45) == []
+    assert run(sup, [(1.0, 0.0, -0.5, 'closing', 0.0)] * 18) == []
     sup = Supervisor()
-    ev = run(sup, [(1.0, 0.0, -0.5, 'closing', 0.0)] * 60)
+    ev = run(sup, [(1.0, 0.0, -0.5, 'closing', 0.0)] * 30)
     assert [e.kind for e in ev] == ['sensor_fault'] and sup.stopped
-    assert 50 <= ev[0].tick <= 52
+    assert 20 <= ev[0].tick <= 22
     assert run(Supervisor(), [(1.0, 0.0, -0.2, 'closing', 0.0)] * 100) == []   # slow reference: no check
 
 

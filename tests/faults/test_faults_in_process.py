@@ -88,17 +88,23 @@ def test_bad_measurement_rejected_by_receivers_never_propagated(bad):
     assert finite(tr.v_est_mps) and finite(tr.valve_v) and finite(tr.v_ref_mps)
 
 
-def test_frozen_position_sensor_during_fast_closing_detected_before_mold_protection_and_stopped():
-    k0, n = 700, 80                                      # 80 ms frozen at 1.25 m/s, q ~ 0.9 m
-    r, s, tr = run('closing', max_duration_s=3.0,
+@pytest.mark.parametrize('actuator', ['thesis', 'hydraulic'])
+@pytest.mark.parametrize('n', [50, 200])
+def test_frozen_position_sensor_during_fast_closing_detected_before_mold_protection_and_stopped(actuator, n):
+    k0 = 700                                             # frozen for n ms from q ~ 0.9 m at 1.25 m/s
+    r, s, tr = run('closing', actuator=actuator, max_duration_s=3.0,
                    io_rack=dict(fault_position_freeze_start_tick=k0, fault_position_freeze_ticks=n))
     faults = events(r, 'controller', 'sensor_fault')
     assert len(faults) == 1
     k = int(faults[0]['tick'])
-    assert 50 <= k - k0 <= 80                            # the 50 ms plausibility time (+ estimator decay)
+    assert 20 <= k - k0 < 50                             # within the 50 ms freeze: 20 ms plausibility + decay
     assert tr.q_m[k] > 0.41                               # before the mold-protection zone (true position)
     assert s['stopped'] and s['limit_violations'] == []
-    assert tr.q_m.min() > 0.41 and abs(tr.v_mps[-1]) < 0.01 and tr.clamp_force_n.max() == 0.0
+    assert tr.q_m.min() > 0.41 and tr.clamp_force_n.max() == 0.0
+    # at rest: the thesis actuator braked open loop (0 V is no force there), the hydraulic one held by its
+    # closed valve (the oil column rings down)
+    late = slice(-300, None)
+    assert np.ptp(tr.q_m[late]) < (1e-3 if actuator == 'thesis' else 0.03)
 
 
 def test_obstacle_in_mold_halts_before_threshold_plus_ten_percent():

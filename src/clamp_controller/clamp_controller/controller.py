@@ -102,6 +102,7 @@ class Controller:
             mass_model = model
         self.mass_model = mass_model
         self.clamp_model = None
+        self._brake = None           # sensor-fault stop: [predicted q, predicted v, deceleration] (open loop)
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -114,6 +115,7 @@ class Controller:
         self._standstill_s = 0.0
         self._stop_hold = False
         self._stop_entered = False
+        self._brake = None
         self._initialised = True
 
     def reset_stop(self, t_s: float, position_m: float) -> tuple[Event, ...]:
@@ -121,6 +123,7 @@ class Controller:
         self._stop_hold = False
         self._stop_entered = False
         self._standstill_s = 0.0
+        self._brake = None
         return self.supervisor.reset_stop(self._tick(t_s), t_s, position_m)
 
     @property
@@ -153,6 +156,10 @@ class Controller:
         segment = segment_for(phase, q, p.mold_protection_start_m)
 
         if self.supervisor.stopped:
+            if self.supervisor.stop_reason == 'sensor_fault' and self._brake is not False:
+                brake = self._sensor_fault_brake(q, v_ref, v_est, segment, events)
+                if brake is not None:
+                    return brake
             return self._stop_step(v_est, segment, events)
         if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
             return self._decay_step(v_est, segment, events, stopped=False, differential_on=differential_on)
@@ -239,6 +246,33 @@ class Controller:
             valve = 0.0
         self._last_valve_v = valve
         return Command(valve, differential_on, v_est, valve, 0.0, events, 0.0, segment, stopped)
+
+    def _sensor_fault_brake(self, q, v_ref, v_est, segment, events) -> Command | None:
+        """Open-loop braking after a sensor fault (the position measurement cannot be trusted): from the
+        reference speed at the fault -- what the crosshead was doing while the loop still tracked it -- to rest
+        at `sensor_fault_brake_mps2`, the valve from the feed-forward model along the predicted motion
+        (v <- v - sign(v) a T, q <- q + v T); None once at rest (or when off), then the stop goes on as for
+        any other (valve decays to 0 V)."""
+        p = self.params
+        if self._brake is None:
+            if p.sensor_fault_brake_mps2 <= 0.0 or self.feedforward is None or abs(v_ref) < p.standstill_speed_mps:
+                self._brake = False
+                return None
+            self._brake = [q, v_ref, p.sensor_fault_brake_mps2]
+        q_pred, v_pred, a = self._brake
+        a_signed = a if v_pred < 0.0 else -a          # against the motion
+        v_next = v_pred + a_signed * p.sample_time_s
+        if v_next * v_pred <= 0.0:                    # at rest within this period
+            self._brake = False
+            self._last_valve_v = 0.0
+            return None
+        u = max(-p.u_max_v, min(p.u_max_v, self.feedforward.valve_v(q_pred, v_pred, a_signed, False)))
+        self._brake = [q_pred + v_pred * p.sample_time_s, v_next, a]
+        self._last_valve_v = u
+        self._stop_entered = True                     # the closed-loop stop starts from rest later
+        self.velocity_pid.disable()
+        self.position_pid.disable()
+        return Command(u, False, v_est, 0.0, u, events, v_next, segment, True)
 
     def _stop_step(self, v_est, segment, events) -> Command:
         p = self.params

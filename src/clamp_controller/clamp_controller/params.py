@@ -111,7 +111,12 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('plausibility_reference_speed_mps', float, 0.3, 'm/s', 'sensor check: |v_ref| above this ...',
           0.0, 5.0),
     Param('plausibility_min_speed_mps', float, 0.02, 'm/s', '... and |v_est| below this ...', 0.0, 5.0),
-    Param('plausibility_time_s', float, 0.05, 's', '... for longer than this -> sensor fault, stop', 0.0, 10.0),
+    Param('plausibility_time_s', float, 0.02, 's', '... for longer than this -> sensor fault, stop (with the '
+          'estimator\'s decay a freeze at 1.25 m/s is detected after 46 ms, within the 50 ms of issue 6)', 0.0, 10.0),
+    Param('sensor_fault_brake_mps2', float, 4.0, 'm/s^2', 'sensor-fault stop: brake open loop (feed-forward of '
+          'the reduced model) from the reference speed at the fault to rest at this deceleration, then 0 V; '
+          '0 = valve to 0 V at once (right for the hydraulic actuator, whose 0 V blocks the flow; with the '
+          'thesis force-source actuator 0 V is no force and the crosshead coasts)', 0.0, 100.0),
     Param('area_a_m2', float, 0.022698, 'm^2', 'piston area A (force from pressures if the telegram has them)',
           1e-6, 10.0),
     Param('area_b_m2', float, 0.011349, 'm^2', 'rod-side area B', 1e-6, 10.0),

@@ -13,7 +13,8 @@ the plant's true speed). Zones (crosshead position q, closing = q decreasing):
   > ``mold_protection_force_n`` (80 kN) for ``mold_protection_debounce_s`` -> event ``obstacle``
   and a latched STOP;
 * plausibility (frozen position sensor): |v_ref| > 0.3 m/s but |v_est| < ``plausibility_min_speed_mps``
-  for longer than 50 ms -> event ``sensor_fault`` and a latched STOP.
+  for longer than 20 ms -> event ``sensor_fault`` and a latched STOP (with the estimator's decay a freeze at
+  1.25 m/s is detected after 46 ms: within the 50 ms of issue 6).
 
 Because a force rise below x_dk is taken as the die-kiss contact, an obstacle is only recognised
 between x_mp and the contact; the reference's phase (which knows the mold height) is the primary
@@ -54,7 +55,7 @@ class SupervisorLimits:
     die_kiss_contact_force_n: float = 40.0e3
     plausibility_reference_speed_mps: float = 0.3
     plausibility_min_speed_mps: float = 0.02
-    plausibility_time_s: float = 0.05
+    plausibility_time_s: float = 0.02
 
     def __post_init__(self):
         for name in self.__dataclass_fields__:

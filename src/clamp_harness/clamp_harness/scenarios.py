@@ -72,6 +72,8 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         values['controller'].setdefault('clamp_contact_position_m', die_kiss_position_m)
     values['controller'].update(use_ff=opts.use_ff, estimator=opts.velocity_estimator,
                                 ff_mold_mass_kg=opts.mold_mass_kg)
+    if opts.actuator == 'hydraulic':      # its 0 V blocks the flow: a sensor-fault stop needs no open-loop brake
+        values['controller'].setdefault('sensor_fault_brake_mps2', 0.0)
     if opts.svf_hz is not None:
         values['controller'].update(svf_hz=opts.svf_hz)
     for n, d in opts.overrides.items():
