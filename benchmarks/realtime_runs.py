@@ -3,7 +3,7 @@
 summary: late ticks (> 0.5 ms after t_k or skipped, from the rack's timing rows), p99 lateness and jitter,
 whether the run completed cleanly (the reference finished, no watchdog trip, no limit violation).
 
-    .venv/bin/python benchmarks/realtime_runs.py [--runs 5] [--scenario closing] [--no-cpu-latency]
+    .venv/bin/python benchmarks/realtime_runs.py [--runs 5] [--scenario closing] [--no-cpu-latency] [--params F]
 
 Each run is `clamp launch SCENARIO --mode realtime --json` in a fresh temporary bag, killed after 90 s wall.
 Progress on stderr; Ctrl-C keeps the runs finished so far and prints their summary.
@@ -40,8 +40,11 @@ def main():
     ap.add_argument('--runs', type=int, default=5)
     ap.add_argument('--scenario', default='closing')
     ap.add_argument('--no-cpu-latency', action='store_true')
+    ap.add_argument('--params', help='a ROS params YAML for every run (clamp launch --params)')
     a = ap.parse_args()
     extra = ['--no-cpu-latency'] if a.no_cpu_latency else []
+    if a.params:
+        extra += ['--params', a.params]
     rows = []
     try:
         with tempfile.TemporaryDirectory() as tmp:

@@ -128,6 +128,12 @@ def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
     valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
     after = [v for k, v in valve if k >= trips[0]['tick']]
     assert after and all(v == 0.0 for v in after)
+    # the controller sees the measurements stop (the rack sends lost markers once its newest analog sample is
+    # analog_max_age_periods old) and its own watchdog commands 0 V, also within 10 ms of the kill
+    mine = [e for e in events if e['source'] == 'controller' and e['event'] == 'watchdog_trip']
+    assert len(mine) == 1 and 0 < mine[0]['tick'] - kill_tick <= 10
+    commands = [(int(m.data[1]), m.data[2]) for m in data['/controller/command'][1]]
+    assert all(v == 0.0 for k, v in commands if k >= mine[0]['tick'])
 
 
 def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coasts_to_rest(tmp_path):

@@ -233,3 +233,35 @@ def test_same_seed_same_faults_and_bad_steps():
         rack.step(6, np.zeros(3), None)
     with pytest.raises(RackConfigError, match='watchdog_periods'):
         RackConfig(watchdog_periods=0)
+
+
+def test_dead_plant_stops_the_measurements_after_the_max_age_then_the_analog_watchdog_latches():
+    rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=2))
+    y = analog_vector(1.0, 10e5, 20e5)
+    last_arrival = 40
+    outs = {}
+    for k in range(60):
+        arrival = min(k, last_arrival)           # the plant's samples stop arriving after tick 40
+        outs[k] = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None,
+                             analog_tick=arrival)
+    assert all(outs[k].measurement is not None for k in range(43))          # age 0..2: measured
+    assert all(outs[k].measurement is None for k in range(43, 60))          # older: no telegram
+    assert rack.counters['analog_missing'] == 17
+    trips = [k for k, o in outs.items() if 'analog_watchdog_trip' in o.events]
+    assert trips == [45] and all(outs[k].valve_v == 0.0 for k in range(45, 60))
+
+
+def test_lockstep_samples_have_no_age():
+    rack = IoRack(RackConfig(analog_max_age_periods=0))
+    out = rack.step(0, analog_vector(1.0, 10e5, 20e5), None)          # analog_tick None: taken at tick k
+    assert out.measurement is not None
+
+
+def test_a_rack_held_up_itself_keeps_measuring():
+    # real time: the rack's own stall skips ticks; the sample that came in meanwhile is fresh for it
+    rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=2))
+    y = analog_vector(1.0, 10e5, 20e5)
+    ticks = list(range(20)) + [27, 28, 35, 36]
+    for k in ticks:
+        out = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None, analog_tick=k - 1)
+        assert out.measurement is not None and not out.events, k

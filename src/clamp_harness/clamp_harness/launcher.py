@@ -612,8 +612,9 @@ class GraphRun:
         self.log = config.log
         self.injected: dict[str, tuple[NodeFault, int, float]] = {}   # node -> (fault, tick, monotonic time)
 
-    def _inject(self, tick: int, t_s: float) -> None:
-        """Send the faults that are due at time t_s (tick)."""
+    def _inject(self, tick: int, t_s: float, epoch_ns: int | None = None) -> None:
+        """Send the faults that are due at time t_s (tick; real time: with `epoch_ns` the tick the signal went
+        out in, read after sending it -- the timer thread may be late)."""
         for fault in self.config.faults:
             if fault.node in self.injected or t_s < fault.at_s - 1e-9 or not self.processes:
                 continue
@@ -622,6 +623,8 @@ class GraphRun:
                 os.killpg(proc.popen.pid, getattr(signal, fault.signal))
             except ProcessLookupError:
                 pass
+            if epoch_ns is not None:
+                tick = int((time.time_ns() - epoch_ns) // NS_PER_TICK)
             self.injected[fault.node] = (fault, tick, time.monotonic())
             self.log(f'clamp launch: fault injected: {fault.signal} to {fault.node} at tick {tick}')
 
@@ -743,8 +746,8 @@ class GraphRun:
         wall_start = time.perf_counter()
         end_ns = epoch_ns + cfg.max_ticks * NS_PER_TICK
         timers = [threading.Timer(max(0.0, (epoch_ns - time.time_ns()) * 1e-9 + f.at_s),
-                                  lambda f=f: self._inject(int((time.time_ns() - epoch_ns) // NS_PER_TICK), f.at_s))
-                  for f in cfg.faults]   # the tick the signal actually goes out in (the timer thread may be late)
+                                  lambda f=f: self._inject(int(round(f.at_s * 1e3)), f.at_s, epoch_ns))
+                  for f in cfg.faults]
         for timer in timers:     # the signal goes out at its wall time, whatever the loop is doing
             timer.daemon = True
             timer.start()

@@ -76,7 +76,7 @@ class InProcessGraph:
         cmds = [c for c in self.commands if c.tick <= k - 1]
         self.commands = [c for c in self.commands if c.tick > k - 1]
         out = self.rack.step(k, y_row[1:], cmds)
-        m_rows = measurement_rows(out, lockstep=True)
+        m_rows = measurement_rows(out)
         v_row = pack(out.valve_telegram)
         o = self.plant.step(out.valve_v, out.differential_on)
         setpoints = self.reference.on_clock(k * self.period_s)

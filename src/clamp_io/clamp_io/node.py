@@ -11,10 +11,11 @@ Modes:
   as /plant/analog tick k (Y_k = y(t_k)) and, for k >= 1, the command telegram of tick k-1 (U_{k-1})
   are in (docs/DESIGN.md, graph protocol), so the run does not depend on message arrival order. Every output carries the tick k (/io/valve and /io/measurement field `tick`,
   /diagnostics/timing `tick`) so the harness can count them. /io/valve is published every tick;
-  /io/measurement every telegram delivered in the tick; in lockstep a tick whose M_k was not delivered
-  (lost or delayed by fault injection) ends with a lost marker [k, k, NaN...] (clamp_io.rack.measurement_rows)
-  so the reference and the controller never wait for it; in real time receivers detect gaps by seq.
-  Real time: the age of the newest analog sample feeds the rack's analog watchdog (dead plant).
+  /io/measurement every telegram delivered in the tick; a tick whose M_k was not delivered (lost or delayed
+  by fault injection, or - real time - no fresh analog sample for analog_max_age_periods executed periods)
+  ends with a lost marker [k, k, NaN...] (clamp_io.rack.measurement_rows), so the reference and the
+  controller never wait for it and their watchdogs count such ticks. Real time: the newest analog sample's
+  arrival feeds the rack's analog watchdog (dead plant).
 """
 from __future__ import annotations
 
@@ -171,7 +172,7 @@ class IoRackNode(Node):
             self._publish_event(k, 'rack_error', {'message': str(exc)})
             self._log.error(f'tick {k}: {exc}', key='rack_error', every_s=1.0)
             return
-        for row in measurement_rows(out, lockstep=self._lockstep):
+        for row in measurement_rows(out):
             self._pub_measurement.publish(row)
         self._pub_valve.publish(pack(out.valve_telegram))
         for event in out.events:

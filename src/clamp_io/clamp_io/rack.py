@@ -76,6 +76,7 @@ class RackConfig:
     sample_rate_hz: float = 1000.0
     watchdog_periods: int = 5
     analog_watchdog_periods: int = 5
+    analog_max_age_periods: int = 0
     nan_policy: str = 'hold'
     start_time_ns: int = 0
     fault_seed: int = 0
@@ -211,7 +212,9 @@ class IoRack:
         """Tick k: ``analog`` = Y_k values in the order ANALOG_VALUES (or None), ``command`` = U_{k-1}
         (one telegram, the telegrams received since the last tick, or None); ``analog_tick``: the tick
         the analog sample arrived in (real time: it may be older than k; None = k); the analog
-        watchdog trips when it is watchdog_periods old."""
+        watchdog trips after analog_watchdog_periods executed periods without a fresh sample, and after
+        analog_max_age_periods of them no measurement telegram goes out (the receivers see the telegrams stop,
+        as from a dead I/O channel; executed periods, so a rack that was itself held up does not stop them)."""
         if isinstance(k, bool) or int(k) != k or k < 0:
             raise RackConfigError(f'tick k must be an integer >= 0, got {k!r}')
         k = int(k)
@@ -221,6 +224,8 @@ class IoRack:
         events: list[str] = []
         self._command_path(k, command, events)
         self._analog_watchdog(k, analog, analog_tick, events)
+        if analog_tick is not None and self._periods_without_analog > self.config.analog_max_age_periods:
+            analog = None    # no fresh sample for that many executed periods: no telegram (analog_missing)
         delivered = self._measurement_path(k, analog)
         valve_v, differential_on = self._valve_v, self._differential_on
         stuck = self.config.fault_valve_stuck_start_tick
@@ -353,13 +358,15 @@ def is_lost_marker(data) -> bool:
     return len(data) > 2 and all(math.isnan(v) for v in data[2:])
 
 
-def measurement_rows(out: RackOutput, lockstep: bool = True) -> list[list[float]]:
+def measurement_rows(out: RackOutput) -> list[list[float]]:
     """The /io/measurement payloads of tick k: every telegram delivered this tick (injected jitter may
-    deliver several, in arrival order) and, in lockstep, a :func:`lost_marker` when M_k itself was not
-    among them (lost or delayed), so receivers never wait for it. One rule for node.py and the harness."""
+    deliver several, in arrival order) and a :func:`lost_marker` when M_k itself was not among them (lost,
+    delayed, or no analog sample young enough to measure), so receivers never wait for it (lockstep) and,
+    in real time, count the ticks without a usable measurement in the rack's periods (their watchdogs trip
+    on a dead plant although the rack's clock goes on). One rule for node.py and the harness."""
     from clamp_io.telegram import pack
     rows = [pack(t) for t in out.measurements]
-    if lockstep and not any(t.seq == out.tick for t in out.measurements):
+    if not any(t.seq == out.tick for t in out.measurements):
         rows.append(pack(lost_marker(out.tick)))
     return rows
 
