@@ -241,13 +241,14 @@ def test_dead_plant_stops_the_measurements_after_the_max_age_then_the_analog_wat
     last_arrival = 40
     outs = {}
     for k in range(60):
-        arrival = min(k, last_arrival)           # the plant's samples stop arriving after tick 40
+        arrival = min(k, last_arrival)           # the plant's samples stop at Y_40
         outs[k] = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None,
                              analog_tick=arrival)
     assert all(outs[k].measurement is not None for k in range(43))          # age 0..2: measured
     assert all(outs[k].measurement is None for k in range(43, 60))          # older: no telegram
     assert rack.counters['analog_missing'] == 17
     trips = [k for k, o in outs.items() if 'analog_watchdog_trip' in o.events]
+    # the last new sample at tick 40, then 5 executed periods without one
     assert trips == [45] and all(outs[k].valve_v == 0.0 for k in range(45, 60))
 
 
@@ -265,3 +266,16 @@ def test_a_rack_held_up_itself_keeps_measuring():
     for k in ticks:
         out = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None, analog_tick=k - 1)
         assert out.measurement is not None and not out.events, k
+
+
+def test_a_plant_slower_than_real_time_falls_behind_and_trips_the_analog_watchdog():
+    rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=0))
+    y = analog_vector(1.0, 10e5, 20e5)
+    trips, measured = [], []
+    for k in range(60):
+        j = k if k < 30 else 30 + (k - 30) * 2 // 3        # from tick 30 it takes 1.5 periods per step
+        out = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None, analog_tick=j)
+        trips += [k] if 'analog_watchdog_trip' in out.events else []
+        measured += [k] if out.measurement is not None else []
+    assert measured[:31] == list(range(31)) and 59 not in measured
+    assert len(trips) == 1 and 30 < trips[0] <= 55

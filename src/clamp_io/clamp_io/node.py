@@ -14,8 +14,8 @@ Modes:
   /io/measurement every telegram delivered in the tick; a tick whose M_k was not delivered (lost or delayed
   by fault injection, or - real time - no fresh analog sample for analog_max_age_periods executed periods)
   ends with a lost marker [k, k, NaN...] (clamp_io.rack.measurement_rows), so the reference and the
-  controller never wait for it and their watchdogs count such ticks. Real time: the newest analog sample's
-  arrival feeds the rack's analog watchdog (dead plant).
+  controller never wait for it and their watchdogs count such ticks. Real time: the tick of the newest analog
+  sample feeds the rack's analog watchdog (a dead plant, or one slower than real time).
 """
 from __future__ import annotations
 
@@ -62,7 +62,6 @@ class IoRackNode(Node):
         self._malformed = 0
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
         self._last_k = -1
-        self._analog_rx_k = -1
 
         def pub(t):
             return endpoints.array_publisher(self, t)
@@ -94,9 +93,6 @@ class IoRackNode(Node):
             self._malformed += 1
             return
         self._analog = (int(data[_TICK]), data[_TICK + 1:])
-        if not self._lockstep:   # the analog watchdog ages a sample by the rack tick it arrived in
-            # the first rack tick that sees it (the rack samples at t_k + TIMER_PHASE_S)
-            self._analog_rx_k = (time.time_ns() - self._t0_ns - round(TIMER_PHASE_S * 1e9)) // self._period_ns + 1
         if self._lockstep:
             self._analog_by_tick[self._analog[0]] = self._analog[1]
             self._try_lockstep()
@@ -185,11 +181,12 @@ class IoRackNode(Node):
             self._pub_timing.publish(row)
 
     def _analog_age_tick(self, k: int, analog) -> int | None:
-        """Real time: the rack tick the analog sample arrived in, once the plant is stepping (its samples
-        answer valve telegrams, tick >= 1; before, it repeats y(t_0) on a slow timer); else None (fresh)."""
+        """Real time: the tick j of the analog sample (Y_j = y(t_j); the rack ages it by k - j), once the plant
+        is stepping (its samples answer valve telegrams, tick >= 1; before, it repeats y(t_0) on a slow
+        timer); else None (taken as of tick k)."""
         if self._lockstep or analog is None or self._analog is None or self._analog[0] < 1:
             return None
-        return min(k, max(0, self._analog_rx_k))
+        return self._analog[0]
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(String(data=json.dumps(

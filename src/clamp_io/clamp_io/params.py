@@ -31,8 +31,9 @@ RACK_PARAMS = (
           'plant (dead plant / wiring) after which the valve is latched to 0 V until reset (0 = off; armed after '
           '10 fresh ticks)', 0, 100000),
     Param('analog_max_age_periods', int, 0, 'period', 'real time: after more than this many executed periods '
-          'without a fresh analog sample no measurement is sent (the tick counts as analog_missing): a dead plant '
-          'stops the measurement telegrams, so the controller\'s own watchdog sees them stop', 0, 100000),
+          'without a new analog sample (or with one more than analog_watchdog_periods behind the tick) no '
+          'measurement is sent, the tick counts as analog_missing: a dead or too slow plant stops the '
+          'measurement telegrams, so the controller\'s own watchdog sees them stop', 0, 100000),
     Param('nan_policy', str, 'hold', '-', 'valve output after a rejected (non-finite / out-of-range) command: '
           'hold the previous value or go to 0 V (safe)', choices=NAN_POLICIES),
     Param('start_time_ns', int, 0, 'ns', 'real time: wall-clock epoch (time.time_ns) of tick 0 shared by the '

@@ -211,10 +211,9 @@ class IoRack:
              analog_tick: int | None = None) -> RackOutput:
         """Tick k: ``analog`` = Y_k values in the order ANALOG_VALUES (or None), ``command`` = U_{k-1}
         (one telegram, the telegrams received since the last tick, or None); ``analog_tick``: the tick
-        the analog sample arrived in (real time: it may be older than k; None = k); the analog
-        watchdog trips after analog_watchdog_periods executed periods without a fresh sample, and after
-        analog_max_age_periods of them no measurement telegram goes out (the receivers see the telegrams stop,
-        as from a dead I/O channel; executed periods, so a rack that was itself held up does not stop them)."""
+        the analog sample is of (real time: Y_j = y(t_j) may be older than k; None = k). After more than
+        analog_max_age_periods executed periods without a new sample no measurement telegram goes out (the
+        receivers see the telegrams stop, as from a dead I/O channel); see _analog_watchdog."""
         if isinstance(k, bool) or int(k) != k or k < 0:
             raise RackConfigError(f'tick k must be an integer >= 0, got {k!r}')
         k = int(k)
@@ -223,9 +222,8 @@ class IoRack:
         self._last_k = k
         events: list[str] = []
         self._command_path(k, command, events)
-        self._analog_watchdog(k, analog, analog_tick, events)
-        if analog_tick is not None and self._periods_without_analog > self.config.analog_max_age_periods:
-            analog = None    # no fresh sample for that many executed periods: no telegram (analog_missing)
+        if not self._analog_watchdog(k, analog, analog_tick, events):
+            analog = None    # no sample young enough to measure with: no telegram (counted analog_missing)
         delivered = self._measurement_path(k, analog)
         valve_v, differential_on = self._valve_v, self._differential_on
         stuck = self.config.fault_valve_stuck_start_tick
@@ -236,24 +234,33 @@ class IoRack:
         return RackOutput(k, delivered[-1] if delivered else None, valve_v, differential_on,
                           self._faulted, tuple(events), tuple(delivered))
 
-    def _analog_watchdog(self, k: int, analog, analog_tick: int | None, events: list[str]) -> None:
-        """Latch the safe state when the newest analog sample is watchdog_periods old (dead plant)."""
+    def _analog_watchdog(self, k: int, analog, analog_tick: int | None, events: list[str]) -> bool:
+        """Whether the analog sample can be measured at tick k, and the analog watchdog. A period is fresh when a
+        new sample came in since the last executed one (its tick j advanced; real time, None = taken at k) and
+        j is at most analog_watchdog_periods behind k. Measured while at most analog_max_age_periods executed
+        periods in a row were not fresh; analog_watchdog_periods of them latch the safe state: a dead plant
+        (its samples stop) or one slower than real time (they fall behind). Periods the rack itself skipped
+        do not count, and the plant catches up on them."""
         previous = self._last_analog_k
         if analog is not None:
             tick = k if analog_tick is None else int(analog_tick)
             self._last_analog_k = tick if self._last_analog_k is None else max(self._last_analog_k, tick)
-        fresh = self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
+        max_lag = self.config.analog_watchdog_periods or k + 1
+        fresh = (self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
+                 and k - self._last_analog_k <= max_lag)
         self._analog_fresh_run = self._analog_fresh_run + 1 if fresh else 0
         self._periods_without_analog = 0 if fresh else self._periods_without_analog + 1
         if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
             self._analog_armed = True
+        measurable = analog is not None and self._periods_without_analog <= self.config.analog_max_age_periods
         if not self._analog_armed or self._faulted or self.config.analog_watchdog_periods == 0:
-            return
+            return measurable
         if self._periods_without_analog >= self.config.analog_watchdog_periods:   # rack periods, as above
             self._faulted = True
             self._count['watchdog_trips'] += 1
             events.append('analog_watchdog_trip')
             self._valve_v, self._differential_on = 0.0, False
+        return measurable
 
     def _command_path(self, k: int, command, events: list[str]) -> None:
         for telegram in sent_telegrams(command):
