@@ -90,6 +90,17 @@ def case_obstacle():
             'final_speed_mps': round(float(abs(tr.v_mps[-1])), 4)}
 
 
+def case_valve_stuck(actuator, stuck_v=0.0):
+    r, s, tr = run('closing', actuator=actuator, max_duration_s=4.0,
+                   io_rack=dict(fault_valve_stuck_start_tick=700, fault_valve_stuck_v=stuck_v))
+    valve = np.array([p[2] for _, p in r.recording.rows['/io/valve']])
+    return {'stuck_from_tick': 700, 'stuck_v': stuck_v, 'rack_events': [e['event'] for e in events(r, 'valve_stuck')],
+            'valve_after_700_v': sorted(set(float(v) for v in valve[700:])),
+            'controller_events': sorted({e['event'] for e in events(r) if e['source'] == 'controller'}),
+            'speed_at_700_mps': round(float(tr.v_mps[700]), 3), 'stop_q_m': round(float(tr.q_m[-1]), 4),
+            'violations': [v['kind'] for v in s['limit_violations']], 'plant_failure': r.failure}
+
+
 def dead_controller(kill_tick, actuator):
     opts = RunOptions(actuator=actuator)
     values = node_values('closing', opts, die_kiss_position(node_values('closing', opts)['plant']))
@@ -202,6 +213,8 @@ def main(argv=None):
         'position sensor frozen 200 ms at 1.25 m/s, thesis actuator': case_frozen(200, 'thesis'),
         'position sensor frozen 50 ms at 1.25 m/s, hydraulic actuator': case_frozen(50, 'hydraulic'),
         'obstacle in the mold': case_obstacle(),
+        'valve stuck at 0 V from 0.7 s, thesis actuator': case_valve_stuck('thesis'),
+        'valve stuck at 0 V from 0.7 s, hydraulic actuator': case_valve_stuck('hydraulic'),
         'controller dead at 0.5 s, thesis actuator': dead_controller(500, 'thesis'),
         'controller dead at 0.5 s, hydraulic actuator': dead_controller(500, 'hydraulic'),
         'controller dead at 1.0 s, thesis actuator': dead_controller(1000, 'thesis'),

@@ -82,6 +82,31 @@ def realtime_kill(tmp: Path, node: str, linger_s: float) -> dict:
     return row
 
 
+def node_sigint_lockstep(tmp: Path) -> dict:
+    bag = tmp / 'controller_sigint'
+    code, _, err = clamp('launch', 'closing', '--mode', 'lockstep', '--kill', 'controller:1.0:SIGINT', '--bag', bag,
+                         '--json')
+    data = bags.read_bag(bag)
+    clock = [int(s) // 1_000_000 for s in data['/clock'][0]]
+    return {'exit': code, 'names_controller': 'node controller' in err, 'message': err.strip().splitlines()[-1][:120],
+            'clock_ticks_recorded': len(clock), 'contiguous': clock == list(range(len(clock))),
+            'last_command_tick': _ticks(data, '/controller/command', 1)[-1]}
+
+
+def plant_slow_realtime(tmp: Path) -> dict:
+    bag = tmp / 'plant_slow'
+    params = tmp / 'slow.yaml'
+    params.write_text('plant:\n  ros__parameters:\n    fault_step_sleep_s: 0.0015\n')
+    code, out, err = clamp('launch', 'closing', '--mode', 'realtime', '--params', params, '--bag', bag, '--json')
+    s = json.loads(out) if out else {}
+    trips = [[f['source'], f['event'], f['tick']] for f in s.get('faults', []) if 'trip' in f['event']]
+    data = bags.read_bag(bag)
+    q = [m.position[0] for m in data['/plant/state'][1]]
+    return {'plant_sleep_per_step_s': 0.0015, 'exit': code, 'trips': trips, 'plant_failure': s.get('failure'),
+            'violations': [v['kind'] for v in s.get('limit_violations', [])],
+            'q_start_end_m': [round(q[0], 4), round(q[-1], 4)] if q else None}
+
+
 def _start_lockstep_cycle(bag: Path):
     proc = subprocess.Popen([*CLAMP, 'launch', 'cycle', '--mode', 'lockstep', '--bag', str(bag), '--json'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -167,6 +192,9 @@ def graph_rows() -> dict:
         for name, fn in (('plant killed at 1.0 s, lockstep', lambda: plant_killed_lockstep(tmp)),
                          ('plant killed at 1.0 s, real time', lambda: realtime_kill(tmp, 'plant', 0.1)),
                          ('controller killed at 1.0 s, real time', lambda: realtime_kill(tmp, 'controller', 2.0)),
+                         ('controller stopped by SIGINT at 1.0 s, lockstep', lambda: node_sigint_lockstep(tmp)),
+                         ('plant slower than real time (sleeps 1.5 ms a step), real time',
+                          lambda: plant_slow_realtime(tmp)),
                          ('SIGINT to the harness mid-run (lockstep cycle)', lambda: sigint_harness(tmp)),
                          ('SIGKILL of the recorder, then clamp reindex', lambda: sigkill_recorder(tmp)),
                          ('malformed measurement CSV (10 kinds, clamp import)', lambda: malformed_csv(tmp)),

@@ -230,3 +230,26 @@ def test_sigkill_of_recorder_reindex_recovers_to_last_complete_chunk(tmp_path):
                          ('/reference/setpoint', 1)):
         ticks = [k for k in _ticks(data, topic, index) if k <= horizon]
         assert ticks == list(range(horizon + 1)), topic
+
+
+def test_lockstep_controller_stopped_by_sigint_exit_1_names_it_bag_complete(tmp_path):
+    bag = tmp_path / 'bag'
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'lockstep', '--kill', 'controller:1.0:SIGINT',
+                               '--bag', bag, '--json', timeout=120)
+    assert code == 1 and 'node controller' in err and out == ''
+    data = bags.read_bag(bag)
+    clock = [int(s) // 1_000_000 for s in data['/clock'][0]]
+    assert clock == list(range(len(clock))) and clock[-1] >= 1000
+    assert _ticks(data, '/controller/command')[-1] >= 999
+
+
+def test_realtime_plant_slower_than_real_time_trips_a_watchdog_never_a_violation(tmp_path):
+    params = tmp_path / 'slow.yaml'
+    params.write_text('plant:\n  ros__parameters:\n    fault_step_sleep_s: 0.0015\n')
+    code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--params', params,
+                               '--bag', tmp_path / 'bag', '--json', '--max-duration', '3', timeout=120)
+    s = json.loads(out)
+    trips = [f for f in s['faults'] if 'watchdog_trip' in f['event']]
+    # its samples fall behind the rack's ticks: the measurements stop, a watchdog latches 0 V
+    assert trips and trips[0]['tick'] < 200
+    assert s['limit_violations'] == [] and s.get('failure') is None

@@ -164,3 +164,21 @@ def test_controller_watchdog_latches_after_five_lost_measurements():
     assert stepper.faulted
     stepper.reset_watchdog()
     assert not stepper.faulted
+
+
+@pytest.mark.parametrize('actuator', ['thesis', 'hydraulic'])
+def test_valve_stuck_at_zero_volts_during_fast_closing(actuator):
+    # the rack's output stage jams at 0 V from tick 700 (1.2 m/s): the plant sees 0 V whatever is commanded.
+    # Hydraulic: 0 V blocks the flow, the crosshead stops and the controller flags the implausible standstill.
+    # Thesis force source: 0 V is no force, it coasts through the mold-protection zone (reported violation,
+    # the safety chain has no means left) and comes to rest by friction before die-kiss.
+    r, s, tr = run('closing', actuator=actuator, max_duration_s=4.0,
+                   io_rack=dict(fault_valve_stuck_start_tick=700, fault_valve_stuck_v=0.0))
+    assert [e['tick'] for e in events(r, 'io_rack', 'valve_stuck')] == [700]
+    valve = column(r.recording, '/io/valve', 2)
+    assert np.all(valve[700:] == 0.0) and finite(tr.q_m)
+    assert abs(tr.v_mps[-1]) < 0.01 and tr.clamp_force_n.max() == 0.0
+    if actuator == 'hydraulic':
+        assert events(r, 'controller', 'sensor_fault') and s['limit_violations'] == [] and tr.q_m[-1] > 0.8
+    else:
+        assert [v['kind'] for v in s['limit_violations']] == ['mold_protection'] and tr.q_m[-1] > 0.2
