@@ -8,6 +8,7 @@ tick 0, goes out on /clock 0 (lockstep) or on a 10 ms timer until the first valv
 from __future__ import annotations
 
 import json
+import math
 import time
 
 from rclpy.node import Node
@@ -52,6 +53,7 @@ class PlantNode(Node):
         self._failed = False
         self._timer = StepTimer(NODE_NAME)
         self._log = endpoints.LoopLogger(self)
+        self._rejected_nonfinite = 0
 
         self._pub_analog = endpoints.array_publisher(self, topics.PLANT_ANALOG)
         self._pub_state = endpoints.publisher(self, JointState, topics.PLANT_STATE)   # serialized (clamp_io.cdr)
@@ -84,6 +86,14 @@ class PlantNode(Node):
 
     def _on_valve(self, data: list):
         if len(data) != len(topics.VALVE_FIELDS):
+            return
+        if not all(math.isfinite(v) for v in data):     # rejected and counted, never into the plant state:
+            self._rejected_nonfinite += 1               # the valve holds its value (zero-order hold)
+            k = int(data[_V_TICK]) if math.isfinite(data[_V_TICK]) else -1
+            self._pub_events.publish(String(data=json.dumps(
+                {'tick': k, 'source': NODE_NAME, 'event': 'valve_rejected_nonfinite',
+                 'detail': {'count': self._rejected_nonfinite}})))
+            self._log.warn(f'tick {k}: non-finite valve telegram rejected', key='nonfinite', every_s=1.0)
             return
         self._valves[int(data[_V_TICK])] = (data[_V_VALVE], data[_V_DIFF] > 0.5)
         self._advance()
