@@ -4,13 +4,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 
-@pytest.fixture
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
 def _capture(node):
     sent = {}
     for attr in ('_pub_measurement', '_pub_valve', '_pub_timing', '_pub_events', '_pub_counters'):

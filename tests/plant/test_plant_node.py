@@ -7,13 +7,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 
-@pytest.fixture
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
 def test_non_finite_valve_rejected_counted_state_untouched(ros):
     from rclpy.parameter import Parameter
 
