@@ -72,3 +72,33 @@ def test_loop_logger_throttles_per_key_on_the_clock_it_is_given(ros, capfd):
         assert '[WARN]' in err and '[INFO]' in err
     finally:
         node.destroy_node()
+
+
+def test_non_finite_analog_sample_rejected_counted_the_held_one_measured(ros):
+    import json
+    import math
+
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from clamp_io.node import IoRackNode
+    from clamp_io.telegram import unpack
+    node = IoRackNode(parameter_overrides=[Parameter('use_sim_time', value=True)])
+    try:
+        sent = _capture(node)
+        clock = Clock()
+        node._on_clock(clock)                                           # tick 0
+        node._on_analog([0.0, 1.25, 50e5, 10e5, math.nan])              # Y_0: pressures, no force: fine
+        clock.clock.nanosec = 1_000_000
+        node._on_clock(clock)                                           # tick 1
+        node._on_command([0.0, 0.0, 1.0, 0.0])
+        node._on_analog([1.0, math.nan, 50e5, 10e5, math.nan])          # NaN position: rejected
+        node._on_analog([1.0, 1.0, math.inf, 10e5, math.nan])           # inf pressure: rejected
+        assert node._analog_rejected == 2
+        events = [json.loads(m.data)['event'] for m in sent['_pub_events']]
+        assert events == ['analog_rejected_nonfinite'] * 2
+        rows = [unpack(r) for r in sent['_pub_measurement']]
+        assert [r.tick for r in rows] == [0, 1]                         # tick 1 ran with the held sample
+        assert rows[1].values[0] == rows[0].values[0] and all(map(math.isfinite, rows[1].values[:3]))
+    finally:
+        node.destroy_node()

@@ -32,7 +32,8 @@ from clamp_io import endpoints, topics
 from clamp_io.errors import IoError, TelegramError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
+from clamp_io.rack import (IoRack, RackConfig, analog_measurable, counter_row, counters_due, event_detail,
+                           measurement_rows)
 from clamp_io.telegram import pack, unpack
 from clamp_io.timing import StepTimer
 
@@ -60,6 +61,7 @@ class IoRackNode(Node):
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._log = endpoints.LoopLogger(self)
         self._malformed = 0
+        self._analog_rejected = 0
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
         self._last_k = -1
 
@@ -91,6 +93,13 @@ class IoRackNode(Node):
     def _store_analog(self, data: list):
         if len(data) != len(topics.ANALOG_FIELDS):
             self._malformed += 1
+            return
+        if not analog_measurable(data[_TICK + 1:]):     # NaN / inf: rejected and counted, the last sample holds
+            self._analog_rejected += 1
+            self._publish_event(self._last_k, 'analog_rejected_nonfinite', {'count': self._analog_rejected})
+            if self._lockstep and self._analog is not None:        # the tick goes on with the held sample
+                self._analog_by_tick[int(data[_TICK])] = self._analog[1]
+                self._try_lockstep()
             return
         self._analog = (int(data[_TICK]), data[_TICK + 1:])
         if self._lockstep:

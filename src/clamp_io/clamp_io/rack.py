@@ -355,6 +355,18 @@ class IoRack:
         return out
 
 
+def analog_measurable(values) -> bool:
+    """Whether an analog sample (ANALOG_VALUES order) can be measured: a finite position and either both
+    chamber pressures finite or both NaN with a finite cylinder force (the thesis actuator has no pressures).
+    The node rejects and counts any other sample, so a NaN or inf never reaches the ADC path."""
+    if len(values) != len(ANALOG_VALUES) or not math.isfinite(values[_I_POS]):
+        return False
+    p_a, p_b = values[_I_PA], values[_I_PB]
+    if math.isnan(p_a) and math.isnan(p_b):
+        return math.isfinite(values[_I_F])
+    return math.isfinite(p_a) and math.isfinite(p_b)
+
+
 def lost_marker(k: int) -> Telegram:
     """Lockstep marker 'M_k was not delivered in tick k' (seq k, tick k, every value NaN)."""
     return Telegram.trusted(k, k, (math.nan,) * (len(topics.MEASUREMENT_FIELDS) - 2))
