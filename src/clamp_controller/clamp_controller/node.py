@@ -10,7 +10,6 @@ messages to the pure stepper and publish its results.
 """
 from __future__ import annotations
 
-import json
 import time
 
 from rclpy.node import Node
@@ -83,9 +82,8 @@ class ControllerNode(Node):
         for k, data, cmd in results:
             self._pub_command.publish(data)
             for e in cmd.events:
-                self._pub_events.publish(String(data=json.dumps({
-                    'tick': e.tick, 'source': NODE_NAME, 'event': e.kind,
-                    'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})))
+                self._pub_events.publish(endpoints.event_message(
+                    e.tick, NODE_NAME, e.kind, {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}))
                 # logged at most once a second per kind: a burst of telegram losses must not stall the loop
                 self._log.warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})',
                                key=e.kind, every_s=1.0)

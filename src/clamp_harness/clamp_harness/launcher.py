@@ -290,24 +290,17 @@ def cpu_latency_request(wanted: bool = True, cpus=(LOOP_CPU,)) -> Iterator[bool]
                 pass
 
 
-def realtime_priority(node_name: str, base: int) -> int:
-    """SCHED_FIFO priority of a node in a real-time run (0: real time off): every node at `base`, the rack's
-    clock thread too. Equal FIFO priorities do not preempt each other, so on the shared loop CPU each
-    thread runs its bounded work per period in turn and none is starved while another is slowed; the
-    watchdogs count executed rack periods, so a slowed loop is late (reported) rather than tripped.
-    Measured on this VM (`benchmarks/realtime_runs.py --runs 10`, 2026-12-13): equal priorities 9 of 10
-    closings clean, late ticks 0.03-1.93 %; plant and rack clock 5 above the controller 6 of 8 (command and
-    analog watchdog trips: the lower one starved for 5 ms while the host slowed the CPU 2-10x); plant and
-    controller above the rack 5 of 10 (the rack's callbacks starved: analog watchdog)."""
-    del node_name        # one level for all; kept in the signature for a per-node plan
-    if base <= 0:
-        return 0
-    return base
-
-
 def set_realtime_priority(pid: int, priority: int) -> int:
     """SCHED_FIFO at `priority` for a real-time run (as ros2_control's RT loop; needs root or
-    CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on)."""
+    CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on).
+
+    Every node, the rack's clock thread and every harness thread run at the one level `rt_priority`: equal
+    FIFO priorities do not preempt each other, so on the shared loop CPU each thread runs its bounded work
+    per period in turn and none is starved while the host slows the CPU; the watchdogs count executed rack
+    periods, so a slowed loop is late (reported) rather than tripped. Measured on this VM
+    (`benchmarks/realtime_runs.py --runs 10`, 2026-12-13): one level 9 of 10 closings clean, then 10 of 10;
+    plant and rack clock 5 above the controller 6 of 8 (the lower one starved for 5 ms while the host
+    slowed the CPU 2-10x); plant and controller above the rack 5 of 10 (its callbacks starved)."""
     if priority <= 0:
         return 0
     try:
@@ -804,8 +797,7 @@ class GraphRun:
                 for spec in cfg.nodes:
                     self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
                                                       launch_dir / f'{spec.name}.log',
-                                                      rt_priority=0 if sim_time else
-                                                      realtime_priority(spec.name, cfg.rt_priority),
+                                                      rt_priority=0 if sim_time else cfg.rt_priority,
                                                       cpus=None if sim_time else realtime_cpus(spec.name)))
                 with _harness_environment(env):
                     context = rclpy.Context()

@@ -36,6 +36,14 @@ def subscription(node, msg_type, topic, callback):
     return create_subscription(node, msg_type, topic.name, callback, qos_profile(topic.qos))
 
 
+def event_message(tick: int, source: str, event: str, detail: dict):
+    """A /supervisor/events message (std_msgs/String): the JSON object of clamp_io.topics.EVENT_KEYS."""
+    import json
+
+    from std_msgs.msg import String
+    return String(data=json.dumps({'tick': tick, 'source': source, 'event': event, 'detail': detail}))
+
+
 class ArrayPublisher:
     """A std_msgs/Float64MultiArray publisher that takes the row (a sequence of floats) and sends it
     serialized (clamp_io.cdr): no Python message object per tick."""

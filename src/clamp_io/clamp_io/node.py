@@ -19,7 +19,6 @@ Modes:
 """
 from __future__ import annotations
 
-import json
 import sys
 import threading
 import time
@@ -198,8 +197,7 @@ class IoRackNode(Node):
         return self._analog[0]
 
     def _publish_event(self, k: int, event: str, detail: dict):
-        self._pub_events.publish(String(data=json.dumps(
-            {'tick': k, 'source': NODE_NAME, 'event': event, 'detail': detail})))
+        self._pub_events.publish(endpoints.event_message(k, NODE_NAME, event, detail))
         if event != 'rack_error':
             self._log.warn(f'tick {k}: {event}', key=event, every_s=1.0)
 

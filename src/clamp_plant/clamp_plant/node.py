@@ -7,7 +7,6 @@ tick 0, goes out on /clock 0 (lockstep) or on a 10 ms timer until the first valv
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 
@@ -90,9 +89,8 @@ class PlantNode(Node):
         if not all(math.isfinite(v) for v in data):     # rejected and counted, never into the plant state:
             self._rejected_nonfinite += 1               # the valve holds its value (zero-order hold)
             k = int(data[_V_TICK]) if math.isfinite(data[_V_TICK]) else -1
-            self._pub_events.publish(String(data=json.dumps(
-                {'tick': k, 'source': NODE_NAME, 'event': 'valve_rejected_nonfinite',
-                 'detail': {'count': self._rejected_nonfinite}})))
+            self._pub_events.publish(endpoints.event_message(
+                k, NODE_NAME, 'valve_rejected_nonfinite', {'count': self._rejected_nonfinite}))
             self._log.warn(f'tick {k}: non-finite valve telegram rejected', key='nonfinite', every_s=1.0)
             return
         self._valves[int(data[_V_TICK])] = (data[_V_VALVE], data[_V_DIFF] > 0.5)
@@ -127,8 +125,7 @@ class PlantNode(Node):
             o = self._plant.step(valve_v, differential_on)
         except PlantError as exc:
             self._failed = True
-            self._pub_events.publish(String(data=json.dumps(
-                {'tick': k, 'source': NODE_NAME, 'event': 'plant_error', 'detail': {'message': str(exc)}})))
+            self._pub_events.publish(endpoints.event_message(k, NODE_NAME, 'plant_error', {'message': str(exc)}))
             self._log.error(f'tick {k}: {exc}')
             raise
         self._last_k = k
