@@ -140,8 +140,8 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     data, events, kill_tick = _realtime_kill(tmp_path, 'controller', 2.0)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
-    # one latch: the command watchdog, or -- seen twice on 2026-12-13 -- the analog one, the plant's samples
-    # stopping with the controller's death (not explained; closing note); either holds the valve at 0 V
+    # one latch: the command watchdog, or the analog one (seen twice with the SHM transport: the plant's samples
+    # stopped with the controller's death, most likely the same SHM port fault); either holds the valve at 0 V
     assert len(trips) == 1 and trips[0]['event'] in ('watchdog_trip', 'analog_watchdog_trip')
     # the trip event names the tick the rack applied its last valid command at (the bag may miss the
     # controller's last telegrams: it was killed while sending them); 5 rack periods without a new one ->
@@ -152,10 +152,14 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     last_applied = trips[0].get('detail', {}).get('last_command_tick')   # None: only in the node's log
     assert last_applied is not None
     assert KILL_TICK <= kill_tick <= KILL_TICK + 20 and kill_tick - 2 <= last_applied <= kill_tick + 10
+    # the rack's executed ticks in between (it publishes /io/valve every one): a stall of the rack itself shows here
+    # (CI, 2026-12-13, SHM transport: none from 1004 to 2028, the trip at 2033; fixed by the graph's DDS profile)
+    executed = [k for k, _ in valve if last_applied < k <= trip]
+    why = f'trip {trips[0]} last command {last_applied}, rack ticks executed in between {executed[:20]}'
     if trips[0]['event'] == 'watchdog_trip':
-        assert 5 <= trip - last_applied <= 5 + 2
+        assert 5 <= trip - last_applied <= 5 + 2, why
     else:   # the analog latch (above) counts the plant's silence: at most as late as the command one
-        assert 0 < trip - last_applied <= 5 + 2
+        assert 0 < trip - last_applied <= 5 + 2, why
     assert all(v == 0.0 for k, v in valve if k >= trips[0]['tick'])
     stamps, states = data['/plant/state']
     q = np.array([m.position[0] for m in states])

@@ -114,3 +114,45 @@ def test_play_valve_into_plant_alone_reproduces_plant(tmp_path, quiet_log):
     ignore = [t for t in bags.bag_types(source) if t not in ('/io/valve', '/plant/analog')]
     result = bags.compare_bags(source, tmp_path / 'replayed', ignore_topics=ignore)
     assert result['identical'] is True, result
+
+
+def test_graph_environment_own_domain_and_loopback_udp_profile_without_shared_memory():
+    from clamp_harness.launcher import GRAPH_DDS_PROFILE, graph_environment
+    env = graph_environment(17, {'PATH': '/bin', 'ROS_LOCALHOST_ONLY': '1', 'ROS_STATIC_PEERS': 'x'})
+    assert env['ROS_DOMAIN_ID'] == '17' and env['PATH'] == '/bin'
+    assert 'ROS_LOCALHOST_ONLY' not in env and 'ROS_STATIC_PEERS' not in env
+    # rmw_fastrtps adds SHM under LOCALHOST; SYSTEM_DEFAULT leaves the transports to the profile
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(GRAPH_DDS_PROFILE)
+    import xml.etree.ElementTree as ET
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ET.parse(GRAPH_DDS_PROFILE).getroot()
+    transports = root.findall('p:transport_descriptors/p:transport_descriptor', ns)
+    assert [t.find('p:type', ns).text for t in transports] == ['UDPv4']
+    assert [a.text for a in transports[0].findall('p:interfaceWhiteList/p:address', ns)] == ['127.0.0.1']
+    participant = root.find('p:participant', ns)
+    assert participant.get('is_default_profile') == 'true'
+    assert participant.find('p:rtps/p:useBuiltinTransports', ns).text == 'false'
+    peers = participant.findall('p:rtps/p:builtin/p:initialPeersList/p:locator/p:udpv4/p:address', ns)
+    assert [a.text for a in peers] == ['127.0.0.1']
+
+
+def test_launched_nodes_map_no_shared_memory_segment(tmp_path, quiet_log):
+    """The profile is in force: a node process of a running graph has no Fast DDS SHM segment mapped (with
+    rmw's LOCALHOST transports each maps a dozen, /dev/shm/fastrtps_<hex>)."""
+    import re
+    from clamp_harness import launcher
+    seen = {}
+    original = launcher.GraphRun._wait_discovery
+
+    def probe(self, master, guard):
+        original(self, master, guard)
+        for proc in self.processes:
+            maps = open(f"/proc/{proc.popen.pid}/maps").read()
+            seen[proc.name] = len(re.findall(r'/dev/shm/fastrtps_[0-9a-f]{16}', maps))
+    launcher.GraphRun._wait_discovery = probe
+    try:
+        _run(tmp_path / "bag", quiet_log, max_ticks=50, stop_topic=None)
+    finally:
+        launcher.GraphRun._wait_discovery = original
+    assert len(seen) == 4 and all(n == 0 for n in seen.values()), seen

@@ -206,12 +206,19 @@ def reserved_domain_id(preferred: int | None = None) -> Iterator[int]:
     raise RunFailed('no free ROS_DOMAIN_ID in 1..100 (100 clamp runs in parallel?)')
 
 
+# Fast DDS profile of the graph's participants (nodes and harness): UDPv4 on loopback, discovery by unicast to
+# 127.0.0.1, no shared-memory transport (the file says why: a SIGKILLed peer stalled a survivor's writer 1 s on CI).
+# rmw_fastrtps adds SHM itself under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so the range is SYSTEM_DEFAULT
+# (rmw leaves the profile alone) and the profile confines discovery and traffic to the host.
+GRAPH_DDS_PROFILE = Path(__file__).with_name('data') / 'fastdds_graph.xml'
+
+
 def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ if base is None else base)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1')
-    # ROS_LOCALHOST_ONLY is deprecated in Jazzy (a warning per process) and superseded by the
-    # discovery range above; set it only for older distributions.
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='SYSTEM_DEFAULT',
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(GRAPH_DDS_PROFILE), PYTHONUNBUFFERED='1')
+    # ROS_LOCALHOST_ONLY is deprecated in Jazzy (a warning per process) and would make rmw add SHM again;
+    # static peers are the profile's.
     env.pop('ROS_LOCALHOST_ONLY', None)
     env.pop('ROS_STATIC_PEERS', None)
     return env
@@ -219,7 +226,8 @@ def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> 
 
 @contextmanager
 def _harness_environment(env: Mapping[str, str]) -> Iterator[None]:
-    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS')
+    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS',
+            'FASTRTPS_DEFAULT_PROFILES_FILE')
     saved = {k: os.environ.get(k) for k in keys}
     try:
         for key in keys:
