@@ -51,11 +51,6 @@ class Command:
     stopped: bool = False
 
 
-def _replace_gains(gains, **changes):
-    from dataclasses import replace
-    return replace(gains, **changes)
-
-
 def segment_for(phase: str, position_m: float, mold_protection_start_m: float) -> str:
     """Gain-schedule segment of a reference phase at a measured position."""
     if phase == 'opening':
@@ -97,6 +92,7 @@ class Controller:
         self._stop_entered = False
         self._last_differential_on = None
         self._gain_cache = {}
+        self._position_gains = {opening: params.position_gains(opening=opening) for opening in (False, True)}
         self.spec = spec
         if mass_model is None and callable(getattr(model, 'mass', None)):
             mass_model = model
@@ -167,7 +163,7 @@ class Controller:
         # velocity set point, with the position loop for the final positioning
         v_set = v_ref
         if has_target:
-            gains = p.position_gains(opening=(phase == 'opening'))
+            gains = self._position_gains[phase == 'opening']
             if not self.position_pid.enabled:
                 # continuous with the reference's final law v = -k (q - q_target): start with the
                 # P term acting and an empty integrator (a zero start would stall the last millimetres)
@@ -219,7 +215,7 @@ class Controller:
                 kp_key = (key, round(kp, 3))
                 scheduled = self._gain_cache.get(kp_key)
                 if scheduled is None:
-                    scheduled = self._gain_cache[kp_key] = _replace_gains(gains, kp=kp_key[1])
+                    scheduled = self._gain_cache[kp_key] = gains.with_kp(kp_key[1])
                 gains = scheduled
         pid.set_gains(gains)
         if (p.force_continuous_switch and pid.enabled and self._last_differential_on is not None

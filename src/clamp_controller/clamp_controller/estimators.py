@@ -70,8 +70,11 @@ class Stork:
         self._check_nyquist('velocity_cutoff_hz', velocity_cutoff_hz)
         self.position_lp = LowPass1(position_cutoff_hz, sample_time_s)
         self.velocity_lp = LowPass1(velocity_cutoff_hz, sample_time_s)
-        self._history = np.zeros(6)   # x_k, x_{k-1}, ..., x_{k-5} (filtered positions)
+        # x_k, x_{k-1}, ..., x_{k-5} (filtered positions): a list of floats, as numpy costs microseconds per
+        # operation on six scalars
+        self._history = [0.0] * 6
         self._position = 0.0
+        self._nine_t = 9.0 * self.sample_time_s
 
     def _check_nyquist(self, name: str, f_hz: float):
         f_hz = _positive(name, f_hz)
@@ -86,16 +89,16 @@ class Stork:
     def reset(self, position_m: float):
         self.position_lp.reset(position_m)
         self.velocity_lp.reset(0.0)
-        self._history[:] = position_m
         self._position = float(position_m)
+        self._history = [self._position] * 6
 
     def step(self, position_m: float) -> float:
         x = self.position_lp.step(float(position_m))
         self._position = x
         h = self._history
-        h[1:] = h[:-1].copy()
-        h[0] = x
-        v = ((h[0] - h[3]) + (h[1] - h[4]) + (h[2] - h[5])) / (9.0 * self.sample_time_s)   # eq. F.9 (9 T)
+        h.pop()
+        h.insert(0, x)
+        v = ((h[0] - h[3]) + (h[1] - h[4]) + (h[2] - h[5])) / self._nine_t   # eq. F.9 (9 T)
         return self.velocity_lp.step(v)
 
     def transfer_function(self, sample_time_s: float | None = None):

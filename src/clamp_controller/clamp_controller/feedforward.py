@@ -121,7 +121,12 @@ class Feedforward:
         return FeedforwardTerms(inertia, velocity, friction, static, force, valve)
 
     def valve_v(self, q_m: float, v_ref_mps: float, a_ref_mps2: float, differential_on: bool) -> float:
-        return self.terms(q_m, v_ref_mps, a_ref_mps2, differential_on).valve_v
+        """The valve command of :meth:`terms` (the same sums, without building the terms: the 1 kHz path)."""
+        if not self.lookup:
+            return self.terms(q_m, v_ref_mps, a_ref_mps2, differential_on).valve_v
+        force = (self._t_m_act(q_m) * a_ref_mps2 + self._t_c2(q_m) * v_ref_mps * v_ref_mps   # eq. 4.3
+                 + self._t_c1(q_m) * v_ref_mps + self._t_f0(q_m))
+        return VALVE_VOLTS_PER_Q_FORCE_SIGN * force / self.gain(differential_on)              # eq. 4.4
 
 
 class ClampLoadModel:

@@ -114,11 +114,13 @@ class ControllerStepper:
             events.append(Event(k, t_s, m.crosshead_position_m, 'measurement_lost', float(k - 1)))
         if not usable or (not exact and (m.tick != k - 1 or r.tick != k - 1)):
             self.stale_ticks += 1
-        good = [g for t, g in self._measurements.items()
-                if t <= k - 1 and math.isfinite(g.crosshead_position_m)]
-        if self._last_good is not None:
-            good.append(self._last_good)
-        m = self._last_good = max(good, key=lambda g: g.tick) if good else None
+        m = None              # the newest finite measurement of a tick <= k-1 or the last one used (first of equals)
+        for t, g in self._measurements.items():
+            if t <= k - 1 and math.isfinite(g.crosshead_position_m) and (m is None or g.tick > m.tick):
+                m = g
+        if self._last_good is not None and (m is None or self._last_good.tick > m.tick):
+            m = self._last_good
+        self._last_good = m
         self._stale_run = k if m is None else k - 1 - m.tick          # age of the measurement used
         if not self.faulted and self._stale_run >= self.watchdog_periods:
             self.faulted = True

@@ -66,6 +66,15 @@ class PidGains:
     def has_integral(self) -> bool:
         return math.isfinite(self.tau_i)
 
+    def with_kp(self, kp: float) -> 'PidGains':
+        """These gains with another proportional gain (the controller's mass-scheduled Kp, a new value
+        nearly every tick). Only kp is checked: every other field is copied from this already validated
+        instance, so __post_init__'s rules for them still hold without re-running it."""
+        _check(math.isfinite(kp) and kp >= 0.0, 'kp', kp, 'must be finite and >= 0')
+        gains = object.__new__(PidGains)
+        gains.__dict__.update(self.__dict__, kp=kp)
+        return gains
+
 
 def _check(ok: bool, name: str, value, rule: str):
     if not ok:

@@ -48,41 +48,44 @@ class ReferenceSample:
 _M = {n: i for i, n in enumerate(topics.MEASUREMENT_FIELDS)}
 _M_LEN = len(topics.MEASUREMENT_FIELDS)
 _R = {n: i for i, n in enumerate(topics.REFERENCE_FIELDS)}
+_M_SEQ, _M_TICK, _M_POS, _M_PA, _M_PB, _M_F = (_M[n] for n in ('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa',
+                                                               'cylinder_force_n'))
+_R_LEN = len(topics.REFERENCE_FIELDS)
+_R_SEQ, _R_TICK, _R_V, _R_A, _R_PHASE, _R_DIFF, _R_DONE, _R_TARGET = (
+    _R[n] for n in ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done', 'target_position_m'))
+# encode_command writes the command telegram in this layout directly (as clamp_plant.telemetry does)
+assert topics.COMMAND_FIELDS == ('seq', 'tick', 'valve_v', 'differential_on')
+assert COMMAND_DIAGNOSTIC_FIELDS == ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
 
 
 def decode_measurement(data: Sequence[float], area_a_m2: float, area_b_m2: float) -> Measurement:
     if len(data) < _M_LEN:
         f = topics.MEASUREMENT_FIELDS
         raise TelegramLayoutError(f'/io/measurement telegram has {len(data)} values, expected {len(f)} {f}')
-    p_a, p_b = data[_M['p_a_pa']], data[_M['p_b_pa']]
+    p_a, p_b = data[_M_PA], data[_M_PB]
     if math.isfinite(p_a) and math.isfinite(p_b):
         force = p_a * area_a_m2 - p_b * area_b_m2
     else:
-        force = data[_M['cylinder_force_n']]
-    return Measurement(int(data[_M['seq']]), int(data[_M['tick']]), float(data[_M['crosshead_position_m']]),
-                       float(force))
+        force = data[_M_F]
+    return Measurement(int(data[_M_SEQ]), int(data[_M_TICK]), float(data[_M_POS]), float(force))
 
 
 def decode_reference(data: Sequence[float]) -> ReferenceSample:
-    f = topics.REFERENCE_FIELDS
-    if len(data) < len(f):
+    if len(data) < _R_LEN:
+        f = topics.REFERENCE_FIELDS
         raise TelegramLayoutError(f'/reference/setpoint telegram has {len(data)} values, expected {len(f)} {f}')
-    code = data[_R['phase_code']]
     try:
-        phase = topics.phase_name(code)
+        phase = topics.phase_name(data[_R_PHASE])
     except ValueError as exc:
         raise TelegramLayoutError(f'/reference/setpoint: {exc}') from None
-    value = float(data[_R['target_position_m']])
+    value = float(data[_R_TARGET])
     target = value if math.isfinite(value) else None
-    return ReferenceSample(int(data[_R['seq']]), int(data[_R['tick']]), float(data[_R['v_ref_mps']]),
-                           float(data[_R['a_ref_mps2']]), phase, bool(data[_R['differential_on']]),
-                           bool(data[_R['done']]), target)
+    return ReferenceSample(int(data[_R_SEQ]), int(data[_R_TICK]), float(data[_R_V]), float(data[_R_A]), phase,
+                           bool(data[_R_DIFF]), bool(data[_R_DONE]), target)
 
 
 def encode_command(tick: int, command) -> list[float]:
     """U_k: COMMAND_FIELDS (seq = tick) followed by COMMAND_DIAGNOSTIC_FIELDS."""
-    base = {'seq': float(tick), 'tick': float(tick), 'valve_v': float(command.valve_v),
-            'differential_on': 1.0 if command.differential_on else 0.0}
-    diag = {'v_est_mps': command.v_est_mps, 'u_pid_v': command.u_pid_v, 'u_ff_v': command.u_ff_v,
-            'v_set_mps': command.v_set_mps, 'stopped': 1.0 if command.stopped else 0.0}
-    return [base[n] for n in topics.COMMAND_FIELDS] + [float(diag[n]) for n in COMMAND_DIAGNOSTIC_FIELDS]
+    return [float(tick), float(tick), float(command.valve_v), 1.0 if command.differential_on else 0.0,
+            float(command.v_est_mps), float(command.u_pid_v), float(command.u_ff_v), float(command.v_set_mps),
+            1.0 if command.stopped else 0.0]

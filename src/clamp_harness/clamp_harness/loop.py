@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_interval, event_detail, measurement_rows
 from clamp_io.telegram import pack, unpack
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
@@ -27,6 +27,11 @@ PERIOD_NS = 1_000_000
 _N_CMD = len(topics.COMMAND_FIELDS) - 2
 _DONE = topics.REFERENCE_FIELDS.index('done')
 SETTLE_TICKS_AFTER_DONE = 0     # stop at the tick the reference reports done (as the launcher)
+# the recorded topics (names looked up once, not per tick)
+_CLOCK, _ANALOG, _COUNTERS, _MEASUREMENT, _VALVE, _STATE, _FORCES, _SETPOINT, _COMMAND, _EVENTS = (
+    t.name for t in (topics.CLOCK_TOPIC, topics.PLANT_ANALOG, topics.IO_COUNTERS, topics.IO_MEASUREMENT,
+                     topics.IO_VALVE, topics.PLANT_STATE, topics.PLANT_FORCES, topics.REFERENCE_SETPOINT,
+                     topics.CONTROLLER_COMMAND, topics.SUPERVISOR_EVENTS))
 
 
 @dataclass
@@ -65,6 +70,7 @@ class InProcessGraph:
         self.period_s = self.plant.dt_s
         self.commands = []          # command telegrams on their way to the rack
         self.k = 0
+        self._counters_interval = counters_interval(self.rack.config.sample_rate_hz)   # rack.counters_due
 
     def tick(self, rec: Recording | None = None):
         """One tick k; returns (measurement rows, setpoint rows, command results). The measurement rows are
@@ -72,46 +78,58 @@ class InProcessGraph:
         then a lost marker when M_k was not delivered)."""
         k = self.k
         stamp = k * PERIOD_NS
-        y_row = analog_row(k, self.plant.output)
-        cmds = [c for c in self.commands if c.tick <= k - 1]
-        self.commands = [c for c in self.commands if c.tick > k - 1]
+        plant, reference, controller = self.plant, self.reference, self.controller
+        y_row = analog_row(k, plant.output)
+        cmds = self.commands
+        if any(c.tick > k - 1 for c in cmds):            # a U_k already in waits for k+1 (as the rack node)
+            self.commands = [c for c in cmds if c.tick > k - 1]
+            cmds = [c for c in cmds if c.tick <= k - 1]
+        else:
+            self.commands = []
         out = self.rack.step(k, y_row[1:], cmds)
         m_rows = measurement_rows(out)
         v_row = pack(out.valve_telegram)
-        o = self.plant.step(out.valve_v, out.differential_on)
-        setpoints = self.reference.on_clock(k * self.period_s)
-        commands = self.controller.on_clock(k)
+        o = plant.step(out.valve_v, out.differential_on)
+        setpoints = reference.on_clock(k * self.period_s)
+        commands = controller.on_clock(k)
         # deliveries for tick k+1 (the ROS nodes' subscriptions)
         for m_row in m_rows:
-            setpoints += self.reference.on_measurement(m_row)
-            commands += self.controller.on_measurement(m_row)
+            setpoints += reference.on_measurement(m_row)
+            commands += controller.on_measurement(m_row)
         for sp in setpoints:
-            commands += self.controller.on_reference(sp)
+            commands += controller.on_reference(sp)
+        in_flight = self.commands
         for _, data, _ in commands:
-            self.commands.append(unpack(data, n_values=_N_CMD))
-        if rec is not None:
-            rec.add(topics.CLOCK_TOPIC.name, stamp, [float(k)])
+            in_flight.append(unpack(data, n_values=_N_CMD))
+        if rec is not None:                              # Recording.add, on the topic lists directly
+            rows = rec.rows
+            rows[_CLOCK].append((stamp, [float(k)]))
+            analog = rows[_ANALOG]
             if k == 0:                                   # the plant node publishes y(t_0) on /clock 0 ...
-                rec.add(topics.PLANT_ANALOG.name, stamp, y_row)
-            rec.add(topics.PLANT_ANALOG.name, stamp + PERIOD_NS, analog_row(k + 1, o))   # ... and y(t_{k+1}) after each step
-            if counters_due(k, self.rack.config.sample_rate_hz):
-                rec.add(topics.IO_COUNTERS.name, stamp, counter_row(self.rack, k))
+                analog.append((stamp, y_row))
+            analog.append((stamp + PERIOD_NS, analog_row(k + 1, o)))   # ... and y(t_{k+1}) after each step
+            if k % self._counters_interval == 0:         # rack.counters_due
+                rows[_COUNTERS].append((stamp, counter_row(self.rack, k)))
+            measurements = rows[_MEASUREMENT]
             for m_row in m_rows:
-                rec.add(topics.IO_MEASUREMENT.name, stamp, m_row)
-            rec.add(topics.IO_VALVE.name, stamp, v_row)
-            rec.add(topics.PLANT_STATE.name, stamp + PERIOD_NS, joint_state(o))
-            rec.add(topics.PLANT_FORCES.name, stamp, forces_row(k, o))
-            for sp in setpoints:
-                rec.add(topics.REFERENCE_SETPOINT.name, int(sp[1]) * PERIOD_NS, sp)
+                measurements.append((stamp, m_row))
+            rows[_VALVE].append((stamp, v_row))
+            rows[_STATE].append((stamp + PERIOD_NS, joint_state(o)))
+            rows[_FORCES].append((stamp, forces_row(k, o)))
+            if setpoints:
+                recorded = rows[_SETPOINT]
+                for sp in setpoints:
+                    recorded.append((int(sp[1]) * PERIOD_NS, sp))
+            recorded = rows[_COMMAND] if commands else None
             for kk, data, cmd in commands:
-                rec.add(topics.CONTROLLER_COMMAND.name, kk * PERIOD_NS, data)
+                recorded.append((kk * PERIOD_NS, data))
                 for e in cmd.events:
-                    rec.add(topics.SUPERVISOR_EVENTS.name, kk * PERIOD_NS,
-                            {'tick': e.tick, 'source': 'controller', 'event': e.kind,
-                             'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})
+                    rows[_EVENTS].append((kk * PERIOD_NS,
+                                          {'tick': e.tick, 'source': 'controller', 'event': e.kind,
+                                           'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}}))
             for ev in out.events:
-                rec.add(topics.SUPERVISOR_EVENTS.name, stamp,
-                        {'tick': k, 'source': 'io_rack', 'event': ev, 'detail': event_detail(self.rack, out)})
+                rows[_EVENTS].append((stamp, {'tick': k, 'source': 'io_rack', 'event': ev,
+                                              'detail': event_detail(self.rack, out)}))
         self.k += 1
         return m_rows, setpoints, commands
 

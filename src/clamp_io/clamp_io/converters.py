@@ -30,6 +30,8 @@ STANDARD_BITS = (12, 16, 20)   # the resolutions studied in thesis section 4 (Fi
 
 def check_finite(name: str, value) -> float:
     """Return ``float(value)``; raise NonFiniteValueError naming the signal if NaN/inf/not a number."""
+    if type(value) is float and math.isfinite(value):      # the 1 kHz path: already a finite float
+        return value
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -84,6 +86,16 @@ class _UniformQuantizer:
 
     def quantize(self, x):
         """Limit and quantize a finite value (or array) to the nearest level."""
+        if type(x) is float:
+            # the 1 kHz path: limit(), code() and value() of a float written out (the same operations)
+            if not math.isfinite(x):
+                raise NonFiniteValueError(self.name, x)
+            low, high, top = self.low, self.high, self.levels - 1
+            x = low if low > x else x                             # limiter: min(max(x, low), high)
+            x = high if high < x else x
+            c = math.floor((x - low) / self.lsb + 0.5)
+            c = 0 if 0 > c else c                                 # code clipped to [0, 2**bits - 1]
+            return low + (top if top < c else c) * self.lsb
         c = self.code(x)
         return self.value(c.astype(float)) if isinstance(c, np.ndarray) else float(self.value(c))
 

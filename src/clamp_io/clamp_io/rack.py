@@ -46,7 +46,7 @@ from clamp_io import params as rack_params
 from clamp_io import topics
 from clamp_io.converters import Adc, Dac, check_finite
 from clamp_io.errors import ParamError, RackConfigError
-from clamp_io.telegram import Arrival, SequenceMonitor, Telegram, TelegramLink, sent_telegrams
+from clamp_io.telegram import Arrival, SequenceMonitor, Telegram, TelegramLink, pack, sent_telegrams
 
 # A command telegram is a Telegram whose values start with (valve_v, differential_on), topics.COMMAND_FIELDS.
 CommandTelegram = Telegram
@@ -60,6 +60,7 @@ _I_F = topics.ANALOG_FIELDS.index('cylinder_force_n') - 1
 ANALOG_VALUES = topics.ANALOG_FIELDS[1:]   # what step() takes as `analog` (no tick)
 
 WATCHDOG_ARM_COMMANDS = 10     # consecutive valid commands that arm the watchdog
+_LOST_VALUES = (math.nan,) * (len(topics.MEASUREMENT_FIELDS) - 2)   # the values of a lost marker
 COUNTER_NAMES = tuple(f for f in topics.RACK_COUNTER_FIELDS if f not in ('tick', 'faulted'))
 
 
@@ -157,6 +158,9 @@ class IoRack:
                                              meas_rng)
         # sensor noise: its own stream (seeded by fault_seed) so the fault-injection draws are unchanged
         self._noise_rng = np.random.default_rng((c.fault_seed, 0x6E6F697365)) if c.position_noise_m > 0.0 else None
+        # whether _sensor_position has anything to inject (else the sensor passes the analog value through)
+        self._position_faults = (c.fault_position_freeze_start_tick >= 0 or c.fault_position_spike_tick >= 0
+                                 or self._noise_rng is not None)
         self.monitor = SequenceMonitor()
         self._count = dict.fromkeys(COUNTER_NAMES, 0)
         self._valve_v = 0.0
@@ -214,7 +218,7 @@ class IoRack:
         the analog sample is of (real time: Y_j = y(t_j) may be older than k; None = k). After more than
         analog_max_age_periods executed periods without a new sample no measurement telegram goes out (the
         receivers see the telegrams stop, as from a dead I/O channel); see _analog_watchdog."""
-        if isinstance(k, bool) or int(k) != k or k < 0:
+        if (type(k) is not int and (isinstance(k, bool) or int(k) != k)) or k < 0:
             raise RackConfigError(f'tick k must be an integer >= 0, got {k!r}')
         k = int(k)
         if self._last_k is not None and k <= self._last_k:
@@ -244,7 +248,8 @@ class IoRack:
         previous = self._last_analog_k
         if analog is not None:
             tick = k if analog_tick is None else int(analog_tick)
-            self._last_analog_k = tick if self._last_analog_k is None else max(self._last_analog_k, tick)
+            last = self._last_analog_k
+            self._last_analog_k = tick if last is None or tick > last else last     # the newest tick
         max_lag = self.config.analog_watchdog_periods or k + 1
         fresh = (self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
                  and k - self._last_analog_k <= max_lag)
@@ -324,7 +329,11 @@ class IoRack:
         a = analog if isinstance(analog, (list, tuple)) else np.asarray(analog, dtype=float).reshape(-1)
         if len(a) != len(ANALOG_VALUES):
             raise RackConfigError(f'analog must hold {len(ANALOG_VALUES)} values {ANALOG_VALUES}, got {len(a)}')
-        position_m = self._sensor_position(k, check_finite('crosshead_position_m', a[_I_POS]))
+        position_m = check_finite('crosshead_position_m', a[_I_POS])
+        if self._position_faults:
+            position_m = self._sensor_position(k, position_m)
+        else:
+            self._last_position_m = position_m
         p_a, p_b, force = a[_I_PA], a[_I_PB], a[_I_F]
         nan = float('nan')
         if math.isnan(p_a) and math.isnan(p_b):
@@ -369,7 +378,7 @@ def analog_measurable(values) -> bool:
 
 def lost_marker(k: int) -> Telegram:
     """Lockstep marker 'M_k was not delivered in tick k' (seq k, tick k, every value NaN)."""
-    return Telegram.trusted(k, k, (math.nan,) * (len(topics.MEASUREMENT_FIELDS) - 2))
+    return Telegram.trusted(k, k, _LOST_VALUES)
 
 
 def is_lost_marker(data) -> bool:
@@ -383,9 +392,11 @@ def measurement_rows(out: RackOutput) -> list[list[float]]:
     delayed, or no analog sample young enough to measure), so receivers never wait for it (lockstep) and,
     in real time, count the ticks without a usable measurement in the rack's periods (their watchdogs trip
     on a dead plant although the rack's clock goes on). One rule for node.py and the harness."""
-    from clamp_io.telegram import pack
-    rows = [pack(t) for t in out.measurements]
-    if not any(t.seq == out.tick for t in out.measurements):
+    delivered = out.measurements
+    if len(delivered) == 1 and delivered[0].seq == out.tick:     # the nominal tick: M_k itself, alone
+        return [pack(delivered[0])]
+    rows = [pack(t) for t in delivered]
+    if not any(t.seq == out.tick for t in delivered):
         rows.append(pack(lost_marker(out.tick)))
     return rows
 
@@ -405,9 +416,14 @@ def counter_row(rack: 'IoRack', k: int, malformed: int = 0) -> list[float]:
     return [row[f] for f in topics.RACK_COUNTER_FIELDS]
 
 
+def counters_interval(sample_rate_hz: float) -> int:
+    """Ticks between two /io/counters messages: sample_rate / counters-rate (100 ticks at 1 kHz)."""
+    return max(1, round(sample_rate_hz / topics.IO_COUNTERS.rate_hz))
+
+
 def counters_due(k: int, sample_rate_hz: float) -> bool:
-    """/io/counters goes out every sample_rate / counters-rate ticks (every 100 ticks at 1 kHz)."""
-    return k % max(1, round(sample_rate_hz / topics.IO_COUNTERS.rate_hz)) == 0
+    """/io/counters goes out every :func:`counters_interval` ticks, from tick 0."""
+    return k % counters_interval(sample_rate_hz) == 0
 
 
 def analog_vector(crosshead_position_m: float, p_a_pa: float = math.nan, p_b_pa: float = math.nan,

@@ -19,6 +19,10 @@ MAX_EXACT_INT = 2 ** 53   # every integer up to this is exact in float64
 
 
 def _check_index(name: str, value) -> int:
+    if type(value) is int and 0 <= value <= MAX_EXACT_INT:      # the common cases first (1 kHz path)
+        return value
+    if type(value) is float and value.is_integer() and 0.0 <= value <= MAX_EXACT_INT:
+        return int(value)
     if isinstance(value, bool):
         raise TelegramError(f'{name} must be an integer, got {value!r}')
     if isinstance(value, float):
@@ -46,7 +50,7 @@ class Telegram:
         object.__setattr__(self, 'seq', _check_index('seq', self.seq))
         object.__setattr__(self, 'tick', _check_index('tick', self.tick))
         try:
-            values = tuple(float(v) for v in self.values)
+            values = tuple(map(float, self.values))
         except (TypeError, ValueError) as exc:
             raise TelegramError(f'telegram values must be numbers: {exc}') from None
         object.__setattr__(self, 'values', values)
@@ -56,9 +60,7 @@ class Telegram:
         """A telegram built by this project's own code from already valid ints and a float tuple
         (skips the checks of __post_init__; the 1 kHz path)."""
         t = object.__new__(cls)
-        object.__setattr__(t, 'seq', seq)
-        object.__setattr__(t, 'tick', tick)
-        object.__setattr__(t, 'values', values)
+        t.__dict__.update(seq=seq, tick=tick, values=values)    # the frozen fields, set once
         return t
 
 

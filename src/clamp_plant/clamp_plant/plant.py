@@ -181,6 +181,8 @@ class Plant:
             x.extend(e.initial_state())
         self.x = x
         self._fast = (isinstance(m.actuator, ThesisActuator) and n_free(m) and self.substeps == 1)
+        self._acc = self._thesis_acceleration() if self._fast else None
+        self._h = self.dt_s / self.substeps
         self.last_valve_v = 0.0
         self.last_differential = False
         self.output = self._output((0.0, False))
@@ -204,7 +206,7 @@ class Plant:
         for e in self.model.command_effects:
             u_v = e.command(u_v, self.step_index, differential_on)
         u = (u_v, bool(differential_on))
-        h = self.dt_s / self.substeps
+        h = self._h                                      # dt_s / substeps
         x = self.x
         t = self.t_s
         model = self.model
@@ -247,18 +249,21 @@ class Plant:
         a = (-f_cyl + f_clamp * j - ffr - 0.5 * (g * tb.dmass_kg_per_m[i] + f * tb.dmass_kg_per_m[i + 1]) * v * v) / mass
         return mass, j, x_lsp, f_cyl, f_clamp, a, i, f
 
-    def _rk4_thesis(self, x, u, h):
-        """RK4 specialised to the thesis actuator without effects: the same equations as `plant_rhs`
-        (the force is constant over the held step), written on scalars for the 1 kHz path."""
+    def _thesis_acceleration(self):
+        """acc(q, v, f_cyl) -> (a, dx_lsp_int, dw_fric, dw_clamp): the right-hand side of `plant_rhs` for the
+        thesis actuator without effects (the same equations), on scalars with the tables and constants bound
+        once (built in the constructor, used by `_rk4_thesis` on the 1 kHz path). ``cells[i]`` holds the table
+        values at both ends of grid cell i, so one index gives all of them."""
         m = self.model
         tb = m.tables
         q0t, inv, nmax = tb.q0, tb.inv_dq, tb.n - 1
         mk, dmk, jk, xk = tb.mass_kg, tb.dmass_kg_per_m, tb.j, tb.x_lsp_m
+        cells = list(zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]))
         contact = m.contact.force
+        x_contact = m.contact.contact_position_m
         c_chd, c_lsp = m.c_chd, m.c_lsp
-        f_cyl, _ = m.actuator.force(0.0, 0.0, (), u[0], u[1])
 
-        def acc(q, v):
+        def acc(q, v, f_cyl):
             s = (q - q0t) * inv
             if not 0.0 <= s <= nmax:
                 raise StateError(f'crosshead position {q:.6g} m left the assembled range '
@@ -268,21 +273,30 @@ class Plant:
                 i = nmax - 1
             f = s - i
             g = 1.0 - f
-            j = g * jk[i] + f * jk[i + 1]
+            m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = cells[i]
+            j = g * j_i + f * j_i1
             v_lsp = j * v
-            fc = contact(g * xk[i] + f * xk[i + 1], v_lsp)
+            x_lsp = g * x_i + f * x_i1
+            # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
+            fc = contact(x_lsp, v_lsp) if x_contact - x_lsp > 0.0 else 0.0
             ffr = c_chd * v + c_lsp * j * v_lsp
-            a = (-f_cyl + fc * j - ffr - 0.5 * (g * dmk[i] + f * dmk[i + 1]) * v * v) / (g * mk[i] + f * mk[i + 1])
+            a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / (g * m_i + f * m_i1)
             return a, v_lsp, -ffr * v, fc * v_lsp
+        return acc
 
+    def _rk4_thesis(self, x, u, h):
+        """RK4 specialised to the thesis actuator without effects: the same equations as `plant_rhs`
+        (the force is constant over the held step), written on scalars for the 1 kHz path."""
+        acc = self._acc
+        f_cyl, _ = self.model.actuator.force(0.0, 0.0, (), u[0], u[1])
         q, v = x[0], x[1]
-        a1, l1, r1, c1 = acc(q, v)
+        a1, l1, r1, c1 = acc(q, v, f_cyl)
         q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-        a2, l2, r2, c2 = acc(q2, v2)
+        a2, l2, r2, c2 = acc(q2, v2, f_cyl)
         q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-        a3, l3, r3, c3 = acc(q3, v3)
+        a3, l3, r3, c3 = acc(q3, v3, f_cyl)
         q4, v4 = q + h * v3, v + h * a3
-        a4, l4, r4, c4 = acc(q4, v4)
+        a4, l4, r4, c4 = acc(q4, v4, f_cyl)
         h6 = h / 6.0
         out = [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
                x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),

@@ -14,6 +14,10 @@ import yaml
 
 from .errors import SpecError
 
+# yaml.safe_load's loader, in C when PyYAML is built with libyaml (the same documents, parsed ~10x faster:
+# every node and controller set-up loads the machine spec)
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
 BAR_PA = 1.0e5
 LPM_M3S = 1.0e-3 / 60.0
 
@@ -189,7 +193,7 @@ class MachineSpec:
         except OSError as exc:
             raise SpecError(f'machine spec: cannot read {path}: {exc.strerror}') from exc
         try:
-            tree = yaml.safe_load(text)
+            tree = yaml.load(text, Loader=_SAFE_LOADER)
         except yaml.YAMLError as exc:
             raise SpecError(f'machine spec {path}: malformed YAML: {exc}') from exc
         if not isinstance(tree, dict):

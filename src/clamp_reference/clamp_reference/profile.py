@@ -49,6 +49,8 @@ from .params import SCENARIOS
 PHASES = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening', 'done')
 
 _TIME_EPS_S = 1e-9   # tolerance when comparing elapsed times built from sums of 1 ms ticks
+# segment label once its time ramp has finished (ProfileGenerator._output)
+_AFTER_RAMP = {'acc': 'fast', 'dec1': 'mp', 'dec2': 'dk', 'clamp_acc': 'clamp', 'ease': 'release'}
 
 
 def phase_code(phase: str) -> int:
@@ -523,8 +525,7 @@ class ProfileGenerator:
                 self._segment = 'lock'
                 return v_lock, -p.k_lock * v_lock
         if self._ramp.finished(t_s):
-            self._segment = {'acc': 'fast', 'dec1': 'mp', 'dec2': 'dk', 'clamp_acc': 'clamp',
-                             'ease': 'release'}.get(seg, seg)
+            self._segment = _AFTER_RAMP.get(seg, seg)
         return v, a
 
     def step(self, t_s: float, measured_position_m: float, die_kiss_contact: bool | None = None) -> Reference:

@@ -24,6 +24,10 @@ SETPOINT_FIELDS = topics.REFERENCE_FIELDS if 'target_position_m' in topics.REFER
 
 _POSITION_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'crosshead_position_m')
 _SEQ_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'seq')
+_TRANSPORT_CODES = {name: float(code) for code, name in enumerate(topics.PHASE_NAMES)}
+# pack_setpoint writes the payload in this layout directly (as clamp_plant.telemetry does)
+assert SETPOINT_FIELDS == ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
+                           'target_position_m')
 
 
 def phases_agree_with_topic_table() -> bool:
@@ -40,11 +44,11 @@ def transport_phase_code(phase: str) -> int:
 
 def pack_setpoint(seq: int, tick: int, ref: Reference) -> list[float]:
     """R_k -> Float64MultiArray.data in :data:`SETPOINT_FIELDS` order."""
-    values = {'seq': float(seq), 'tick': float(tick), 'v_ref_mps': ref.v_ref_mps, 'a_ref_mps2': ref.a_ref_mps2,
-              'phase_code': float(transport_phase_code(ref.phase)), 'differential_on': 1.0 if ref.differential_on else 0.0,
-              'done': 1.0 if ref.done else 0.0,
-              'target_position_m': math.nan if ref.target_position_m is None else ref.target_position_m}
-    return [values[name] for name in SETPOINT_FIELDS]
+    code = _TRANSPORT_CODES.get(ref.phase)
+    return [float(seq), float(tick), ref.v_ref_mps, ref.a_ref_mps2,
+            float(transport_phase_code(ref.phase)) if code is None else code,
+            1.0 if ref.differential_on else 0.0, 1.0 if ref.done else 0.0,
+            math.nan if ref.target_position_m is None else ref.target_position_m]
 
 
 class ReferenceStepper:
@@ -85,7 +89,8 @@ class ReferenceStepper:
         q = float(data[_POSITION_INDEX])
         if math.isfinite(q):
             self._positions[seq] = q
-            self._newest_seq = max(self._newest_seq, seq)
+            if seq > self._newest_seq:
+                self._newest_seq = seq
         else:
             if not all(math.isnan(v) for v in data[2:]):
                 self.rejected_nonfinite += 1
@@ -124,7 +129,8 @@ class ReferenceStepper:
             out.append(pack_setpoint(k, k, ref))
             for s in [s for s in self._positions if s < k]:
                 del self._positions[s]
-            self._unusable = {s for s in self._unusable if s >= k}
+            if self._unusable:
+                self._unusable = {s for s in self._unusable if s >= k}
         return out
 
 
