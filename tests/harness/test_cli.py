@@ -79,3 +79,29 @@ def test_compare_export_reindex_print_one_json_object(tmp_path):
     proc = clamp('compare', tmp_path / 'a', tmp_path / 'missing')
     assert proc.returncode == 2
     assert 'missing' in _one_error_line(proc)
+
+
+def test_params_file_values_stand_unless_an_option_is_given(tmp_path):
+    """An option not given on the command line leaves the params file's value (it used to be overwritten by
+    the option's default: adc_bits 16 in the file ran with 12); an option given beats the file."""
+    from clamp_harness.scenarios import RunOptions, node_values, resolved_options
+    params = tmp_path / 'p.yaml'
+    params.write_text('io_rack:\n  ros__parameters:\n    adc_bits: 16\n'
+                      'plant:\n  ros__parameters:\n    mold_mass_kg: 5000.0\n    actuator: hydraulic\n')
+    v = node_values('closing', RunOptions(params_file=str(params)))
+    assert v['io_rack']['adc_bits'] == 16 and v['plant']['mold_mass_kg'] == 5000.0
+    assert v['plant']['actuator'] == 'hydraulic' and v['controller']['sensor_fault_brake_mps2'] == 0.0
+    assert v['controller']['ff_mold_mass_kg'] == 5000.0          # the feed-forward knows the file's mold
+    v = node_values('closing', RunOptions(params_file=str(params), adc_bits=12, mold_mass_kg=100.0))
+    assert v['io_rack']['adc_bits'] == 12 and v['plant']['mold_mass_kg'] == 100.0
+    assert v['controller']['ff_mold_mass_kg'] == 100.0
+    stock = node_values('closing', RunOptions())                  # nothing given: the tables' defaults
+    assert (stock['io_rack']['adc_bits'], stock['plant']['mold_mass_kg'], stock['plant']['actuator'],
+            stock['controller']['use_ff'], stock['controller']['estimator']) == (12, 0.0, 'thesis', True, 'stork')
+    assert resolved_options(RunOptions(params_file=str(params))).mold_mass_kg == 5000.0
+    # and through the command: the run's recorded configuration holds the file's resolution
+    proc = clamp('simulate', 'closing', '--params', params, '--bag', tmp_path / 'bag', '--json')
+    assert proc.returncode in (0, 1), proc.stderr
+    config = json.loads(bags.read_bag(tmp_path / 'bag', ['/run/config'])['/run/config'][1][0].data)
+    values = config['run']['values']
+    assert values['io_rack']['adc_bits'] == 16 and values['plant']['actuator'] == 'hydraulic'

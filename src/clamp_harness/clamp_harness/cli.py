@@ -55,15 +55,16 @@ def _positive(kind: type, name: str, allow_zero: bool = False) -> Callable[[str]
 
 def _run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('scenario', choices=SCENARIOS, help='closing, opening or cycle')
-    parser.add_argument('--mold-mass', type=_positive(float, '--mold-mass', True), default=0.0,
-                        metavar='KG', help='mold mass on the moving platen [kg]')
-    parser.add_argument('--clamp-percent', type=_positive(float, '--clamp-percent'), default=100.0,
-                        metavar='P', help='clamp force in percent of nominal')
-    parser.add_argument('--ff', dest='ff', action=argparse.BooleanOptionalAction, default=True,
-                        help='velocity feed-forward from the reduced model (default on)')
-    parser.add_argument('--adc-bits', type=_positive(int, '--adc-bits'), default=12, metavar='N')
-    parser.add_argument('--velocity-estimator', choices=ESTIMATORS, default='stork')
-    parser.add_argument('--svf-hz', type=_positive(float, '--svf-hz'), default=None, metavar='F')
+    # an option not given leaves the params file's value, else the parameter table's default (noted in brackets)
+    parser.add_argument('--mold-mass', type=_positive(float, '--mold-mass', True), default=None,
+                        metavar='KG', help='mold mass on the moving platen [kg] (0)')
+    parser.add_argument('--clamp-percent', type=_positive(float, '--clamp-percent'), default=None,
+                        metavar='P', help='clamp force in percent of nominal (100)')
+    parser.add_argument('--ff', dest='ff', action=argparse.BooleanOptionalAction, default=None,
+                        help='velocity feed-forward from the reduced model (on)')
+    parser.add_argument('--adc-bits', type=_positive(int, '--adc-bits'), default=None, metavar='N', help='(12)')
+    parser.add_argument('--velocity-estimator', choices=ESTIMATORS, default=None, help='(stork)')
+    parser.add_argument('--svf-hz', type=_positive(float, '--svf-hz'), default=None, metavar='F', help='(50)')
     parser.add_argument('--params', type=Path, default=None, metavar='FILE.yaml',
                         help='ROS 2 parameter file (node: ros__parameters: {...})')
     parser.add_argument('--bag', type=Path, default=None, metavar='DIR',
@@ -293,6 +294,7 @@ def cmd_validate(args: argparse.Namespace) -> dict:
 def cmd_tune(args: argparse.Namespace) -> dict:
     tune = _load('clamp_harness.tune', 'the tuner (clamp_harness.tune)')
     opts = run_options(args)
+    opts = _load('clamp_harness.scenarios', 'the scenario table').resolved_options(opts)
     reference = {**tune.tuning_profile(opts.mold_mass_kg), **opts.overrides.get('reference', {})}
     opts.overrides = {**opts.overrides, 'reference': reference}
     return tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)

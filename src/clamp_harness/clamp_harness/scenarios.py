@@ -5,13 +5,13 @@ process (`loop.run_in_process`) and written as the ROS params YAML of the launch
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import yaml
 
 from clamp_controller.params import PARAMS as CONTROLLER_PARAMS
-from clamp_io.paramtable import load_yaml_params, validate_params
+from clamp_io.paramtable import load_yaml_params, table_by_name, validate_params
 from clamp_io.params import RACK_PARAMS
 from clamp_plant.params import PLANT_PARAMS
 from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS
@@ -31,26 +31,33 @@ class ScenarioError(HarnessError):
     """Unknown scenario or bad run option."""
 
 
+# run option -> the node parameter it sets (None in RunOptions: not given, the params file's value or the table's
+# default stands)
+OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('plant', 'clamp_percent'),
+                 'actuator': ('plant', 'actuator'), 'adc_bits': ('io_rack', 'adc_bits'),
+                 'use_ff': ('controller', 'use_ff'), 'velocity_estimator': ('controller', 'estimator'),
+                 'svf_hz': ('controller', 'svf_hz')}
+
+
 @dataclass
 class RunOptions:
-    """The options shared by simulate, launch and tune (cli-contract)."""
+    """The options shared by simulate, launch and tune (cli-contract). An option left None is not given: the
+    params file's value, else the parameter table's default (OPTION_PARAMS; :func:`resolved_options`)."""
 
-    mold_mass_kg: float = 0.0
-    clamp_percent: float = 100.0
-    use_ff: bool = True
-    adc_bits: int = 12
-    velocity_estimator: str = 'stork'
+    mold_mass_kg: float | None = None
+    clamp_percent: float | None = None
+    use_ff: bool | None = None
+    adc_bits: int | None = None
+    velocity_estimator: str | None = None
     svf_hz: float | None = None
     params_file: str | None = None
-    actuator: str = 'thesis'
+    actuator: str | None = None
     max_duration_s: float = 15.0
     overrides: dict = field(default_factory=dict)   # node -> {param: value}
 
 
-def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None) -> dict:
-    """Validated parameter dicts per node for a scenario (params file < options < explicit overrides)."""
-    if scenario not in SCENARIOS:
-        raise ScenarioError(f'unknown scenario {scenario!r}; choose one of {", ".join(SCENARIOS)}')
+def _file_values(opts: RunOptions) -> dict:
+    """Every node's parameters from the params file (none without one); unknown node sections refused."""
     values = {n: {} for n in NODES}
     if opts.params_file:
         path = Path(opts.params_file)
@@ -61,21 +68,40 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         for key in tree:
             if key not in known:
                 raise ScenarioError(f'params file {path}: unknown node {key!r}; nodes are {", ".join(NODES)}')
-    values['plant'].update(mold_mass_kg=opts.mold_mass_kg, clamp_percent=opts.clamp_percent,
-                           actuator=opts.actuator)
+    return values
+
+
+def resolved_options(opts: RunOptions) -> RunOptions:
+    """``opts`` with every option given: a None one takes the params file's value, else the table's default."""
+    values = _file_values(opts)
+    filled = {}
+    for name, (node, param) in OPTION_PARAMS.items():
+        if getattr(opts, name) is None:
+            filled[name] = values[node].get(param, table_by_name(TABLES[node])[param].default)
+    return replace(opts, **filled)
+
+
+def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None) -> dict:
+    """Validated parameter dicts per node for a scenario (table defaults < params file < options given <
+    explicit overrides). The feed-forward's mold mass follows the plant's unless the file sets its own."""
+    if scenario not in SCENARIOS:
+        raise ScenarioError(f'unknown scenario {scenario!r}; choose one of {", ".join(SCENARIOS)}')
+    values = _file_values(opts)
+    for name, (node, param) in OPTION_PARAMS.items():
+        if getattr(opts, name) is not None:
+            values[node][param] = getattr(opts, name)
     if scenario == 'opening':
         values['plant'].setdefault('initial_position_m', values['reference'].get('q_lock', 0.001))
-    values['io_rack'].update(adc_bits=opts.adc_bits)
     values['reference'].update(scenario=scenario)
     if die_kiss_position_m is not None:
         values['reference'].setdefault('q_contact', die_kiss_position_m)
         values['controller'].setdefault('clamp_contact_position_m', die_kiss_position_m)
-    values['controller'].update(use_ff=opts.use_ff, estimator=opts.velocity_estimator,
-                                ff_mold_mass_kg=opts.mold_mass_kg)
-    if opts.actuator == 'hydraulic':      # its 0 V blocks the flow: a sensor-fault stop needs no open-loop brake
+    if opts.mold_mass_kg is not None:
+        values['controller'].update(ff_mold_mass_kg=opts.mold_mass_kg)
+    else:
+        values['controller'].setdefault('ff_mold_mass_kg', values['plant'].get('mold_mass_kg', 0.0))
+    if values['plant'].get('actuator') == 'hydraulic':   # its 0 V blocks the flow: a sensor-fault stop needs no brake
         values['controller'].setdefault('sensor_fault_brake_mps2', 0.0)
-    if opts.svf_hz is not None:
-        values['controller'].update(svf_hz=opts.svf_hz)
     for n, d in opts.overrides.items():
         if n not in TABLES:
             raise ScenarioError(f'override for unknown node {n!r}')

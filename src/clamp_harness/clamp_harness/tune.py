@@ -52,7 +52,7 @@ from clamp_reference.profile import ProfileParams
 
 from .errors import ConfigError
 from .loop import run_in_process
-from .scenarios import RunOptions, node_values
+from .scenarios import RunOptions, node_values, resolved_options
 from .summary import run_summary, run_trace
 
 #: point -> (margin key, sign of dq for "later" (towards the zone))
@@ -286,6 +286,7 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     if not isinstance(cycles, int) or isinstance(cycles, bool) or cycles < 1:
         raise TuneError(f'cycles must be an integer >= 1, got {cycles!r}')
     names = SCENARIO_POINTS[scenario]
+    opts = resolved_options(opts)          # the mold mass the run uses (option, params file or default)
     if band is not None and band.mass_fraction > 0.0:
         centre_kg = centred_mold_mass_kg(opts.mold_mass_kg, band.mass_fraction)
         if centre_kg != opts.mold_mass_kg:
@@ -451,6 +452,7 @@ def monte_carlo(scenario: str, opts: RunOptions, points: dict, n: int, seed: int
     lock positions."""
     rng = np.random.default_rng(seed)
     durations, locks, margins, violations = [], [], [], 0
+    opts = resolved_options(opts)
     centre_kg = opts.mold_mass_kg
     if variation.mass_fraction > 0.0 and opts.mold_mass_kg > 0.0:
         from clamp_plant.spec import MachineSpec
