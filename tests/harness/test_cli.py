@@ -105,3 +105,16 @@ def test_params_file_values_stand_unless_an_option_is_given(tmp_path):
     config = json.loads(bags.read_bag(tmp_path / 'bag', ['/run/config'])['/run/config'][1][0].data)
     values = config['run']['values']
     assert values['io_rack']['adc_bits'] == 16 and values['plant']['actuator'] == 'hydraulic'
+
+
+def test_run_stopped_by_the_safety_chain_exits_1_and_lists_the_stops(tmp_path):
+    params = tmp_path / 'loss.yaml'         # half the commands lost: the rack's watchdog latches 0 V
+    params.write_text('io_rack:\n  ros__parameters:\n    fault_command_loss_fraction: 0.5\n    fault_seed: 2\n')
+    proc = clamp('simulate', 'closing', '--params', params, '--bag', tmp_path / 'bag', '--json')
+    assert proc.returncode == 1, proc.stderr
+    out = json.loads(proc.stdout)                                   # the summary still comes, with the why
+    assert out['failed'] is True and out['limit_violations'] == []
+    from clamp_harness.cli import SAFETY_STOP_EVENTS
+    assert out['safety_stops'][0]['source'] == 'io_rack' and out['safety_stops'][0]['event'] == 'watchdog_trip'
+    assert out['safety_stops'] == [f for f in out['faults'] if f['event'] in SAFETY_STOP_EVENTS]
+    assert bags.read_bag(tmp_path / 'bag', ['/io/valve'])['/io/valve'][1]            # recorded all the same

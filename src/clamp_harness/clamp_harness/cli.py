@@ -1,7 +1,8 @@
 """The `clamp` umbrella command (docs/cli-contract: ../shared/cli-contract.md).
 
-Exit codes: 0 ok, 1 the run failed (a node died or timed out, a limit was violated), 2 bad input with
-ONE clear message on stderr. With --json exactly one JSON object goes to stdout; progress to stderr.
+Exit codes: 0 ok, 1 the run failed (a node died or timed out, a limit was violated, the safety chain stopped the
+machine: `safety_stops`), 2 bad input with ONE clear message on stderr. With --json exactly one JSON object goes
+to stdout; progress to stderr.
 Every subcommand imports its owning module lazily, so a missing module gives a clear error instead of
 breaking the whole command.
 """
@@ -300,6 +301,9 @@ def cmd_tune(args: argparse.Namespace) -> dict:
     return tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)
 
 
+# /supervisor/events that stop the machine (rack: clamp_io.rack; controller: clamp_controller.supervisor.STOP_KINDS)
+SAFETY_STOP_EVENTS = ('watchdog_trip', 'analog_watchdog_trip', 'obstacle', 'sensor_fault')
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], dict]] = {
     'kinematics': cmd_kinematics, 'simulate': cmd_simulate, 'launch': cmd_launch, 'play': cmd_play,
     'export': cmd_export, 'reindex': cmd_reindex, 'compare': cmd_compare, 'import': cmd_import,
@@ -324,10 +328,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         jsonout.error(prog, 'interrupted')
         return 1
+    if isinstance(result, dict):
+        _mark_safety_stops(result)
     jsonout.emit(result, args.json)
     failed = bool(result.get('failed') or result.get('limit_violations') or result.get('failure')) \
         if isinstance(result, dict) else False
     return 1 if failed else 0
+
+
+def _mark_safety_stops(result: dict) -> None:
+    """A run the safety chain stopped (a watchdog latched the valve at 0 V, the controller halted on an
+    obstacle or a sensor fault) did not do what it was run for: `safety_stops` lists them, the run failed
+    (exit 1; the summary says why)."""
+    stops = [f for f in result.get('faults', ()) if f.get('event') in SAFETY_STOP_EVENTS]
+    if stops:
+        result['safety_stops'] = stops
+        result['failed'] = True
 
 
 if __name__ == '__main__':
