@@ -127,7 +127,7 @@ def run_node(node_factory, name: str, args=None) -> int:
 
     Bad input (a ValueError from a package's parameter table or core, or rclpy's ParameterException) is one
     clear line on stderr naming the offending parameter and exit code 2; Ctrl-C / external shutdown end
-    the node normally (exit 0).
+    the node normally (exit 0), also when the executor fails on a callback torn down by that shutdown.
 
     Executor: rclpy's C++ EventsExecutor (measured here: lockstep 600-725 ticks/s against ~300 with the
     SingleThreadedExecutor, whose wait-set rebuild per callback dominated the nodes' CPU; real time: the
@@ -160,6 +160,12 @@ def run_node(node_factory, name: str, args=None) -> int:
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down under a running spin_once; the executor can then fail on a callback's
+        # half-torn-down argument (seen once on a loaded host: "Unable to convert call argument '0' to Python
+        # object" from the controller stopped by SIGINT). After shutdown that is the end of the run, not an error.
+        if rclpy.ok():
+            raise
     except (ValueError, ParameterException) as exc:
         print(f'{name}: {exc}', file=sys.stderr, flush=True)
         return 2
