@@ -156,3 +156,31 @@ def test_launched_nodes_map_no_shared_memory_segment(tmp_path, quiet_log):
     finally:
         launcher.GraphRun._wait_discovery = original
     assert len(seen) == 4 and all(n == 0 for n in seen.values()), seen
+
+
+def test_leave_loop_cpu_moves_every_thread_of_a_victim_off_the_loop_cpu_and_out_of_fifo():
+    """Before an injected kill in real time the victim leaves the loop CPU, so the kernel's teardown of the
+    dying process does not hold the rack's clock thread off (it cost 3-4 rack ticks)."""
+    from clamp_harness.launcher import LOOP_CPU, leave_loop_cpu, set_realtime_priority
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip('one CPU: nowhere to move to')
+    child = subprocess.Popen([sys.executable, '-c', textwrap.dedent('''
+        import os, sys, threading, time
+        os.sched_setaffinity(0, {%d})
+        threading.Thread(target=time.sleep, args=(30,), daemon=True).start()
+        print('ready', flush=True)
+        time.sleep(30)''' % LOOP_CPU)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == 'ready'
+        fifo = set_realtime_priority(child.pid, 10) > 0
+        tids = [int(t) for t in os.listdir(f'/proc/{child.pid}/task')]
+        assert len(tids) >= 2 and all(os.sched_getaffinity(t) == {LOOP_CPU} for t in tids)
+        if fifo:
+            assert os.sched_getscheduler(child.pid) == os.SCHED_FIFO
+        leave_loop_cpu(child.pid)
+        for tid in tids:
+            assert LOOP_CPU not in os.sched_getaffinity(tid)
+            assert os.sched_getscheduler(tid) == os.SCHED_OTHER
+    finally:
+        child.kill()
+        child.wait()

@@ -318,6 +318,26 @@ def set_realtime_priority(pid: int, priority: int) -> int:
     return priority
 
 
+def leave_loop_cpu(pid: int) -> None:
+    """Before an injected SIGKILL/SIGINT in real time: every thread of `pid` to SCHED_OTHER, off LOOP_CPU. The
+    fault is the node's loss to the graph; the kernel's teardown of a dying 70 MB Python process runs in its own
+    context, and at SCHED_FIFO on the loop CPU it held the I/O rack's clock thread off for 3-4 ms (measured
+    2026-12-13: rack ticks 1001-1003 not executed after the plant's kill at 1000, the analog trip at 1009
+    instead of 1006)."""
+    n = os.cpu_count() or 1
+    others = {c for c in range(n) if c != LOOP_CPU} or {LOOP_CPU}
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        tids = [pid]
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+        _set_affinity(tid, others)
+
+
 def own_threads() -> list[int]:
     """The thread ids of this process (Linux /proc; just this thread elsewhere)."""
     try:
@@ -620,6 +640,8 @@ class GraphRun:
             if fault.node in self.injected or t_s < fault.at_s - 1e-9 or not self.processes:
                 continue
             proc = next(p for p in self.processes if p.name == fault.node)
+            if proc.rt_priority:
+                leave_loop_cpu(proc.popen.pid)
             try:
                 os.killpg(proc.popen.pid, getattr(signal, fault.signal))
             except ProcessLookupError:
