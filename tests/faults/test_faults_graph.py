@@ -140,8 +140,8 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     data, events, kill_tick = _realtime_kill(tmp_path, 'controller', 2.0)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
     _skip_if_overloaded(trips, 'a rack watchdog', events)
-    # one latch: the command watchdog, or the analog one (seen twice with the SHM transport: the plant's samples
-    # stopped with the controller's death, most likely the same SHM port fault); either holds the valve at 0 V
+    # one latch: the command watchdog, or the analog one (seen twice before launcher.leave_loop_cpu: the dying
+    # controller's kernel teardown at FIFO on the loop CPU held the plant off too); either holds the valve at 0 V
     assert len(trips) == 1 and trips[0]['event'] in ('watchdog_trip', 'analog_watchdog_trip')
     # the trip event names the tick the rack applied its last valid command at (the bag may miss the
     # controller's last telegrams: it was killed while sending them); 5 rack periods without a new one ->
