@@ -114,7 +114,7 @@ def test_run_stopped_by_the_safety_chain_exits_1_and_lists_the_stops(tmp_path):
     assert proc.returncode == 1, proc.stderr
     out = json.loads(proc.stdout)                                   # the summary still comes, with the why
     assert out['failed'] is True and out['limit_violations'] == []
-    from clamp_harness.cli import SAFETY_STOP_EVENTS
+    from clamp_harness.faults import SAFETY_STOP_EVENTS
     assert out['safety_stops'][0]['source'] == 'io_rack' and out['safety_stops'][0]['event'] == 'watchdog_trip'
     assert out['safety_stops'] == [f for f in out['faults'] if f['event'] in SAFETY_STOP_EVENTS]
     assert bags.read_bag(tmp_path / 'bag', ['/io/valve'])['/io/valve'][1]            # recorded all the same

@@ -301,9 +301,6 @@ def cmd_tune(args: argparse.Namespace) -> dict:
     return tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)
 
 
-# /supervisor/events that stop the machine (rack: clamp_io.rack; controller: clamp_controller.supervisor.STOP_KINDS)
-SAFETY_STOP_EVENTS = ('watchdog_trip', 'analog_watchdog_trip', 'obstacle', 'sensor_fault')
-
 COMMANDS: dict[str, Callable[[argparse.Namespace], dict]] = {
     'kinematics': cmd_kinematics, 'simulate': cmd_simulate, 'launch': cmd_launch, 'play': cmd_play,
     'export': cmd_export, 'reindex': cmd_reindex, 'compare': cmd_compare, 'import': cmd_import,
@@ -340,7 +337,8 @@ def _mark_safety_stops(result: dict) -> None:
     """A run the safety chain stopped (a watchdog latched the valve at 0 V, the controller halted on an
     obstacle or a sensor fault) did not do what it was run for: `safety_stops` lists them, the run failed
     (exit 1; the summary says why)."""
-    stops = [f for f in result.get('faults', ()) if f.get('event') in SAFETY_STOP_EVENTS]
+    from .faults import safety_stops  # noqa: PLC0415
+    stops = safety_stops(result.get('faults', ()))
     if stops:
         result['safety_stops'] = stops
         result['failed'] = True

@@ -6,9 +6,13 @@ from __future__ import annotations
 
 from collections import Counter
 
+from clamp_controller.supervisor import STOP_KINDS
 from clamp_io import topics
 
 NORMAL_EVENTS = ('die_kiss', 'stop_reset')
+# /supervisor/events that stop the machine: a watchdog latch (rack: commands / analog; controller: measurements)
+# and the controller's halts (obstacle, sensor fault)
+SAFETY_STOP_EVENTS = ('watchdog_trip', 'analog_watchdog_trip') + STOP_KINDS
 
 
 def faults_seen(rows) -> dict:
@@ -24,3 +28,8 @@ def faults_seen(rows) -> dict:
     last = dict(zip(topics.RACK_COUNTER_FIELDS, counters[-1][1])) if counters else {}
     return {'faults': faults, 'fault_counts': dict(sorted(counts.items())),
             'rack_counters': {k: int(v) for k, v in last.items()}}
+
+
+def safety_stops(faults) -> list:
+    """The entries of a run summary's ``faults`` at which the safety chain stopped the machine (in order)."""
+    return [f for f in faults if f.get('event') in SAFETY_STOP_EVENTS]

@@ -326,11 +326,7 @@ def leave_loop_cpu(pid: int) -> None:
     instead of 1006)."""
     n = os.cpu_count() or 1
     others = {c for c in range(n) if c != LOOP_CPU} or {LOOP_CPU}
-    try:
-        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
-    except OSError:
-        tids = [pid]
-    for tid in tids:
+    for tid in process_threads(pid):
         try:
             os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
         except OSError:
@@ -338,12 +334,13 @@ def leave_loop_cpu(pid: int) -> None:
         _set_affinity(tid, others)
 
 
-def own_threads() -> list[int]:
-    """The thread ids of this process (Linux /proc; just this thread elsewhere)."""
+def process_threads(pid: int | str = 'self') -> list[int]:
+    """The thread ids of process `pid` (default this one; Linux /proc; elsewhere just the process itself,
+    0 = the calling thread)."""
     try:
-        return [int(t) for t in os.listdir('/proc/self/task')]
+        return [int(t) for t in os.listdir(f'/proc/{pid}/task')]
     except OSError:
-        return [0]
+        return [0 if pid == 'self' else int(pid)]
 
 
 def _set_affinity(tid: int, cpus) -> None:
@@ -739,7 +736,7 @@ class GraphRun:
         # every thread of the harness, the recorder's DDS threads included: they were started with the node,
         # before this, and a Linux thread keeps its own policy and CPU set (ftrace showed the recorder's
         # shared-memory listener at normal priority on the loop CPU, starved there for up to 0.3 s)
-        for tid in own_threads():
+        for tid in process_threads():
             set_realtime_priority(tid, cfg.rt_priority)
             if realtime_cpus('harness'):
                 _set_affinity(tid, realtime_cpus('harness'))
@@ -752,7 +749,7 @@ class GraphRun:
             timing['loop_cpu_polling'] = held
             return ticks, timing, stopped_by
         finally:
-            for tid in own_threads():
+            for tid in process_threads():
                 try:
                     os.sched_setscheduler(tid, *saved_policy)
                 except OSError:
