@@ -279,3 +279,13 @@ def test_a_plant_slower_than_real_time_falls_behind_and_trips_the_analog_watchdo
         measured += [k] if out.measurement is not None else []
     assert measured[:31] == list(range(31)) and 59 not in measured
     assert len(trips) == 1 and 30 < trips[0] <= 55
+
+
+def test_split_due_keeps_a_command_of_tick_k_for_the_next_tick():
+    from clamp_io.rack import split_due
+    from clamp_io.telegram import Telegram
+    cmds = [Telegram(4, 4, (1.0, 0.0)), Telegram(5, 5, (2.0, 0.0))]
+    due, waiting = split_due(cmds, 5)
+    assert [c.tick for c in due] == [4] and [c.tick for c in waiting] == [5]
+    due, waiting = split_due(cmds, 6)
+    assert [c.tick for c in due] == [4, 5] and waiting == []

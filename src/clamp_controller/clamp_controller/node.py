@@ -27,6 +27,7 @@ from clamp_controller.params import PARAMS, ControllerParams
 
 NODE_NAME = 'controller'
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
+_SEQ = topics.MEASUREMENT_FIELDS.index('seq')
 
 
 class ControllerNode(Node):
@@ -58,7 +59,7 @@ class ControllerNode(Node):
     def _on_measurement(self, data: list):
         self._guarded(self._stepper.on_measurement, data)
         if not self._lockstep and data:
-            k_due = int(data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
+            k_due = int(data[_SEQ]) + 1
             if self._last_k < 0:
                 self._last_k = k_due - 1          # the loop starts with the first measurement
             if k_due > self._last_k:           # only the tick due now: the rack applies the newest command,

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
-from clamp_io.rack import IoRack, RackConfig, counter_row, counters_interval, event_detail, measurement_rows
+from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, event_detail, measurement_rows,
+                           split_due)
 from clamp_io.telegram import pack, unpack
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
@@ -80,12 +81,7 @@ class InProcessGraph:
         stamp = k * PERIOD_NS
         plant, reference, controller = self.plant, self.reference, self.controller
         y_row = analog_row(k, plant.output)
-        cmds = self.commands
-        if any(c.tick > k - 1 for c in cmds):            # a U_k already in waits for k+1 (as the rack node)
-            self.commands = [c for c in cmds if c.tick > k - 1]
-            cmds = [c for c in cmds if c.tick <= k - 1]
-        else:
-            self.commands = []
+        cmds, self.commands = split_due(self.commands, k)   # U_{k-1}; a U_k already in waits for k+1
         out = self.rack.step(k, y_row[1:], cmds)
         m_rows = measurement_rows(out)
         v_row = pack(out.valve_telegram)

@@ -32,7 +32,7 @@ from clamp_io.errors import IoError, TelegramError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
 from clamp_io.rack import (IoRack, RackConfig, analog_measurable, counter_row, counters_due, event_detail,
-                           measurement_rows)
+                           measurement_rows, split_due)
 from clamp_io.telegram import pack, unpack
 from clamp_io.timing import StepTimer
 
@@ -167,8 +167,7 @@ class IoRackNode(Node):
             return   # duplicate clock message
         self._last_k = k
         analog = self._analog[1] if self._analog is not None and self._analog[0] <= k else None
-        commands = [c for c in self._commands if c.tick <= k - 1]          # U_{k-1} (and older)
-        self._commands = [c for c in self._commands if c.tick > k - 1]     # a U_k already in waits for k+1
+        commands, self._commands = split_due(self._commands, k)            # U_{k-1}; a U_k waits for k+1
         try:
             out = self._rack.step(k, analog, commands,
                                   analog_tick=self._analog_age_tick(k, analog))

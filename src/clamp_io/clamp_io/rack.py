@@ -376,6 +376,14 @@ def analog_measurable(values) -> bool:
     return math.isfinite(p_a) and math.isfinite(p_b)
 
 
+def split_due(commands: list, k: int) -> tuple[list, list]:
+    """(due, waiting): the command telegrams for tick k (U_{k-1} and older) and those that wait for k+1 (a U_k
+    already in). One rule for node.py and the harness."""
+    if not any(c.tick > k - 1 for c in commands):     # the usual case: everything in is due
+        return commands, []
+    return [c for c in commands if c.tick <= k - 1], [c for c in commands if c.tick > k - 1]
+
+
 def lost_marker(k: int) -> Telegram:
     """Lockstep marker 'M_k was not delivered in tick k' (seq k, tick k, every value NaN)."""
     return Telegram.trusted(k, k, _LOST_VALUES)
