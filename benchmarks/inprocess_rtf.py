@@ -2,48 +2,112 @@
 """Benchmark (issue 3, must-show 2): real-time factor of the full closed loop in one process (plant, I/O rack,
 reference, controller on the tick schedule, recording every topic), and per-core cost per tick.
 
-    .venv/bin/python benchmarks/inprocess_rtf.py [--scenario cycle]
+    .venv/bin/python benchmarks/inprocess_rtf.py [--scenario cycle] [--repeat 3]
+
+Prints, from one run each (best of --repeat for the whole run):
+  * the real-time factor of `run_in_process` with its set-up (spec, tables, cores) and of the loop alone;
+  * each core's cost per tick inside the loop (timed around its calls) and when the same core replays the
+    same calls alone (a fresh core fed the recorded inputs): the difference is what the other cores' and the
+    recording's memory traffic costs it (data-cache misses), not its own work.
 """
 import argparse
+import gc
 import time
 
+from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_harness.loop import InProcessGraph, Recording, run_in_process
 from clamp_harness.scenarios import RunOptions, node_values
-from clamp_plant.build import die_kiss_position
+from clamp_io.rack import IoRack, RackConfig
+from clamp_plant.build import build_plant, die_kiss_position
+from clamp_reference.setpoint import build_stepper as build_reference
+
+N_TICKS = 4000
+_CALLS = (('rack', 'rack', ('step',)), ('plant', 'plant', ('step',)),
+          ('reference', 'reference', ('on_clock', 'on_measurement')),
+          ('controller', 'controller', ('on_clock', 'on_measurement', 'on_reference')))
+
+
+def whole_run(scenario: str, repeat: int):
+    best = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        values = node_values(scenario, RunOptions(), die_kiss_position(node_values(scenario, RunOptions())['plant']))
+        InProcessGraph(values)
+        setup = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = run_in_process(scenario, RunOptions())
+        wall = time.perf_counter() - t0
+        if best is None or wall < best[0]:
+            best = (wall, setup, res.ticks)
+    return best
+
+
+def traced_loop(values):
+    """Run N_TICKS ticks with every core call timed and its arguments kept (for the replay)."""
+    graph, rec = InProcessGraph(values), Recording()
+    cost = {label: 0 for label, _, _ in _CALLS}
+    calls = {label: [] for label, _, _ in _CALLS}
+    clock = time.perf_counter_ns
+    for label, attr, names in _CALLS:
+        obj = getattr(graph, attr)
+        for name in names:
+            f = getattr(obj, name)
+
+            def timed(*args, _f=f, _label=label, _name=name):
+                calls[_label].append((_name, args))
+                s = clock()
+                out = _f(*args)
+                cost[_label] += clock() - s
+                return out
+            setattr(obj, name, timed)
+    s = clock()
+    for _ in range(N_TICKS):
+        graph.tick(rec)
+    return clock() - s, cost, calls
+
+
+def replay(values, calls):
+    """Each core alone: a fresh core makes the recorded calls (best of 3)."""
+    fresh = {'rack': lambda: IoRack(RackConfig.from_params(values['io_rack'])),
+             'plant': lambda: build_plant(values['plant']),
+             'reference': lambda: build_reference(values['reference']),
+             'controller': lambda: build_controller(values['controller'])}
+    out = {}
+    for label, seq in calls.items():
+        best = None
+        for _ in range(3):
+            core = fresh[label]()
+            s = time.perf_counter_ns()
+            for name, args in seq:
+                getattr(core, name)(*args)
+            t = time.perf_counter_ns() - s
+            best = t if best is None else min(best, t)
+        out[label] = best
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--scenario', default='cycle')
+    ap.add_argument('--repeat', type=int, default=3)
     a = ap.parse_args()
-    t0 = time.perf_counter()
-    res = run_in_process(a.scenario, RunOptions())
-    wall = time.perf_counter() - t0
-    sim = res.ticks * 1e-3
-    print(f'{a.scenario}: {res.ticks} ticks = {sim:.3f} s simulated in {wall:.3f} s wall (set-up included): '
-          f'real-time factor {sim / wall:.1f}x')
+    wall, setup, ticks = whole_run(a.scenario, a.repeat)
+    sim = ticks * 1e-3
+    print(f'{a.scenario}: {ticks} ticks = {sim:.3f} s simulated in {wall:.3f} s wall (best of {a.repeat}): '
+          f'real-time factor {sim / wall:.1f}x with set-up ({setup * 1e3:.0f} ms), '
+          f'{sim / (wall - setup):.1f}x for the loop alone ({(wall - setup) / ticks * 1e6:.1f} us per tick)')
     values = node_values(a.scenario, RunOptions(), die_kiss_position(node_values(a.scenario, RunOptions())['plant']))
-    graph = InProcessGraph(values)
-    parts = {}
-    for obj, name, label in ((graph.rack, 'step', 'io rack'), (graph.plant, 'step', 'plant'),
-                             (graph.reference, 'on_clock', 'reference'), (graph.controller, 'on_clock', 'controller')):
-        f = getattr(obj, name)
-
-        def timed(*args, _f=f, _label=label, **kw):
-            s = time.perf_counter()
-            out = _f(*args, **kw)
-            parts[_label] = parts.get(_label, 0.0) + time.perf_counter() - s
-            return out
-        setattr(obj, name, timed)
-    rec = Recording()
-    n = 2000
-    s = time.perf_counter()
-    for _ in range(n):
-        graph.tick(rec)
-    total = time.perf_counter() - s
-    print(f'per tick (first {n} ticks, recording on): {total / n * 1e6:.1f} us '
-          + ', '.join(f'{k} {v / n * 1e6:.1f} us' for k, v in parts.items())
-          + f', the rest (transport, recording) {(total - sum(parts.values())) / n * 1e6:.1f} us')
+    total, cost, calls = traced_loop(values)
+    gc.disable()
+    alone = replay(values, calls)
+    gc.enable()
+    us = 1e-3 / N_TICKS
+    print(f'per tick, first {N_TICKS} ticks, recording on: {total * us:.1f} us in the loop; '
+          f'each core in the loop / alone on the same calls:')
+    for label in cost:
+        print(f'  {label:<10} {cost[label] * us:5.1f} / {alone[label] * us:5.1f} us')
+    print(f'  {"the rest":<10} {(total - sum(cost.values())) * us:5.1f} us (telegram transport, recording, the '
+          f'timing wrappers); the cores alone sum to {sum(alone.values()) * us:.1f} us')
 
 
 if __name__ == '__main__':

@@ -59,3 +59,21 @@ def test_rejects_bad_model_and_gain():
         Feedforward(object())
     with pytest.raises(FeedforwardError, match='cylinder_gain_n_per_v'):
         Feedforward(FakeReducedModel(), gain_n_per_v=0.0)
+
+
+def test_grid_tabulation_in_one_call_equals_point_by_point():
+    """The eq. 4.3 coefficient tables of the machine's reduced model come from one vectorised model.force call
+    per (v, a); they are the values of calling it at each grid point (and a scalar-only model is tabulated point
+    by point)."""
+    from clamp_plant.reduced import ReducedModel
+    from clamp_plant.spec import MachineSpec
+    ff = Feedforward(ReducedModel(MachineSpec.load(), mold_mass_kg=500.0))
+    for v, a in ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0)):
+        one_call = ff._force_on_grid(v, a)
+        point_by_point = np.array([ff._force(x, v, a) for x in ff._grid])
+        assert np.array_equal(one_call, point_by_point)
+    scalar_only = FakeReducedModel()
+    ff = Feedforward(scalar_only)
+    assert scalar_only.calls >= 4 * len(ff._grid)          # the fallback asked it point by point
+    q = 0.8937
+    assert ff.valve_v(q, -0.7, 1.9, False) == ff.terms(q, -0.7, 1.9, False).valve_v

@@ -33,12 +33,15 @@ from clamp_controller.supervisor import Event, Supervisor
 
 PHASES = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening', 'done')   # = clamp_io.topics.PHASE_NAMES
 _ZERO_VALVE_PHASES = ('hold', 'idle', 'done')     # without a target position: valve decays to 0 V
+_PHASE_SET = frozenset(PHASES)
 _VALVE_ZERO_SNAP_V = 1e-3     # a decaying valve command below this (< half a 12-bit DAC step) is 0 V
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Command:
-    """Controller output of one tick (valve command [V] plus diagnostics)."""
+    """Controller output of one tick (valve command [V] plus diagnostics). A value: built once per tick and
+    never changed (dataclasses.replace makes a changed copy); slots rather than frozen, which costs ~1 us more
+    per construction on the 1 kHz path."""
 
     valve_v: float
     differential_on: bool
@@ -136,10 +139,10 @@ class Controller:
         q = float(measured_position_m)
         if not math.isfinite(q):
             raise ControllerError(f'measured_position_m = {measured_position_m!r} must be finite')
-        phase = getattr(reference, 'phase')
-        if phase not in PHASES:
+        phase = reference.phase
+        if phase not in _PHASE_SET:
             raise ControllerError(f'reference phase {phase!r} is not one of {PHASES}')
-        v_ref = float(getattr(reference, 'v_ref_mps'))
+        v_ref = float(reference.v_ref_mps)
         a_ref = float(getattr(reference, 'a_ref_mps2', 0.0) or 0.0)
         differential_on = bool(getattr(reference, 'differential_on', False))
         target = getattr(reference, 'target_position_m', None)
@@ -148,7 +151,7 @@ class Controller:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
-        events = self.supervisor.step(self._tick(t_s), t_s, dt, q, v_est, v_ref, phase, float(measured_force_n))
+        events = self.supervisor.step(int(round(t_s / dt)), t_s, dt, q, v_est, v_ref, phase, float(measured_force_n))
         segment = segment_for(phase, q, p.mold_protection_start_m)
 
         if self.supervisor.stopped:
@@ -204,9 +207,9 @@ class Controller:
         error = v_est - v_set                                    # valve axis (see module docstring)
         derivative_error = v_est - p.derivative_setpoint_weight * v_set
         key = (segment, differential_on)
-        if key not in self._gain_cache:
-            self._gain_cache[key] = p.segment_gains(segment, differential_on)
-        gains = self._gain_cache[key]
+        gains = self._gain_cache.get(key)
+        if gains is None:
+            gains = self._gain_cache[key] = p.segment_gains(segment, differential_on)
         if p.velocity_crossover_rad_s > 0.0 and self.mass_model is not None and q is not None:
             # constant crossover w_c = Kp gain / m_act(q) (loop_analysis): Kp follows the mass
             gain_n_per_v = p.cylinder_gain_differential_n_per_v if differential_on else p.cylinder_gain_n_per_v

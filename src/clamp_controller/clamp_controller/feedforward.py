@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from clamp_plant.lookup import UniformTable
+from clamp_plant.lookup import UniformTable, UniformTables
 
 from clamp_controller.errors import FeedforwardError
 
@@ -77,12 +77,26 @@ class Feedforward:
             raise FeedforwardError(f'feed-forward model.force({q}, {v}, {a}) returned {f!r}')
         return f
 
+    def _force_on_grid(self, v: float, a: float) -> np.ndarray:
+        """model.force(q, v, a) on the whole grid: one vectorised call when the model takes an array of
+        positions (ReducedModel: np.interp and elementwise arithmetic, the same values as point by point),
+        else point by point."""
+        q = self._grid
+        try:
+            f = np.asarray(self.model.force(q, v, a), dtype=float)
+        except Exception:        # a scalar-only model: point by point below, which raises its real error
+            f = None
+        if f is None or f.shape != q.shape:
+            return np.array([self._force(x, v, a) for x in q])
+        bad = ~np.isfinite(f)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise FeedforwardError(f'feed-forward model.force({q[i]}, {v}, {a}) returned {f[i]!r}')
+        return f
+
     def _tabulate(self, rtol: float):
         q = self._grid
-        f0 = np.array([self._force(x, 0.0, 0.0) for x in q])
-        fa = np.array([self._force(x, 0.0, 1.0) for x in q])
-        fp = np.array([self._force(x, 1.0, 0.0) for x in q])
-        fm = np.array([self._force(x, -1.0, 0.0) for x in q])
+        f0, fa, fp, fm = (self._force_on_grid(v, a) for v, a in ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (-1.0, 0.0)))
         self._f0 = f0
         self._m_act = fa - f0
         self._c1 = 0.5 * (fp - fm)
@@ -90,6 +104,7 @@ class Feedforward:
         # scalar lookups for the 1 kHz path (same piecewise-linear values as np.interp on the grid)
         self._t_m_act, self._t_c2, self._t_c1, self._t_f0 = (UniformTable.on_grid(self._grid, c) for c in
                                                              (self._m_act, self._c2, self._c1, self._f0))
+        self._t_all = UniformTables.on_grid(self._grid, (self._m_act, self._c2, self._c1, self._f0))   # the four at once
         # the lookup is only valid for models of the eq. 4.3 structure: check at other (v, a)
         scale = max(1.0, float(np.max(np.abs(self._m_act))) * 1.0)
         for x in q[:: max(1, len(q) // 7)]:
@@ -124,8 +139,8 @@ class Feedforward:
         """The valve command of :meth:`terms` (the same sums, without building the terms: the 1 kHz path)."""
         if not self.lookup:
             return self.terms(q_m, v_ref_mps, a_ref_mps2, differential_on).valve_v
-        force = (self._t_m_act(q_m) * a_ref_mps2 + self._t_c2(q_m) * v_ref_mps * v_ref_mps   # eq. 4.3
-                 + self._t_c1(q_m) * v_ref_mps + self._t_f0(q_m))
+        m_act, c2, c1, f0 = self._t_all(q_m)
+        force = m_act * a_ref_mps2 + c2 * v_ref_mps * v_ref_mps + c1 * v_ref_mps + f0           # eq. 4.3
         return VALVE_VOLTS_PER_Q_FORCE_SIGN * force / self.gain(differential_on)              # eq. 4.4
 
 

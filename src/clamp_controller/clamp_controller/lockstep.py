@@ -104,22 +104,14 @@ class ControllerStepper:
             return [(k, encode_command(k, cmd), cmd)]
         t_s = k * self.sample_time_s
         events = []
-        usable = math.isfinite(m.crosshead_position_m)
-        if not usable:
-            lost = not math.isfinite(m.cylinder_force_n)          # the rack's marker: every value NaN
-            self.rejected_nonfinite += 0 if lost else 1
-            events.append(Event(k, t_s, math.nan, 'measurement_lost' if lost else 'measurement_rejected_nonfinite',
-                                float(m.tick)))
-        elif m.tick != k - 1:
-            events.append(Event(k, t_s, m.crosshead_position_m, 'measurement_lost', float(k - 1)))
-        if not usable or (not exact and (m.tick != k - 1 or r.tick != k - 1)):
-            self.stale_ticks += 1
-        m = None              # the newest finite measurement of a tick <= k-1 or the last one used (first of equals)
-        for t, g in self._measurements.items():
-            if t <= k - 1 and math.isfinite(g.crosshead_position_m) and (m is None or g.tick > m.tick):
-                m = g
-        if self._last_good is not None and (m is None or self._last_good.tick > m.tick):
-            m = self._last_good
+        if m.tick == k - 1 and math.isfinite(m.crosshead_position_m):
+            # the nominal tick: M_{k-1} itself is in and usable. It is then the newest finite measurement of a
+            # tick <= k-1 (one per tick) and newer than the last one used (of a tick <= k-2), so the general
+            # path below would pick it too
+            if not exact and r.tick != k - 1:
+                self.stale_ticks += 1
+        else:
+            m = self._usable_measurement(k, t_s, m, r, exact, events)
         self._last_good = m
         self._stale_run = k if m is None else k - 1 - m.tick          # age of the measurement used
         if not self.faulted and self._stale_run >= self.watchdog_periods:
@@ -139,6 +131,27 @@ class ControllerStepper:
         if k == self.fault_bad_command_tick:               # injected corrupt command telegram
             data[2] = self._bad_value
         return [(k, data, cmd)]
+
+    def _usable_measurement(self, k: int, t_s: float, m, r, exact: bool, events: list):
+        """The measurement U_k is computed from when M_{k-1} is missing, late or unusable: the newest finite one
+        of a tick <= k-1, or the last one used (None: nothing usable yet); adds the tick's events and counts."""
+        usable = math.isfinite(m.crosshead_position_m)
+        if not usable:
+            lost = not math.isfinite(m.cylinder_force_n)          # the rack's marker: every value NaN
+            self.rejected_nonfinite += 0 if lost else 1
+            events.append(Event(k, t_s, math.nan, 'measurement_lost' if lost else 'measurement_rejected_nonfinite',
+                                float(m.tick)))
+        elif m.tick != k - 1:
+            events.append(Event(k, t_s, m.crosshead_position_m, 'measurement_lost', float(k - 1)))
+        if not usable or (not exact and (m.tick != k - 1 or r.tick != k - 1)):
+            self.stale_ticks += 1
+        m = None              # the newest finite measurement of a tick <= k-1 or the last one used (first of equals)
+        for t, g in self._measurements.items():
+            if t <= k - 1 and math.isfinite(g.crosshead_position_m) and (m is None or g.tick > m.tick):
+                m = g
+        if self._last_good is not None and (m is None or self._last_good.tick > m.tick):
+            m = self._last_good
+        return m
 
     def _forget_before(self, tick: int) -> None:
         """Drop telegrams older than ``tick`` except the newest of each store (what can no longer be used;

@@ -81,9 +81,10 @@ def _check(ok: bool, name: str, value, rule: str):
         raise PidError(f'PID gain {name!r} = {value!r} {rule}')
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class PidOutput:
-    """One step: ``command`` = saturated total (offset included), terms p/i/d, ``saturated`` flag."""
+    """One step: ``command`` = saturated total (offset included), terms p/i/d, ``saturated`` flag (a value, as
+    the controller's Command: slots, not frozen, on the 1 kHz path)."""
 
     command: float
     p: float

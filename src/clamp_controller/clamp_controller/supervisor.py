@@ -31,6 +31,7 @@ EVENT_KINDS = ('speed_limit_mold_protection', 'speed_limit_die_kiss', 'die_kiss'
                'sensor_fault', 'stop_reset')
 STOP_KINDS = ('obstacle', 'sensor_fault')
 CONTACT_PHASES = ('clamping', 'hold', 'easing')
+_REARM_PHASES = ('opening', 'idle', 'done')       # the die-kiss latch clears in these
 
 
 @dataclass(frozen=True)
@@ -96,13 +97,9 @@ class Supervisor:
              v_ref_mps: float, phase: str, measured_force_n: float) -> tuple[Event, ...]:
         lim = self.limits
         events = []
-
-        def emit(kind, value):
-            events.append(Event(tick, t_s, position_m, kind, float(value)))
-
         speed = abs(v_est_mps)
         closing = phase == 'closing'
-        if phase in ('opening', 'idle', 'done'):
+        if not closing and phase in _REARM_PHASES:
             self.die_kiss_detected = False
         force_ok = math.isfinite(measured_force_n)
 
@@ -112,19 +109,22 @@ class Supervisor:
                 (closing and position_m <= lim.die_kiss_position_m and force_ok
                  and measured_force_n > lim.die_kiss_contact_force_n)):
             self.die_kiss_detected = True
-            emit('die_kiss', measured_force_n if force_ok else math.nan)
+            events.append(Event(tick, t_s, position_m, 'die_kiss', float(measured_force_n) if force_ok else math.nan))
 
-        # speed limits on the estimated speed (rising edges)
-        in_mp = closing and lim.die_kiss_position_m <= position_m <= lim.mold_protection_start_m
-        over = in_mp and speed > lim.mold_protection_speed_mps
-        if over and not self._over_mp:
-            emit('speed_limit_mold_protection', speed)
-        self._over_mp = over
-        in_dk = closing and position_m < lim.die_kiss_position_m and not self.die_kiss_detected
-        over = in_dk and speed > lim.die_kiss_speed_mps
-        if over and not self._over_dk:
-            emit('speed_limit_die_kiss', speed)
-        self._over_dk = over
+        # speed limits on the estimated speed (rising edges); outside the closing phase neither zone applies
+        if closing:
+            in_mp = lim.die_kiss_position_m <= position_m <= lim.mold_protection_start_m
+            over = in_mp and speed > lim.mold_protection_speed_mps
+            if over and not self._over_mp:
+                events.append(Event(tick, t_s, position_m, 'speed_limit_mold_protection', float(speed)))
+            self._over_mp = over
+            in_dk = position_m < lim.die_kiss_position_m and not self.die_kiss_detected
+            over = in_dk and speed > lim.die_kiss_speed_mps
+            if over and not self._over_dk:
+                events.append(Event(tick, t_s, position_m, 'speed_limit_die_kiss', float(speed)))
+            self._over_dk = over
+        else:
+            self._over_mp = self._over_dk = False
 
         if self.stopped:
             return tuple(events)
@@ -137,7 +137,7 @@ class Supervisor:
             self._force_high_s = 0.0
         if self._force_high_s >= lim.mold_protection_debounce_s - 1e-12:
             self._latch('obstacle')
-            emit('obstacle', measured_force_n)
+            events.append(Event(tick, t_s, position_m, 'obstacle', float(measured_force_n)))
             return tuple(events)
 
         # plausibility: the reference asks for motion, the estimate shows none
@@ -147,8 +147,8 @@ class Supervisor:
             self._frozen_s = 0.0
         if self._frozen_s > lim.plausibility_time_s + 1e-12:
             self._latch('sensor_fault')
-            emit('sensor_fault', speed)
-        return tuple(events)
+            events.append(Event(tick, t_s, position_m, 'sensor_fault', float(speed)))
+        return tuple(events) if events else ()
 
     def _latch(self, reason: str):
         self.stopped = True

@@ -17,7 +17,7 @@ from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_io import topics
 from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, event_detail, measurement_rows,
                            split_due)
-from clamp_io.telegram import pack, unpack
+from clamp_io.telegram import Telegram, pack
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.telemetry import analog_row, forces_row, joint_state
 from clamp_reference.setpoint import build_stepper as build_reference
@@ -25,7 +25,6 @@ from clamp_reference.setpoint import build_stepper as build_reference
 from .scenarios import RunOptions, node_values
 
 PERIOD_NS = 1_000_000
-_N_CMD = len(topics.COMMAND_FIELDS) - 2
 _DONE = topics.REFERENCE_FIELDS.index('done')
 SETTLE_TICKS_AFTER_DONE = 0     # stop at the tick the reference reports done (as the launcher)
 # the recorded topics (names looked up once, not per tick)
@@ -72,6 +71,7 @@ class InProcessGraph:
         self.commands = []          # command telegrams on their way to the rack
         self.k = 0
         self._counters_interval = counters_interval(self.rack.config.sample_rate_hz)   # rack.counters_due
+        self._y_row = self._y_of = None      # /plant/analog row of y(t_k) made at tick k-1, and of which output
 
     def tick(self, rec: Recording | None = None):
         """One tick k; returns (measurement rows, setpoint rows, command results). The measurement rows are
@@ -80,7 +80,8 @@ class InProcessGraph:
         k = self.k
         stamp = k * PERIOD_NS
         plant, reference, controller = self.plant, self.reference, self.controller
-        y_row = analog_row(k, plant.output)
+        o = plant.output
+        y_row = self._y_row if self._y_of is o else analog_row(k, o)     # Y_k, made at tick k-1 for the recording
         cmds, self.commands = split_due(self.commands, k)   # U_{k-1}; a U_k already in waits for k+1
         out = self.rack.step(k, y_row[1:], cmds)
         m_rows = measurement_rows(out)
@@ -95,15 +96,16 @@ class InProcessGraph:
         for sp in setpoints:
             commands += controller.on_reference(sp)
         in_flight = self.commands
-        for _, data, _ in commands:
-            in_flight.append(unpack(data, n_values=_N_CMD))
+        for _, data, _ in commands:       # this process's own controller encoded them (lossless): what
+            in_flight.append(Telegram.trusted(int(data[0]), int(data[1]), tuple(data[2:])))   # unpack would give
+        self._y_row, self._y_of = analog_row(k + 1, o), o
         if rec is not None:                              # Recording.add, on the topic lists directly
             rows = rec.rows
             rows[_CLOCK].append((stamp, [float(k)]))
             analog = rows[_ANALOG]
             if k == 0:                                   # the plant node publishes y(t_0) on /clock 0 ...
                 analog.append((stamp, y_row))
-            analog.append((stamp + PERIOD_NS, analog_row(k + 1, o)))   # ... and y(t_{k+1}) after each step
+            analog.append((stamp + PERIOD_NS, self._y_row))           # ... and y(t_{k+1}) after each step
             if k % self._counters_interval == 0:         # rack.counters_due
                 rows[_COUNTERS].append((stamp, counter_row(self.rack, k)))
             measurements = rows[_MEASUREMENT]

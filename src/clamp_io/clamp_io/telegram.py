@@ -166,6 +166,7 @@ class TelegramLink:
         self.loss_fraction = float(loss_fraction)
         self.max_jitter_periods = int(max_jitter_periods)
         self._rng = rng
+        self._nominal = rng is None or (self.loss_fraction == 0.0 and self.max_jitter_periods == 0)   # no faults
         self._queue: list = []    # heap of (arrival_tick, order, telegram)
         self._order = 0
         self.sent = 0
@@ -174,7 +175,7 @@ class TelegramLink:
     def send(self, k: int, telegram: Telegram) -> bool:
         """Hand a telegram to the link at tick k; False if the link dropped it."""
         self.sent += 1
-        if self._rng is None or (self.loss_fraction == 0.0 and self.max_jitter_periods == 0):
+        if self._nominal:
             self._queue.append((k, self._order, telegram))     # nominal hop: arrives in order, this tick
             self._order += 1
             return True
@@ -188,7 +189,7 @@ class TelegramLink:
 
     def deliver(self, k: int) -> list[Telegram]:
         """Telegrams arriving at tick k (all due by then), in arrival order."""
-        if self._rng is None or (self.loss_fraction == 0.0 and self.max_jitter_periods == 0):
+        if self._nominal:
             out = [item[2] for item in self._queue]              # no faults: FIFO, all due now
             self._queue.clear()
             return out

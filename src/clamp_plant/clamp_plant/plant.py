@@ -21,6 +21,8 @@ from .dynamics import Tables
 from .errors import PlantError, StateError
 from .kinematics import Kinematics
 
+_NAN = math.nan
+
 
 @dataclass(slots=True)
 class PlantOutput:
@@ -181,7 +183,7 @@ class Plant:
             x.extend(e.initial_state())
         self.x = x
         self._fast = (isinstance(m.actuator, ThesisActuator) and n_free(m) and self.substeps == 1)
-        self._acc = self._thesis_acceleration() if self._fast else None
+        self._acc, self._terms = self._thesis_acceleration() if self._fast else (None, None)
         self._h = self.dt_s / self.substeps
         self.last_valve_v = 0.0
         self.last_differential = False
@@ -211,8 +213,10 @@ class Plant:
         t = self.t_s
         model = self.model
         n = len(x)
-        if self._fast:
-            x = self._rk4_thesis(x, u, h)
+        f_cyl = None
+        if self._fast:                                   # the thesis actuator: the force of the held input
+            f_cyl = model.actuator.force(0.0, 0.0, (), u_v, u[1])[0]
+            x = self._rk4_thesis(x, f_cyl, h)
         for _ in range(0 if self._fast else self.substeps):   # classical RK4
             k1 = plant_rhs(t, x, u, model)
             x2 = [x[i] + 0.5 * h * k1[i] for i in range(n)]
@@ -230,29 +234,14 @@ class Plant:
         self.t_s = self.t_s + self.dt_s
         self.last_valve_v = valve_v
         self.last_differential = bool(differential_on)
-        self.output = self._output(u)
+        self.output = self._output(u, f_cyl)
         return self.output
 
-    def _fast_terms(self, q, v, u):
-        """The output terms of `plant_rhs` for the thesis actuator without effects (same equations)."""
-        m = self.model
-        tb = m.tables
-        i, f = tb.locate(q)
-        g = 1.0 - f
-        mass = g * tb.mass_kg[i] + f * tb.mass_kg[i + 1]
-        j = g * tb.j[i] + f * tb.j[i + 1]
-        x_lsp = g * tb.x_lsp_m[i] + f * tb.x_lsp_m[i + 1]
-        f_cyl, _ = m.actuator.force(q, v, (), u[0], u[1])
-        v_lsp = j * v
-        f_clamp = m.contact.force(x_lsp, v_lsp)
-        ffr = m.c_chd * v + m.c_lsp * j * v_lsp
-        a = (-f_cyl + f_clamp * j - ffr - 0.5 * (g * tb.dmass_kg_per_m[i] + f * tb.dmass_kg_per_m[i + 1]) * v * v) / mass
-        return mass, j, x_lsp, f_cyl, f_clamp, a, i, f
-
     def _thesis_acceleration(self):
-        """acc(q, v, f_cyl) -> (a, dx_lsp_int, dw_fric, dw_clamp): the right-hand side of `plant_rhs` for the
-        thesis actuator without effects (the same equations), on scalars with the tables and constants bound
-        once (built in the constructor, used by `_rk4_thesis` on the 1 kHz path). ``cells[i]`` holds the table
+        """(acc, terms): the right-hand side of `plant_rhs` for the thesis actuator without effects (the same
+        equations), on scalars with the tables and constants bound once (built in the constructor, used on the
+        1 kHz path). ``acc(q, v, f_cyl) -> (a, dx_lsp_int, dw_fric, dw_clamp)`` for `_rk4_thesis`;
+        ``terms(q, v, f_cyl) -> (mass, j, x_lsp, f_clamp, a, i, f)`` for `_output`. ``cells[i]`` holds the table
         values at both ends of grid cell i, so one index gives all of them."""
         m = self.model
         tb = m.tables
@@ -282,13 +271,32 @@ class Plant:
             ffr = c_chd * v + c_lsp * j * v_lsp
             a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / (g * m_i + f * m_i1)
             return a, v_lsp, -ffr * v, fc * v_lsp
-        return acc
 
-    def _rk4_thesis(self, x, u, h):
+        def terms(q, v, f_cyl):
+            s = (q - q0t) * inv
+            if not 0.0 <= s <= nmax:
+                raise StateError(f'crosshead position {q:.6g} m left the assembled range '
+                                 f'[{tb.q0:.4g}, {tb.q_max:.4g}] m')
+            i = int(s)
+            if i >= nmax:
+                i = nmax - 1
+            f = s - i
+            g = 1.0 - f
+            m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = cells[i]
+            mass = g * m_i + f * m_i1
+            j = g * j_i + f * j_i1
+            x_lsp = g * x_i + f * x_i1
+            v_lsp = j * v
+            fc = contact(x_lsp, v_lsp) if x_contact - x_lsp > 0.0 else 0.0
+            ffr = c_chd * v + c_lsp * j * v_lsp
+            a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / mass
+            return mass, j, x_lsp, fc, a, i, f
+        return acc, terms
+
+    def _rk4_thesis(self, x, f_cyl, h):
         """RK4 specialised to the thesis actuator without effects: the same equations as `plant_rhs`
-        (the force is constant over the held step), written on scalars for the 1 kHz path."""
+        (the force ``f_cyl`` is constant over the held step), written on scalars for the 1 kHz path."""
         acc = self._acc
-        f_cyl, _ = self.model.actuator.force(0.0, 0.0, (), u[0], u[1])
         q, v = x[0], x[1]
         a1, l1, r1, c1 = acc(q, v, f_cyl)
         q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
@@ -298,21 +306,26 @@ class Plant:
         q4, v4 = q + h * v3, v + h * a3
         a4, l4, r4, c4 = acc(q4, v4, f_cyl)
         h6 = h / 6.0
-        out = [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-               x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),
-               x[3] - h6 * f_cyl * (v + 2.0 * v2 + 2.0 * v3 + v4),
-               x[4] + h6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4), x[5] + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)]
-        out.extend(x[6:])
-        return out
+        return [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+                x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),
+                x[3] - h6 * f_cyl * (v + 2.0 * v2 + 2.0 * v3 + v4),
+                x[4] + h6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4), x[5] + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)]
 
-    def _output(self, u) -> PlantOutput:
+    def _output(self, u, f_cyl=None) -> PlantOutput:
+        """The PlantOutput of the state for the held input u (``f_cyl``: the thesis actuator's force for it,
+        known on the fast path)."""
         m = self.model
         x = self.x
+        q, v = x[0], x[1]
         if self._fast:
-            mass, j, x_lsp, f_cyl, f_clamp, a, i, f = self._fast_terms(x[0], x[1], u)
+            if f_cyl is None:
+                f_cyl = m.actuator.force(q, v, (), u[0], u[1])[0]
+            mass, j, x_lsp, f_clamp, a, i, f = self._terms(q, v, f_cyl)
+            p_a = p_b = _NAN                             # ThesisActuator.pressures: the model has none
         else:
             _, (mass, j, x_lsp, f_cyl, f_clamp, _, a, i, f, _) = plant_rhs(self.t_s, x, u, m, want_extra=True)
-        q, v = x[0], x[1]
+            nb = m.n_base
+            p_a, p_b = m.actuator.pressures(q, v, x[nb:nb + m.n_act])
         tb = m.tables
         p_u = (1 - f) * tb.p_u[i] + f * tb.p_u[i + 1]
         p_uu = (1 - f) * tb.p_uu[i] + f * tb.p_uu[i + 1]
@@ -320,7 +333,5 @@ class Plant:
         dp_dt = -p_u * a + p_uu * v * v
         f_fric_x = m.c_chd * v + m.c_lsp * j * v      # model-frame x components of the eq. 2.8 forces
         f_apl = dp_dt + f_clamp - f_fric_x
-        nb = m.n_base
-        p_a, p_b = m.actuator.pressures(q, v, x[nb:nb + m.n_act])
         return PlantOutput(self.t_s, q, v, a, x_lsp, x[2], j * v, f_cyl, f_clamp, f_apl, f_apl - f_cyl,
                            p_a, p_b, u[0], 0.5 * mass * v * v, x[3], x[4], x[5], f_clamp > 0.0)
