@@ -24,6 +24,16 @@ def import_measurement(csv_path, out) -> dict:
         for row in data:
             rec.add(topic, int(row[fields.index('tick')]) * PERIOD_NS, [float(x) for x in row])
     run_config = {'source': 'measurement', 'file': str(Path(csv_path).resolve()),
-                  'recording_id': getattr(meas, 'recording_id', None)}
+                  'recording_id': getattr(meas, 'recording_id', None),
+                  'values': {'plant': measured_plant_values(meas)}}
     bag_from_recording(rec, out, run_config)
     return {'bag': str(out), 'samples': int(meas.n_samples)}
+
+
+def measured_plant_values(meas) -> dict:
+    """Plant node parameters for the measured machine's settings (the sidecar's mold mass and clamp setting,
+    the hydraulic actuator when the measurement has chamber pressures, the first measured position), so that
+    `clamp play` of a measurement bag drives a plant set up like the machine that was measured."""
+    return {'actuator': 'thesis' if meas.p_a_pa is None else 'hydraulic',
+            'mold_mass_kg': float(meas.mold_mass_kg), 'clamp_percent': float(meas.clamp_percent),
+            'initial_position_m': float(meas.crosshead_position_m[0])}

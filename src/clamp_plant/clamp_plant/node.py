@@ -7,7 +7,6 @@ tick 0, goes out on /clock 0 (lockstep) or on a 10 ms timer until the first valv
 """
 from __future__ import annotations
 
-import math
 import time
 
 from rclpy.node import Node
@@ -23,13 +22,11 @@ from clamp_io.timing import StepTimer
 from .build import build_plant
 from .errors import PlantError
 from .params import PLANT_PARAMS
+from .schedule import Rejected, ValveSchedule
 from .telemetry import analog_row, forces_row, joint_state
 
 NODE_NAME = 'plant'
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
-_V_TICK = topics.VALVE_FIELDS.index('tick')
-_V_VALVE = topics.VALVE_FIELDS.index('valve_v')
-_V_DIFF = topics.VALVE_FIELDS.index('differential_on')
 
 
 def stamp(tick: int, period_ns: int) -> tuple[int, int]:
@@ -46,13 +43,10 @@ class PlantNode(Node):
         self._plant = build_plant(self._values)
         self._period_ns = round(self._values['sample_period_s'] * 1e9)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
-        self._clock_k = -1
-        self._valves = {}          # tick -> (valve_v, differential_on)
-        self._last_k = -1
+        self._schedule = ValveSchedule(self._lockstep)      # which telegram drives which period
         self._failed = False
         self._timer = StepTimer(NODE_NAME)
         self._log = endpoints.LoopLogger(self)
-        self._rejected_nonfinite = 0
 
         self._pub_analog = endpoints.array_publisher(self, topics.PLANT_ANALOG)
         self._pub_state = endpoints.publisher(self, JointState, topics.PLANT_STATE)   # serialized (clamp_io.cdr)
@@ -70,51 +64,29 @@ class PlantNode(Node):
                                f'clamp {self._values["clamp_percent"]:g} %, '
                                f'{"lockstep" if self._lockstep else "real time"}')
 
-    # ---- callbacks: store, then try to step ----
+    # ---- callbacks: the schedule says which periods to integrate ----
     def _on_clock(self, msg: Clock):
-        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        k = round(ns / self._period_ns)
-        if k == 0 and self._clock_k < 0:
+        k = round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) / self._period_ns)
+        if k == 0 and self._schedule.clock_tick < 0:
             self._publish_first_sample()
-        self._clock_k = max(self._clock_k, k)
-        self._advance()
+        self._integrate(self._schedule.on_clock(k))
 
     def _publish_first_sample(self):
-        if self._last_k < 0:
+        if self._schedule.last_period < 0:
             self._pub_analog.publish(analog_row(0, self._plant.output))
 
     def _on_valve(self, data: list):
-        if len(data) != len(topics.VALVE_FIELDS):
-            return
-        if not all(math.isfinite(v) for v in data):     # rejected and counted, never into the plant state:
-            self._rejected_nonfinite += 1               # the valve holds its value (zero-order hold)
-            k = int(data[_V_TICK]) if math.isfinite(data[_V_TICK]) else -1
+        due = self._schedule.on_valve(data)
+        if isinstance(due, Rejected):                   # never into the plant state: the valve holds its value
             self._pub_events.publish(endpoints.event_message(
-                k, NODE_NAME, 'valve_rejected_nonfinite', {'count': self._rejected_nonfinite}))
-            self._log.warn(f'tick {k}: non-finite valve telegram rejected', key='nonfinite', every_s=1.0)
+                due.tick, NODE_NAME, 'valve_rejected_nonfinite', {'count': due.count}))
+            self._log.warn(f'tick {due.tick}: non-finite valve telegram rejected', key='nonfinite', every_s=1.0)
             return
-        self._valves[int(data[_V_TICK])] = (data[_V_VALVE], data[_V_DIFF] > 0.5)
-        self._advance()
+        self._integrate(due)
 
-    def _advance(self):
-        if not self._lockstep:
-            # real time: the valve holds its value (zero-order hold) over periods whose telegram is
-            # missing; the first telegram starts the plant's time at its tick
-            for k in sorted(self._valves):
-                valve = self._valves.pop(k)
-                if k <= self._last_k:
-                    continue
-                if self._last_k < 0:
-                    self._last_k = k - 1
-                for missed in range(self._last_k + 1, k):
-                    self._tick(missed, self._plant.last_valve_v, self._plant.last_differential)
-                self._tick(k, *valve)
-            return
-        while True:
-            k = self._last_k + 1
-            if k not in self._valves or k > self._clock_k:
-                return
-            self._tick(k, *self._valves.pop(k))
+    def _integrate(self, periods):
+        for k, valve_v, differential_on in periods:
+            self._tick(k, valve_v, differential_on)
 
     # ---- the tick ----
     def _tick(self, k: int, valve_v: float, differential_on: bool):
@@ -128,7 +100,6 @@ class PlantNode(Node):
             self._pub_events.publish(endpoints.event_message(k, NODE_NAME, 'plant_error', {'message': str(exc)}))
             self._log.error(f'tick {k}: {exc}')
             raise
-        self._last_k = k
         if self._first_timer is not None:
             self._first_timer.cancel()
             self._first_timer = None

@@ -183,7 +183,7 @@ class Plant:
             x.extend(e.initial_state())
         self.x = x
         self._fast = (isinstance(m.actuator, ThesisActuator) and n_free(m) and self.substeps == 1)
-        self._acc, self._terms = self._thesis_acceleration() if self._fast else (None, None)
+        self._terms = self._thesis_acceleration() if self._fast else None
         self._h = self.dt_s / self.substeps
         self.last_valve_v = 0.0
         self.last_differential = False
@@ -238,11 +238,10 @@ class Plant:
         return self.output
 
     def _thesis_acceleration(self):
-        """(acc, terms): the right-hand side of `plant_rhs` for the thesis actuator without effects (the same
-        equations), on scalars with the tables and constants bound once (built in the constructor, used on the
-        1 kHz path). ``acc(q, v, f_cyl) -> (a, dx_lsp_int, dw_fric, dw_clamp)`` for `_rk4_thesis`;
-        ``terms(q, v, f_cyl) -> (mass, j, x_lsp, f_clamp, a, i, f)`` for `_output`. ``cells[i]`` holds the table
-        values at both ends of grid cell i, so one index gives all of them."""
+        """``terms(q, v, f_cyl) -> (a, v_lsp, f_fric, f_clamp, mass, j, x_lsp, i, f)``: the right-hand side of
+        `plant_rhs` for the thesis actuator without effects (the same equations) and the terms `_output` needs, on
+        scalars with the tables and constants bound once (built in the constructor, used on the 1 kHz path).
+        ``cells[i]`` holds the table values at both ends of grid cell i, so one index gives all of them."""
         m = self.model
         tb = m.tables
         q0t, inv, nmax = tb.q0, tb.inv_dq, tb.n - 1
@@ -251,26 +250,6 @@ class Plant:
         contact = m.contact.force
         x_contact = m.contact.contact_position_m
         c_chd, c_lsp = m.c_chd, m.c_lsp
-
-        def acc(q, v, f_cyl):
-            s = (q - q0t) * inv
-            if not 0.0 <= s <= nmax:
-                raise StateError(f'crosshead position {q:.6g} m left the assembled range '
-                                 f'[{tb.q0:.4g}, {tb.q_max:.4g}] m')
-            i = int(s)
-            if i >= nmax:
-                i = nmax - 1
-            f = s - i
-            g = 1.0 - f
-            m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = cells[i]
-            j = g * j_i + f * j_i1
-            v_lsp = j * v
-            x_lsp = g * x_i + f * x_i1
-            # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
-            fc = contact(x_lsp, v_lsp) if x_contact - x_lsp > 0.0 else 0.0
-            ffr = c_chd * v + c_lsp * j * v_lsp
-            a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / (g * m_i + f * m_i1)
-            return a, v_lsp, -ffr * v, fc * v_lsp
 
         def terms(q, v, f_cyl):
             s = (q - q0t) * inv
@@ -285,31 +264,35 @@ class Plant:
             m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = cells[i]
             mass = g * m_i + f * m_i1
             j = g * j_i + f * j_i1
-            x_lsp = g * x_i + f * x_i1
             v_lsp = j * v
+            x_lsp = g * x_i + f * x_i1
+            # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
             fc = contact(x_lsp, v_lsp) if x_contact - x_lsp > 0.0 else 0.0
             ffr = c_chd * v + c_lsp * j * v_lsp
             a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / mass
-            return mass, j, x_lsp, fc, a, i, f
-        return acc, terms
+            return a, v_lsp, ffr, fc, mass, j, x_lsp, i, f
+        return terms
 
     def _rk4_thesis(self, x, f_cyl, h):
         """RK4 specialised to the thesis actuator without effects: the same equations as `plant_rhs`
-        (the force ``f_cyl`` is constant over the held step), written on scalars for the 1 kHz path."""
-        acc = self._acc
+        (the force ``f_cyl`` is constant over the held step), written on scalars for the 1 kHz path. The
+        state derivatives: q' = v, v' = a, x_lsp_int' = v_lsp, w_cyl' = -f_cyl v, w_fric' = -f_fric v,
+        w_clamp' = f_clamp v_lsp."""
+        terms = self._terms
         q, v = x[0], x[1]
-        a1, l1, r1, c1 = acc(q, v, f_cyl)
+        a1, l1, fr1, fc1, _, _, _, _, _ = terms(q, v, f_cyl)
         q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-        a2, l2, r2, c2 = acc(q2, v2, f_cyl)
+        a2, l2, fr2, fc2, _, _, _, _, _ = terms(q2, v2, f_cyl)
         q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-        a3, l3, r3, c3 = acc(q3, v3, f_cyl)
+        a3, l3, fr3, fc3, _, _, _, _, _ = terms(q3, v3, f_cyl)
         q4, v4 = q + h * v3, v + h * a3
-        a4, l4, r4, c4 = acc(q4, v4, f_cyl)
+        a4, l4, fr4, fc4, _, _, _, _, _ = terms(q4, v4, f_cyl)
         h6 = h / 6.0
         return [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
                 x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),
                 x[3] - h6 * f_cyl * (v + 2.0 * v2 + 2.0 * v3 + v4),
-                x[4] + h6 * (r1 + 2.0 * r2 + 2.0 * r3 + r4), x[5] + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)]
+                x[4] + h6 * (-fr1 * v + 2.0 * (-fr2 * v2) + 2.0 * (-fr3 * v3) + -fr4 * v4),
+                x[5] + h6 * (fc1 * l1 + 2.0 * (fc2 * l2) + 2.0 * (fc3 * l3) + fc4 * l4)]
 
     def _output(self, u, f_cyl=None) -> PlantOutput:
         """The PlantOutput of the state for the held input u (``f_cyl``: the thesis actuator's force for it,
@@ -320,7 +303,7 @@ class Plant:
         if self._fast:
             if f_cyl is None:
                 f_cyl = m.actuator.force(q, v, (), u[0], u[1])[0]
-            mass, j, x_lsp, f_clamp, a, i, f = self._terms(q, v, f_cyl)
+            a, _, _, f_clamp, mass, j, x_lsp, i, f = self._terms(q, v, f_cyl)
             p_a = p_b = _NAN                             # ThesisActuator.pressures: the model has none
         else:
             _, (mass, j, x_lsp, f_cyl, f_clamp, _, a, i, f, _) = plant_rhs(self.t_s, x, u, m, want_extra=True)
