@@ -2,17 +2,21 @@
 """Benchmark (issue 3, must-show 2): real-time factor of the full closed loop in one process (plant, I/O rack,
 reference, controller on the tick schedule, recording every topic), and per-core cost per tick.
 
-    .venv/bin/python benchmarks/inprocess_rtf.py [--scenario cycle] [--repeat 3]
+    .venv/bin/python benchmarks/inprocess_rtf.py [--scenario cycle] [--repeat 3] [--sweep-kb 1024 4096]
 
 Prints, from one run each (best of --repeat for the whole run):
   * the real-time factor of `run_in_process` with its set-up (spec, tables, cores) and of the loop alone;
   * each core's cost per tick inside the loop (timed around its calls) and when the same core replays the
     same calls alone (a fresh core fed the recorded inputs): the difference is what the other cores' and the
-    recording's memory traffic costs it (data-cache misses), not its own work.
+    recording's memory traffic costs it (data-cache misses), not its own work;
+  * with --sweep-kb: the replay again with a sweep over that much memory between two ticks (each core's
+    sensitivity to the cache being cleared by others).
 """
 import argparse
 import gc
 import time
+
+import numpy as np
 
 from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_harness.loop import InProcessGraph, Recording, run_in_process
@@ -54,7 +58,7 @@ def traced_loop(values):
             f = getattr(obj, name)
 
             def timed(*args, _f=f, _label=label, _name=name):
-                calls[_label].append((_name, args))
+                calls[_label].append((graph.k, _name, args))
                 s = clock()
                 out = _f(*args)
                 cost[_label] += clock() - s
@@ -66,21 +70,31 @@ def traced_loop(values):
     return clock() - s, cost, calls
 
 
-def replay(values, calls):
-    """Each core alone: a fresh core makes the recorded calls (best of 3)."""
+def replay(values, calls, sweep_kb: int = 0):
+    """Each core alone: a fresh core makes the recorded calls (best of 3); with ``sweep_kb``, a sum over that
+    much memory between two ticks (not timed)."""
     fresh = {'rack': lambda: IoRack(RackConfig.from_params(values['io_rack'])),
              'plant': lambda: build_plant(values['plant']),
              'reference': lambda: build_reference(values['reference']),
              'controller': lambda: build_controller(values['controller'])}
+    sweep = np.ones(sweep_kb * 128) if sweep_kb else None
+    clock = time.perf_counter_ns
     out = {}
     for label, seq in calls.items():
+        by_tick = [[] for _ in range(N_TICKS)]
+        for k, name, args in seq:
+            by_tick[k].append((name, args))
         best = None
         for _ in range(3):
             core = fresh[label]()
-            s = time.perf_counter_ns()
-            for name, args in seq:
-                getattr(core, name)(*args)
-            t = time.perf_counter_ns() - s
+            t = 0
+            for tick_calls in by_tick:
+                if sweep is not None:
+                    sweep.sum()
+                s = clock()
+                for name, args in tick_calls:
+                    getattr(core, name)(*args)
+                t += clock() - s
             best = t if best is None else min(best, t)
         out[label] = best
     return out
@@ -90,6 +104,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--scenario', default='cycle')
     ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--sweep-kb', type=int, nargs='*', default=[], help='replay with these memory sweeps too')
     a = ap.parse_args()
     wall, setup, ticks = whole_run(a.scenario, a.repeat)
     sim = ticks * 1e-3
@@ -108,6 +123,12 @@ def main():
         print(f'  {label:<10} {cost[label] * us:5.1f} / {alone[label] * us:5.1f} us')
     print(f'  {"the rest":<10} {(total - sum(cost.values())) * us:5.1f} us (telegram transport, recording, the '
           f'timing wrappers); the cores alone sum to {sum(alone.values()) * us:.1f} us')
+    for kb in a.sweep_kb:
+        gc.disable()
+        swept = replay(values, calls, kb)
+        gc.enable()
+        print(f'alone with a {kb} KB memory sweep between ticks: '
+              + ', '.join(f'{label} {swept[label] * us:.1f} us' for label in swept))
 
 
 if __name__ == '__main__':
