@@ -7,17 +7,46 @@ whether the run completed cleanly (the reference finished, no watchdog trip, no 
 
 Each run is `clamp launch SCENARIO --mode realtime --json` in a fresh temporary bag, killed after 90 s wall.
 Progress on stderr; Ctrl-C keeps the runs finished so far and prints their summary.
+
+Before and after the runs, a host probe (--probe-s seconds, 0: none): a thread at normal priority spins on the
+loop CPU reading the clock and counts the gaps between two reads, i.e. the times the CPU was taken from it (by
+the host, which schedules this virtual machine's CPUs, or by the kernel). A gap of 5 ms or more stalls every
+node on that CPU past the 5-period watchdogs: the runs can only be as clean as the host lets them.
 """
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
 CLAMP = [sys.executable, '-m', 'clamp_harness.cli']
+PROBE_GAPS_MS = (0.5, 1.0, 2.0, 5.0)
+
+
+def host_stalls(seconds: float, cpu: int) -> dict:
+    """Gaps between two clock reads of a spinning thread on `cpu` over `seconds`: counts per threshold, max."""
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        clock = time.perf_counter_ns
+        gaps = []
+        last = clock()
+        end = last + int(seconds * 1e9)
+        while last < end:
+            now = clock()
+            if now - last > 200_000:
+                gaps.append(now - last)
+            last = now
+    finally:
+        os.sched_setaffinity(0, before)
+    out = {f'gaps_ge_{t:g}ms': sum(g >= t * 1e6 for g in gaps) for t in PROBE_GAPS_MS}
+    out.update(seconds=seconds, cpu=cpu, max_gap_ms=max(gaps, default=0) / 1e6)
+    return out
 
 
 def one_run(scenario: str, extra: list, bag: Path) -> dict:
@@ -41,7 +70,11 @@ def main():
     ap.add_argument('--scenario', default='closing')
     ap.add_argument('--no-cpu-latency', action='store_true')
     ap.add_argument('--params', help='a ROS params YAML for every run (clamp launch --params)')
+    ap.add_argument('--probe-s', type=float, default=10.0, help='host probe before and after the runs [s]')
     a = ap.parse_args()
+    from clamp_harness.launcher import LOOP_CPU
+    if a.probe_s > 0:
+        print('host probe before: ' + json.dumps(host_stalls(a.probe_s, LOOP_CPU)), flush=True)
     extra = ['--no-cpu-latency'] if a.no_cpu_latency else []
     if a.params:
         extra += ['--params', a.params]
@@ -63,6 +96,8 @@ def main():
     if late.size:
         print(f'{len(rows)} runs: late ticks {late.min():.2f}-{late.max():.2f} % (median {np.median(late):.2f} %, '
               f'under 2 % in {int(np.sum(late < 2))}), clean completions {clean} of {len(rows)}')
+    if a.probe_s > 0:
+        print('host probe after: ' + json.dumps(host_stalls(a.probe_s, LOOP_CPU)), flush=True)
 
 
 if __name__ == '__main__':
