@@ -38,7 +38,7 @@ def test_node_lockstep_tick(ros):
         assert (m.seq, m.tick) == (50, 50) and m.values[0] == pytest.approx(1.25, abs=2 / 2 ** 17)
         assert (v.tick, v.values[1]) == (50, 1.0) and v.values[0] == pytest.approx(2.5, abs=0.003)
         assert sent['_pub_timing'] == [] and node._timer.steps == 1   # one row per window of 50 steps
-        assert node._malformed == 1
+        assert node._schedule.malformed == 1
     finally:
         node.destroy_node()
 
@@ -94,7 +94,7 @@ def test_non_finite_analog_sample_rejected_counted_the_held_one_measured(ros):
         node._on_command([0.0, 0.0, 1.0, 0.0])
         node._on_analog([1.0, math.nan, 50e5, 10e5, math.nan])          # NaN position: rejected
         node._on_analog([1.0, 1.0, math.inf, 10e5, math.nan])           # inf pressure: rejected
-        assert node._analog_rejected == 2
+        assert node._schedule.analog_rejected == 2
         events = [json.loads(m.data)['event'] for m in sent['_pub_events']]
         assert events == ['analog_rejected_nonfinite'] * 2
         rows = [unpack(r) for r in sent['_pub_measurement']]

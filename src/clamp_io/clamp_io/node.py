@@ -1,5 +1,6 @@
 """Thin rclpy node `io_rack`: maps the parameter table (clamp_io.params) and the topic table
-(clamp_io.topics) onto the IoRack core. Callbacks only store messages; `_tick(k)` calls the core.
+(clamp_io.topics) onto the IoRack core. Callbacks hand messages to the schedule (clamp_io.schedule: which inputs
+tick k runs with); `_tick(k)` calls the core with them.
 
 Modes:
 * real time (use_sim_time false): a clock thread sleeps until t_k + TIMER_PHASE_S on the grid of the shared
@@ -28,19 +29,18 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from clamp_io import endpoints, topics
-from clamp_io.errors import IoError, TelegramError
+from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
-from clamp_io.rack import (IoRack, RackConfig, analog_measurable, counter_row, counters_due, event_detail,
-                           measurement_rows, split_due)
-from clamp_io.telegram import pack, unpack
+from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
+from clamp_io.schedule import RackSchedule
+from clamp_io.telegram import pack
 from clamp_io.timing import StepTimer
 
 NODE_NAME = 'io_rack'
 TIMER_PHASE_S = 50e-6   # real time: the rack samples this long after t_k
 GIL_SWITCH_S = 50e-6    # real time: how soon the executor thread hands the GIL to the waiting clock thread
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
-_TICK = topics.ANALOG_FIELDS.index('tick')
 
 
 class IoRackNode(Node):
@@ -52,17 +52,10 @@ class IoRackNode(Node):
         self._rack = IoRack(self._config)
         self._period_ns = round(self._config.period_s * 1e9)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
-        self._analog: tuple[int, list[float]] | None = None   # latest (tick, values)
-        self._analog_by_tick: dict[int, list[float]] = {}
-        self._commands = []
-        self._newest_command_tick = -1
-        self._pending_k: int | None = None
+        self._schedule = RackSchedule(self._lockstep)      # which inputs tick k runs with
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._log = endpoints.LoopLogger(self)
-        self._malformed = 0
-        self._analog_rejected = 0
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
-        self._last_k = -1
 
         def pub(t):
             return endpoints.array_publisher(self, t)
@@ -84,62 +77,26 @@ class IoRackNode(Node):
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
                                f'DAC {self._config.dac_bits} bit')
 
-    # ---- callbacks: store only ----
+    # ---- callbacks: store (the schedule), run the tick it says is due ----
     def _on_analog(self, data: list):
         with self._lock:
-            self._store_analog(data)
-
-    def _store_analog(self, data: list):
-        if len(data) != len(topics.ANALOG_FIELDS):
-            self._malformed += 1
-            return
-        if not analog_measurable(data[_TICK + 1:]):     # NaN / inf: rejected and counted, the last sample holds
-            self._analog_rejected += 1
-            self._publish_event(self._last_k, 'analog_rejected_nonfinite', {'count': self._analog_rejected})
-            if self._lockstep and self._analog is not None:        # the tick goes on with the held sample
-                self._analog_by_tick[int(data[_TICK])] = self._analog[1]
-                self._try_lockstep()
-            return
-        self._analog = (int(data[_TICK]), data[_TICK + 1:])
-        if self._lockstep:
-            self._analog_by_tick[self._analog[0]] = self._analog[1]
-            self._try_lockstep()
+            due, rejected = self._schedule.on_analog(data)
+            if rejected is not None:                # NaN / inf: never measured, the last sample holds
+                self._publish_event(self._schedule.last_tick, 'analog_rejected_nonfinite', {'count': rejected})
+            self._run_due(due)
 
     def _on_command(self, data: list):
         with self._lock:
-            self._store_command(data)
-
-    def _store_command(self, data: list):
-        try:
-            telegram = unpack(data, n_values=len(topics.COMMAND_FIELDS) - 2)
-        except TelegramError:
-            self._malformed += 1
-            return
-        self._commands.append(telegram)
-        self._newest_command_tick = max(self._newest_command_tick, telegram.tick)
-        if self._lockstep:
-            self._try_lockstep()
+            self._run_due(self._schedule.on_command(data))
 
     def _on_clock(self, msg: Clock):
         with self._lock:
-            self._clock_tick(msg)
+            self._run_due(self._schedule.on_clock(round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+                                                        / self._period_ns)))
 
-    def _clock_tick(self, msg: Clock):
-        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        k = round(ns / self._period_ns)
-        if k > self._last_k:
-            self._pending_k = k
-            self._try_lockstep()
-
-    def _try_lockstep(self):
-        k = self._pending_k
-        if k is None or k not in self._analog_by_tick or (k >= 1 and self._newest_command_tick < k - 1):
-            return
-        self._pending_k = None
-        self._analog = (k, self._analog_by_tick.pop(k))
-        for t in [t for t in self._analog_by_tick if t < k]:
-            del self._analog_by_tick[t]
-        self._tick(k, time.monotonic())
+    def _run_due(self, k: int | None):
+        if k is not None:
+            self._tick(k, time.monotonic())
 
     def _run_clock(self):
         """Real time, own thread: wake at t_k + TIMER_PHASE_S for k = 0, 1, ... and run tick k (a wake-up after
@@ -163,14 +120,12 @@ class IoRackNode(Node):
 
     # ---- the tick ----
     def _tick(self, k: int, started_s: float, lateness_s: float = 0.0):
-        if k <= self._last_k:
+        inputs = self._schedule.inputs(k)
+        if inputs is None:
             return   # duplicate clock message
-        self._last_k = k
-        analog = self._analog[1] if self._analog is not None and self._analog[0] <= k else None
-        commands, self._commands = split_due(self._commands, k)            # U_{k-1}; a U_k waits for k+1
+        analog, commands, analog_tick = inputs
         try:
-            out = self._rack.step(k, analog, commands,
-                                  analog_tick=self._analog_age_tick(k, analog))
+            out = self._rack.step(k, analog, commands, analog_tick=analog_tick)
         except IoError as exc:
             self._publish_event(k, 'rack_error', {'message': str(exc)})
             self._log.error(f'tick {k}: {exc}', key='rack_error', every_s=1.0)
@@ -181,19 +136,11 @@ class IoRackNode(Node):
         for event in out.events:
             self._publish_event(k, event, event_detail(self._rack, out))
         if counters_due(k, self._config.sample_rate_hz):
-            self._pub_counters.publish(counter_row(self._rack, k, self._malformed))
+            self._pub_counters.publish(counter_row(self._rack, k, self._schedule.malformed))
         done_s = time.monotonic()
         row = self._timer.record(k, time.time(), done_s - started_s, lateness_s)
         if row is not None:
             self._pub_timing.publish(row)
-
-    def _analog_age_tick(self, k: int, analog) -> int | None:
-        """Real time: the tick j of the analog sample (Y_j = y(t_j); the rack ages it by k - j), once the plant
-        is stepping (its samples answer valve telegrams, tick >= 1; before, it repeats y(t_0) on a slow
-        timer); else None (taken as of tick k)."""
-        if self._lockstep or analog is None or self._analog is None or self._analog[0] < 1:
-            return None
-        return self._analog[0]
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(endpoints.event_message(k, NODE_NAME, event, detail))

@@ -1,0 +1,108 @@
+"""Which inputs tick k of the I/O rack runs with: the io_rack node's bookkeeping (pure, no rclpy).
+
+DESIGN graph protocol. The node stores what arrives here and runs `IoRack.step` with :meth:`RackSchedule.inputs`.
+
+* Lockstep: /clock t_k = k T makes tick k pending. It is due as soon as /plant/analog tick k (Y_k) and, for
+  k >= 1, the command telegram of tick k-1 (U_{k-1}) are in, whatever order they arrive in.
+* Real time: the node's clock thread runs every tick itself, with the newest analog sample (its tick feeds
+  the rack's analog watchdog once the plant is stepping) and the commands received.
+
+Bad input:
+* An analog sample of the wrong length, or a command telegram that does not parse, is counted in
+  ``malformed`` and dropped.
+* A non-finite analog sample is counted in ``analog_rejected`` and never measured; the last sample holds.
+  In lockstep the held sample stands in for the rejected tick, so the tick goes on.
+"""
+from __future__ import annotations
+
+from clamp_io import topics
+from clamp_io.errors import TelegramError
+from clamp_io.rack import analog_measurable, split_due
+from clamp_io.telegram import Telegram, unpack
+
+_N_ANALOG = len(topics.ANALOG_FIELDS)
+_TICK = topics.ANALOG_FIELDS.index('tick')
+_N_COMMAND_VALUES = len(topics.COMMAND_FIELDS) - 2
+
+
+class RackSchedule:
+    """``on_analog`` / ``on_command`` / ``on_clock`` store and return the tick due now (lockstep; None: none
+    yet); ``inputs(k)`` hands tick k its analog sample, commands and analog tick."""
+
+    def __init__(self, lockstep: bool):
+        self.lockstep = bool(lockstep)
+        self.malformed = 0
+        self.analog_rejected = 0
+        self._analog: tuple[int, list[float]] | None = None   # latest (tick, values)
+        self._analog_by_tick: dict[int, list[float]] = {}      # lockstep: Y_k by tick
+        self._commands: list[Telegram] = []
+        self._newest_command_tick = -1
+        self._pending_k: int | None = None
+        self._last_k = -1
+
+    @property
+    def last_tick(self) -> int:
+        """The last tick handed its inputs (-1: none yet)."""
+        return self._last_k
+
+    def on_analog(self, data) -> tuple[int | None, int | None]:
+        """(due tick, None), or (due tick, analog_rejected count) when the sample was rejected as non-finite."""
+        if len(data) != _N_ANALOG:
+            self.malformed += 1
+            return None, None
+        tick = int(data[_TICK])
+        if not analog_measurable(data[_TICK + 1:]):
+            self.analog_rejected += 1
+            if self.lockstep and self._analog is not None:    # the tick goes on with the held sample
+                self._analog_by_tick[tick] = self._analog[1]
+            return self._due(), self.analog_rejected
+        self._analog = (tick, data[_TICK + 1:])
+        if self.lockstep:
+            self._analog_by_tick[tick] = self._analog[1]
+        return self._due(), None
+
+    def on_command(self, data) -> int | None:
+        try:
+            telegram = unpack(data, n_values=_N_COMMAND_VALUES)
+        except TelegramError:
+            self.malformed += 1
+            return None
+        self._commands.append(telegram)
+        self._newest_command_tick = max(self._newest_command_tick, telegram.tick)
+        return self._due()
+
+    def on_clock(self, k: int) -> int | None:
+        if k <= self._last_k:
+            return None                                    # a duplicate clock message
+        self._pending_k = k
+        return self._due()
+
+    def _due(self) -> int | None:
+        if not self.lockstep:
+            return None
+        k = self._pending_k
+        if k is None or k not in self._analog_by_tick or (k >= 1 and self._newest_command_tick < k - 1):
+            return None
+        self._pending_k = None
+        self._analog = (k, self._analog_by_tick.pop(k))
+        for t in [t for t in self._analog_by_tick if t < k]:
+            del self._analog_by_tick[t]
+        return k
+
+    def inputs(self, k: int) -> tuple[list[float] | None, list[Telegram], int | None] | None:
+        """Tick k's (analog values or None, command telegrams due, analog tick for the rack's watchdog or None);
+        None when tick k (or a later one) has had its inputs already (a duplicate clock message)."""
+        if k <= self._last_k:
+            return None
+        self._last_k = k
+        analog = self._analog[1] if self._analog is not None and self._analog[0] <= k else None
+        commands, self._commands = split_due(self._commands, k)            # U_{k-1}; a U_k waits for k+1
+        return analog, commands, self._analog_age_tick(analog)
+
+    def _analog_age_tick(self, analog) -> int | None:
+        """Real time: the tick j of the analog sample (Y_j = y(t_j); the rack ages it by k - j), once the plant
+        is stepping (its samples answer valve telegrams, tick >= 1; before, it repeats y(t_0) on a slow
+        timer); else None (taken as of tick k)."""
+        if self.lockstep or analog is None or self._analog is None or self._analog[0] < 1:
+            return None
+        return self._analog[0]
