@@ -10,17 +10,21 @@ reproduces this run sample for sample. At tick k:
 """
 from __future__ import annotations
 
+import gc
+from array import array
 from collections import defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from clamp_controller.lockstep import build_stepper as build_controller
+from clamp_controller.telegrams import COMMAND_DIAGNOSTIC_FIELDS
 from clamp_io import topics
 from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, event_detail, measurement_rows,
                            split_due)
 from clamp_io.telegram import Telegram, pack
 from clamp_plant.build import build_plant, die_kiss_position
-from clamp_plant.telemetry import analog_row, forces_row, joint_state
-from clamp_reference.setpoint import build_stepper as build_reference
+from clamp_plant.telemetry import analog_row, forces_row, joint_state_values
+from clamp_reference.setpoint import SETPOINT_FIELDS, build_stepper as build_reference
 
 from .scenarios import RunOptions, node_values
 
@@ -32,17 +36,93 @@ _CLOCK, _ANALOG, _COUNTERS, _MEASUREMENT, _VALVE, _STATE, _FORCES, _SETPOINT, _C
     t.name for t in (topics.CLOCK_TOPIC, topics.PLANT_ANALOG, topics.IO_COUNTERS, topics.IO_MEASUREMENT,
                      topics.IO_VALVE, topics.PLANT_STATE, topics.PLANT_FORCES, topics.REFERENCE_SETPOINT,
                      topics.CONTROLLER_COMMAND, topics.SUPERVISOR_EVENTS))
+# the fixed-width float topics, recorded flat (Recording.column): topic, values a message, /plant/state triple
+_COLUMNS = ((_CLOCK, 1, False), (_ANALOG, len(topics.ANALOG_FIELDS), False),
+            (_MEASUREMENT, len(topics.MEASUREMENT_FIELDS), False), (_VALVE, len(topics.VALVE_FIELDS), False),
+            (_STATE, 3 * len(topics.JOINT_NAMES), True), (_FORCES, len(topics.FORCES_FIELDS), False),
+            (_SETPOINT, len(SETPOINT_FIELDS), False),
+            (_COMMAND, len(topics.COMMAND_FIELDS) + len(COMMAND_DIAGNOSTIC_FIELDS), False))
 
 
-@dataclass
+def _joint_state(v) -> tuple:
+    """/plant/state payload from its six recorded values (clamp_plant.telemetry.joint_state's layout)."""
+    return [v[0], v[1]], [v[2], v[3]], [v[4], v[5]]
+
+
+@contextmanager
+def _cyclic_gc_paused():
+    """The cyclic garbage collector off for a block that makes many acyclic objects (reference counting frees
+    them; the collector would traverse the growing rows again and again), back as it was afterwards."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+class _Column:
+    """One topic's fixed-width float payloads, stored flat (8 bytes a value instead of a float object in a list
+    in a tuple per message), turned into rows when the recording is read."""
+
+    __slots__ = ('width', 'stamps', 'values', 'payload')
+
+    def __init__(self, width: int, payload):
+        self.width = width
+        self.stamps = array('q')
+        self.values = array('d')
+        self.payload = payload                          # values of one message -> its payload
+
+    def drain(self) -> list:
+        w, values = self.width, self.values.tolist()
+        chunks = [values[i:i + w] for i in range(0, len(values), w)]
+        stamps = self.stamps.tolist()
+        out = list(zip(stamps, chunks)) if self.payload is list else [
+            (stamp, self.payload(c)) for stamp, c in zip(stamps, chunks)]
+        del self.stamps[:]                              # emptied in place: bound appends stay valid
+        del self.values[:]
+        return out
+
+
 class Recording:
-    """Messages of a run per topic: (stamp_ns, payload). Payload: list of floats (Float64MultiArray data),
-    (position, velocity, effort) for /plant/state, a JSON-able dict for /supervisor/events."""
+    """Messages of a run per topic: ``rows`` = {topic: [(stamp_ns, payload)]}. Payload: list of floats
+    (Float64MultiArray data), (position, velocity, effort) for /plant/state, a JSON-able dict for
+    /supervisor/events.
 
-    rows: dict = field(default_factory=lambda: defaultdict(list))
+    `add` appends a row. The in-process loop records its fixed-width float topics through `column`: flat arrays,
+    moved into ``rows`` (in order, after what is there) whenever ``rows`` is read."""
+
+    def __init__(self):
+        self._rows = defaultdict(list)
+        self._columns: dict[str, _Column] = {}
 
     def add(self, topic: str, stamp_ns: int, payload) -> None:
-        self.rows[topic].append((stamp_ns, payload))
+        self._flush(topic)
+        self._rows[topic].append((stamp_ns, payload))
+
+    def column(self, topic: str, width: int, joint_state: bool = False) -> _Column:
+        """The flat store of a topic whose payloads are `width` floats (six for a /plant/state triple):
+        append with ``col.stamps.append(stamp_ns)`` and ``col.values.extend(values)``."""
+        col = self._columns.get(topic)
+        if col is None:
+            col = self._columns[topic] = _Column(width, _joint_state if joint_state else list)
+        elif col.width != width:
+            raise ValueError(f'recording: {topic} is recorded with {col.width} values a message, not {width}')
+        return col
+
+    def _flush(self, topic: str) -> None:
+        col = self._columns.get(topic)
+        if col is not None and col.stamps:
+            self._rows[topic].extend(col.drain())
+
+    @property
+    def rows(self) -> dict:
+        if any(col.stamps for col in self._columns.values()):
+            with _cyclic_gc_paused():                   # ~10^5 new rows without cycles: no collector passes
+                for topic in self._columns:
+                    self._flush(topic)
+        return self._rows
 
     def counts(self) -> dict:
         return {t: len(v) for t, v in self.rows.items()}
@@ -72,6 +152,15 @@ class InProcessGraph:
         self.k = 0
         self._counters_interval = counters_interval(self.rack.config.sample_rate_hz)   # rack.counters_due
         self._y_row = self._y_of = None      # /plant/analog row of y(t_k) made at tick k-1, and of which output
+        self._rec = self._sinks = None       # the recording ticks go to, and its columns' append methods
+
+    def _bind(self, rec: Recording) -> None:
+        """The (stamps.append, values.extend) pairs of the recorded float topics, looked up once per recording."""
+        sinks = []
+        for topic, width, joint in _COLUMNS:
+            col = rec.column(topic, width, joint_state=joint)
+            sinks += [col.stamps.append, col.values.extend]
+        self._rec, self._sinks = rec, tuple(sinks)
 
     def tick(self, rec: Recording | None = None):
         """One tick k; returns (measurement rows, setpoint rows, command results). The measurement rows are
@@ -99,35 +188,42 @@ class InProcessGraph:
         for _, data, _ in commands:       # this process's own controller encoded them (lossless): what
             in_flight.append(Telegram.trusted(int(data[0]), int(data[1]), tuple(data[2:])))   # unpack would give
         self._y_row, self._y_of = analog_row(k + 1, o), o
-        if rec is not None:                              # Recording.add, on the topic lists directly
-            rows = rec.rows
-            rows[_CLOCK].append((stamp, [float(k)]))
-            analog = rows[_ANALOG]
+        if rec is not None:
+            if rec is not self._rec:
+                self._bind(rec)
+            (clock_t, clock_v, analog_t, analog_v, meas_t, meas_v, valve_t, valve_v, state_t, state_v, forces_t,
+             forces_v, set_t, set_v, cmd_t, cmd_v) = self._sinks
+            clock_t(stamp)
+            clock_v((float(k),))
             if k == 0:                                   # the plant node publishes y(t_0) on /clock 0 ...
-                analog.append((stamp, y_row))
-            analog.append((stamp + PERIOD_NS, self._y_row))           # ... and y(t_{k+1}) after each step
+                analog_t(stamp)
+                analog_v(y_row)
+            analog_t(stamp + PERIOD_NS)                  # ... and y(t_{k+1}) after each step
+            analog_v(self._y_row)
             if k % self._counters_interval == 0:         # rack.counters_due
-                rows[_COUNTERS].append((stamp, counter_row(self.rack, k)))
-            measurements = rows[_MEASUREMENT]
+                rec.add(_COUNTERS, stamp, counter_row(self.rack, k))
             for m_row in m_rows:
-                measurements.append((stamp, m_row))
-            rows[_VALVE].append((stamp, v_row))
-            rows[_STATE].append((stamp + PERIOD_NS, joint_state(o)))
-            rows[_FORCES].append((stamp, forces_row(k, o)))
-            if setpoints:
-                recorded = rows[_SETPOINT]
-                for sp in setpoints:
-                    recorded.append((int(sp[1]) * PERIOD_NS, sp))
-            recorded = rows[_COMMAND] if commands else None
+                meas_t(stamp)
+                meas_v(m_row)
+            valve_t(stamp)
+            valve_v(v_row)
+            state_t(stamp + PERIOD_NS)
+            state_v(joint_state_values(o))
+            forces_t(stamp)
+            forces_v(forces_row(k, o))
+            for sp in setpoints:
+                set_t(int(sp[1]) * PERIOD_NS)
+                set_v(sp)
             for kk, data, cmd in commands:
-                recorded.append((kk * PERIOD_NS, data))
+                cmd_t(kk * PERIOD_NS)
+                cmd_v(data)
                 for e in cmd.events:
-                    rows[_EVENTS].append((kk * PERIOD_NS,
-                                          {'tick': e.tick, 'source': 'controller', 'event': e.kind,
-                                           'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}}))
+                    rec.add(_EVENTS, kk * PERIOD_NS,
+                            {'tick': e.tick, 'source': 'controller', 'event': e.kind,
+                             'detail': {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}})
             for ev in out.events:
-                rows[_EVENTS].append((stamp, {'tick': k, 'source': 'io_rack', 'event': ev,
-                                              'detail': event_detail(self.rack, out)}))
+                rec.add(_EVENTS, stamp, {'tick': k, 'source': 'io_rack', 'event': ev,
+                                         'detail': event_detail(self.rack, out)})
         self.k += 1
         return m_rows, setpoints, commands
 

@@ -19,7 +19,13 @@ def forces_row(k: int, o: PlantOutput) -> list:
     return [float(k), o.clamp_force_n, o.apl_force_n, o.cylinder_force_n]
 
 
+def joint_state_values(o: PlantOutput) -> tuple:
+    """The six values of /plant/state in `joint_state`'s order: position, velocity, effort of each joint."""
+    return (o.crosshead_position_m, o.lsp_position_m, o.crosshead_velocity_mps, o.lsp_velocity_mps,
+            o.cylinder_force_n, o.clamp_force_n)
+
+
 def joint_state(o: PlantOutput) -> tuple:
     """(position, velocity, effort) lists of /plant/state for JOINT_NAMES = (crosshead, lsp)."""
-    return ([o.crosshead_position_m, o.lsp_position_m], [o.crosshead_velocity_mps, o.lsp_velocity_mps],
-            [o.cylinder_force_n, o.clamp_force_n])
+    v = joint_state_values(o)
+    return [v[0], v[1]], [v[2], v[3]], [v[4], v[5]]
