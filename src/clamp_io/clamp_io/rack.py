@@ -115,9 +115,10 @@ class RackConfig:
         return 1.0 / self.sample_rate_hz
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class RackOutput:
-    """What the rack produces at tick k."""
+    """What the rack produces at tick k (a value, as the controller's Command: slots, not frozen, on the 1 kHz
+    path)."""
 
     tick: int
     measurement: Telegram | None     # delivered to the controller at this tick (None: none, e.g. lost)

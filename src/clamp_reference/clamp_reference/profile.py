@@ -380,9 +380,10 @@ class PositionSCurve:
 # --------------------------------------------------------------------------------------------
 # generator
 # --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Reference:
-    """One reference sample R_k."""
+    """One reference sample R_k (a value: made once per tick, never changed; slots rather than frozen, which
+    costs more per construction on the 1 kHz path)."""
 
     v_ref_mps: float
     a_ref_mps2: float
