@@ -39,3 +39,12 @@ def test_a_topic_keeps_its_width_and_unrecorded_topics_read_empty():
     with pytest.raises(ValueError, match='/clock is recorded with 1 values'):
         rec.column('/clock', 2)
     assert rec.rows['/nothing'] == []
+
+
+def test_a_message_of_another_width_is_named_when_the_recording_is_read():
+    rec = Recording()
+    col = rec.column('/plant/forces', 4)
+    col.stamps.append(0)
+    col.values.extend([0.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match='/plant/forces holds 3 values for 1 messages of 4'):
+        rec.rows

@@ -23,7 +23,7 @@ from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, e
                            split_due)
 from clamp_io.telegram import Telegram, pack
 from clamp_plant.build import build_plant, die_kiss_position
-from clamp_plant.telemetry import analog_row, forces_row, joint_state_values
+from clamp_plant.telemetry import analog_row, forces_row, joint_state_from_values, joint_state_values
 from clamp_reference.setpoint import SETPOINT_FIELDS, build_stepper as build_reference
 
 from .scenarios import RunOptions, node_values
@@ -44,11 +44,6 @@ _COLUMNS = ((_CLOCK, 1, False), (_ANALOG, len(topics.ANALOG_FIELDS), False),
             (_COMMAND, len(topics.COMMAND_FIELDS) + len(COMMAND_DIAGNOSTIC_FIELDS), False))
 
 
-def _joint_state(v) -> tuple:
-    """/plant/state payload from its six recorded values (clamp_plant.telemetry.joint_state's layout)."""
-    return [v[0], v[1]], [v[2], v[3]], [v[4], v[5]]
-
-
 @contextmanager
 def _cyclic_gc_paused():
     """The cyclic garbage collector off for a block that makes many acyclic objects (reference counting frees
@@ -66,9 +61,10 @@ class _Column:
     """One topic's fixed-width float payloads, stored flat (8 bytes a value instead of a float object in a list
     in a tuple per message), turned into rows when the recording is read."""
 
-    __slots__ = ('width', 'stamps', 'values', 'payload')
+    __slots__ = ('topic', 'width', 'stamps', 'values', 'payload')
 
-    def __init__(self, width: int, payload):
+    def __init__(self, topic: str, width: int, payload):
+        self.topic = topic
         self.width = width
         self.stamps = array('q')
         self.values = array('d')
@@ -76,6 +72,9 @@ class _Column:
 
     def drain(self) -> list:
         w, values = self.width, self.values.tolist()
+        if len(values) != w * len(self.stamps):
+            raise ValueError(f'recording: {self.topic} holds {len(values)} values for {len(self.stamps)} messages '
+                             f'of {w}: a message of another width was appended')
         chunks = [values[i:i + w] for i in range(0, len(values), w)]
         stamps = self.stamps.tolist()
         out = list(zip(stamps, chunks)) if self.payload is list else [
@@ -106,7 +105,7 @@ class Recording:
         append with ``col.stamps.append(stamp_ns)`` and ``col.values.extend(values)``."""
         col = self._columns.get(topic)
         if col is None:
-            col = self._columns[topic] = _Column(width, _joint_state if joint_state else list)
+            col = self._columns[topic] = _Column(topic, width, joint_state_from_values if joint_state else list)
         elif col.width != width:
             raise ValueError(f'recording: {topic} is recorded with {col.width} values a message, not {width}')
         return col

@@ -25,7 +25,11 @@ def joint_state_values(o: PlantOutput) -> tuple:
             o.cylinder_force_n, o.clamp_force_n)
 
 
+def joint_state_from_values(v) -> tuple:
+    """The (position, velocity, effort) lists of /plant/state from its six values (`joint_state_values`)."""
+    return [v[0], v[1]], [v[2], v[3]], [v[4], v[5]]
+
+
 def joint_state(o: PlantOutput) -> tuple:
     """(position, velocity, effort) lists of /plant/state for JOINT_NAMES = (crosshead, lsp)."""
-    v = joint_state_values(o)
-    return [v[0], v[1]], [v[2], v[3]], [v[4], v[5]]
+    return joint_state_from_values(joint_state_values(o))
