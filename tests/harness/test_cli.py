@@ -118,3 +118,13 @@ def test_run_stopped_by_the_safety_chain_exits_1_and_lists_the_stops(tmp_path):
     assert out['safety_stops'][0]['source'] == 'io_rack' and out['safety_stops'][0]['event'] == 'watchdog_trip'
     assert out['safety_stops'] == [f for f in out['faults'] if f['event'] in SAFETY_STOP_EVENTS]
     assert bags.read_bag(tmp_path / 'bag', ['/io/valve'])['/io/valve'][1]            # recorded all the same
+
+
+def test_play_refuses_a_fitted_model_file_that_does_not_load_before_anything_starts(tmp_path):
+    bad = tmp_path / 'bad.json'
+    bad.write_text('{"a": 1}')
+    for model, message in ((tmp_path / 'missing.json', 'No such file'), (bad, "unknown key 'a'")):
+        proc = clamp('play', tmp_path / 'any', '--fitted-model', model, '--record', tmp_path / 'out')
+        line = _one_error_line(proc)
+        assert proc.returncode == 2 and message in line and '--fitted-model' in line
+        assert not (tmp_path / 'out').exists()

@@ -52,3 +52,29 @@ def test_measured_valve_command_drives_a_plant_set_up_like_the_measured_machine(
     error = np.abs(q_model - np.asarray(q_measured[:N_ROWS]))
     assert error[:250].max() < 5e-3, error[:250].max()           # the first quarter second: within 5 mm
     assert q_model[-1] < q_model[0] - 0.3                          # and it closes as the machine did
+
+
+FITTED = Path(__file__).resolve().parents[2] / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'   # M02 M04
+
+
+@pytest.mark.skipif(not (MEASUREMENTS / 'M03.csv').exists(), reason='measurements not available')
+def test_a_fitted_model_replays_a_held_out_measurement_closer_than_the_thesis_model(tmp_path, quiet_log):
+    """`clamp play --fitted-model`: the plant node runs the model `clamp validate` fitted on M02 and M04; driven
+    by M03's measured valve command for 2 s, it stays much closer to M03's motion than the thesis model."""
+    n = 2000
+    measured = tmp_path / 'measured'
+    import_measurement(_first_rows(tmp_path, 'M03', n), measured)
+    q_measured = np.asarray(
+        bags.topic_table(measured, ['/plant/analog'])['/plant/analog']['columns']['crosshead_position_m'])
+    rms = {}
+    for label, model in (('thesis', None), ('fitted', FITTED)):
+        out = play(measured, ['/io/valve'], tmp_path / label, 'plant', log=quiet_log, fitted_model=model)
+        assert out['ticks'] == n
+        table = bags.topic_table(tmp_path / label, ['/plant/analog'])['/plant/analog']
+        by_tick = dict(zip(np.asarray(table['ticks']).astype(int), table['columns']['crosshead_position_m']))
+        error = np.array([by_tick[k] for k in range(n)]) - q_measured[:n]
+        rms[label] = float(np.sqrt(np.mean(error ** 2)))
+    assert bags.run_config(tmp_path / 'fitted')['run']['fitted_model'] == str(FITTED)
+    assert rms['fitted'] < 0.3 * rms['thesis'], rms
+    assert rms['fitted'] < 0.01, rms
+

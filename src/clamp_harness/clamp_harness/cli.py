@@ -108,6 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--record', type=Path, metavar='BAG_OUT', help='record into (default BAG-play)')
     p.add_argument('--into', choices=('plant', 'graph'), default='plant',
                    help='plant: start the plant node alone; graph: a graph running in ROS_DOMAIN_ID')
+    p.add_argument('--fitted-model', type=Path, metavar='FILE',
+                   help='--into plant: the plant runs this fitted model (clamp validate) instead of the thesis model')
     _json_flag(p)
 
     p = sub.add_parser('export', help='every topic of a bag as CSV')
@@ -234,7 +236,7 @@ def cmd_launch(args: argparse.Namespace) -> dict:
 
 def cmd_play(args: argparse.Namespace) -> dict:
     from .play import play  # noqa: PLC0415
-    return play(args.bag, args.topics, args.record, args.into, log=jsonout.progress)
+    return play(args.bag, args.topics, args.record, args.into, log=jsonout.progress, fitted_model=args.fitted_model)
 
 
 def cmd_export(args: argparse.Namespace) -> dict:
