@@ -25,6 +25,7 @@ from clamp_harness import bags
 from clamp_harness.errors import RunFailed
 from clamp_harness.measurement_bag import import_measurement
 from clamp_harness.play import play
+from clamp_plant.model_file import load_fitted_model
 
 MEASUREMENTS = Path(__file__).resolve().parents[1].parent / 'shared' / 'measurements'
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'
@@ -60,6 +61,7 @@ def main():
     ap.add_argument('--model', type=Path, default=DEFAULT_MODEL, help='fitted-model file (clamp validate)')
     ap.add_argument('--plot', type=Path, default=Path('reports/validation/replay_open_loop.png'))
     a = ap.parse_args()
+    load_fitted_model(a.model)           # a model file that does not load stops here, before any replay
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         try:
@@ -100,4 +102,8 @@ def main():
 
 
 if __name__ == '__main__':
-    main()
+    try:
+        main()
+    except ValueError as exc:            # bad input: a missing or malformed measurement or model file
+        print(f'measurement_replay: error: {exc}', file=sys.stderr)
+        raise SystemExit(2) from None
