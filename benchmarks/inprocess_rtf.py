@@ -18,12 +18,9 @@ import time
 
 import numpy as np
 
-from clamp_controller.lockstep import build_stepper as build_controller
 from clamp_harness.loop import InProcessGraph, Recording, run_in_process
 from clamp_harness.scenarios import RunOptions, node_values
-from clamp_io.rack import IoRack, RackConfig
-from clamp_plant.build import build_plant, die_kiss_position
-from clamp_reference.setpoint import build_stepper as build_reference
+from clamp_plant.build import die_kiss_position
 
 N_TICKS = 4000
 _CALLS = (('rack', 'rack', ('step',)), ('plant', 'plant', ('step',)),
@@ -71,12 +68,9 @@ def traced_loop(values):
 
 
 def replay(values, calls, sweep_kb: int = 0):
-    """Each core alone: a fresh core makes the recorded calls (best of 3); with ``sweep_kb``, a sum over that
-    much memory between two ticks (not timed)."""
-    fresh = {'rack': lambda: IoRack(RackConfig.from_params(values['io_rack'])),
-             'plant': lambda: build_plant(values['plant']),
-             'reference': lambda: build_reference(values['reference']),
-             'controller': lambda: build_controller(values['controller'])}
+    """Each core alone: a fresh core (of a new InProcessGraph) makes the recorded calls (best of 3); with
+    ``sweep_kb``, a sum over that much memory between two ticks (not timed)."""
+    fresh = {label: (lambda attr=attr: getattr(InProcessGraph(values), attr)) for label, attr, _ in _CALLS}
     sweep = np.ones(sweep_kb * 128) if sweep_kb else None
     clock = time.perf_counter_ns
     out = {}

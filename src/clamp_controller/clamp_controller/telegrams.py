@@ -56,8 +56,6 @@ _M_SEQ, _M_TICK, _M_POS, _M_PA, _M_PB, _M_F = (_M[n] for n in ('seq', 'tick', 'c
 _R_LEN = len(topics.REFERENCE_FIELDS)
 _R_SEQ, _R_TICK, _R_V, _R_A, _R_PHASE, _R_DIFF, _R_DONE, _R_TARGET = (
     _R[n] for n in ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done', 'target_position_m'))
-_PHASE_BY_CODE = {float(code): name for code, name in enumerate(topics.PHASE_NAMES)}   # topics.phase_name's
-# valid codes, looked up without the function call (any other code goes to phase_name for its error)
 # encode_command writes the command telegram in this layout directly (as clamp_plant.telemetry does)
 assert topics.COMMAND_FIELDS == ('seq', 'tick', 'valve_v', 'differential_on')
 assert COMMAND_DIAGNOSTIC_FIELDS == ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
@@ -79,12 +77,10 @@ def decode_reference(data: Sequence[float]) -> ReferenceSample:
     if len(data) < _R_LEN:
         f = topics.REFERENCE_FIELDS
         raise TelegramLayoutError(f'/reference/setpoint telegram has {len(data)} values, expected {len(f)} {f}')
-    phase = _PHASE_BY_CODE.get(data[_R_PHASE])
-    if phase is None:
-        try:
-            phase = topics.phase_name(data[_R_PHASE])
-        except ValueError as exc:
-            raise TelegramLayoutError(f'/reference/setpoint: {exc}') from None
+    try:
+        phase = topics.phase_name(data[_R_PHASE])
+    except ValueError as exc:
+        raise TelegramLayoutError(f'/reference/setpoint: {exc}') from None
     value = float(data[_R_TARGET])
     target = value if math.isfinite(value) else None
     return ReferenceSample(int(data[_R_SEQ]), int(data[_R_TICK]), float(data[_R_V]), float(data[_R_A]), phase,

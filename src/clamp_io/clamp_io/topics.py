@@ -58,6 +58,7 @@ JOINT_NAMES = ('crosshead', 'lsp')   # /plant/state JointState.name
 EVENT_KEYS = ('tick', 'source', 'event', 'detail')   # /supervisor/events JSON object keys
 # phase_code in /reference/setpoint = index in PHASE_NAMES (append only, never reorder)
 PHASE_NAMES = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening', 'done')
+_PHASE_BY_CODE = dict(enumerate(PHASE_NAMES))      # phase_name's table (1.0 finds 1: equal numbers hash alike)
 # node_code in /diagnostics/timing = index in NODE_NAMES (append only)
 NODE_NAMES = ('harness', 'plant', 'io_rack', 'reference', 'controller')
 
@@ -167,10 +168,12 @@ def phase_code(name: str) -> int:
 
 
 def phase_name(code: float) -> str:
-    c = int(code)
-    if c != code or not 0 <= c < len(PHASE_NAMES):
+    """The phase of a phase_code (an integral number, as float on the wire; a dict lookup: the controller
+    decodes one per tick)."""
+    name = _PHASE_BY_CODE.get(code)
+    if name is None:
         raise TopicError(f'unknown phase_code {code!r}; valid 0..{len(PHASE_NAMES) - 1}')
-    return PHASE_NAMES[c]
+    return name
 
 
 def qos_profile(name: str):

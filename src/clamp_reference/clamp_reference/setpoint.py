@@ -24,7 +24,8 @@ SETPOINT_FIELDS = topics.REFERENCE_FIELDS if 'target_position_m' in topics.REFER
 
 _POSITION_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'crosshead_position_m')
 _SEQ_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'seq')
-_TRANSPORT_CODES = {name: float(code) for code, name in enumerate(topics.PHASE_NAMES)}
+_TRANSPORT_CODES = {name: float(code) for code, name in enumerate(topics.PHASE_NAMES)}   # transport_phase_code
+_IDLE_CODE = _TRANSPORT_CODES['idle']
 # pack_setpoint writes the payload in this layout directly (as clamp_plant.telemetry does)
 assert SETPOINT_FIELDS == ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
                            'target_position_m')
@@ -38,15 +39,13 @@ def phases_agree_with_topic_table() -> bool:
 def transport_phase_code(phase: str) -> int:
     """phase_code on the wire: index in clamp_io.topics.PHASE_NAMES. A phase the topic table does not
     (yet) know -- 'done' -- goes as 'idle' (the mechanism at rest); the ``done`` field carries it."""
-    names = tuple(topics.PHASE_NAMES)
-    return names.index(phase) if phase in names else names.index('idle')
+    return int(_TRANSPORT_CODES.get(phase, _IDLE_CODE))
 
 
 def pack_setpoint(seq: int, tick: int, ref: Reference) -> list[float]:
     """R_k -> Float64MultiArray.data in :data:`SETPOINT_FIELDS` order."""
-    code = _TRANSPORT_CODES.get(ref.phase)
     return [float(seq), float(tick), ref.v_ref_mps, ref.a_ref_mps2,
-            float(transport_phase_code(ref.phase)) if code is None else code,
+            _TRANSPORT_CODES.get(ref.phase, _IDLE_CODE),                  # transport_phase_code, as float
             1.0 if ref.differential_on else 0.0, 1.0 if ref.done else 0.0,
             math.nan if ref.target_position_m is None else ref.target_position_m]
 
