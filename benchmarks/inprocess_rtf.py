@@ -3,23 +3,39 @@
 reference, controller on the tick schedule, recording every topic), and per-core cost per tick.
 
     .venv/bin/python benchmarks/inprocess_rtf.py [--scenario cycle] [--repeat 3] [--sweep-kb 1024 4096]
+                                                 [--builds N]
 
 Prints, from one run each (best of --repeat for the whole run):
+  * which build runs: the compiled 1 kHz modules (scripts/build_ext.py) or plain Python;
   * the real-time factor of `run_in_process` with its set-up (spec, tables, cores) and of the loop alone;
   * each core's cost per tick inside the loop (timed around its calls) and when the same core replays the
     same calls alone (a fresh core fed the recorded inputs): the difference is what the other cores' and the
     recording's memory traffic costs it (data-cache misses), not its own work;
+  * with --builds N: N alternating pairs of whole runs in fresh processes, compiled and CLAMP_PURE_PYTHON=1,
+    each pair's speed-up and the median (the two builds under the same host load);
   * with --sweep-kb: the replay again with a sweep over that much memory between two ticks (each core's
     sensitivity to the cache being cleared by others).
 """
 import argparse
 import gc
+import json
+import os
+import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+import clamp_controller
+import clamp_harness
+import clamp_io
+import clamp_plant
+import clamp_reference
 from clamp_harness.loop import InProcessGraph, Recording, run_in_process
 from clamp_harness.scenarios import RunOptions, node_values
+from clamp_io.compiled import PURE_ENV, extension_path, read_manifest, stale_builds
 from clamp_plant.build import die_kiss_position
 
 N_TICKS = 4000
@@ -41,6 +57,34 @@ def whole_run(scenario: str, repeat: int):
         if best is None or wall < best[0]:
             best = (wall, setup, res.ticks)
     return best
+
+
+def build_in_use() -> str:
+    """'compiled (n modules)' when this process imported compiled modules, else 'plain Python'."""
+    n = 0
+    for pkg in (clamp_io, clamp_plant, clamp_reference, clamp_controller, clamp_harness):
+        d = Path(pkg.__file__).parent
+        stale = stale_builds(d, pure=os.environ.get(PURE_ENV, '') not in ('', '0'))
+        n += sum(1 for m in read_manifest(d) if m not in stale and extension_path(d, m) is not None)
+    return f'compiled ({n} modules)' if n else 'plain Python'
+
+
+def alternating_builds(scenario: str, pairs: int, repeat: int):
+    """(compiled, pure) real-time factors with set-up of `pairs` alternating fresh-process whole runs."""
+    out = []
+    for i in range(pairs):
+        pair = []
+        for pure in (False, True):
+            env = {k: v for k, v in os.environ.items() if k != PURE_ENV}
+            if pure:
+                env[PURE_ENV] = '1'
+            res = subprocess.run([sys.executable, __file__, '--scenario', scenario, '--repeat', str(repeat),
+                                  '--whole-json'], capture_output=True, text=True, env=env, check=True)
+            pair.append(json.loads(res.stdout.splitlines()[-1]))
+        out.append(pair)
+        print(f'  pair {i + 1}/{pairs}: {pair[0]["build"]} {pair[0]["rtf"]:.1f}x, {pair[1]["build"]} '
+              f'{pair[1]["rtf"]:.1f}x: {pair[0]["rtf"] / pair[1]["rtf"]:.2f}x faster', file=sys.stderr)
+    return out
 
 
 def traced_loop(values):
@@ -99,9 +143,16 @@ def main():
     ap.add_argument('--scenario', default='cycle')
     ap.add_argument('--repeat', type=int, default=3)
     ap.add_argument('--sweep-kb', type=int, nargs='*', default=[], help='replay with these memory sweeps too')
+    ap.add_argument('--builds', type=int, default=0, metavar='N',
+                    help='N alternating pairs of whole runs, compiled and pure Python, in fresh processes')
+    ap.add_argument('--whole-json', action='store_true', help=argparse.SUPPRESS)   # one whole run, as JSON
     a = ap.parse_args()
     wall, setup, ticks = whole_run(a.scenario, a.repeat)
     sim = ticks * 1e-3
+    if a.whole_json:
+        print(json.dumps({'build': build_in_use(), 'rtf': sim / wall, 'loop_rtf': sim / (wall - setup)}))
+        return
+    print(f'build: {build_in_use()}')
     print(f'{a.scenario}: {ticks} ticks = {sim:.3f} s simulated in {wall:.3f} s wall (best of {a.repeat}): '
           f'real-time factor {sim / wall:.1f}x with set-up ({setup * 1e3:.0f} ms), '
           f'{sim / (wall - setup):.1f}x for the loop alone ({(wall - setup) / ticks * 1e6:.1f} us per tick)')
@@ -117,6 +168,13 @@ def main():
         print(f'  {label:<10} {cost[label] * us:5.1f} / {alone[label] * us:5.1f} us')
     print(f'  {"the rest":<10} {(total - sum(cost.values())) * us:5.1f} us (telegram transport, recording, the '
           f'timing wrappers); the cores alone sum to {sum(alone.values()) * us:.1f} us')
+    if a.builds:
+        pairs = alternating_builds(a.scenario, a.builds, a.repeat)
+        ratios = [c['rtf'] / p['rtf'] for c, p in pairs]
+        print(f'{a.builds} alternating pairs, fresh processes, best of {a.repeat} each, real-time factor with '
+              f'set-up: {pairs[0][0]["build"]} ' + ', '.join(f'{c["rtf"]:.1f}' for c, _ in pairs)
+              + f'; {pairs[0][1]["build"]} ' + ', '.join(f'{p["rtf"]:.1f}' for _, p in pairs)
+              + f'; compiled / pure median {statistics.median(ratios):.2f}x ({min(ratios):.2f}-{max(ratios):.2f})')
     for kb in a.sweep_kb:
         gc.disable()
         swept = replay(values, calls, kb)

@@ -16,3 +16,5 @@ if [ ! -f "$stamp" ]; then
   rm -f .venv/.clamp-setup-*
   touch "$stamp"
 fi
+# the 1 kHz modules compiled in place (scripts/build_ext.py: only what changed; Python if it cannot build)
+.venv/bin/python scripts/build_ext.py

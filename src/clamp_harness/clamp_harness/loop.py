@@ -116,7 +116,7 @@ class Recording:
             self._rows[topic].extend(col.drain())
 
     @property
-    def rows(self) -> dict:
+    def rows(self):
         if any(col.stamps for col in self._columns.values()):
             with _cyclic_gc_paused():                   # ~10^5 new rows without cycles: no collector passes
                 for topic in self._columns:
