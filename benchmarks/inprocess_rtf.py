@@ -87,6 +87,27 @@ def alternating_builds(scenario: str, pairs: int, repeat: int):
     return out
 
 
+class _Traced:
+    """A core whose named methods are timed and their arguments kept; everything else goes to the core (a
+    stand-in rather than patched methods: a compiled core's methods cannot be replaced)."""
+
+    def __init__(self, core, label, names, graph, cost, calls, clock):
+        self._core = core
+        for name in names:
+            f = getattr(core, name)
+
+            def timed(*args, _f=f, _name=name):
+                calls[label].append((graph.k, _name, args))
+                s = clock()
+                out = _f(*args)
+                cost[label] += clock() - s
+                return out
+            setattr(self, name, timed)
+
+    def __getattr__(self, name):
+        return getattr(self._core, name)
+
+
 def traced_loop(values):
     """Run N_TICKS ticks with every core call timed and its arguments kept (for the replay)."""
     graph, rec = InProcessGraph(values), Recording()
@@ -94,17 +115,7 @@ def traced_loop(values):
     calls = {label: [] for label, _, _ in _CALLS}
     clock = time.perf_counter_ns
     for label, attr, names in _CALLS:
-        obj = getattr(graph, attr)
-        for name in names:
-            f = getattr(obj, name)
-
-            def timed(*args, _f=f, _label=label, _name=name):
-                calls[_label].append((graph.k, _name, args))
-                s = clock()
-                out = _f(*args)
-                cost[_label] += clock() - s
-                return out
-            setattr(obj, name, timed)
+        setattr(graph, attr, _Traced(getattr(graph, attr), label, names, graph, cost, calls, clock))
     s = clock()
     for _ in range(N_TICKS):
         graph.tick(rec)

@@ -11,7 +11,6 @@ reproduces this run sample for sample. At tick k:
 from __future__ import annotations
 
 import gc
-from array import array
 from collections import defaultdict
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -47,7 +46,8 @@ _COLUMNS = ((_CLOCK, 1, False), (_ANALOG, len(topics.ANALOG_FIELDS), False),
 @contextmanager
 def _cyclic_gc_paused():
     """The cyclic garbage collector off for a block that makes many acyclic objects (reference counting frees
-    them; the collector would traverse the growing rows again and again), back as it was afterwards."""
+    them; the collector would traverse the growing rows again and again), back as it was afterwards. A cycle
+    made inside anyway (an exception's traceback) waits for the next collection after the block."""
     was = gc.isenabled()
     gc.disable()
     try:
@@ -58,25 +58,27 @@ def _cyclic_gc_paused():
 
 
 class _Column:
-    """One topic's fixed-width float payloads, stored flat (8 bytes a value instead of a float object in a list
-    in a tuple per message), turned into rows when the recording is read."""
+    """One topic's fixed-width float payloads, stored flat (one list of every value instead of a list in a tuple
+    per message), turned into rows when the recording is read. Lists, not ``array('d')``: an array converts each
+    appended float through PyArg_Parse (~0.4 us a message); a list keeps the float objects the rows are made of
+    anyway (32 instead of 8 bytes a value)."""
 
     __slots__ = ('topic', 'width', 'stamps', 'values', 'payload')
 
     def __init__(self, topic: str, width: int, payload):
         self.topic = topic
         self.width = width
-        self.stamps = array('q')
-        self.values = array('d')
+        self.stamps = []
+        self.values = []
         self.payload = payload                          # values of one message -> its payload
 
     def drain(self) -> list:
-        w, values = self.width, self.values.tolist()
+        w, values = self.width, self.values[:]
         if len(values) != w * len(self.stamps):
             raise ValueError(f'recording: {self.topic} holds {len(values)} values for {len(self.stamps)} messages '
                              f'of {w}: a message of another width was appended')
         chunks = [values[i:i + w] for i in range(0, len(values), w)]
-        stamps = self.stamps.tolist()
+        stamps = self.stamps[:]
         out = list(zip(stamps, chunks)) if self.payload is list else [
             (stamp, self.payload(c)) for stamp, c in zip(stamps, chunks)]
         del self.stamps[:]                              # emptied in place: bound appends stay valid
@@ -89,7 +91,7 @@ class Recording:
     (Float64MultiArray data), (position, velocity, effort) for /plant/state, a JSON-able dict for
     /supervisor/events.
 
-    `add` appends a row. The in-process loop records its fixed-width float topics through `column`: flat arrays,
+    `add` appends a row. The in-process loop records its fixed-width float topics through `column`: flat lists,
     moved into ``rows`` (in order, after what is there) whenever ``rows`` is read."""
 
     def __init__(self):
@@ -239,21 +241,22 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     max_ticks = int(round(opts.max_duration_s / graph.period_s))
     done_at = None
     failure = None
-    while graph.k < max_ticks:
-        if stop_flag is not None and stop_flag():
-            failure = 'interrupted'
-            break
-        try:
-            _, setpoints, _ = graph.tick(rec)
-        except ValueError as exc:     # PlantError / StateError: the plant failed
-            failure = f'plant: {exc}'
-            break
-        if done_at is None and any(sp[_DONE] > 0.5 for sp in setpoints):
-            done_at = graph.k
-        if done_at is not None and graph.k >= done_at + SETTLE_TICKS_AFTER_DONE:
-            break
-        if log is not None and graph.k % 1000 == 0:
-            log(f'tick {graph.k}: q = {graph.plant.output.crosshead_position_m:.4f} m')
+    with _cyclic_gc_paused():         # the ticks make no reference cycles: reference counting frees all
+        while graph.k < max_ticks:
+            if stop_flag is not None and stop_flag():
+                failure = 'interrupted'
+                break
+            try:
+                _, setpoints, _ = graph.tick(rec)
+            except ValueError as exc:     # PlantError / StateError: the plant failed
+                failure = f'plant: {exc}'
+                break
+            if done_at is None and any(sp[_DONE] > 0.5 for sp in setpoints):
+                done_at = graph.k
+            if done_at is not None and graph.k >= done_at + SETTLE_TICKS_AFTER_DONE:
+                break
+            if log is not None and graph.k % 1000 == 0:
+                log(f'tick {graph.k}: q = {graph.plant.output.crosshead_position_m:.4f} m')
     if failure is None and done_at is None:
         failure = f'scenario did not finish within {opts.max_duration_s:g} s'
     return RunResult(scenario, values, rec, graph.k, failure)

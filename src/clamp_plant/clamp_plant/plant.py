@@ -151,6 +151,67 @@ def n_free(model) -> bool:
     return not model.effects and model.lag_tau_s == 0.0
 
 
+class ThesisTerms:
+    """The right-hand side of `plant_rhs` for the thesis actuator without effects (the same equations), on
+    scalars with the tables and constants bound once: the 1 kHz path of `Plant` (its C types for the compiled
+    build are in plant.pxd). ``cells[i]`` holds the table values at both ends of grid cell i, so one index gives
+    all of them."""
+
+    def __init__(self, model: PlantModel):
+        tb = model.tables
+        self.tables = tb
+        self.q0_m, self.inv_dq, self.n_max = tb.q0, tb.inv_dq, tb.n - 1
+        mk, dmk, jk, xk = tb.mass_kg, tb.dmass_kg_per_m, tb.j, tb.x_lsp_m
+        self.cells = list(zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]))
+        self.contact_force = model.contact.force
+        self.contact_position_m = model.contact.contact_position_m
+        self.c_chd, self.c_lsp = model.c_chd, model.c_lsp
+
+    def at(self, q, v, f_cyl):
+        """``(a, v_lsp, f_fric, f_clamp, mass, j, x_lsp, i, f)`` at (q, v) under the cylinder force ``f_cyl``:
+        the acceleration, the terms `Plant._output` needs, and the table cell i with the fraction f in it."""
+        s = (q - self.q0_m) * self.inv_dq
+        nmax = self.n_max
+        if not 0.0 <= s <= nmax:
+            tb = self.tables
+            raise StateError(f'crosshead position {q:.6g} m left the assembled range '
+                             f'[{tb.q0:.4g}, {tb.q_max:.4g}] m')
+        i = int(s)
+        if i >= nmax:
+            i = nmax - 1
+        f = s - i
+        g = 1.0 - f
+        m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = self.cells[i]
+        mass = g * m_i + f * m_i1
+        j = g * j_i + f * j_i1
+        v_lsp = j * v
+        x_lsp = g * x_i + f * x_i1
+        # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
+        fc = self.contact_force(x_lsp, v_lsp) if self.contact_position_m - x_lsp > 0.0 else 0.0
+        ffr = self.c_chd * v + self.c_lsp * j * v_lsp
+        a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / mass
+        return a, v_lsp, ffr, fc, mass, j, x_lsp, i, f
+
+    def rk4(self, x, f_cyl, h):
+        """One classical RK4 step of length h of the state x (the force ``f_cyl`` is constant over the held
+        step). The state derivatives: q' = v, v' = a, x_lsp_int' = v_lsp, w_cyl' = -f_cyl v,
+        w_fric' = -f_fric v, w_clamp' = f_clamp v_lsp."""
+        q, v = x[0], x[1]
+        a1, l1, fr1, fc1, _, _, _, _, _ = self.at(q, v, f_cyl)
+        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+        a2, l2, fr2, fc2, _, _, _, _, _ = self.at(q2, v2, f_cyl)
+        q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+        a3, l3, fr3, fc3, _, _, _, _, _ = self.at(q3, v3, f_cyl)
+        q4, v4 = q + h * v3, v + h * a3
+        a4, l4, fr4, fc4, _, _, _, _, _ = self.at(q4, v4, f_cyl)
+        h6 = h / 6.0
+        return [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+                x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),
+                x[3] - h6 * f_cyl * (v + 2.0 * v2 + 2.0 * v3 + v4),
+                x[4] + h6 * (-fr1 * v + 2.0 * (-fr2 * v2) + 2.0 * (-fr3 * v3) + -fr4 * v4),
+                x[5] + h6 * (fc1 * l1 + 2.0 * (fc2 * l2) + 2.0 * (fc3 * l3) + fc4 * l4)]
+
+
 class Plant:
     """Fixed-step plant integrator with a public `step()` (cf. scipy.integrate OdeSolver).
 
@@ -183,7 +244,7 @@ class Plant:
             x.extend(e.initial_state())
         self.x = x
         self._fast = (isinstance(m.actuator, ThesisActuator) and n_free(m) and self.substeps == 1)
-        self._terms = self._thesis_acceleration() if self._fast else None
+        self._terms = ThesisTerms(m) if self._fast else None
         self._h = self.dt_s / self.substeps
         self.last_valve_v = 0.0
         self.last_differential = False
@@ -216,7 +277,7 @@ class Plant:
         f_cyl = None
         if self._fast:                                   # the thesis actuator: the force of the held input
             f_cyl = model.actuator.force(0.0, 0.0, (), u_v, u[1])[0]
-            x = self._rk4_thesis(x, f_cyl, h)
+            x = self._terms.rk4(x, f_cyl, h)
         for _ in range(0 if self._fast else self.substeps):   # classical RK4
             k1 = plant_rhs(t, x, u, model)
             x2 = [x[i] + 0.5 * h * k1[i] for i in range(n)]
@@ -237,63 +298,6 @@ class Plant:
         self.output = self._output(u, f_cyl)
         return self.output
 
-    def _thesis_acceleration(self):
-        """``terms(q, v, f_cyl) -> (a, v_lsp, f_fric, f_clamp, mass, j, x_lsp, i, f)``: the right-hand side of
-        `plant_rhs` for the thesis actuator without effects (the same equations) and the terms `_output` needs, on
-        scalars with the tables and constants bound once (built in the constructor, used on the 1 kHz path).
-        ``cells[i]`` holds the table values at both ends of grid cell i, so one index gives all of them."""
-        m = self.model
-        tb = m.tables
-        q0t, inv, nmax = tb.q0, tb.inv_dq, tb.n - 1
-        mk, dmk, jk, xk = tb.mass_kg, tb.dmass_kg_per_m, tb.j, tb.x_lsp_m
-        cells = list(zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]))
-        contact = m.contact.force
-        x_contact = m.contact.contact_position_m
-        c_chd, c_lsp = m.c_chd, m.c_lsp
-
-        def terms(q, v, f_cyl):
-            s = (q - q0t) * inv
-            if not 0.0 <= s <= nmax:
-                raise StateError(f'crosshead position {q:.6g} m left the assembled range '
-                                 f'[{tb.q0:.4g}, {tb.q_max:.4g}] m')
-            i = int(s)
-            if i >= nmax:
-                i = nmax - 1
-            f = s - i
-            g = 1.0 - f
-            m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = cells[i]
-            mass = g * m_i + f * m_i1
-            j = g * j_i + f * j_i1
-            v_lsp = j * v
-            x_lsp = g * x_i + f * x_i1
-            # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
-            fc = contact(x_lsp, v_lsp) if x_contact - x_lsp > 0.0 else 0.0
-            ffr = c_chd * v + c_lsp * j * v_lsp
-            a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / mass
-            return a, v_lsp, ffr, fc, mass, j, x_lsp, i, f
-        return terms
-
-    def _rk4_thesis(self, x, f_cyl, h):
-        """RK4 specialised to the thesis actuator without effects: the same equations as `plant_rhs`
-        (the force ``f_cyl`` is constant over the held step), written on scalars for the 1 kHz path. The
-        state derivatives: q' = v, v' = a, x_lsp_int' = v_lsp, w_cyl' = -f_cyl v, w_fric' = -f_fric v,
-        w_clamp' = f_clamp v_lsp."""
-        terms = self._terms
-        q, v = x[0], x[1]
-        a1, l1, fr1, fc1, _, _, _, _, _ = terms(q, v, f_cyl)
-        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-        a2, l2, fr2, fc2, _, _, _, _, _ = terms(q2, v2, f_cyl)
-        q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-        a3, l3, fr3, fc3, _, _, _, _, _ = terms(q3, v3, f_cyl)
-        q4, v4 = q + h * v3, v + h * a3
-        a4, l4, fr4, fc4, _, _, _, _, _ = terms(q4, v4, f_cyl)
-        h6 = h / 6.0
-        return [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-                x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),
-                x[3] - h6 * f_cyl * (v + 2.0 * v2 + 2.0 * v3 + v4),
-                x[4] + h6 * (-fr1 * v + 2.0 * (-fr2 * v2) + 2.0 * (-fr3 * v3) + -fr4 * v4),
-                x[5] + h6 * (fc1 * l1 + 2.0 * (fc2 * l2) + 2.0 * (fc3 * l3) + fc4 * l4)]
-
     def _output(self, u, f_cyl=None) -> PlantOutput:
         """The PlantOutput of the state for the held input u (``f_cyl``: the thesis actuator's force for it,
         known on the fast path)."""
@@ -303,7 +307,7 @@ class Plant:
         if self._fast:
             if f_cyl is None:
                 f_cyl = m.actuator.force(q, v, (), u[0], u[1])[0]
-            a, _, _, f_clamp, mass, j, x_lsp, i, f = self._terms(q, v, f_cyl)
+            a, _, _, f_clamp, mass, j, x_lsp, i, f = self._terms.at(q, v, f_cyl)
             p_a = p_b = _NAN                             # ThesisActuator.pressures: the model has none
         else:
             _, (mass, j, x_lsp, f_cyl, f_clamp, _, a, i, f, _) = plant_rhs(self.t_s, x, u, m, want_extra=True)

@@ -1,0 +1,8 @@
+# C types of contact.py for the compiled build (scripts/build_ext.py); contact.py runs as plain Python without it.
+cimport cython
+
+cdef class ClampContact:
+    cdef public double a, b, beta_s_per_m, clamp_force_setpoint_n, contact_position_m
+
+    @cython.locals(delta=cython.double, f_el=cython.double, f=cython.double)
+    cpdef double force(self, double x_lsp_m, double v_lsp_mps)
