@@ -88,16 +88,17 @@ class _UniformQuantizer:
         """Limit and quantize a finite value (or array) to the nearest level."""
         if type(x) is float:
             # the 1 kHz path: limit(), code() and value() of a float written out (the same operations)
-            if not math.isfinite(x):
+            v = x
+            if not v - v == 0.0:                                  # math.isfinite(v): inf - inf, nan - nan are nan
                 raise NonFiniteValueError(self.name, x)
             low, high, top = self.low, self.high, self.levels - 1
-            x = low if low > x else x                             # limiter: min(max(x, low), high)
-            x = high if high < x else x
-            c = math.floor((x - low) / self.lsb + 0.5)
+            v = low if low > v else v                             # limiter: min(max(v, low), high)
+            v = high if high < v else v
+            c = int((v - low) / self.lsb + 0.5)                   # math.floor: the argument is >= 0.5
             c = 0 if 0 > c else c                                 # code clipped to [0, 2**bits - 1]
             return low + (top if top < c else c) * self.lsb
-        c = self.code(x)
-        return self.value(c.astype(float)) if isinstance(c, np.ndarray) else float(self.value(c))
+        code = self.code(x)
+        return self.value(code.astype(float)) if isinstance(code, np.ndarray) else float(self.value(code))
 
     def __repr__(self):
         return f'{type(self).__name__}(bits={self.bits}, low={self.low!r}, high={self.high!r}, name={self.name!r})'
