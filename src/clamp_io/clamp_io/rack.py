@@ -62,6 +62,8 @@ ANALOG_VALUES = topics.ANALOG_FIELDS[1:]   # what step() takes as `analog` (no t
 WATCHDOG_ARM_COMMANDS = 10     # consecutive valid commands that arm the watchdog
 _LOST_VALUES = (math.nan,) * (len(topics.MEASUREMENT_FIELDS) - 2)   # the values of a lost marker
 COUNTER_NAMES = tuple(f for f in topics.RACK_COUNTER_FIELDS if f not in ('tick', 'faulted'))
+_IN_ORDER = Arrival.IN_ORDER   # looked up once: an enum member's attribute access costs more than the test
+_NAN = math.nan
 
 
 @dataclass(frozen=True)
@@ -274,7 +276,7 @@ class IoRack:
         applied = None
         rejected = False
         for telegram in self.command_link.deliver(k):
-            if self.monitor.receive(telegram.seq) is not Arrival.IN_ORDER:
+            if self.monitor.receive(telegram.seq) is not _IN_ORDER:
                 continue
             if applied is not None:
                 self._count['commands_superseded'] += 1
@@ -336,7 +338,7 @@ class IoRack:
         else:
             self._last_position_m = position_m
         p_a, p_b, force = a[_I_PA], a[_I_PB], a[_I_F]
-        nan = float('nan')
+        nan = _NAN
         if math.isnan(p_a) and math.isnan(p_b):
             values = (nan, nan, self.force_adc.quantize(check_finite('cylinder_force_n', force)))
         else:

@@ -89,6 +89,9 @@ class Arrival(enum.Enum):
     DUPLICATE = 'duplicate'   # already received
 
 
+_IN_ORDER = Arrival.IN_ORDER   # SequenceMonitor.receive's usual answer, looked up once (an enum member's lookup is slow)
+
+
 @dataclass
 class SequenceMonitor:
     """Exact receive / loss / late / duplicate accounting of one telegram stream.
@@ -125,7 +128,7 @@ class SequenceMonitor:
                 self.lost += seq - self.next_expected
             self.next_expected = seq + 1
             self.in_order += 1
-            return Arrival.IN_ORDER
+            return _IN_ORDER
         i = bisect.bisect_right(self._gaps, [seq, math.inf]) - 1
         if i >= 0 and self._gaps[i][0] <= seq < self._gaps[i][1]:
             lo, hi = self._gaps.pop(i)

@@ -544,5 +544,5 @@ class ProfileGenerator:
             self._start(t_s)
         self._transitions(t_s, q_m, bool(die_kiss_contact))
         v, a = self._output(t_s, q_m)
-        return Reference(v_ref_mps=v, a_ref_mps2=a, phase=self._phase, differential_on=self._differential_on,
-                         target_position_m=self._target_m, done=self._phase == 'done', segment=self._segment)
+        return Reference(v, a, self._phase, self._differential_on, self._target_m, self._phase == 'done',
+                         self._segment)   # positional: v_ref_mps, a_ref_mps2, phase, differential_on, target_position_m, done, segment
