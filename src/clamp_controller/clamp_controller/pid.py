@@ -157,7 +157,7 @@ class Pid:
         if not isinstance(gains, PidGains):
             raise PidError(f'gains must be a PidGains, got {type(gains).__name__}')
         old = self._gains
-        if gains is old or gains == old:
+        if gains is old or (gains.kp == old.kp and gains == old):    # kp first: the scheduled Kp changes per tick
             return
         if bumpless and self._enabled:
             # D_k is kept as a filtered derivative of ed scaled by Kp tau_d: rescale it.
@@ -205,7 +205,7 @@ class Pid:
         v = u_offset + p + i + self._d_term
         u = min(max(v, -g.u_max), g.u_max)
         saturated = u != v
-        if g.has_integral:
+        if math.isfinite(g.tau_i):                 # g.has_integral, without the property call
             rate = g.kp / g.tau_i * e
             if g.anti_windup == 'back_calculation':
                 self._integral = i + dt * (rate + (u - v) / g.tt)
