@@ -20,5 +20,6 @@ cdef class Pid:
     cpdef set_gains(self, gains, bumpless=*)
     cpdef rescale_output(self, factor)
     @cython.locals(e=cython.double, ed=cython.double, prev_ed=cython.double, p=cython.double, btd=cython.double,
-                   i=cython.double, v=cython.double, u=cython.double, saturated=cython.bint, rate=cython.double)
+                   i=cython.double, v=cython.double, u=cython.double, saturated=cython.bint, rate=cython.double,
+                   kp=cython.double, tau_d=cython.double, tau_i=cython.double, u_max=cython.double)
     cpdef step(self, error, double dt, derivative_error=*, double u_offset=*)

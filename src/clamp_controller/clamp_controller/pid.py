@@ -195,18 +195,19 @@ class Pid:
             u = min(max(float(u_offset), -g.u_max), g.u_max)
             self._last_command = u
             return PidOutput(u, 0.0, 0.0, 0.0, u != u_offset)
-        p = g.kp * e
-        if g.tau_d > 0.0:
-            btd = g.beta * g.tau_d
-            self._d_term = (btd * self._d_term + g.kp * g.tau_d * (ed - prev_ed)) / (btd + dt)
+        kp, tau_d, tau_i, u_max = g.kp, g.tau_d, g.tau_i, g.u_max     # each gain read once (the 1 kHz path)
+        p = kp * e
+        if tau_d > 0.0:
+            btd = g.beta * tau_d
+            self._d_term = (btd * self._d_term + kp * tau_d * (ed - prev_ed)) / (btd + dt)
         else:
             self._d_term = 0.0
         i = self._integral
         v = u_offset + p + i + self._d_term
-        u = min(max(v, -g.u_max), g.u_max)
+        u = min(max(v, -u_max), u_max)
         saturated = u != v
-        if math.isfinite(g.tau_i):                 # g.has_integral, without the property call
-            rate = g.kp / g.tau_i * e
+        if math.isfinite(tau_i):                 # g.has_integral, without the property call
+            rate = kp / tau_i * e
             if g.anti_windup == 'back_calculation':
                 self._integral = i + dt * (rate + (u - v) / g.tt)
             elif g.anti_windup == 'clamping':
