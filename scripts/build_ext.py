@@ -29,7 +29,7 @@ from clamp_io.compiled import MANIFEST, build_sha256, extension_path, read_manif
 # package -> the modules on the 1 kHz path (benchmarks/inprocess_rtf.py: what each tick runs)
 COMPILED = {
     'clamp_io': ('converters', 'rack', 'telegram', 'topics'),
-    'clamp_plant': ('plant', 'contact', 'actuators', 'telemetry', 'lookup'),
+    'clamp_plant': ('plant', 'contact', 'actuators', 'telemetry', 'lookup', 'reduced'),
     'clamp_reference': ('profile', 'setpoint'),
     'clamp_controller': ('controller', 'pid', 'estimators', 'supervisor', 'feedforward', 'lockstep', 'telegrams'),
     'clamp_harness': ('loop',),

@@ -30,6 +30,7 @@ def _package(tmp_path, name, manifest=None):
 @pytest.fixture
 def importable(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delenv(PURE_ENV, raising=False)          # the suite may itself run with CLAMP_PURE_PYTHON=1
     before = list(sys.meta_path)
     yield
     sys.meta_path[:] = before

@@ -3,7 +3,6 @@ cimport cython
 
 
 cdef class ControllerStepper:
-    cdef dict __dict__        # instance attributes beyond these (benchmarks/inprocess_rtf.py wraps the on_* methods)
     cdef public object controller
     cdef public object watchdog_periods
     cdef public object fault_bad_command_tick

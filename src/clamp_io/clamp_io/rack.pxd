@@ -3,7 +3,6 @@ cimport cython
 
 
 cdef class IoRack:
-    cdef dict __dict__        # an instance may still take attributes (benchmarks/inprocess_rtf.py wraps its methods)
     cdef public object config
     cdef public object position_adc, pressure_a_adc, pressure_b_adc, force_adc, valve_dac
     cdef public object command_link, measurement_link, monitor, _noise_rng

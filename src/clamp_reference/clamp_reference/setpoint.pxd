@@ -3,7 +3,6 @@ cimport cython
 
 
 cdef class ReferenceStepper:
-    cdef dict __dict__        # an instance may still take attributes (benchmarks/inprocess_rtf.py wraps its methods)
     cdef public object generator
     cdef public double period_s, start_position_m, _last_position_m
     cdef public dict _positions
