@@ -6,6 +6,7 @@ import re
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,6 +174,10 @@ def _children(pid):
     return [int(p) for p in out.stdout.split()]
 
 
+def _bag_bytes(bag) -> int:
+    return sum(f.stat().st_size for f in Path(bag).glob('*.mcap'))
+
+
 def _start_launch(bag):
     proc = subprocess.Popen([*CLAMP, 'launch', 'cycle', '--mode', 'lockstep', '--bag', str(bag), '--json'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -181,7 +186,9 @@ def _start_launch(bag):
         time.sleep(0.3)
         if (bag / 'launch' / 'controller.log').exists() and len(_children(proc.pid)) == 4 \
                 and (bag / 'launch' / 'controller.log').stat().st_size > 0:
-            time.sleep(4.0)                                    # ticks flowing for a few seconds
+            flowing = time.monotonic() + 30                    # ticks flowing: >= 0.6 MB recorded (~600 ticks;
+            while time.monotonic() < flowing and _bag_bytes(bag) < 600_000:   # a fixed wait was too short under
+                time.sleep(0.2)                                                 # load: 80 ticks in 4 s once)
             break
     children = _children(proc.pid)
     assert len(children) == 4

@@ -234,14 +234,14 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     """Run a scenario with all cores in this process; ends `SETTLE_TICKS_AFTER_DONE` ticks after the
     reference reports done, at `max_duration_s`, or when the plant fails (failure names it)."""
     opts = opts or RunOptions()
-    if values is None:
-        values = node_values(scenario, opts, die_kiss_position(node_values(scenario, opts)['plant']))
-    graph = InProcessGraph(values)
-    rec = Recording()
-    max_ticks = int(round(opts.max_duration_s / graph.period_s))
-    done_at = None
-    failure = None
-    with _cyclic_gc_paused():         # the ticks make no reference cycles: reference counting frees all
+    with _cyclic_gc_paused():         # set-up and ticks make (almost) no reference cycles: reference counting
+        if values is None:            # frees what they make (a cycle run: 0 unreachable after it); no collector
+            values = node_values(scenario, opts, die_kiss_position(node_values(scenario, opts)['plant']))
+        graph = InProcessGraph(values)
+        rec = Recording()
+        max_ticks = int(round(opts.max_duration_s / graph.period_s))
+        done_at = None
+        failure = None
         while graph.k < max_ticks:
             if stop_flag is not None and stop_flag():
                 failure = 'interrupted'

@@ -43,7 +43,7 @@ class MassTerms:
 
 def exact_terms(kin: Kinematics, bodies, mold_mass_kg: float, q: float) -> MassTerms:
     p = kin.pose(q)
-    com = kin.centres_of_mass(q)
+    com = kin.centres_of_mass(q, p)
     m_lsp = bodies.lsp.mass_kg + mold_mass_kg
     parts = (('crosshead', bodies.crosshead.mass_kg, 0.0, 0.0, 0.0),
              ('L2', bodies.l2.mass_kg, bodies.l2.inertia_kgm2, p.theta2_u, p.theta2_uu),
@@ -60,7 +60,7 @@ def exact_terms(kin: Kinematics, bodies, mold_mass_kg: float, q: float) -> MassT
         dmass_du += 2.0 * m * (x_u * x_uu + y_u * y_uu) + 2.0 * inertia * th_u * th_uu
         p_u += m * x_u
         p_uu += m * x_uu
-    return MassTerms(mass, -dmass_du, p.x5_u, -p.x5_uu, kin.lsp_position(q), p_u, p_uu)
+    return MassTerms(mass, -dmass_du, p.x5_u, -p.x5_uu, kin.lsp_position(q, p), p_u, p_uu)
 
 
 class Tables:
@@ -76,7 +76,7 @@ class Tables:
         self.q_max = self.q0 + (self.n - 1) * dq_m
         t = exact_terms(kin, bodies, mold_mass_kg, self.q0 + np.arange(self.n) * dq_m)   # vectorised
         for f in self.FIELDS:
-            setattr(self, f, [float(x) for x in getattr(t, f)])   # plain floats for the scalar 1 kHz path
+            setattr(self, f, np.asarray(getattr(t, f), dtype=float).tolist())   # plain floats for the 1 kHz path
 
     def locate(self, q: float):
         """Index and fraction for interpolation; raises StateError outside the assembled range."""

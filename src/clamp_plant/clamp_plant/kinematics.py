@@ -127,9 +127,9 @@ class Kinematics:
                     th2[0], th4[0], th6[0], th2[1], th4[1], th6[1], th2[2], th4[2], th6[2])
 
     # --- quantities in the physical frame ----------------------------------------------------------
-    def lsp_position(self, q: float) -> float:
-        """x_lsp = X5(q=0) - X5(q) [m]; 0 with the toggle stretched."""
-        return self._x5_closed - self.pose(q).x5
+    def lsp_position(self, q: float, pose: Pose | None = None) -> float:
+        """x_lsp = X5(q=0) - X5(q) [m]; 0 with the toggle stretched (``pose``: `pose(q)` if already known)."""
+        return self._x5_closed - (self.pose(q) if pose is None else pose).x5
 
     def transformation_ratio(self, q: float) -> float:
         """j = dx_lsp/dq = dX5/dX1 (App. D, eq. D.1); >= 0."""
@@ -143,9 +143,10 @@ class Kinematics:
         p = self.pose(q)
         return tuple(math.degrees(a) for a in (p.theta2, p.theta4, p.theta6))
 
-    def centres_of_mass(self, q: float) -> dict:
-        """Model-frame centres of mass (bar midpoints) and their u-derivatives: name -> (x, y, x_u, y_u, x_uu, y_uu)."""
-        p = self.pose(q)
+    def centres_of_mass(self, q: float, pose: Pose | None = None) -> dict:
+        """Model-frame centres of mass (bar midpoints) and their u-derivatives: name -> (x, y, x_u, y_u, x_uu, y_uu)
+        (``pose``: `pose(q)` if already known)."""
+        p = self.pose(q) if pose is None else pose
         g = self.g
         return {
             'crosshead': (p.x1, g.l1_m, 1.0, 0.0, 0.0, 0.0),

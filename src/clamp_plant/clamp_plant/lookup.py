@@ -14,7 +14,7 @@ class UniformTable:
     __slots__ = ('x0', 'inv_dx', 'n', 'y', 'right')
 
     def __init__(self, x0: float, dx: float, values, right: float | None = None):
-        values = [float(v) for v in np.asarray(values, dtype=float).ravel()]
+        values = np.asarray(values, dtype=float).ravel().tolist()
         if len(values) < 2 or not dx > 0.0:
             raise ValueError('a uniform table needs at least two values and dx > 0')
         self.x0 = float(x0)
