@@ -170,13 +170,15 @@ class ControllerStepper:
         self._stale_run = 0
 
 
-def build_stepper(values) -> ControllerStepper:
-    """The controller core for validated parameter values (one mapping for node.py and the harness)."""
+def build_stepper(values, spec=None) -> ControllerStepper:
+    """The controller core for validated parameter values (one mapping for node.py and the harness; ``spec``:
+    the machine spec file they name, already loaded)."""
     from clamp_controller.params import ControllerParams
     params = ControllerParams(values)
     from clamp_plant.reduced import ReducedModel
     from clamp_plant.spec import MachineSpec
-    spec = MachineSpec.load(values['machine_spec'] or None)
+    if spec is None:
+        spec = MachineSpec.load(values['machine_spec'] or None)
     reduced = ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg'])   # FF model and gain-schedule mass
     model = reduced if values['use_ff'] else None
     if values['use_ff'] and values.get('ff_model_file'):      # FF from a fitted model (clamp validate)

@@ -22,6 +22,7 @@ from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, e
                            split_due)
 from clamp_io.telegram import Telegram, pack
 from clamp_plant.build import build_plant, die_kiss_position
+from clamp_plant.spec import MachineSpec
 from clamp_plant.telemetry import analog_row, forces_row, joint_state_from_values, joint_state_values
 from clamp_reference.setpoint import SETPOINT_FIELDS, build_stepper as build_reference
 
@@ -139,15 +140,25 @@ class RunResult:
     events: list = field(default_factory=list)
 
 
+def shared_spec(values: dict):
+    """The machine spec, parsed once, when the plant, reference and controller values name the same spec file
+    (each node parses it itself; in one process, once is enough); None when they differ."""
+    paths = {values[n].get('machine_spec', '') for n in ('plant', 'reference', 'controller')}
+    return MachineSpec.load(paths.pop() or None) if len(paths) == 1 else None
+
+
 class InProcessGraph:
     """The four cores and the telegrams in flight between ticks."""
 
-    def __init__(self, values: dict, plant=None):
+    def __init__(self, values: dict, plant=None, spec=None):
+        """``spec``: the machine spec every core's values name, already loaded (default: `shared_spec`)."""
         self.values = values
-        self.plant = plant if plant is not None else build_plant(values['plant'])
+        if spec is None:
+            spec = shared_spec(values)
+        self.plant = plant if plant is not None else build_plant(values['plant'], spec)
         self.rack = IoRack(RackConfig.from_params(values['io_rack']))
-        self.reference = build_reference(values['reference'])
-        self.controller = build_controller(values['controller'])
+        self.reference = build_reference(values['reference'], spec)
+        self.controller = build_controller(values['controller'], spec)
         self.period_s = self.plant.dt_s
         self.commands = []          # command telegrams on their way to the rack
         self.k = 0
@@ -236,8 +247,12 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     opts = opts or RunOptions()
     with _cyclic_gc_paused():         # set-up and ticks make (almost) no reference cycles: reference counting
         if values is None:            # frees what they make (a cycle run: 0 unreachable after it); no collector
-            values = node_values(scenario, opts, die_kiss_position(node_values(scenario, opts)['plant']))
-        graph = InProcessGraph(values)
+            first = node_values(scenario, opts)
+            spec = shared_spec(first)
+            values = node_values(scenario, opts, die_kiss_position(first['plant'], spec))
+        else:
+            spec = shared_spec(values)
+        graph = InProcessGraph(values, spec=spec)
         rec = Recording()
         max_ticks = int(round(opts.max_duration_s / graph.period_s))
         done_at = None

@@ -11,8 +11,9 @@ from .plant import Plant
 from .spec import MachineSpec
 
 
-def load_machine(values: dict):
-    """(spec, effects, metadata) for validated plant parameters: the spec file, optionally a fitted model.
+def load_machine(values: dict, spec: MachineSpec | None = None):
+    """(spec, effects, metadata) for validated plant parameters: the spec file (``spec``: already loaded from
+    it), optionally a fitted model.
 
     A fitted model is loaded for the plant's mold mass (weight-proportional LSP dry friction) and actuator
     (thesis-actuator effects for `thesis`, the fitted hydraulic parameters for `hydraulic`)."""
@@ -22,8 +23,7 @@ def load_machine(values: dict):
                                                 mold_mass_kg=values['mold_mass_kg'] * values['lsp_mass_scale'],
                                                 actuator=values['actuator'])
         return spec, list(effects), meta
-    spec = MachineSpec.load(values['machine_spec'] or None)
-    return spec, [], {}
+    return (MachineSpec.load(values['machine_spec'] or None) if spec is None else spec), [], {}
 
 
 def adjust_contact(contact, effects):
@@ -60,9 +60,10 @@ def make_actuator(name: str, spec, gain_scale: float = 1.0, meta: dict | None = 
     raise PlantError(f"actuator must be 'thesis' or 'hydraulic', got {name!r}")
 
 
-def build_plant(values: dict | None = None) -> Plant:
+def build_plant(values: dict | None = None, spec: MachineSpec | None = None) -> Plant:
+    """The plant for parameter values (``spec``: the machine spec file they name, already loaded)."""
     v = validate(values)
-    spec, effects, meta = load_machine(v)
+    spec, effects, meta = load_machine(v, spec)
     spec = scaled_spec(spec, v['friction_scale'], v['lsp_mass_scale'], v['gain_scale'])
     contact_effects = [e for e in effects if hasattr(e, 'adjust_contact')]
     effects = [e for e in effects if not hasattr(e, 'adjust_contact')]
@@ -80,12 +81,13 @@ def build_plant(values: dict | None = None) -> Plant:
     return plant
 
 
-def die_kiss_position(values: dict | None = None) -> float:
-    """Crosshead position of die-kiss contact for plant parameters, without building the plant's tables."""
+def die_kiss_position(values: dict | None = None, spec: MachineSpec | None = None) -> float:
+    """Crosshead position of die-kiss contact for plant parameters, without building the plant's tables
+    (``spec``: the machine spec file they name, already loaded)."""
     from .contact import ClampContact
     from .kinematics import Kinematics
     v = validate(values)
-    spec, effects, _ = load_machine(v)
+    spec, effects, _ = load_machine(v, spec)
     kin = Kinematics(spec.geometry)
     contact = adjust_contact(ClampContact(spec.compliance, spec.clamping,
                                           kin.lsp_position(spec.clamping.lock_position_m), v['clamp_percent']),

@@ -133,12 +133,14 @@ class ReferenceStepper:
         return out
 
 
-def build_stepper(values) -> ReferenceStepper:
-    """The reference core for validated parameter values (one mapping for node.py and the harness)."""
+def build_stepper(values, spec=None) -> ReferenceStepper:
+    """The reference core for validated parameter values (one mapping for node.py and the harness; ``spec``: the
+    machine spec file they name, already loaded)."""
     from clamp_plant.spec import MachineSpec
     from .params import profile_values
     from .profile import MachineLimits, ProfileParams
-    spec = MachineSpec.load(values['machine_spec'] or None)
+    if spec is None:
+        spec = MachineSpec.load(values['machine_spec'] or None)
     params = ProfileParams.from_values(profile_values(values), MachineLimits.from_spec(spec))
     scenario = values['scenario']
     start_m = params.q_lock if scenario == 'opening' else params.q_open
