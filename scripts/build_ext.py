@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -116,7 +117,6 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.clean:
         return clean()
-    import os
     os.chdir(ROOT)
     todo = wanted(a.force)
     if not todo:

@@ -246,13 +246,12 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     reference reports done, at `max_duration_s`, or when the plant fails (failure names it)."""
     opts = opts or RunOptions()
     with _cyclic_gc_paused():         # set-up and ticks make (almost) no reference cycles: reference counting
-        if values is None:            # frees what they make (a cycle run: 0 unreachable after it); no collector
+        spec = None                   # frees what they make (a cycle run: 0 unreachable after it); no collector
+        if values is None:
             first = node_values(scenario, opts)
             spec = shared_spec(first)
             values = node_values(scenario, opts, die_kiss_position(first['plant'], spec))
-        else:
-            spec = shared_spec(values)
-        graph = InProcessGraph(values, spec=spec)
+        graph = InProcessGraph(values, spec=spec)     # no spec: InProcessGraph takes shared_spec(values)
         rec = Recording()
         max_ticks = int(round(opts.max_duration_s / graph.period_s))
         done_at = None
