@@ -22,6 +22,7 @@ from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, e
                            split_due)
 from clamp_io.telegram import Telegram, pack
 from clamp_plant.build import build_plant, die_kiss_position
+from clamp_plant.interface import check_plant
 from clamp_plant.spec import MachineSpec
 from clamp_plant.telemetry import analog_row, forces_row, joint_state_from_values, joint_state_values
 from clamp_reference.setpoint import SETPOINT_FIELDS, build_stepper as build_reference
@@ -151,12 +152,18 @@ class InProcessGraph:
     """The four cores and the telegrams in flight between ticks."""
 
     def __init__(self, values: dict, plant=None, spec=None):
-        """``spec``: the machine spec every core's values name, already loaded (default: `shared_spec`)."""
+        """``spec``: the machine spec every core's values name, already loaded (default: `shared_spec`);
+        ``plant``: any object of the plant interface (`clamp_plant.interface`) instead of the one the plant values
+        build."""
         self.values = values
         if spec is None:
             spec = shared_spec(values)
-        self.plant = plant if plant is not None else build_plant(values['plant'], spec)
         self.rack = IoRack(RackConfig.from_params(values['io_rack']))
+        if plant is None:
+            plant = build_plant(values['plant'], spec)
+        else:
+            check_plant(plant, self.rack.config.period_s)
+        self.plant = plant
         self.reference = build_reference(values['reference'], spec)
         self.controller = build_controller(values['controller'], spec)
         self.period_s = self.plant.dt_s
@@ -241,9 +248,10 @@ class InProcessGraph:
 
 
 def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict | None = None,
-                   log=None, stop_flag=None) -> RunResult:
+                   log=None, stop_flag=None, plant=None) -> RunResult:
     """Run a scenario with all cores in this process; ends `SETTLE_TICKS_AFTER_DONE` ticks after the
-    reference reports done, at `max_duration_s`, or when the plant fails (failure names it)."""
+    reference reports done, at `max_duration_s`, or when the plant fails (failure names it). ``plant``: an
+    object of the plant interface (`clamp_plant.interface`) in place of the plant the values describe."""
     opts = opts or RunOptions()
     with _cyclic_gc_paused():         # set-up and ticks make (almost) no reference cycles: reference counting
         spec = None                   # frees what they make (a cycle run: 0 unreachable after it); no collector
@@ -251,7 +259,7 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
             first = node_values(scenario, opts)
             spec = shared_spec(first)
             values = node_values(scenario, opts, die_kiss_position(first['plant'], spec))
-        graph = InProcessGraph(values, spec=spec)     # no spec: InProcessGraph takes shared_spec(values)
+        graph = InProcessGraph(values, plant=plant, spec=spec)   # no spec: InProcessGraph takes shared_spec(values)
         rec = Recording()
         max_ticks = int(round(opts.max_duration_s / graph.period_s))
         done_at = None
@@ -276,13 +284,15 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     return RunResult(scenario, values, rec, graph.k, failure)
 
 
-def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, values: dict | None = None) -> dict:
-    """`clamp simulate`: the in-process run, recorded as a bag with the graph's layout, and its summary."""
+def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, values: dict | None = None,
+             plant=None) -> dict:
+    """`clamp simulate`: the in-process run, recorded as a bag with the graph's layout, and its summary
+    (``plant``: an object of the plant interface in place of the plant the values describe)."""
     from .graph_result import bag_from_recording
     from .summary import run_summary
     opts = opts or RunOptions()
     from .faults import faults_seen
-    result = run_in_process(scenario, opts, values=values, log=log)
+    result = run_in_process(scenario, opts, values=values, log=log, plant=plant)
     summary = run_summary(result)
     summary.update(faults_seen(result.recording.rows))
     if bag is not None:
