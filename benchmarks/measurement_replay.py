@@ -27,7 +27,7 @@ from clamp_harness.measurement_bag import import_measurement
 from clamp_harness.play import play
 from clamp_plant.model_file import load_fitted_model
 
-MEASUREMENTS = Path(__file__).resolve().parents[1].parent / 'shared' / 'measurements'
+MEASUREMENTS = Path(__file__).resolve().parents[1] / 'data' / 'measurements'   # the shipped development recordings
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'
 FIRST_S = 1.0
 

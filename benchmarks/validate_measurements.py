@@ -19,7 +19,7 @@ SPLITS = {'A': (['M01', 'M03', 'M05'], ['M02', 'M04']), 'B': (['M02', 'M04'], ['
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument('--data', default='/work/shared/measurements')
+    ap.add_argument('--data', default=str(Path(__file__).resolve().parents[1] / 'data' / 'measurements'))
     ap.add_argument('--out', default='reports/validation')
     a = ap.parse_args(argv)
     out = {}

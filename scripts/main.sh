@@ -5,7 +5,7 @@
 #   2. a full cycle in process (clamp simulate) and the same cycle as a ROS 2 lockstep graph (clamp launch),
 #      compared sample for sample (clamp compare)
 #   3. a real-time closing run of the graph with its timing
-#   4. the validation loop on the measurements in ../shared/measurements (clamp validate), then the held-out
+#   4. the validation loop on the development recordings in data/measurements (clamp validate), then the held-out
 #      measurements played open loop through the plant node with the thesis and the fitted model (clamp import,
 #      clamp play --fitted-model; benchmarks/measurement_replay.py, with a plot)
 #   5. cycle-to-cycle tuning of the closing deceleration points (clamp tune)
@@ -23,14 +23,12 @@ $CLAMP launch cycle --mode lockstep --bag "bags/cycle-lockstep-$stamp"
 $CLAMP compare "bags/cycle-sim-$stamp" "bags/cycle-lockstep-$stamp"
 echo "== 3. closing in real time"
 $CLAMP launch closing --mode realtime --bag "bags/closing-realtime-$stamp" || echo "(real-time run failed: see its summary)"
-MEAS=../shared/measurements
-if [ -d "$MEAS" ]; then
-  echo "== 4. validation: fit M01 M03 M05, hold out M02 M04"
-  $CLAMP validate "$MEAS/M01.csv" "$MEAS/M03.csv" "$MEAS/M05.csv" --holdout "$MEAS/M02.csv" "$MEAS/M04.csv" \
-    --report "reports/validation-$stamp"
-  echo "== 4b. held-out M02 M04 replayed open loop through the plant node: thesis vs fitted model"
-  .venv/bin/python benchmarks/measurement_replay.py M02 M04 --model "reports/validation-$stamp/fitted_model.json" \
-    --plot "reports/validation-$stamp/replay_open_loop.png"
-fi
+MEAS=data/measurements     # the development recordings, shipped (a copy of ../shared/measurements)
+echo "== 4. validation: fit M01 M03 M05, hold out M02 M04"
+$CLAMP validate "$MEAS/M01.csv" "$MEAS/M03.csv" "$MEAS/M05.csv" --holdout "$MEAS/M02.csv" "$MEAS/M04.csv" \
+  --report "reports/validation-$stamp"
+echo "== 4b. held-out M02 M04 replayed open loop through the plant node: thesis vs fitted model"
+.venv/bin/python benchmarks/measurement_replay.py M02 M04 --model "reports/validation-$stamp/fitted_model.json" \
+  --plot "reports/validation-$stamp/replay_open_loop.png"
 echo "== 5. cycle-to-cycle tuning of the closing"
 $CLAMP tune closing --cycles 10

@@ -1,15 +1,13 @@
 """Strict measurement loader: one good file loads in SI; each malformed kind fails naming row/column."""
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from clamp_analysis.errors import MeasurementError
 from clamp_analysis.measurement import load_measurement, measurement_topics
-
-SRC = Path('/work/shared/measurements')
+from project_data import MEASUREMENTS as SRC
 
 
 @pytest.fixture

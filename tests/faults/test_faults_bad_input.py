@@ -2,13 +2,11 @@
 files with a typo'd key or an out-of-range value (`clamp simulate` / `clamp launch`): exit 2, ONE
 message on stderr naming what was wrong, nothing written."""
 import shutil
-from pathlib import Path
 
 import pytest
 
 from fault_helpers import clamp_cli
-
-SRC = Path('/work/shared/measurements')
+from project_data import MEASUREMENTS as SRC
 
 
 def _cell(row, col, value):

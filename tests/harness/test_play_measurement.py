@@ -15,8 +15,8 @@ import pytest
 from clamp_harness import bags
 from clamp_harness.measurement_bag import import_measurement
 from clamp_harness.play import play
+from project_data import MEASUREMENTS
 
-MEASUREMENTS = Path('/work/shared/measurements')
 N_ROWS = 800                   # 0.8 s of closing: the open-loop replay stays inside the assembled range
 
 
@@ -31,7 +31,6 @@ def _first_rows(tmp_path: Path, recording: str, n: int) -> Path:
     return csv
 
 
-@pytest.mark.skipif(not (MEASUREMENTS / 'M01.csv').exists(), reason='measurements not available')
 def test_measured_valve_command_drives_a_plant_set_up_like_the_measured_machine(tmp_path, quiet_log):
     csv = _first_rows(tmp_path, 'M01', N_ROWS)
     measured = tmp_path / 'measured'
@@ -57,7 +56,6 @@ def test_measured_valve_command_drives_a_plant_set_up_like_the_measured_machine(
 FITTED = Path(__file__).resolve().parents[2] / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'   # M02 M04
 
 
-@pytest.mark.skipif(not (MEASUREMENTS / 'M03.csv').exists(), reason='measurements not available')
 def test_a_fitted_model_replays_a_held_out_measurement_closer_than_the_thesis_model(tmp_path, quiet_log):
     """`clamp play --fitted-model`: the plant node runs the model `clamp validate` fitted on M02 and M04; driven
     by M03's measured valve command for 2 s, it stays much closer to M03's motion than the thesis model."""

@@ -1,15 +1,13 @@
 """The generator, driven by M01's measured position, against M01's recorded reference velocity."""
 import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from clamp_reference.params import from_sidecar_profile
 from clamp_reference.profile import ProfileGenerator, ProfileParams
-
-MEASUREMENTS = Path('/work/shared/measurements')
+from project_data import MEASUREMENTS
 
 
 def _load(rec):
@@ -22,7 +20,6 @@ def _load(rec):
     return col, sidecar
 
 
-@pytest.mark.skipif(not (MEASUREMENTS / 'M01.csv').exists(), reason='measurements not available')
 def test_m01_reference_velocity_is_reproduced(limits):
     rec, sidecar = _load('M01')
     params = ProfileParams.from_values(from_sidecar_profile(sidecar['profile']), limits)
