@@ -24,9 +24,9 @@ def test_layout_extends_the_topic_table():
 
 def test_tick_k_waits_for_the_measurement_of_tick_k_minus_1(stock):
     st = ReferenceStepper(ProfileGenerator(stock, 'closing'), 1e-3, stock.q_open)
-    out = st.on_clock(0.0)                     # tick 0 needs no measurement
+    out = st.on_clock(0)                     # tick 0 needs no measurement
     assert len(out) == 1 and out[0][SETPOINT_FIELDS.index('tick')] == 0
-    assert st.on_clock(0.001) == []            # tick 1 needs M_0
+    assert st.on_clock(1) == []            # tick 1 needs M_0
     out = st.on_measurement(_meas(0, 1.62))
     assert [o[SETPOINT_FIELDS.index('tick')] for o in out] == [1]
     phase = out[0][SETPOINT_FIELDS.index('phase_code')]
@@ -34,19 +34,19 @@ def test_tick_k_waits_for_the_measurement_of_tick_k_minus_1(stock):
     assert math.isnan(out[0][SETPOINT_FIELDS.index('target_position_m')])
     # a measurement that arrives before its clock tick is used at the next tick
     st.on_measurement(_meas(1, 0.70))          # below q_dec1: the deceleration must start at tick 2
-    out = st.on_clock(0.002)
+    out = st.on_clock(2)
     assert len(out) == 1 and st.last_reference.segment == 'dec1'
 
 
 def test_lost_measurement_uses_the_previous_one(stock):
     st = ReferenceStepper(ProfileGenerator(stock, 'closing'), 1e-3, stock.q_open)
-    st.on_clock(0.0)
+    st.on_clock(0)
     st.on_measurement(_meas(0, 1.62))
-    st.on_clock(0.001)
-    assert st.on_clock(0.002) == []            # waits for M_1 ...
+    st.on_clock(1)
+    assert st.on_clock(2) == []            # waits for M_1 ...
     out = st.on_measurement(_meas(2, 1.61))    # ... which is lost: M_2 arrived
     assert len(out) == 1 and st.stale_ticks == 1
-    out = st.on_clock(0.003)                   # tick 3 uses M_2
+    out = st.on_clock(3)                   # tick 3 uses M_2
     assert len(out) == 1 and st.stale_ticks == 1
 
 

@@ -18,6 +18,7 @@ from std_msgs.msg import String
 
 from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
+from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_io.timing import StepTimer
 
 
@@ -37,9 +38,9 @@ class ControllerNode(Node):
         values = declare_on_node(self, PARAMS, error=ControllerParamError)
         params = ControllerParams(values)
         self._stepper = build_stepper(values)
-        self._period_s = params.sample_time_s
+        self._period_ns = round(params.sample_time_s * 1e9)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
-        self._last_k = -1
+        self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
         self._timer = StepTimer(NODE_NAME)
         self._log = endpoints.LoopLogger(self)
 
@@ -59,19 +60,15 @@ class ControllerNode(Node):
     def _on_measurement(self, data: list):
         self._guarded(self._stepper.on_measurement, data)
         if not self._lockstep and data:
-            k_due = int(data[_SEQ]) + 1
-            if self._last_k < 0:
-                self._last_k = k_due - 1          # the loop starts with the first measurement
-            if k_due > self._last_k:           # only the tick due now: the rack applies the newest command,
-                self._guarded(self._stepper.on_clock, k_due, False)   # so skipped ticks are not caught up
-            self._last_k = max(self._last_k, k_due)
+            k_due = self._due.on_measurement_seq(data[_SEQ])     # real time: only the tick due now
+            if k_due is not None:
+                self._guarded(self._stepper.on_clock, k_due, False)
 
     def _on_reference(self, data: list):
         self._guarded(self._stepper.on_reference, data)
 
     def _on_clock(self, msg: Clock):
-        k = round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) * 1e-9 / self._period_s)
-        self._guarded(self._stepper.on_clock, k)
+        self._guarded(self._stepper.on_clock, clock_tick(msg.clock.sec, msg.clock.nanosec, self._period_ns))
 
     def _guarded(self, fn, *args):
         started_s = time.monotonic()

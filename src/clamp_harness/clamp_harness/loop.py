@@ -195,7 +195,7 @@ class InProcessGraph:
         m_rows = measurement_rows(out)
         v_row = pack(out.valve_telegram)
         o = plant.step(out.valve_v, out.differential_on)
-        setpoints = reference.on_clock(k * self.period_s)
+        setpoints = reference.on_clock(k)
         commands = controller.on_clock(k)
         # deliveries for tick k+1 (the ROS nodes' subscriptions)
         for m_row in m_rows:

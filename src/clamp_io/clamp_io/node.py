@@ -33,7 +33,7 @@ from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
-from clamp_io.schedule import RackSchedule
+from clamp_io.schedule import RackSchedule, clock_tick
 from clamp_io.telegram import pack
 from clamp_io.timing import StepTimer
 
@@ -91,8 +91,7 @@ class IoRackNode(Node):
 
     def _on_clock(self, msg: Clock):
         with self._lock:
-            self._run_due(self._schedule.on_clock(round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
-                                                        / self._period_ns)))
+            self._run_due(self._schedule.on_clock(clock_tick(msg.clock.sec, msg.clock.nanosec, self._period_ns)))
 
     def _run_due(self, k: int | None):
         if k is not None:

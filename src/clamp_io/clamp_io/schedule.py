@@ -106,3 +106,29 @@ class RackSchedule:
         if self.lockstep or analog is None or self._analog is None or self._analog[0] < 1:
             return None
         return self._analog[0]
+
+
+# ---- the tick rules every node shares (one clock-to-tick conversion, one real-time due rule) ----
+
+def clock_tick(sec: int, nanosec: int, period_ns: int) -> int:
+    """Tick k of a /clock stamp (lockstep: the clock master publishes t_k = k T): THE clock-to-tick conversion
+    of the graph, in integer nanoseconds."""
+    return round((sec * 1_000_000_000 + nanosec) / period_ns)
+
+
+class MeasurementTicks:
+    """Real time, for the nodes the I/O rack's measurements drive (reference, controller): M_j arrives during
+    period j, so tick j+1 is due now (R_{j+1} = ref(M_j), U_{j+1} = ctrl(M_j, R_j)). Only the newest due tick is
+    computed: a tick skipped by a stall is not caught up (the rack applies the newest command, the controller
+    the newest reference)."""
+
+    def __init__(self):
+        self.last_tick = -1
+
+    def on_measurement_seq(self, seq: int) -> int | None:
+        """The tick due now after measurement telegram ``seq``, or None (not newer than the last one computed)."""
+        k = int(seq) + 1
+        if k <= self.last_tick:
+            return None
+        self.last_tick = k
+        return k

@@ -17,6 +17,7 @@ from std_msgs.msg import String
 from clamp_io import endpoints, topics
 from clamp_io.cdr import JointStateEncoder
 from clamp_io.paramtable import declare_on_node
+from clamp_io.schedule import clock_tick
 from clamp_io.timing import StepTimer
 
 from .build import build_plant
@@ -66,7 +67,7 @@ class PlantNode(Node):
 
     # ---- callbacks: the schedule says which periods to integrate ----
     def _on_clock(self, msg: Clock):
-        k = round((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) / self._period_ns)
+        k = clock_tick(msg.clock.sec, msg.clock.nanosec, self._period_ns)
         if k == 0 and self._schedule.clock_tick < 0:
             self._publish_first_sample()
         self._integrate(self._schedule.on_clock(k))

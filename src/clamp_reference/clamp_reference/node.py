@@ -13,10 +13,13 @@ from rosgraph_msgs.msg import Clock
 
 from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
+from clamp_io.schedule import MeasurementTicks, clock_tick
 
 from .errors import ReferenceError
 from .params import PARAM_TABLE, ParamTableError
 from .setpoint import build_stepper
+
+_SEQ = topics.MEASUREMENT_FIELDS.index('seq')
 
 
 class ReferenceNode(Node):
@@ -32,15 +35,15 @@ class ReferenceNode(Node):
         self._pub = endpoints.array_publisher(self, topics.REFERENCE_SETPOINT)
         endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
-        self._next_k = 0
+        self._period_ns = round(self._stepper.period_s * 1e9)
+        self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
         if self._lockstep:
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
     def _on_clock(self, msg: Clock) -> None:
-        t_s = msg.clock.sec + msg.clock.nanosec * 1e-9
-        self._publish(self._stepper.on_clock(t_s))
+        self._publish(self._stepper.on_clock(clock_tick(msg.clock.sec, msg.clock.nanosec, self._period_ns)))
 
     def _on_measurement(self, data: list) -> None:
         try:
@@ -50,11 +53,10 @@ class ReferenceNode(Node):
             return
         if not self._lockstep and data:
             # real time: M_j arrived during period j, so R_{j+1} = ref(M_j) is due now (the I/O rack's
-            # timer is the clock of the loop; DESIGN.md graph protocol)
-            k_due = int(data[topics.MEASUREMENT_FIELDS.index('seq')]) + 1
-            for k in range(self._next_k, k_due + 1):
-                self._publish(self._stepper.on_clock(k * self._stepper.period_s))
-            self._next_k = max(self._next_k, k_due + 1)
+            # timer is the clock of the loop; DESIGN.md graph protocol); a tick skipped by a stall is not caught up
+            k_due = self._due.on_measurement_seq(data[_SEQ])
+            if k_due is not None:
+                self._publish(self._stepper.on_clock(k_due))
 
     def _publish(self, setpoints) -> None:
         for data in setpoints:

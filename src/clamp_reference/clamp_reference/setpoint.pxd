@@ -11,9 +11,7 @@ cdef class ReferenceStepper:
     cdef public long _newest_seq, _last_tick, _last_seq, stale_ticks, rejected_nonfinite
     cdef public object last_reference
 
-    @cython.locals(k=long)
-    cpdef list on_clock(self, t_s)
-    cpdef tick_of(self, t_s)
+    cpdef list on_clock(self, long k)
     cdef _position_for(self, long k)
     @cython.locals(out=list, k=long)
     cdef list _drain(self)

@@ -70,12 +70,9 @@ class ReferenceStepper:
         self._last_seq = -1                       # seq of the measurement used last
         self.last_reference: Reference | None = None
 
-    def tick_of(self, t_s: float) -> int:
-        return int(round(t_s / self.period_s))
-
-    def on_clock(self, t_s: float) -> list[list[float]]:
-        """A clock tick; returns the setpoints that can be computed now (usually this tick's)."""
-        k = self.tick_of(t_s)
+    def on_clock(self, k: int) -> list[list[float]]:
+        """Clock tick k (`clamp_io.schedule.clock_tick`); returns the setpoints that can be computed now (usually
+        this tick's)."""
         if k > self._last_tick and k not in self._pending:
             self._pending.append(k)
         return self._drain()
