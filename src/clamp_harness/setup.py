@@ -20,7 +20,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'clamp = clamp_harness.cli:main'
+            'clamp = clamp_harness.cli:main',
+            'clock = clamp_harness.clock:main',
         ],
     },
 )

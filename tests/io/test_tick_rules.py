@@ -24,3 +24,25 @@ def test_a_measurement_makes_the_next_tick_due_once_and_skipped_ticks_are_not_ca
 def test_the_first_measurement_starts_the_loop_wherever_it_comes():
     due = MeasurementTicks()
     assert due.on_measurement_seq(41) == 42
+
+
+def test_each_node_waits_for_exactly_the_loop_links_of_the_topic_table():
+    from clamp_io.topics import loop_links
+    links = {n: ({t.name: k for t, k in loop_links(n)[0]}, {t.name: k for t, k in loop_links(n)[1]})
+             for n in ('plant', 'io_rack', 'reference', 'controller')}
+    assert links['io_rack'] == ({'/io/measurement': 2, '/io/valve': 1},
+                                {'/plant/analog': 1, '/controller/command': 1})
+    assert links['plant'] == ({'/plant/analog': 1}, {'/io/valve': 1})
+    assert links['reference'] == ({'/reference/setpoint': 1}, {'/io/measurement': 1})
+    assert links['controller'] == ({'/controller/command': 1}, {'/io/measurement': 1, '/reference/setpoint': 1})
+
+
+def test_a_link_is_waited_for_until_its_nodes_are_in_the_graph_and_every_endpoint_matched():
+    from clamp_io.schedule import links_waiting
+    # /io/measurement: the controller and the harness are in the graph, the reference not yet
+    assert links_waiting([('/io/measurement', 2, 1, 2, 2)], []) == [
+        '/io/measurement: 1 of 2 subscribers in the graph']
+    # both nodes there, but one of the three readers not matched yet
+    assert links_waiting([('/io/measurement', 2, 2, 2, 3)], []) == ['/io/measurement: 2 of 3 subscribers matched']
+    assert links_waiting([], [('/plant/analog', 1, 0, 0, 0)]) == ['/plant/analog: 0 of 1 publishers in the graph']
+    assert links_waiting([('/io/measurement', 2, 2, 3, 3)], [('/plant/analog', 1, 1, 1, 1)]) == []

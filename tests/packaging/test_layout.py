@@ -33,19 +33,6 @@ def _start_refuses(exe: Path, pkg: str, env=None):
     assert BAD[pkg].split(':=')[0] in proc.stdout + proc.stderr
 
 
-@pytest.fixture(scope='module')
-def colcon_install(tmp_path_factory):
-    colcon = Path(sys.executable).parent / 'colcon'
-    if not colcon.exists():
-        pytest.skip('colcon not installed in the venv (scripts/setup.sh installs it)')
-    base = tmp_path_factory.mktemp('colcon')
-    proc = subprocess.run([str(colcon), 'build', '--base-paths', str(ROOT / 'src'), '--build-base',
-                           str(base / 'build'), '--install-base', str(base / 'install')],
-                          cwd=base, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    return base / 'install'
-
-
 def test_colcon_layout_and_run(colcon_install):
     prefixes = [colcon_install / pkg for pkg in NODES]
     for pkg, exe in NODES.items():

@@ -50,7 +50,7 @@ class ControllerNode(Node):
         endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
         endpoints.array_subscription(self, topics.REFERENCE_SETPOINT, self._on_reference)
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
+            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
         # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)
         self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, estimator '

@@ -32,6 +32,8 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import yaml
 
+from clamp_io.topics import HARNESS_NODE
+
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
 from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
@@ -151,6 +153,8 @@ class LaunchConfig:
     cpu_latency: bool = True                           # real time: the loop's CPU polls when idle (cpu_latency_request)
     log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
     faults: Sequence[NodeFault] = ()                   # nodes killed/stopped mid-run
+    attach: bool = False                               # clock and record a graph the user started (`clock`):
+    #                                                    no node processes, the environment's domain and DDS set-up
 
     def __post_init__(self) -> None:
         self.bag = Path(self.bag)
@@ -164,6 +168,9 @@ class LaunchConfig:
         for fault in self.faults:
             if fault.node not in names:
                 raise ConfigError(f'fault for unknown node {fault.node!r}; nodes are {", ".join(names)}')
+        if self.attach and (self.mode != 'lockstep' or self.faults):
+            raise ConfigError('an attached graph (nodes started by the user) is clocked in lockstep, without '
+                              'injected faults')
 
 
 @dataclass
@@ -222,6 +229,15 @@ def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> 
     env.pop('ROS_LOCALHOST_ONLY', None)
     env.pop('ROS_STATIC_PEERS', None)
     return env
+
+
+@contextmanager
+def _environment_domain() -> Iterator[int]:
+    """The ROS_DOMAIN_ID of this process's environment (0 when unset): the domain of a graph the user started."""
+    text = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
+    if not text.isdigit() or not 0 <= int(text) <= 232:
+        raise ConfigError(f'ROS_DOMAIN_ID must be a whole number in 0..232, got {text!r}')
+    yield int(text)
 
 
 @contextmanager
@@ -503,7 +519,7 @@ class ClockMaster:
         self._serialize = serialize_message
         self._deserialize = deserialize_message
         self._clock_cls = Clock
-        self.node = rclpy.create_node('clamp_harness', context=context,
+        self.node = rclpy.create_node(HARNESS_NODE, context=context,
                                       start_parameter_services=False, enable_rosout=False)
         self.executor = make_executor(context)
         self.executor.add_node(self.node)
@@ -670,13 +686,21 @@ class GraphRun:
             self._check_processes(-1)
             master.spin_once(0.05)
             missing = master.graph_missing(nodes)
-            if not missing:
-                settle_end = time.monotonic() + self.config.settle_s
-                while time.monotonic() < settle_end:
-                    master.spin_once(0.02)
+            if not missing and self._stays_complete(master, nodes, guard):
                 return
         raise RunFailed(f'discovery timed out after {self.config.discovery_timeout_s:.0f} s; '
                         f'not matched: {", ".join(missing)}', node=missing[0] if missing else None)
+
+    def _stays_complete(self, master: ClockMaster, nodes, guard: _SignalGuard) -> bool:
+        """The graph stays complete for `settle_s`: the harness sees every endpoint matched with its own, and the
+        nodes' matching among themselves (which it cannot see) gets that long to follow."""
+        settle_end = time.monotonic() + self.config.settle_s
+        while time.monotonic() < settle_end:
+            guard.check()
+            master.spin_once(0.02)
+            if master.graph_missing(nodes):
+                return False
+        return True
 
     def _lockstep(self, master: ClockMaster, guard: _SignalGuard) -> tuple[int, dict[str, Any], str]:
         cfg = self.config
@@ -795,37 +819,43 @@ class GraphRun:
         timing = realtime_timing(master.timing_rows, ticks, wall_s, master.receive_offsets_s)
         return ticks, timing, stopped_by
 
+    def _start_nodes(self, launch_dir: Path, env: Mapping[str, str], epoch_ns: int) -> None:
+        """One process per node, with the run's parameters file (and, in real time, the epoch)."""
+        cfg = self.config
+        sim_time = cfg.mode == 'lockstep'
+        launch_dir.mkdir()
+        params_file = launch_dir / 'params.yaml'
+        common: dict[str, Any] = {}
+        if cfg.mode == 'realtime':
+            common['start_time_ns'] = epoch_ns
+        write_params_file(params_file, cfg.nodes, common)
+        for spec in cfg.nodes:
+            self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
+                                              launch_dir / f'{spec.name}.log',
+                                              rt_priority=0 if sim_time else cfg.rt_priority,
+                                              cpus=None if sim_time else realtime_cpus(spec.name)))
+
     def run(self) -> LaunchResult:
         import rclpy  # noqa: PLC0415
         from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
         cfg = self.config
         BagRecorder.check_new(cfg.bag)
         topics = list(project_topics() if cfg.topics is None else cfg.topics)
-        sim_time = cfg.mode == 'lockstep'
-        with _SignalGuard() as guard, reserved_domain_id(cfg.domain_id) as domain_id:
-            env = graph_environment(domain_id)
+        domain = _environment_domain() if cfg.attach else reserved_domain_id(cfg.domain_id)
+        with _SignalGuard() as guard, domain as domain_id:
+            env = dict(os.environ) if cfg.attach else graph_environment(domain_id)
             epoch_ns = time.time_ns() + int(cfg.startup_s * 1e9)
             run_config = {**dict(cfg.run_config), 'mode': cfg.mode, 'domain_id': domain_id,
                           'nodes': [n.name for n in cfg.nodes],
-                          'faults': [vars(f) for f in cfg.faults],
+                          'faults': [vars(f) for f in cfg.faults], 'attached': cfg.attach,
                           'start_time_ns': epoch_ns if cfg.mode == 'realtime' else None}
             recorder = BagRecorder(cfg.bag, topics=topics, run_config=run_config, machine=cfg.machine)
             recorder.open()
             context = None
             master = None
             try:
-                launch_dir = cfg.bag / 'launch'
-                launch_dir.mkdir()
-                params_file = launch_dir / 'params.yaml'
-                common: dict[str, Any] = {}
-                if cfg.mode == 'realtime':
-                    common['start_time_ns'] = epoch_ns
-                write_params_file(params_file, cfg.nodes, common)
-                for spec in cfg.nodes:
-                    self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
-                                                      launch_dir / f'{spec.name}.log',
-                                                      rt_priority=0 if sim_time else cfg.rt_priority,
-                                                      cpus=None if sim_time else realtime_cpus(spec.name)))
+                if not cfg.attach:
+                    self._start_nodes(cfg.bag / 'launch', env, epoch_ns)
                 with _harness_environment(env):
                     context = rclpy.Context()
                     rclpy.init(context=context, domain_id=domain_id,
@@ -833,7 +863,8 @@ class GraphRun:
                     master = ClockMaster(context, topics, recorder, cfg.nodes, cfg.mode,
                                          cfg.stop_topic, cfg.stop_field, cfg.publish_topics)
                 master.epoch_ns = epoch_ns if cfg.mode == 'realtime' else 0
-                self.log(f'clamp launch: domain {domain_id}, waiting for {len(cfg.nodes)} nodes')
+                self.log(f'clamp launch: domain {domain_id}, waiting for {len(cfg.nodes)} nodes'
+                         + (f' ({", ".join(n.name for n in cfg.nodes)}, started by the user)' if cfg.attach else ''))
                 self._wait_discovery(master, guard)
                 self.log(f'clamp launch: graph matched, running {cfg.mode}')
                 if cfg.mode == 'lockstep':

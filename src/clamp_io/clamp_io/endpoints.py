@@ -78,6 +78,76 @@ def array_subscription(node, topic, callback):
     return create_subscription(node, Float64MultiArray, topic.name, on_bytes, qos_profile(topic.qos), raw=True)
 
 
+class StartGate:
+    """Lockstep: the node's /clock ticks wait until every loop link of the node (`topics.loop_links`: the topics it
+    exchanges with the other nodes) is in its view of the graph and matched (`schedule.links_waiting`), then go
+    to ``handler`` in order. Nodes started one by one (`ros2 run`, any order) may see the clock master before they
+    have matched each other, and a loop message sent before its reader matched is lost (volatile QoS). Checked on
+    every tick that comes and every 20 ms (steady clock: sim time stands still until tick 0 is answered)."""
+
+    def __init__(self, node, handler, log=None):
+        from rclpy.clock import Clock, ClockType
+
+        from clamp_io.topics import loop_links
+        self._node = node
+        self._name = node.get_name()
+        self._handler = handler
+        self._log = log
+        self._outputs, self._inputs = loop_links(self._name)
+        self._held: list = []
+        self._open = False
+        self._timer = node.create_timer(0.02, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def waiting(self) -> list[str]:
+        """The links not yet there (schedule.links_waiting), in this node's view of the graph."""
+        from clamp_io.schedule import links_waiting
+        from clamp_io.topics import HARNESS_NODE
+        node, own = self._node, self._name
+        pubs = {p.topic_name: p for p in node.publishers}
+        subs = {s.topic_name: s for s in node.subscriptions}
+        rows = {'out': [], 'in': []}
+        for kind, links, mine, infos_of, matched_of in (
+                ('out', self._outputs, pubs, node.get_subscriptions_info_by_topic, 'get_subscription_count'),
+                ('in', self._inputs, subs, node.get_publishers_info_by_topic, 'get_publisher_count')):
+            for topic, expected in links:
+                endpoint = mine.get(topic.name)
+                if endpoint is None:              # remapped or not made: nothing to wait for on this name
+                    continue
+                infos = [i for i in infos_of(topic.name) if i.node_name != own]
+                others = {i.node_name for i in infos if i.node_name != HARNESS_NODE}
+                rows[kind].append((topic.name, expected, len(others), getattr(endpoint, matched_of)(), len(infos)))
+        return links_waiting(rows['out'], rows['in'])
+
+    def on_clock(self, msg) -> None:
+        if self._open:
+            self._handler(msg)
+            return
+        self._held.append(msg)
+        self._check()
+
+    def _check(self) -> None:
+        if self._open or self.waiting():
+            return
+        self._open = True
+        self._timer.cancel()
+        self._node.destroy_timer(self._timer)
+        if self._log is not None:
+            self._log.info(f'{self._name}: every loop link matched; {len(self._held)} held tick(s) go on')
+        held, self._held = self._held, []
+        for msg in held:
+            self._handler(msg)
+
+
+def gated_clock_subscription(node, handler, log=None) -> StartGate:
+    """The node's /clock subscription through a `StartGate` (lockstep)."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from clamp_io.topics import CLOCK_TOPIC
+    gate = StartGate(node, handler, log)
+    subscription(node, ClockMsg, CLOCK_TOPIC, gate.on_clock)
+    return gate
+
+
 class LoopLogger:
     """Logging for the 1 kHz path of a node: the node's rcutils logger (console, log file and /rosout as
     with `node.get_logger()`), without rclpy's per-call caller lookup. Measured here: `get_logger().warn()`

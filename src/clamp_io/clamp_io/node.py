@@ -67,7 +67,7 @@ class IoRackNode(Node):
         endpoints.array_subscription(self, topics.PLANT_ANALOG, self._on_analog)
         endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
+            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
         else:   # real time: the clock thread is the loop's clock; ticks counted from the shared epoch
             self._t0_ns = self._config.start_time_ns or time.time_ns()
             # the clock thread must not wait the default 5 ms for the GIL while a callback runs

@@ -132,3 +132,19 @@ class MeasurementTicks:
             return None
         self.last_tick = k
         return k
+
+
+def links_waiting(outputs, inputs) -> list[str]:
+    """What a node still waits for before it takes its first tick: the links of `topics.loop_links` that are not
+    yet in its view of the graph or not yet matched. ``outputs`` / ``inputs``: (topic name, nodes expected at the
+    other end, nodes of the graph at the other end (the harness not counted), endpoints matched, endpoints in the
+    graph (the harness counted)). Empty: every link is there and matched, so no message of tick 0 is lost (the loop
+    topics are volatile: a message sent before its reader matched never arrives)."""
+    waiting = []
+    for ends, rows in (('subscribers', outputs), ('publishers', inputs)):
+        for topic, expected, nodes_in_graph, matched, in_graph in rows:
+            if nodes_in_graph < expected:
+                waiting.append(f'{topic}: {nodes_in_graph} of {expected} {ends} in the graph')
+            elif matched < in_graph:
+                waiting.append(f'{topic}: {matched} of {in_graph} {ends} matched')
+    return waiting

@@ -142,6 +142,19 @@ TOPICS = (CLOCK_TOPIC, RUN_CONFIG, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_M
 _BY_NAME = {t.name: t for t in TOPICS}
 
 
+HARNESS_NODE = 'clamp_harness'     # the ROS node name of the harness (clock master, recorder)
+_LOOP_NODES = tuple(n for n in NODE_NAMES if n != 'harness')
+
+
+def loop_links(node: str) -> tuple[tuple[tuple[Topic, int], ...], tuple[tuple[Topic, int], ...]]:
+    """The loop topics by which `node` talks to the other nodes of the graph, from this table:
+    ``(outputs, inputs)``, each a tuple of (topic, how many other nodes are at the other end)."""
+    outputs = tuple((t, sum(s in _LOOP_NODES for s in t.subscribers)) for t in TOPICS
+                    if t.qos == 'loop' and t.publisher == node and any(s in _LOOP_NODES for s in t.subscribers))
+    inputs = tuple((t, 1) for t in TOPICS if t.qos == 'loop' and node in t.subscribers and t.publisher in _LOOP_NODES)
+    return outputs, inputs
+
+
 def _suggest(key: str, known) -> str:
     close = difflib.get_close_matches(key, list(known), n=1, cutoff=0.5)
     return f' (did you mean {close[0]!r}?)' if close else ''

@@ -57,7 +57,7 @@ class PlantNode(Node):
         self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
         endpoints.array_subscription(self, topics.IO_VALVE, self._on_valve)
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
+            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
             self._first_timer = None
         else:
             self._first_timer = self.create_timer(0.01, self._publish_first_sample)

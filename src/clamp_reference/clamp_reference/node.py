@@ -38,7 +38,7 @@ class ReferenceNode(Node):
         self._period_ns = round(self._stepper.period_s * 1e9)
         self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
         if self._lockstep:
-            endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
+            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
