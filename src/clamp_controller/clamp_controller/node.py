@@ -20,7 +20,7 @@ from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
 from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_io.timing import StepTimer
-
+from clamp_plant.spec import spec_digest
 
 from clamp_controller.errors import ControllerError, ControllerParamError
 from clamp_controller.lockstep import build_stepper
@@ -49,8 +49,8 @@ class ControllerNode(Node):
         self._pub_timing = endpoints.array_publisher(self, topics.DIAGNOSTICS_TIMING)
         endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
         endpoints.array_subscription(self, topics.REFERENCE_SETPOINT, self._on_reference)
-        if self._lockstep:
-            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
+        self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
+                                          spec_digest(values['machine_spec']))
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
         # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)
         self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, estimator '

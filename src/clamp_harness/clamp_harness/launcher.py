@@ -32,7 +32,8 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import yaml
 
-from clamp_io.topics import HARNESS_NODE
+from clamp_io.schedule import WAIT_FOR_PEERS_PARAM
+from clamp_io.topics import HARNESS_NODE, NODE_NAMES
 
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
@@ -41,6 +42,7 @@ from .timing import TimingRow, lockstep_timing, realtime_timing
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, TIMING_TOPIC, TopicSpec, project_topics
 
 MODES = ('lockstep', 'realtime')
+LOOP_NODES = tuple(n for n in NODE_NAMES if n != 'harness')
 DOMAIN_LOCK_DIR = Path('/tmp')
 _PR_SET_PDEATHSIG = 1
 
@@ -721,7 +723,8 @@ class GraphRun:
                 self._inject(tick, tick * NS_PER_TICK * 1e-9)
             t0 = time.perf_counter()
             master.publish_clock(tick)
-            deadline = t0 + cfg.tick_timeout_s
+            # tick 0 waits for every node's StartGate (its links to the other nodes matched) as well
+            deadline = t0 + (max(cfg.tick_timeout_s, cfg.discovery_timeout_s) if tick == 0 else cfg.tick_timeout_s)
             while master.pending:
                 master.spin_once(0.005)
                 now = time.perf_counter()
@@ -828,6 +831,8 @@ class GraphRun:
         common: dict[str, Any] = {}
         if cfg.mode == 'realtime':
             common['start_time_ns'] = epoch_ns
+        if {n.name for n in cfg.nodes} != set(LOOP_NODES):   # not the whole loop (play): no peers to wait for
+            common[WAIT_FOR_PEERS_PARAM] = False
         write_params_file(params_file, cfg.nodes, common)
         for spec in cfg.nodes:
             self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,

@@ -1,10 +1,6 @@
-"""The harness's view of the project's topic table.
-
-THE topic table of the project is `clamp_io.topics` (DESIGN.md). Until that module exists (or when it
-does not export what the harness needs) the fallback table below is used.
-# TODO(clamp_io.topics): remove FALLBACK_TOPICS once clamp_io.topics exports the table; the adapter
-# `project_topics()` accepts entries with attributes or keys `name`, `msg_type`/`msgtype`/`type`,
-# optional `fields` (labels of the Float64MultiArray data) and `latched`/`transient_local`.
+"""The harness's view of THE topic table of the project, `clamp_io.topics` (DESIGN.md): each row as a
+`TopicSpec` (name, message type, data-array labels, latched, history depth) for the recorder, playback and the
+bag reader, which also take specs of topics outside the table (bags of other graphs).
 
 Float64MultiArray layout convention (the harness decodes all of these, first match wins):
 1. `fields` of the topic-table entry, if given (data[i] is fields[i]; with an empty layout and more
@@ -17,18 +13,21 @@ One field must be `tick` (the tick number k as a float) for the lockstep protoco
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Sequence
+
+from clamp_io import topics as io_topics
 
 from .errors import TopicError
 
-FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-CLOCK = 'rosgraph_msgs/msg/Clock'
-STRING = 'std_msgs/msg/String'
+FLOAT64_ARRAY = io_topics.FLOAT64_MULTI_ARRAY
+JOINT_STATE = io_topics.JOINT_STATE
+CLOCK = io_topics.CLOCK
+STRING = io_topics.STRING
 
-RUN_CONFIG_TOPIC = '/run/config'
-CLOCK_TOPIC = '/clock'
-TIMING_TOPIC = '/diagnostics/timing'
+RUN_CONFIG_TOPIC = io_topics.RUN_CONFIG.name
+CLOCK_TOPIC = io_topics.CLOCK_TOPIC.name
+TIMING_TOPIC = io_topics.DIAGNOSTICS_TIMING.name
+GRAPH_READY_TOPIC = io_topics.GRAPH_READY.name
 TICK_FIELD = 'tick'
 
 
@@ -49,73 +48,19 @@ class TopicSpec:
             raise TopicError(f'topic {self.name}: message type {self.msg_type!r} is not pkg/msg/Name')
 
 
-# TODO(clamp_io.topics): local stand-in of the project's topic table (names from DESIGN.md).
-FALLBACK_TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec(CLOCK_TOPIC, CLOCK),
-    TopicSpec('/io/measurement', FLOAT64_ARRAY),
-    TopicSpec('/io/valve', FLOAT64_ARRAY),
-    TopicSpec('/plant/analog', FLOAT64_ARRAY),
-    TopicSpec('/plant/joint_states', JOINT_STATE),
-    TopicSpec('/reference/setpoint', FLOAT64_ARRAY),
-    TopicSpec('/controller/command', FLOAT64_ARRAY),
-    TopicSpec(TIMING_TOPIC, FLOAT64_ARRAY),
-)
-
 RUN_CONFIG_SPEC = TopicSpec(RUN_CONFIG_TOPIC, STRING, latched=True, depth=1)
 
 
-def _get(entry: Any, *keys: str, default: Any = None) -> Any:
-    for key in keys:
-        if isinstance(entry, dict) and key in entry:
-            return entry[key]
-        if hasattr(entry, key):
-            return getattr(entry, key)
-    return default
-
-
-def _adapt(entry: Any, qos_profiles: dict[str, Any]) -> TopicSpec:
-    if isinstance(entry, TopicSpec):
-        return entry
-    name = _get(entry, 'name', 'topic')
-    msg_type = _get(entry, 'msg_type', 'msgtype', 'type', 'message_type')
-    if not isinstance(msg_type, str) and msg_type is not None:
-        # a message class: build pkg/msg/Name from its module path
-        msg_type = f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
-    if not name or not msg_type:
-        raise TopicError(f'topic-table entry {entry!r} lacks a name or message type')
-    fields = _get(entry, 'fields', 'labels', 'layout')
-    latched = bool(_get(entry, 'latched', 'transient_local', default=False))
-    depth = 100
-    qos = qos_profiles.get(_get(entry, 'qos', default='')) if isinstance(_get(entry, 'qos'), str) else None
-    if qos is not None:
-        latched = latched or _get(qos, 'durability', default='') == 'transient_local'
-        depth = max(depth, int(_get(qos, 'depth', default=depth)))
-    return TopicSpec(str(name), str(msg_type), tuple(fields) if fields else None, latched, depth)
+def _spec(topic) -> TopicSpec:
+    """The TopicSpec of a row of clamp_io.topics (its QoS profile gives latched and depth)."""
+    qos = io_topics.QOS_PROFILES[topic.qos]
+    return TopicSpec(topic.name, topic.msg_type, tuple(topic.fields) if topic.fields else None,
+                     qos.durability == 'transient_local', max(100, qos.depth))
 
 
 def project_topics() -> tuple[TopicSpec, ...]:
-    """The project's recorded topics: clamp_io.topics if importable, else FALLBACK_TOPICS."""
-    try:
-        from clamp_io import topics as io_topics  # noqa: PLC0415 (optional, written concurrently)
-    except ImportError:
-        return FALLBACK_TOPICS
-    table = None
-    for attr in ('TOPICS', 'TOPIC_TABLE', 'topics'):
-        candidate = getattr(io_topics, attr, None)
-        if candidate is not None and not callable(candidate):
-            table = candidate
-            break
-        if callable(candidate):
-            table = candidate()
-            break
-    if table is None:
-        return FALLBACK_TOPICS
-    entries: Iterable[Any] = table.values() if isinstance(table, dict) else table
-    qos_profiles = getattr(io_topics, 'QOS_PROFILES', {})
-    specs = tuple(_adapt(e, qos_profiles) for e in entries)
-    if not any(s.name == CLOCK_TOPIC for s in specs):
-        specs = (TopicSpec(CLOCK_TOPIC, CLOCK),) + specs
-    return specs
+    """The project's recorded topics: every row of clamp_io.topics."""
+    return tuple(_spec(t) for t in io_topics.TOPICS)
 
 
 def with_run_config(topics: Sequence[TopicSpec]) -> tuple[TopicSpec, ...]:

@@ -8,9 +8,12 @@ The default handlers only log incompatible-QoS warnings; every QoS here comes fr
 """
 from __future__ import annotations
 
+import json
+
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
 from clamp_io import cdr
+from clamp_io.schedule import WAIT_FOR_PEERS_PARAM
 from clamp_io.errors import CdrError
 
 
@@ -79,27 +82,43 @@ def array_subscription(node, topic, callback):
 
 
 class StartGate:
-    """Lockstep: the node's /clock ticks wait until every loop link of the node (`topics.loop_links`: the topics it
-    exchanges with the other nodes) is in its view of the graph and matched (`schedule.links_waiting`), then go
-    to ``handler`` in order. Nodes started one by one (`ros2 run`, any order) may see the clock master before they
-    have matched each other, and a loop message sent before its reader matched is lost (volatile QoS). Checked on
-    every tick that comes and every 20 ms (steady clock: sim time stands still until tick 0 is answered)."""
+    """Opens once every loop link of the node (`topics.loop_links`: the topics it exchanges with the other nodes)
+    is in its view of the graph and matched (`schedule.links_waiting`); then it reports the node ready on
+    /graph/ready (with the digest of the machine spec the node runs) and calls ``on_open``. Nodes started one by
+    one (`ros2 run`, any order) may see the clock master, or the rack start its epoch, before they have matched
+    each other, and a loop message sent before its reader matched is lost (volatile QoS).
+    Lockstep: the node's /clock ticks (`on_clock`) are held until the gate opens, then go to ``handler`` in order.
+    Checked on every tick that comes and every 20 ms (steady clock: sim time stands still until tick 0 is
+    answered)."""
 
-    def __init__(self, node, handler, log=None):
+    def __init__(self, node, handler=None, log=None, spec_digest: str = '', on_open=None):
         from rclpy.clock import Clock, ClockType
+        from std_msgs.msg import String
 
-        from clamp_io.topics import loop_links
+        from clamp_io.topics import GRAPH_READY, loop_links
+        # a graph that is not the whole loop (`clamp play` drives the plant alone, the harness in the rack's
+        # place) has nothing to wait for: the harness that started it matched every endpoint itself
+        self._wait = bool(node.declare_parameter(WAIT_FOR_PEERS_PARAM, True).value)
         self._node = node
         self._name = node.get_name()
         self._handler = handler
         self._log = log
+        self._on_open = on_open
+        self._ready = String(data=json.dumps({'node': self._name, 'spec_digest': spec_digest}))
+        self._pub_ready = publisher(node, String, GRAPH_READY)
         self._outputs, self._inputs = loop_links(self._name)
         self._held: list = []
         self._open = False
         self._timer = node.create_timer(0.02, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
     def waiting(self) -> list[str]:
         """The links not yet there (schedule.links_waiting), in this node's view of the graph."""
+        if not self._wait:
+            return []
         from clamp_io.schedule import links_waiting
         from clamp_io.topics import HARNESS_NODE
         node, own = self._node, self._name
@@ -129,22 +148,27 @@ class StartGate:
         if self._open or self.waiting():
             return
         self._open = True
-        self._timer.cancel()
-        self._node.destroy_timer(self._timer)
+        self._timer.cancel()         # not destroyed here: destroying a timer inside its own callback can hang
+        #                              rclpy's EventsExecutor
         if self._log is not None:
-            self._log.info(f'{self._name}: every loop link matched; {len(self._held)} held tick(s) go on')
+            self._log.info(f'{self._name}: every loop link matched'
+                           + (f'; {len(self._held)} held tick(s) go on' if self._handler is not None else ''))
+        self._pub_ready.publish(self._ready)
+        if self._on_open is not None:
+            self._on_open(self._ready.data)
         held, self._held = self._held, []
         for msg in held:
             self._handler(msg)
 
 
-def gated_clock_subscription(node, handler, log=None) -> StartGate:
-    """The node's /clock subscription through a `StartGate` (lockstep)."""
+def start_gate(node, lockstep: bool, clock_handler=None, log=None, spec_digest: str = '', on_open=None) -> StartGate:
+    """The node's `StartGate`; in lockstep the node's /clock subscription goes through it to ``clock_handler``."""
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from clamp_io.topics import CLOCK_TOPIC
-    gate = StartGate(node, handler, log)
-    subscription(node, ClockMsg, CLOCK_TOPIC, gate.on_clock)
+    gate = StartGate(node, clock_handler if lockstep else None, log, spec_digest, on_open)
+    if lockstep:
+        subscription(node, ClockMsg, CLOCK_TOPIC, gate.on_clock)
     return gate
 
 
@@ -196,8 +220,11 @@ def run_node(node_factory, name: str, args=None) -> int:
     """The `main()` of every node of the project (ros2/demos style): init, spin, destroy, try_shutdown.
 
     Bad input (a ValueError from a package's parameter table or core, or rclpy's ParameterException) is one
-    clear line on stderr naming the offending parameter and exit code 2; Ctrl-C / external shutdown end
-    the node normally (exit 0), also when the executor fails on a callback torn down by that shutdown.
+    clear line on stderr naming the offending parameter and exit code 2. SIGINT (Ctrl-C) and SIGTERM end the node
+    normally (exit 0) in order: the spin loop ends, the node's own threads stop (its ``stop()``, if it has one),
+    the node is destroyed, then the context shut down; rclpy's own handler is not installed, since it shuts the
+    context down under running callbacks and threads, which then fail to publish ("publisher's context is
+    invalid") with a traceback.
 
     Executor: rclpy's C++ EventsExecutor (measured here: lockstep 600-725 ticks/s against ~300 with the
     SingleThreadedExecutor, whose wait-set rebuild per callback dominated the nodes' CPU; real time: the
@@ -212,7 +239,14 @@ def run_node(node_factory, name: str, args=None) -> int:
 
     import gc
     import os
-    rclpy.init(args=args)
+    import signal
+    import threading
+
+    from rclpy.signals import SignalHandlerOptions
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
     node = None
     try:
         node = node_factory()
@@ -223,11 +257,12 @@ def run_node(node_factory, name: str, args=None) -> int:
         if os.environ.get('CLAMP_EXECUTOR', 'events') == 'events':
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
-            executor.add_node(node)
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
         else:
-            rclpy.spin(node)
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.is_set():     # the signal handler runs when spin_once returns
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -241,6 +276,8 @@ def run_node(node_factory, name: str, args=None) -> int:
         return 2
     finally:
         if node is not None:
+            if hasattr(node, 'stop'):
+                node.stop()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

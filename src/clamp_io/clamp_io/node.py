@@ -33,13 +33,14 @@ from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
-from clamp_io.schedule import RackSchedule, clock_tick
+from clamp_io.schedule import GraphFormation, RackSchedule, clock_tick
 from clamp_io.telegram import pack
 from clamp_io.timing import StepTimer
 
 NODE_NAME = 'io_rack'
 TIMER_PHASE_S = 50e-6   # real time: the rack samples this long after t_k
 GIL_SWITCH_S = 50e-6    # real time: how soon the executor thread hands the GIL to the waiting clock thread
+EPOCH_LEAD_S = 0.1      # real time, started by hand: tick 0 this long after the last node reported ready
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 
 
@@ -66,13 +67,18 @@ class IoRackNode(Node):
         self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
         endpoints.array_subscription(self, topics.PLANT_ANALOG, self._on_analog)
         endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
-        if self._lockstep:
-            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
-        else:   # real time: the clock thread is the loop's clock; ticks counted from the shared epoch
-            self._t0_ns = self._config.start_time_ns or time.time_ns()
+        self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log)
+        self._formation = GraphFormation()     # real time without a given epoch: who has reported ready
+        self._t0_ns = None
+        self._clock_thread = None
+        self._stopping = threading.Event()
+        if not self._lockstep:   # real time: the clock thread is the loop's clock; ticks counted from the epoch
             # the clock thread must not wait the default 5 ms for the GIL while a callback runs
             sys.setswitchinterval(GIL_SWITCH_S)
-            threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True).start()
+            if self._config.start_time_ns:      # the epoch shared by a launcher
+                self._start_clock(self._config.start_time_ns)
+            else:                               # started by hand: tick 0 once the graph has formed
+                endpoints.subscription(self, String, topics.GRAPH_READY, self._on_ready)
         self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
                                f'DAC {self._config.dac_bits} bit')
@@ -97,12 +103,34 @@ class IoRackNode(Node):
         if k is not None:
             self._tick(k, time.monotonic())
 
+    def _on_ready(self, msg: String):
+        if self._t0_ns is not None:
+            return
+        self._formation.on_ready(msg.data)
+        refusal = self._formation.mismatch()
+        if refusal is not None:
+            self._log.error(f'not starting: {refusal}', key='spec_mismatch', every_s=1.0)
+        elif self._formation.complete:
+            self._start_clock(time.time_ns() + round(EPOCH_LEAD_S * 1e9))
+            self._log.info(f'io_rack: every node ready; tick 0 in {EPOCH_LEAD_S * 1e3:g} ms')
+
+    def _start_clock(self, epoch_ns: int):
+        self._t0_ns = epoch_ns
+        self._clock_thread = threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True)
+        self._clock_thread.start()
+
+    def stop(self):
+        """End the clock thread before the node goes (endpoints.run_node, on SIGINT / SIGTERM)."""
+        self._stopping.set()
+        if self._clock_thread is not None:
+            self._clock_thread.join(timeout=1.0)
+
     def _run_clock(self):
         """Real time, own thread: wake at t_k + TIMER_PHASE_S for k = 0, 1, ... and run tick k (a wake-up after
         the next tick's time skips to the tick due then; the StepTimer counts the skipped ones)."""
         phase_ns = round(TIMER_PHASE_S * 1e9)
         k = 0
-        while self.context.ok():
+        while self.context.ok() and not self._stopping.is_set():
             delay = self._t0_ns + k * self._period_ns + phase_ns - time.time_ns()
             if delay > 0:
                 time.sleep(delay * 1e-9)

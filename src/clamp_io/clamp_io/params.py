@@ -37,7 +37,8 @@ RACK_PARAMS = (
     Param('nan_policy', str, 'hold', '-', 'valve output after a rejected (non-finite / out-of-range) command: '
           'hold the previous value or go to 0 V (safe)', choices=NAN_POLICIES),
     Param('start_time_ns', int, 0, 'ns', 'real time: wall-clock epoch (time.time_ns) of tick 0 shared by the '
-          'harness; 0 = when the node starts', 0, 2**63 - 1),
+          'harness; 0 = once every node of the graph has reported its links matched (/graph/ready), nodes '
+          'started by hand', 0, 2**63 - 1),
     Param('fault_seed', int, 0, '-', 'seed of the fault-injection random generator', 0, 2**63 - 1),
     Param('fault_command_loss_fraction', float, 0.0, '1', 'fraction of command telegrams lost controller->rack',
           0.0, 0.99),

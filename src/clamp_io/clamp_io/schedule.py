@@ -15,6 +15,8 @@ Bad input:
 """
 from __future__ import annotations
 
+import json
+
 from clamp_io import topics
 from clamp_io.errors import TelegramError
 from clamp_io.rack import analog_measurable, split_due
@@ -134,6 +136,9 @@ class MeasurementTicks:
         return k
 
 
+WAIT_FOR_PEERS_PARAM = 'wait_for_peers'   # node parameter: hold tick 0 until the loop's other nodes are matched
+
+
 def links_waiting(outputs, inputs) -> list[str]:
     """What a node still waits for before it takes its first tick: the links of `topics.loop_links` that are not
     yet in its view of the graph or not yet matched. ``outputs`` / ``inputs``: (topic name, nodes expected at the
@@ -148,3 +153,38 @@ def links_waiting(outputs, inputs) -> list[str]:
             elif matched < in_graph:
                 waiting.append(f'{topic}: {matched} of {in_graph} {ends} matched')
     return waiting
+
+
+class GraphFormation:
+    """Real time without a given epoch: the I/O rack, the loop's clock, starts tick 0 once every node of the loop
+    has reported its links matched on /graph/ready, and only when the nodes that run a machine spec run the same
+    one (their digests agree)."""
+
+    def __init__(self, nodes: tuple[str, ...] = tuple(n for n in topics.NODE_NAMES if n != 'harness')):
+        self.nodes = tuple(nodes)
+        self.digests: dict[str, str] = {}
+
+    def on_ready(self, data: str) -> None:
+        """A /graph/ready message (topics.GRAPH_READY: JSON {node, spec_digest}); a malformed one is ignored."""
+        try:
+            msg = json.loads(data)
+            node, digest = str(msg['node']), str(msg.get('spec_digest', ''))
+        except (ValueError, KeyError, TypeError):
+            return
+        if node in self.nodes:
+            self.digests[node] = digest
+
+    def waiting(self) -> list[str]:
+        """The nodes not yet ready."""
+        return [n for n in self.nodes if n not in self.digests]
+
+    def mismatch(self) -> str | None:
+        """The refusal when the nodes run different machine specs (None: they agree)."""
+        runs = {n: d for n, d in self.digests.items() if d}
+        if len(set(runs.values())) > 1:
+            return 'the nodes run different machine specs: ' + ', '.join(f'{n} {d[:12]}' for n, d in sorted(runs.items()))
+        return None
+
+    @property
+    def complete(self) -> bool:
+        return not self.waiting() and self.mismatch() is None

@@ -137,7 +137,12 @@ SUPERVISOR_EVENTS = Topic('/supervisor/events', STRING, 'events', 0.0, EVENT_KEY
 RUN_CONFIG = Topic('/run/config', STRING, 'config', 0.0, ('run', 'machine'),
                    'JSON object of the run configuration, published once at t = 0', 'harness', ())
 
-TOPICS = (CLOCK_TOPIC, RUN_CONFIG, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
+GRAPH_READY = Topic('/graph/ready', STRING, 'config', 0.0, ('node', 'spec_digest'),
+                    'JSON object {node, spec_digest}: the node\'s loop links are in its view of the graph and matched '
+                    '(once, latched); spec_digest: MachineSpec.digest of the machine it runs (empty for the I/O rack, '
+                    'which runs none)', 'every node', ('io_rack', 'harness'))
+
+TOPICS = (CLOCK_TOPIC, RUN_CONFIG, GRAPH_READY, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
           CONTROLLER_COMMAND, REFERENCE_SETPOINT, DIAGNOSTICS_TIMING, SUPERVISOR_EVENTS)
 _BY_NAME = {t.name: t for t in TOPICS}
 

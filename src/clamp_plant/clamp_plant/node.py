@@ -24,6 +24,7 @@ from .build import build_plant
 from .errors import PlantError
 from .params import PLANT_PARAMS
 from .schedule import Rejected, ValveSchedule
+from .spec import spec_digest
 from .telemetry import analog_row, forces_row, joint_state
 
 NODE_NAME = 'plant'
@@ -56,8 +57,9 @@ class PlantNode(Node):
         self._pub_timing = endpoints.array_publisher(self, topics.DIAGNOSTICS_TIMING)
         self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
         endpoints.array_subscription(self, topics.IO_VALVE, self._on_valve)
+        self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
+                                          spec_digest(self._values['machine_spec']))
         if self._lockstep:
-            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
             self._first_timer = None
         else:
             self._first_timer = self.create_timer(0.01, self._publish_first_sample)

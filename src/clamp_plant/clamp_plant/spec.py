@@ -185,6 +185,13 @@ class MachineSpec:
     source: str = field(default='', compare=False)
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
+    def digest(self) -> str:
+        """sha256 of the machine data as loaded (key order and YAML formatting do not count): the machine's
+        identity, exchanged by the nodes when the graph forms (/graph/ready)."""
+        import hashlib
+        import json
+        return hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode()).hexdigest()
+
     @classmethod
     def load(cls, path: str | Path | None = None) -> 'MachineSpec':
         path = Path(path) if path is not None else default_spec_path()
@@ -296,3 +303,9 @@ class MachineSpec:
             if key not in names:
                 raise SpecError(f'machine spec: unknown section {key!r}')
         return replace(self, **sections)
+
+
+def spec_digest(path: str | Path | None = None) -> str:
+    """`MachineSpec.digest` of the spec file a node's ``machine_spec`` parameter names ('' or None: the shipped
+    one)."""
+    return MachineSpec.load(path or None).digest()

@@ -14,6 +14,7 @@ from rosgraph_msgs.msg import Clock
 from clamp_io import endpoints, topics
 from clamp_io.paramtable import declare_on_node
 from clamp_io.schedule import MeasurementTicks, clock_tick
+from clamp_plant.spec import spec_digest
 
 from .errors import ReferenceError
 from .params import PARAM_TABLE, ParamTableError
@@ -37,8 +38,8 @@ class ReferenceNode(Node):
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._period_ns = round(self._stepper.period_s * 1e9)
         self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
-        if self._lockstep:
-            self._gate = endpoints.gated_clock_subscription(self, self._on_clock, self._log)
+        self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
+                                          spec_digest(values['machine_spec']))
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
