@@ -175,6 +175,11 @@ def build_stepper(values, spec=None) -> ControllerStepper:
     the machine spec file they name, already loaded)."""
     from clamp_controller.params import ControllerParams
     params = ControllerParams(values)
+    if params.control_law == 'sidecar_stock':                # the replica of the recordings' stock controller
+        from clamp_controller.stock import StockController
+        return ControllerStepper(StockController(params), params.sample_time_s, params.area_a_m2, params.area_b_m2,
+                                 params.watchdog_periods, params.fault_bad_command_tick,
+                                 params.fault_bad_command_value)
     from clamp_plant.reduced import ReducedModel
     from clamp_plant.spec import MachineSpec
     if spec is None:

@@ -27,6 +27,7 @@ from clamp_controller.estimators import ESTIMATORS
 from clamp_controller.pid import ANTI_WINDUP_MODES, PidGains
 from clamp_controller.supervisor import SupervisorLimits
 
+CONTROL_LAWS = ('project', 'sidecar_stock')
 SEGMENTS = ('closing', 'mold_protection', 'clamping', 'opening')
 _SEGMENT_DEFAULTS = {   # kp [V/(m/s)], tau_i [s], tau_d [s], beta [-]
     'closing': (6.0, 0.25, 0.0, 0.1),
@@ -120,6 +121,47 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('area_a_m2', float, 0.022698, 'm^2', 'piston area A (force from pressures if the telegram has them)',
           1e-6, 10.0),
     Param('area_b_m2', float, 0.011349, 'm^2', 'rod-side area B', 1e-6, 10.0),
+    # ---- control law: the project's controller or the replica of the sidecar stock controller (stock.py) ----
+    Param('control_law', str, 'project', '-', 'project = this package\'s controller (controller.py); sidecar_stock '
+          '= the replica of the recordings\' stock controller (stock.py, parameters stock_*, loaded from a sidecar '
+          'by clamp_controller.stock.sidecar_values)', choices=CONTROL_LAWS),
+    Param('stock_kp_diff', float, 20.0, 'V/(m/s)', 'stock: Kp cap, closing with the differential on (Kp_diff)',
+          0.0, 1000.0),
+    Param('stock_ti_diff_s', float, 0.15, 's', 'stock: Ti, closing with the differential on (Ti_diff)', 1e-4, 100.0),
+    Param('stock_diff_exp', float, 2.0, '1', 'stock: exponent of the speed schedule with the differential on: '
+          'Kp = Kp_slow max(1, |v_ref|/v_sched_lo)^diff_exp (inferred)', 0.0, 10.0),
+    Param('stock_diff_switch_scale', float, 0.75, '1', 'stock: at the differential switch the integral part '
+          'relaxes to this fraction (inferred rule; 0.75 fitted on M01-M05, the sidecar names 0.7)', 0.0, 2.0),
+    Param('stock_tau_switch_s', float, 0.051, 's', 'stock: time constant of that relaxation (0.051 fitted, the '
+          'sidecar names 0.06)', 1e-4, 10.0),
+    Param('stock_kp_slow', float, 1.0, 'V/(m/s)', 'stock: Kp at and below v_sched_lo (Kp_slow)', 0.0, 1000.0),
+    Param('stock_v_sched_lo_mps', float, 0.24, 'm/s', 'stock: speed below which Kp = Kp_slow (v_sched_lo)',
+          1e-3, 5.0),
+    Param('stock_kp_max', float, 1.5, 'V/(m/s)', 'stock: Kp cap, closing with the differential off (Kp_max)',
+          0.0, 1000.0),
+    Param('stock_kp_max_open', float, 2.5, 'V/(m/s)', 'stock: Kp cap, easing and opening (Kp_max_open)', 0.0, 1000.0),
+    Param('stock_ti_sched_s', float, 0.02, 's', 'stock: Ti of the scheduled segments (Ti_sched)', 1e-4, 100.0),
+    Param('stock_kp_clamp', float, 1.5, 'V/(m/s)', 'stock: Kp, clamping (Kp_clamp)', 0.0, 1000.0),
+    Param('stock_ti_clamp_s', float, 0.02, 's', 'stock: Ti, clamping (Ti_clamp)', 1e-4, 100.0),
+    Param('stock_td_s', float, 0.0, 's', 'stock: derivative time (Td; the replica has no D term: must be 0)',
+          0.0, 0.0),
+    Param('stock_beta', float, 0.1, '1', 'stock: derivative filter (beta; unused with Td = 0)', 1e-3, 1.0),
+    Param('stock_tt_s', float, 0.05, 's', 'stock: back-calculation tracking time (Tt)', 1e-4, 100.0),
+    Param('stock_u_max_v', float, 10.0, 'V', 'stock: valve command limit (u_max)', 0.1, 10.0),
+    Param('stock_u_max_closing_v', float, 5.0, 'V', 'stock: closing limit with the differential off '
+          '(u_max_closing)', 0.1, 10.0),
+    Param('stock_q_open_m', float, 1.62, 'm', 'stock: configured opening position (profile q_open)', 0.0, 2.0),
+    Param('stock_d_pos_open_m', float, 0.012, 'm', 'stock: the final positioning starts d_pos_open before q_open',
+          1e-4, 0.5),
+    Param('stock_kx_open_per_s', float, 60.0, '1/s', 'stock: position loop gain of the final opening positioning '
+          '(profile kx_open; volts = Kp_slow kx_open x position error)', 0.0, 1e4),
+    Param('stock_ti_pos_open_s', float, 0.1, 's', 'stock: its integral time (profile ti_pos_open)', 1e-4, 100.0),
+    Param('stock_tau_pos_bias_s', float, 0.03, 's', 'stock: decay of the velocity loop\'s last output (bias) in '
+          'the final positioning (profile tau_pos_bias)', 1e-4, 10.0),
+    Param('stock_tau_soft_stop_s', float, 0.02, 's', 'stock: soft stop of the valve command in hold and after '
+          'the opening (profile tau_soft_stop)', 1e-4, 10.0),
+    Param('stock_dac_bits', int, 12, 'bit', 'stock: resolution of the controller\'s valve DAC over +-u_max',
+          1, 24),
     # node only: what the feed-forward model is built from
     Param('machine_spec', str, '', '-', 'machine YAML for the reduced model (empty = clamp_plant default)'),
     Param('ff_model_file', str, '', '-', 'fitted-model file (clamp validate) for the feed-forward model '
