@@ -130,8 +130,8 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('stock_ti_diff_s', float, 0.15, 's', 'stock: Ti, closing with the differential on (Ti_diff)', 1e-4, 100.0),
     Param('stock_diff_exp', float, 2.0, '1', 'stock: exponent of the speed schedule with the differential on: '
           'Kp = Kp_slow max(1, |v_ref|/v_sched_lo)^diff_exp (inferred)', 0.0, 10.0),
-    Param('stock_diff_switch_scale', float, 0.75, '1', 'stock: at the differential switch the integral part '
-          'relaxes to this fraction (inferred rule; 0.75 fitted on M01-M05, the sidecar names 0.7)', 0.0, 2.0),
+    Param('stock_diff_switch_scale', float, 0.754, '1', 'stock: at the differential switch the integral part '
+          'relaxes to this fraction (inferred rule; 0.754 fitted on either split of M01-M05, the sidecar names 0.7)', 0.0, 2.0),
     Param('stock_tau_switch_s', float, 0.051, 's', 'stock: time constant of that relaxation (0.051 fitted, the '
           'sidecar names 0.06)', 1e-4, 10.0),
     Param('stock_kp_slow', float, 1.0, 'V/(m/s)', 'stock: Kp at and below v_sched_lo (Kp_slow)', 0.0, 1000.0),

@@ -28,7 +28,8 @@ Differential switch (closing, on -> off; inferred): at the tick the differential
 the new gains bumplessly (output for the last error unchanged, pid.set_gains), then an offset z relaxes from 0
 to -(1 - diff_switch_scale) I_switch with the time constant tau_switch (first order, exact discretisation).
 The sidecar's diff_switch_scale 0.7 / tau_switch 0.06 s leave a 0.17-0.19 V RMS error over the 400 ms after the
-switch; the values that reproduce the recordings are 0.75 / 0.051 s (fitted; the table's defaults).
+switch; the values that reproduce the recordings are 0.754 / 0.051 s (fitted on either split, the table's
+defaults; fit_switch_constants).
 
 Closing cap (stated, never active in M01-M05: the closing command with the differential off stays <= 4.5 V):
 with the differential off, closing is limited to +-u_max_closing (the anti-windup tracks that limit).
@@ -270,16 +271,65 @@ class StockController:
         return Command(self.dac.quantize(self._u), diff, v_est, self._u, 0.0, (), 0.0, 'soft_stop', False)
 
 
-def replay(params, position_m, v_ref_mps, phase, differential_on):
+REPLAY_PHASES = ('closing', 'clamping', 'hold', 'easing', 'opening')
+#: the phases the differential-switch constants act on (the fit replays up to their end)
+SWITCH_PHASES = ('closing', 'clamping')
+
+
+def replay(params, position_m, v_ref_mps, phase, differential_on, stop: int | None = None):
     """The replica fed a recording's samples: row k's command from row k-1's position and row k's reference,
     phase and differential (the sidecar's io_timing; row 0 uses row 0's position). Returns the list of valve
-    commands [V] (DAC-quantised), one a row."""
+    commands [V] (DAC-quantised), one a row (rows 0 .. stop-1 with ``stop``)."""
     from clamp_controller.telegrams import ReferenceSample
     ctrl = StockController(params)
-    n = len(position_m)
+    n = len(position_m) if stop is None else min(int(stop), len(position_m))
     out = []
     for k in range(n):
         ref = ReferenceSample(0, k, float(v_ref_mps[k]), 0.0, str(phase[k]), bool(differential_on[k]), False)
         q_prev = float(position_m[k - 1] if k > 0 else position_m[0])
         out.append(ctrl.step(k * params.sample_time_s, q_prev, ref).valve_v)
     return out
+
+
+def phase_errors(recorded_v, replica_v, phase) -> dict[str, dict[str, float]]:
+    """Per phase of REPLAY_PHASES present: {'rms_v', 'max_abs_v', 'samples'} of replica - recorded."""
+    import numpy as np
+    rec = np.asarray(recorded_v, dtype=float)
+    rep = np.asarray(replica_v, dtype=float)
+    ph = np.asarray(phase)[:rep.size]
+    out = {}
+    for name in REPLAY_PHASES:
+        m = ph == name
+        if m.any():
+            r = rep[m] - rec[:rep.size][m]
+            out[name] = {'rms_v': float(np.sqrt(np.mean(r * r))), 'max_abs_v': float(np.max(np.abs(r))),
+                         'samples': int(m.sum())}
+    return out
+
+
+def fit_switch_constants(params, recordings, start=(0.7, 0.06)) -> dict[str, float]:
+    """Fit stock_diff_switch_scale and stock_tau_switch_s (the two constants the sidecar's values do not
+    reproduce) to recordings: least squares of the replica's valve command over their closing and clamping rows.
+    ``recordings``: iterable of (position_m, v_ref_mps, phase, differential_on, valve_command_v) arrays.
+    Returns {'stock_diff_switch_scale', 'stock_tau_switch_s', 'rms_v'} (rms over the fitted rows)."""
+    import numpy as np
+    from scipy.optimize import least_squares
+    recs = []
+    for q, v, ph, diff, u in recordings:
+        ph = np.asarray(ph)
+        rows = np.flatnonzero(np.isin(ph, SWITCH_PHASES))
+        if rows.size == 0:
+            raise ControllerParamError('fit_switch_constants: a recording has no closing / clamping rows')
+        stop = int(rows[-1]) + 1
+        recs.append((q, v, ph, diff, np.asarray(u, dtype=float)[:stop], rows, stop))
+
+    def residuals(x):
+        trial = params.replace(stock_diff_switch_scale=float(x[0]), stock_tau_switch_s=float(x[1]))
+        parts = []
+        for q, v, ph, diff, u, rows, stop in recs:
+            parts.append((np.asarray(replay(trial, q, v, ph, diff, stop=stop)) - u)[rows])
+        return np.concatenate(parts)
+
+    fit = least_squares(residuals, list(start), bounds=([0.0, 1e-3], [2.0, 1.0]), diff_step=1e-3)
+    return {'stock_diff_switch_scale': float(fit.x[0]), 'stock_tau_switch_s': float(fit.x[1]),
+            'rms_v': float(np.sqrt(np.mean(fit.fun ** 2)))}
