@@ -1,0 +1,208 @@
+"""The replica of the sidecar stock controller (clamp_controller.stock): against the recordings, held out, and its
+parts. Thresholds: the issue's target (0.05 V RMS per phase) and the rules of docs/stock_controller.md."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clamp_controller.errors import ControllerParamError
+from clamp_controller.lockstep import ControllerStepper, build_stepper
+from clamp_controller.params import PARAMS, ControllerParams
+from clamp_controller.stock import (REPLAY_PHASES, StockController, fit_switch_constants, phase_errors, replay,
+                                    sidecar_values)
+from clamp_controller.telegrams import ReferenceSample
+
+MEASUREMENTS = Path('/work/shared/measurements')
+TARGET_RMS_V = 0.05                 # issue 13, must-show 1
+DAC_STEP_V = 20.0 / 4096.0
+T = 1e-3
+needs_recordings = pytest.mark.skipif(not (MEASUREMENTS / 'M01.csv').exists(), reason='measurements not available')
+
+
+def _sidecar(name='M01'):
+    return json.loads((MEASUREMENTS / f'{name}.json').read_text())
+
+
+def _params(**changes):
+    values = {p.name: p.default for p in PARAMS}
+    values.update(control_law='sidecar_stock', **changes)
+    return ControllerParams(values)
+
+
+def _ref(phase, v_ref=0.0, diff=False, k=0):
+    return ReferenceSample(0, k, v_ref, 0.0, phase, diff, False)
+
+
+# ---- against the recordings, held out ---------------------------------------------------------------------
+
+@needs_recordings
+@pytest.mark.parametrize('fit_ids, judge_ids', [(('M01', 'M03', 'M05'), ('M02', 'M04')),
+                                                (('M02', 'M04'), ('M01', 'M03', 'M05'))])
+def test_replica_reproduces_held_out_valve_command_per_phase(fit_ids, judge_ids):
+    from clamp_analysis.measurement import load_measurement
+
+    def samples(m):
+        return (m.crosshead_position_m, m.reference_velocity_mps, m.phase, m.differential_on, m.valve_command_v)
+
+    meas = {i: load_measurement(MEASUREMENTS / f'{i}.csv') for i in fit_ids + judge_ids}
+    fitted = fit_switch_constants(ControllerParams(sidecar_values(meas[fit_ids[0]].sidecar)),
+                                  [samples(meas[i]) for i in fit_ids])
+    for i in judge_ids:
+        params = ControllerParams({**sidecar_values(meas[i].sidecar), **{k: v for k, v in fitted.items()
+                                                                         if k.startswith('stock_')}})
+        q, v, ph, diff, u = samples(meas[i])
+        err = phase_errors(u, replay(params, q, v, ph, diff), ph)
+        assert set(err) == set(REPLAY_PHASES), i
+        for phase, e in err.items():
+            assert e['rms_v'] <= TARGET_RMS_V, (i, phase, e)
+
+
+# ---- its parts --------------------------------------------------------------------------------------------
+
+def test_gain_schedule_rules():
+    ctrl = StockController(_params())
+    # differential on: Kp_slow (|v|/v_sched_lo)^diff_exp, capped at Kp_diff
+    assert ctrl.kp_schedule('closing', 0.48, True) == ('diff', pytest.approx(1.0 * 2.0 ** 2))
+    assert ctrl.kp_schedule('closing', 0.12, True)[1] == pytest.approx(1.0)           # below v_sched_lo
+    assert ctrl.kp_schedule('closing', 1.2, True)[1] == pytest.approx(20.0)           # 25 -> cap
+    # differential off: linear in the speed, capped at Kp_max
+    assert ctrl.kp_schedule('closing', 0.30, False) == ('closing', pytest.approx(1.25))
+    assert ctrl.kp_schedule('closing', 0.66, False)[1] == pytest.approx(1.5)
+    # easing and opening: the same line, capped at Kp_max_open (reached at 0.6 m/s)
+    assert ctrl.kp_schedule('easing', 0.5, False) == ('opening', pytest.approx(0.5 / 0.24))
+    assert ctrl.kp_schedule('opening', 1.0, False)[1] == pytest.approx(2.5)
+    assert ctrl.kp_schedule('clamping', 0.5, False) == ('clamping', pytest.approx(1.5))
+
+
+def test_pi_law_and_dac_on_a_still_crosshead():
+    """v_est = 0 at rest: u_0 = Kp e, u_1 = Kp e + T Kp/Ti e (forward Euler), on the 20/4096 V DAC grid."""
+    ctrl = StockController(_params())
+    ctrl.reset(1.0)
+    v_ref = -0.1                                      # below v_sched_lo: Kp = Kp_slow = 1, Ti = Ti_diff 0.15
+    u0 = ctrl.step(0.0, 1.0, _ref('closing', v_ref, True))
+    u1 = ctrl.step(T, 1.0, _ref('closing', v_ref, True))
+    e = 0.0 - v_ref
+    assert u0.u_pid_v == pytest.approx(1.0 * e)
+    assert u1.u_pid_v == pytest.approx(1.0 * e + T * 1.0 / 0.15 * e)
+    for c in (u0, u1):
+        assert c.valve_v / DAC_STEP_V == pytest.approx(round(c.valve_v / DAC_STEP_V), abs=1e-9)
+        assert abs(c.valve_v - c.u_pid_v) <= DAC_STEP_V / 2 + 1e-12
+
+
+def test_dac_limits_and_closing_cap():
+    ctrl = StockController(_params())
+    ctrl.reset(1.0)
+    big = ctrl.step(0.0, 1.0, _ref('closing', -2.0, True))        # differential on: +-10 V, top code 2047
+    assert big.valve_v == pytest.approx(2047 * DAC_STEP_V)
+    ctrl = StockController(_params())
+    ctrl.reset(1.0)
+    for k in range(50):                                              # differential off: the 5 V closing cap
+        c = ctrl.step(k * T, 1.0, _ref('closing', -2.0, False))
+        assert c.valve_v <= 5.0 + 1e-12
+    assert c.valve_v == pytest.approx(5.0)
+    ctrl = StockController(_params())
+    ctrl.reset(1.0)
+    assert ctrl.step(0.0, 1.0, _ref('opening', 5.0)).valve_v == pytest.approx(-10.0)   # 2.5 x 5 m/s: limited
+
+
+def test_differential_switch_relaxes_the_integral_part():
+    """At rest with e = 0 the output is the integral part: after the switch it relaxes from I to s I with tau."""
+    p = _params(stock_diff_switch_scale=0.7, stock_tau_switch_s=0.06)
+    ctrl = StockController(p)
+    ctrl.reset(1.0)
+    ctrl.step(0.0, 1.0, _ref('closing', 0.0, True))
+    ctrl.pid.reset(integral=4.0)
+    ctrl.step(T, 1.0, _ref('closing', 0.0, True))
+    n = 60
+    for k in range(n):
+        c = ctrl.step((2 + k) * T, 1.0, _ref('closing', 0.0, False))
+    expected = 4.0 * (0.7 + 0.3 * math.exp(-n * T / 0.06))
+    assert c.u_pid_v + c.u_ff_v == pytest.approx(expected, rel=1e-9)
+
+
+def test_hold_soft_stop_then_easing_from_an_empty_integrator():
+    p = _params()
+    ctrl = StockController(p)
+    ctrl.reset(0.003)
+    for k in range(20):
+        last = ctrl.step(k * T, 0.003, _ref('clamping', -0.1))
+    u = last.u_pid_v
+    for k in range(5):
+        c = ctrl.step((20 + k) * T, 0.003, _ref('hold'))
+        u *= math.exp(-T / p.stock_tau_soft_stop_s)
+        assert c.u_pid_v == pytest.approx(u, rel=1e-12)
+    c = ctrl.step(25 * T, 0.003, _ref('easing', 0.02))
+    assert c.u_pid_v == pytest.approx(-1.0 * 0.02, abs=1e-3)      # Kp_slow e, I = 0 (v_est ~ 0 at rest)
+    assert c.valve_v == pytest.approx(-4 * DAC_STEP_V)
+
+
+def test_final_opening_positioning_is_bumpless_and_ends_in_a_soft_stop():
+    p = _params()
+    ctrl = StockController(p)
+    q_entry = p.stock_q_open_m - p.stock_d_pos_open_m
+    ctrl.reset(q_entry - 0.001)
+    for k in range(30):
+        before = ctrl.step(k * T, q_entry - 0.001, _ref('opening', 0.2))
+    entry = ctrl.step(30 * T, q_entry, _ref('opening', 0.2))
+    assert entry.segment == 'positioning'
+    # u = Kp_slow kx_open (q - q_open) + bias, bias = last command - P: the command is continuous
+    assert entry.u_pid_v + entry.u_ff_v == pytest.approx(before.u_pid_v, abs=1e-12)
+    after = ctrl.step(31 * T, q_entry, _ref('opening', 0.0))
+    assert after.segment == 'soft_stop'
+    assert after.u_pid_v == pytest.approx((entry.u_pid_v + entry.u_ff_v) * math.exp(-T / p.stock_tau_soft_stop_s))
+
+
+def test_phase_errors_per_phase():
+    err = phase_errors([0.0, 0.0, 1.0, 1.0], [0.0, 0.3, 1.0, 0.6], ['closing', 'closing', 'hold', 'hold'])
+    assert err['closing']['rms_v'] == pytest.approx(math.sqrt(0.09 / 2))
+    assert err['hold']['max_abs_v'] == pytest.approx(0.4)
+    assert set(err) == {'closing', 'hold'}
+
+
+# ---- sidecar loader and selection -------------------------------------------------------------------------
+
+@needs_recordings
+def test_sidecar_values_take_the_sidecar_gains():
+    sc = _sidecar()
+    values = sidecar_values(sc)
+    pid = sc['controller']['pid']
+    assert values['control_law'] == 'sidecar_stock'
+    assert values['stock_kp_diff'] == pid['Kp_diff'] and values['stock_ti_sched_s'] == pid['Ti_sched']
+    assert values['stock_kx_open_per_s'] == sc['profile']['kx_open']
+    assert 'stock_diff_switch_scale' not in values                      # the fitted default stays
+    kept = sidecar_values(sc, keep_sidecar_switch=True)
+    assert kept['stock_diff_switch_scale'] == pid['diff_switch_scale']
+    assert kept['stock_tau_switch_s'] == pid['tau_switch']
+
+
+@needs_recordings
+@pytest.mark.parametrize('mutate, words', [
+    (lambda sc: sc['controller']['pid'].update(Kd=0.1), "unknown key(s) ['Kd']"),
+    (lambda sc: sc['controller']['pid'].pop('Ti_sched'), "lacks ['Ti_sched']"),
+    (lambda sc: sc['controller']['pid'].update(Kp_diff='fast'), 'controller.pid.Kp_diff'),
+    (lambda sc: sc['controller']['pid'].update(Td=0.01), 'stock_td_s'),
+    (lambda sc: sc['sensors']['valve_dac'].update(bits=16), 'valve_dac'),
+    (lambda sc: sc['io_timing'].update(period_s=0.002), 'period_s'),
+    (lambda sc: sc['controller'].update(velocity_estimate='SVF 50 Hz'), 'velocity_estimate'),
+    (lambda sc: sc['profile'].pop('kx_open'), "'kx_open'"),
+    (lambda sc: sc.pop('controller'), "'controller' block"),
+])
+def test_sidecar_values_refuse_what_the_replica_does_not_implement(mutate, words):
+    sc = _sidecar()
+    mutate(sc)
+    with pytest.raises(ControllerParamError) as info:
+        sidecar_values(sc)
+    assert words in str(info.value)
+    assert '\n' not in str(info.value)
+
+
+def test_control_law_is_checked_and_selects_the_replica():
+    with pytest.raises(ControllerParamError, match='control_law'):
+        ControllerParams({'control_law': 'stock'})
+    values = {p.name: p.default for p in PARAMS}
+    stepper = build_stepper({**values, 'control_law': 'sidecar_stock'})
+    assert isinstance(stepper, ControllerStepper) and isinstance(stepper.controller, StockController)
+    assert not isinstance(build_stepper(values).controller, StockController)          # project = default
+    assert ControllerParams().control_law == 'project'
