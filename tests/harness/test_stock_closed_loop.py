@@ -1,0 +1,63 @@
+"""The replica of the sidecar stock controller (control_law: sidecar_stock) in the in-process loop on the fitted
+hydraulic twin, driven by the recording's sidecar profile: a cycle that finishes, with the closing and opening
+durations of the recording within the issue's 3 % (on the ADC position, both sides)."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clamp_controller.stock import StockController, sidecar_values
+from clamp_harness.loop import InProcessGraph, run_in_process
+from clamp_harness.scenarios import RunOptions, node_values
+from clamp_io import topics
+from clamp_reference.params import from_sidecar_profile
+from clamp_reference.setpoint import SETPOINT_FIELDS
+
+ROOT = Path(__file__).resolve().parents[2]
+MEASUREMENTS = Path('/work/shared/measurements')
+MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'     # fitted on M01, M03, M05
+DURATION_TOLERANCE = 0.03                                                       # issue 13, must-show 1
+END_TOL_M = 0.002
+
+
+def _durations(q, phase):
+    closing = np.flatnonzero(q <= END_TOL_M)[0] * 1e-3
+    easing = np.flatnonzero(phase == 'easing')[0]
+    opened = np.flatnonzero((np.arange(q.size) > easing) & (q >= 1.62 - END_TOL_M))[0]
+    return closing, (opened - easing) * 1e-3
+
+
+def _options(rid):
+    sc = json.loads((MEASUREMENTS / f'{rid}.json').read_text())
+    return sc, RunOptions(mold_mass_kg=sc['mold_mass_kg'], clamp_percent=sc['clamp_percent'], actuator='hydraulic',
+                          max_duration_s=sc['duration_s'] + 2.0,
+                          overrides={'plant': {'fitted_model': str(MODEL_A)},
+                                     'reference': from_sidecar_profile(sc['profile']),
+                                     'controller': sidecar_values(sc)})
+
+
+def test_the_in_process_graph_builds_the_replica():
+    values = node_values('cycle', RunOptions(overrides={'controller': {'control_law': 'sidecar_stock'}}))
+    assert isinstance(InProcessGraph(values).controller.controller, StockController)
+
+
+@pytest.mark.skipif(not (MEASUREMENTS / 'M04.csv').exists() or not MODEL_A.exists(),
+                    reason='measurements or the fitted model not available')
+@pytest.mark.parametrize('rid', ['M02', 'M04'])          # held out from the twin's fit (split A)
+def test_closed_loop_cycle_durations_match_the_held_out_recording(rid):
+    sc, opts = _options(rid)
+    res = run_in_process('cycle', opts)
+    assert res.failure is None
+    rows = res.recording.rows
+    m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
+    s = np.array([p for _, p in rows[topics.REFERENCE_SETPOINT.name]])
+    q = m[np.argsort(m[:, 1]), topics.MEASUREMENT_FIELDS.index('crosshead_position_m')]
+    phase = np.array([topics.PHASE_NAMES[int(c)] for c in
+                      s[np.argsort(s[:, 1]), SETPOINT_FIELDS.index('phase_code')]])
+    rec = np.genfromtxt(MEASUREMENTS / f'{rid}.csv', delimiter=',', names=True, dtype=None, encoding=None)
+    rec_closing, rec_opening = _durations(np.asarray(rec['crosshead_position_m'], dtype=float),
+                                          np.asarray(rec['phase'], dtype=str))
+    closing, opening = _durations(q, phase)
+    assert abs(closing - rec_closing) <= DURATION_TOLERANCE * rec_closing, (closing, rec_closing)
+    assert abs(opening - rec_opening) <= DURATION_TOLERANCE * rec_opening, (opening, rec_opening)
