@@ -206,3 +206,25 @@ def test_control_law_is_checked_and_selects_the_replica():
     assert isinstance(stepper, ControllerStepper) and isinstance(stepper.controller, StockController)
     assert not isinstance(build_stepper(values).controller, StockController)          # project = default
     assert ControllerParams().control_law == 'project'
+
+
+def test_stepper_runs_the_replica_on_the_telegrams_of_the_previous_tick():
+    """Through the ControllerStepper (node and in-process loop): U_k = replica(M_{k-1}, R_{k-1})."""
+    from clamp_io import topics
+    values = {p.name: p.default for p in PARAMS}
+    stepper = build_stepper({**values, 'control_law': 'sidecar_stock'})
+    twin = StockController(_params())
+    positions = [1.62, 1.62, 1.6195, 1.619, 1.618, 1.6165]
+    v_refs = [0.0, -0.01, -0.03, -0.06, -0.1, -0.15]
+    for k, (q, v) in enumerate(zip(positions, v_refs)):
+        out = stepper.on_clock(k)
+        m = {'seq': k, 'tick': k, 'crosshead_position_m': q, 'p_a_pa': 1e6, 'p_b_pa': 2e6, 'cylinder_force_n': 0.0}
+        r = {'seq': k, 'tick': k, 'v_ref_mps': v, 'a_ref_mps2': 0.0, 'phase_code': topics.phase_code('closing'),
+             'differential_on': 1.0, 'done': 0.0, 'target_position_m': math.nan}
+        (tick, _, cmd), = out                       # tick k is due at once: M_{k-1}, R_{k-1} are in
+        assert tick == k
+        if k > 0:
+            expected = twin.step(k * T, positions[k - 1], _ref('closing', v_refs[k - 1], True))
+            assert cmd.valve_v == expected.valve_v and cmd.u_pid_v == expected.u_pid_v
+        assert stepper.on_measurement([float(m[f]) for f in topics.MEASUREMENT_FIELDS]) == []
+        assert stepper.on_reference([float(r[f]) for f in topics.REFERENCE_FIELDS]) == []

@@ -52,7 +52,8 @@ class ControllerNode(Node):
             endpoints.subscription(self, Clock, topics.CLOCK_TOPIC, self._on_clock)
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
         # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)
-        self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, estimator '
+        self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, control law '
+                               f'{params.control_law}, estimator '
                                f'{params.estimator}, use_ff {params.use_ff}')
 
     # ---- callbacks: hand over and publish ----
