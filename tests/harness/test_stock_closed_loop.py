@@ -61,3 +61,29 @@ def test_closed_loop_cycle_durations_match_the_held_out_recording(rid):
     closing, opening = _durations(q, phase)
     assert abs(closing - rec_closing) <= DURATION_TOLERANCE * rec_closing, (closing, rec_closing)
     assert abs(opening - rec_opening) <= DURATION_TOLERANCE * rec_opening, (opening, rec_opening)
+
+
+def _stock_params_script():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('stock_params', ROOT / 'scripts' / 'stock_params.py')
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.skipif(not (MEASUREMENTS / 'M03.json').exists(), reason='measurements not available')
+def test_stock_params_file_sets_up_the_recordings_machine(tmp_path, capsys):
+    out = tmp_path / 'stock.yaml'
+    assert _stock_params_script().main([str(MEASUREMENTS / 'M03.json'), '--out', str(out)]) == 0
+    values = node_values('cycle', RunOptions(params_file=str(out)))
+    sc = json.loads((MEASUREMENTS / 'M03.json').read_text())
+    assert values['controller']['control_law'] == 'sidecar_stock'
+    assert values['controller']['stock_kp_max_open'] == sc['controller']['pid']['Kp_max_open']
+    assert values['plant']['actuator'] == 'hydraulic'
+    assert values['plant']['mold_mass_kg'] == sc['mold_mass_kg'] and values['plant']['clamp_percent'] == 60.0
+    assert values['reference']['v_fast'] == sc['profile']['v_fast']
+    bad = tmp_path / 'bad.json'
+    bad.write_text(json.dumps({**sc, 'controller': {**sc['controller'], 'pid': {'Kp': 1.0}}}))
+    assert _stock_params_script().main([str(bad), '--out', str(tmp_path / 'x.yaml')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert 'unknown key' in err and '\n' not in err
