@@ -27,7 +27,7 @@ from typing import Any, Mapping
 from clamp_controller.errors import ControllerError
 from clamp_controller.estimators import make_estimator
 from clamp_controller.feedforward import Feedforward
-from clamp_controller.params import ControllerParams
+from clamp_controller.params import ControllerParams, thesis_law
 from clamp_controller.pid import Pid
 from clamp_controller.supervisor import Event, Supervisor
 
@@ -75,6 +75,7 @@ class Controller:
         for the gain schedule (default: ``model``)."""
         if not isinstance(params, ControllerParams):
             params = ControllerParams(params)
+        params = thesis_law(params)          # control_law 'thesis': the switches it sets (params.thesis_law)
         self.params = params
         if params.use_ff and model is None:
             raise ControllerError("controller parameter 'use_ff' is true but no reduced model was given")

@@ -28,7 +28,7 @@ import numpy as np
 
 from clamp_controller.errors import ControllerError
 from clamp_controller.estimators import make_estimator
-from clamp_controller.params import ControllerParams
+from clamp_controller.params import ControllerParams, thesis_law
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,7 @@ class VelocityLoop:
         from clamp_plant.kinematics import Kinematics
         from clamp_plant.reduced import ReducedModel
         self.spec = spec
-        self.params = ControllerParams(controller_values or {})
+        self.params = thesis_law(ControllerParams(controller_values or {}))   # control_law 'thesis': fixed Kp
         self.io_delay_ticks = int(io_delay_ticks)
         self._kin = Kinematics(spec.geometry)
         self._tables = {}

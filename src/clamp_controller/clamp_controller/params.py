@@ -50,7 +50,12 @@ def _segment_params():
     return out
 
 
+CONTROL_LAWS = ('project', 'thesis')
+
 PARAMS: tuple[Param, ...] = tuple([
+    Param('control_law', str, 'project', '-', "controller structure: 'project' (today's controller: mass-scheduled "
+          "Kp, clamp-load compensation) or 'thesis' (section 4.5/4.6 and nothing more: fixed segment gains, no "
+          "model-scheduled Kp, no clamp-load term unless use_ff; see thesis_law)", choices=CONTROL_LAWS),
     Param('sample_time_s', float, 1e-3, 's', 'controller period T (DESIGN tick schedule)', 1e-5, 0.1),
     Param('estimator', str, 'stork', '-', 'velocity estimator (App. F)', choices=ESTIMATORS),
     Param('stork_position_hz', float, 40.0, 'Hz', 'Stork: 1st-order low pass on the position', 0.01, 400.0),
@@ -135,6 +140,16 @@ PARAMS: tuple[Param, ...] = tuple([
           'minus_infinity or out_of_range (50 V)', choices=('not_a_number', 'infinity', 'minus_infinity',
                                                             'out_of_range')),
 ])
+
+
+def thesis_law(params: 'ControllerParams') -> 'ControllerParams':
+    """The switches the ``control_law`` value sets (issue 19; one place): 'thesis' is the thesis's velocity loop
+    (Figs. 4-4, 4-9): the segment PID with its FIXED gains (velocity_crossover_rad_s = 0: no Kp scheduled from the
+    reduced model's m_act(q)) plus, only when use_ff, eq. 4.3-4.4; the clamp-load compensation (not in the thesis)
+    only with use_ff, so that PID -> PID+FF changes one thing. 'project' leaves every parameter as given."""
+    if params.control_law != 'thesis':
+        return params
+    return params.replace(velocity_crossover_rad_s=0.0, clamp_ff=bool(params.clamp_ff and params.use_ff))
 
 
 class ControllerParams:

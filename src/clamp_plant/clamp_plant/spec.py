@@ -95,6 +95,11 @@ class Compliance:
     die_kiss_stiffness: float       # K of eq. 2.4, N/m^0.5
     die_kiss_damping_ns_per_m: float
     apl_clearance_m: float
+    # Table 3-1 terms the rigid-linkage plant leaves out (clamp_analysis.linkage measures their effect)
+    apl_bearing_y_stiffness_n_per_m: float
+    apl_bearing_y_damping_ns_per_m: float
+    toggle_y_stiffness_n_per_m: tuple          # (L2, L4, L6)
+    toggle_y_damping_ns_per_m: float
 
     @property
     def toggle_stiffness_n_per_m(self) -> float:
@@ -226,7 +231,12 @@ class MachineSpec:
             toggle_damping_ns_per_m=_num(t, 'compliance.toggle_bars_x.damping', nonneg=True),
             die_kiss_stiffness=_num(t, 'compliance.die_kiss.stiffness', positive=True),
             die_kiss_damping_ns_per_m=_num(t, 'compliance.die_kiss.damping', nonneg=True),
-            apl_clearance_m=_num(t, 'compliance.apl_adjustment_clearance', nonneg=True))
+            apl_clearance_m=_num(t, 'compliance.apl_adjustment_clearance', nonneg=True),
+            apl_bearing_y_stiffness_n_per_m=_num(t, 'compliance.apl_bearing_y.stiffness', positive=True),
+            apl_bearing_y_damping_ns_per_m=_num(t, 'compliance.apl_bearing_y.damping', nonneg=True),
+            toggle_y_stiffness_n_per_m=tuple(_num(t, f'compliance.toggle_bars_y.{bar}', positive=True)
+                                             for bar in ('L2', 'L4', 'L6')),
+            toggle_y_damping_ns_per_m=_num(t, 'compliance.toggle_bars_y.damping', nonneg=True))
         f = Friction(_num(t, 'friction.mu_crosshead', nonneg=True), _num(t, 'friction.mu_lsp', nonneg=True),
                      _num(t, 'friction.g', positive=True))
         cl = Clamping(_num(t, 'clamping.max_clamp_force', positive=True),

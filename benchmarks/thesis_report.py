@@ -1,0 +1,486 @@
+"""The thesis's chapter-4 tables and figures reproduced like for like (issue 19) -> reports/thesis/.
+
+    .venv/bin/python benchmarks/thesis_report.py [--fresh] [--only tables,figs,c2c,s0212010,linkage,errata]
+
+One command writes reports/thesis/report.md (every table: thesis value, project value, difference) and the
+figures reports/thesis/fig4_*.png. Every run is in process on the thesis actuator; each computed row is cached
+as reports/thesis/cache/<key>.json, so an interrupted run resumes where it stopped (--fresh deletes the cache;
+progress on stderr). Total time from an empty cache: about 3-6 minutes on the shared 2-core host (about 110
+in-process runs, C2C tuning without the robust band); with the cache, seconds.
+
+Settings of every "thesis" row (the departures are listed in the report itself):
+* controller ``control_law = thesis`` (clamp_controller.params.thesis_law): fixed segment gains, no
+  model-scheduled Kp, eq. 4.3-4.4 only with use_ff, no clamp-load term without it. The project's controller
+  (``control_law = project``) is reported beside it in its own column, same profile, same tuner.
+* Tables 4-2 / 4-4: one change per row (PID -> +FF -> +FF+C2C); the project's stock profile (the parameter
+  table defaults; the thesis gives only the zone limits and the start / end positions), 12-bit ADC (section
+  2.6.2), the stock estimator; C2C to the thesis's margins: closing 30 / 20 mm, opening 45 mm.
+* Figs 4-5 to 4-8: feedback only (use_ff off), svf2 (eq. F.6/F.7, zeta 0.7) at the thesis's bandwidth and ADC
+  bits, Kp from one stated criterion (loop_analysis: the largest Kp with phase margin >= 45 deg and gain margin
+  >= 6 dB at every point of the analysis grid).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from clamp_controller.loop_analysis import ANALYSIS_POSITIONS_M, margin_table
+from clamp_harness.loop import run_in_process
+from clamp_harness.scenarios import RunOptions
+from clamp_harness.summary import run_summary, run_trace
+from clamp_harness.tune import NO_VARIATION, OPEN_LIMIT_FACTOR, measure, tune
+from clamp_controller.params import PARAMS as CONTROLLER_PARAMS
+from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS
+from clamp_io.paramtable import table_by_name
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from control_report import align_delay_s  # noqa: E402  (the delay measure of the control report, one definition)
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / 'reports' / 'thesis'
+CACHE = OUT / 'cache'
+LAWS = ('thesis', 'project')
+
+# ---- the thesis's numbers (section 4.5, 4.7.1, 4.8) --------------------------------------------------
+CLOSE_FROM_M, CLOSE_TO_M = 1.62245, 0.00283            # S0212003 (Table 4-2)
+OPEN_FROM_M, OPEN_TO_M = 0.00512, 1.61178              # S0212005 (Table 4-4)
+S10_FROM_M, S10_TO_M = 1.7649, 0.00301                 # S0212010 (Table 4-3)
+F416_FROM_M, F416_TO_M = 1.59395, 0.002                # Fig 4-16 / Table 4-1
+THESIS_T42 = (2.58868, 2.54274, 2.33681)               # Figs 4-20, 4-21, 4-22 [s]
+THESIS_T44 = (2.365, 2.3175, 2.1669)                   # Figs 4-29, 4-30, 4-31 [s]
+THESIS_T43 = (2.883558, 2.568641)                      # Figs 4-24, 4-26 [s]
+THESIS_T43_PRINTED = '311 ms / 10.79 %'
+THESIS_T41_MS = (2175.599, 2147.572, 2127.142)         # Table 4-1, runs 1-3, time to the 2 mm position
+THESIS_F416_S = 2.179088
+CLOSE_TARGETS_M = (0.030, 0.020)                       # section 4.8.1: "changed to 30 mm and 20 mm"
+OPEN_TARGET_M = 0.045                                  # section 4.8.2: "still reached 45 mm too early"
+OPEN_REACHED_TOLERANCE = OPEN_LIMIT_FACTOR - 1.0              # "reached" = |v| <= 1.5 v_open_low (tune.OPEN_LIMIT_FACTOR)
+C2C_CYCLES = 12
+LATE_SHIFT_M = 0.04                                    # Table 4-1 run 3: the tuned points moved this much later
+
+FIGS = {   # figure -> (estimator, svf_hz, adc_bits, mold_kg, thesis delay text, extra plant / options)
+    '4-5': ('svf2', 200.0, 24, 15000.0, 'velocity error <= 1.4 mm/s (0.14 %)', {'gain_scale': 2.0}),
+    '4-6': ('svf2', 10.0, 12, 0.0, 'delay 78 ms', {}),
+    '4-7': ('svf2', 100.0, 20, 0.0, 'delay 16 ms', {}),
+    '4-8': ('svf2', 50.0, 16, 0.0, 'delay 30 ms accelerating / 12 ms decelerating (lower Kp)', {}),
+}
+KP_GRID = np.round(np.arange(1.0, 60.01, 0.5), 2)
+PM_MIN_DEG, GM_MIN_DB = 45.0, 6.0
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def cached(key: str, fn):
+    path = CACHE / f'{key}.json'
+    if path.exists():
+        return json.loads(path.read_text())
+    t0 = time.time()
+    row = fn()
+    row['_wall_s'] = time.time() - t0
+    path.write_text(json.dumps(row, indent=1, default=float))
+    log(f'{key}: {row["_wall_s"]:.1f} s')
+    return row
+
+
+def profit(base_s: float, x_s: float) -> tuple[float, float]:
+    """(reduction [ms], reduction [% of base]) of a duration against the base row (thesis Tables 4-2..4-4)."""
+    return 1e3 * (base_s - x_s), 100.0 * (base_s - x_s) / base_s
+
+
+def ref_default(name: str) -> float:
+    return table_by_name(REFERENCE_PARAMS)[name].default
+
+
+def options(scenario: str, law: str, ff: bool, start_m: float, open_to_m: float | None = None,
+            reference: dict | None = None, controller: dict | None = None, plant: dict | None = None,
+            **kw) -> RunOptions:
+    """Run options of a thesis row: stock profile (table defaults) unless ``reference`` changes it."""
+    gains = table_gains() if law == 'thesis' else {}
+    ov = {'plant': {'initial_position_m': start_m, **(plant or {})},
+          'controller': {'control_law': law, **gains, **(controller or {})}, 'reference': dict(reference or {})}
+    if open_to_m is not None:
+        ov['reference']['q_open'] = open_to_m
+    return RunOptions(overrides=ov, use_ff=ff, adc_bits=kw.pop('adc_bits', 12), **kw)
+
+
+def table_gains() -> dict:
+    """Thesis-mode Kp of the table rows (closing, mold-protection and opening segments): the criterion of
+    :func:`criterion_kp` for the stock estimator (the parameter table's), empty mold."""
+    est = table_by_name(CONTROLLER_PARAMS)['estimator'].default
+    hz = table_by_name(CONTROLLER_PARAMS)['svf_hz'].default
+    kp = cached('kp_tables', lambda: criterion_kp(est, hz, 0.0))['kp']
+    return {'closing_kp': kp, 'mold_protection_kp': kp, 'opening_kp': kp}
+
+
+def open_limit_mps() -> float:
+    return (1.0 + OPEN_REACHED_TOLERANCE) * ref_default('v_open_low')
+
+
+def summary_row(result, end_m) -> dict:
+    s = measure(result, end_m, open_limit_mps() if result.scenario == 'opening' else None)
+    keep = ('duration_s', 'margins_m', 'rms_velocity_error_mps', 'max_velocity_error_mps', 'rms_pid_v', 'rms_ff_v',
+            'limit_violations', 'failure', 'speed_at_mold_protection_mps', 'speed_at_die_kiss_mps')
+    return {k: s.get(k) for k in keep}
+
+
+def c2c_row(scenario, law, start_m, end_m, open_to_m=None, mold_kg=0.0) -> dict:
+    """C2C as the thesis did it (section 4.7.1): deterministic cycles on the model (no band, no variation),
+    margins steered to the thesis's targets; then the row is a run at the tuned points."""
+    opts = options(scenario, law, True, start_m, open_to_m, mold_mass_kg=mold_kg)
+    tr = tune(scenario, opts, C2C_CYCLES, log=log, targets=CLOSE_TARGETS_M, open_target_m=OPEN_TARGET_M,
+              variation=NO_VARIATION, band=None, end_position_m=end_m,
+              open_limit_mps=open_limit_mps() if scenario == 'opening' else None)
+    pts = tr['final_decel_points_m']
+    row = summary_row(run_in_process(scenario, options(scenario, law, True, start_m, open_to_m, reference=pts,
+                                                       mold_mass_kg=mold_kg)), end_m)
+    row.update(points=pts, cycles=len(tr['cycles']), converged=tr['converged'], tune_violations=tr['violations'],
+               start_margins_m=tr['cycles'][0]['margins_m'] if tr['cycles'] else {})
+    return row
+
+
+def movement_rows(tag, scenario, start_m, end_m, open_to_m=None, mold_kg=0.0) -> dict:
+    out = {}
+    for law in LAWS:
+        out[law] = {
+            'pid': cached(f'{tag}_{law}_pid', lambda: summary_row(run_in_process(
+                scenario, options(scenario, law, False, start_m, open_to_m, mold_mass_kg=mold_kg)), end_m)),
+            'ff': cached(f'{tag}_{law}_ff', lambda: summary_row(run_in_process(
+                scenario, options(scenario, law, True, start_m, open_to_m, mold_mass_kg=mold_kg)), end_m)),
+            'c2c': cached(f'{tag}_{law}_c2c', lambda: c2c_row(scenario, law, start_m, end_m, open_to_m, mold_kg)),
+        }
+    return out
+
+
+def _mm(margins: dict) -> str:
+    return ', '.join(f'{k.replace("_", " ")} {1e3 * v:.0f}' for k, v in (margins or {}).items())
+
+
+def movement_table(out, title, thesis_s, rows, figure_names):
+    out.append(f'### {title}\n')
+    out.append('| situation | thesis [s] | thesis profit | project, thesis mode [s] | profit | difference to the '
+               'thesis [s] | project controller [s] | profit | zone violations (thesis mode / project) | '
+               'margins [mm] (thesis mode) |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|')
+    base = {law: rows[law]['pid']['duration_s'] for law in LAWS}
+    failures = []
+    for i, (key, name) in enumerate((('pid', 'PID only'), ('ff', '+ FF'), ('c2c', '+ FF + C2C'))):
+        th = thesis_s[i] if i < len(thesis_s) else math.nan
+        th_p = '-' if i == 0 or not math.isfinite(th) else '%.1f ms / %.2f %%' % profit(thesis_s[0], th)
+        r = {law: rows[law][key] for law in LAWS}
+        p = {law: '-' if i == 0 else '%.1f ms / %.2f %%' % profit(base[law], r[law]['duration_s']) for law in LAWS}
+        diff = r['thesis']['duration_s'] - th if math.isfinite(th) else math.nan
+        viol = ' / '.join(str(sum(v['kind'] != 'run_failed' for v in r[law]['limit_violations'])) for law in LAWS)
+        fails = [f'{law}: {r[law]["failure"]}' for law in LAWS if r[law].get('failure')]
+        if fails:
+            failures.append(f'{name}: ' + '; '.join(fails))
+        out.append(f'| {name} ({figure_names[i]}) | {th:.5f} | {th_p} | {r["thesis"]["duration_s"]:.4f} | '
+                   f'{p["thesis"]} | {diff:+.4f} | {r["project"]["duration_s"]:.4f} | {p["project"]} | {viol} | '
+                   f'{_mm(r["thesis"]["margins_m"])} |')
+    if failures:
+        out.append('\nRuns that failed after the timed end position (the duration is to the end position; the '
+                   'failure is listed, not hidden): ' + ' | '.join(failures))
+    for law in LAWS:
+        c = rows[law]['c2c']
+        out.append(f'\nC2C, {law} controller: {c["cycles"]} cycles (converged: {c["converged"]}), '
+                   f'{c["tune_violations"]} violations while tuning, start margins {_mm(c["start_margins_m"])} mm, '
+                   f'tuned points {json.dumps({k: round(v, 4) for k, v in c["points"].items()})}, final margins '
+                   f'{_mm(c["margins_m"])} mm; RMS velocity error PID / +FF: '
+                   f'{rows[law]["pid"]["rms_velocity_error_mps"]:.4f} / {rows[law]["ff"]["rms_velocity_error_mps"]:.4f} m/s')
+    out.append('')
+
+
+# ------------------------------------------------------------------------------------ Tables 4-2, 4-4
+def section_tables(out):
+    out.append('## Tables 4-2 and 4-4: PID -> +FF -> +FF+C2C, one change per row (empty mold)\n')
+    out.append(f'Thesis mode (control_law thesis) and the project controller (control_law project), each with the '
+               f'same stock profile, 12-bit ADC and stock estimator in every row; only use_ff and then the tuned '
+               f'deceleration points change. C2C: `clamp_harness.tune` without variation and without the robust band '
+               f'(the thesis tuned on the deterministic model), at most {C2C_CYCLES} cycles, targets closing '
+               f'{1e3 * CLOSE_TARGETS_M[0]:.0f} / {1e3 * CLOSE_TARGETS_M[1]:.0f} mm, opening '
+               f'{1e3 * OPEN_TARGET_M:.0f} mm, tolerance 2 mm. Opening margin: the position-triggered S-curve ends at '
+               f'v_open_low exactly at q_open - d_pos_open, so "reached" is taken at |v| <= '
+               f'{1 + OPEN_REACHED_TOLERANCE:.2f} v_open_low = {open_limit_mps():.3f} m/s; margin = q_open - d_pos_open '
+               f'minus that position. Profit = reduction against the PID-only row of the same column.\n')
+    closing = movement_rows('t42', 'closing', CLOSE_FROM_M, CLOSE_TO_M)
+    movement_table(out, f'Table 4-2, closing {CLOSE_FROM_M} -> {CLOSE_TO_M} m (S0212003)', THESIS_T42, closing,
+                   ('Fig 4-20', 'Fig 4-21', 'Fig 4-22'))
+    opening = movement_rows('t44', 'opening', OPEN_FROM_M, None, OPEN_TO_M)
+    movement_table(out, f'Table 4-4, opening {OPEN_FROM_M} -> {OPEN_TO_M} m (S0212005)', THESIS_T44, opening,
+                   ('Fig 4-29', 'Fig 4-30', 'Fig 4-31'))
+    return closing
+
+
+def section_s0212010(out):
+    lim = 1.7
+    out.append('## Table 4-3 (S0212010): not reproducible as printed; the nearest run\n')
+    out.append(f'S0212010 starts at {S10_FROM_M} m (Fig 4-25: 1.764913 m); the machine spec\'s crosshead range ends at '
+               f'{lim} m (plant parameter initial_position_m, range 0..1.7; the cylinder stroke of the spec), so the '
+               f'run cannot start there. Nearest reproducible run: the same movement from {lim} m to {S10_TO_M} m, '
+               f'{1e3 * (S10_FROM_M - lim):.1f} mm shorter at the start (at v_fast = {ref_default("v_fast")} m/s about '
+               f'{1e3 * (S10_FROM_M - lim) / ref_default("v_fast"):.0f} ms of the fast plateau). The thesis\'s profit is '
+               f'misprinted: {THESIS_T43[0]} - {THESIS_T43[1]} s = %.1f ms / %.2f %% (printed {THESIS_T43_PRINTED}; '
+               f'docs/errata_additions.md).\n' % profit(*THESIS_T43))
+    rows = movement_rows('t43', 'closing', lim, S10_TO_M)
+    movement_table(out, f'Table 4-3, closing {lim} -> {S10_TO_M} m (nearest to S0212010)',
+                   (THESIS_T43[0], math.nan, THESIS_T43[1]), rows, ('Fig 4-24', '-', 'Fig 4-26'))
+
+
+# ------------------------------------------------------------------------------------ Fig 4-16, Table 4-1
+def time_to_s(result, position_m) -> float:
+    tr = run_trace(result)
+    moving = np.nonzero(np.abs(tr.v_ref_mps) > 0.0)[0]
+    t0 = float(tr.t_s[moving[0]]) if moving.size else 0.0
+    hit = np.nonzero(tr.q_m <= position_m)[0]
+    if not hit.size:
+        return math.nan
+    i = int(hit[0])
+    t = tr.t_s + 1e-3                      # state rows hold q(t_{k+1})
+    if i == 0:
+        return float(t[0] - t0)
+    f = (tr.q_m[i - 1] - position_m) / (tr.q_m[i - 1] - tr.q_m[i])
+    return float(t[i - 1] + f * 1e-3 - t0)
+
+
+def section_c2c(out, figs_dir):
+    out.append('## Fig 4-16 and Table 4-1: three deceleration points, time to the 2 mm position\n')
+    out.append(f'Closing {F416_FROM_M} -> {F416_TO_M} m, empty mold, thesis mode with FF (section 4.7 follows 4.6). '
+               'The thesis does not give its three deceleration points; here run 1 = the stock points (Fig 4-16: '
+               '"the limitation level is reached too early"), run 2 = the C2C-tuned points (30 / 20 mm), run 3 = '
+               f'the tuned points moved {1e3 * LATE_SHIFT_M:.0f} mm later each (the low speed reached too late).\n')
+    tuned = cached('t41_tune', lambda: c2c_row('closing', 'thesis', F416_FROM_M, F416_TO_M))
+    pts = {'run 1': None, 'run 2': tuned['points'],
+           'run 3': {k: v - LATE_SHIFT_M for k, v in tuned['points'].items()}}
+    traces = {}
+    rows = {}
+    for name, p in pts.items():
+        def one(p=p):
+            res = run_in_process('closing', options('closing', 'thesis', True, F416_FROM_M, reference=p))
+            r = summary_row(res, F416_TO_M)
+            r['time_to_2mm_s'] = time_to_s(res, F416_TO_M)
+            r['points'] = p
+            return r
+        rows[name] = cached(f't41_{name.replace(" ", "")}', one)
+        traces[name] = rows[name]
+    out.append('| run | thesis [ms] | project, thesis mode [ms] | difference [ms] | q_dec1 / q_dec2 [m] | margins '
+               '[mm] | violations |')
+    out.append('|---|---|---|---|---|---|---|')
+    for i, (name, r) in enumerate(rows.items()):
+        p = r['points'] or {'q_dec1': ref_default('q_dec1'), 'q_dec2': ref_default('q_dec2')}
+        out.append(f'| {name} | {THESIS_T41_MS[i]:.3f} | {1e3 * r["time_to_2mm_s"]:.1f} | '
+                   f'{1e3 * r["time_to_2mm_s"] - THESIS_T41_MS[i]:+.1f} | {p["q_dec1"]:.4f} / {p["q_dec2"]:.4f} | '
+                   f'{_mm(r["margins_m"])} | {len(r["limit_violations"])} |')
+    d12 = 1e3 * (rows['run 1']['time_to_2mm_s'] - rows['run 2']['time_to_2mm_s'])
+    out.append(f'\nThesis: run 1 -> 2 saves {THESIS_T41_MS[0] - THESIS_T41_MS[1]:.1f} ms; here {d12:.1f} ms (the '
+               'stock points are much earlier than the thesis\'s run 1, which was "a little too early"). Fig 4-16: '
+               f'thesis {THESIS_F416_S} s, here run 1 {rows["run 1"]["time_to_2mm_s"]:.4f} s.\n')
+    _plot_f416(figs_dir, pts)
+    out.append('![Fig 4-16 / 4-17](fig4_16_17.png)\n')
+
+
+def _plot_f416(figs_dir, pts):
+    plt = _pyplot()
+    if plt is None:
+        return
+    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
+    for name, p in pts.items():
+        tr = run_trace(run_in_process('closing', options('closing', 'thesis', True, F416_FROM_M, reference=p)))
+        sel = tr.phase == 'closing'
+        ax[0].plot(tr.t_s[sel], -tr.v_mps[sel], label=name)
+        ax[1].plot(tr.q_m[sel], -tr.v_mps[sel], label=name)
+    for a in ax:
+        a.set_ylabel('crosshead speed [m/s]')
+        a.legend()
+    ax[0].set_xlabel('t [s]')
+    ax[1].set_xlabel('crosshead position [m]')
+    ax[1].set_xlim(0.8, 0.1)
+    ax[1].step([0.8, 0.41, 0.27, 0.1], [2.0, 0.68, 0.24, 0.24], 'k--', where='post', lw=0.8, label='limit')
+    ax[1].set_ylim(0, 1.4)
+    fig.suptitle(f'Fig 4-16/4-17 like for like: closing {F416_FROM_M} -> {F416_TO_M} m, thesis mode + FF')
+    fig.tight_layout()
+    fig.savefig(figs_dir / 'fig4_16_17.png', dpi=100)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------ Figs 4-5 .. 4-8
+def criterion_kp(estimator, hz, mold_kg) -> dict:
+    """The largest Kp of KP_GRID (closing and mold-protection segments) whose linearised loop (loop_analysis,
+    thesis mode) keeps PM >= 45 deg and GM >= 6 dB at every position of the analysis grid."""
+    best = None
+    for kp in KP_GRID:
+        vals = {'control_law': 'thesis', 'estimator': estimator, 'svf_hz': hz, 'closing_kp': float(kp),
+                'mold_protection_kp': float(kp)}
+        pts = margin_table(controller_values=vals, positions=ANALYSIS_POSITIONS_M, molds=(mold_kg,))
+        pm = min(p.phase_margin_deg for p in pts)
+        gm = min(p.gain_margin_db for p in pts)
+        if pm >= PM_MIN_DEG and gm >= GM_MIN_DB:
+            best = {'kp': float(kp), 'min_pm_deg': pm, 'min_gm_db': gm}
+    return best or {'kp': float(KP_GRID[0]), 'min_pm_deg': math.nan, 'min_gm_db': math.nan}
+
+
+def fig_run(fig):
+    est, hz, bits, mold, _, plant = FIGS[fig]
+    kp = cached(f'kp_{fig}', lambda: criterion_kp(est, hz, mold))
+    return run_in_process('closing', options(
+        'closing', 'thesis', False, CLOSE_FROM_M, plant=plant,
+        controller={'closing_kp': kp['kp'], 'mold_protection_kp': kp['kp']},
+        adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold)), kp
+
+
+def fig_numbers(fig) -> dict:
+    result, kp = fig_run(fig)
+    tr = run_trace(result)
+    closing = tr.phase == 'closing'
+    dspeed = np.gradient(np.abs(tr.v_ref_mps))
+    acc, dec = closing & (dspeed > 1e-6), closing & (dspeed < -1e-6)
+    plateau = closing & (np.abs(dspeed) <= 1e-9) & (np.abs(tr.v_ref_mps) > 0.5)
+    err = tr.v_at_tick_mps - tr.v_ref_mps
+    s = run_summary(result, end_position_m=CLOSE_TO_M)
+    return {'kp': kp, 'delay_acc_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, acc),
+            'delay_dec_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, dec),
+            'delay_est_s': align_delay_s(tr.v_at_tick_mps, tr.v_est_mps, closing),
+            'max_error_plateau_mps': float(np.max(np.abs(err[plateau]))) if plateau.any() else math.nan,
+            'rms_error_mps': s['rms_velocity_error_mps'], 'max_error_mps': s['max_velocity_error_mps'],
+            'duration_s': s['duration_s'], 'violations': len(s['limit_violations'])}
+
+
+def section_figs(out, figs_dir):
+    out.append('## Figs 4-5 to 4-8: feedback only, like for like (closing 1.62245 m -> 0.00283 m)\n')
+    out.append(f'Thesis mode, use_ff off, svf2 (eq. F.6/F.7, zeta 0.7) at the figure\'s bandwidth and ADC bits. The '
+               f'thesis gives no velocity-loop gains (only the chapter-3 position loop Kp 25, tau_i 0.25 s, tau_d '
+               f'0.28 s). Gains here: tau_i = 0.25 s, tau_d = 0, beta = 0.1 (the segment defaults; tau_i as the '
+               f'chapter-3 loop), and Kp = the largest value in {KP_GRID[0]}..{KP_GRID[-1]} V/(m/s) (step 0.5) for '
+               f'which the linearised loop (clamp_controller.loop_analysis: plant mass M(q), 1 + 1 ms I/O delay, the '
+               f'estimator, the PI) keeps phase margin >= {PM_MIN_DEG:.0f} deg and gain margin >= {GM_MIN_DB:.0f} '
+               f'dB at all {len(ANALYSIS_POSITIONS_M)} positions {ANALYSIS_POSITIONS_M} m of the figure\'s mold. This '
+               'one criterion gives the Kp cut of Fig 4-8 (50 Hz against 100 Hz). Delay = time shift that best '
+               'aligns the true crosshead velocity with the reference (least squares), over the acceleration and '
+               'over the deceleration ramps of the closing stroke; est = estimate behind the true velocity.\n')
+    out.append('| figure | estimator | ADC bits | mold [kg] | Kp [V/(m/s)] (min PM / GM) | thesis | delay acc [ms] | '
+               'delay dec [ms] | estimate lag [ms] | max error on the plateau [mm/s] | RMS error [mm/s] | duration [s] '
+               '| violations |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|---|---|---|')
+    for fig, (est, hz, bits, mold, thesis, plant) in FIGS.items():
+        r = cached(f'fig{fig}', lambda: fig_numbers(fig))
+        k = r['kp']
+        out.append(f'| {fig} | {est} {hz:.0f} Hz | {bits} | {mold:.0f} | {k["kp"]:.1f} ({k["min_pm_deg"]:.0f} deg / '
+                   f'{k["min_gm_db"]:.1f} dB) | {thesis} | {1e3 * r["delay_acc_s"]:.1f} | {1e3 * r["delay_dec_s"]:.1f} | '
+                   f'{1e3 * r["delay_est_s"]:.1f} | {1e3 * r["max_error_plateau_mps"]:.1f} | '
+                   f'{1e3 * r["rms_error_mps"]:.1f} | {r["duration_s"]:.4f} | {r["violations"]} |')
+        _plot_fig(figs_dir, fig, r)
+    out.append('\nFig 4-5 departures: the thesis\'s controller knows the true velocity at once and its hydraulics '
+               'have no force limit. Here the 1 + 1 ms I/O delay stays (DESIGN tick schedule), the velocity comes '
+               'from svf2 at 200 Hz (group delay 2 zeta / omega = 1.1 ms; the forward-Euler SVF2 is unstable above 2 zeta / (2 pi T) = 223 Hz) on a 24-bit ADC, and the actuator gain '
+               'is doubled (plant gain_scale 2.0, its maximum) with the valve limit kept at 10 V; the mold is the '
+               'maximum 15 t (thesis: "maximum LSP weight").\n')
+    for fig in FIGS:
+        out.append(f'![Fig {fig}](fig{fig.replace("-", "_")}.png)')
+    out.append('')
+
+
+def _plot_fig(figs_dir, fig, numbers):
+    plt = _pyplot()
+    if plt is None:
+        return
+    result, _ = fig_run(fig)
+    tr = run_trace(result)
+    sel = np.isin(tr.phase, ('closing', 'clamping'))
+    fig_, ax = plt.subplots(figsize=(8, 3.8))
+    ax.plot(tr.t_s[sel], -tr.v_ref_mps[sel], 'k', lw=1.0, label='reference')
+    ax.plot(tr.t_s[sel], -tr.v_at_tick_mps[sel], label='crosshead (true)')
+    ax.plot(tr.t_s[sel], -tr.v_est_mps[sel], lw=0.7, alpha=0.8, label='estimate (SVF)')
+    for name, key, level in (('acc', 'delay_acc_s', 0.6), ('dec', 'delay_dec_s', 0.95)):
+        d = numbers[key]
+        if not math.isfinite(d):
+            continue
+        speed_ref = np.abs(tr.v_ref_mps)
+        rising = np.gradient(speed_ref) > 0 if name == 'acc' else np.gradient(speed_ref) < 0
+        idx = np.nonzero(sel & rising & (np.abs(speed_ref - level) < 0.02))[0]
+        if idx.size:
+            t_mark = float(tr.t_s[idx[0]])
+            ax.annotate('', xy=(t_mark + d, level), xytext=(t_mark, level),
+                        arrowprops={'arrowstyle': '->', 'color': 'r'})
+            ax.text(t_mark + d + 0.02, level, f'{1e3 * d:.0f} ms', color='r', va='center')
+    est, hz, bits, mold, thesis, _ = FIGS[fig]
+    ax.set(xlabel='t [s]', ylabel='closing speed -dq/dt [m/s]',
+           title=f'Fig {fig} like for like: {est} {hz:.0f} Hz, {bits}-bit ADC, Kp {numbers["kp"]["kp"]:.1f}, '
+                 f'mold {mold / 1e3:.0f} t (thesis: {thesis})')
+    ax.title.set_fontsize(8)
+    ax.legend(fontsize=8)
+    fig_.tight_layout()
+    fig_.savefig(figs_dir / f'fig{fig.replace("-", "_")}.png', dpi=100)
+    plt.close(fig_)
+
+
+def _pyplot():
+    try:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+        return plt
+    except ImportError:
+        return None
+
+
+SECTIONS = ('tables', 'figs', 'c2c', 's0212010', 'linkage', 'errata')
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog='About 3-6 min from an empty cache (shared 2-core host); resumable: '
+                                        'cached rows in reports/thesis/cache are reused.')
+    ap.add_argument('--fresh', action='store_true', help='delete the cache first')
+    ap.add_argument('--only', default=','.join(SECTIONS), help=f'sections, comma separated: {",".join(SECTIONS)}')
+    args = ap.parse_args(argv)
+    sections = [s.strip() for s in args.only.split(',') if s.strip()]
+    bad = [s for s in sections if s not in SECTIONS]
+    if bad:
+        print(f'thesis_report: unknown section {bad[0]!r}; choose from {", ".join(SECTIONS)}', file=sys.stderr)
+        return 2
+    if args.fresh and CACHE.exists():
+        shutil.rmtree(CACHE)
+    CACHE.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    out = ['# The thesis\'s chapter-4 results reproduced like for like (issue 19)\n',
+           'Generated by `.venv/bin/python benchmarks/thesis_report.py` (in process, thesis actuator, on a shared 2-core '
+           'host; the durations are simulated time and do not depend on the host). Each table: the thesis\'s value, '
+           'this project\'s value in the thesis mode of the controller, their difference, and the project\'s own '
+           'controller beside it.\n']
+    if 'tables' in sections:
+        section_tables(out)
+    if 's0212010' in sections:
+        section_s0212010(out)
+    if 'c2c' in sections:
+        section_c2c(out, OUT)
+    if 'figs' in sections:
+        section_figs(out, OUT)
+    if 'linkage' in sections:
+        section_linkage(out)
+    if 'errata' in sections:
+        section_errata(out)
+    out.append(f'(assembled in {time.time() - t0:.0f} s wall, cached rows reused)')
+    text = '\n'.join(out)
+    (OUT / 'report.md').write_text(text + '\n')
+    print(text)
+    return 0
+
+
+def section_linkage(out):
+    pass
+
+
+def section_errata(out):
+    pass
+
+
+if __name__ == '__main__':
+    sys.exit(main())
