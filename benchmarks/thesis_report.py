@@ -34,11 +34,12 @@ import numpy as np
 
 from clamp_controller.loop_analysis import ANALYSIS_POSITIONS_M, margin_table
 from clamp_harness.loop import run_in_process
-from clamp_harness.scenarios import RunOptions
+from clamp_harness.scenarios import RunOptions, node_values
 from clamp_harness.summary import run_summary, run_trace
 from clamp_harness.tune import NO_VARIATION, OPEN_LIMIT_FACTOR, measure, tune
 from clamp_controller.params import PARAMS as CONTROLLER_PARAMS
-from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS
+from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS, profile_values
+from clamp_reference.profile import ProfileParams
 from clamp_io.paramtable import table_by_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -228,8 +229,8 @@ def section_s0212010(out):
                f'run cannot start there. Nearest reproducible run: the same movement from {lim} m to {S10_TO_M} m, '
                f'{1e3 * (S10_FROM_M - lim):.1f} mm shorter at the start (at v_fast = {ref_default("v_fast")} m/s about '
                f'{1e3 * (S10_FROM_M - lim) / ref_default("v_fast"):.0f} ms of the fast plateau). The thesis\'s profit is '
-               f'misprinted: {THESIS_T43[0]} - {THESIS_T43[1]} s = %.1f ms / %.2f %% (printed {THESIS_T43_PRINTED}; '
-               f'docs/errata_additions.md).\n' % profit(*THESIS_T43))
+               f'misprinted: {THESIS_T43[0]} - {THESIS_T43[1]} s = {profit(*THESIS_T43)[0]:.1f} ms / '
+               f'{profit(*THESIS_T43)[1]:.2f} % (printed {THESIS_T43_PRINTED}; docs/errata_additions.md).\n')
     rows = movement_rows('t43', 'closing', lim, S10_TO_M)
     movement_table(out, f'Table 4-3, closing {lim} -> {S10_TO_M} m (nearest to S0212010)',
                    (THESIS_T43[0], math.nan, THESIS_T43[1]), rows, ('Fig 4-24', '-', 'Fig 4-26'))
@@ -251,15 +252,31 @@ def time_to_s(result, position_m) -> float:
     return float(t[i - 1] + f * 1e-3 - t0)
 
 
+def later_points(points: dict, shift_m: float) -> dict:
+    """The closing points moved later (towards the zones), each by the largest amount up to ``shift_m`` (1 mm
+    steps) that the profile validation (ProfileParams: every ramp ends before its zone) still accepts."""
+    base = node_values('closing', options('closing', 'thesis', True, F416_FROM_M))['reference']
+    out = dict(points)
+    for name in ('q_dec1', 'q_dec2'):
+        for s in np.arange(round(shift_m * 1e3), -1, -1) * 1e-3:
+            cand = {**out, name: points[name] - s}
+            try:
+                ProfileParams.from_values(profile_values({**base, **cand}))
+            except ValueError:
+                continue
+            out = cand
+            break
+    return out
+
+
 def section_c2c(out, figs_dir):
     out.append('## Fig 4-16 and Table 4-1: three deceleration points, time to the 2 mm position\n')
     out.append(f'Closing {F416_FROM_M} -> {F416_TO_M} m, empty mold, thesis mode with FF (section 4.7 follows 4.6). '
                'The thesis does not give its three deceleration points; here run 1 = the stock points (Fig 4-16: '
                '"the limitation level is reached too early"), run 2 = the C2C-tuned points (30 / 20 mm), run 3 = '
-               f'the tuned points moved {1e3 * LATE_SHIFT_M:.0f} mm later each (the low speed reached too late).\n')
+               f'the tuned points moved later (the low speed reached too late).\n')
     tuned = cached('t41_tune', lambda: c2c_row('closing', 'thesis', F416_FROM_M, F416_TO_M))
-    pts = {'run 1': None, 'run 2': tuned['points'],
-           'run 3': {k: v - LATE_SHIFT_M for k, v in tuned['points'].items()}}
+    pts = {'run 1': None, 'run 2': tuned['points'], 'run 3': later_points(tuned['points'], LATE_SHIFT_M)}
     traces = {}
     rows = {}
     for name, p in pts.items():
@@ -271,6 +288,13 @@ def section_c2c(out, figs_dir):
             return r
         rows[name] = cached(f't41_{name.replace(" ", "")}', one)
         traces[name] = rows[name]
+    shift = {k: 1e3 * (tuned['points'][k] - v) for k, v in pts['run 3'].items()}
+    out.append(f'Run 3 = run 2 moved later by {shift["q_dec1"]:.0f} mm (q_dec1) and {shift["q_dec2"]:.0f} mm (q_dec2): '
+               f'the most (up to {1e3 * LATE_SHIFT_M:.0f} mm) the profile validation accepts. The thesis\'s run 3 '
+               '(the low speed reached too late, a limit violated) cannot be run here: clamp_reference.profile.'
+               'ProfileParams refuses a reference whose ramp to v_mp or v_dk ends inside its zone, and the tuned '
+               'points already sit at that bound (the crosshead, not the reference, leaves the 30 / 20 mm). Run 3 is '
+               'the nearest run, not the thesis\'s.\n')
     out.append('| run | thesis [ms] | project, thesis mode [ms] | difference [ms] | q_dec1 / q_dec2 [m] | margins '
                '[mm] | violations |')
     out.append('|---|---|---|---|---|---|---|')
@@ -474,8 +498,105 @@ def main(argv=None) -> int:
     return 0
 
 
+def linkage_numbers() -> dict:
+    """Must-show 5: the Table 3-1 dampers and the APL bearing's y spring on a recorded clamping (project
+    controller, closing at 100 %, the stock profile): clamp_analysis.linkage."""
+    from clamp_analysis.linkage import (chain_elements, chain_interference_m, clamp_force_with_apl_bearing_n,
+                                        kelvin_voigt_chain_force, negligible_terms)
+    from clamp_plant.contact import ClampContact
+    from clamp_plant.kinematics import Kinematics
+    from clamp_plant.spec import MachineSpec
+    spec = MachineSpec.load()
+    result = run_in_process('closing', RunOptions(overrides={'reference': {'t_settle': 0.5}}))
+    tr = run_trace(result)
+    apl = np.array([p[2] for _, p in result.recording.rows['/plant/forces']])[:tr.n] \
+        if '/plant/forces' in result.recording.rows else np.full(tr.n, math.nan)
+    t = tr.t_s + 1e-3
+    delta, contact = chain_interference_m(spec, Kinematics, ClampContact, tr.q_m)
+    springs = delta / contact.b if contact.a == 0.0 else np.array([contact.elastic_force(d) for d in delta])
+    elements = chain_elements(spec.compliance)
+    kv = kelvin_voigt_chain_force(t, delta, elements)
+    i0 = int(np.argmax(delta > 0.0))
+    f_set = contact.clamp_force_setpoint_n
+
+    def t_reach(f, level):
+        idx = np.nonzero(f >= level)[0]
+        return float(t[idx[0]]) if idx.size else math.nan
+    d = kv - springs
+    i_peak = int(np.argmax(np.abs(d)))
+    bearing = clamp_force_with_apl_bearing_n(spec, Kinematics, f_set, spec.clamping.lock_position_m)
+    neg = negligible_terms(spec, table_by_name(REFERENCE_PARAMS)['v_dk'].default)
+    return {'elements': [(e.name, e.stiffness_n_per_m, e.damping_ns_per_m, e.time_constant_s) for e in elements],
+            'contact_t_s': float(t[i0]), 'clamp_set_n': f_set,
+            'recorded_final_n': float(tr.clamp_force_n[-1]), 'springs_final_n': float(springs[-1]),
+            'kv_final_n': float(kv[-1]), 'max_diff_n': float(d[i_peak]), 'max_diff_t_s': float(t[i_peak]),
+            'max_diff_rel_to_force': float(d[i_peak] / max(springs[i_peak], 1.0)),
+            'max_hunt_crossley_n': float(np.max(np.abs(tr.clamp_force_n - springs))),
+            't90_springs_s': t_reach(springs, 0.9 * f_set), 't90_kv_s': t_reach(kv, 0.9 * f_set),
+            'apl_final_n': float(apl[-1]), 'apl_peak_n': float(np.nanmax(apl)),
+            'bearing': {'theta4_deg': bearing.theta4_deg, 'k_y': bearing.apl_y_stiffness_n_per_m,
+                        'dy_m': bearing.dy_at_rigid_force_m, 'dx_m': bearing.dx_at_rigid_force_m,
+                        'interference_m': bearing.chain_interference_m, 'force_n': bearing.clamp_force_with_bearing_n,
+                        'change_percent': bearing.change_percent},
+            'negligible': neg,
+            'trace': {'t': t[i0 - 20:].tolist(), 'springs': springs[i0 - 20:].tolist(), 'kv': kv[i0 - 20:].tolist(),
+                      'recorded': tr.clamp_force_n[i0 - 20:].tolist()}}
+
+
 def section_linkage(out):
-    pass
+    r = cached('linkage', linkage_numbers)
+    b, n = r['bearing'], r['negligible']
+    out.append('## The rigid-linkage simplification, measured (must-show 5)\n')
+    out.append('The plant\'s clamp chain is the tie bars in series with the four toggle-bar x springs (clamp_plant.contact, '
+               'section 2.4.3) with a Hunt-Crossley contact damping; the bars are rigid otherwise. Table 3-1 has more. '
+               'Their effect, measured on a recorded closing at 100 % (project controller, stock profile; '
+               '`clamp_analysis.linkage`; open loop: the same crosshead motion drives the chain with and without the '
+               'term, so the figures are the first-order effect):\n')
+    out.append('| Table 3-1 term | modelled? | effect on the clamp force | effect on the APL force |')
+    out.append('|---|---|---|---|')
+    taus = ', '.join(f'{name} R/K = {1e3 * tau:.3f} ms' for name, _, _, tau in r['elements'])
+    out.append(f'| dampers of the chain springs (tie bars 60 MNs/m, bars x 1 MNs/m; {taus}) | no (loaded, unused) | '
+               f'while the force builds up: {r["max_diff_n"] / 1e3:+.0f} kN ({100 * r["max_diff_rel_to_force"]:+.1f} % '
+               f'of the force then) at t = {r["max_diff_t_s"]:.3f} s; 90 % of the set force at {r["t90_kv_s"]:.3f} s '
+               f'instead of {r["t90_springs_s"]:.3f} s; at rest {r["kv_final_n"] / 1e3 - r["springs_final_n"] / 1e3:+.2f} kN '
+               f'(a damper carries no static force) | the same (the chain force acts on the APL through L4: in clamping '
+               f'the APL force is the chain force; recorded APL force {r["apl_final_n"] / 1e3:.0f} kN at rest) |')
+    out.append(f'| APL bearing y spring ({b["k_y"] / 1e6:.0f} MN/m, eq. 2.3) | no (not parsed before; now in the spec) | '
+               f'at L4 = {b["theta4_deg"]:.1f} deg the bearing moves {1e3 * b["dy_m"]:.2f} mm at 12000 kN and the chain '
+               f'shortens by {1e3 * b["dx_m"]:.3f} mm in x (of {1e3 * b["interference_m"]:.2f} mm interference): at the '
+               f'same mold height {b["force_n"] / 1e3:.0f} kN instead of {r["clamp_set_n"] / 1e3:.0f} kN '
+               f'({b["change_percent"]:+.1f} %); the mold height adjustment (clamp_percent) takes it back | the same '
+               f'change (the APL carries the chain force) plus a y load of sin(theta4) F on the bearings |')
+    out.append(f'| bar y springs (3.5 / 8 / 8 GN/m) | no | a two-force bar carries no transverse load at rest; its '
+               f'weight plus 10 m/s^2 of inertia on the heaviest bar (L6) is {n["bar_transverse_load_n"] / 1e3:.1f} kN, '
+               f'{1e6 * n["bar_transverse_deflection_m"]:.1f} um on 8 GN/m: negligible | negligible |')
+    out.append(f'| die-kiss damping (1 kNs/m) | no (Hunt-Crossley instead) | {n["die_kiss_damper_force_n"]:.0f} N at '
+               f'v_dk: negligible (the plant\'s Hunt-Crossley damping departs from the elastic chain by at most '
+               f'{r["max_hunt_crossley_n"] / 1e3:.0f} kN over the run) | negligible |')
+    out.append(f'\nRecorded clamp force at rest {r["recorded_final_n"] / 1e3:.1f} kN; the elastic chain from the '
+               f'recorded motion {r["springs_final_n"] / 1e3:.1f} kN (the same chain: a check of the interference). '
+               'Statement for README: the plant is rigid except for the clamp chain\'s springs; the Table 3-1 dampers '
+               'of that chain change the clamp force only while it builds up (the figures above) and the APL bearing\'s '
+               'y spring lowers the clamp force at a given mold height by the percentage above, which the mold height '
+               'adjustment removes; the bars\' y springs and the die-kiss damper are negligible.\n')
+    _plot_linkage(r)
+    out.append('![clamp force with the Table 3-1 dampers](linkage_clamp_force.png)\n')
+
+
+def _plot_linkage(r):
+    plt = _pyplot()
+    if plt is None:
+        return
+    tr = r['trace']
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(tr['t'], np.array(tr['springs']) / 1e3, label='springs only (the plant\'s elastic chain)')
+    ax.plot(tr['t'], np.array(tr['kv']) / 1e3, '--', label='with the Table 3-1 dampers (Kelvin-Voigt)')
+    ax.plot(tr['t'], np.array(tr['recorded']) / 1e3, ':', label='recorded (plant, Hunt-Crossley damping)')
+    ax.set(xlabel='t [s]', ylabel='clamp force [kN]', title='Clamp force build-up, closing at 100 % (same motion)')
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(OUT / 'linkage_clamp_force.png', dpi=100)
+    plt.close(fig)
 
 
 def section_errata(out):

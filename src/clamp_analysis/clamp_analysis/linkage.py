@@ -51,6 +51,18 @@ def chain_elements(compliance) -> tuple[ChainElement, ...]:
             ChainElement('L6 x (2 springs)', c.l6_stiffness_n_per_m / 2.0, c.toggle_damping_ns_per_m / 2.0))
 
 
+def chain_interference_m(spec, kinematics_factory, contact_factory, q_m, clamp_percent: float = 100.0):
+    """(interference delta(q) [m] of the clamp chain along a recorded crosshead position, the contact): the
+    plant's own contact placement (clamp_plant.contact.ClampContact: the mold height set for clamp_percent at the
+    lock position), x_c - x_lsp(q), 0 before die-kiss. The factories are clamp_plant's Kinematics and
+    ClampContact (the plant's default chain, no effects)."""
+    kin = kinematics_factory(spec.geometry)
+    contact = contact_factory(spec.compliance, spec.clamping, kin.lsp_position(spec.clamping.lock_position_m),
+                              clamp_percent)
+    x = np.array([kin.lsp_position(float(q)) for q in np.asarray(q_m, float)])
+    return np.maximum(contact.contact_position_m - x, 0.0), contact
+
+
 def kelvin_voigt_chain_force(t_s, delta_m, elements) -> np.ndarray:
     """Force through a series chain of Kelvin-Voigt elements (k_i, c_i) whose total elongation is the given
     interference delta(t) [m]: F = k_i d_i + c_i dd_i/dt for every i, sum d_i = delta. Implicit Euler per

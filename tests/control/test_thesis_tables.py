@@ -1,0 +1,32 @@
+"""Erratum Table 4-3 (docs/errata_additions.md): the profit the thesis prints in Tables 4-2 and 4-4 is the
+reduction against the first row, (t0 - t) / t0; on its own durations Table 4-3's is 314.9 ms / 10.92 %, not the
+printed 311 ms / 10.79 %. The report's profit is that definition (benchmarks/thesis_report.py)."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope='module')
+def report():
+    path = Path(__file__).resolve().parents[2] / 'benchmarks' / 'thesis_report.py'
+    spec = importlib.util.spec_from_file_location('thesis_report', path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize('base_s, x_s, printed_ms, printed_pct', [
+    (2.58868, 2.54274, 45.9, 1.7), (2.58868, 2.33681, 252.0, 9.7),       # Table 4-2
+    (2.365, 2.3175, 47.0, 2.0), (2.365, 2.1669, 198.0, 8.3)])             # Table 4-4
+def test_tables_4_2_and_4_4_use_the_reduction_against_the_first_row(report, base_s, x_s, printed_ms, printed_pct):
+    ms, pct = report.profit(base_s, x_s)
+    assert ms == pytest.approx(printed_ms, abs=1.0)
+    assert pct == pytest.approx(printed_pct, abs=0.1)
+
+
+def test_table_4_3_profit_is_misprinted(report):
+    ms, pct = report.profit(*report.THESIS_T43)
+    assert ms == pytest.approx(314.9, abs=0.05)
+    assert pct == pytest.approx(10.92, abs=0.005)
+    assert abs(ms - 311.0) > 3.0 and abs(pct - 10.79) > 0.1
