@@ -5,8 +5,8 @@
 One command writes reports/thesis/report.md (every table: thesis value, project value, difference) and the
 figures reports/thesis/fig4_*.png. Every run is in process on the thesis actuator; each computed row is cached
 as reports/thesis/cache/<key>.json, so an interrupted run resumes where it stopped (--fresh deletes the cache;
-progress on stderr). Total time from an empty cache: about 3-6 minutes on the shared 2-core host (about 110
-in-process runs, C2C tuning without the robust band); with the cache, seconds.
+progress on stderr). Total time from an empty cache: 76 s on the shared 2-core host on 2026-12-22 (about 120
+in-process runs, C2C tuning without the robust band; allow 1-4 minutes); with the cache, seconds.
 
 Settings of every "thesis" row (the departures are listed in the report itself):
 * controller ``control_law = thesis`` (clamp_controller.params.thesis_law): fixed segment gains, no
@@ -82,6 +82,7 @@ def log(msg: str) -> None:
 
 
 def cached(key: str, fn):
+    CACHE.mkdir(parents=True, exist_ok=True)
     path = CACHE / f'{key}.json'
     if path.exists():
         return json.loads(path.read_text())
@@ -144,7 +145,11 @@ def c2c_row(scenario, law, start_m, end_m, open_to_m=None, mold_kg=0.0) -> dict:
     pts = tr['final_decel_points_m']
     row = summary_row(run_in_process(scenario, options(scenario, law, True, start_m, open_to_m, reference=pts,
                                                        mold_mass_kg=mold_kg)), end_m)
+    cyc = tr['cycles']
+    stuck = (not tr['converged'] and len(cyc) >= 3
+             and all(c['decel_points_m'] == cyc[-1]['decel_points_m'] for c in cyc[-3:]))
     row.update(points=pts, cycles=len(tr['cycles']), converged=tr['converged'], tune_violations=tr['violations'],
+               stuck_at_profile_bound=stuck,
                start_margins_m=tr['cycles'][0]['margins_m'] if tr['cycles'] else {})
     return row
 
@@ -168,7 +173,7 @@ def _mm(margins: dict) -> str:
 
 def movement_table(out, title, thesis_s, rows, figure_names):
     out.append(f'### {title}\n')
-    out.append('| situation | thesis [s] | thesis profit | project, thesis mode [s] | profit | difference to the '
+    out.append('| situation | thesis [s] | thesis profit (from its durations) | project, thesis mode [s] | profit | difference to the '
                'thesis [s] | project controller [s] | profit | zone violations (thesis mode / project) | '
                'margins [mm] (thesis mode) |')
     out.append('|---|---|---|---|---|---|---|---|---|---|')
@@ -177,22 +182,25 @@ def movement_table(out, title, thesis_s, rows, figure_names):
     for i, (key, name) in enumerate((('pid', 'PID only'), ('ff', '+ FF'), ('c2c', '+ FF + C2C'))):
         th = thesis_s[i] if i < len(thesis_s) else math.nan
         th_p = '-' if i == 0 or not math.isfinite(th) else '%.1f ms / %.2f %%' % profit(thesis_s[0], th)
+        th_txt = f'{th:.5f}' if math.isfinite(th) else '-'
         r = {law: rows[law][key] for law in LAWS}
         p = {law: '-' if i == 0 else '%.1f ms / %.2f %%' % profit(base[law], r[law]['duration_s']) for law in LAWS}
-        diff = r['thesis']['duration_s'] - th if math.isfinite(th) else math.nan
+        diff = f'{r["thesis"]["duration_s"] - th:+.4f}' if math.isfinite(th) else '-'
         viol = ' / '.join(str(sum(v['kind'] != 'run_failed' for v in r[law]['limit_violations'])) for law in LAWS)
         fails = [f'{law}: {r[law]["failure"]}' for law in LAWS if r[law].get('failure')]
         if fails:
             failures.append(f'{name}: ' + '; '.join(fails))
-        out.append(f'| {name} ({figure_names[i]}) | {th:.5f} | {th_p} | {r["thesis"]["duration_s"]:.4f} | '
-                   f'{p["thesis"]} | {diff:+.4f} | {r["project"]["duration_s"]:.4f} | {p["project"]} | {viol} | '
+        out.append(f'| {name} ({figure_names[i]}) | {th_txt} | {th_p} | {r["thesis"]["duration_s"]:.4f} | '
+                   f'{p["thesis"]} | {diff} | {r["project"]["duration_s"]:.4f} | {p["project"]} | {viol} | '
                    f'{_mm(r["thesis"]["margins_m"])} |')
     if failures:
         out.append('\nRuns that failed after the timed end position (the duration is to the end position; the '
                    'failure is listed, not hidden): ' + ' | '.join(failures))
     for law in LAWS:
         c = rows[law]['c2c']
-        out.append(f'\nC2C, {law} controller: {c["cycles"]} cycles (converged: {c["converged"]}), '
+        why = ' (the points stopped moving: the profile validation refused every further step)' \
+            if c.get('stuck_at_profile_bound') else ''
+        out.append(f'\nC2C, {law} controller: {c["cycles"]} cycles (converged: {c["converged"]}{why}), '
                    f'{c["tune_violations"]} violations while tuning, start margins {_mm(c["start_margins_m"])} mm, '
                    f'tuned points {json.dumps({k: round(v, 4) for k, v in c["points"].items()})}, final margins '
                    f'{_mm(c["margins_m"])} mm; RMS velocity error PID / +FF: '
@@ -460,7 +468,7 @@ SECTIONS = ('tables', 'figs', 'c2c', 's0212010', 'linkage', 'errata')
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                 epilog='About 3-6 min from an empty cache (shared 2-core host); resumable: '
+                                 epilog='About 1-4 min from an empty cache (shared 2-core host); resumable: '
                                         'cached rows in reports/thesis/cache are reused.')
     ap.add_argument('--fresh', action='store_true', help='delete the cache first')
     ap.add_argument('--only', default=','.join(SECTIONS), help=f'sections, comma separated: {",".join(SECTIONS)}')
@@ -479,6 +487,7 @@ def main(argv=None) -> int:
            'host; the durations are simulated time and do not depend on the host). Each table: the thesis\'s value, '
            'this project\'s value in the thesis mode of the controller, their difference, and the project\'s own '
            'controller beside it.\n']
+    section_departures(out)
     if 'tables' in sections:
         section_tables(out)
     if 's0212010' in sections:
@@ -496,6 +505,32 @@ def main(argv=None) -> int:
     (OUT / 'report.md').write_text(text + '\n')
     print(text)
     return 0
+
+
+def section_departures(out):
+    c = table_by_name(CONTROLLER_PARAMS)
+    g = table_gains()
+    out.append('## Departures from the thesis (every row below)\n')
+    out.append(
+        f'* **Controller, thesis mode** (`control_law: thesis`, `clamp_controller.params.thesis_law`): the segment PID '
+        f'with fixed gains (no Kp scheduled from m_act(q)), eq. 4.3-4.4 only with use_ff, no clamp-load term without '
+        f'it. The thesis gives no velocity-loop gains: Kp = {g["closing_kp"]:.1f} V/(m/s) (closing, mold protection, '
+        f'opening) from the stated criterion (Figs section), tau_i = {c["closing_tau_i_s"].default} s (the chapter-3 '
+        f'loop\'s), tau_d = 0 (the thesis: "a little bit of D"), beta = {c["closing_beta"].default}; clamping segment '
+        f'as the table (Kp {c["clamping_kp"].default}, tau_i {c["clamping_tau_i_s"].default} s). Kept from the project '
+        f'in every row (the thesis says nothing of them): Kp x {c["kp_differential_factor"].default:.3f} while the '
+        f'differential circuit is on (`kp_differential_factor`), the PID output rescaled at the circuit switch '
+        f'(`force_continuous_switch` {c["force_continuous_switch"].default}), anti-windup '
+        f'`{c["anti_windup"].default}`, the position loops of the lock and the opening, the supervisor.\n'
+        '* **Profile**: the thesis gives only the zone limits (0.41 m / 0.68 m/s, 0.27 m / 0.24 m/s) and the start '
+        'and end positions; every other value is the project\'s stock profile (the reference parameter table\'s '
+        'defaults, `docs/parameters.md`), unchanged between rows except the tuned deceleration points.\n'
+        f'* **Estimator and I/O in the tables**: the stock estimator (`{c["estimator"].default}`), 12-bit ADC (section '
+        '2.6.2), the 1 + 1 ms I/O scheme; section 4.8 names no estimator.\n'
+        '* **C2C**: `clamp_harness.tune` on the deterministic model (no cycle variation, no robust band) in place of '
+        'the thesis\'s engineer; margins as `clamp_reference.margins` (closing) and 1.5 v_open_low (opening).\n'
+        '* **Plant**: this project\'s plant with the thesis actuator (rigid linkage except the clamp chain: the '
+        'measured effect of the left-out Table 3-1 terms is the last section), the corrected eq. 4.3 (erratum 1).\n')
 
 
 def linkage_numbers() -> dict:
@@ -600,7 +635,23 @@ def _plot_linkage(r):
 
 
 def section_errata(out):
-    pass
+    from clamp_controller.estimators import Svf1, Svf2
+    from clamp_controller.loop_analysis import ramp_lag_s
+    out.append('## Errata found by the reproduction (docs/errata_additions.md, each with its test)\n')
+    out.append('Section 4.5: "100 Hz -> about 2.5 ms, 1 Hz -> about 25 ms". The delay of the project\'s estimators, '
+               'measured (position a t^2 / 2, `loop_analysis.ramp_lag_s`), against 2 zeta / w (svf2, zeta 0.7) and '
+               '1 / K (svf1):\n')
+    out.append('| bandwidth [Hz] | thesis | svf2 measured [ms] | 2 zeta / w [ms] | svf1 measured [ms] | 1 / K [ms] |')
+    out.append('|---|---|---|---|---|---|')
+    for hz, printed in ((100.0, 'about 2.5 ms'), (10.0, '-'), (1.0, 'about 25 ms')):
+        dur = 20.0 if hz < 5 else 3.0
+        out.append(f'| {hz:.0f} | {printed} | {1e3 * ramp_lag_s(Svf2(1e-3, hz, 0.7), dur):.1f} | '
+                   f'{1e3 * 1.4 / (2 * math.pi * hz):.1f} | {1e3 * ramp_lag_s(Svf1(1e-3, hz), dur):.1f} | '
+                   f'{1e3 / (2 * math.pi * hz):.1f} |')
+    ms, pct = profit(*THESIS_T43)
+    out.append(f'\nTable 4-3: {THESIS_T43[0]} - {THESIS_T43[1]} s = {ms:.1f} ms / {pct:.2f} % (printed '
+               f'{THESIS_T43_PRINTED}). Eq. 2.3 vs Table 3-1, section 4.2\'s mass range, section 4.8.2\'s "feed back" '
+               'for Fig 4-30: docs/errata_additions.md.\n')
 
 
 if __name__ == '__main__':

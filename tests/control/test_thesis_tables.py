@@ -30,3 +30,15 @@ def test_table_4_3_profit_is_misprinted(report):
     assert ms == pytest.approx(314.9, abs=0.05)
     assert pct == pytest.approx(10.92, abs=0.005)
     assert abs(ms - 311.0) > 3.0 and abs(pct - 10.79) > 0.1
+
+
+def test_feed_forward_is_what_makes_the_opening_follow_the_reference(report):
+    """Erratum 11 (section 4.8.2 says "feed back" for Fig 4-30): in the thesis mode of the controller the
+    opening follows the reference because of the feed-forward, not the feedback."""
+    from clamp_harness.loop import run_in_process
+    rms = {}
+    for ff in (False, True):
+        result = run_in_process('opening', report.options('opening', 'thesis', ff, report.OPEN_FROM_M,
+                                                          report.OPEN_TO_M))
+        rms[ff] = report.summary_row(result, None)['rms_velocity_error_mps']
+    assert rms[True] < 0.7 * rms[False]

@@ -7,20 +7,14 @@ import math
 import pytest
 
 from clamp_controller.estimators import Svf2
+from clamp_controller.loop_analysis import ramp_lag_s
 
 T_S = 1e-3
 ZETA = 0.7
 
 
 def lag_s(cutoff_hz: float, duration_s: float) -> float:
-    est = Svf2(T_S, cutoff_hz, ZETA)
-    est.reset(0.0)
-    a = 1.0
-    n = int(round(duration_s / T_S))
-    v = 0.0
-    for k in range(n):
-        v = est.step(0.5 * a * (k * T_S) ** 2)
-    return (n - 1) * T_S - v / a
+    return ramp_lag_s(Svf2(T_S, cutoff_hz, ZETA), duration_s)
 
 
 @pytest.mark.parametrize('cutoff_hz, duration_s', [(100.0, 2.0), (10.0, 3.0), (1.0, 20.0)])

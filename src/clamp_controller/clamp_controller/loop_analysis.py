@@ -175,3 +175,18 @@ def margin_table(spec=None, controller_values=None, positions=ANALYSIS_POSITIONS
             seg, diff = segment_at(q)
             rows.append(loop.point(q, m, seg, diff))
     return rows
+
+
+def ramp_lag_s(estimator, duration_s: float, acceleration_mps2: float = 1.0) -> float:
+    """Time lag of a velocity estimator's output behind the true velocity a t when its position input is a t^2 / 2
+    (constant acceleration from rest), after ``duration_s`` (long against its settling): the low-frequency group
+    delay of the estimator, 2 zeta / w for the SVF2 (section 4.5; erratum in docs/errata_additions.md)."""
+    if not duration_s > 0.0:
+        raise ControllerError(f'ramp_lag_s: duration_s must be > 0, got {duration_s!r}')
+    t_s = estimator.sample_time_s
+    estimator.reset(0.0)
+    n = int(round(duration_s / t_s))
+    v = 0.0
+    for k in range(n):
+        v = estimator.step(0.5 * acceleration_mps2 * (k * t_s) ** 2)
+    return (n - 1) * t_s - v / acceleration_mps2
