@@ -35,10 +35,10 @@ import numpy as np
 from clamp_controller.loop_analysis import ANALYSIS_POSITIONS_M, margin_table
 from clamp_harness.loop import run_in_process
 from clamp_harness.scenarios import RunOptions, node_values
-from clamp_harness.summary import run_summary, run_trace
+from clamp_harness.summary import _first_crossing, run_summary, run_trace
 from clamp_harness.tune import NO_VARIATION, OPEN_LIMIT_FACTOR, measure, tune
 from clamp_controller.params import PARAMS as CONTROLLER_PARAMS
-from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS, profile_values
+from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS, PROFILE_TABLE, profile_values
 from clamp_reference.profile import ProfileParams
 from clamp_io.paramtable import table_by_name
 
@@ -74,6 +74,7 @@ FIGS = {   # figure -> (estimator, svf_hz, adc_bits, mold_kg, thesis delay text,
     '4-8': ('svf2', 50.0, 16, 0.0, 'delay 30 ms accelerating / 12 ms decelerating (lower Kp)', {}),
 }
 KP_GRID = np.round(np.arange(1.0, 60.01, 0.5), 2)
+CRITERION_POSITIONS_M = ANALYSIS_POSITIONS_M + (0.2,)    # + the die-kiss zone: the lightest point before contact
 PM_MIN_DEG, GM_MIN_DB = 45.0, 6.0
 
 
@@ -344,14 +345,21 @@ def _plot_f416(figs_dir, pts):
 
 
 # ------------------------------------------------------------------------------------ Figs 4-5 .. 4-8
-def criterion_kp(estimator, hz, mold_kg) -> dict:
+def loop_gains(gain_scale: float) -> dict:
+    """The controller's cylinder gains (eq. 4.4) for a plant whose actuator gain is scaled (Fig 4-5)."""
+    c = table_by_name(CONTROLLER_PARAMS)
+    return {'cylinder_gain_n_per_v': c['cylinder_gain_n_per_v'].default * gain_scale,
+            'cylinder_gain_differential_n_per_v': c['cylinder_gain_differential_n_per_v'].default * gain_scale}
+
+
+def criterion_kp(estimator, hz, mold_kg, gain_scale: float = 1.0) -> dict:
     """The largest Kp of KP_GRID (closing and mold-protection segments) whose linearised loop (loop_analysis,
-    thesis mode) keeps PM >= 45 deg and GM >= 6 dB at every position of the analysis grid."""
+    thesis mode) keeps PM >= 45 deg and GM >= 6 dB at every position of CRITERION_POSITIONS_M."""
     best = None
     for kp in KP_GRID:
         vals = {'control_law': 'thesis', 'estimator': estimator, 'svf_hz': hz, 'closing_kp': float(kp),
-                'mold_protection_kp': float(kp)}
-        pts = margin_table(controller_values=vals, positions=ANALYSIS_POSITIONS_M, molds=(mold_kg,))
+                'mold_protection_kp': float(kp), **loop_gains(gain_scale)}
+        pts = margin_table(controller_values=vals, positions=CRITERION_POSITIONS_M, molds=(mold_kg,))
         pm = min(p.phase_margin_deg for p in pts)
         gm = min(p.gain_margin_db for p in pts)
         if pm >= PM_MIN_DEG and gm >= GM_MIN_DB:
@@ -361,11 +369,29 @@ def criterion_kp(estimator, hz, mold_kg) -> dict:
 
 def fig_run(fig):
     est, hz, bits, mold, _, plant = FIGS[fig]
-    kp = cached(f'kp_{fig}', lambda: criterion_kp(est, hz, mold))
+    scale = plant.get('gain_scale', 1.0)
+    kp = cached(f'kp_{fig}', lambda: criterion_kp(est, hz, mold, scale))
     return run_in_process('closing', options(
         'closing', 'thesis', False, CLOSE_FROM_M, plant=plant,
-        controller={'closing_kp': kp['kp'], 'mold_protection_kp': kp['kp']},
+        controller={'closing_kp': kp['kp'], 'mold_protection_kp': kp['kp'], **loop_gains(scale)},
         adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold)), kp
+
+
+def crossing_delay_s(tr, level_mps: float, rising: bool) -> float:
+    """Time from the reference's closing speed crossing ``level_mps`` (first upward crossing, or the first downward
+    one after it) to the true crosshead speed's same crossing: the horizontal distance between the two curves at
+    mid-ramp, as read off the thesis's plots."""
+    t = tr.t_s
+    ref, true = -tr.v_ref_mps, -tr.v_at_tick_mps
+    times = []
+    for x in (ref, true):
+        t_up, i_up = _first_crossing(t, x, level_mps, below=False)        # up the acceleration ramp
+        if rising:
+            times.append(t_up)
+            continue
+        t_dn, _ = _first_crossing(t, x, level_mps, below=True, start=i_up or 0) if i_up is not None else (math.nan, None)
+        times.append(t_dn)
+    return times[1] - times[0]
 
 
 def fig_numbers(fig) -> dict:
@@ -377,7 +403,10 @@ def fig_numbers(fig) -> dict:
     plateau = closing & (np.abs(dspeed) <= 1e-9) & (np.abs(tr.v_ref_mps) > 0.5)
     err = tr.v_at_tick_mps - tr.v_ref_mps
     s = run_summary(result, end_position_m=CLOSE_TO_M)
-    return {'kp': kp, 'delay_acc_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, acc),
+    v_fast, v_mp = ref_default('v_fast'), ref_default('v_mp')
+    return {'kp': kp, 'cross_acc_s': crossing_delay_s(tr, 0.5 * v_fast, rising=True),
+            'cross_dec_s': crossing_delay_s(tr, 0.5 * (v_fast + v_mp), rising=False),
+            'delay_acc_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, acc),
             'delay_dec_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, dec),
             'delay_est_s': align_delay_s(tr.v_at_tick_mps, tr.v_est_mps, closing),
             'max_error_plateau_mps': float(np.max(np.abs(err[plateau]))) if plateau.any() else math.nan,
@@ -393,26 +422,32 @@ def section_figs(out, figs_dir):
                f'chapter-3 loop), and Kp = the largest value in {KP_GRID[0]}..{KP_GRID[-1]} V/(m/s) (step 0.5) for '
                f'which the linearised loop (clamp_controller.loop_analysis: plant mass M(q), 1 + 1 ms I/O delay, the '
                f'estimator, the PI) keeps phase margin >= {PM_MIN_DEG:.0f} deg and gain margin >= {GM_MIN_DB:.0f} '
-               f'dB at all {len(ANALYSIS_POSITIONS_M)} positions {ANALYSIS_POSITIONS_M} m of the figure\'s mold. This '
-               'one criterion gives the Kp cut of Fig 4-8 (50 Hz against 100 Hz). Delay = time shift that best '
-               'aligns the true crosshead velocity with the reference (least squares), over the acceleration and '
-               'over the deceleration ramps of the closing stroke; est = estimate behind the true velocity.\n')
-    out.append('| figure | estimator | ADC bits | mold [kg] | Kp [V/(m/s)] (min PM / GM) | thesis | delay acc [ms] | '
-               'delay dec [ms] | estimate lag [ms] | max error on the plateau [mm/s] | RMS error [mm/s] | duration [s] '
+               f'dB at all {len(CRITERION_POSITIONS_M)} positions {CRITERION_POSITIONS_M} m (the analysis grid plus the '
+               f'die-kiss zone, the lightest point before contact) with the figure\'s mold and actuator gain. This '
+               'one criterion gives the Kp cut of Fig 4-8 (50 Hz against 100 Hz). Two delay measures: mid-ramp = time '
+               'from the reference to the true crosshead speed crossing the middle of the acceleration ramp (v_fast / 2) '
+               'and of the first deceleration ramp ((v_fast + v_mp) / 2), as read off the thesis\'s plots; aligned = the '
+               'time shift that best aligns the true velocity with the reference (least squares) over all acceleration '
+               'and over all deceleration ramps of the stroke (it also weighs the overshoot before the ramp). Estimate '
+               'lag = estimate behind the true velocity. Errors: true velocity minus reference.\n')
+    out.append('| figure | estimator | ADC bits | mold [kg] | Kp [V/(m/s)] (min PM / GM) | thesis | mid-ramp delay acc / '
+               'dec [ms] | aligned delay acc / dec [ms] | estimate lag [ms] | max error on the plateau [mm/s] | RMS error [mm/s] | duration [s] '
                '| violations |')
     out.append('|---|---|---|---|---|---|---|---|---|---|---|---|---|')
     for fig, (est, hz, bits, mold, thesis, plant) in FIGS.items():
         r = cached(f'fig{fig}', lambda: fig_numbers(fig))
         k = r['kp']
         out.append(f'| {fig} | {est} {hz:.0f} Hz | {bits} | {mold:.0f} | {k["kp"]:.1f} ({k["min_pm_deg"]:.0f} deg / '
-                   f'{k["min_gm_db"]:.1f} dB) | {thesis} | {1e3 * r["delay_acc_s"]:.1f} | {1e3 * r["delay_dec_s"]:.1f} | '
+                   f'{k["min_gm_db"]:.1f} dB) | {thesis} | {1e3 * r["cross_acc_s"]:.1f} / {1e3 * r["cross_dec_s"]:.1f} | '
+                   f'{1e3 * r["delay_acc_s"]:.1f} / {1e3 * r["delay_dec_s"]:.1f} | '
                    f'{1e3 * r["delay_est_s"]:.1f} | {1e3 * r["max_error_plateau_mps"]:.1f} | '
                    f'{1e3 * r["rms_error_mps"]:.1f} | {r["duration_s"]:.4f} | {r["violations"]} |')
         _plot_fig(figs_dir, fig, r)
     out.append('\nFig 4-5 departures: the thesis\'s controller knows the true velocity at once and its hydraulics '
                'have no force limit. Here the 1 + 1 ms I/O delay stays (DESIGN tick schedule), the velocity comes '
                'from svf2 at 200 Hz (group delay 2 zeta / omega = 1.1 ms; the forward-Euler SVF2 is unstable above 2 zeta / (2 pi T) = 223 Hz) on a 24-bit ADC, and the actuator gain '
-               'is doubled (plant gain_scale 2.0, its maximum) with the valve limit kept at 10 V; the mold is the '
+               'is doubled (plant gain_scale 2.0, its maximum; the controller\'s cylinder gains and the criterion '
+               'know it) with the valve limit kept at 10 V; the mold is the '
                'maximum 15 t (thesis: "maximum LSP weight").\n')
     for fig in FIGS:
         out.append(f'![Fig {fig}](fig{fig.replace("-", "_")}.png)')
@@ -430,18 +465,15 @@ def _plot_fig(figs_dir, fig, numbers):
     ax.plot(tr.t_s[sel], -tr.v_ref_mps[sel], 'k', lw=1.0, label='reference')
     ax.plot(tr.t_s[sel], -tr.v_at_tick_mps[sel], label='crosshead (true)')
     ax.plot(tr.t_s[sel], -tr.v_est_mps[sel], lw=0.7, alpha=0.8, label='estimate (SVF)')
-    for name, key, level in (('acc', 'delay_acc_s', 0.6), ('dec', 'delay_dec_s', 0.95)):
+    v_fast, v_mp = ref_default('v_fast'), ref_default('v_mp')
+    for key, level, rising in (('cross_acc_s', 0.5 * v_fast, True), ('cross_dec_s', 0.5 * (v_fast + v_mp), False)):
         d = numbers[key]
-        if not math.isfinite(d):
+        t_up, i_up = _first_crossing(tr.t_s, -tr.v_ref_mps, level, below=False)
+        t_mark = t_up if rising else _first_crossing(tr.t_s, -tr.v_ref_mps, level, below=True, start=i_up or 0)[0]
+        if not (math.isfinite(d) and math.isfinite(t_mark)):
             continue
-        speed_ref = np.abs(tr.v_ref_mps)
-        rising = np.gradient(speed_ref) > 0 if name == 'acc' else np.gradient(speed_ref) < 0
-        idx = np.nonzero(sel & rising & (np.abs(speed_ref - level) < 0.02))[0]
-        if idx.size:
-            t_mark = float(tr.t_s[idx[0]])
-            ax.annotate('', xy=(t_mark + d, level), xytext=(t_mark, level),
-                        arrowprops={'arrowstyle': '->', 'color': 'r'})
-            ax.text(t_mark + d + 0.02, level, f'{1e3 * d:.0f} ms', color='r', va='center')
+        ax.annotate('', xy=(t_mark + d, level), xytext=(t_mark, level), arrowprops={'arrowstyle': '<->', 'color': 'r'})
+        ax.text(t_mark + d + 0.02, level, f'{1e3 * d:.0f} ms', color='r', va='center')
     est, hz, bits, mold, thesis, _ = FIGS[fig]
     ax.set(xlabel='t [s]', ylabel='closing speed -dq/dt [m/s]',
            title=f'Fig {fig} like for like: {est} {hz:.0f} Hz, {bits}-bit ADC, Kp {numbers["kp"]["kp"]:.1f}, '
@@ -524,7 +556,8 @@ def section_departures(out):
         f'`{c["anti_windup"].default}`, the position loops of the lock and the opening, the supervisor.\n'
         '* **Profile**: the thesis gives only the zone limits (0.41 m / 0.68 m/s, 0.27 m / 0.24 m/s) and the start '
         'and end positions; every other value is the project\'s stock profile (the reference parameter table\'s '
-        'defaults, `docs/parameters.md`), unchanged between rows except the tuned deceleration points.\n'
+        'defaults, `docs/parameters.md`), unchanged between rows except the tuned deceleration points: '
+        + ', '.join(f'{p.name} {p.default:g} {p.unit}' for p in PROFILE_TABLE if p.name not in ('q_open',)) + '.\n'
         f'* **Estimator and I/O in the tables**: the stock estimator (`{c["estimator"].default}`), 12-bit ADC (section '
         '2.6.2), the 1 + 1 ms I/O scheme; section 4.8 names no estimator.\n'
         '* **C2C**: `clamp_harness.tune` on the deterministic model (no cycle variation, no robust band) in place of '
