@@ -47,8 +47,9 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def cached(key: str, fn):
-    path = CACHE / f'{key}.json'
+def cached(key: str, fn, cache_dir: Path | None = None):
+    """The row of ``key`` from ``cache_dir`` (default reports/control), computed by ``fn`` and stored if absent."""
+    path = (cache_dir or CACHE) / f'{key}.json'
     if path.exists():
         return json.loads(path.read_text())
     t0 = time.time()

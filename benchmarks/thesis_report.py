@@ -43,7 +43,7 @@ from clamp_reference.profile import ProfileParams
 from clamp_io.paramtable import table_by_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from control_report import align_delay_s  # noqa: E402  (the delay measure of the control report, one definition)
+from control_report import align_delay_s, cached as report_cached, log  # noqa: E402  (one definition each)
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / 'reports' / 'thesis'
@@ -78,21 +78,9 @@ CRITERION_POSITIONS_M = ANALYSIS_POSITIONS_M + (0.2,)    # + the die-kiss zone: 
 PM_MIN_DEG, GM_MIN_DB = 45.0, 6.0
 
 
-def log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def cached(key: str, fn):
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f'{key}.json'
-    if path.exists():
-        return json.loads(path.read_text())
-    t0 = time.time()
-    row = fn()
-    row['_wall_s'] = time.time() - t0
-    path.write_text(json.dumps(row, indent=1, default=float))
-    log(f'{key}: {row["_wall_s"]:.1f} s')
-    return row
+    return report_cached(key, fn, CACHE)
 
 
 def profit(base_s: float, x_s: float) -> tuple[float, float]:
@@ -520,18 +508,11 @@ def main(argv=None) -> int:
            'this project\'s value in the thesis mode of the controller, their difference, and the project\'s own '
            'controller beside it.\n']
     section_departures(out)
-    if 'tables' in sections:
-        section_tables(out)
-    if 's0212010' in sections:
-        section_s0212010(out)
-    if 'c2c' in sections:
-        section_c2c(out, OUT)
-    if 'figs' in sections:
-        section_figs(out, OUT)
-    if 'linkage' in sections:
-        section_linkage(out)
-    if 'errata' in sections:
-        section_errata(out)
+    run = {'tables': section_tables, 's0212010': section_s0212010, 'c2c': lambda o: section_c2c(o, OUT),
+           'figs': lambda o: section_figs(o, OUT), 'linkage': section_linkage, 'errata': section_errata}
+    for name in ('tables', 's0212010', 'c2c', 'figs', 'linkage', 'errata'):     # the report's order
+        if name in sections:
+            run[name](out)
     out.append(f'(assembled in {time.time() - t0:.0f} s wall, cached rows reused)')
     text = '\n'.join(out)
     (OUT / 'report.md').write_text(text + '\n')
