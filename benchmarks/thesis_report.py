@@ -431,6 +431,9 @@ def section_figs(out, figs_dir):
                    f'{1e3 * r["delay_est_s"]:.1f} | {1e3 * r["max_error_plateau_mps"]:.1f} | '
                    f'{1e3 * r["rms_error_mps"]:.1f} | {r["duration_s"]:.4f} | {r["violations"]} |')
         _plot_fig(figs_dir, fig, r)
+    k7, k8 = (cached(f'fig{f}', lambda: fig_numbers(f))['kp']['kp'] for f in ('4-7', '4-8'))
+    out.append(f'\nThe Kp cut of Fig 4-8 by the criterion: svf2 100 Hz -> 50 Hz lowers Kp from {k7:.1f} to {k8:.1f} '
+               f'V/(m/s) ({100 * (k8 - k7) / k7:+.0f} %); the thesis says "a little lower" and gives no number.')
     out.append('\nFig 4-5 departures: the thesis\'s controller knows the true velocity at once and its hydraulics '
                'have no force limit. Here the 1 + 1 ms I/O delay stays (DESIGN tick schedule), the velocity comes '
                'from svf2 at 200 Hz (group delay 2 zeta / omega = 1.1 ms; the forward-Euler SVF2 is unstable above 2 zeta / (2 pi T) = 223 Hz) on a 24-bit ADC, and the actuator gain '

@@ -32,10 +32,12 @@ def test_table_4_3_profit_is_misprinted(report):
     assert abs(ms - 311.0) > 3.0 and abs(pct - 10.79) > 0.1
 
 
-def test_feed_forward_is_what_makes_the_opening_follow_the_reference(report):
+def test_feed_forward_is_what_makes_the_opening_follow_the_reference(report, monkeypatch):
     """Erratum 11 (section 4.8.2 says "feed back" for Fig 4-30): in the thesis mode of the controller the
-    opening follows the reference because of the feed-forward, not the feedback."""
+    opening follows the reference because of the feed-forward, not the feedback (segment gains of the parameter
+    table; the report's cached criterion gains are not read or written here)."""
     from clamp_harness.loop import run_in_process
+    monkeypatch.setattr(report, 'table_gains', dict)
     rms = {}
     for ff in (False, True):
         result = run_in_process('opening', report.options('opening', 'thesis', ff, report.OPEN_FROM_M,
