@@ -40,7 +40,6 @@ CLOSE_FROM_M, CLOSE_TO_M = 1.62245, 0.00283
 OPEN_FROM_M, OPEN_TO_M = 0.00512, 1.61178
 MASSES_KG = (0.0, 5000.0, 10000.0, 15000.0)
 THESIS = {'closing': (2.58868, 2.54274, 2.33681, 1.7, 9.7), 'opening': (2.365, 2.3175, 2.1669, 2.0, 8.3)}
-THESIS_DELAY_MS = {(10, None): 78, (100, 20): 16, (50, 16): '30 / 12'}
 
 
 def log(msg: str) -> None:
@@ -104,6 +103,10 @@ def pct(base, x):
 # ------------------------------------------------------------------------------------ section 1
 def section1(out):
     out.append('## 1. Thesis tables 4-2 / 4-4 on our plant (empty mold)\n')
+    out.append('The project\'s controller (mass-scheduled Kp, clamp-load term) and profile (dec1_overlap, t_dec1 per mass); '
+               'the PID-only rows also switch force_continuous_switch off. Not like for like with the thesis: that is '
+               'reports/thesis/report.md (benchmarks/thesis_report.py: the thesis mode of the controller, one change '
+               'per row, the thesis\'s margins).\n')
     out.append('| movement | situation | duration [s] | reduction | thesis duration [s] | thesis reduction | '
                'violations | RMS v-error [m/s] | margins [mm] |')
     out.append('|---|---|---|---|---|---|---|---|---|')
@@ -239,20 +242,20 @@ def section4(out):
     out.append('## 4. Velocity estimation: delay of the true crosshead velocity behind the reference (empty mold)\n')
     out.append('delay = time shift that best aligns v_true(t) with v_ref (least squares, lags of both signs; positive = '
                'the crosshead lags), over the acceleration and over the deceleration phases of the closing stroke; '
-               'true->est: estimate behind the true velocity over the stroke. svf2 = eqs. F.6/F.7, zeta 0.7.\n')
+               'true->est: estimate behind the true velocity over the stroke. svf2 = eqs. F.6/F.7, zeta 0.7. The project\'s '
+               'controller: not comparable with the thesis\'s Figs 4-6 to 4-8 (feedback only, fixed gains); those are '
+               'reproduced like for like in reports/thesis/report.md (benchmarks/thesis_report.py).\n')
     out.append('| estimator | f [Hz] | ADC bits | FF | delay acc [ms] | delay dec [ms] | delay true->est [ms] | '
-               'RMS v-error [m/s] | duration [s] | violations | thesis [ms] |')
-    out.append('|---|---|---|---|---|---|---|---|---|---|---|')
+               'RMS v-error [m/s] | duration [s] | violations |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|')
     cases = [('svf2', hz, bits) for hz in (10, 50, 100) for bits in (12, 16, 20)] + [('stork', None, 12)]
     for ff in (False, True):
         for est, hz, bits in cases:
             key = f'delay_{est}_{hz}_{bits}_{"ff" if ff else "pid"}'
             r = cached(key, lambda: delay_row(est, hz, bits, ff))
-            th = THESIS_DELAY_MS.get((hz, bits), THESIS_DELAY_MS.get((hz, None), '')) if est == 'svf2' and ff \
-                else ''
             out.append(f'| {est} | {hz or "40/40"} | {bits} | {"on" if ff else "off"} | '
                        f'{1e3 * r["delay_acc_s"]:.1f} | {1e3 * r["delay_dec_s"]:.1f} | {1e3 * r["delay_true_est_s"]:.1f} | '
-                       f'{r["rms_velocity_error_mps"]:.4f} | {r["duration_s"]:.4f} | {r["violations"]} | {th} |')
+                       f'{r["rms_velocity_error_mps"]:.4f} | {r["duration_s"]:.4f} | {r["violations"]} |')
     out.append('')
 
 
