@@ -494,7 +494,8 @@ def main(argv=None) -> int:
                                  epilog='About 1-4 min from an empty cache (shared 2-core host); resumable: '
                                         'cached rows in reports/thesis/cache are reused.')
     ap.add_argument('--fresh', action='store_true', help='delete the cache first')
-    ap.add_argument('--only', default=','.join(SECTIONS), help=f'sections, comma separated: {",".join(SECTIONS)}')
+    ap.add_argument('--only', default=','.join(SECTIONS), help=f'sections, comma separated: {",".join(SECTIONS)} '
+                    '(a subset is printed, not written to report.md)')
     args = ap.parse_args(argv)
     sections = [s.strip() for s in args.only.split(',') if s.strip()]
     bad = [s for s in sections if s not in SECTIONS]
@@ -518,7 +519,10 @@ def main(argv=None) -> int:
             run[name](out)
     out.append(f'(assembled in {time.time() - t0:.0f} s wall, cached rows reused)')
     text = '\n'.join(out)
-    (OUT / 'report.md').write_text(text + '\n')
+    if set(sections) == set(SECTIONS):
+        (OUT / 'report.md').write_text(text + '\n')
+    else:
+        log('--only: a partial report, printed only (reports/thesis/report.md is written by a run of every section)')
     print(text)
     return 0
 
@@ -627,6 +631,10 @@ def section_linkage(out):
                f'{r["max_hunt_crossley_n"] / 1e3:.0f} kN over the run) | negligible |')
     out.append(f'\nRecorded clamp force at rest {r["recorded_final_n"] / 1e3:.1f} kN; the elastic chain from the '
                f'recorded motion {r["springs_final_n"] / 1e3:.1f} kN (the same chain: a check of the interference). '
+               f'The plant\'s own contact damping is not Table 3-1\'s: its Hunt-Crossley term (beta 7.5 s/m, '
+               f'clamp_plant.contact) departs from the elastic chain by up to {r["max_hunt_crossley_n"] / 1e3:.0f} kN, '
+               f'the Table 3-1 dampers would by {abs(r["max_diff_n"]) / 1e3:.0f} kN: the plant damps the build-up '
+               f'more than the thesis\'s model. '
                'Statement for README: the plant is rigid except for the clamp chain\'s springs; the Table 3-1 dampers '
                'of that chain change the clamp force only while it builds up (the figures above) and the APL bearing\'s '
                'y spring lowers the clamp force at a given mold height by the percentage above, which the mold height '
