@@ -554,6 +554,35 @@ def section_departures(out):
         'measured effect of the left-out Table 3-1 terms is the last section), the corrected eq. 4.3 (erratum 1).\n')
 
 
+def bearing_closed_loop(bearing) -> dict:
+    """The APL bearing as a term of the plant: the chain's x stiffness scaled by delta0 / (delta0 + dx) (the
+    bearing's shortening dx is linear in the force to first order), as a spec change of a model file
+    (compliance.linear_stiffness_scale: the plant is built on the scaled chain); the mold height is re-adjusted for the set clamp force (as the machine's
+    is), so the closing in closed loop shows what remains: the contact earlier, the force need and the build-up."""
+    from clamp_plant.model_file import save_fitted_model
+    from clamp_plant.spec import default_spec_path
+    scale = bearing.chain_interference_m / (bearing.chain_interference_m + bearing.dx_at_rigid_force_m)
+    path = save_fitted_model(CACHE / 'apl_bearing_model.json', default_spec_path(), [{
+        'name': 'apl_bearing_y', 'class': None, 'category': 'stiffness_error', 'parameters': {}, 'uncertainty': {},
+        'spec_changes': {'compliance.linear_stiffness_scale': scale}}],
+        {'recordings': [], 'command': 'benchmarks/thesis_report.py (must-show 5)', 'date': 'generated'})
+    out = {'stiffness_scale': scale}
+    for name, plant in (('rigid', {}), ('bearing', {'fitted_model': str(path)})):
+        res = run_in_process('closing', RunOptions(overrides={'reference': {'t_settle': 0.5}, 'plant': plant}))
+        tr = run_trace(res)
+        s = run_summary(res)
+        apl = np.array([p[2] for _, p in res.recording.rows['/plant/forces']])[:tr.n]
+        clamp = tr.clamp_force_n
+        i0 = int(np.argmax(clamp > 0.0))
+        i90 = int(np.argmax(clamp >= 0.9 * s['clamp_force_settled_n']))
+        out[name] = {'duration_s': s['duration_s'], 'clamp_settled_n': s['clamp_force_settled_n'],
+                     'contact_q_m': float(tr.q_m[i0]), 'build_up_s': 1e-3 * (i90 - i0),
+                     'peak_cylinder_clamping_n': float(np.max(np.abs(tr.cylinder_force_n[i0:]))),
+                     'apl_peak_n': float(np.max(apl)), 'lock_m': s['lock_position_m'],
+                     'violations': len(s['limit_violations']), 'failure': res.failure}
+    return out
+
+
 def linkage_numbers() -> dict:
     """Must-show 5: the Table 3-1 dampers and the APL bearing's y spring on a recorded clamping (project
     controller, closing at 100 %, the stock profile): clamp_analysis.linkage."""
@@ -582,6 +611,7 @@ def linkage_numbers() -> dict:
     i_peak = int(np.argmax(np.abs(d)))
     bearing = clamp_force_with_apl_bearing_n(spec, Kinematics, f_set, spec.clamping.lock_position_m)
     neg = negligible_terms(spec, table_by_name(REFERENCE_PARAMS)['v_dk'].default)
+    closed = bearing_closed_loop(bearing)
     return {'elements': [(e.name, e.stiffness_n_per_m, e.damping_ns_per_m, e.time_constant_s) for e in elements],
             'contact_t_s': float(t[i0]), 'clamp_set_n': f_set,
             'recorded_final_n': float(tr.clamp_force_n[-1]), 'springs_final_n': float(springs[-1]),
@@ -594,7 +624,7 @@ def linkage_numbers() -> dict:
                         'dy_m': bearing.dy_at_rigid_force_m, 'dx_m': bearing.dx_at_rigid_force_m,
                         'interference_m': bearing.chain_interference_m, 'force_n': bearing.clamp_force_with_bearing_n,
                         'change_percent': bearing.change_percent},
-            'negligible': neg,
+            'negligible': neg, 'closed_loop': closed,
             'trace': {'t': t[i0 - 20:].tolist(), 'springs': springs[i0 - 20:].tolist(), 'kv': kv[i0 - 20:].tolist(),
                       'recorded': tr.clamp_force_n[i0 - 20:].tolist()}}
 
@@ -639,6 +669,20 @@ def section_linkage(out):
                'of that chain change the clamp force only while it builds up (the figures above) and the APL bearing\'s '
                'y spring lowers the clamp force at a given mold height by the percentage above, which the mold height '
                'adjustment removes; the bars\' y springs and the die-kiss damper are negligible.\n')
+    cl = r['closed_loop']
+    a, b_ = cl['rigid'], cl['bearing']
+    out.append(f'The APL bearing as a term of the plant, in closed loop (project controller, closing at 100 %): the '
+               f'chain\'s x stiffness x {cl["stiffness_scale"]:.4f} (spec change compliance.linear_stiffness_scale of a model file, '
+               f'`reports/thesis/cache/apl_bearing_model.json`), the mold height re-adjusted for 12000 kN as the '
+               f'machine\'s is:\n')
+    out.append('| chain | clamp force settled [kN] | die-kiss contact at q [mm] | build-up to 90 % [ms] | peak cylinder '
+               'force while clamping [kN] | peak APL force [kN] | lock [mm] | closing [s] | violations |')
+    out.append('|---|---|---|---|---|---|---|---|---|')
+    for name, x in (('rigid bearing (the plant)', a), ('with the APL bearing y spring', b_)):
+        out.append(f'| {name} | {x["clamp_settled_n"] / 1e3:.1f} | {1e3 * x["contact_q_m"]:.1f} | '
+                   f'{1e3 * x["build_up_s"]:.0f} | {x["peak_cylinder_clamping_n"] / 1e3:.1f} | {x["apl_peak_n"] / 1e3:.0f} | '
+                   f'{1e3 * x["lock_m"]:.3f} | {x["duration_s"]:.4f} | {x["violations"]} |')
+    out.append('')
     _plot_linkage(r)
     out.append('![clamp force with the Table 3-1 dampers](linkage_clamp_force.png)\n')
 
