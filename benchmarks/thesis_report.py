@@ -647,7 +647,7 @@ def section_linkage(out):
                f'instead of {r["t90_springs_s"]:.3f} s; at rest {r["kv_final_n"] / 1e3 - r["springs_final_n"] / 1e3:+.2f} kN '
                f'(a damper carries no static force) | the same (the chain force acts on the APL through L4: in clamping '
                f'the APL force is the chain force; recorded APL force {r["apl_final_n"] / 1e3:.0f} kN at rest) |')
-    out.append(f'| APL bearing y spring ({b["k_y"] / 1e6:.0f} MN/m, eq. 2.3) | no (not parsed before; now in the spec) | '
+    out.append(f'| APL bearing y spring ({b["k_y"] / 1e6:.0f} MN/m, eq. 2.3) | not in the default plant (now parsed into the spec; run as a term in closed loop below) | '
                f'at L4 = {b["theta4_deg"]:.1f} deg the bearing moves {1e3 * b["dy_m"]:.2f} mm at 12000 kN and the chain '
                f'shortens by {1e3 * b["dx_m"]:.3f} mm in x (of {1e3 * b["interference_m"]:.2f} mm interference): at the '
                f'same mold height {b["force_n"] / 1e3:.0f} kN instead of {r["clamp_set_n"] / 1e3:.0f} kN '
