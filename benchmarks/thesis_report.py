@@ -439,7 +439,9 @@ def section_figs(out, figs_dir):
                'from svf2 at 200 Hz (group delay 2 zeta / omega = 1.1 ms; the forward-Euler SVF2 is unstable above 2 zeta / (2 pi T) = 223 Hz) on a 24-bit ADC, and the actuator gain '
                'is doubled (plant gain_scale 2.0, its maximum; the controller\'s cylinder gains and the criterion '
                'know it) with the valve limit kept at 10 V; the mold is the '
-               'maximum 15 t (thesis: "maximum LSP weight").\n')
+               'maximum 15 t (thesis: "maximum LSP weight"). The doubled gain does not buy tracking: the criterion halves Kp '
+               'for it, since what limits the loop gain is the phase margin at the light die-kiss end of the stroke, set '
+               'by the 1 + 1 ms I/O delay and the estimator, not the valve.\n')
     for fig in FIGS:
         out.append(f'![Fig {fig}](fig{fig.replace("-", "_")}.png)')
     out.append('')
