@@ -36,9 +36,7 @@ from clamp_reference.params import from_sidecar_profile
 from clamp_reference.setpoint import SETPOINT_FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
-MEASUREMENTS = ROOT.parent / 'shared' / 'measurements'
-if not MEASUREMENTS.is_dir():
-    MEASUREMENTS = Path('/work/shared/measurements')
+MEASUREMENTS = ROOT / 'data' / 'measurements'      # the shipped development recordings
 MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'    # fitted on M01, M03, M05
 MODEL_B = ROOT / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'    # fitted on M02, M04
 FITTED_ON_A = ('M01', 'M03', 'M05')

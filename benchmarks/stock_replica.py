@@ -26,9 +26,7 @@ from clamp_controller.params import ControllerParams
 from clamp_controller.stock import REPLAY_PHASES, fit_switch_constants, phase_errors, replay, sidecar_values
 
 ROOT = Path(__file__).resolve().parents[1]
-MEASUREMENTS = ROOT.parent / 'shared' / 'measurements'
-if not MEASUREMENTS.is_dir():
-    MEASUREMENTS = Path('/work/shared/measurements')
+MEASUREMENTS = ROOT / 'data' / 'measurements'      # the shipped development recordings
 SPLITS = {'A': (('M01', 'M03', 'M05'), ('M02', 'M04')), 'B': (('M02', 'M04'), ('M01', 'M03', 'M05'))}
 TARGET_RMS_V = 0.05
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Write a params file that runs a recording's machine set-up with the replica of its stock controller.
 
-    .venv/bin/python scripts/stock_params.py /work/shared/measurements/M01.json --out stock_M01.yaml
+    .venv/bin/python scripts/stock_params.py data/measurements/M01.json --out stock_M01.yaml
                                              [--fitted-model reports/validation/split_B/fitted_model.json]
 
 The file (ROS 2 params layout, every node's section) holds: controller `control_law: sidecar_stock` and the

@@ -2,7 +2,6 @@
 parts. Thresholds: the issue's target (0.05 V RMS per phase) and the rules of docs/stock_controller.md."""
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +12,8 @@ from clamp_controller.params import PARAMS, ControllerParams
 from clamp_controller.stock import (REPLAY_PHASES, StockController, fit_switch_constants, phase_errors, replay,
                                     sidecar_values)
 from clamp_controller.telegrams import ReferenceSample
+from project_data import MEASUREMENTS
 
-MEASUREMENTS = Path('/work/shared/measurements')
 TARGET_RMS_V = 0.05                 # issue 13, must-show 1
 DAC_STEP_V = 20.0 / 4096.0
 T = 1e-3

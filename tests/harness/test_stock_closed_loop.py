@@ -13,9 +13,9 @@ from clamp_harness.scenarios import RunOptions, node_values
 from clamp_io import topics
 from clamp_reference.params import from_sidecar_profile
 from clamp_reference.setpoint import SETPOINT_FIELDS
+from project_data import MEASUREMENTS
 
 ROOT = Path(__file__).resolve().parents[2]
-MEASUREMENTS = Path('/work/shared/measurements')
 MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'     # fitted on M01, M03, M05
 DURATION_TOLERANCE = 0.03                                                       # issue 13, must-show 1
 END_TOL_M = 0.002

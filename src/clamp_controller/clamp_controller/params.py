@@ -27,7 +27,7 @@ from clamp_controller.estimators import ESTIMATORS
 from clamp_controller.pid import ANTI_WINDUP_MODES, PidGains
 from clamp_controller.supervisor import SupervisorLimits
 
-CONTROL_LAWS = ('project', 'sidecar_stock')
+CONTROL_LAWS = ('project', 'thesis', 'sidecar_stock')
 SEGMENTS = ('closing', 'mold_protection', 'clamping', 'opening')
 _SEGMENT_DEFAULTS = {   # kp [V/(m/s)], tau_i [s], tau_d [s], beta [-]
     'closing': (6.0, 0.25, 0.0, 0.1),
@@ -49,6 +49,7 @@ def _segment_params():
                   1e-3, 1.0),
         ]
     return out
+
 
 
 PARAMS: tuple[Param, ...] = tuple([
@@ -122,9 +123,11 @@ PARAMS: tuple[Param, ...] = tuple([
           1e-6, 10.0),
     Param('area_b_m2', float, 0.011349, 'm^2', 'rod-side area B', 1e-6, 10.0),
     # ---- control law: the project's controller or the replica of the sidecar stock controller (stock.py) ----
-    Param('control_law', str, 'project', '-', 'project = this package\'s controller (controller.py); sidecar_stock '
-          '= the replica of the recordings\' stock controller (stock.py, parameters stock_*, loaded from a sidecar '
-          'by clamp_controller.stock.sidecar_values)', choices=CONTROL_LAWS),
+    Param('control_law', str, 'project', '-', "controller structure: 'project' (this package's controller, "
+          "controller.py: mass-scheduled Kp, clamp-load compensation); 'thesis' (section 4.5/4.6 and nothing more: "
+          "fixed segment gains, no model-scheduled Kp, no clamp-load term unless use_ff; see thesis_law); "
+          "'sidecar_stock' (the replica of the recordings' stock controller, stock.py, parameters stock_*, loaded "
+          "from a sidecar by clamp_controller.stock.sidecar_values)", choices=CONTROL_LAWS),
     Param('stock_kp_diff', float, 20.0, 'V/(m/s)', 'stock: Kp cap, closing with the differential on (Kp_diff)',
           0.0, 1000.0),
     Param('stock_ti_diff_s', float, 0.15, 's', 'stock: Ti, closing with the differential on (Ti_diff)', 1e-4, 100.0),
@@ -177,6 +180,16 @@ PARAMS: tuple[Param, ...] = tuple([
           'minus_infinity or out_of_range (50 V)', choices=('not_a_number', 'infinity', 'minus_infinity',
                                                             'out_of_range')),
 ])
+
+
+def thesis_law(params: 'ControllerParams') -> 'ControllerParams':
+    """The switches the ``control_law`` value sets (issue 19; one place): 'thesis' is the thesis's velocity loop
+    (Figs. 4-4, 4-9): the segment PID with its FIXED gains (velocity_crossover_rad_s = 0: no Kp scheduled from the
+    reduced model's m_act(q)) plus, only when use_ff, eq. 4.3-4.4; the clamp-load compensation (not in the thesis)
+    only with use_ff, so that PID -> PID+FF changes one thing. 'project' leaves every parameter as given."""
+    if params.control_law != 'thesis':
+        return params
+    return params.replace(velocity_crossover_rad_s=0.0, clamp_ff=bool(params.clamp_ff and params.use_ff))
 
 
 class ControllerParams:
