@@ -1,14 +1,17 @@
 #!/usr/bin/env python3
 """Compile the 1 kHz modules with Cython, in place (the editable install then imports the extensions).
 
-    .venv/bin/python scripts/build_ext.py [--force] [--jobs 2] [--clean]
+    .venv/bin/python scripts/build_ext.py [--force] [--jobs 2] [--clean] [--pure]
 
 The modules stay plain Python. This only makes them faster: the in-process loop runs about twice as fast
 (benchmarks/inprocess_rtf.py prints both builds). A module is rebuilt only when its source changed since its
-last build. The package's ``_compiled.json`` records the sha256 of each one's .py and .pxd (`clamp_io.compiled`), and the
-manifest is written once the batch is built. An interrupted build thus leaves earlier builds in use and the
-new ones unused. Without Cython or a C compiler, the script says so on stderr and exits 0; the modules then
-run as Python.
+last build. The package's ``_compiled.json`` records the sha256 of each one's .py and .pxd (and of the
+modules its .pxd cimports; `clamp_io.compiled`), and the manifest is written once the batch is built. An
+interrupted build thus leaves earlier builds in use and the new ones unused.
+
+A build that fails fails loudly: without Cython or a C compiler, or when a module that should compile does not
+(no extension beside it afterwards), the script names it on stderr and exits 1 (set-up and CI fail with it).
+Only the pure build asked for (``--pure`` or ``CLAMP_PURE_PYTHON=1``) skips compiling and exits 0.
 
 Compiler settings: ``-ffp-contract=off`` (no fused multiply-add, so the same roundings as the interpreter), the
 directives of `DIRECTIVES` (Python semantics: division checks, wraparound, bounds checks all kept).
@@ -25,12 +28,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / 'src'
 sys.path.insert(0, str(SRC / 'clamp_io'))
-from clamp_io.compiled import MANIFEST, build_sha256, extension_path, read_manifest  # noqa: E402
+from clamp_io.compiled import MANIFEST, PURE_ENV, build_sha256, extension_path, read_manifest  # noqa: E402
 
 # package -> the modules on the 1 kHz path (benchmarks/inprocess_rtf.py: what each tick runs)
 COMPILED = {
     'clamp_io': ('converters', 'rack', 'telegram', 'topics'),
-    'clamp_plant': ('plant', 'contact', 'actuators', 'telemetry', 'lookup', 'reduced'),
+    'clamp_plant': ('plant', 'contact', 'hydraulics', 'actuators', 'telemetry', 'lookup', 'reduced'),
     'clamp_reference': ('profile', 'setpoint'),
     'clamp_controller': ('controller', 'pid', 'estimators', 'supervisor', 'feedforward', 'lockstep', 'telegrams'),
     'clamp_harness': ('loop',),
@@ -84,8 +87,9 @@ def build(todo: list[tuple[str, str]], jobs: int) -> int:
         from Cython.Build import cythonize
         from setuptools import Distribution, Extension
     except ImportError as exc:
-        print(f'build_ext: {exc}; the modules run as plain Python', file=sys.stderr)
-        return 0
+        print(f'build_ext: cannot compile ({exc}); install Cython, or ask for the pure build with --pure or '
+              f'{PURE_ENV}=1', file=sys.stderr)
+        return 1
     shas = {(p, m): build_sha256(package_dir(p), m) for p, m in todo}   # what is compiled now
     t0 = time.monotonic()
     print(f'build_ext: compiling {len(todo)} modules ({", ".join(f"{p}.{m}" for p, m in todo)})', file=sys.stderr)
@@ -101,9 +105,14 @@ def build(todo: list[tuple[str, str]], jobs: int) -> int:
     try:
         cmd.ensure_finalized()
         cmd.run()
-    except Exception as exc:      # no compiler, no Python headers: the modules stay Python
-        print(f'build_ext: the C build failed ({exc}); the modules run as plain Python', file=sys.stderr)
-        return 0
+    except Exception as exc:      # no compiler, no Python headers, a Cython error
+        print(f'build_ext: the C build failed ({exc}); ask for the pure build with --pure or {PURE_ENV}=1',
+              file=sys.stderr)
+        return 1
+    missing = [f'{p}.{m}' for p, m in todo if extension_path(package_dir(p), m) is None]
+    if missing:
+        print(f'build_ext: not compiled: {", ".join(missing)}', file=sys.stderr)
+        return 1
     write_manifests(todo, shas)
     print(f'build_ext: {len(todo)} modules compiled in {time.monotonic() - t0:.0f} s', file=sys.stderr)
     return 0
@@ -114,9 +123,13 @@ def main(argv=None) -> int:
     ap.add_argument('--force', action='store_true', help='rebuild every module')
     ap.add_argument('--jobs', type=int, default=2)
     ap.add_argument('--clean', action='store_true', help='remove the extensions (the modules run as Python)')
+    ap.add_argument('--pure', action='store_true', help=f'the pure-Python build: compile nothing (as {PURE_ENV}=1)')
     a = ap.parse_args(argv)
     if a.clean:
         return clean()
+    if a.pure or os.environ.get(PURE_ENV, '') not in ('', '0'):
+        print('build_ext: the pure-Python build asked for: nothing compiled', file=sys.stderr)
+        return 0
     os.chdir(ROOT)
     todo = wanted(a.force)
     if not todo:

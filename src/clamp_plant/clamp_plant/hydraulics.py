@@ -48,6 +48,7 @@ State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pu
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass, fields
 
 from .actuators import Actuator
@@ -186,6 +187,12 @@ class HydraulicActuator(Actuator):
         self.floor = p.cavitation_pressure_pa
         self.relief_gain = self.pump_max_flow_m3s / p.relief_override_pa
         self.inv_band = 1.0 / p.compensator_band_pa
+        self.check_valve_cracking_pa = p.check_valve_cracking_pa
+        self.relief_pressure_pa = p.relief_pressure_pa
+        self.dead_volume_a_m3 = p.dead_volume_a_m3
+        self.dead_volume_b_m3 = p.dead_volume_b_m3
+        self.pump_line_volume_m3 = p.pump_line_volume_m3
+        self.flat = array('d', [getattr(self, name) for name in FLAT_PARAMETERS])   # what the kernel reads
 
     # -- interface -------------------------------------------------------------------------------------
     def initial_state(self, q: float, v: float) -> list:
@@ -215,56 +222,94 @@ class HydraulicActuator(Actuator):
 
     # -- the right-hand side -------------------------------------------------------------------------------
     def _evaluate(self, q, v, xa, valve_v, differential_on, want_extra=False):
-        x, p_a, p_b, p_p = xa[0], xa[1], xa[2], xa[3]
-        fl = self.floor
-        if p_a < fl:
-            p_a = fl
-        if p_b < fl:
-            p_b = fl
-        if p_p < fl:
-            p_p = fl
-        u = valve_v / self.full_opening_v
-        if u > 1.0:
-            u = 1.0
-        elif u < -1.0:
-            u = -1.0
-        dx = (u - x) * self.inv_tau
-        lam2 = self.dp_lam2
-        pt = self.tank_pressure_pa
-        q_pa = q_at = q_pb = q_bt = 0.0
-        q_diff = 0.0
-        if x > 0.0:                                     # P->A, B->T (Table 2-1, closing force)
-            dp = p_p - p_a
-            q_pa = self.k_pa * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-            if differential_on:                         # B->T edge into the pump line via the check valve
-                dp = p_b - p_p - self.params.check_valve_cracking_pa
-                if dp > 0.0:
-                    q_bt = self.k_bt * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-                    q_diff = q_bt
-            else:
-                dp = p_b - pt
-                q_bt = self.k_bt * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        elif x < 0.0:                                   # P->B, A->T
-            dp = p_p - p_b
-            q_pb = -self.k_pb * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-            dp = p_a - pt
-            q_at = -self.k_at * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        s = (self.supply_pressure_pa - p_p) * self.inv_band         # pressure compensator
-        q_pump = self.pump_max_flow_m3s * (0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s))
-        par = self.params
-        p_rel = par.relief_pressure_pa                              # port relief valves to the tank
-        g = self.relief_gain
-        r_a = g * (p_a - p_rel) if p_a > p_rel else 0.0
-        r_b = g * (p_b - p_rel) if p_b > p_rel else 0.0
-        r_p = g * (p_p - p_rel) if p_p > p_rel else 0.0
-        v_a = par.dead_volume_a_m3 + self.area_a_m2 * (self.stroke_m - q)   # dV_A/dt = -A_A v
-        v_b = par.dead_volume_b_m3 + self.area_b_m2 * q                     # dV_B/dt = +A_B v
-        beta = self.beta
-        dp_a = beta / v_a * (q_pa - q_at - r_a + self.area_a_m2 * v)
-        dp_b = beta / v_b * (q_pb - q_bt - r_b - self.area_b_m2 * v)
-        dp_p = beta / par.pump_line_volume_m3 * (q_pump - q_pa - q_pb + q_diff - r_p)
-        f_cyl = p_a * self.area_a_m2 - p_b * self.area_b_m2       # eq. 2.5
-        dxa = (dx, dp_a, dp_b, dp_p, p_p * q_pump)
+        xs = array('d', (xa[0], xa[1], xa[2], xa[3]))
+        dxs = array('d', _ZEROS5)
+        extra = array('d', _ZEROS9)
+        f_cyl = hydraulic_rhs(self.flat, q, v, xs, 0, valve_v, differential_on, dxs, 0, extra)
         if want_extra:
-            return f_cyl, dxa, (p_a, p_b, p_p, q_pa, q_at, q_pb, q_bt, q_pump, r_a + r_b + r_p)
-        return f_cyl, dxa
+            return f_cyl, tuple(dxs), tuple(extra)
+        return f_cyl, tuple(dxs)
+
+
+_ZEROS5 = (0.0,) * 5
+_ZEROS9 = (0.0,) * 9
+# The flattened parameters of `hydraulic_rhs` (HydraulicActuator.flat), in this order (the plant kernel is data:
+# clamp_plant.plant.PlantKernel passes this vector, no object, to the right-hand side).
+FLAT_PARAMETERS = ('full_opening_v', 'inv_tau', 'dp_lam2', 'tank_pressure_pa', 'k_pa', 'k_at', 'k_pb', 'k_bt',
+                   'check_valve_cracking_pa', 'supply_pressure_pa', 'inv_band', 'pump_max_flow_m3s',
+                   'relief_pressure_pa', 'relief_gain', 'dead_volume_a_m3', 'area_a_m2', 'stroke_m',
+                   'dead_volume_b_m3', 'area_b_m2', 'beta', 'pump_line_volume_m3', 'floor')
+
+
+def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
+    """The one right-hand side of this model (see the module docstring): the state (spool, p_A, p_B, p_P) at
+    ``xs[k:k+4]``, the crosshead at (q, v) -> d/dt of (spool, p_A, p_B, p_P, w_pump) into ``dxs[kd:kd+5]``,
+    ``extra[0:9]`` = (p_A, p_B, p_P acting, Q_PA, Q_AT, Q_PB, Q_BT, Q_pump, Q_relief); returns F_cyl (eq. 2.5).
+    ``par``: the flattened parameters, `FLAT_PARAMETERS` order. Typed in hydraulics.pxd for the compiled build."""
+    fl = par[21]
+    x = xs[k]
+    p_a = xs[k + 1]
+    p_b = xs[k + 2]
+    p_p = xs[k + 3]
+    if p_a < fl:
+        p_a = fl
+    if p_b < fl:
+        p_b = fl
+    if p_p < fl:
+        p_p = fl
+    u = valve_v / par[0]
+    if u > 1.0:
+        u = 1.0
+    elif u < -1.0:
+        u = -1.0
+    dx = (u - x) * par[1]                               # spool lag
+    lam2 = par[2]
+    pt = par[3]
+    q_pa = 0.0
+    q_at = 0.0
+    q_pb = 0.0
+    q_bt = 0.0
+    q_diff = 0.0
+    if x > 0.0:                                     # P->A, B->T (Table 2-1, closing force)
+        dp = p_p - p_a
+        q_pa = par[4] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+        if differential_on:                         # B->T edge into the pump line via the check valve
+            dp = p_b - p_p - par[8]
+            if dp > 0.0:
+                q_bt = par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+                q_diff = q_bt
+        else:
+            dp = p_b - pt
+            q_bt = par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+    elif x < 0.0:                                   # P->B, A->T
+        dp = p_p - p_b
+        q_pb = -par[6] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+        dp = p_a - pt
+        q_at = -par[5] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+    s = (par[9] - p_p) * par[10]                    # pressure compensator
+    q_pump = par[11] * (0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s))
+    p_rel = par[12]                                 # port relief valves to the tank
+    g = par[13]
+    r_a = g * (p_a - p_rel) if p_a > p_rel else 0.0
+    r_b = g * (p_b - p_rel) if p_b > p_rel else 0.0
+    r_p = g * (p_p - p_rel) if p_p > p_rel else 0.0
+    area_a = par[15]
+    area_b = par[18]
+    v_a = par[14] + area_a * (par[16] - q)          # dV_A/dt = -A_A v
+    v_b = par[17] + area_b * q                      # dV_B/dt = +A_B v
+    beta = par[19]
+    dxs[kd] = dx
+    dxs[kd + 1] = beta / v_a * (q_pa - q_at - r_a + area_a * v)
+    dxs[kd + 2] = beta / v_b * (q_pb - q_bt - r_b - area_b * v)
+    dxs[kd + 3] = beta / par[20] * (q_pump - q_pa - q_pb + q_diff - r_p)
+    dxs[kd + 4] = p_p * q_pump
+    extra[0] = p_a
+    extra[1] = p_b
+    extra[2] = p_p
+    extra[3] = q_pa
+    extra[4] = q_at
+    extra[5] = q_pb
+    extra[6] = q_bt
+    extra[7] = q_pump
+    extra[8] = r_a + r_b + r_p
+    return p_a * area_a - p_b * area_b             # eq. 2.5
