@@ -1,6 +1,7 @@
 # C types of hydraulics.py for the compiled build (scripts/build_ext.py); hydraulics.py runs as plain Python
 # without it. `hydraulic_rhs` is the actuator's one right-hand side; clamp_plant.plant cimports it (C call).
 cimport cython
+from libc cimport math      # math.sqrt: the C function (the .py imports the module of the same name)
 
 @cython.locals(fl=cython.double, x=cython.double, p_a=cython.double, p_b=cython.double, p_p=cython.double,
                u=cython.double, dx=cython.double, lam2=cython.double, pt=cython.double, q_pa=cython.double,
