@@ -3,8 +3,9 @@ measured motion and the recorded valve command.
 
 The mechanics drive the chambers through the measured crosshead position and velocity (dV_A/dt = -A_A v,
 dV_B/dt = A_B v); the hydraulic states (spool, p_A, p_B, p_pump) are integrated with the actuator's own
-right-hand side (clamp_plant.hydraulics.HydraulicActuator.force), classical RK4, `substeps` per 1 ms
-sample (the fastest mode, the pump line, has tau ~ 0.2 ms). The command reaches the valve `command_delay`
+right-hand side (clamp_plant.hydraulics.hydraulic_rhs) by the plant's integrator (clamp_plant.plant.PlantKernel,
+driven: the measured q and v held over each sample), classical RK4, `substeps` per 1 ms sample (the fastest
+mode, the pump line, has tau ~ 0.2 ms). The command reaches the valve `command_delay`
 samples after its row (io_timing), plus an optional extra transport delay and a spool overlap (deadband)
 applied to the command, as the plant's TransportDelay / ValveDeadband effects would.
 
@@ -22,6 +23,7 @@ def replay(prep, spec, params=None, extra_delay_s: float = 0.0, deadband_v: floa
     """(force_n, p_a_pa, p_b_pa) of the hydraulic actuator replayed on one Prepared recording."""
     from dataclasses import replace
     from clamp_plant.hydraulics import HydraulicActuator, HydraulicParams
+    from clamp_plant.plant import PlantKernel, PlantModel
 
     p = params if params is not None else HydraulicParams()
     if prep.p_a_pa is not None:           # start from the measured chamber pressures
@@ -43,27 +45,24 @@ def replay(prep, spec, params=None, extra_delay_s: float = 0.0, deadband_v: floa
         u = np.where(a <= deadband_v, 0.0, np.sign(u) * (a - deadband_v) * fs / (fs - deadband_v))
     dif = delayed(np.asarray(prep.differential_on, bool), prep.command_delay)
     q, v = prep.q_m, prep.v_mps
-    x = list(act.initial_state(float(q[0]), 0.0))
+    # the plant's kernel, driven: the measured (q, v) are held inputs, only the actuator states are integrated
+    model = PlantModel(spec, actuator=act)
+    kernel = PlantKernel(model, driven=True)
+    nb = model.n_base
+    x = [0.0] * model.n_states
+    x[nb:nb + act.n_states] = act.initial_state(float(q[0]), 0.0)
     if prep.p_b_pa is not None:
-        x[2] = float(prep.p_b_pa[0])
+        x[nb + 2] = float(prep.p_b_pa[0])
     h = 1e-3 / substeps
     f_out = np.empty(n)
     pa = np.empty(n)
     pb = np.empty(n)
-    fn = act.force
     for k in range(n):
         qk, vk = float(q[k]), float(v[k])
-        uk, dk = float(u[k]), bool(dif[k])
-        for _ in range(substeps):
-            _, k1 = fn(qk, vk, x, uk, dk)
-            x2 = [x[i] + 0.5 * h * k1[i] for i in range(5)]
-            _, k2 = fn(qk, vk, x2, uk, dk)
-            x3 = [x[i] + 0.5 * h * k2[i] for i in range(5)]
-            _, k3 = fn(qk, vk, x3, uk, dk)
-            x4 = [x[i] + h * k3[i] for i in range(5)]
-            _, k4 = fn(qk, vk, x4, uk, dk)
-            x = [x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(5)]
-        pa[k], pb[k] = act.pressures(qk, vk, x)
+        x[0] = qk
+        x[1] = vk
+        x = kernel.step(x, float(u[k]), bool(dif[k]), 0.0, h, substeps)
+        pa[k], pb[k] = act.pressures(qk, vk, x[nb:])
         f_out[k] = pa[k] * act.area_a_m2 - pb[k] * act.area_b_m2
     return f_out, pa, pb
 

@@ -237,7 +237,8 @@ class PlantKernel:
         v = y[1]
         nb = self.n_base
         if self.hydraulic:
-            self.locate(q)
+            if not self.driven:
+                self.locate(q)                        # the range check before the actuator sees q
             f_cyl = hydraulic_rhs(self.hp, q, v, y, nb, u, diff, k, ko + nb, self.extra)
         else:
             f_cyl = f_thesis
