@@ -5,9 +5,9 @@
 
 The modules stay plain Python. This only makes them faster: the in-process loop runs about twice as fast
 (benchmarks/inprocess_rtf.py prints both builds). A module is rebuilt only when its source changed since its
-last build. The package's ``_compiled.json`` records the sha256 of each one's .py and .pxd (and of the
-modules its .pxd cimports; `clamp_io.compiled`), and the manifest is written once the batch is built. An
-interrupted build thus leaves earlier builds in use and the new ones unused.
+last build. The package's ``_compiled.json`` records the sha256 of each one's .py and .pxd (`clamp_io.compiled`), and the
+manifest is written once the batch is built. An interrupted build thus leaves earlier builds in use and the
+new ones unused.
 
 A build that fails fails loudly: without Cython or a C compiler, or when a module that should compile does not
 (no extension beside it afterwards), the script names it on stderr and exits 1 (set-up and CI fail with it).
@@ -33,7 +33,7 @@ from clamp_io.compiled import MANIFEST, PURE_ENV, build_sha256, extension_path, 
 # package -> the modules on the 1 kHz path (benchmarks/inprocess_rtf.py: what each tick runs)
 COMPILED = {
     'clamp_io': ('converters', 'rack', 'telegram', 'topics'),
-    'clamp_plant': ('plant', 'contact', 'hydraulics', 'actuators', 'telemetry', 'lookup', 'reduced'),
+    'clamp_plant': ('plant', 'kernel', 'contact', 'actuators', 'telemetry', 'lookup', 'reduced'),
     'clamp_reference': ('profile', 'setpoint'),
     'clamp_controller': ('controller', 'pid', 'estimators', 'supervisor', 'feedforward', 'lockstep', 'telegrams'),
     'clamp_harness': ('loop',),
@@ -95,19 +95,19 @@ def build(todo: list[tuple[str, str]], jobs: int) -> int:
     print(f'build_ext: compiling {len(todo)} modules ({", ".join(f"{p}.{m}" for p, m in todo)})', file=sys.stderr)
     exts = [Extension(f'{p}.{m}', [str((package_dir(p) / f'{m}.py').relative_to(ROOT))], extra_compile_args=CFLAGS)
             for p, m in todo]
-    dist = Distribution({'ext_modules': cythonize(exts, compiler_directives=DIRECTIVES, build_dir='build/cython',
-                                                  nthreads=jobs, quiet=True),
-                         'package_dir': {p: str(package_dir(p).relative_to(ROOT)) for p in COMPILED}})
-    cmd = dist.get_command_obj('build_ext')
-    cmd.inplace = True
-    cmd.parallel = jobs
-    cmd.build_temp = 'build/cython/temp'
     try:
+        dist = Distribution({'ext_modules': cythonize(exts, compiler_directives=DIRECTIVES, build_dir='build/cython',
+                                                      nthreads=jobs, quiet=True),
+                             'package_dir': {p: str(package_dir(p).relative_to(ROOT)) for p in COMPILED}})
+        cmd = dist.get_command_obj('build_ext')
+        cmd.inplace = True
+        cmd.parallel = jobs
+        cmd.build_temp = 'build/cython/temp'
         cmd.ensure_finalized()
         cmd.run()
-    except Exception as exc:      # no compiler, no Python headers, a Cython error
-        print(f'build_ext: the C build failed ({exc}); ask for the pure build with --pure or {PURE_ENV}=1',
-              file=sys.stderr)
+    except Exception as exc:      # a Cython error, no compiler, no Python headers
+        print(f'build_ext: the build failed ({type(exc).__name__}: {exc}); fix it, or ask for the pure build with '
+              f'--pure or {PURE_ENV}=1', file=sys.stderr)
         return 1
     missing = [f'{p}.{m}' for p, m in todo if extension_path(package_dir(p), m) is None]
     if missing:

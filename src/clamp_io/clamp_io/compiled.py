@@ -26,7 +26,6 @@ import importlib.machinery
 import importlib.util
 import json
 import os
-import re
 import sys
 import warnings
 from pathlib import Path
@@ -35,31 +34,12 @@ MANIFEST = '_compiled.json'
 PURE_ENV = 'CLAMP_PURE_PYTHON'
 
 
-CIMPORT = re.compile(r'^from\s+([\w.]+)\s+cimport\b', re.M)
-
-
-def cimports(package_dir: Path, module: str) -> list[str]:
-    """The sibling modules ``module.pxd`` cimports from (``from package.other cimport ...``): its extension calls
-    their C functions, so it is built from their sources too, and is stale when they are."""
-    pxd = Path(package_dir, f'{module}.pxd')
-    if not pxd.is_file():
-        return []
-    names = [m.group(1).rsplit('.', 1)[-1] for m in CIMPORT.finditer(pxd.read_text())]
-    return sorted({n for n in names if n != module and Path(package_dir, f'{n}.py').is_file()})
-
-
 def build_sha256(package_dir: Path, module: str) -> str:
-    """sha256 of what a module's extension is built from: ``module.py``, then ``module.pxd`` if there is one,
-    then the .py and .pxd of each sibling module it cimports (`cimports`)."""
+    """sha256 of what a module's extension is built from: ``module.py``, then ``module.pxd`` if there is one."""
     h = hashlib.sha256(Path(package_dir, f'{module}.py').read_bytes())
     pxd = Path(package_dir, f'{module}.pxd')
     if pxd.is_file():
         h.update(b'\0pxd\0' + pxd.read_bytes())
-    for dep in cimports(package_dir, module):
-        h.update(b'\0cimport\0' + dep.encode() + b'\0' + Path(package_dir, f'{dep}.py').read_bytes())
-        dep_pxd = Path(package_dir, f'{dep}.pxd')
-        if dep_pxd.is_file():
-            h.update(b'\0pxd\0' + dep_pxd.read_bytes())
     return h.hexdigest()
 
 

@@ -54,6 +54,7 @@ from dataclasses import dataclass, fields
 from .actuators import Actuator
 from .dynamics import Q_MIN_M
 from .errors import PlantError
+from .kernel import FLAT_PARAMETERS, hydraulic_rhs
 
 ATMOSPHERIC_PA = 1.01325e5
 BAR = 1.0e5
@@ -233,83 +234,3 @@ class HydraulicActuator(Actuator):
 
 _ZEROS5 = (0.0,) * 5
 _ZEROS9 = (0.0,) * 9
-# The flattened parameters of `hydraulic_rhs` (HydraulicActuator.flat), in this order (the plant kernel is data:
-# clamp_plant.plant.PlantKernel passes this vector, no object, to the right-hand side).
-FLAT_PARAMETERS = ('full_opening_v', 'inv_tau', 'dp_lam2', 'tank_pressure_pa', 'k_pa', 'k_at', 'k_pb', 'k_bt',
-                   'check_valve_cracking_pa', 'supply_pressure_pa', 'inv_band', 'pump_max_flow_m3s',
-                   'relief_pressure_pa', 'relief_gain', 'dead_volume_a_m3', 'area_a_m2', 'stroke_m',
-                   'dead_volume_b_m3', 'area_b_m2', 'beta', 'pump_line_volume_m3', 'floor')
-
-
-def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
-    """The one right-hand side of this model (see the module docstring): the state (spool, p_A, p_B, p_P) at
-    ``xs[k:k+4]``, the crosshead at (q, v) -> d/dt of (spool, p_A, p_B, p_P, w_pump) into ``dxs[kd:kd+5]``,
-    ``extra[0:9]`` = (p_A, p_B, p_P acting, Q_PA, Q_AT, Q_PB, Q_BT, Q_pump, Q_relief); returns F_cyl (eq. 2.5).
-    ``par``: the flattened parameters, `FLAT_PARAMETERS` order. Typed in hydraulics.pxd for the compiled build."""
-    fl = par[21]
-    x = xs[k]
-    p_a = xs[k + 1]
-    p_b = xs[k + 2]
-    p_p = xs[k + 3]
-    if p_a < fl:
-        p_a = fl
-    if p_b < fl:
-        p_b = fl
-    if p_p < fl:
-        p_p = fl
-    u = valve_v / par[0]
-    if u > 1.0:
-        u = 1.0
-    elif u < -1.0:
-        u = -1.0
-    dx = (u - x) * par[1]                               # spool lag
-    lam2 = par[2]
-    pt = par[3]
-    q_pa = 0.0
-    q_at = 0.0
-    q_pb = 0.0
-    q_bt = 0.0
-    q_diff = 0.0
-    if x > 0.0:                                     # P->A, B->T (Table 2-1, closing force)
-        dp = p_p - p_a
-        q_pa = par[4] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        if differential_on:                         # B->T edge into the pump line via the check valve
-            dp = p_b - p_p - par[8]
-            if dp > 0.0:
-                q_bt = par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-                q_diff = q_bt
-        else:
-            dp = p_b - pt
-            q_bt = par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-    elif x < 0.0:                                   # P->B, A->T
-        dp = p_p - p_b
-        q_pb = -par[6] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        dp = p_a - pt
-        q_at = -par[5] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-    s = (par[9] - p_p) * par[10]                    # pressure compensator
-    q_pump = par[11] * (0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s))
-    p_rel = par[12]                                 # port relief valves to the tank
-    g = par[13]
-    r_a = g * (p_a - p_rel) if p_a > p_rel else 0.0
-    r_b = g * (p_b - p_rel) if p_b > p_rel else 0.0
-    r_p = g * (p_p - p_rel) if p_p > p_rel else 0.0
-    area_a = par[15]
-    area_b = par[18]
-    v_a = par[14] + area_a * (par[16] - q)          # dV_A/dt = -A_A v
-    v_b = par[17] + area_b * q                      # dV_B/dt = +A_B v
-    beta = par[19]
-    dxs[kd] = dx
-    dxs[kd + 1] = beta / v_a * (q_pa - q_at - r_a + area_a * v)
-    dxs[kd + 2] = beta / v_b * (q_pb - q_bt - r_b - area_b * v)
-    dxs[kd + 3] = beta / par[20] * (q_pump - q_pa - q_pb + q_diff - r_p)
-    dxs[kd + 4] = p_p * q_pump
-    extra[0] = p_a
-    extra[1] = p_b
-    extra[2] = p_p
-    extra[3] = q_pa
-    extra[4] = q_at
-    extra[5] = q_pb
-    extra[6] = q_bt
-    extra[7] = q_pump
-    extra[8] = r_a + r_b + r_p
-    return p_a * area_a - p_b * area_b             # eq. 2.5

@@ -13,14 +13,14 @@ w_* are the work done on the mechanism by the cylinder, friction and the clamp (
 from __future__ import annotations
 
 import math
-from array import array
 from dataclasses import dataclass
 
 from .actuators import ThesisActuator
 from .contact import ClampContact
 from .dynamics import Tables
 from .errors import PlantError, StateError
-from .hydraulics import HydraulicActuator, hydraulic_rhs
+from .hydraulics import HydraulicActuator
+from .kernel import PlantKernel
 from .kinematics import Kinematics
 
 _NAN = math.nan
@@ -88,7 +88,15 @@ class PlantModel:
             k += e.n_states
         self.effect_offsets = tuple(offsets)
         self.n_states = k
-        self.kernel = PlantKernel(self)
+        if not n_free(self):                 # effects or a lag: the kernel steps plant_rhs
+            kind = 'general'
+        elif isinstance(self.actuator, HydraulicActuator):
+            kind = 'hydraulic'
+        elif isinstance(self.actuator, ThesisActuator):
+            kind = 'thesis'
+        else:
+            kind = 'general'
+        self.kernel = PlantKernel(self, kind, plant_rhs)
 
     def die_kiss_position_m(self) -> float:
         """Crosshead position where the LSP meets the mold (x_lsp(q) = contact position)."""
@@ -141,160 +149,6 @@ def plant_rhs(t, x, u, model: PlantModel, want_extra: bool = False):
 def n_free(model) -> bool:
     """True when no effect and no lag act (the thesis model)."""
     return not model.effects and model.lag_tau_s == 0.0
-
-
-# Explicit Runge-Kutta methods as data (the Butcher tableau, cf. scipy.integrate._ivp.rk): stage rows a[s][j],
-# weights b[s] over a common denominator (b_den), so that the classical RK4 keeps the arithmetic of
-# x + h/6 (k1 + 2 k2 + 2 k3 + k4) and x + h/2 k1 exactly (zero entries of a are skipped).
-RK4_TABLEAU = (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1.0, 2.0, 2.0, 1.0), 6.0)
-
-
-class PlantKernel:
-    """The plant's one right-hand side on flat data, and the one integrator (the 1 kHz path of `Plant`, the
-    actuator channel of clamp_analysis.hydraulic_channel; C types for the compiled build in plant.pxd).
-
-    Data, no second set of equations: the q-tables as one list of grid cells (``cells[i]``: the table values at
-    both ends of cell i), the friction constants, the contact (read live: a contact effect applied after the
-    plant is built moves it here too), the actuator's force (thesis: the held force; hydraulic: the flattened
-    parameters of `clamp_plant.hydraulics.hydraulic_rhs`). `mechanics` is eq. 4.2 without effects; `plant_rhs`
-    adds the effects to it. ``driven=True``: the mechanical states are inputs (their derivatives are zero) and
-    only the actuator is integrated (the measured motion drives the chambers)."""
-
-    def __init__(self, model: PlantModel, tableau=RK4_TABLEAU, driven: bool = False):
-        tb = model.tables
-        self.tables = tb
-        self.q0_m, self.inv_dq, self.n_max = tb.q0, tb.inv_dq, tb.n - 1
-        mk, dmk, jk, xk = tb.mass_kg, tb.dmass_kg_per_m, tb.j, tb.x_lsp_m
-        self.cells = list(zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]))
-        self.contact = model.contact
-        self.c_chd, self.c_lsp = model.c_chd, model.c_lsp
-        self.model = model
-        self.hydraulic = isinstance(model.actuator, HydraulicActuator)
-        # effects, a lag or another actuator: the derivative is plant_rhs's (the same integrator steps it)
-        self.general = not (n_free(model) and (self.hydraulic or isinstance(model.actuator, ThesisActuator)))
-        self.hp = model.actuator.flat if self.hydraulic else array('d', (0.0,))
-        self.driven = bool(driven)
-        self.n_base = model.n_base
-        self.n = model.n_states
-        rows, b, b_den = tableau
-        ns = len(b)
-        if len(rows) != ns or any(len(r) != s for s, r in enumerate(rows)) or not b_den > 0.0:
-            raise PlantError(f'an explicit Runge-Kutta tableau needs row s of length s and b of the same number '
-                             f'of stages, and b_den > 0; got {tableau!r}')
-        self.n_stages = ns
-        self.a = array('d', [r[j] if j < len(r) else 0.0 for r in rows for j in range(ns)])
-        self.b = array('d', b)
-        self.b_den = float(b_den)
-        self.xb = array('d', [0.0] * self.n)
-        self.y = array('d', [0.0] * self.n)
-        self.k = array('d', [0.0] * (ns * self.n))
-        self.extra = array('d', [0.0] * 9)
-        self.f_cyl = self.a_mps2 = self.f_clamp = self.mass = self.j = self.x_lsp = self.f = 0.0
-        self.i = 0
-
-    def locate(self, q):
-        """The table cell i of q; StateError outside the assembled range."""
-        s = (q - self.q0_m) * self.inv_dq
-        nmax = self.n_max
-        if not 0.0 <= s <= nmax:
-            tb = self.tables
-            raise StateError(f'crosshead position {q:.6g} m left the assembled range '
-                             f'[{tb.q0:.4g}, {tb.q_max:.4g}] m')
-        i = int(s)
-        if i >= nmax:
-            i = nmax - 1
-        return i
-
-    def mechanics(self, q, v, f_cyl):
-        """eq. 4.2 without effects at (q, v) under the cylinder force: ``(Q, M, M', j, v_lsp, x_lsp, F_fric,
-        F_clamp, i, f)`` with Q = -F_cyl + F_clamp j - F_fric the generalized force (a = (Q - M' v^2 / 2) / M),
-        the table cell i and the fraction f in it."""
-        s = (q - self.q0_m) * self.inv_dq
-        i = self.locate(q)
-        f = s - i
-        g = 1.0 - f
-        m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = self.cells[i]
-        mass = g * m_i + f * m_i1
-        dmass = g * dm_i + f * dm_i1
-        j = g * j_i + f * j_i1
-        v_lsp = j * v
-        x_lsp = g * x_i + f * x_i1
-        contact = self.contact
-        # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
-        fc = contact.force(x_lsp, v_lsp) if contact.contact_position_m - x_lsp > 0.0 else 0.0
-        ffr = self.c_chd * v + self.c_lsp * j * v_lsp
-        return -f_cyl + fc * j - ffr, mass, dmass, j, v_lsp, x_lsp, ffr, fc, i, f
-
-    def derivative(self, y, u, diff, f_thesis, k, ko):
-        """dx/dt of the state y into k[ko:ko + n] (the layout of `plant_rhs` without effects and lag); keeps
-        the terms `Plant._output` needs (f_cyl, a_mps2, f_clamp, mass, j, x_lsp, i, f)."""
-        if self.general:
-            dx = plant_rhs(0.0, [y[m] for m in range(self.n)], (u, diff), self.model)
-            for m in range(self.n):
-                k[ko + m] = dx[m]
-            return 0
-        q = y[0]
-        v = y[1]
-        nb = self.n_base
-        if self.hydraulic:
-            if not self.driven:
-                self.locate(q)                        # the range check before the actuator sees q
-            f_cyl = hydraulic_rhs(self.hp, q, v, y, nb, u, diff, k, ko + nb, self.extra)
-        else:
-            f_cyl = f_thesis
-        self.f_cyl = f_cyl
-        if self.driven:
-            for m in range(nb):
-                k[ko + m] = 0.0
-            return 0
-        q_total, mass, dmass, j, v_lsp, x_lsp, ffr, fc, i, f = self.mechanics(q, v, f_cyl)
-        a = (q_total - 0.5 * dmass * v * v) / mass
-        k[ko] = v
-        k[ko + 1] = a
-        k[ko + 2] = v_lsp
-        k[ko + 3] = -f_cyl * v
-        k[ko + 4] = -ffr * v
-        k[ko + 5] = fc * v_lsp
-        self.a_mps2, self.f_clamp, self.mass, self.j, self.x_lsp, self.i, self.f = a, fc, mass, j, x_lsp, i, f
-        return 0
-
-    def evaluate(self, x, u, diff, f_thesis):
-        """`derivative` at the state list x (for the output terms)."""
-        xb = self.xb
-        for m in range(self.n):
-            xb[m] = x[m]
-        return self.derivative(xb, u, diff, f_thesis, self.k, 0)
-
-    def step(self, x, u, diff, f_thesis, h, substeps):
-        """``substeps`` explicit Runge-Kutta steps of length h (the tableau) from the state list x under the
-        held input (u, diff) (``f_thesis``: the thesis actuator's force for it); returns the new state list."""
-        n = self.n
-        ns = self.n_stages
-        xb = self.xb
-        y = self.y
-        kb = self.k
-        ta = self.a
-        tb = self.b
-        hb = h / self.b_den
-        for m in range(n):
-            xb[m] = x[m]
-        for _ in range(substeps):
-            self.derivative(xb, u, diff, f_thesis, kb, 0)
-            for s in range(1, ns):
-                for m in range(n):
-                    acc = xb[m]
-                    for r in range(s):
-                        c = ta[s * ns + r]
-                        if c != 0.0:
-                            acc = acc + c * h * kb[r * n + m]
-                    y[m] = acc
-                self.derivative(y, u, diff, f_thesis, kb, s * n)
-            for m in range(n):
-                acc = tb[0] * kb[m]
-                for s in range(1, ns):
-                    acc = acc + tb[s] * kb[s * n + m]
-                xb[m] = xb[m] + hb * acc
-        return [xb[m] for m in range(n)]
 
 
 class Plant:
@@ -383,9 +237,8 @@ class Plant:
         if self._fast:
             if self._thesis and f_cyl is None:
                 f_cyl = m.actuator.force(q, v, (), u[0], u[1])[0]
-            k = self._kernel
-            k.evaluate(x, u[0], u[1], 0.0 if f_cyl is None else f_cyl)
-            f_cyl, a, f_clamp, mass, j, x_lsp, i, f = k.f_cyl, k.a_mps2, k.f_clamp, k.mass, k.j, k.x_lsp, k.i, k.f
+            f_cyl, a, f_clamp, mass, j, x_lsp, i, f = self._kernel.evaluate(x, u[0], u[1],
+                                                                             0.0 if f_cyl is None else f_cyl)
             if self._thesis:
                 p_a = p_b = _NAN                         # ThesisActuator.pressures: the model has none
             else:
