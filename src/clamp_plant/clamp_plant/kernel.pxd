@@ -9,9 +9,8 @@ cdef class PlantKernel:
     cdef public object tables, model, contact, general_rhs
     cdef public double q0_m, inv_dq, c_chd, c_lsp, b_den, gate_m
     cdef public Py_ssize_t n_max, n_base, n, n_stages, i
-    cdef public list cells
     cdef public bint hydraulic, general, driven
-    cdef public double[:] hp, a, b, xb, y, k, extra
+    cdef public double[:] cells, hp, a, b, xb, y, k, extra
     cdef public double f_cyl, a_mps2, f_clamp, mass, j, x_lsp, f
 
     @cython.locals(s=cython.double, nmax=cython.Py_ssize_t, i=cython.Py_ssize_t)
@@ -23,7 +22,8 @@ cdef class PlantKernel:
                    m_i=cython.double, m_i1=cython.double, dm_i=cython.double, dm_i1=cython.double,
                    j_i=cython.double, j_i1=cython.double, x_i=cython.double, x_i1=cython.double,
                    mass=cython.double, dmass=cython.double, j=cython.double, v_lsp=cython.double,
-                   x_lsp=cython.double, fc=cython.double, ffr=cython.double)
+                   x_lsp=cython.double, fc=cython.double, ffr=cython.double, cv=cython.double[:],
+                   c=cython.Py_ssize_t)
     cpdef mech_t terms(self, double q, double v, double f_cyl)
 
     @cython.locals(q=cython.double, v=cython.double, nb=cython.Py_ssize_t, f_cyl=cython.double,
@@ -36,10 +36,13 @@ cdef class PlantKernel:
     @cython.locals(xb=cython.double[:], m=cython.Py_ssize_t)
     cpdef out_t evaluate(self, object x, double u, bint diff, double f_thesis)
 
+    @cython.locals(xn=list)
+    cpdef tuple advance(self, object x, double u, bint diff, double f_thesis, double h, Py_ssize_t substeps)
+
     @cython.locals(n=cython.Py_ssize_t, ns=cython.Py_ssize_t, xb=cython.double[:], y=cython.double[:],
                    kb=cython.double[:], ta=cython.double[:], tb=cython.double[:], hb=cython.double,
                    m=cython.Py_ssize_t, s=cython.Py_ssize_t, r=cython.Py_ssize_t, acc=cython.double,
-                   c=cython.double, _=cython.Py_ssize_t)
+                   c=cython.double, ch=cython.double, _=cython.Py_ssize_t)
     cpdef list step(self, object x, double u, bint diff, double f_thesis, double h, Py_ssize_t substeps)
 
 

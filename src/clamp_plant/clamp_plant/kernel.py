@@ -1,3 +1,4 @@
+# cython: boundscheck=False, wraparound=False
 """The plant kernel: the one right-hand side on flat data and the one integrator, for both actuators.
 
 `PlantKernel` holds what the 1 kHz path needs as data (the q-tables as grid cells, the friction constants, the
@@ -7,7 +8,8 @@ with an explicit Runge-Kutta method given as a Butcher tableau (`RK4_TABLEAU`, c
 to it); `hydraulic_rhs` is the hydraulic actuator's right-hand side (the model of clamp_plant.hydraulics, whose
 `HydraulicActuator.force` calls it). With effects, a lag or another actuator, the kernel's derivative is the
 Python `plant_rhs` (``general_rhs``) and the same integrator steps it. kernel.pxd gives the compiled build its C
-types; the .py is the reference and both give the same samples.
+types; the .py is the reference and both give the same samples. The compiled build indexes its buffers without
+bounds checks (the directive line above): every public method checks the sizes it is given once, up front.
 
 The choice of the method for the hydraulic actuator (classical RK4, 10 substeps per 1 ms) and its error against
 solve_ivp at rtol 1e-9 are in docs/plant_kernel.md (benchmarks/plant_step.py).
@@ -29,8 +31,8 @@ class PlantKernel:
     """The plant's one right-hand side on flat data, and the one integrator (the 1 kHz path of
     `clamp_plant.plant.Plant`, the actuator channel of clamp_analysis.hydraulic_channel).
 
-    Data, no second set of equations: the q-tables as one list of grid cells (``cells[i]``: the table values at
-    both ends of cell i), the friction constants, the contact (its position read at every step and every
+    Data, no second set of equations: the q-tables as grid cells (``cells[8 i:8 i + 8]``: the table values at
+    both ends of cell i: M, M', j, x_lsp), the friction constants, the contact (its position read at every step and every
     `mechanics` call: a contact effect applied after the plant is built moves the gate here too), the actuator
     (``kind`` 'thesis': the held force passed to `step`; 'hydraulic': the flattened parameters of `hydraulic_rhs`;
     'general': ``general_rhs(t, x, u, model)``, i.e. plant_rhs with the effects). ``driven=True``: the mechanical
@@ -44,7 +46,7 @@ class PlantKernel:
         self.tables = tb
         self.q0_m, self.inv_dq, self.n_max = tb.q0, tb.inv_dq, tb.n - 1
         mk, dmk, jk, xk = tb.mass_kg, tb.dmass_kg_per_m, tb.j, tb.x_lsp_m
-        self.cells = list(zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]))
+        self.cells = array('d', [v for c in zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]) for v in c])
         self.contact = model.contact
         self.gate_m = model.contact.contact_position_m
         self.c_chd, self.c_lsp = model.c_chd, model.c_lsp
@@ -98,7 +100,10 @@ class PlantKernel:
         i = self.locate(q)
         f = s - i
         g = 1.0 - f
-        m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = self.cells[i]
+        cv = self.cells
+        c = 8 * i
+        m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = (cv[c], cv[c + 1], cv[c + 2], cv[c + 3], cv[c + 4], cv[c + 5],
+                                                        cv[c + 6], cv[c + 7])
         mass = g * m_i + f * m_i1
         dmass = g * dm_i + f * dm_i1
         j = g * j_i + f * j_i1
@@ -117,6 +122,8 @@ class PlantKernel:
                              f'for {self.n} states')
         if self.general:
             dx = self.general_rhs(0.0, [y[m] for m in range(self.n)], (u, diff), self.model)
+            if len(dx) != self.n:
+                raise PlantError(f'general_rhs gave {len(dx)} derivatives for {self.n} states')
             for m in range(self.n):
                 k[ko + m] = dx[m]
             return 0
@@ -156,6 +163,13 @@ class PlantKernel:
         self.derivative(xb, u, diff, f_thesis, self.k, 0)
         return self.f_cyl, self.a_mps2, self.f_clamp, self.mass, self.j, self.x_lsp, self.i, self.f
 
+    def advance(self, x, u, diff, f_thesis, h, substeps):
+        """`step`, then `evaluate` at the new state in one call: ``(x_new, f_cyl, a, f_clamp, mass, j, x_lsp, i,
+        f)`` (the 1 kHz path of `Plant.step`)."""
+        xn = self.step(x, u, diff, f_thesis, h, substeps)
+        self.derivative(self.xb, u, diff, f_thesis, self.k, 0)
+        return xn, self.f_cyl, self.a_mps2, self.f_clamp, self.mass, self.j, self.x_lsp, self.i, self.f
+
     def step(self, x, u, diff, f_thesis, h, substeps):
         """``substeps`` explicit Runge-Kutta steps of length h (the tableau) from the state list x under the
         held input (u, diff) (``f_thesis``: the thesis actuator's force for it); returns the new state list."""
@@ -174,16 +188,17 @@ class PlantKernel:
             xb[m] = x[m]
         for _ in range(substeps):
             self.derivative(xb, u, diff, f_thesis, kb, 0)
-            for s in range(1, ns):
+            for s in range(1, ns):                       # stage s: x + sum_r (a_sr h) k_r, zero a_sr skipped
                 for m in range(n):
-                    acc = xb[m]
-                    for r in range(s):
-                        c = ta[s * ns + r]
-                        if c != 0.0:
-                            acc = acc + c * h * kb[r * n + m]
-                    y[m] = acc
+                    y[m] = xb[m]
+                for r in range(s):
+                    c = ta[s * ns + r]
+                    if c != 0.0:
+                        ch = c * h
+                        for m in range(n):
+                            y[m] = y[m] + ch * kb[r * n + m]
                 self.derivative(y, u, diff, f_thesis, kb, s * n)
-            for m in range(n):
+            for m in range(n):                           # x + h / b_den (b_0 k_0 + b_1 k_1 + ...)
                 acc = tb[0] * kb[m]
                 for s in range(1, ns):
                     acc = acc + tb[s] * kb[s * n + m]

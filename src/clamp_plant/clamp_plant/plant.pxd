@@ -15,4 +15,4 @@ cdef class Plant:
     @cython.locals(q=cython.double, v=cython.double, a=cython.double, f_clamp=cython.double, mass=cython.double,
                    j=cython.double, x_lsp=cython.double, i=cython.Py_ssize_t, f=cython.double, p_u=cython.double,
                    p_uu=cython.double, dp_dt=cython.double, f_fric_x=cython.double, f_apl=cython.double)
-    cpdef object _output(self, object u, object f_cyl=*)
+    cpdef object _output(self, object u, object f_cyl=*, object terms=*)

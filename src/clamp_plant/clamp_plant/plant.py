@@ -215,9 +215,14 @@ class Plant:
         t = self.t_s
         model = self.model
         f_cyl = None
-        if self._fast and self._thesis:                  # the thesis actuator: the force of the held input
-            f_cyl = model.actuator.force(0.0, 0.0, (), u_v, u[1])[0]
-        x = self._kernel.step(x, u_v, u[1], 0.0 if f_cyl is None else f_cyl, h, self.substeps)
+        terms = None
+        if self._fast:
+            if self._thesis:                             # the thesis actuator: the force of the held input
+                f_cyl = model.actuator.force(0.0, 0.0, (), u_v, u[1])[0]
+            terms = self._kernel.advance(x, u_v, u[1], 0.0 if f_cyl is None else f_cyl, h, self.substeps)
+            x = terms[0]
+        else:
+            x = self._kernel.step(x, u_v, u[1], 0.0, h, self.substeps)
         if not math.isfinite(sum(x)):                   # NaN or inf anywhere in the state
             raise StateError(f'plant state became non-finite at t = {t:.6f} s')
         self.x = x
@@ -225,20 +230,21 @@ class Plant:
         self.t_s = self.t_s + self.dt_s
         self.last_valve_v = valve_v
         self.last_differential = bool(differential_on)
-        self.output = self._output(u, f_cyl)
+        self.output = self._output(u, f_cyl, terms)
         return self.output
 
-    def _output(self, u, f_cyl=None) -> PlantOutput:
+    def _output(self, u, f_cyl=None, terms=None) -> PlantOutput:
         """The PlantOutput of the state for the held input u (``f_cyl``: the thesis actuator's force for it,
-        known on the fast path)."""
+        known on the fast path; ``terms``: `PlantKernel.advance`'s, at this state)."""
         m = self.model
         x = self.x
         q, v = x[0], x[1]
         if self._fast:
             if self._thesis and f_cyl is None:
                 f_cyl = m.actuator.force(q, v, (), u[0], u[1])[0]
-            f_cyl, a, f_clamp, mass, j, x_lsp, i, f = self._kernel.evaluate(x, u[0], u[1],
-                                                                             0.0 if f_cyl is None else f_cyl)
+            if terms is None:
+                terms = (x,) + self._kernel.evaluate(x, u[0], u[1], 0.0 if f_cyl is None else f_cyl)
+            _, f_cyl, a, f_clamp, mass, j, x_lsp, i, f = terms
             if self._thesis:
                 p_a = p_b = _NAN                         # ThesisActuator.pressures: the model has none
             else:
