@@ -38,6 +38,9 @@ DEFAULT_CHUNK_BYTES = 256 * 1024
 # topics whose content is wall-clock dependent: not part of a determinism comparison by default
 COMPARE_IGNORED_TOPICS = (RUN_CONFIG_TOPIC, TIMING_TOPIC)
 _NO_TIME = 2**63 - 1
+# an MCAP Message record: opcode 0x05, record length, channel id, sequence (0), log time, publish time
+_MESSAGE_RECORD = struct.Struct('<BQHIQQ')
+_MESSAGE_FIELDS_BYTES = 22
 
 
 @lru_cache(maxsize=1)
@@ -54,11 +57,26 @@ class _ChunkedMcapWriter(McapWriter):
     chunk_bytes = DEFAULT_CHUNK_BYTES
 
     def write(self, connection, timestamp, data) -> None:  # noqa: ANN001 (rosbags signature)
-        pending = self.chunk
-        if pending.msgs and abs(timestamp - pending.message_start_time) >= self.chunk_span_ns:
+        chunk = self.chunk
+        if chunk.msgs and abs(timestamp - chunk.message_start_time) >= self.chunk_span_ns:
             self.close_chunk()
-        super().write(connection, timestamp, data)
-        if self.chunk.msgs and self.chunk.bio.tell() >= self.chunk_bytes:
+            chunk = self.chunk
+        # McapWriter.write (rosbags 0.11) with the record header packed at once: the same bytes and bookkeeping
+        cid = connection.id
+        if timestamp < self.message_start_time:
+            self.message_start_time = timestamp
+        if timestamp > self.message_end_time:
+            self.message_end_time = timestamp
+        self.channel_stats[cid] += 1
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE_RECORD.pack(0x05, _MESSAGE_FIELDS_BYTES + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > 2**20 or (chunk.msgs and bio.tell() >= self.chunk_bytes):
             self.close_chunk()
 
     def close_chunk(self) -> None:
@@ -171,7 +189,16 @@ class BagRecorder:
             connection = self._connections[topic]
         except KeyError:
             raise TopicError(f'topic {topic!r} is not recorded in bag {self.path}') from None
-        self._writer.write(connection, max(0, int(stamp_ns)), data)
+        # rosbags' Writer.write (0.11) without its per-message scan of the connection list (the connection is
+        # ours; no per-message compression): the storage, then what metadata.yaml reports (count, time span)
+        writer = self._writer
+        stamp = max(0, int(stamp_ns))
+        writer.storage.write(connection, stamp, data)
+        writer.counts[connection.id] += 1
+        if stamp < writer.min_timestamp:
+            writer.min_timestamp = stamp
+        if stamp > writer.max_timestamp:
+            writer.max_timestamp = stamp
         self.counts[topic] += 1
 
     def write(self, topic: str, stamp_ns: int, msg: Any) -> None:

@@ -49,12 +49,16 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
 
     Float64MultiArray payloads get an empty layout (as the nodes publish them), /plant/state a
     JointState (names from the topic table, header stamp = the row stamp), /clock a Clock,
-    String topics the JSON of the payload. Returns {bag, messages}.
+    String topics the JSON of the payload. The messages are serialized directly (clamp_io.cdr: the bytes
+    rosbags' serializer gives, without building its message objects). Returns {bag, messages}.
     """
+    from clamp_io import cdr  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
     from .bags import BagRecorder, typestore  # noqa: PLC0415
     from .topic_table import CLOCK, project_topics  # noqa: PLC0415
+    store = typestore()
     specs = {t.name: t for t in project_topics()}
-    types = typestore().types
+    joint_encoders = {}
     count = 0
     with BagRecorder(bag, topics=list(specs.values()), run_config=run_config, machine=machine) as rec:
         rows = sorted(((stamp, topic, payload) for topic, items in recording.rows.items()
@@ -63,25 +67,24 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
             spec = specs.get(topic)
             if spec is None:
                 continue
-            time_msg = types['builtin_interfaces/msg/Time'](sec=stamp // 10**9, nanosec=stamp % 10**9)
-            if spec.msg_type == FLOAT64_ARRAY:
-                layout = types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0)
-                import numpy as np  # noqa: PLC0415
-                msg = types[FLOAT64_ARRAY](layout=layout, data=np.asarray(payload, dtype=np.float64))
+            if spec.msg_type == FLOAT64_ARRAY and len(payload):
+                data = cdr.float64_array(payload)
+            elif spec.msg_type == FLOAT64_ARRAY:      # rosbags writes an empty sequence without the pad
+                data = store.serialize_cdr(store.types[FLOAT64_ARRAY](
+                    layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+                    data=np.zeros(0)), FLOAT64_ARRAY)
             elif spec.msg_type == JOINT_STATE:
-                import numpy as np  # noqa: PLC0415
-                header = types['std_msgs/msg/Header'](stamp=time_msg, frame_id='')
+                enc = joint_encoders.get(topic)
+                if enc is None:
+                    enc = joint_encoders[topic] = cdr.JointStateEncoder(list(spec.fields or ()))
                 position, velocity, effort = payload
-                msg = types[JOINT_STATE](header=header, name=list(spec.fields or ()),
-                                         position=np.asarray(position, dtype=np.float64),
-                                         velocity=np.asarray(velocity, dtype=np.float64),
-                                         effort=np.asarray(effort, dtype=np.float64))
+                data = enc.encode(stamp // 10**9, stamp % 10**9, position, velocity, effort)
             elif spec.msg_type == CLOCK:
-                msg = types[CLOCK](clock=time_msg)
+                data = cdr.clock(stamp // 10**9, stamp % 10**9)
             elif spec.msg_type == STRING:
-                msg = types[STRING](data=payload if isinstance(payload, str) else json.dumps(payload))
+                data = cdr.string(payload if isinstance(payload, str) else json.dumps(payload))
             else:
                 continue
-            rec.write(topic, stamp, msg)
+            rec.write_raw(topic, stamp, data)
             count += 1
     return {'bag': str(bag), 'messages': count}

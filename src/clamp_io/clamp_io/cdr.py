@@ -12,6 +12,7 @@ then two option bytes), then the fields in order; a primitive of size n sits at 
 the header) that is a multiple of n; a sequence is a uint32 count then its elements; a string is a uint32
 length counting its terminating NUL, then the bytes and the NUL. Padding is written as zeros.
 
+    Clock (rosgraph_msgs): clock {int32 sec, uint32 nanosec};   String (std_msgs): string data
     Float64MultiArray: layout.dim (sequence of {string label, uint32 size, uint32 stride}),
                        layout.data_offset (uint32), data (sequence of float64)
     JointState:        header {stamp {int32 sec, uint32 nanosec}, string frame_id}, name (sequence of
@@ -82,6 +83,19 @@ def float64_values(buf: bytes) -> list:
 def _string(s: str) -> bytes:
     raw = s.encode() + b'\x00'
     return struct.pack('<I', len(raw)) + raw
+
+
+_TIME = struct.Struct('<4siI')
+
+
+def clock(sec: int, nanosec: int) -> bytes:
+    """A rosgraph_msgs/msg/Clock, serialized."""
+    return _TIME.pack(HEADER_LE, sec, nanosec)
+
+
+def string(text: str) -> bytes:
+    """A std_msgs/msg/String, serialized."""
+    return HEADER_LE + _string(text)
 
 
 class JointStateEncoder:

@@ -1,0 +1,80 @@
+"""The bag's fast write path gives the bytes of the rosbags path it replaces: clamp_io.cdr's serialization
+equals rosbags' serializer for each message kind the in-process bag writes, and the packed MCAP Message
+records of bags._ChunkedMcapWriter equal rosbags' McapWriter.write (a whole bag, byte for byte)."""
+import numpy as np
+import pytest
+from rosbags.rosbag2.storage_mcap import McapWriter
+
+from clamp_harness import bags
+from clamp_harness.bags import BagRecorder, typestore
+from clamp_harness.topic_table import CLOCK, FLOAT64_ARRAY, JOINT_STATE, STRING, project_topics
+from clamp_io import cdr
+
+
+def _rosbags_bytes(msgtype, **kw):
+    return bytes(typestore().serialize_cdr(typestore().types[msgtype](**kw), msgtype))
+
+
+def test_direct_cdr_equals_the_rosbags_serializer():
+    t = typestore().types
+    layout = t['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0)
+    for values in ([1.5], [0.1, -2.0, 3e300, 7.0, 1e-310]):     # (an empty one: graph_result uses rosbags)
+        assert cdr.float64_array(values) == _rosbags_bytes(FLOAT64_ARRAY, layout=layout,
+                                                           data=np.asarray(values, dtype=np.float64))
+    stamp = t['builtin_interfaces/msg/Time'](sec=12, nanosec=345000000)
+    assert cdr.clock(12, 345000000) == _rosbags_bytes(CLOCK, clock=stamp)
+    for text in ('', 'abc', '{"k": "\u00e9 v"}'):
+        assert cdr.string(text) == _rosbags_bytes(STRING, data=text)
+    names = ['q', 'v_longer_name', 'x']
+    header = t['std_msgs/msg/Header'](stamp=stamp, frame_id='')
+    p, v, e = [1.0, 2.0, 3.0], [-0.5, 0.0, 0.25], [1e6, 2e6, -3e6]
+    assert cdr.JointStateEncoder(names).encode(12, 345000000, p, v, e) == _rosbags_bytes(
+        JOINT_STATE, header=header, name=names, position=np.asarray(p), velocity=np.asarray(v),
+        effort=np.asarray(e))
+
+
+class _RosbagsPathWriter(bags._ChunkedMcapWriter):
+    """The chunking of _ChunkedMcapWriter with rosbags' own McapWriter.write for each message."""
+
+    def write(self, connection, timestamp, data):
+        pending = self.chunk
+        if pending.msgs and abs(timestamp - pending.message_start_time) >= self.chunk_span_ns:
+            self.close_chunk()
+        McapWriter.write(self, connection, timestamp, data)
+        if self.chunk.msgs and self.chunk.bio.tell() >= self.chunk_bytes:
+            self.close_chunk()
+
+
+def _write_bag(path, reference: bool, monkeypatch):
+    if reference:
+        monkeypatch.setitem(bags._ClampWriter.STORAGE_PLUGINS, next(iter(bags._ClampWriter.STORAGE_PLUGINS)),
+                            _RosbagsPathWriter)
+    topics = [t for t in project_topics() if t.msg_type == FLOAT64_ARRAY][:3]
+    rng = np.random.default_rng(7)
+    with BagRecorder(path, topics=topics, chunk_bytes=4096) as rec:
+        for k in range(600):
+            for spec in topics:
+                data = cdr.float64_array(rng.normal(size=1 + k % 5).tolist())
+                if reference:
+                    rec._writer.write(rec._connections[spec.name], k * 1_000_000, data)
+                    rec.counts[spec.name] += 1
+                else:
+                    rec.write_raw(spec.name, k * 1_000_000, data)
+    monkeypatch.undo()
+    return path
+
+
+def test_fast_mcap_records_equal_the_rosbags_writer(tmp_path, monkeypatch):
+    fast = _write_bag(tmp_path / 'a' / 'bag', False, monkeypatch)
+    ref = _write_bag(tmp_path / 'b' / 'bag', True, monkeypatch)
+    assert (fast / 'bag.mcap').read_bytes() == (ref / 'bag.mcap').read_bytes()
+    assert (fast / 'metadata.yaml').read_text() == (ref / 'metadata.yaml').read_text()
+    stamps, _ = bags.read_bag(fast)['/plant/analog']
+    assert len(stamps) == 600
+
+
+@pytest.mark.parametrize('topic', ['/nope'])
+def test_unknown_topic_still_named(tmp_path, topic):
+    with BagRecorder(tmp_path / 'bag', topics=[t for t in project_topics() if t.msg_type == FLOAT64_ARRAY][:1]) as rec:
+        with pytest.raises(bags.TopicError, match='/nope'):
+            rec.write_raw(topic, 0, cdr.float64_array([1.0]))
