@@ -3,7 +3,8 @@
 reference, controller on the tick schedule, recording every topic), and per-core cost per tick.
 
     .venv/bin/python benchmarks/inprocess_rtf.py [--scenario cycle] [--repeat 3] [--sweep-kb 1024 4096]
-                                                 [--builds N]
+                                                 [--builds N] [--actuator hydraulic]
+                                                 [--baseline /path/to/worktree --pairs 3]
 
 Prints, from one run each (best of --repeat for the whole run):
   * which build runs: the compiled 1 kHz modules (scripts/build_ext.py) or plain Python;
@@ -13,6 +14,9 @@ Prints, from one run each (best of --repeat for the whole run):
     recording's memory traffic costs it (data-cache misses), not its own work;
   * with --builds N: N alternating pairs of whole runs in fresh processes, compiled and CLAMP_PURE_PYTHON=1,
     each pair's speed-up and the median (the two builds under the same host load);
+  * with --baseline: --pairs rounds of whole runs in fresh processes, this tree and the other worktree (its
+    src/* on PYTHONPATH, its own compiled build), each compiled and CLAMP_PURE_PYTHON=1, for the thesis and the
+    hydraulic actuator: the median real-time factors side by side (the same host load for all);
   * with --sweep-kb: the replay again with a sweep over that much memory between two ticks (each core's
     sensitivity to the cache being cleared by others).
 """
@@ -44,19 +48,43 @@ _CALLS = (('rack', 'rack', ('step',)), ('plant', 'plant', ('step',)),
           ('controller', 'controller', ('on_clock', 'on_measurement', 'on_reference')))
 
 
-def whole_run(scenario: str, repeat: int):
+def whole_run(scenario: str, repeat: int, actuator: str | None = None):
     best = None
+    opts = RunOptions(actuator=actuator)
     for _ in range(repeat):
         t0 = time.perf_counter()
-        values = node_values(scenario, RunOptions(), die_kiss_position(node_values(scenario, RunOptions())['plant']))
+        values = node_values(scenario, opts, die_kiss_position(node_values(scenario, opts)['plant']))
         InProcessGraph(values)
         setup = time.perf_counter() - t0
         t0 = time.perf_counter()
-        res = run_in_process(scenario, RunOptions())
+        res = run_in_process(scenario, opts)
         wall = time.perf_counter() - t0
         if best is None or wall < best[0]:
-            best = (wall, setup, res.ticks)
+            best = (wall, setup, res.ticks, res.failure)
     return best
+
+
+PACKAGES = ('clamp_io', 'clamp_plant', 'clamp_reference', 'clamp_controller', 'clamp_analysis', 'clamp_harness')
+
+
+def against_baseline(scenario: str, baseline: Path, pairs: int, repeat: int):
+    """{(tree, actuator, build): [rtf with set-up, ...]} of alternating fresh-process whole runs."""
+    out = {}
+    for _ in range(pairs):
+        for actuator in ('thesis', 'hydraulic'):
+            for tree in ('this', 'baseline'):
+                for pure in (False, True):
+                    env = {k: v for k, v in os.environ.items() if k != PURE_ENV}
+                    if pure:
+                        env[PURE_ENV] = '1'
+                    if tree == 'baseline':
+                        env['PYTHONPATH'] = os.pathsep.join(str(baseline / 'src' / p) for p in PACKAGES)
+                    res = subprocess.run([sys.executable, __file__, '--scenario', scenario, '--repeat', str(repeat),
+                                          '--actuator', actuator, '--whole-json'], capture_output=True, text=True,
+                                         env=env, check=True)
+                    r = json.loads(res.stdout.splitlines()[-1])
+                    out.setdefault((tree, actuator, r['build']), []).append(r)
+    return out
 
 
 def build_in_use() -> str:
@@ -156,12 +184,32 @@ def main():
     ap.add_argument('--sweep-kb', type=int, nargs='*', default=[], help='replay with these memory sweeps too')
     ap.add_argument('--builds', type=int, default=0, metavar='N',
                     help='N alternating pairs of whole runs, compiled and pure Python, in fresh processes')
+    ap.add_argument('--actuator', default=None, choices=('thesis', 'hydraulic'))
+    ap.add_argument('--baseline', type=Path, default=None, help='another worktree, measured interleaved')
+    ap.add_argument('--pairs', type=int, default=3, help='rounds with --baseline')
+    ap.add_argument('--json', type=Path, default=None, help='with --baseline: write the runs here')
     ap.add_argument('--whole-json', action='store_true', help=argparse.SUPPRESS)   # one whole run, as JSON
     a = ap.parse_args()
-    wall, setup, ticks = whole_run(a.scenario, a.repeat)
+    if a.baseline is not None:
+        if not (a.baseline / 'src' / 'clamp_plant').is_dir():
+            print(f'inprocess_rtf: --baseline {a.baseline} is not a worktree of this project', file=sys.stderr)
+            sys.exit(2)
+        runs = against_baseline(a.scenario, a.baseline, max(1, a.pairs), a.repeat)
+        print(f'{a.scenario}, in-process closed loop, real-time factor with set-up / loop alone (median of '
+              f'{max(1, a.pairs)} fresh-process runs, best of {a.repeat} each; shared host):')
+        for (tree, actuator, build), rs in sorted(runs.items()):
+            print(f'  {tree:9s} {actuator:10s} {build:22s} {statistics.median(r["rtf"] for r in rs):6.1f}x / '
+                  f'{statistics.median(r["loop_rtf"] for r in rs):6.1f}x   failure: {rs[0]["failure"]}')
+        if a.json is not None:
+            a.json.parent.mkdir(parents=True, exist_ok=True)
+            a.json.write_text(json.dumps([{'tree': t, 'actuator': ac, 'build': b, 'runs': rs}
+                                          for (t, ac, b), rs in sorted(runs.items())], indent=1) + '\n')
+        return
+    wall, setup, ticks, failure = whole_run(a.scenario, a.repeat, a.actuator)
     sim = ticks * 1e-3
     if a.whole_json:
-        print(json.dumps({'build': build_in_use(), 'rtf': sim / wall, 'loop_rtf': sim / (wall - setup)}))
+        print(json.dumps({'build': build_in_use(), 'rtf': sim / wall, 'loop_rtf': sim / (wall - setup),
+                          'failure': failure, 'ticks': ticks}))
         return
     print(f'build: {build_in_use()}')
     print(f'{a.scenario}: {ticks} ticks = {sim:.3f} s simulated in {wall:.3f} s wall (best of {a.repeat}): '
