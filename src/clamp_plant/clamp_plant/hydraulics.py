@@ -44,6 +44,9 @@ Port relief valves (A, B, pump line -> tank): Q = Q_max (p - p_relief) / dp_over
 An energy state integrates the pump's hydraulic power p_P Q_pump (gauge) for the energy bookkeeping.
 
 State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pump_j.
+
+The code of these equations is `clamp_plant.kernel.hydraulic_rhs`, on the flattened parameters
+`HydraulicActuator.flat` (the plant kernel's 1 kHz path); `force` and `operating_point` call it.
 """
 from __future__ import annotations
 
