@@ -9,9 +9,9 @@ reference, controller on the tick schedule, recording every topic), and per-core
 Prints, from one run each (best of --repeat for the whole run):
   * which build runs: the compiled 1 kHz modules (scripts/build_ext.py) or plain Python;
   * the real-time factor of `run_in_process` with its set-up (spec, tables, cores) and of the loop alone;
-  * each core's cost per tick inside the loop (timed around its calls) and when the same core replays the
-    same calls alone (a fresh core fed the recorded inputs): the difference is what the other cores' and the
-    recording's memory traffic costs it (data-cache misses), not its own work;
+  * each core's cost per tick inside the loop (timed around its calls; the tracing keeps every call's
+    arguments), the same with the cyclic garbage collector paused (run_in_process pauses it; the traced loop
+    did not), and when the same core replays the same calls alone (a fresh core fed the recorded inputs);
   * with --builds N: N alternating pairs of whole runs in fresh processes, compiled and CLAMP_PURE_PYTHON=1,
     each pair's speed-up and the median (the two builds under the same host load);
   * with --baseline: --pairs rounds of whole runs in fresh processes, this tree and the other worktree (its
@@ -217,16 +217,19 @@ def main():
           f'{sim / (wall - setup):.1f}x for the loop alone ({(wall - setup) / ticks * 1e6:.1f} us per tick)')
     values = node_values(a.scenario, RunOptions(), die_kiss_position(node_values(a.scenario, RunOptions())['plant']))
     total, cost, calls = traced_loop(values)
-    gc.disable()
+    gc.disable()                     # the traced loop again with the cyclic collector paused, as run_in_process
+    total_off, cost_off, _ = traced_loop(values)
     alone = replay(values, calls)
     gc.enable()
     us = 1e-3 / N_TICKS
-    print(f'per tick, first {N_TICKS} ticks, recording on: {total * us:.1f} us in the loop; '
-          f'each core in the loop / alone on the same calls:')
+    print(f'per tick, first {N_TICKS} ticks, recording on: {total * us:.1f} us in the loop ({total_off * us:.1f} us '
+          f'with the cyclic collector paused); each core in the loop / in the loop, collector paused / alone on '
+          f'the same calls:')
     for label in cost:
-        print(f'  {label:<10} {cost[label] * us:5.1f} / {alone[label] * us:5.1f} us')
-    print(f'  {"the rest":<10} {(total - sum(cost.values())) * us:5.1f} us (telegram transport, recording, the '
-          f'timing wrappers); the cores alone sum to {sum(alone.values()) * us:.1f} us')
+        print(f'  {label:<10} {cost[label] * us:5.1f} / {cost_off[label] * us:5.1f} / {alone[label] * us:5.1f} us')
+    print(f'  {"the rest":<10} {(total - sum(cost.values())) * us:5.1f} / {(total_off - sum(cost_off.values())) * us:5.1f}'
+          f' us (telegram transport, recording, the timing wrappers); the cores alone sum to '
+          f'{sum(alone.values()) * us:.1f} us')
     if a.builds:
         pairs = alternating_builds(a.scenario, a.builds, a.repeat)
         ratios = [c['rtf'] / p['rtf'] for c, p in pairs]
