@@ -2,8 +2,6 @@
 `plant_rhs`: a contact effect applied after the plant is built (as `clamp_plant.build.build_plant` does) must
 move the fast path's contact too, and the hydraulic kernel must give the same derivatives as the actuator's own
 right-hand side."""
-import math
-
 import pytest
 
 from clamp_plant.build import adjust_contact
@@ -80,16 +78,27 @@ def test_fast_path_follows_the_reference_through_an_offset_die_kiss(spec):
     assert max(forces) > 1.0e6                           # the run went through die-kiss into clamping
 
 
-def test_hydraulic_kernel_derivative_is_the_actuator_rhs(spec):
+def test_hydraulic_fast_path_equals_plant_rhs_stepped_by_the_same_integrator(spec):
+    """The kernel's hydraulic kind (flat parameters, C types when compiled) against the general kind, which
+    steps the reference right-hand side plant_rhs: the same samples, to the bit."""
     from clamp_plant.build import make_actuator
-    plant = Plant(spec, actuator=make_actuator('hydraulic', spec))
-    model = plant.model
-    x = list(plant.x)
-    x[1] = -0.3
-    nb = model.n_base
-    x[nb:nb + 4] = [0.4, 80e5, 30e5, 150e5]
-    for u in ((4.0, False), (6.0, True), (-5.0, False)):
-        dx = plant_rhs(0.0, x, u, model)
-        f_cyl, dxa = model.actuator.force(x[0], x[1], x[nb:], u[0], u[1])
-        assert list(dx[nb:nb + 5]) == list(dxa)
-        assert all(math.isfinite(d) for d in dx)
+    from clamp_plant.kernel import PlantKernel
+    fast = Plant(spec, actuator=make_actuator('hydraulic', spec))
+    ref = Plant(spec, actuator=make_actuator('hydraulic', spec))
+    assert fast._fast and fast.model.kernel.hydraulic
+    ref._kernel = PlantKernel(ref.model, 'general', plant_rhs)
+    ref._fast = False
+    commands = [(8.0, True)] * 150 + [(3.0, False)] * 100 + [(0.0, False)] * 50 + [(-6.0, False)] * 100
+    for u, d in commands:
+        a, b = fast.step(u, d), ref.step(u, d)
+        assert fast.x == ref.x
+        assert (a.crosshead_position_m, a.cylinder_force_n, a.p_a_pa, a.p_b_pa, a.clamp_force_n) == \
+               (b.crosshead_position_m, b.cylinder_force_n, b.p_a_pa, b.p_b_pa, b.clamp_force_n)
+    assert fast.x[0] < spec.profile.open_position_m - 0.05                         # it moved
+
+
+def test_the_kernel_refuses_a_state_of_the_wrong_size(spec):
+    from clamp_plant.errors import PlantError
+    plant = Plant(spec)
+    with pytest.raises(PlantError, match='6 values, got 5'):
+        plant.model.kernel.step(plant.x[:5], 0.0, False, 0.0, 1e-3, 1)
