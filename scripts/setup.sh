@@ -16,5 +16,6 @@ if [ ! -f "$stamp" ]; then
   rm -f .venv/.clamp-setup-*
   touch "$stamp"
 fi
-# the 1 kHz modules compiled in place (scripts/build_ext.py: only what changed; Python if it cannot build)
+# the 1 kHz modules compiled in place (scripts/build_ext.py: only what changed); a failed build fails the set-up,
+# CLAMP_PURE_PYTHON=1 asks for the pure-Python build instead
 .venv/bin/python scripts/build_ext.py
