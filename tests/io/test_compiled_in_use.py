@@ -4,6 +4,7 @@ With Cython and a C compiler present and the pure build not asked for, every mod
 imports from its fresh extension (set-up fails otherwise: build_ext exits 1 when a module does not compile);
 with CLAMP_PURE_PYTHON=1 every one imports from its .py. No skip: one of the two is asserted."""
 import importlib.util
+import json
 import os
 import shutil
 import subprocess
@@ -32,7 +33,6 @@ def _module_files(pure: bool) -> dict:
             f'print(json.dumps({{n: importlib.import_module(n).__file__ for n in {names!r}}}))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]     # a stale build warns (an error here): not in use
-    import json
     return json.loads(out.stdout)
 
 

@@ -62,6 +62,8 @@ from .kernel import FLAT_PARAMETERS, hydraulic_rhs
 ATMOSPHERIC_PA = 1.01325e5
 BAR = 1.0e5
 LPM = 1.0e-3 / 60.0
+_ZEROS5 = (0.0,) * 5      # the derivative buffer of hydraulic_rhs (5 states)
+_ZEROS9 = (0.0,) * 9      # its extra values
 
 # The parameter table of this model: (name, type, default, unit, (low, high), description).
 # `HydraulicParams` validates against it; the package params.py / the plant node can import it as is.
@@ -233,7 +235,3 @@ class HydraulicActuator(Actuator):
         if want_extra:
             return f_cyl, tuple(dxs), tuple(extra)
         return f_cyl, tuple(dxs)
-
-
-_ZEROS5 = (0.0,) * 5
-_ZEROS9 = (0.0,) * 9
