@@ -44,19 +44,26 @@ Port relief valves (A, B, pump line -> tank): Q = Q_max (p - p_relief) / dp_over
 An energy state integrates the pump's hydraulic power p_P Q_pump (gauge) for the energy bookkeeping.
 
 State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pump_j.
+
+The code of these equations is `clamp_plant.kernel.hydraulic_rhs`, on the flattened parameters
+`HydraulicActuator.flat` (the plant kernel's 1 kHz path); `force` and `operating_point` call it.
 """
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass, fields
 
 from .actuators import Actuator
 from .dynamics import Q_MIN_M
 from .errors import PlantError
+from .kernel import FLAT_PARAMETERS, hydraulic_rhs
 
 ATMOSPHERIC_PA = 1.01325e5
 BAR = 1.0e5
 LPM = 1.0e-3 / 60.0
+_ZEROS5 = (0.0,) * 5      # the derivative buffer of hydraulic_rhs (5 states)
+_ZEROS9 = (0.0,) * 9      # its extra values
 
 # The parameter table of this model: (name, type, default, unit, (low, high), description).
 # `HydraulicParams` validates against it; the package params.py / the plant node can import it as is.
@@ -186,6 +193,12 @@ class HydraulicActuator(Actuator):
         self.floor = p.cavitation_pressure_pa
         self.relief_gain = self.pump_max_flow_m3s / p.relief_override_pa
         self.inv_band = 1.0 / p.compensator_band_pa
+        self.check_valve_cracking_pa = p.check_valve_cracking_pa
+        self.relief_pressure_pa = p.relief_pressure_pa
+        self.dead_volume_a_m3 = p.dead_volume_a_m3
+        self.dead_volume_b_m3 = p.dead_volume_b_m3
+        self.pump_line_volume_m3 = p.pump_line_volume_m3
+        self.flat = array('d', [getattr(self, name) for name in FLAT_PARAMETERS])   # what the kernel reads
 
     # -- interface -------------------------------------------------------------------------------------
     def initial_state(self, q: float, v: float) -> list:
@@ -215,56 +228,10 @@ class HydraulicActuator(Actuator):
 
     # -- the right-hand side -------------------------------------------------------------------------------
     def _evaluate(self, q, v, xa, valve_v, differential_on, want_extra=False):
-        x, p_a, p_b, p_p = xa[0], xa[1], xa[2], xa[3]
-        fl = self.floor
-        if p_a < fl:
-            p_a = fl
-        if p_b < fl:
-            p_b = fl
-        if p_p < fl:
-            p_p = fl
-        u = valve_v / self.full_opening_v
-        if u > 1.0:
-            u = 1.0
-        elif u < -1.0:
-            u = -1.0
-        dx = (u - x) * self.inv_tau
-        lam2 = self.dp_lam2
-        pt = self.tank_pressure_pa
-        q_pa = q_at = q_pb = q_bt = 0.0
-        q_diff = 0.0
-        if x > 0.0:                                     # P->A, B->T (Table 2-1, closing force)
-            dp = p_p - p_a
-            q_pa = self.k_pa * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-            if differential_on:                         # B->T edge into the pump line via the check valve
-                dp = p_b - p_p - self.params.check_valve_cracking_pa
-                if dp > 0.0:
-                    q_bt = self.k_bt * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-                    q_diff = q_bt
-            else:
-                dp = p_b - pt
-                q_bt = self.k_bt * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        elif x < 0.0:                                   # P->B, A->T
-            dp = p_p - p_b
-            q_pb = -self.k_pb * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-            dp = p_a - pt
-            q_at = -self.k_at * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        s = (self.supply_pressure_pa - p_p) * self.inv_band         # pressure compensator
-        q_pump = self.pump_max_flow_m3s * (0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s))
-        par = self.params
-        p_rel = par.relief_pressure_pa                              # port relief valves to the tank
-        g = self.relief_gain
-        r_a = g * (p_a - p_rel) if p_a > p_rel else 0.0
-        r_b = g * (p_b - p_rel) if p_b > p_rel else 0.0
-        r_p = g * (p_p - p_rel) if p_p > p_rel else 0.0
-        v_a = par.dead_volume_a_m3 + self.area_a_m2 * (self.stroke_m - q)   # dV_A/dt = -A_A v
-        v_b = par.dead_volume_b_m3 + self.area_b_m2 * q                     # dV_B/dt = +A_B v
-        beta = self.beta
-        dp_a = beta / v_a * (q_pa - q_at - r_a + self.area_a_m2 * v)
-        dp_b = beta / v_b * (q_pb - q_bt - r_b - self.area_b_m2 * v)
-        dp_p = beta / par.pump_line_volume_m3 * (q_pump - q_pa - q_pb + q_diff - r_p)
-        f_cyl = p_a * self.area_a_m2 - p_b * self.area_b_m2       # eq. 2.5
-        dxa = (dx, dp_a, dp_b, dp_p, p_p * q_pump)
+        xs = array('d', (xa[0], xa[1], xa[2], xa[3]))
+        dxs = array('d', _ZEROS5)
+        extra = array('d', _ZEROS9)
+        f_cyl = hydraulic_rhs(self.flat, q, v, xs, 0, valve_v, differential_on, dxs, 0, extra)
         if want_extra:
-            return f_cyl, dxa, (p_a, p_b, p_p, q_pa, q_at, q_pb, q_bt, q_pump, r_a + r_b + r_p)
-        return f_cyl, dxa
+            return f_cyl, tuple(dxs), tuple(extra)
+        return f_cyl, tuple(dxs)

@@ -19,6 +19,8 @@ from .actuators import ThesisActuator
 from .contact import ClampContact
 from .dynamics import Tables
 from .errors import PlantError, StateError
+from .hydraulics import HydraulicActuator
+from .kernel import PlantKernel
 from .kinematics import Kinematics
 
 _NAN = math.nan
@@ -86,6 +88,15 @@ class PlantModel:
             k += e.n_states
         self.effect_offsets = tuple(offsets)
         self.n_states = k
+        if not n_free(self):                 # effects or a lag: the kernel steps plant_rhs
+            kind = 'general'
+        elif isinstance(self.actuator, HydraulicActuator):
+            kind = 'hydraulic'
+        elif isinstance(self.actuator, ThesisActuator):
+            kind = 'thesis'
+        else:
+            kind = 'general'
+        self.kernel = PlantKernel(self, kind, plant_rhs)
 
     def die_kiss_position_m(self) -> float:
         """Crosshead position where the LSP meets the mold (x_lsp(q) = contact position)."""
@@ -93,25 +104,13 @@ class PlantModel:
 
 
 def plant_rhs(t, x, u, model: PlantModel, want_extra: bool = False):
-    """dx/dt of the plant for the held input u = (valve_v, differential_on).
+    """dx/dt of the plant for the held input u = (valve_v, differential_on): the mechanics of
+    `PlantKernel.mechanics` (the one copy of eq. 4.2), the actuator's force and the effects' terms.
 
     M(q) a + 1/2 M'(q) v^2 = -F_cyl + F_clamp j - c_chd v - c_lsp j^2 v + sum Q_effects   (eq. 4.2, corrected)
     """
     q = x[0]
     v = x[1]
-    tb = model.tables
-    s = (q - tb.q0) * tb.inv_dq
-    if not 0.0 <= s <= tb.n - 1:
-        raise StateError(f'crosshead position {q:.6g} m left the assembled range [{tb.q0:.4g}, {tb.q_max:.4g}] m')
-    i = int(s)
-    if i >= tb.n - 1:
-        i = tb.n - 2
-    f = s - i
-    g_ = 1.0 - f
-    mass = g_ * tb.mass_kg[i] + f * tb.mass_kg[i + 1]
-    dmass = g_ * tb.dmass_kg_per_m[i] + f * tb.dmass_kg_per_m[i + 1]
-    j = g_ * tb.j[i] + f * tb.j[i + 1]
-    x_lsp = g_ * tb.x_lsp_m[i] + f * tb.x_lsp_m[i + 1]
     valve_v, diff = u
     if model.lag_tau_s > 0.0:
         u_eff = x[6]
@@ -120,21 +119,22 @@ def plant_rhs(t, x, u, model: PlantModel, want_extra: bool = False):
         u_eff = valve_v
     nb = model.n_base
     xa = x[nb:nb + model.n_act]
+    kernel = model.kernel
+    kernel.locate(q)                                  # the range check before the actuator sees q
     f_cyl, dxa = model.actuator.force(q, v, xa, u_eff, diff)
-    v_lsp = j * v
-    f_clamp = model.contact.force(x_lsp, v_lsp)
-    f_fric = model.c_chd * v + model.c_lsp * j * v_lsp
-    q_total = -f_cyl + f_clamp * j - f_fric
+    q_total, mass, dmass, j, v_lsp, x_lsp, f_fric, f_clamp, i, f = kernel.mechanics(q, v, f_cyl)
     d_eff = []
     for e, off in zip(model.force_effects, model.effect_offsets):
         qe, dxe = e.generalized_force(q, v, j, x[off:off + e.n_states])
         q_total += qe
         d_eff.extend(dxe)
-    for e in model.mass_effects:
-        dj = g_ * tb.dj_per_m[i] + f * tb.dj_per_m[i + 1]
-        dm, ddm = e.mass(q, j, dj)
-        mass += dm
-        dmass += ddm
+    if model.mass_effects:
+        tb = model.tables
+        dj = (1.0 - f) * tb.dj_per_m[i] + f * tb.dj_per_m[i + 1]
+        for e in model.mass_effects:
+            dm, ddm = e.mass(q, j, dj)
+            mass += dm
+            dmass += ddm
     a = (q_total - 0.5 * dmass * v * v) / mass
     dx = [v, a, v_lsp, -f_cyl * v, -f_fric * v, f_clamp * v_lsp]
     if model.lag_tau_s > 0.0:
@@ -149,67 +149,6 @@ def plant_rhs(t, x, u, model: PlantModel, want_extra: bool = False):
 def n_free(model) -> bool:
     """True when no effect and no lag act (the thesis model)."""
     return not model.effects and model.lag_tau_s == 0.0
-
-
-class ThesisTerms:
-    """The right-hand side of `plant_rhs` for the thesis actuator without effects (the same equations), on
-    scalars with the tables and constants bound once: the 1 kHz path of `Plant` (its C types for the compiled
-    build are in plant.pxd). ``cells[i]`` holds the table values at both ends of grid cell i, so one index gives
-    all of them."""
-
-    def __init__(self, model: PlantModel):
-        tb = model.tables
-        self.tables = tb
-        self.q0_m, self.inv_dq, self.n_max = tb.q0, tb.inv_dq, tb.n - 1
-        mk, dmk, jk, xk = tb.mass_kg, tb.dmass_kg_per_m, tb.j, tb.x_lsp_m
-        self.cells = list(zip(mk, mk[1:], dmk, dmk[1:], jk, jk[1:], xk, xk[1:]))
-        self.contact_force = model.contact.force
-        self.contact_position_m = model.contact.contact_position_m
-        self.c_chd, self.c_lsp = model.c_chd, model.c_lsp
-
-    def at(self, q, v, f_cyl):
-        """``(a, v_lsp, f_fric, f_clamp, mass, j, x_lsp, i, f)`` at (q, v) under the cylinder force ``f_cyl``:
-        the acceleration, the terms `Plant._output` needs, and the table cell i with the fraction f in it."""
-        s = (q - self.q0_m) * self.inv_dq
-        nmax = self.n_max
-        if not 0.0 <= s <= nmax:
-            tb = self.tables
-            raise StateError(f'crosshead position {q:.6g} m left the assembled range '
-                             f'[{tb.q0:.4g}, {tb.q_max:.4g}] m')
-        i = int(s)
-        if i >= nmax:
-            i = nmax - 1
-        f = s - i
-        g = 1.0 - f
-        m_i, m_i1, dm_i, dm_i1, j_i, j_i1, x_i, x_i1 = self.cells[i]
-        mass = g * m_i + f * m_i1
-        j = g * j_i + f * j_i1
-        v_lsp = j * v
-        x_lsp = g * x_i + f * x_i1
-        # no interference before die-kiss: no clamp force (the first case of ClampContact.force)
-        fc = self.contact_force(x_lsp, v_lsp) if self.contact_position_m - x_lsp > 0.0 else 0.0
-        ffr = self.c_chd * v + self.c_lsp * j * v_lsp
-        a = (-f_cyl + fc * j - ffr - 0.5 * (g * dm_i + f * dm_i1) * v * v) / mass
-        return a, v_lsp, ffr, fc, mass, j, x_lsp, i, f
-
-    def rk4(self, x, f_cyl, h):
-        """One classical RK4 step of length h of the state x (the force ``f_cyl`` is constant over the held
-        step). The state derivatives: q' = v, v' = a, x_lsp_int' = v_lsp, w_cyl' = -f_cyl v,
-        w_fric' = -f_fric v, w_clamp' = f_clamp v_lsp."""
-        q, v = x[0], x[1]
-        a1, l1, fr1, fc1, _, _, _, _, _ = self.at(q, v, f_cyl)
-        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-        a2, l2, fr2, fc2, _, _, _, _, _ = self.at(q2, v2, f_cyl)
-        q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-        a3, l3, fr3, fc3, _, _, _, _, _ = self.at(q3, v3, f_cyl)
-        q4, v4 = q + h * v3, v + h * a3
-        a4, l4, fr4, fc4, _, _, _, _, _ = self.at(q4, v4, f_cyl)
-        h6 = h / 6.0
-        return [q + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4), v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-                x[2] + h6 * (l1 + 2.0 * l2 + 2.0 * l3 + l4),
-                x[3] - h6 * f_cyl * (v + 2.0 * v2 + 2.0 * v3 + v4),
-                x[4] + h6 * (-fr1 * v + 2.0 * (-fr2 * v2) + 2.0 * (-fr3 * v3) + -fr4 * v4),
-                x[5] + h6 * (fc1 * l1 + 2.0 * (fc2 * l2) + 2.0 * (fc3 * l3) + fc4 * l4)]
 
 
 class Plant:
@@ -243,8 +182,10 @@ class Plant:
         for e in m.force_effects:
             x.extend(e.initial_state())
         self.x = x
-        self._fast = (isinstance(m.actuator, ThesisActuator) and n_free(m) and self.substeps == 1)
-        self._terms = ThesisTerms(m) if self._fast else None
+        # the kernel's fast path: no effects, no lag, an actuator it holds as data (plant_rhs otherwise)
+        self._thesis = isinstance(m.actuator, ThesisActuator)
+        self._fast = not m.kernel.general
+        self._kernel = m.kernel
         self._h = self.dt_s / self.substeps
         self.last_valve_v = 0.0
         self.last_differential = False
@@ -273,21 +214,15 @@ class Plant:
         x = self.x
         t = self.t_s
         model = self.model
-        n = len(x)
         f_cyl = None
-        if self._fast:                                   # the thesis actuator: the force of the held input
-            f_cyl = model.actuator.force(0.0, 0.0, (), u_v, u[1])[0]
-            x = self._terms.rk4(x, f_cyl, h)
-        for _ in range(0 if self._fast else self.substeps):   # classical RK4
-            k1 = plant_rhs(t, x, u, model)
-            x2 = [x[i] + 0.5 * h * k1[i] for i in range(n)]
-            k2 = plant_rhs(t + 0.5 * h, x2, u, model)
-            x3 = [x[i] + 0.5 * h * k2[i] for i in range(n)]
-            k3 = plant_rhs(t + 0.5 * h, x3, u, model)
-            x4 = [x[i] + h * k3[i] for i in range(n)]
-            k4 = plant_rhs(t + h, x4, u, model)
-            x = [x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(n)]
-            t += h
+        terms = None
+        if self._fast:
+            if self._thesis:                             # the thesis actuator: the force of the held input
+                f_cyl = model.actuator.force(0.0, 0.0, (), u_v, u[1])[0]
+            terms = self._kernel.advance(x, u_v, u[1], 0.0 if f_cyl is None else f_cyl, h, self.substeps)
+            x = terms[0]
+        else:
+            x = self._kernel.step(x, u_v, u[1], 0.0, h, self.substeps)
         if not math.isfinite(sum(x)):                   # NaN or inf anywhere in the state
             raise StateError(f'plant state became non-finite at t = {t:.6f} s')
         self.x = x
@@ -295,20 +230,26 @@ class Plant:
         self.t_s = self.t_s + self.dt_s
         self.last_valve_v = valve_v
         self.last_differential = bool(differential_on)
-        self.output = self._output(u, f_cyl)
+        self.output = self._output(u, f_cyl, terms)
         return self.output
 
-    def _output(self, u, f_cyl=None) -> PlantOutput:
+    def _output(self, u, f_cyl=None, terms=None) -> PlantOutput:
         """The PlantOutput of the state for the held input u (``f_cyl``: the thesis actuator's force for it,
-        known on the fast path)."""
+        known on the fast path; ``terms``: `PlantKernel.advance`'s, at this state)."""
         m = self.model
         x = self.x
         q, v = x[0], x[1]
         if self._fast:
-            if f_cyl is None:
+            if self._thesis and f_cyl is None:
                 f_cyl = m.actuator.force(q, v, (), u[0], u[1])[0]
-            a, _, _, f_clamp, mass, j, x_lsp, i, f = self._terms.at(q, v, f_cyl)
-            p_a = p_b = _NAN                             # ThesisActuator.pressures: the model has none
+            if terms is None:
+                terms = (x,) + self._kernel.evaluate(x, u[0], u[1], 0.0 if f_cyl is None else f_cyl)
+            _, f_cyl, a, f_clamp, mass, j, x_lsp, i, f = terms
+            if self._thesis:
+                p_a = p_b = _NAN                         # ThesisActuator.pressures: the model has none
+            else:
+                nb = m.n_base
+                p_a, p_b = m.actuator.pressures(q, v, x[nb:nb + m.n_act])
         else:
             _, (mass, j, x_lsp, f_cyl, f_clamp, _, a, i, f, _) = plant_rhs(self.t_s, x, u, m, want_extra=True)
             nb = m.n_base
