@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parents[2]
 NODES = (('clamp_io', 'io_rack'), ('clamp_plant', 'plant'), ('clamp_reference', 'reference'),
          ('clamp_controller', 'controller'))
 ORDERS = list(itertools.permutations(range(len(NODES))))
+# the CI test starts the rotations (each node once first and once last); benchmarks/ros2_run_orders.py runs all 24
+ROTATIONS = [tuple((i + r) % len(NODES) for i in range(len(NODES))) for r in range(len(NODES))]
 PARAMS = ROOT / 'config' / 'closing.yaml'
 
 
@@ -70,22 +72,29 @@ def run_attached(install: Path, order, bag: Path, tmp: Path, max_ticks: int) -> 
                     codes[exe] = 'hung'
             if clock.poll() is None:
                 clock.kill()
-    assert clock.returncode == 0, (clock.returncode, (tmp / 'clock.err').read_text()[-1500:])
-    return {'result': json.loads(out), 'codes': codes,
-            'logs': {exe: (tmp / f'{exe}.log').read_text() for _, exe in NODES}}
+    logs = {exe: (tmp / f'{exe}.log').read_text() for _, exe in NODES}
+    assert clock.returncode == 0, (clock.returncode, order, (tmp / 'clock.err').read_text()[-1500:],
+                                   {exe: text[-800:] for exe, text in logs.items()})
+    return {'result': json.loads(out), 'codes': codes, 'logs': logs}
 
 
-def test_every_start_order_forms_the_graph_and_sigint_ends_every_node_cleanly(colcon_install, tmp_path):
-    for n, order in enumerate(ORDERS):
+def check_start_order(install: Path, order, tmp: Path) -> None:
+    """One start order: the graph forms and runs 20 ticks, SIGINT ends every node with exit 0 and no traceback."""
+    run = run_attached(install, order, tmp / 'bag', tmp, max_ticks=20)
+    assert run['result']['ticks'] == 20, (order, run['result'])
+    assert run['result']['stopped_by'] == 'max_ticks'
+    assert run['result']['messages']['/io/valve'] == 20, run['result']['messages']
+    assert run['codes'] == {exe: 0 for _, exe in NODES}, (order, run['codes'])
+    for exe, text in run['logs'].items():
+        assert 'Traceback' not in text and 'FATAL' not in text, (order, exe, text[-1500:])
+
+
+def test_each_node_started_first_and_last_forms_the_graph_and_sigint_ends_every_node_cleanly(colcon_install,
+                                                                                             tmp_path):
+    for n, order in enumerate(ROTATIONS):
         tmp = tmp_path / f'order{n}'
         tmp.mkdir()
-        run = run_attached(colcon_install, order, tmp / 'bag', tmp, max_ticks=20)
-        assert run['result']['ticks'] == 20, (order, run['result'])
-        assert run['result']['stopped_by'] == 'max_ticks'
-        assert run['result']['messages']['/io/valve'] == 20, run['result']['messages']
-        assert run['codes'] == {exe: 0 for _, exe in NODES}, (order, run['codes'])
-        for exe, text in run['logs'].items():
-            assert 'Traceback' not in text and 'FATAL' not in text, (order, exe, text[-1500:])
+        check_start_order(colcon_install, order, tmp)
 
 
 @pytest.mark.parametrize('order', [ORDERS[0], ORDERS[11], ORDERS[23]])
