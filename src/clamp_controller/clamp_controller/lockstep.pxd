@@ -19,6 +19,9 @@ cdef class ControllerStepper:
     cdef public object _last_tick
     cdef public object stale_ticks
     cdef public object last_command
+    cdef public bint _pressures
+    cdef public object safe_ramp_ticks
+    cdef public object _safe_start
 
     # internal (only this class calls them): C methods
     cdef _drain(self)
@@ -27,3 +30,4 @@ cdef class ControllerStepper:
     cdef _compute(self, k, bint exact)
     cdef _usable_measurement(self, k, double t_s, m, r, bint exact, list events)
     cdef _forget_before(self, tick)
+    cdef _safe_valve_v(self)

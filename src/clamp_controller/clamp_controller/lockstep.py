@@ -35,7 +35,8 @@ BAD_COMMAND_VALUES = {'not_a_number': math.nan, 'infinity': math.inf, 'minus_inf
 
 class ControllerStepper:
     def __init__(self, controller: Controller, sample_time_s: float, area_a_m2: float, area_b_m2: float,
-                 watchdog_periods: int = 5, fault_bad_command_tick: int = -1, fault_bad_command_value: str = 'not_a_number'):
+                 watchdog_periods: int = 5, fault_bad_command_tick: int = -1, fault_bad_command_value: str = 'not_a_number',
+                 safe_ramp_ticks: int = 0):
         self.controller = controller
         self.watchdog_periods = int(watchdog_periods)
         self.fault_bad_command_tick = int(fault_bad_command_tick)
@@ -52,6 +53,9 @@ class ControllerStepper:
         self._last_tick = -1
         self.stale_ticks = 0
         self.last_command: Command | None = None
+        self._pressures = bool(getattr(controller, 'uses_pressures', False))
+        self.safe_ramp_ticks = int(safe_ramp_ticks)
+        self._safe_start = None
 
     def on_measurement(self, data) -> list[tuple[int, list[float], Command]]:
         m = decode_measurement(data, *self._areas)
@@ -120,17 +124,34 @@ class ControllerStepper:
                                 float(self._stale_run)))
         if m is None:                                      # nothing usable yet: at rest, 0 V
             cmd = replace(IDLE_COMMAND, events=tuple(events))
+        elif self._pressures:                              # the flow-valve controller (clamp_controller.flowvalve)
+            cmd = self.controller.step(t_s, m.crosshead_position_m, r, m.p_a_pa, m.p_b_pa)
+            cmd = replace(cmd, events=tuple(events) + cmd.events) if events else cmd
         else:
             cmd = self.controller.step(t_s, m.crosshead_position_m, r, m.cylinder_force_n)
             cmd = replace(cmd, events=tuple(events) + cmd.events) if events else cmd
         if self.faulted:                                   # latched safe state
-            cmd = replace(cmd, valve_v=0.0, differential_on=False)
+            cmd = replace(cmd, valve_v=self._safe_valve_v(), differential_on=False)
         self.last_command = cmd
         self._forget_before(k - 1)   # what can no longer be used; the newest stays (real time: a late R holds)
         data = encode_command(k, cmd)
         if k == self.fault_bad_command_tick:               # injected corrupt command telegram
             data[2] = self._bad_value
         return [(k, data, cmd)]
+
+    def _safe_valve_v(self) -> float:
+        """The valve command of the latched safe state: 0 V, or with ``safe_ramp_ticks`` > 0 (the flow-valve
+        controller: a flow valve's speed follows its command, an instant 0 V rings the oil column) the command at
+        the trip ramped linearly to 0 V over that many ticks."""
+        if self.safe_ramp_ticks <= 0:
+            return 0.0
+        if self._safe_start is None:
+            last = self.controller.last_valve_v
+            self._safe_start = [last, 0]
+        start, n = self._safe_start
+        n += 1
+        self._safe_start[1] = n
+        return 0.0 if n >= self.safe_ramp_ticks else start * (1.0 - n / self.safe_ramp_ticks)
 
     def _usable_measurement(self, k: int, t_s: float, m, r, exact: bool, events: list):
         """The measurement U_k is computed from when M_{k-1} is missing, late or unusable: the newest finite one
@@ -167,6 +188,7 @@ class ControllerStepper:
     def reset_watchdog(self) -> None:
         """Operator reset of the latched watchdog fault (the valve follows the controller again)."""
         self.faulted = False
+        self._safe_start = None
         self._stale_run = 0
 
 
@@ -175,6 +197,8 @@ def build_stepper(values, spec=None) -> ControllerStepper:
     the machine spec file they name, already loaded)."""
     from clamp_controller.params import ControllerParams
     params = ControllerParams(values)
+    if params.actuator == 'hydraulic':
+        return _build_flow_valve_stepper(values, params, spec)
     from clamp_plant.reduced import ReducedModel
     from clamp_plant.spec import MachineSpec
     if spec is None:
@@ -190,3 +214,22 @@ def build_stepper(values, spec=None) -> ControllerStepper:
     return ControllerStepper(controller, params.sample_time_s, params.area_a_m2, params.area_b_m2,
                              values.get('watchdog_periods', 5), values.get('fault_bad_command_tick', -1),
                              values.get('fault_bad_command_value', 'not_a_number'))
+
+
+def _build_flow_valve_stepper(values, params, spec=None) -> ControllerStepper:
+    """The flow-valve controller (clamp_controller.flowvalve) for ``actuator: hydraulic``: its flow model is the
+    plant's hydraulic actuator built from the same machine spec or fitted-model file (clamp_plant.build)."""
+    from clamp_controller.feedforward import Feedforward
+    from clamp_controller.flowvalve import FlowFeedforward, FlowValveController
+    from clamp_plant.build import load_machine, make_actuator
+    from clamp_plant.reduced import ReducedModel
+    machine = {'fitted_model': values.get('ff_model_file', ''), 'machine_spec': values.get('machine_spec', ''),
+               'mold_mass_kg': values['ff_mold_mass_kg'], 'lsp_mass_scale': 1.0, 'actuator': 'hydraulic'}
+    spec, _, meta = load_machine(machine, None if machine['fitted_model'] else spec)
+    flow = FlowFeedforward(make_actuator('hydraulic', spec, 1.0, meta), params.sample_time_s)
+    force_model = Feedforward(ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg']), grid_step_m=params.ff_grid_step_m)
+    controller = FlowValveController(params, flow, force_model)
+    return ControllerStepper(controller, params.sample_time_s, flow.area_a_m2, flow.area_b_m2,
+                             values.get('watchdog_periods', 5), values.get('fault_bad_command_tick', -1),
+                             values.get('fault_bad_command_value', 'not_a_number'),
+                             int(round(params.fv_watchdog_ramp_s / params.sample_time_s)))

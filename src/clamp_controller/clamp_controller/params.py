@@ -26,6 +26,7 @@ from clamp_controller.errors import ControllerParamError
 from clamp_controller.estimators import ESTIMATORS
 from clamp_controller.pid import ANTI_WINDUP_MODES, PidGains
 from clamp_controller.supervisor import SupervisorLimits
+from clamp_plant.params import ACTUATORS            # the controller follows the plant's actuator
 
 SEGMENTS = ('closing', 'mold_protection', 'clamping', 'opening')
 _SEGMENT_DEFAULTS = {   # kp [V/(m/s)], tau_i [s], tau_d [s], beta [-]
@@ -120,6 +121,28 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('area_a_m2', float, 0.022698, 'm^2', 'piston area A (force from pressures if the telegram has them)',
           1e-6, 10.0),
     Param('area_b_m2', float, 0.011349, 'm^2', 'rod-side area B', 1e-6, 10.0),
+    # ---- the actuator the controller is built for, and the flow-valve controller (flowvalve.py) ----
+    Param('actuator', str, 'thesis', '-', 'the actuator the controller is built for: thesis (force source, the '
+          'thesis controller) or hydraulic (flow valve: the flow-valve controller, clamp_controller.flowvalve); must '
+          'equal the plant\'s actuator', choices=ACTUATORS),
+    Param('fv_loop_gain', float, 0.5, '1', 'flow-valve velocity PI: open-loop DC gain Kp dv/du (Kp scheduled with '
+          'the valve flow gain at the operating point; loop_analysis.HydraulicLoop)', 0.0, 100.0),
+    Param('fv_tau_i_s', float, 0.02, 's', 'flow-valve velocity PI integral time', 1e-4, 100.0),
+    Param('fv_kp_min_v_per_mps', float, 1.0, 'V/(m/s)', 'flow-valve Kp schedule: lower bound', 0.0, 1000.0),
+    Param('fv_kp_max_v_per_mps', float, 20.0, 'V/(m/s)', 'flow-valve Kp schedule: upper bound', 0.0, 1000.0),
+    Param('fv_force_feedback_v_per_n', float, 2.0e-5, 'V/N', 'active damping of the oil column: valve -k_F '
+          's/(s + w_hp) F_cyl (measured pressures)', 0.0, 1.0),
+    Param('fv_force_hp_hz', float, 2.0, 'Hz', 'corner of the force feedback high pass (no static load feedback)',
+          0.01, 200.0),
+    Param('fv_compressibility_ff', bool, True, '-', 'flow feed-forward: add the compressibility flow V/beta dp/dt '
+          'of the planned chamber pressures (load force from the eq. 4.3 model)'),
+    Param('fv_zone_margin_mps', float, 0.02, 'm/s', 'closing: velocity set point at most the zone limit less this',
+          0.0, 1.0),
+    Param('fv_zone_lead_m', float, 0.0, 'm', 'the zone clip starts this far before each zone', 0.0, 0.5),
+    Param('fv_stop_decel_mps2', float, 5.0, 'm/s^2', 'stop (obstacle, sensor fault): closed-loop braking ramp of '
+          'the set point to rest', 0.01, 100.0),
+    Param('fv_watchdog_ramp_s', float, 0.08, 's', 'watchdog safe state: the last valve command ramps to 0 V over '
+          'this time, open loop (a flow valve: speed ~ command; an instant 0 V rings the oil column)', 0.0, 10.0),
     # node only: what the feed-forward model is built from
     Param('machine_spec', str, '', '-', 'machine YAML for the reduced model (empty = clamp_plant default)'),
     Param('ff_model_file', str, '', '-', 'fitted-model file (clamp validate) for the feed-forward model '

@@ -31,6 +31,8 @@ class Measurement:
     tick: int
     crosshead_position_m: float
     cylinder_force_n: float
+    p_a_pa: float = math.nan          # measured chamber pressures (NaN: the plant has none, thesis actuator)
+    p_b_pa: float = math.nan
 
 
 @dataclass(slots=True)
@@ -70,7 +72,8 @@ def decode_measurement(data: Sequence[float], area_a_m2: float, area_b_m2: float
         force = p_a * area_a_m2 - p_b * area_b_m2
     else:
         force = data[_M_F]
-    return Measurement(int(data[_M_SEQ]), int(data[_M_TICK]), float(data[_M_POS]), float(force))
+    return Measurement(int(data[_M_SEQ]), int(data[_M_TICK]), float(data[_M_POS]), float(force), float(p_a),
+                       float(p_b))
 
 
 def decode_reference(data: Sequence[float]) -> ReferenceSample:

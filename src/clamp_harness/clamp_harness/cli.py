@@ -21,6 +21,7 @@ from .errors import ConfigError, HarnessError, Interrupted, RunFailed
 PROG = 'clamp'
 SCENARIOS = ('closing', 'opening', 'cycle')
 ESTIMATORS = ('stork', 'svf1', 'svf2')
+from clamp_plant.params import ACTUATORS   # noqa: E402  (the one table of actuators)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -68,6 +69,9 @@ def _run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--svf-hz', type=_positive(float, '--svf-hz'), default=None, metavar='F', help='(50)')
     parser.add_argument('--params', type=Path, default=None, metavar='FILE.yaml',
                         help='ROS 2 parameter file (node: ros__parameters: {...})')
+    parser.add_argument('--actuator', choices=ACTUATORS, default=None,
+                        help='the plant\'s actuator and the controller built for it: thesis (force source, the thesis '
+                             'controller) or hydraulic (flow valve, the flow-valve controller) (thesis)')
     parser.add_argument('--bag', type=Path, default=None, metavar='DIR',
                         help='record the run there (default bags/<scenario>-<timestamp>)')
 
@@ -159,7 +163,8 @@ def run_options(args: argparse.Namespace, **extra: Any):
     return scenarios.RunOptions(mold_mass_kg=args.mold_mass, clamp_percent=args.clamp_percent,
                                 use_ff=args.ff, adc_bits=args.adc_bits,
                                 velocity_estimator=args.velocity_estimator, svf_hz=args.svf_hz,
-                                params_file=str(args.params) if args.params else None, **extra)
+                                params_file=str(args.params) if args.params else None, actuator=args.actuator,
+                                **extra)
 
 
 def _scenario_values(scenario: str, opts) -> dict:

@@ -81,6 +81,20 @@ def resolved_options(opts: RunOptions) -> RunOptions:
     return replace(opts, **filled)
 
 
+def _actuator(opts: RunOptions, values: dict) -> str:
+    """The one actuator of a run, for the plant and the controller built for it: the option given, else the params
+    file's (plant and controller sections must agree), else the table default. A file that mixes them is refused."""
+    if opts.actuator is not None:
+        return opts.actuator
+    plant, controller = values['plant'].get('actuator'), values['controller'].get('actuator')
+    if plant is not None and controller is not None and plant != controller:
+        raise ScenarioError(f'params file {opts.params_file}: plant actuator {plant!r} but controller actuator '
+                            f'{controller!r}; a run has one actuator (set both alike, or use --actuator)')
+    if plant is not None or controller is not None:
+        return plant if plant is not None else controller
+    return table_by_name(PLANT_PARAMS)['actuator'].default
+
+
 def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None) -> dict:
     """Validated parameter dicts per node for a scenario (table defaults < params file < options given <
     explicit overrides). The feed-forward's mold mass follows the plant's unless the file sets its own."""
@@ -90,6 +104,8 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
     for name, (node, param) in OPTION_PARAMS.items():
         if getattr(opts, name) is not None:
             values[node][param] = getattr(opts, name)
+    actuator = _actuator(opts, values)
+    values['plant']['actuator'] = values['controller']['actuator'] = actuator
     if scenario == 'opening':
         values['plant'].setdefault('initial_position_m', values['reference'].get('q_lock', 0.001))
     values['reference'].update(scenario=scenario)

@@ -1,0 +1,387 @@
+"""The flow-valve controller: the velocity loop for the hydraulic actuator (issue 13; controller `actuator: hydraulic`).
+
+The thesis controller (controller.py) treats the actuator as a force source, F_cyl = 31300 N/V u (Fig. 2-15).
+The machine of the measurements has a proportional FLOW valve on a cylinder with compressible oil
+(clamp_plant.hydraulics): the valve opening sets a flow, the flow sets the speed; the force follows from the
+pressures. This controller keeps the thesis structure (estimator, PI velocity loop, feed-forward, supervisor,
+position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
+
+* Feed-forward (:class:`FlowFeedforward`): the valve command that delivers the flow the reference needs,
+  A v_set plus the compressibility flow V / beta dp/dt of the planned chamber pressures, at the pressure drops
+  across the metering edges computed from the MEASURED chamber pressures and the supply / tank pressures, with
+  the differential circuit (B -> pump line). The orifice law and its parameters are clamp_plant.hydraulics'
+  (`orifice_flow`, the HydraulicActuator built from the machine spec or the fitted model file): nothing is
+  copied. Where the pump and not the valve limits the flow (Q > Q_max: v > Q_max / A_A = 0.66 m/s without the
+  differential) the command is the one for Q_max and the tick is flagged ``pump_limited``; the profile has to
+  stay below :func:`pump_speed_caps` (checked by the harness for a hydraulic run).
+* Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
+  a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
+  (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
+  circuit), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
+  (it acts as a leakage across the piston for the mode and not at all for the static load).
+* Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; a stop
+  (obstacle, sensor fault) brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
+  flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
+  valve decays to 0 V and the trapped oil holds the crosshead. The watchdog's safe state (no usable
+  measurement) ramps the last command down to 0 V open loop over ``fv_watchdog_ramp_s`` (lockstep.py).
+
+Sign conventions: DESIGN.md (positive valve -> P->A, B->T: closing; v < 0 closing; F_cyl = p_A A_A - p_B A_B).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from clamp_plant.hydraulics import HydraulicActuator, orifice_flow
+
+from clamp_controller.controller import PHASES, Command, segment_for
+from clamp_controller.errors import ControllerError, FeedforwardError
+from clamp_controller.estimators import make_estimator
+from clamp_controller.pid import Pid, PidGains
+from clamp_controller.supervisor import Supervisor
+
+_ZERO_VALVE_PHASES = ('hold', 'idle', 'done')
+_PHASE_SET = frozenset(PHASES)
+_VALVE_ZERO_SNAP_V = 1e-3
+_MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
+
+
+def pump_speed_caps(actuator: HydraulicActuator) -> dict:
+    """Crosshead speeds [m/s] at which the pump's maximum flow Q_max, not the valve, limits the motion:
+    closing with the differential (Q_max / (A_A - A_B)), closing without it (Q_max / A_A: 0.66 m/s on the
+    S-12000), opening (Q_max / A_B)."""
+    q = actuator.pump_max_flow_m3s
+    return {'closing_differential': q / (actuator.area_a_m2 - actuator.area_b_m2),
+            'closing': q / actuator.area_a_m2, 'opening': q / actuator.area_b_m2}
+
+
+@dataclass(slots=True)
+class FlowCommand:
+    """One feed-forward evaluation: valve [V], its slope du/dv [V/(m/s)] (the inverse flow gain), flags."""
+
+    valve_v: float
+    du_dv: float
+    pump_limited: bool
+
+
+class FlowFeedforward:
+    """Valve command for a crosshead speed from the hydraulic model (clamp_plant.hydraulics.HydraulicActuator).
+
+    Closing (v < 0, spool x > 0): meter-in P->A, Q_PA = -A_A v + V_A/beta dp_A/dt; meter-out B->T (or B->P
+    with the differential, through the check valve), Q_BT = -A_B v - V_B/beta dp_B/dt. Opening (v > 0, x < 0):
+    meter-in P->B, Q_PB = A_B v + V_B/beta dp_B/dt; meter-out A->T, Q_AT = A_A v - V_A/beta dp_A/dt. Both
+    edges share the opening |x|; with g_e = orifice_flow(K_e, 1, dp_e) at the measured drops the opening that
+    passes the sum of both flows over the sum of both edges' conductances is
+
+        |x| = (Q_in + Q_out) / (g_in + g_out)          (= each edge's own value in the steady state)
+
+    so a drop that vanishes on one edge (a cavitating chamber) does not make the command infinite. The
+    pump-line pressure is the supply setting less the compensator droop at the pump flow the motion needs
+    (Q_in - Q_diff); above Q_max the flow is capped (``pump_limited``).
+    """
+
+    def __init__(self, actuator: HydraulicActuator, sample_time_s: float, compressibility: bool = True):
+        if not isinstance(actuator, HydraulicActuator):
+            raise FeedforwardError(f'flow feed-forward needs a clamp_plant HydraulicActuator, got '
+                                   f'{type(actuator).__name__}')
+        self.actuator = actuator
+        self.sample_time_s = float(sample_time_s)
+        self.compressibility = bool(compressibility)
+        a = actuator
+        self.area_a_m2, self.area_b_m2 = a.area_a_m2, a.area_b_m2
+        self.u_full_v = a.full_opening_v
+        self.caps = pump_speed_caps(a)
+        self._planned = None        # planned (p_A, p_B) of the previous tick, for dp/dt
+
+    def reset(self):
+        self._planned = None
+
+    def _g(self, k: float, dp: float) -> float:
+        return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
+
+    def planned_pressures(self, force_n: float, closing: bool, differential_on: bool):
+        """Steady chamber pressures (p_A, p_B) [Pa] that give the cylinder force ``force_n`` while moving (turbulent
+        edges, both passing the flow of their chamber): the pressures the compressibility flow is planned from."""
+        a = self.actuator
+        aa, ab = self.area_a_m2, self.area_b_m2
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        if closing:
+            rho2 = ((aa / a.k_pa) / (ab / a.k_bt)) ** 2
+            if differential_on:
+                dpc = a.params.check_valve_cracking_pa
+                dp_out = (ps * (aa - ab) - dpc * ab - force_n) / (rho2 * aa + ab)
+                dp_out = max(dp_out, 0.0)
+                return ps - rho2 * dp_out, ps + dpc + dp_out
+            dp_out = max((ps * aa - pt * ab - force_n) / (rho2 * aa + ab), 0.0)
+            return ps - rho2 * dp_out, pt + dp_out
+        rho2 = ((ab / a.k_pb) / (aa / a.k_at)) ** 2
+        dp_out = max((force_n - pt * aa + ps * ab) / (aa + rho2 * ab), 0.0)
+        return pt + dp_out, ps - rho2 * dp_out
+
+    def command(self, q_m: float, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
+                force_n: float = math.nan) -> FlowCommand:
+        """The valve command for speed ``v_mps`` at the measured pressures; ``force_n``: the cylinder force the
+        motion needs (eq. 4.3 model), for the compressibility flow (NaN: none)."""
+        a = self.actuator
+        aa, ab = self.area_a_m2, self.area_b_m2
+        closing = v_mps < 0.0
+        ca = cb = 0.0                                 # compressibility flows V/beta dp/dt [m^3/s]
+        if self.compressibility and math.isfinite(force_n):
+            key = (closing or v_mps == 0.0, differential_on)
+            planned = (key,) + self.planned_pressures(force_n, key[0], differential_on)
+            if self._planned is not None and self._planned[0] == key:   # a circuit switch: no rate across it
+                v_a, v_b = a.chamber_volumes_m3(q_m)
+                ca = v_a / a.beta * (planned[1] - self._planned[1]) / self.sample_time_s
+                cb = v_b / a.beta * (planned[2] - self._planned[2]) / self.sample_time_s
+            self._planned = planned
+        else:
+            self._planned = None
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        band = a.params.compensator_band_pa
+        if v_mps == 0.0 and ca == 0.0 and cb == 0.0:
+            return FlowCommand(0.0, self._slope(q_m, p_a_pa, p_b_pa, differential_on, True), False)
+        if closing or (v_mps == 0.0 and ca > 0.0):
+            q_in = -aa * v_mps + ca
+            q_out = -ab * v_mps - cb
+            q_pump = q_in - (q_out if differential_on else 0.0)
+            limited = q_pump > a.pump_max_flow_m3s
+            if limited:
+                scale = a.pump_max_flow_m3s / q_pump
+                q_in, q_out, q_pump = q_in * scale, q_out * scale, a.pump_max_flow_m3s
+            p_p = ps - band * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
+            g_in = self._g(a.k_pa, p_p - p_a_pa)
+            if differential_on:
+                g_out = self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa)
+            else:
+                g_out = self._g(a.k_bt, p_b_pa - pt)
+            x = (q_in + q_out) / (g_in + g_out)
+            du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
+        else:
+            q_in = ab * v_mps + cb
+            q_out = aa * v_mps - ca
+            limited = q_in > a.pump_max_flow_m3s
+            if limited:
+                scale = a.pump_max_flow_m3s / q_in
+                q_in, q_out = q_in * scale, q_out * scale
+            p_p = ps - band * max(0.0, min(1.0, q_in / a.pump_max_flow_m3s))
+            g_in = self._g(a.k_pb, p_p - p_b_pa)
+            g_out = self._g(a.k_at, p_a_pa - pt)
+            x = -(q_in + q_out) / (g_in + g_out)
+            du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
+        return FlowCommand(max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
+
+    def _slope(self, q_m, p_a_pa, p_b_pa, differential_on, closing) -> float:
+        a = self.actuator
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        if closing:
+            g_in = self._g(a.k_pa, ps - p_a_pa)
+            g_out = self._g(a.k_bt, (p_b_pa - ps - a.params.check_valve_cracking_pa) if differential_on
+                            else p_b_pa - pt)
+        else:
+            g_in = self._g(a.k_pb, ps - p_b_pa)
+            g_out = self._g(a.k_at, p_a_pa - pt)
+        return self.u_full_v * (self.area_a_m2 + self.area_b_m2) / (g_in + g_out)
+
+
+class HighPass1:
+    """First-order high pass s / (s + w) (backward Euler): y_k = a (y_{k-1} + x_k - x_{k-1}), a = 1 / (1 + w T)."""
+
+    def __init__(self, corner_hz: float, sample_time_s: float):
+        if not (math.isfinite(corner_hz) and corner_hz > 0.0):
+            raise ControllerError(f"controller parameter 'fv_force_hp_hz' = {corner_hz!r} must be > 0")
+        self.a = 1.0 / (1.0 + 2.0 * math.pi * corner_hz * sample_time_s)
+        self._x = None
+        self._y = 0.0
+
+    def reset(self, x: float | None = None):
+        self._x = x
+        self._y = 0.0
+
+    def step(self, x: float) -> float:
+        if self._x is None:
+            self._x = x
+        self._y = self.a * (self._y + x - self._x)
+        self._x = x
+        return self._y
+
+    @staticmethod
+    def transfer_function(corner_hz: float, sample_time_s: float):
+        """(b, a) in descending powers of z of :meth:`step`: a (z - 1) / (z - a)."""
+        a = 1.0 / (1.0 + 2.0 * math.pi * corner_hz * sample_time_s)
+        return [a, -a], [1.0, -a]
+
+
+def scheduled_kp(loop_gain: float, du_dv: float, kp_min: float, kp_max: float) -> float:
+    """The velocity PI's Kp [V/(m/s)] for the valve's inverse flow gain du/dv at the operating point: the open-loop
+    DC gain Kp dv/du stays ``loop_gain`` (the one schedule of the controller and of loop_analysis)."""
+    return min(kp_max, max(kp_min, loop_gain * du_dv))
+
+
+class FlowValveController:
+    """``FlowValveController(params, flow_ff, force_model=None)``; ``step(t_s, q, reference, p_a_pa, p_b_pa)``.
+
+    ``flow_ff``: :class:`FlowFeedforward`; ``force_model``: eq. 4.3 feed-forward (controller.Feedforward) whose
+    force is the cylinder force the motion needs (compressibility flow; None: without it)."""
+
+    uses_pressures = True
+
+    def __init__(self, params, flow_ff: FlowFeedforward, force_model=None):
+        self.params = params
+        p = params
+        self.flow_ff = flow_ff
+        self.force_model = force_model
+        self.area_a_m2, self.area_b_m2 = flow_ff.area_a_m2, flow_ff.area_b_m2
+        self.estimator = make_estimator(p.estimator, p.sample_time_s, p.stork_position_hz, p.stork_velocity_hz,
+                                        p.svf_hz, p.svf_damping)
+        self.supervisor = Supervisor(p.supervisor_limits())
+        self.velocity_gains = PidGains(kp=p.fv_kp_min_v_per_mps, tau_i=p.fv_tau_i_s, u_max=p.u_max_v,
+                                       anti_windup=p.anti_windup, tt=p.tt_s)
+        self.velocity_pid = Pid(self.velocity_gains)
+        self._position_gains = {opening: p.position_gains(opening=opening) for opening in (False, True)}
+        self.position_pid = Pid(self._position_gains[False])
+        self.position_pid.disable()
+        self.force_hp = HighPass1(p.fv_force_hp_hz, p.sample_time_s)
+        self._decay = math.exp(-p.sample_time_s / p.soft_stop_tau_s)
+        self._initialised = False
+        self._last_valve_v = 0.0
+        self._standstill_s = 0.0
+        self._stop_v = None          # the braking set point after a stop (None: not braking yet)
+        self._stop_hold = False
+        self.pump_limited_ticks = 0
+
+    # ---- state ------------------------------------------------------------------------------
+    def reset(self, position_m: float):
+        self.estimator.reset(float(position_m))
+        self.velocity_pid.reset()
+        self.position_pid.reset()
+        self.position_pid.disable()
+        self.force_hp.reset()
+        self.flow_ff.reset()
+        self._last_valve_v = 0.0
+        self._standstill_s = 0.0
+        self._stop_v = None
+        self._stop_hold = False
+        self._initialised = True
+
+    def reset_stop(self, t_s: float, position_m: float):
+        self._stop_v = None
+        self._stop_hold = False
+        self._standstill_s = 0.0
+        return self.supervisor.reset_stop(int(round(t_s / self.params.sample_time_s)), t_s, position_m)
+
+    @property
+    def stopped(self) -> bool:
+        return self.supervisor.stopped
+
+    @property
+    def last_valve_v(self) -> float:
+        return self._last_valve_v
+
+    # ---- one tick ---------------------------------------------------------------------------
+    def step(self, t_s: float, measured_position_m: float, reference, p_a_pa: float, p_b_pa: float) -> Command:
+        p = self.params
+        dt = p.sample_time_s
+        q = float(measured_position_m)
+        if not math.isfinite(q):
+            raise ControllerError(f'measured_position_m = {measured_position_m!r} must be finite')
+        if not (math.isfinite(p_a_pa) and math.isfinite(p_b_pa)):
+            raise ControllerError(f'the flow-valve controller needs the measured chamber pressures, got p_A = '
+                                  f'{p_a_pa!r}, p_B = {p_b_pa!r} Pa (actuator hydraulic on a plant without them?)')
+        phase = reference.phase
+        if phase not in _PHASE_SET:
+            raise ControllerError(f'reference phase {phase!r} is not one of {PHASES}')
+        v_ref = float(reference.v_ref_mps)
+        a_ref = float(getattr(reference, 'a_ref_mps2', 0.0) or 0.0)
+        differential_on = bool(getattr(reference, 'differential_on', False))
+        target = getattr(reference, 'target_position_m', None)
+        has_target = target is not None and math.isfinite(float(target))
+        if not self._initialised:
+            self.reset(q)
+        v_est = self.estimator.step(q)
+        force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
+        u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
+        events = self.supervisor.step(int(round(t_s / dt)), t_s, dt, q, v_est, v_ref, phase, force)
+        segment = segment_for(phase, q, p.mold_protection_start_m)
+
+        if self.supervisor.stopped:
+            return self._stop_step(q, v_est, p_a_pa, p_b_pa, u_damp, segment, events)
+        if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
+            return self._decay_step(v_est, segment, events, False, differential_on)
+
+        v_set = v_ref
+        if has_target:
+            gains = self._position_gains[phase == 'opening']
+            if not self.position_pid.enabled:
+                self.position_pid.set_gains(gains, bumpless=False)
+                self.position_pid.enable(gains.kp * (float(target) - q), float(target) - q)
+            else:
+                self.position_pid.set_gains(gains)
+            v_set = v_ref + self.position_pid.step(float(target) - q, dt).command
+        elif self.position_pid.enabled:
+            self.position_pid.disable()
+        v_set = self._zone_clip(q, v_set, phase)
+        return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
+                               False)
+
+    def _zone_clip(self, q: float, v_set: float, phase: str) -> float:
+        """Closing inside a speed zone: |v_set| at most the zone limit less ``fv_zone_margin_mps``."""
+        p = self.params
+        if phase != 'closing' or v_set >= 0.0 or self.supervisor.die_kiss_detected:
+            return v_set
+        if q <= p.die_kiss_position_m + p.fv_zone_lead_m:
+            return max(v_set, -(p.die_kiss_speed_mps - p.fv_zone_margin_mps))
+        if q <= p.mold_protection_start_m + p.fv_zone_lead_m:
+            return max(v_set, -(p.mold_protection_speed_mps - p.fv_zone_margin_mps))
+        return v_set
+
+    def _loop_step(self, q, v_est, v_set, a_set, p_a, p_b, u_damp, differential_on, segment, events, stopped):
+        p = self.params
+        force_needed = math.nan
+        if self.force_model is not None and p.fv_compressibility_ff:
+            force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n   # F_cyl = -F_q
+        ff = self.flow_ff.command(q, v_set, p_a, p_b, differential_on, force_needed)
+        if ff.pump_limited:
+            self.pump_limited_ticks += 1
+        kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        pid = self.velocity_pid
+        pid.set_gains(self.velocity_gains.with_kp(kp))
+        u_off = ff.valve_v + u_damp
+        error = v_est - v_set
+        if not pid.enabled:
+            pid.enable(self._last_valve_v, error, error, u_off)
+        out = pid.step(error, p.sample_time_s, error, u_off)
+        self._last_valve_v = out.command
+        return Command(out.command, differential_on, v_est, out.command - ff.valve_v, ff.valve_v, events, v_set,
+                       segment, stopped)
+
+    def _decay_step(self, v_est, segment, events, stopped, differential_on=False) -> Command:
+        self.velocity_pid.disable()
+        self.position_pid.disable()
+        self.flow_ff.reset()
+        valve = self._last_valve_v * self._decay
+        if abs(valve) < _VALVE_ZERO_SNAP_V:
+            valve = 0.0
+        self._last_valve_v = valve
+        return Command(valve, differential_on, v_est, valve, 0.0, events, 0.0, segment, stopped)
+
+    def _stop_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:
+        """A latched stop: the set point brakes from the estimated speed at the stop to 0 at ``fv_stop_decel_mps2``
+        with the loop closed; at standstill (``standstill_time_s`` below ``standstill_speed_mps``) the valve decays
+        to 0 V (the centred spool blocks every edge: the trapped oil holds the crosshead)."""
+        p = self.params
+        if self._stop_hold:
+            return self._decay_step(v_est, segment, events, True)
+        if self._stop_v is None:
+            self._stop_v = v_est
+            self.position_pid.disable()
+        step = p.fv_stop_decel_mps2 * p.sample_time_s
+        v = self._stop_v
+        self._stop_v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
+        a_set = 0.0 if self._stop_v == 0.0 else -math.copysign(p.fv_stop_decel_mps2, v)
+        if self._stop_v == 0.0 and abs(v_est) < p.standstill_speed_mps:
+            self._standstill_s += p.sample_time_s
+        else:
+            self._standstill_s = 0.0
+        if self._standstill_s >= p.standstill_time_s - 1e-12:
+            self._stop_hold = True
+        return self._loop_step(q, v_est, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events, True)
