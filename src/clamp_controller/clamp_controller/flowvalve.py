@@ -12,8 +12,11 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
   the differential circuit (B -> pump line). The orifice law and its parameters are clamp_plant.hydraulics'
   (`orifice_flow`, the HydraulicActuator built from the machine spec or the fitted model file): nothing is
   copied. Where the pump and not the valve limits the flow (Q > Q_max: v > Q_max / A_A = 0.66 m/s without the
-  differential) the command is the one for Q_max and the tick is flagged ``pump_limited``; the profile has to
-  stay below :func:`pump_speed_caps` (checked by the harness for a hydraulic run).
+  differential) the pump cannot fill the meter-in chamber: the meter-out edge alone sets the speed, the command is
+  the one for its flow and the tick is flagged ``pump_limited``. The profile checks these caps itself
+  (clamp_reference.profile, the pump-flow speed limits); for this actuator the harness plans it with them
+  (clamp_harness.scenarios: the stock v_fast 1.1 m/s, differential off where the first deceleration starts, so
+  that B brakes against the tank and not against the 140 bar pump line).
 * Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
   a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
   (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
@@ -44,15 +47,6 @@ _ZERO_VALVE_PHASES = ('hold', 'idle', 'done')
 _PHASE_SET = frozenset(PHASES)
 _VALVE_ZERO_SNAP_V = 1e-3
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
-
-
-def pump_speed_caps(actuator: HydraulicActuator) -> dict:
-    """Crosshead speeds [m/s] at which the pump's maximum flow Q_max, not the valve, limits the motion:
-    closing with the differential (Q_max / (A_A - A_B)), closing without it (Q_max / A_A: 0.66 m/s on the
-    S-12000), opening (Q_max / A_B)."""
-    q = actuator.pump_max_flow_m3s
-    return {'closing_differential': q / (actuator.area_a_m2 - actuator.area_b_m2),
-            'closing': q / actuator.area_a_m2, 'opening': q / actuator.area_b_m2}
 
 
 @dataclass(slots=True)
@@ -90,7 +84,6 @@ class FlowFeedforward:
         a = actuator
         self.area_a_m2, self.area_b_m2 = a.area_a_m2, a.area_b_m2
         self.u_full_v = a.full_opening_v
-        self.caps = pump_speed_caps(a)
         self._planned = None        # planned (p_A, p_B) of the previous tick, for dp/dt
 
     def reset(self):
@@ -145,29 +138,31 @@ class FlowFeedforward:
             q_out = -ab * v_mps - cb
             q_pump = q_in - (q_out if differential_on else 0.0)
             limited = q_pump > a.pump_max_flow_m3s
-            if limited:
-                scale = a.pump_max_flow_m3s / q_pump
-                q_in, q_out, q_pump = q_in * scale, q_out * scale, a.pump_max_flow_m3s
             p_p = ps - band * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
-            g_in = self._g(a.k_pa, p_p - p_a_pa)
             if differential_on:
                 g_out = self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa)
             else:
                 g_out = self._g(a.k_bt, p_b_pa - pt)
-            x = (q_in + q_out) / (g_in + g_out)
-            du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
+            if limited:                               # the pump cannot fill A: the meter-out edge sets the speed
+                x = q_out / g_out
+                du_dv = self.u_full_v * ab / g_out
+            else:
+                g_in = self._g(a.k_pa, p_p - p_a_pa)
+                x = (q_in + q_out) / (g_in + g_out)
+                du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
         else:
             q_in = ab * v_mps + cb
             q_out = aa * v_mps - ca
             limited = q_in > a.pump_max_flow_m3s
-            if limited:
-                scale = a.pump_max_flow_m3s / q_in
-                q_in, q_out = q_in * scale, q_out * scale
             p_p = ps - band * max(0.0, min(1.0, q_in / a.pump_max_flow_m3s))
-            g_in = self._g(a.k_pb, p_p - p_b_pa)
             g_out = self._g(a.k_at, p_a_pa - pt)
-            x = -(q_in + q_out) / (g_in + g_out)
-            du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
+            if limited:                               # the pump cannot fill B: the meter-out edge sets the speed
+                x = -q_out / g_out
+                du_dv = self.u_full_v * aa / g_out
+            else:
+                g_in = self._g(a.k_pb, p_p - p_b_pa)
+                x = -(q_in + q_out) / (g_in + g_out)
+                du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
         return FlowCommand(max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
 
     def _slope(self, q_m, p_a_pa, p_b_pa, differential_on, closing) -> float:

@@ -39,6 +39,13 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
                  'svf_hz': ('controller', 'svf_hz')}
 
 
+# the profile of a hydraulic-actuator run where the params file sets none (docs/hydraulic_control.md): the stock
+# top speed of the sidecars (1.25 m/s needs the valve fully open at the 20 bar meter-in drop the differential leaves)
+# and a longer first deceleration: with the differential on B brakes against the 140 bar pump line (110 bar to the
+# 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35}
+
+
 @dataclass
 class RunOptions:
     """The options shared by simulate, launch and tune (cli-contract). An option left None is not given: the
@@ -118,6 +125,8 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         values['controller'].setdefault('ff_mold_mass_kg', values['plant'].get('mold_mass_kg', 0.0))
     if values['plant'].get('actuator') == 'hydraulic':   # its 0 V blocks the flow: a sensor-fault stop needs no brake
         values['controller'].setdefault('sensor_fault_brake_mps2', 0.0)
+        for name, value in HYDRAULIC_PROFILE.items():   # the profile planned with the pump and the circuit
+            values['reference'].setdefault(name, value)
     for n, d in opts.overrides.items():
         if n not in TABLES:
             raise ScenarioError(f'override for unknown node {n!r}')
