@@ -175,3 +175,327 @@ def margin_table(spec=None, controller_values=None, positions=ANALYSIS_POSITIONS
             seg, diff = segment_at(q)
             rows.append(loop.point(q, m, seg, diff))
     return rows
+
+
+# ---- the hydraulic plant (flow valve, compressible oil, pump, differential) and the flow-valve controller -----
+
+@dataclass(frozen=True)
+class HydraulicLoopPoint:
+    """One operating point of the flow-valve loop: open- and closed-loop oil-column mode, margins at the plant input."""
+
+    position_m: float
+    mold_mass_kg: float
+    speed_mps: float
+    differential_on: bool
+    mass_kg: float
+    valve_v: float
+    p_a_pa: float
+    p_b_pa: float
+    kp: float
+    oil_open_hz: float
+    oil_open_damping: float
+    oil_closed_hz: float
+    oil_closed_damping: float
+    crossover_rad_s: float
+    phase_margin_deg: float
+    gain_margin_db: float
+    phase_crossover_rad_s: float
+    max_pole_radius: float          # closed loop, the position mode at z = 1 excluded
+
+
+def all_margins(freq_rad_s, h):
+    """(first gain crossover w, min phase margin deg, min gain margin dB, w of that phase crossover) over EVERY
+    crossing of |L| = 1 and of the phase -180 - k 360 deg (a resonance can cross more than once)."""
+    mag = np.abs(h)
+    phase = np.unwrap(np.angle(h))
+    phase = phase - 2 * np.pi * np.ceil(phase[0] / (2 * np.pi))
+    i_c = np.nonzero((mag[:-1] - 1.0) * (mag[1:] - 1.0) < 0.0)[0]
+    wc, pm = math.nan, math.inf
+    for i in i_c:
+        w = float(np.interp(0.0, sorted([math.log(mag[i]), math.log(mag[i + 1])]),
+                            freq_rad_s[i:i + 2] if mag[i] < mag[i + 1] else freq_rad_s[i:i + 2][::-1]))
+        ph = float(np.interp(w, freq_rad_s[i:i + 2], phase[i:i + 2]))
+        m = (math.degrees(ph) + 180.0) % 360.0          # distance of the phase from -180 (mod 360)
+        m = m if m <= 180.0 else m - 360.0
+        if math.isnan(wc):
+            wc = w
+        pm = min(pm, abs(m))
+    gm, wp = math.inf, math.nan
+    shifted = (phase + np.pi) / (2 * np.pi)            # integer crossings = phase at -180 - k 360
+    k = np.floor(shifted)
+    i_p = np.nonzero(k[:-1] != k[1:])[0]
+    for i in i_p:
+        level = max(k[i], k[i + 1])
+        f = (level - shifted[i]) / (shifted[i + 1] - shifted[i])
+        m = mag[i] + f * (mag[i + 1] - mag[i])
+        if not m > 0.0:
+            continue
+        g = -20.0 * math.log10(m)
+        if g < gm:
+            gm, wp = g, float(freq_rad_s[i] + f * (freq_rad_s[i + 1] - freq_rad_s[i]))
+    return wc, pm, gm, wp
+
+
+def _zoh(a, b, t_s):
+    from scipy.linalg import expm
+    n, m = a.shape[0], b.shape[1]
+    big = np.zeros((n + m, n + m))
+    big[:n, :n], big[:n, n:] = a * t_s, b * t_s
+    e = expm(big)
+    return e[:n, :n], e[:n, n:]
+
+
+def _ss(b, a):
+    from scipy.signal import tf2ss
+    b = np.atleast_1d(np.asarray(b, float))
+    a = np.atleast_1d(np.asarray(a, float))
+    if len(a) == 1:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[b[-1] / a[0]]])
+    return tf2ss(b, a)
+
+
+def oil_column_mode(eigs_s, spool_pole_s: float):
+    """(natural frequency [rad/s], damping) of the oil-column mode among the open-loop eigenvalues of the linearised
+    hydraulic plant: without the position mode (smallest |s|), the spool lag (-1/tau) and the pump line (largest
+    |s|), three remain, the oil column (v against the compressed oil in A and B) and the pressure-level mode. The
+    complex pair when there is one; else (the valve's flow-pressure coefficient overdamps it at large openings) the
+    two real poles of largest |s|, as w_n = sqrt(s1 s2), zeta = -(s1 + s2) / (2 w_n) >= 1."""
+    rest = sorted(eigs_s, key=abs)[1:-1]
+    rest.remove(min(rest, key=lambda s: abs(s - spool_pole_s)))
+    cplx = [s for s in rest if s.imag > 1e-9]
+    if cplx:
+        s = cplx[0]
+        return abs(s), -s.real / abs(s)
+    s1, s2 = sorted(rest, key=abs)[-2:]
+    w = math.sqrt(abs(s1.real * s2.real))
+    return w, -(s1.real + s2.real) / (2.0 * w)
+
+
+def closed_loop_mode(z_poles, t_s: float, w_open: float, band: float = 3.0):
+    """(frequency [rad/s], damping) of the least damped closed-loop pole with |s| in [w_open / band, w_open band]
+    (s = ln z / T; the poles at z = 0 of the delays and z = 1 of the position excluded); damping 1 with only real
+    poles there (nan, nan: none in the band)."""
+    best = (math.nan, math.nan)
+    for z in z_poles:
+        if abs(z) < 1e-9 or abs(z - 1.0) < 1e-6:
+            continue
+        s = np.log(complex(z)) / t_s
+        if w_open / band <= abs(s) <= w_open * band:
+            d = -s.real / abs(s)
+            if math.isnan(best[1]) or d < best[1]:
+                best = (abs(s), d)
+    return best
+
+
+class HydraulicLoop:
+    """The flow-valve loop linearised at a steady motion of the hydraulic plant (clamp_plant: the plant's own
+    right-hand side, plant_rhs, differentiated numerically) with the controller of the parameters given.
+
+    Plant states q, v, spool, p_A, p_B, p_pump (the plant's layout; the energy states do not feed back; frozen in q:
+    the dependence of the other states' rates on q is a parameter of the gain schedule), input the
+    valve voltage, outputs q (to the estimator) and F_cyl = p_A A_A - p_B A_B (the measured pressures). Loop
+    (DESIGN tick schedule): the controller at tick k uses the samples of k-1 and its command reaches the valve at
+    k+1 (z^-2), ZOH plant. Controller: u = PI(z) E(z) q + H(z) F, PI = Kp (1 + T/(tau_i (z - 1))) with Kp from
+    flowvalve.scheduled_kp at the operating point's flow gain, E the velocity estimator, H = -k_F a(z - 1)/(z - a)
+    (flowvalve.HighPass1). Margins are those of the loop broken at the plant input, L = -z^-2 (PI E P_q + H P_F).
+    """
+
+    def __init__(self, spec, controller_values=None, hydraulic_params=None, io_delay_ticks: int = 2):
+        from clamp_plant.hydraulics import HydraulicActuator
+        self.spec = spec
+        self.params = ControllerParams({**(controller_values or {}), 'actuator': 'hydraulic'})
+        self.io_delay_ticks = int(io_delay_ticks)
+        self.actuator = HydraulicActuator(spec, hydraulic_params)
+        self._models = {}
+
+    def _model(self, mold_kg):
+        if mold_kg not in self._models:
+            from clamp_plant.plant import PlantModel
+            self._models[mold_kg] = PlantModel(self.spec, self.actuator, (), mold_kg, 100.0)
+        return self._models[mold_kg]
+
+    def _state(self, model, q, v, xa):
+        x = [q, v, model.tables.at(q).x_lsp_m, 0.0, 0.0, 0.0]
+        return x + list(xa) + [0.0]
+
+    def operating_point(self, q_m, v_mps, mold_kg, differential_on):
+        """(spool, p_A, p_B, p_pump, valve V) of the steady motion at q, v (scipy fsolve on the plant's rhs)."""
+        from scipy.optimize import fsolve, root
+        from clamp_plant.plant import plant_rhs
+        from clamp_controller.flowvalve import FlowFeedforward
+        model = self._model(mold_kg)
+        nb = model.n_base
+        ff = FlowFeedforward(self.actuator, self.params.sample_time_s, compressibility=False)
+        load = ReducedForce(model)
+        f_cyl = load.cylinder_force(q_m, v_mps)
+        pa0, pb0 = ff.planned_pressures(f_cyl, v_mps < 0.0, differential_on)
+        u0 = ff.command(q_m, v_mps, pa0, pb0, differential_on).valve_v / self.actuator.full_opening_v
+        scale = np.array([1.0, 1e7, 1e7, 1e7])
+
+        def res(z):
+            x0, pa, pb, pp = z * scale
+            xs = self._state(model, q_m, v_mps, (x0, pa, pb, pp, 0.0))
+            d = plant_rhs(0.0, xs, (x0 * self.actuator.full_opening_v, differential_on), model)
+            return [d[1], d[nb + 1] * 1e-9, d[nb + 2] * 1e-9, d[nb + 3] * 1e-9]
+
+        z0 = np.array([u0, pa0, pb0, self.actuator.supply_pressure_pa]) / scale
+        z, _, _, msg = fsolve(res, z0, full_output=True, xtol=1e-12)
+        if max(abs(r) for r in res(z)) > 1e-6:             # the check valve's kink: Levenberg-Marquardt instead
+            sol = root(res, z0, method='lm', options={'xtol': 1e-14, 'ftol': 1e-14})
+            z, msg = sol.x, sol.message
+        if max(abs(r) for r in res(z)) > 1e-6:
+            raise ControllerError(f'hydraulic loop: no steady motion at q = {q_m} m, v = {v_mps} m/s, mold '
+                                  f'{mold_kg} kg (valve saturated?): {msg.strip()}')
+        x0, pa, pb, pp = z * scale
+        return x0, pa, pb, pp, x0 * self.actuator.full_opening_v
+
+    def linearise(self, q_m, v_mps, mold_kg, differential_on):
+        """(A, B, C, operating point): continuous state space in the states (q, v, spool, p_A, p_B, p_pump),
+        input valve [V], outputs (q, F_cyl)."""
+        from clamp_plant.plant import plant_rhs
+        model = self._model(mold_kg)
+        nb = model.n_base
+        op = self.operating_point(q_m, v_mps, mold_kg, differential_on)
+        x0, pa, pb, pp, u0 = op
+        xs = np.array(self._state(model, q_m, v_mps, (x0, pa, pb, pp, 0.0)))
+        idx = [0, 1, nb, nb + 1, nb + 2, nb + 3]
+        steps = [1e-5, 1e-5, 1e-6, 1e2, 1e2, 1e2]
+        n = len(idx)
+        a = np.zeros((n, n))
+        for j, (i, h) in enumerate(zip(idx, steps)):
+            xp, xm = xs.copy(), xs.copy()
+            xp[i] += h
+            xm[i] -= h
+            dp = np.array(plant_rhs(0.0, list(xp), (u0, differential_on), model))
+            dm = np.array(plant_rhs(0.0, list(xm), (u0, differential_on), model))
+            a[:, j] = (dp[idx] - dm[idx]) / (2 * h)
+        # frozen in q: the stroke moves the operating point (0.1 m in 0.1 s at 1 m/s), so the position dependence of
+        # the load and the volumes is a parameter of the schedule, not a small-signal feedback (q' = v stays)
+        a[1:, 0] = 0.0
+        hu = 1e-4
+        dp = np.array(plant_rhs(0.0, list(xs), (u0 + hu, differential_on), model))
+        dm = np.array(plant_rhs(0.0, list(xs), (u0 - hu, differential_on), model))
+        b = ((dp[idx] - dm[idx]) / (2 * hu)).reshape(n, 1)
+        c = np.zeros((2, n))
+        c[0, 0] = 1.0
+        c[1, 3], c[1, 4] = self.actuator.area_a_m2, -self.actuator.area_b_m2
+        return a, b, c, op
+
+    def point(self, q_m, v_mps, mold_kg, differential_on, freq_rad_s=None) -> HydraulicLoopPoint:
+        from clamp_controller.flowvalve import FlowFeedforward, HighPass1, scheduled_kp
+        p = self.params
+        t = p.sample_time_s
+        a, b, c, (x0, pa, pb, pp, u0) = self.linearise(q_m, v_mps, mold_kg, differential_on)
+        ff = FlowFeedforward(self.actuator, t, compressibility=False)
+        kp = scheduled_kp(p.fv_loop_gain, ff.command(q_m, v_mps, pa, pb, differential_on).du_dv,
+                          p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        ad, bd = _zoh(a, b, t)
+        est = make_estimator(p.estimator, t, p.stork_position_hz, p.stork_velocity_hz, p.svf_hz, p.svf_damping)
+        e_tf = est.transfer_function(t)
+        c_tf = pid_tf(kp, p.fv_tau_i_s, t)
+        hb, ha = HighPass1.transfer_function(p.fv_force_hp_hz, t)
+        h_tf = (-p.fv_force_feedback_v_per_n * np.array(hb), np.array(ha))
+        # open loop at the plant input
+        w = np.logspace(-1, math.log10(0.999 * math.pi / t), 6000) if freq_rad_s is None else freq_rad_s
+        z = np.exp(1j * w * t)
+        eye = np.eye(ad.shape[0])
+        pq = np.array([(c[0] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
+        pf = np.array([(c[1] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
+        ev = lambda tf: np.polyval(tf[0], z) / np.polyval(tf[1], z)
+        g = z ** (-self.io_delay_ticks) * (ev(c_tf) * ev(e_tf) * pq + ev(h_tf) * pf)
+        wc, pm, gm, wp = all_margins(w, -g)
+        # closed loop: plant, measurement delay, estimator, PI, high pass, command delay
+        ae, be, ce, de = _ss(*e_tf)
+        ac, bc, cc, dc = _ss(*c_tf)
+        ah, bh, ch, dh = _ss(*h_tf)
+        npl, ne, nc, nh = ad.shape[0], ae.shape[0], ac.shape[0], ah.shape[0]
+        nd_out = self.io_delay_ticks - 1                   # command delay states beyond the ZOH step
+        sizes = [npl, 2, ne, nc, nh, nd_out]
+        off = np.cumsum([0] + sizes)
+        N = int(off[-1])
+        A = np.zeros((N, N))
+        P, M, E, C_, H, D = (slice(off[i], off[i + 1]) for i in range(6))
+        # measurement delay m_{k+1} = [q_k, F_k]
+        A[M, P] = c
+        # estimator on m_q, PI on v_est, high pass on m_F
+        mq = off[1]
+        mf = off[1] + 1
+        A[E, E] = ae
+        A[E, mq] = be[:, 0]
+        A[C_, E] = bc @ ce
+        A[C_, C_] = ac
+        A[C_, mq] = (bc @ de)[:, 0]
+        A[H, H] = ah
+        A[H, mf] = bh[:, 0]
+        # U_k = cc x_C + dc (ce x_E + de m_q) + ch x_H + dh m_F
+        u_row = np.zeros(N)
+        u_row[C_] = cc[0]
+        u_row[E] = (dc @ ce)[0]
+        u_row[mq] += (dc @ de)[0, 0]
+        u_row[H] = ch[0]
+        u_row[mf] += dh[0, 0]
+        if nd_out > 0:                                     # delay chain d1 <- U, d2 <- d1, ...; plant takes the last
+            d0 = off[5]
+            A[d0] = u_row
+            for i in range(1, nd_out):
+                A[d0 + i, d0 + i - 1] = 1.0
+            A[P, d0 + nd_out - 1] = bd[:, 0]
+        else:
+            A[P] += np.outer(bd[:, 0], u_row)
+        A[P, P] += ad
+        zc = np.linalg.eigvals(A)
+        keep = np.abs(zc - 1.0) > 1e-6
+        radius = float(np.max(np.abs(zc[keep]))) if keep.any() else 0.0
+        w_o, d_o = oil_column_mode(list(np.linalg.eigvals(a)), -1.0 / self.actuator.params.spool_time_constant_s)
+        w_c, d_c = closed_loop_mode(zc, t, w_o)
+        mass = float(self._model(mold_kg).tables.at(q_m).mass_kg)
+        return HydraulicLoopPoint(q_m, mold_kg, v_mps, differential_on, mass, u0, pa, pb, kp, w_o / (2 * math.pi),
+                                  d_o, w_c / (2 * math.pi), d_c, wc, pm, gm, wp, radius)
+
+    def response(self, q_m, v_mps, mold_kg, differential_on, freq_rad_s=None):
+        """(w, L(jw)) of :meth:`point` (the loop broken at the plant input)."""
+        from clamp_controller.flowvalve import FlowFeedforward, HighPass1, scheduled_kp
+        p = self.params
+        t = p.sample_time_s
+        a, b, c, (x0, pa, pb, pp, u0) = self.linearise(q_m, v_mps, mold_kg, differential_on)
+        kp = scheduled_kp(p.fv_loop_gain, FlowFeedforward(self.actuator, t, False).command(
+            q_m, v_mps, pa, pb, differential_on).du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        ad, bd = _zoh(a, b, t)
+        w = np.logspace(-1, math.log10(0.999 * math.pi / t), 2000) if freq_rad_s is None else freq_rad_s
+        z = np.exp(1j * w * t)
+        eye = np.eye(ad.shape[0])
+        pq = np.array([(c[0] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
+        pf = np.array([(c[1] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
+        est = make_estimator(p.estimator, t, p.stork_position_hz, p.stork_velocity_hz, p.svf_hz, p.svf_damping)
+        ev = lambda tf: np.polyval(tf[0], z) / np.polyval(tf[1], z)
+        hb, ha = HighPass1.transfer_function(p.fv_force_hp_hz, t)
+        g = z ** (-self.io_delay_ticks) * (ev(pid_tf(kp, p.fv_tau_i_s, t)) * ev(est.transfer_function(t)) * pq
+                                           + (-p.fv_force_feedback_v_per_n) * ev((hb, ha)) * pf)
+        return w, -g
+
+
+class ReducedForce:
+    """The cylinder force a steady motion (q, v, a = 0) needs on a PlantModel, before contact: F_cyl = -(1/2 M' v^2
+    + c_chd v + c_lsp j^2 v) (the plant's eq. 4.2 terms at a = 0, read from its tables)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def cylinder_force(self, q_m, v_mps):
+        m = self.model
+        row = m.tables.at(q_m)
+        j = float(row.j)
+        return -(0.5 * float(row.dmass_kg_per_m) * v_mps * v_mps + m.c_chd * v_mps + m.c_lsp * j * j * v_mps)
+
+
+#: the closing stroke of the hydraulic analysis grid: (q [m], speed [m/s], differential) of the planned profile
+HYDRAULIC_STROKE = ((1.5, -1.1, True), (1.2, -1.1, True), (0.9, -1.1, True), (0.6, -0.64, True), (0.3, -0.225, False))
+
+
+def hydraulic_margin_table(spec=None, controller_values=None, hydraulic_params=None, stroke=HYDRAULIC_STROKE,
+                           molds=ANALYSIS_MOLDS_KG):
+    if spec is None:
+        from clamp_plant.spec import MachineSpec
+        spec = MachineSpec.load()
+    loop = HydraulicLoop(spec, controller_values, hydraulic_params)
+    return [loop.point(q, v, m, d) for m in molds for q, v, d in stroke]

@@ -127,12 +127,12 @@ PARAMS: tuple[Param, ...] = tuple([
           'equal the plant\'s actuator', choices=ACTUATORS),
     Param('fv_loop_gain', float, 0.5, '1', 'flow-valve velocity PI: open-loop DC gain Kp dv/du (Kp scheduled with '
           'the valve flow gain at the operating point; loop_analysis.HydraulicLoop)', 0.0, 100.0),
-    Param('fv_tau_i_s', float, 0.02, 's', 'flow-valve velocity PI integral time', 1e-4, 100.0),
+    Param('fv_tau_i_s', float, 0.1, 's', 'flow-valve velocity PI integral time', 1e-4, 100.0),
     Param('fv_kp_min_v_per_mps', float, 1.0, 'V/(m/s)', 'flow-valve Kp schedule: lower bound', 0.0, 1000.0),
     Param('fv_kp_max_v_per_mps', float, 20.0, 'V/(m/s)', 'flow-valve Kp schedule: upper bound', 0.0, 1000.0),
-    Param('fv_force_feedback_v_per_n', float, 2.0e-5, 'V/N', 'active damping of the oil column: valve -k_F '
+    Param('fv_force_feedback_v_per_n', float, 1.0e-5, 'V/N', 'active damping of the oil column: valve -k_F '
           's/(s + w_hp) F_cyl (measured pressures)', 0.0, 1.0),
-    Param('fv_force_hp_hz', float, 2.0, 'Hz', 'corner of the force feedback high pass (no static load feedback)',
+    Param('fv_force_hp_hz', float, 8.0, 'Hz', 'corner of the force feedback high pass (no static load feedback)',
           0.01, 200.0),
     Param('fv_compressibility_ff', bool, True, '-', 'flow feed-forward: add the compressibility flow V/beta dp/dt '
           'of the planned chamber pressures (load force from the eq. 4.3 model)'),
