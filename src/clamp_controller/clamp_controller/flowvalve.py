@@ -85,9 +85,12 @@ class FlowFeedforward:
         self.area_a_m2, self.area_b_m2 = a.area_a_m2, a.area_b_m2
         self.u_full_v = a.full_opening_v
         self._planned = None        # planned (p_A, p_B) of the previous tick, for dp/dt
+        self._comp = [0.0, 0.0]     # the compressibility flows, low-passed with the spool's time constant
+        self._comp_gain = min(1.0, self.sample_time_s / a.params.spool_time_constant_s)
 
     def reset(self):
         self._planned = None
+        self._comp = [0.0, 0.0]
 
     def _g(self, k: float, dp: float) -> float:
         return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
@@ -111,6 +114,17 @@ class FlowFeedforward:
         dp_out = max((force_n - pt * aa + ps * ab) / (aa + rho2 * ab), 0.0)
         return pt + dp_out, ps - rho2 * dp_out
 
+    def drop_pressures(self, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
+                       force_n: float = math.nan):
+        """The chamber pressures the metering drops are computed from: the measured ones; with the differential on
+        (and a load force known) the planned ones of that force. With the differential both drops are differences
+        of the unmeasured pump-line pressure and a chamber pressure near it, and the measured pressures close a
+        feedback through the feed-forward whose gain margin the loop analysis finds at 0-1 dB over the fast stroke
+        (an oscillation of about 2.5 Hz in the simulation); the planned ones close none."""
+        if differential_on and math.isfinite(force_n):
+            return self.planned_pressures(force_n, v_mps <= 0.0, True)
+        return p_a_pa, p_b_pa
+
     def command(self, q_m: float, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
                 force_n: float = math.nan) -> FlowCommand:
         """The valve command for speed ``v_mps`` at the measured pressures; ``force_n``: the cylinder force the
@@ -127,8 +141,15 @@ class FlowFeedforward:
                 ca = v_a / a.beta * (planned[1] - self._planned[1]) / self.sample_time_s
                 cb = v_b / a.beta * (planned[2] - self._planned[2]) / self.sample_time_s
             self._planned = planned
+            # low pass with the spool lag: a step of the planned pressure (the reference's acceleration jumps) asks
+            # for a flow impulse no valve delivers; spread over the spool's own time constant
+            c = self._comp
+            c[0] += self._comp_gain * (ca - c[0])
+            c[1] += self._comp_gain * (cb - c[1])
+            ca, cb = c
         else:
             self._planned = None
+        p_a_pa, p_b_pa = self.drop_pressures(v_mps, p_a_pa, p_b_pa, differential_on, force_n)
         ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
         band = a.params.compensator_band_pa
         if v_mps == 0.0 and ca == 0.0 and cb == 0.0:
@@ -220,11 +241,13 @@ class FlowValveController:
 
     uses_pressures = True
 
-    def __init__(self, params, flow_ff: FlowFeedforward, force_model=None):
+    def __init__(self, params, flow_ff: FlowFeedforward, force_model=None, spec=None):
         self.params = params
         p = params
         self.flow_ff = flow_ff
         self.force_model = force_model
+        self.spec = spec                 # machine spec of the clamp-load model (None: no clamp load in the FF)
+        self.clamp_model = None
         self.area_a_m2, self.area_b_m2 = flow_ff.area_a_m2, flow_ff.area_b_m2
         self.estimator = make_estimator(p.estimator, p.sample_time_s, p.stork_position_hz, p.stork_velocity_hz,
                                         p.svf_hz, p.svf_damping)
@@ -316,7 +339,23 @@ class FlowValveController:
             self.position_pid.disable()
         v_set = self._zone_clip(q, v_set, phase)
         return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
-                               False)
+                               False, self._clamp_load_n(phase, q))
+
+    def _clamp_load_n(self, phase: str, q: float) -> float:
+        """The clamp load G(q) [N] on the cylinder from the clamping phase on (feedforward.ClampLoadModel, the
+        contact where the clamping phase starts as in the thesis controller): its pressure rise is compressibility
+        flow the feed-forward plans."""
+        p = self.params
+        if not p.clamp_ff or self.spec is None:
+            return 0.0
+        if phase in ('clamping', 'hold', 'easing', 'done'):
+            if self.clamp_model is None and phase == 'clamping':
+                from clamp_controller.feedforward import ClampLoadModel
+                q_c = p.clamp_contact_position_m if p.clamp_contact_position_m > 0.0 else q - p.clamp_contact_margin_m
+                self.clamp_model = ClampLoadModel(self.spec, q_c)
+            return 0.0 if self.clamp_model is None else self.clamp_model.load_n(q)
+        self.clamp_model = None
+        return 0.0
 
     def _zone_clip(self, q: float, v_set: float, phase: str) -> float:
         """Closing inside a speed zone: |v_set| at most the zone limit less ``fv_zone_margin_mps``."""
@@ -329,11 +368,12 @@ class FlowValveController:
             return max(v_set, -(p.mold_protection_speed_mps - p.fv_zone_margin_mps))
         return v_set
 
-    def _loop_step(self, q, v_est, v_set, a_set, p_a, p_b, u_damp, differential_on, segment, events, stopped):
+    def _loop_step(self, q, v_est, v_set, a_set, p_a, p_b, u_damp, differential_on, segment, events, stopped,
+                   clamp_load_n=0.0):
         p = self.params
         force_needed = math.nan
-        if self.force_model is not None and p.fv_compressibility_ff:
-            force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n   # F_cyl = -F_q
+        if self.force_model is not None and p.fv_compressibility_ff:     # F_cyl = -F_q (eq. 4.3) + G(q)
+            force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n + clamp_load_n
         ff = self.flow_ff.command(q, v_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1

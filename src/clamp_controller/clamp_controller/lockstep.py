@@ -228,7 +228,7 @@ def _build_flow_valve_stepper(values, params, spec=None) -> ControllerStepper:
     spec, _, meta = load_machine(machine, None if machine['fitted_model'] else spec)
     flow = FlowFeedforward(make_actuator('hydraulic', spec, 1.0, meta), params.sample_time_s)
     force_model = Feedforward(ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg']), grid_step_m=params.ff_grid_step_m)
-    controller = FlowValveController(params, flow, force_model)
+    controller = FlowValveController(params, flow, force_model, spec)
     return ControllerStepper(controller, params.sample_time_s, flow.area_a_m2, flow.area_b_m2,
                              values.get('watchdog_periods', 5), values.get('fault_bad_command_tick', -1),
                              values.get('fault_bad_command_value', 'not_a_number'),

@@ -295,9 +295,11 @@ class HydraulicLoop:
     the dependence of the other states' rates on q is a parameter of the gain schedule), input the
     valve voltage, outputs q (to the estimator) and F_cyl = p_A A_A - p_B A_B (the measured pressures). Loop
     (DESIGN tick schedule): the controller at tick k uses the samples of k-1 and its command reaches the valve at
-    k+1 (z^-2), ZOH plant. Controller: u = PI(z) E(z) q + H(z) F, PI = Kp (1 + T/(tau_i (z - 1))) with Kp from
-    flowvalve.scheduled_kp at the operating point's flow gain, E the velocity estimator, H = -k_F a(z - 1)/(z - a)
-    (flowvalve.HighPass1). Margins are those of the loop broken at the plant input, L = -z^-2 (PI E P_q + H P_F).
+    k+1 (z^-2), ZOH plant. Controller: u = PI(z) E(z) q + H(z) F + dU_ff/dp_A p_A + dU_ff/dp_B p_B, PI = Kp (1 +
+    T/(tau_i (z - 1))) with Kp from flowvalve.scheduled_kp at the operating point's flow gain, E the velocity
+    estimator, H = -k_F a(z - 1)/(z - a) (flowvalve.HighPass1), and the feed-forward's own pressure path (it reads
+    the measured pressures: a feedback, its slopes at the operating point). Margins are those of the loop broken at
+    the plant input, L = -z^-2 (PI E P_q + H P_F + dU/dp_A P_pA + dU/dp_B P_pB).
     """
 
     def __init__(self, spec, controller_values=None, hydraulic_params=None, io_delay_ticks: int = 2):
@@ -351,7 +353,7 @@ class HydraulicLoop:
 
     def linearise(self, q_m, v_mps, mold_kg, differential_on):
         """(A, B, C, operating point): continuous state space in the states (q, v, spool, p_A, p_B, p_pump),
-        input valve [V], outputs (q, F_cyl)."""
+        input valve [V], outputs (q, F_cyl, p_A, p_B)."""
         from clamp_plant.plant import plant_rhs
         model = self._model(mold_kg)
         nb = model.n_base
@@ -376,50 +378,61 @@ class HydraulicLoop:
         dp = np.array(plant_rhs(0.0, list(xs), (u0 + hu, differential_on), model))
         dm = np.array(plant_rhs(0.0, list(xs), (u0 - hu, differential_on), model))
         b = ((dp[idx] - dm[idx]) / (2 * hu)).reshape(n, 1)
-        c = np.zeros((2, n))
+        c = np.zeros((4, n))                               # q, F_cyl, p_A, p_B
         c[0, 0] = 1.0
         c[1, 3], c[1, 4] = self.actuator.area_a_m2, -self.actuator.area_b_m2
+        c[2, 3] = c[3, 4] = 1.0
         return a, b, c, op
 
-    def point(self, q_m, v_mps, mold_kg, differential_on, freq_rad_s=None) -> HydraulicLoopPoint:
+    def _blocks(self, q_m, v_mps, mold_kg, differential_on):
+        """The discrete blocks of the loop at an operating point: (ad, bd, c, op, kp, [(b, a) of E, PI, H],
+        (dU/dp_A, dU/dp_B) of the feed-forward at the measured pressures)."""
         from clamp_controller.flowvalve import FlowFeedforward, HighPass1, scheduled_kp
         p = self.params
         t = p.sample_time_s
-        a, b, c, (x0, pa, pb, pp, u0) = self.linearise(q_m, v_mps, mold_kg, differential_on)
+        a, b, c, op = self.linearise(q_m, v_mps, mold_kg, differential_on)
+        _, pa, pb, _, _ = op
         ff = FlowFeedforward(self.actuator, t, compressibility=False)
-        kp = scheduled_kp(p.fv_loop_gain, ff.command(q_m, v_mps, pa, pb, differential_on).du_dv,
-                          p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        force = pa * self.actuator.area_a_m2 - pb * self.actuator.area_b_m2     # the steady load: what the FF plans
+        cmd = lambda pa_, pb_: ff.command(q_m, v_mps, pa_, pb_, differential_on, force)
+        kp = scheduled_kp(p.fv_loop_gain, cmd(pa, pb).du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        h = 1e3                                             # the feed-forward's pressure path: its slopes
+        dpa = (cmd(pa + h, pb).valve_v - cmd(pa - h, pb).valve_v) / (2 * h)
+        dpb = (cmd(pa, pb + h).valve_v - cmd(pa, pb - h).valve_v) / (2 * h)
         ad, bd = _zoh(a, b, t)
         est = make_estimator(p.estimator, t, p.stork_position_hz, p.stork_velocity_hz, p.svf_hz, p.svf_damping)
-        e_tf = est.transfer_function(t)
-        c_tf = pid_tf(kp, p.fv_tau_i_s, t)
         hb, ha = HighPass1.transfer_function(p.fv_force_hp_hz, t)
-        h_tf = (-p.fv_force_feedback_v_per_n * np.array(hb), np.array(ha))
-        # open loop at the plant input
-        w = np.logspace(-1, math.log10(0.999 * math.pi / t), 6000) if freq_rad_s is None else freq_rad_s
+        tfs = [est.transfer_function(t), pid_tf(kp, p.fv_tau_i_s, t),
+               (-p.fv_force_feedback_v_per_n * np.array(hb), np.array(ha))]
+        return ad, bd, c, op, kp, a, tfs, (dpa, dpb)
+
+    def _open_loop(self, ad, bd, c, tfs, ff_slopes, w):
+        t = self.params.sample_time_s
         z = np.exp(1j * w * t)
         eye = np.eye(ad.shape[0])
-        pq = np.array([(c[0] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
-        pf = np.array([(c[1] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
+        pl = np.array([c @ np.linalg.solve(zz * eye - ad, bd)[:, 0] for zz in z])   # (n_w, 4): q, F, p_A, p_B
         ev = lambda tf: np.polyval(tf[0], z) / np.polyval(tf[1], z)
-        g = z ** (-self.io_delay_ticks) * (ev(c_tf) * ev(e_tf) * pq + ev(h_tf) * pf)
-        wc, pm, gm, wp = all_margins(w, -g)
-        # closed loop: plant, measurement delay, estimator, PI, high pass, command delay
-        ae, be, ce, de = _ss(*e_tf)
-        ac, bc, cc, dc = _ss(*c_tf)
-        ah, bh, ch, dh = _ss(*h_tf)
+        e_tf, c_tf, h_tf = tfs
+        g = z ** (-self.io_delay_ticks) * (ev(c_tf) * ev(e_tf) * pl[:, 0] + ev(h_tf) * pl[:, 1]
+                                           + ff_slopes[0] * pl[:, 2] + ff_slopes[1] * pl[:, 3])
+        return -g
+
+    def point(self, q_m, v_mps, mold_kg, differential_on, freq_rad_s=None) -> HydraulicLoopPoint:
+        p = self.params
+        t = p.sample_time_s
+        ad, bd, c, (x0, pa, pb, pp, u0), kp, a, tfs, slopes = self._blocks(q_m, v_mps, mold_kg, differential_on)
+        w = np.logspace(-1, math.log10(0.999 * math.pi / t), 6000) if freq_rad_s is None else freq_rad_s
+        wc, pm, gm, wp = all_margins(w, self._open_loop(ad, bd, c, tfs, slopes, w))
+        # closed loop: plant, measurement delay (q, F, p_A, p_B), estimator, PI, high pass, command delay
+        (ae, be, ce, de), (ac, bc, cc, dc), (ah, bh, ch, dh) = (_ss(*tf) for tf in tfs)
         npl, ne, nc, nh = ad.shape[0], ae.shape[0], ac.shape[0], ah.shape[0]
         nd_out = self.io_delay_ticks - 1                   # command delay states beyond the ZOH step
-        sizes = [npl, 2, ne, nc, nh, nd_out]
-        off = np.cumsum([0] + sizes)
+        off = np.cumsum([0, npl, 4, ne, nc, nh, nd_out])
         N = int(off[-1])
         A = np.zeros((N, N))
-        P, M, E, C_, H, D = (slice(off[i], off[i + 1]) for i in range(6))
-        # measurement delay m_{k+1} = [q_k, F_k]
-        A[M, P] = c
-        # estimator on m_q, PI on v_est, high pass on m_F
-        mq = off[1]
-        mf = off[1] + 1
+        P, M, E, C_, H = (slice(off[i], off[i + 1]) for i in range(5))
+        A[M, P] = c                                        # m_{k+1} = y_k
+        mq, mf, mpa, mpb = (int(off[1]) + i for i in range(4))
         A[E, E] = ae
         A[E, mq] = be[:, 0]
         A[C_, E] = bc @ ce
@@ -427,15 +440,16 @@ class HydraulicLoop:
         A[C_, mq] = (bc @ de)[:, 0]
         A[H, H] = ah
         A[H, mf] = bh[:, 0]
-        # U_k = cc x_C + dc (ce x_E + de m_q) + ch x_H + dh m_F
-        u_row = np.zeros(N)
+        u_row = np.zeros(N)                                # U_k = PI(v_est) + H(F) + feed-forward slopes (p_A, p_B)
         u_row[C_] = cc[0]
         u_row[E] = (dc @ ce)[0]
         u_row[mq] += (dc @ de)[0, 0]
         u_row[H] = ch[0]
         u_row[mf] += dh[0, 0]
+        u_row[mpa] += slopes[0]
+        u_row[mpb] += slopes[1]
         if nd_out > 0:                                     # delay chain d1 <- U, d2 <- d1, ...; plant takes the last
-            d0 = off[5]
+            d0 = int(off[5])
             A[d0] = u_row
             for i in range(1, nd_out):
                 A[d0 + i, d0 + i - 1] = 1.0
@@ -454,24 +468,10 @@ class HydraulicLoop:
 
     def response(self, q_m, v_mps, mold_kg, differential_on, freq_rad_s=None):
         """(w, L(jw)) of :meth:`point` (the loop broken at the plant input)."""
-        from clamp_controller.flowvalve import FlowFeedforward, HighPass1, scheduled_kp
-        p = self.params
-        t = p.sample_time_s
-        a, b, c, (x0, pa, pb, pp, u0) = self.linearise(q_m, v_mps, mold_kg, differential_on)
-        kp = scheduled_kp(p.fv_loop_gain, FlowFeedforward(self.actuator, t, False).command(
-            q_m, v_mps, pa, pb, differential_on).du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
-        ad, bd = _zoh(a, b, t)
+        t = self.params.sample_time_s
+        ad, bd, c, _, _, _, tfs, slopes = self._blocks(q_m, v_mps, mold_kg, differential_on)
         w = np.logspace(-1, math.log10(0.999 * math.pi / t), 2000) if freq_rad_s is None else freq_rad_s
-        z = np.exp(1j * w * t)
-        eye = np.eye(ad.shape[0])
-        pq = np.array([(c[0] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
-        pf = np.array([(c[1] @ np.linalg.solve(zz * eye - ad, bd))[0] for zz in z])
-        est = make_estimator(p.estimator, t, p.stork_position_hz, p.stork_velocity_hz, p.svf_hz, p.svf_damping)
-        ev = lambda tf: np.polyval(tf[0], z) / np.polyval(tf[1], z)
-        hb, ha = HighPass1.transfer_function(p.fv_force_hp_hz, t)
-        g = z ** (-self.io_delay_ticks) * (ev(pid_tf(kp, p.fv_tau_i_s, t)) * ev(est.transfer_function(t)) * pq
-                                           + (-p.fv_force_feedback_v_per_n) * ev((hb, ha)) * pf)
-        return w, -g
+        return w, self._open_loop(ad, bd, c, tfs, slopes, w)
 
 
 class ReducedForce:
