@@ -265,6 +265,7 @@ class FlowValveController:
         self._standstill_s = 0.0
         self._stop_v = None          # the braking set point after a stop (None: not braking yet)
         self._stop_hold = False
+        self._arrived = False        # hold: inside the lock deadband
         self.pump_limited_ticks = 0
 
     # ---- state ------------------------------------------------------------------------------
@@ -279,6 +280,7 @@ class FlowValveController:
         self._standstill_s = 0.0
         self._stop_v = None
         self._stop_hold = False
+        self._arrived = False
         self._initialised = True
 
     def reset_stop(self, t_s: float, position_m: float):
@@ -325,6 +327,16 @@ class FlowValveController:
             return self._stop_step(q, v_est, p_a_pa, p_b_pa, u_damp, segment, events)
         if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
             return self._decay_step(v_est, segment, events, False, differential_on)
+        if phase == 'hold' and has_target and p.fv_hold_deadband_m > 0.0:
+            error_m = abs(float(target) - q)
+            if error_m <= p.fv_hold_deadband_m:
+                self._arrived = True
+            elif error_m > 2.0 * p.fv_hold_deadband_m:
+                self._arrived = False
+            if self._arrived:
+                return self._decay_step(v_est, segment, events, False, differential_on)
+        else:
+            self._arrived = False
 
         v_set = v_ref
         if has_target:
@@ -374,7 +386,7 @@ class FlowValveController:
         force_needed = math.nan
         if self.force_model is not None and p.fv_compressibility_ff:     # F_cyl = -F_q (eq. 4.3) + G(q)
             force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n + clamp_load_n
-        ff = self.flow_ff.command(q, v_set, p_a, p_b, differential_on, force_needed)
+        ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1
         kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
