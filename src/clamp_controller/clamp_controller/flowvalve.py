@@ -39,7 +39,7 @@ from clamp_plant.hydraulics import HydraulicActuator, orifice_flow
 
 from clamp_controller.controller import PHASES, Command, segment_for
 from clamp_controller.errors import ControllerError, FeedforwardError
-from clamp_controller.estimators import make_estimator
+from clamp_controller.estimators import LowPass1, make_estimator
 from clamp_controller.pid import Pid, PidGains
 from clamp_controller.supervisor import Supervisor
 
@@ -74,7 +74,8 @@ class FlowFeedforward:
     (Q_in - Q_diff); above Q_max the flow is capped (``pump_limited``).
     """
 
-    def __init__(self, actuator: HydraulicActuator, sample_time_s: float, compressibility: bool = True):
+    def __init__(self, actuator: HydraulicActuator, sample_time_s: float, compressibility: bool = True,
+                 correction_hz: float = 1.0):
         if not isinstance(actuator, HydraulicActuator):
             raise FeedforwardError(f'flow feed-forward needs a clamp_plant HydraulicActuator, got '
                                    f'{type(actuator).__name__}')
@@ -87,10 +88,13 @@ class FlowFeedforward:
         self._planned = None        # planned (p_A, p_B) of the previous tick, for dp/dt
         self._comp = [0.0, 0.0]     # the compressibility flows, low-passed with the spool's time constant
         self._comp_gain = min(1.0, self.sample_time_s / a.params.spool_time_constant_s)
+        self.correction = [LowPass1(correction_hz, sample_time_s), LowPass1(correction_hz, sample_time_s)]
+        self._corrected = False     # the correction filters hold a value
 
     def reset(self):
         self._planned = None
         self._comp = [0.0, 0.0]
+        self._corrected = False
 
     def _g(self, k: float, dp: float) -> float:
         return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
@@ -116,14 +120,29 @@ class FlowFeedforward:
 
     def drop_pressures(self, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
                        force_n: float = math.nan):
-        """The chamber pressures the metering drops are computed from: the measured ones; with the differential on
-        (and a load force known) the planned ones of that force. With the differential both drops are differences
+        """The chamber pressures the metering drops are computed from (one call per tick: it keeps the history).
+
+        Without a load force: the measured ones. With one: the planned ones (:meth:`planned_pressures` of the force)
+        plus the measured-minus-planned difference through a low pass at ``correction_hz``: the measurement corrects
+        what the model lacks (an unmodelled load, a fitted-model error) without a fast loop through the valve (the
+        measured pressures used directly met a load that builds fast, the clamp force, 12 ms late: 34 mm/s of 5-30
+        Hz ripple in the clamping stretch against 12 with the model's). With the differential on: the planned ones
+        alone. There both drops are differences
         of the unmeasured pump-line pressure and a chamber pressure near it, and the measured pressures close a
         feedback through the feed-forward whose gain margin the loop analysis finds at 0-1 dB over the fast stroke
         (an oscillation of about 2.5 Hz in the simulation); the planned ones close none."""
-        if differential_on and math.isfinite(force_n):
-            return self.planned_pressures(force_n, v_mps <= 0.0, True)
-        return p_a_pa, p_b_pa
+        if not math.isfinite(force_n):
+            return p_a_pa, p_b_pa
+        planned = self.planned_pressures(force_n, v_mps <= 0.0, differential_on)
+        if differential_on:
+            return planned
+        da, db = p_a_pa - planned[0], p_b_pa - planned[1]
+        lp_a, lp_b = self.correction
+        if not self._corrected:
+            lp_a.reset(da)
+            lp_b.reset(db)
+            self._corrected = True
+        return planned[0] + lp_a.step(da), planned[1] + lp_b.step(db)
 
     def command(self, q_m: float, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
                 force_n: float = math.nan) -> FlowCommand:
@@ -227,6 +246,41 @@ class HighPass1:
         return [a, -a], [1.0, -a]
 
 
+class StepPosition:
+    """Position between the ADC steps: at each change of the quantized measurement the true position is the
+    threshold between the two levels (the midpoint: the ADC rounds), known to a few um; in between it is dead
+    reckoned with the velocity set point (a flow valve at low speed delivers it closely), kept within half a step
+    of the reading. For the final positioning, where the 0.49 mm step of the 12-bit position ADC is as large as the
+    lock tolerance (1.0 +- 0.25 mm)."""
+
+    def __init__(self, sample_time_s: float):
+        self.sample_time_s = float(sample_time_s)
+        self.reset(math.nan)
+
+    def reset(self, q_m: float):
+        self._reading = q_m
+        self._q = q_m
+        self._half_step = math.nan
+
+    def step(self, q_meas_m: float, v_set_mps: float) -> float:
+        """The estimate at this tick from the reading and the set point of the previous tick."""
+        if not math.isfinite(self._reading):
+            self.reset(q_meas_m)
+            return q_meas_m
+        if q_meas_m != self._reading:
+            step = abs(q_meas_m - self._reading)
+            if not step > 2.0 * (self._half_step if math.isfinite(self._half_step) else math.inf):
+                self._half_step = 0.5 * step              # one level (a jump of more is a fast motion)
+            self._q = 0.5 * (q_meas_m + self._reading) if step <= 2.0 * self._half_step + 1e-12 else q_meas_m
+            self._reading = q_meas_m
+        else:
+            self._q += v_set_mps * self.sample_time_s
+        h = self._half_step
+        if math.isfinite(h):
+            self._q = min(q_meas_m + h, max(q_meas_m - h, self._q))
+        return self._q
+
+
 def scheduled_kp(loop_gain: float, du_dv: float, kp_min: float, kp_max: float) -> float:
     """The velocity PI's Kp [V/(m/s)] for the valve's inverse flow gain du/dv at the operating point: the open-loop
     DC gain Kp dv/du stays ``loop_gain`` (the one schedule of the controller and of loop_analysis)."""
@@ -265,7 +319,8 @@ class FlowValveController:
         self._standstill_s = 0.0
         self._stop_v = None          # the braking set point after a stop (None: not braking yet)
         self._stop_hold = False
-        self._arrived = False        # hold: inside the lock deadband
+        self.step_position = StepPosition(p.sample_time_s)
+        self._last_v_set = 0.0
         self.pump_limited_ticks = 0
 
     # ---- state ------------------------------------------------------------------------------
@@ -280,7 +335,8 @@ class FlowValveController:
         self._standstill_s = 0.0
         self._stop_v = None
         self._stop_hold = False
-        self._arrived = False
+        self.step_position.reset(float(position_m))
+        self._last_v_set = 0.0
         self._initialised = True
 
     def reset_stop(self, t_s: float, position_m: float):
@@ -318,6 +374,7 @@ class FlowValveController:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
+        q_fine = self.step_position.step(q, self._last_v_set)
         force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
         u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
         events = self.supervisor.step(int(round(t_s / dt)), t_s, dt, q, v_est, v_ref, phase, force)
@@ -327,26 +384,15 @@ class FlowValveController:
             return self._stop_step(q, v_est, p_a_pa, p_b_pa, u_damp, segment, events)
         if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
             return self._decay_step(v_est, segment, events, False, differential_on)
-        if phase == 'hold' and has_target and p.fv_hold_deadband_m > 0.0:
-            error_m = abs(float(target) - q)
-            if error_m <= p.fv_hold_deadband_m:
-                self._arrived = True
-            elif error_m > 2.0 * p.fv_hold_deadband_m:
-                self._arrived = False
-            if self._arrived:
-                return self._decay_step(v_est, segment, events, False, differential_on)
-        else:
-            self._arrived = False
-
         v_set = v_ref
         if has_target:
             gains = self._position_gains[phase == 'opening']
             if not self.position_pid.enabled:
                 self.position_pid.set_gains(gains, bumpless=False)
-                self.position_pid.enable(gains.kp * (float(target) - q), float(target) - q)
+                self.position_pid.enable(gains.kp * (float(target) - q_fine), float(target) - q_fine)
             else:
                 self.position_pid.set_gains(gains)
-            v_set = v_ref + self.position_pid.step(float(target) - q, dt).command
+            v_set = v_ref + self.position_pid.step(float(target) - q_fine, dt).command
         elif self.position_pid.enabled:
             self.position_pid.disable()
         v_set = self._zone_clip(q, v_set, phase)
@@ -398,6 +444,7 @@ class FlowValveController:
             pid.enable(self._last_valve_v, error, error, u_off)
         out = pid.step(error, p.sample_time_s, error, u_off)
         self._last_valve_v = out.command
+        self._last_v_set = v_set
         return Command(out.command, differential_on, v_est, out.command - ff.valve_v, ff.valve_v, events, v_set,
                        segment, stopped)
 
@@ -409,6 +456,7 @@ class FlowValveController:
         if abs(valve) < _VALVE_ZERO_SNAP_V:
             valve = 0.0
         self._last_valve_v = valve
+        self._last_v_set = 0.0
         return Command(valve, differential_on, v_est, valve, 0.0, events, 0.0, segment, stopped)
 
     def _stop_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:

@@ -226,7 +226,8 @@ def _build_flow_valve_stepper(values, params, spec=None) -> ControllerStepper:
     machine = {'fitted_model': values.get('ff_model_file', ''), 'machine_spec': values.get('machine_spec', ''),
                'mold_mass_kg': values['ff_mold_mass_kg'], 'lsp_mass_scale': 1.0, 'actuator': 'hydraulic'}
     spec, _, meta = load_machine(machine, None if machine['fitted_model'] else spec)
-    flow = FlowFeedforward(make_actuator('hydraulic', spec, 1.0, meta), params.sample_time_s)
+    flow = FlowFeedforward(make_actuator('hydraulic', spec, 1.0, meta), params.sample_time_s,
+                           correction_hz=params.fv_pressure_correction_hz)
     force_model = Feedforward(ReducedModel(spec, mold_mass_kg=values['ff_mold_mass_kg']), grid_step_m=params.ff_grid_step_m)
     controller = FlowValveController(params, flow, force_model, spec)
     return ControllerStepper(controller, params.sample_time_s, flow.area_a_m2, flow.area_b_m2,

@@ -138,9 +138,10 @@ PARAMS: tuple[Param, ...] = tuple([
           'of the planned chamber pressures (load force from the eq. 4.3 model)'),
     Param('fv_ff_lead_s', float, 0.012, 's', 'flow feed-forward of v_set + lead a_ref: the spool lag (10 ms) and '
           'the 2 ms I/O delay the flow comes late by', 0.0, 0.2),
-    Param('fv_hold_deadband_m', float, 0.25e-3, 'm', 'hold phase at the lock target: within this measured distance '
-          'the valve decays to 0 V (the trapped oil and the stretched toggle hold; the position PI would hunt the '
-          '0.49 mm ADC steps); the loop takes over again beyond twice it', 0.0, 0.01),
+    Param('fv_pressure_correction_hz', float, 1.0, 'Hz', 'flow feed-forward, differential off: the drops from '
+          'the planned chamber pressures of the load model plus the measured-minus-planned difference low-passed at '
+          'this corner (the measurement corrects the model slowly and closes no fast loop through the valve)',
+          0.01, 400.0),
     Param('fv_zone_margin_mps', float, 0.02, 'm/s', 'closing: velocity set point at most the zone limit less this',
           0.0, 1.0),
     Param('fv_zone_lead_m', float, 0.0, 'm', 'the zone clip starts this far before each zone', 0.0, 0.5),
