@@ -25,8 +25,9 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
 * Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; a stop
   (obstacle, sensor fault) brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
   flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
-  valve decays to 0 V and the trapped oil holds the crosshead. The watchdog's safe state (no usable
-  measurement) ramps the last command down to 0 V open loop over ``fv_watchdog_ramp_s`` (lockstep.py).
+  valve decays to 0 V and the trapped oil holds the crosshead. Where the measurement cannot be trusted (the
+  watchdog's safe state, lockstep.py, and a sensor-fault stop) the last command ramps down to 0 V open loop over
+  ``fv_open_loop_ramp_s``.
 
 Sign conventions: DESIGN.md (positive valve -> P->A, B->T: closing; v < 0 closing; F_cyl = p_A A_A - p_B A_B).
 """
@@ -321,6 +322,9 @@ class FlowValveController:
         self._stop_hold = False
         self.step_position = StepPosition(p.sample_time_s)
         self._last_v_set = 0.0
+        self._ramp = None            # open-loop ramp to 0 V: [start valve, ticks done]
+        self._static_v = 0.0         # a stop's command without the force high pass
+        self._last_damp_v = 0.0      # the force high pass's part of the last command
         self.pump_limited_ticks = 0
 
     # ---- state ------------------------------------------------------------------------------
@@ -337,9 +341,11 @@ class FlowValveController:
         self._stop_hold = False
         self.step_position.reset(float(position_m))
         self._last_v_set = 0.0
+        self._ramp = None
         self._initialised = True
 
     def reset_stop(self, t_s: float, position_m: float):
+        self._ramp = None
         self._stop_v = None
         self._stop_hold = False
         self._standstill_s = 0.0
@@ -445,6 +451,7 @@ class FlowValveController:
         out = pid.step(error, p.sample_time_s, error, u_off)
         self._last_valve_v = out.command
         self._last_v_set = v_set
+        self._last_damp_v = u_damp
         return Command(out.command, differential_on, v_est, out.command - ff.valve_v, ff.valve_v, events, v_set,
                        segment, stopped)
 
@@ -457,26 +464,62 @@ class FlowValveController:
             valve = 0.0
         self._last_valve_v = valve
         self._last_v_set = 0.0
+        self._last_damp_v = 0.0
         return Command(valve, differential_on, v_est, valve, 0.0, events, 0.0, segment, stopped)
 
-    def _stop_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:
-        """A latched stop: the set point brakes from the estimated speed at the stop to 0 at ``fv_stop_decel_mps2``
-        with the loop closed; at standstill (``standstill_time_s`` below ``standstill_speed_mps``) the valve decays
-        to 0 V (the centred spool blocks every edge: the trapped oil holds the crosshead)."""
+    # ---- open-loop stops ---------------------------------------------------------------------
+    def safe_state_valve_v(self) -> float:
+        """One tick of the open-loop ramp of the last command to 0 V (the watchdog's safe state,
+        lockstep.ControllerStepper, and the sensor-fault stop): linear, over the time the last velocity set point
+        needs to brake at ``fv_stop_decel_mps2`` (speed follows command: a planned deceleration; a ramp as long as
+        the oil column's period leaves it little to ring), at least ``fv_open_loop_ramp_s``."""
         p = self.params
+        if self._ramp is None:           # as long as the braking ramp of the last set point needs, at least the minimum
+            t_ramp = max(p.fv_open_loop_ramp_s, abs(self._last_v_set) / p.fv_stop_decel_mps2)
+            self._ramp = [self._last_valve_v - self._last_damp_v, 0, max(1, int(round(t_ramp / p.sample_time_s)))]
+        start, n, n_ramp = self._ramp
+        n += 1
+        self._ramp[1] = n
+        valve = 0.0 if n >= n_ramp else start * (1.0 - n / n_ramp)
+        self._last_valve_v = valve
+        return valve
+
+    def safe_state_reset(self):
+        self._ramp = None
+
+    def _stop_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:
+        """A latched stop. Obstacle: the set point brakes from the estimated speed at the stop to 0 at
+        ``fv_stop_decel_mps2`` with the loop closed; from then on the static command decays to 0 V (the centred spool
+        blocks every edge: the trapped oil holds the crosshead) and the force high pass alone stays on the valve: it
+        damps the oil column against the obstacle, which with the valve closed has only friction (a 16 Hz ring for
+        0.7 s). Sensor fault (the position cannot be trusted): the command ramps to 0 V open loop, the force high pass
+        from the pressure sensors (independent of the position sensor) on it."""
+        p = self.params
+        self.position_pid.disable()
+        if self.supervisor.stop_reason == 'sensor_fault':
+            self.velocity_pid.disable()
+            static = self.safe_state_valve_v()
+            return self._damped_stop(static, u_damp, v_est, segment, events)
         if self._stop_hold:
-            return self._decay_step(v_est, segment, events, True)
+            self.velocity_pid.disable()
+            static = self._static_v * self._decay
+            return self._damped_stop(0.0 if abs(static) < _VALVE_ZERO_SNAP_V else static, u_damp, v_est, segment,
+                                     events)
         if self._stop_v is None:
             self._stop_v = v_est
-            self.position_pid.disable()
         step = p.fv_stop_decel_mps2 * p.sample_time_s
         v = self._stop_v
         self._stop_v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
         a_set = 0.0 if self._stop_v == 0.0 else -math.copysign(p.fv_stop_decel_mps2, v)
-        if self._stop_v == 0.0 and abs(v_est) < p.standstill_speed_mps:
-            self._standstill_s += p.sample_time_s
-        else:
-            self._standstill_s = 0.0
-        if self._standstill_s >= p.standstill_time_s - 1e-12:
+        cmd = self._loop_step(q, v_est, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events, True)
+        if self._stop_v == 0.0:
             self._stop_hold = True
-        return self._loop_step(q, v_est, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events, True)
+            self._static_v = cmd.valve_v - u_damp
+        return cmd
+
+    def _damped_stop(self, static_v, u_damp, v_est, segment, events) -> Command:
+        self._static_v = static_v
+        valve = max(-self.params.u_max_v, min(self.params.u_max_v, static_v + u_damp))
+        self._last_valve_v = valve
+        self._last_damp_v = u_damp
+        return Command(valve, False, v_est, u_damp, static_v, events, 0.0, segment, True)

@@ -20,8 +20,6 @@ cdef class ControllerStepper:
     cdef public object stale_ticks
     cdef public object last_command
     cdef public bint _pressures
-    cdef public object safe_ramp_ticks
-    cdef public object _safe_start
 
     # internal (only this class calls them): C methods
     cdef _drain(self)

@@ -35,8 +35,7 @@ BAD_COMMAND_VALUES = {'not_a_number': math.nan, 'infinity': math.inf, 'minus_inf
 
 class ControllerStepper:
     def __init__(self, controller: Controller, sample_time_s: float, area_a_m2: float, area_b_m2: float,
-                 watchdog_periods: int = 5, fault_bad_command_tick: int = -1, fault_bad_command_value: str = 'not_a_number',
-                 safe_ramp_ticks: int = 0):
+                 watchdog_periods: int = 5, fault_bad_command_tick: int = -1, fault_bad_command_value: str = 'not_a_number'):
         self.controller = controller
         self.watchdog_periods = int(watchdog_periods)
         self.fault_bad_command_tick = int(fault_bad_command_tick)
@@ -54,8 +53,6 @@ class ControllerStepper:
         self.stale_ticks = 0
         self.last_command: Command | None = None
         self._pressures = bool(getattr(controller, 'uses_pressures', False))
-        self.safe_ramp_ticks = int(safe_ramp_ticks)
-        self._safe_start = None
 
     def on_measurement(self, data) -> list[tuple[int, list[float], Command]]:
         m = decode_measurement(data, *self._areas)
@@ -140,18 +137,10 @@ class ControllerStepper:
         return [(k, data, cmd)]
 
     def _safe_valve_v(self) -> float:
-        """The valve command of the latched safe state: 0 V, or with ``safe_ramp_ticks`` > 0 (the flow-valve
-        controller: a flow valve's speed follows its command, an instant 0 V rings the oil column) the command at
-        the trip ramped linearly to 0 V over that many ticks."""
-        if self.safe_ramp_ticks <= 0:
-            return 0.0
-        if self._safe_start is None:
-            last = self.controller.last_valve_v
-            self._safe_start = [last, 0]
-        start, n = self._safe_start
-        n += 1
-        self._safe_start[1] = n
-        return 0.0 if n >= self.safe_ramp_ticks else start * (1.0 - n / self.safe_ramp_ticks)
+        """The valve command of the latched safe state: 0 V; the flow-valve controller ramps its last command down
+        instead (flowvalve.FlowValveController.safe_state_valve_v: a flow valve's speed follows its command, an
+        instant 0 V leaves the oil column ringing)."""
+        return self.controller.safe_state_valve_v() if self._pressures else 0.0
 
     def _usable_measurement(self, k: int, t_s: float, m, r, exact: bool, events: list):
         """The measurement U_k is computed from when M_{k-1} is missing, late or unusable: the newest finite one
@@ -188,7 +177,8 @@ class ControllerStepper:
     def reset_watchdog(self) -> None:
         """Operator reset of the latched watchdog fault (the valve follows the controller again)."""
         self.faulted = False
-        self._safe_start = None
+        if self._pressures:
+            self.controller.safe_state_reset()
         self._stale_run = 0
 
 
@@ -232,5 +222,4 @@ def _build_flow_valve_stepper(values, params, spec=None) -> ControllerStepper:
     controller = FlowValveController(params, flow, force_model, spec)
     return ControllerStepper(controller, params.sample_time_s, flow.area_a_m2, flow.area_b_m2,
                              values.get('watchdog_periods', 5), values.get('fault_bad_command_tick', -1),
-                             values.get('fault_bad_command_value', 'not_a_number'),
-                             int(round(params.fv_watchdog_ramp_s / params.sample_time_s)))
+                             values.get('fault_bad_command_value', 'not_a_number'))

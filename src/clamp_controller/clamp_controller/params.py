@@ -147,8 +147,10 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('fv_zone_lead_m', float, 0.0, 'm', 'the zone clip starts this far before each zone', 0.0, 0.5),
     Param('fv_stop_decel_mps2', float, 5.0, 'm/s^2', 'stop (obstacle, sensor fault): closed-loop braking ramp of '
           'the set point to rest', 0.01, 100.0),
-    Param('fv_watchdog_ramp_s', float, 0.08, 's', 'watchdog safe state: the last valve command ramps to 0 V over '
-          'this time, open loop (a flow valve: speed ~ command; an instant 0 V rings the oil column)', 0.0, 10.0),
+    Param('fv_open_loop_ramp_s', float, 0.08, 's', 'stops without a trusted measurement (watchdog safe state, '
+          'sensor fault): the last valve command ramps linearly to 0 V, open loop, over the time the last set point '
+          'needs to brake at fv_stop_decel_mps2, at least this long (a flow valve: the speed follows the command; an '
+          'instant 0 V rings the oil column)', 0.0, 10.0),
     # node only: what the feed-forward model is built from
     Param('machine_spec', str, '', '-', 'machine YAML for the reduced model (empty = clamp_plant default)'),
     Param('ff_model_file', str, '', '-', 'fitted-model file (clamp validate) for the feed-forward model '
