@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from clamp_controller.errors import ControllerError
-from clamp_controller.estimators import make_estimator
+from clamp_controller.estimators import LowPass1, make_estimator
 from clamp_controller.params import ControllerParams
 
 
@@ -295,11 +295,12 @@ class HydraulicLoop:
     the dependence of the other states' rates on q is a parameter of the gain schedule), input the
     valve voltage, outputs q (to the estimator) and F_cyl = p_A A_A - p_B A_B (the measured pressures). Loop
     (DESIGN tick schedule): the controller at tick k uses the samples of k-1 and its command reaches the valve at
-    k+1 (z^-2), ZOH plant. Controller: u = PI(z) E(z) q + H(z) F + dU_ff/dp_A p_A + dU_ff/dp_B p_B, PI = Kp (1 +
+    k+1 (z^-2), ZOH plant. Controller: u = PI(z) E(z) q + H(z) F + G(z) (dU/dp_A p_A + dU/dp_B p_B), PI = Kp (1 +
     T/(tau_i (z - 1))) with Kp from flowvalve.scheduled_kp at the operating point's flow gain, E the velocity
     estimator, H = -k_F a(z - 1)/(z - a) (flowvalve.HighPass1), and the feed-forward's own pressure path (it reads
-    the measured pressures: a feedback, its slopes at the operating point). Margins are those of the loop broken at
-    the plant input, L = -z^-2 (PI E P_q + H P_F + dU/dp_A P_pA + dU/dp_B P_pB).
+    the measured pressures: a feedback; FlowFeedforward.drop_pressures: with the differential off through the
+    correction low pass G, with it on none), its slopes at the operating point. Margins are those of the loop
+    broken at the plant input, L = -z^-2 (PI E P_q + H P_F + G (dU/dp_A P_pA + dU/dp_B P_pB)).
     """
 
     def __init__(self, spec, controller_values=None, hydraulic_params=None, io_delay_ticks: int = 2):
@@ -393,17 +394,21 @@ class HydraulicLoop:
         a, b, c, op = self.linearise(q_m, v_mps, mold_kg, differential_on)
         _, pa, pb, _, _ = op
         ff = FlowFeedforward(self.actuator, t, compressibility=False)
-        force = pa * self.actuator.area_a_m2 - pb * self.actuator.area_b_m2     # the steady load: what the FF plans
-        cmd = lambda pa_, pb_: ff.command(q_m, v_mps, pa_, pb_, differential_on, force)
+        cmd = lambda pa_, pb_: ff.command(q_m, v_mps, pa_, pb_, differential_on)     # the drops at these pressures
         kp = scheduled_kp(p.fv_loop_gain, cmd(pa, pb).du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
-        h = 1e3                                             # the feed-forward's pressure path: its slopes
-        dpa = (cmd(pa + h, pb).valve_v - cmd(pa - h, pb).valve_v) / (2 * h)
-        dpb = (cmd(pa, pb + h).valve_v - cmd(pa, pb - h).valve_v) / (2 * h)
+        # the feed-forward's pressure path (FlowFeedforward.drop_pressures): none with the differential (planned
+        # drops), else the slopes of the command in the measured pressures through the correction's low pass
+        dpa = dpb = 0.0
+        if not differential_on:
+            h = 1e3
+            dpa = (cmd(pa + h, pb).valve_v - cmd(pa - h, pb).valve_v) / (2 * h)
+            dpb = (cmd(pa, pb + h).valve_v - cmd(pa, pb - h).valve_v) / (2 * h)
         ad, bd = _zoh(a, b, t)
         est = make_estimator(p.estimator, t, p.stork_position_hz, p.stork_velocity_hz, p.svf_hz, p.svf_damping)
         hb, ha = HighPass1.transfer_function(p.fv_force_hp_hz, t)
         tfs = [est.transfer_function(t), pid_tf(kp, p.fv_tau_i_s, t),
-               (-p.fv_force_feedback_v_per_n * np.array(hb), np.array(ha))]
+               (-p.fv_force_feedback_v_per_n * np.array(hb), np.array(ha)),
+               LowPass1.coefficients(p.fv_pressure_correction_hz, t)]
         return ad, bd, c, op, kp, a, tfs, (dpa, dpb)
 
     def _open_loop(self, ad, bd, c, tfs, ff_slopes, w):
@@ -412,9 +417,9 @@ class HydraulicLoop:
         eye = np.eye(ad.shape[0])
         pl = np.array([c @ np.linalg.solve(zz * eye - ad, bd)[:, 0] for zz in z])   # (n_w, 4): q, F, p_A, p_B
         ev = lambda tf: np.polyval(tf[0], z) / np.polyval(tf[1], z)
-        e_tf, c_tf, h_tf = tfs
+        e_tf, c_tf, h_tf, lp_tf = tfs
         g = z ** (-self.io_delay_ticks) * (ev(c_tf) * ev(e_tf) * pl[:, 0] + ev(h_tf) * pl[:, 1]
-                                           + ff_slopes[0] * pl[:, 2] + ff_slopes[1] * pl[:, 3])
+                                           + ev(lp_tf) * (ff_slopes[0] * pl[:, 2] + ff_slopes[1] * pl[:, 3]))
         return -g
 
     def point(self, q_m, v_mps, mold_kg, differential_on, freq_rad_s=None) -> HydraulicLoopPoint:
@@ -424,13 +429,13 @@ class HydraulicLoop:
         w = np.logspace(-1, math.log10(0.999 * math.pi / t), 6000) if freq_rad_s is None else freq_rad_s
         wc, pm, gm, wp = all_margins(w, self._open_loop(ad, bd, c, tfs, slopes, w))
         # closed loop: plant, measurement delay (q, F, p_A, p_B), estimator, PI, high pass, command delay
-        (ae, be, ce, de), (ac, bc, cc, dc), (ah, bh, ch, dh) = (_ss(*tf) for tf in tfs)
-        npl, ne, nc, nh = ad.shape[0], ae.shape[0], ac.shape[0], ah.shape[0]
+        (ae, be, ce, de), (ac, bc, cc, dc), (ah, bh, ch, dh), (al, bl, cl, dl) = (_ss(*tf) for tf in tfs)
+        npl, ne, nc, nh, nl = ad.shape[0], ae.shape[0], ac.shape[0], ah.shape[0], al.shape[0]
         nd_out = self.io_delay_ticks - 1                   # command delay states beyond the ZOH step
-        off = np.cumsum([0, npl, 4, ne, nc, nh, nd_out])
+        off = np.cumsum([0, npl, 4, ne, nc, nh, nl, nd_out])
         N = int(off[-1])
         A = np.zeros((N, N))
-        P, M, E, C_, H = (slice(off[i], off[i + 1]) for i in range(5))
+        P, M, E, C_, H, LP = (slice(off[i], off[i + 1]) for i in range(6))
         A[M, P] = c                                        # m_{k+1} = y_k
         mq, mf, mpa, mpb = (int(off[1]) + i for i in range(4))
         A[E, E] = ae
@@ -440,16 +445,20 @@ class HydraulicLoop:
         A[C_, mq] = (bc @ de)[:, 0]
         A[H, H] = ah
         A[H, mf] = bh[:, 0]
-        u_row = np.zeros(N)                                # U_k = PI(v_est) + H(F) + feed-forward slopes (p_A, p_B)
+        A[LP, LP] = al                                     # the correction low pass of slopes . (p_A, p_B)
+        A[LP, mpa] = bl[:, 0] * slopes[0]
+        A[LP, mpb] = bl[:, 0] * slopes[1]
+        u_row = np.zeros(N)                                # U_k = PI(v_est) + H(F) + LP(slopes . (p_A, p_B))
         u_row[C_] = cc[0]
         u_row[E] = (dc @ ce)[0]
         u_row[mq] += (dc @ de)[0, 0]
         u_row[H] = ch[0]
         u_row[mf] += dh[0, 0]
-        u_row[mpa] += slopes[0]
-        u_row[mpb] += slopes[1]
+        u_row[LP] = cl[0]
+        u_row[mpa] += dl[0, 0] * slopes[0]
+        u_row[mpb] += dl[0, 0] * slopes[1]
         if nd_out > 0:                                     # delay chain d1 <- U, d2 <- d1, ...; plant takes the last
-            d0 = int(off[5])
+            d0 = int(off[6])
             A[d0] = u_row
             for i in range(1, nd_out):
                 A[d0 + i, d0 + i - 1] = 1.0
@@ -492,10 +501,27 @@ class ReducedForce:
 HYDRAULIC_STROKE = ((1.5, -1.1, True), (1.2, -1.1, True), (0.9, -1.1, True), (0.6, -0.64, True), (0.3, -0.225, False))
 
 
+def feasible_speed(loop: HydraulicLoop, q_m, v_mps, mold_kg, differential_on, valve_fraction: float = 0.95):
+    """The planned speed, or where the steady motion needs more than ``valve_fraction`` of the full valve command
+    (the valve, not the pump, limits: the heavy mold at j max on the fast stroke) the largest speed in steps of
+    2 % below it that does not."""
+    u_lim = valve_fraction * loop.actuator.full_opening_v
+    v = v_mps
+    for _ in range(60):
+        try:
+            if abs(loop.operating_point(q_m, v, mold_kg, differential_on)[4]) <= u_lim:
+                return v
+        except ControllerError:
+            pass
+        v *= 0.98
+    raise ControllerError(f'hydraulic loop: no steady motion below {u_lim:g} V at q = {q_m} m, mold {mold_kg} kg')
+
+
 def hydraulic_margin_table(spec=None, controller_values=None, hydraulic_params=None, stroke=HYDRAULIC_STROKE,
                            molds=ANALYSIS_MOLDS_KG):
+    """HydraulicLoopPoints of the analysis grid (closing stroke at the planned speeds, :func:`feasible_speed`)."""
     if spec is None:
         from clamp_plant.spec import MachineSpec
         spec = MachineSpec.load()
     loop = HydraulicLoop(spec, controller_values, hydraulic_params)
-    return [loop.point(q, v, m, d) for m in molds for q, v, d in stroke]
+    return [loop.point(q, feasible_speed(loop, q, v, m, d), m, d) for m in molds for q, v, d in stroke]

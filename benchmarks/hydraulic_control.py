@@ -1,0 +1,211 @@
+"""The flow-valve controller on the hydraulic plant (issue 13, must-shows 2 and 3) -> reports/hydraulic_control/.
+
+Loop analysis (must-show 2): clamp_controller.loop_analysis.HydraulicLoop at 5 positions x 0 / 15 t on the closing
+stroke (the planned speeds; where the valve cannot deliver one, the largest it can): oil-column mode open and closed
+loop, crossover, phase and gain margin with the 2 ms I/O delay and the velocity estimator -> loop_table.md/.json,
+loop_bode.png. Runs (must-show 3): closing, opening and cycle in process, molds 0/5/10/15 t x clamp 100 / 60 %, the
+criteria from the true plant signals (clamp_harness.summary, clamp_harness.tracking), and stops (obstacle, frozen
+position sensor) with the time to rest -> runs.md/.json.
+
+Usage: .venv/bin/python benchmarks/hydraulic_control.py [--part loop|runs|all] [--fitted-model FILE]
+       [--molds 0 5000 10000 15000] [--clamp 100 60] [--out reports/hydraulic_control]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import matplotlib
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt   # noqa: E402
+import numpy as np                # noqa: E402
+
+LIMITS = {'mold_protection_mps': 0.68, 'die_kiss_mps': 0.24, 'lock_m': (0.75e-3, 1.25e-3), 'force_tol': 0.02,
+          'peak_max': 1.02, 'band_rms_mps': 5e-3, 'rest_s': 0.2, 'damping': 0.3, 'pm_deg': 45.0, 'gm_db': 6.0}
+NOMINAL_CLAMP_N = 12.0e6
+
+
+def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[dict]:
+    from clamp_controller.loop_analysis import HYDRAULIC_STROKE, ANALYSIS_MOLDS_KG, HydraulicLoop, feasible_speed
+    from clamp_plant.spec import MachineSpec
+    spec = MachineSpec.load()
+    loop = HydraulicLoop(spec, controller_values, hydraulic_params)
+    rows = []
+    head = (f"{'q [m]':>5} {'mold':>6} {'v [m/s]':>7} {'diff':>4} {'M(q) [kg]':>9} {'u0 [V]':>6} {'Kp':>5} "
+            f"{'oil open [Hz]':>13} {'zeta open':>9} {'oil closed [Hz]':>15} {'zeta closed':>11} {'w_c [rad/s]':>11} "
+            f"{'PM [deg]':>8} {'GM [dB]':>7} {'max |z|':>7} ok")
+    print(head)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
+    for m in ANALYSIS_MOLDS_KG:
+        for q, v_plan, diff in HYDRAULIC_STROKE:
+            v = feasible_speed(loop, q, v_plan, m, diff)
+            r = loop.point(q, v, m, diff)
+            ok = (r.oil_closed_damping >= LIMITS['damping'] and r.phase_margin_deg >= LIMITS['pm_deg']
+                  and r.gain_margin_db >= LIMITS['gm_db'] and r.max_pole_radius < 1.0)
+            row = {**r.__dict__, 'planned_speed_mps': v_plan, 'valve_limited': v != v_plan, 'ok': bool(ok)}
+            rows.append(row)
+            print(f'{q:5.2f} {m:6.0f} {v:7.3f} {int(diff):4d} {r.mass_kg:9.0f} {r.valve_v:6.2f} {r.kp:5.2f} '
+                  f'{r.oil_open_hz:13.1f} {r.oil_open_damping:9.3f} {r.oil_closed_hz:15.1f} {r.oil_closed_damping:11.3f} '
+                  f'{r.crossover_rad_s:11.1f} {r.phase_margin_deg:8.1f} {r.gain_margin_db:7.1f} {r.max_pole_radius:7.4f} '
+                  f'{"yes" if ok else "NO"}{"  (valve-limited speed)" if v != v_plan else ""}', flush=True)
+            w, h = loop.response(q, v, m, diff)
+            ph = np.degrees(np.unwrap(np.angle(h)))
+            ph -= 360.0 * np.ceil(ph[0] / 360.0)
+            ls = '-' if m == 0 else '--'
+            ax1.semilogx(w, 20 * np.log10(np.abs(h)), ls, label=f'q={q} m, {m / 1000:.0f} t, v={v:.2f}')
+            ax2.semilogx(w, ph, ls)
+    ax1.axhline(0, color='k', lw=0.5)
+    ax2.axhline(-180, color='k', lw=0.5)
+    ax1.set_ylabel('|L| [dB]')
+    ax2.set_ylabel('phase L [deg]')
+    ax2.set_xlabel('w [rad/s]')
+    ax1.legend(fontsize=6, ncol=2)
+    ax1.set_title('flow-valve loop at the plant input: PI x estimator + force high pass + FF pressure path, 2 ms delay')
+    fig.tight_layout()
+    fig.savefig(out / 'loop_bode.png', dpi=110)
+    (out / 'loop_table.json').write_text(json.dumps(rows, indent=1) + '\n')
+    lines = ['| q [m] | mold [kg] | v [m/s] | diff | oil open [Hz] | zeta open | oil closed [Hz] | zeta closed | '
+             'w_c [rad/s] | PM [deg] | GM [dB] | ok |', '|' + '---|' * 12]
+    for r in rows:
+        lines.append(f"| {r['position_m']:.2f} | {r['mold_mass_kg']:.0f} | {r['speed_mps']:.3f}"
+                     f"{' (valve-limited)' if r['valve_limited'] else ''} | {int(r['differential_on'])} | "
+                     f"{r['oil_open_hz']:.1f} | {r['oil_open_damping']:.3f} | {r['oil_closed_hz']:.1f} | "
+                     f"{r['oil_closed_damping']:.3f} | {r['crossover_rad_s']:.1f} | {r['phase_margin_deg']:.1f} | "
+                     f"{r['gain_margin_db']:.1f} | {'yes' if r['ok'] else 'NO'} |")
+    (out / 'loop_table.md').write_text('\n'.join(lines) + '\n')
+    print(f"loop analysis: {sum(r['ok'] for r in rows)}/{len(rows)} points meet zeta >= {LIMITS['damping']}, "
+          f"PM >= {LIMITS['pm_deg']} deg, GM >= {LIMITS['gm_db']} dB")
+    return rows
+
+
+def judge(scenario: str, clamp_percent: float, s: dict, t: dict) -> dict:
+    """The must-show-3 criteria of one run (True / False per criterion, None where it does not apply)."""
+    complete = s.get('failure') is None and math.isfinite(s.get('duration_s') or math.nan)
+    closing = scenario in ('closing', 'cycle')
+    c = {'complete': complete, 'band_rms': t['worst_band_rms_mps'] < LIMITS['band_rms_mps']
+         if math.isfinite(t['worst_band_rms_mps']) else None}
+    if closing:
+        c['zones'] = (not s['limit_violations'] and s['speed_at_mold_protection_mps'] <= LIMITS['mold_protection_mps']
+                      and s['speed_at_die_kiss_mps'] <= LIMITS['die_kiss_mps'])
+        lock = s.get('lock_position_m')
+        c['lock'] = lock is not None and math.isfinite(lock) and LIMITS['lock_m'][0] <= lock <= LIMITS['lock_m'][1]
+        target = clamp_percent / 100.0 * NOMINAL_CLAMP_N
+        f = s.get('clamp_force_settled_n')
+        c['force'] = f is not None and math.isfinite(f) and abs(f - target) <= LIMITS['force_tol'] * target
+        c['peak'] = s['peak_clamp_force_n'] <= LIMITS['peak_max'] * target
+    return c
+
+
+def run_one(scenario, mold, cp, fitted_model=None, overrides=None, max_duration_s=15.0):
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.summary import run_summary
+    from clamp_harness.tracking import tracking_report
+    ov = {k: dict(v) for k, v in (overrides or {}).items()}
+    if fitted_model:
+        ov.setdefault('plant', {})['fitted_model'] = str(fitted_model)
+        ov.setdefault('controller', {})['ff_model_file'] = str(fitted_model)
+    t0 = time.perf_counter()
+    r = run_in_process(scenario, RunOptions(mold_mass_kg=mold, clamp_percent=cp, actuator='hydraulic',
+                                            max_duration_s=max_duration_s, overrides=ov))
+    wall = time.perf_counter() - t0
+    return r, run_summary(r), tracking_report(r), wall
+
+
+def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
+    rows = []
+    print(f"{'model':>7} {'scenario':>8} {'mold':>6} {'clamp':>5} {'dur [s]':>7} {'v_mp':>6} {'v_dk':>6} {'lock [mm]':>9} "
+          f"{'F/F_set':>8} {'peak':>6} {'band [mm/s]':>11} {'worst stretch':>24} {'wall [s]':>8} criteria")
+    label = 'fitted' if fitted_model else 'nominal'
+    for mold in molds:
+        for cp in clamps:
+            for scenario in ('closing', 'opening', 'cycle'):
+                _, s, t, wall = run_one(scenario, mold, cp, fitted_model)
+                c = judge(scenario, cp, s, t)
+                target = cp / 100.0 * NOMINAL_CLAMP_N
+                f = s.get('clamp_force_settled_n')
+                ws = t['worst_stretch']
+                row = {'model': label, 'scenario': scenario, 'mold_mass_kg': mold, 'clamp_percent': cp,
+                       'duration_s': s.get('duration_s'), 'speed_at_mold_protection_mps': s['speed_at_mold_protection_mps'],
+                       'speed_at_die_kiss_mps': s['speed_at_die_kiss_mps'], 'lock_position_m': s.get('lock_position_m'),
+                       'clamp_force_ratio': (f / target) if f is not None and math.isfinite(f) else None,
+                       'peak_clamp_force_ratio': s['peak_clamp_force_n'] / target,
+                       'limit_violations': len(s['limit_violations']), 'failure': s.get('failure'),
+                       'worst_band_rms_mps': t['worst_band_rms_mps'], 'worst_stretch': ws, 'stretches': t['stretches'],
+                       'wall_s': wall, 'criteria': c}
+                rows.append(row)
+                fr = row['clamp_force_ratio']
+                lock = s.get('lock_position_m')
+                print(f"{label:>7} {scenario:>8} {mold:6.0f} {cp:5.0f} {s.get('duration_s') or math.nan:7.3f} "
+                      f"{s['speed_at_mold_protection_mps']:6.3f} {s['speed_at_die_kiss_mps']:6.3f} "
+                      f"{(lock * 1e3) if lock is not None and math.isfinite(lock) else math.nan:9.3f} "
+                      f"{fr if fr is not None else math.nan:8.4f} {row['peak_clamp_force_ratio']:6.3f} "
+                      f"{t['worst_band_rms_mps'] * 1e3:11.2f} "
+                      f"{(ws['phase'] + ' %.2f-%.2f s' % (ws['start_s'], ws['end_s'])) if ws else '-':>24} {wall:8.1f} "
+                      + ' '.join(f'{k}={"ok" if v else ("-" if v is None else "FAIL")}' for k, v in c.items()),
+                      flush=True)
+    for name, mold, ov in (('obstacle', 0.0, {'plant': {'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02}}),
+                           ('obstacle', 15000.0, {'plant': {'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02}}),
+                           ('sensor_fault', 0.0, {'io_rack': {'fault_position_freeze_start_tick': 700,
+                                                              'fault_position_freeze_ticks': 200}})):
+        _, s, t, wall = run_one('closing', mold, 100.0, fitted_model, ov, max_duration_s=3.0)
+        ok = math.isfinite(t['rest_after_stop_s']) and t['rest_after_stop_s'] <= LIMITS['rest_s']
+        rows.append({'model': label, 'scenario': f'stop:{name}', 'mold_mass_kg': mold, 'clamp_percent': 100.0,
+                     'stop_t_s': t['stop_t_s'], 'rest_after_stop_s': t['rest_after_stop_s'],
+                     'limit_violations': len(s['limit_violations']), 'events': s['controller_events'], 'wall_s': wall,
+                     'criteria': {'rest': ok, 'zones': not s['limit_violations']}})
+        print(f"{label:>7} stop:{name:<13} mold {mold:6.0f}: stop at {t['stop_t_s']:.3f} s, |v| < 1 mm/s after "
+              f"{t['rest_after_stop_s']:.3f} s (limit {LIMITS['rest_s']} s) {'ok' if ok else 'FAIL'}; "
+              f"violations {len(s['limit_violations'])}", flush=True)
+    return rows
+
+
+def write_runs(out: Path, rows: list[dict]) -> None:
+    (out / 'runs.json').write_text(json.dumps(rows, indent=1, default=str) + '\n')
+    lines = ['| model | run | mold [kg] | clamp [%] | duration [s] | v_mp max | v_dk max | lock [mm] | F / F_set | '
+             'peak | 5-30 Hz RMS [mm/s] (worst stretch) | rest after stop [s] | criteria |', '|' + '---|' * 13]
+    for r in rows:
+        crit = ', '.join(f'{k} {"ok" if v else ("-" if v is None else "FAIL")}' for k, v in r['criteria'].items())
+        if r['scenario'].startswith('stop:'):
+            lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | 100 | | | | | | | | "
+                         f"{r['rest_after_stop_s']:.3f} | {crit} |")
+            continue
+        lock = r['lock_position_m']
+        ws = r['worst_stretch']
+        lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | {r['clamp_percent']:.0f} | "
+                     f"{r['duration_s']:.3f} | {r['speed_at_mold_protection_mps']:.3f} | {r['speed_at_die_kiss_mps']:.3f} | "
+                     f"{'' if lock is None or not math.isfinite(lock) else '%.3f' % (lock * 1e3)} | "
+                     f"{'' if r['clamp_force_ratio'] is None else '%.4f' % r['clamp_force_ratio']} | "
+                     f"{r['peak_clamp_force_ratio']:.4f} | {r['worst_band_rms_mps'] * 1e3:.2f}"
+                     f"{' (%s %.2f-%.2f s)' % (ws['phase'], ws['start_s'], ws['end_s']) if ws else ''} | | {crit} |")
+    (out / 'runs.md').write_text('\n'.join(lines) + '\n')
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--part', choices=('loop', 'runs', 'all'), default='all')
+    ap.add_argument('--fitted-model', default=None, help='also run on the twin this fitted-model file describes')
+    ap.add_argument('--molds', type=float, nargs='+', default=[0.0, 5000.0, 10000.0, 15000.0])
+    ap.add_argument('--clamp', type=float, nargs='+', default=[100.0, 60.0])
+    ap.add_argument('--out', default='reports/hydraulic_control')
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if a.part in ('loop', 'all'):
+        loop_part(out)
+    if a.part in ('runs', 'all'):
+        rows = runs_part(out, a.molds, a.clamp)
+        if a.fitted_model:
+            rows += runs_part(out, a.molds, a.clamp, a.fitted_model)
+        write_runs(out, rows)
+        met = sum(all(v is not False for v in r['criteria'].values()) for r in rows)
+        print(f'runs: {met}/{len(rows)} meet every criterion that applies to them')
+    print(f'wrote {out} in {time.perf_counter() - t0:.0f} s (host shared with three other jobs)')
+
+
+if __name__ == '__main__':
+    main()
