@@ -311,8 +311,7 @@ class FlowValveController:
                                        anti_windup=p.anti_windup, tt=p.tt_s)
         self.velocity_pid = Pid(self.velocity_gains)
         self._position_gains = {opening: p.position_gains(opening=opening) for opening in (False, True)}
-        self.position_pid = Pid(self._position_gains[False])
-        self.position_pid.disable()
+        self._position_i = 0.0       # the position loop's integral [m/s]
         self.force_hp = HighPass1(p.fv_force_hp_hz, p.sample_time_s)
         self._decay = math.exp(-p.sample_time_s / p.soft_stop_tau_s)
         self._initialised = False
@@ -331,8 +330,7 @@ class FlowValveController:
     def reset(self, position_m: float):
         self.estimator.reset(float(position_m))
         self.velocity_pid.reset()
-        self.position_pid.reset()
-        self.position_pid.disable()
+        self._position_i = 0.0
         self.force_hp.reset()
         self.flow_ff.reset()
         self._last_valve_v = 0.0
@@ -392,15 +390,20 @@ class FlowValveController:
             return self._decay_step(v_est, segment, events, False, differential_on)
         v_set = v_ref
         if has_target:
+            # while the reference moves towards the target its final law is the position loop's P part (v_ref =
+            # k (q_target - q)); a flow valve follows v_set, so a second P term would jump v_set where the target
+            # appears (0.2 -> 0.31 m/s at the opening: an overshoot of the open position). There only the integral
+            # of the position table (kx / tau_i) is added, from 0; once the reference stands (v_ref = 0: the lock
+            # hold, the settled opening) the P term kx (q_target - q) acts too. Limited to position_v_max_mps
             gains = self._position_gains[phase == 'opening']
-            if not self.position_pid.enabled:
-                self.position_pid.set_gains(gains, bumpless=False)
-                self.position_pid.enable(gains.kp * (float(target) - q_fine), float(target) - q_fine)
-            else:
-                self.position_pid.set_gains(gains)
-            v_set = v_ref + self.position_pid.step(float(target) - q_fine, dt).command
-        elif self.position_pid.enabled:
-            self.position_pid.disable()
+            error = float(target) - q_fine
+            ki = gains.kp / gains.tau_i if gains.has_integral else 0.0
+            v_max = gains.u_max
+            self._position_i = min(v_max, max(-v_max, self._position_i + ki * error * dt))
+            v_pos = self._position_i + (gains.kp * error if v_ref == 0.0 else 0.0)
+            v_set = v_ref + min(v_max, max(-v_max, v_pos))
+        else:
+            self._position_i = 0.0
         v_set = self._zone_clip(q, v_set, phase)
         return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
                                False, self._clamp_load_n(phase, q))
@@ -457,7 +460,7 @@ class FlowValveController:
 
     def _decay_step(self, v_est, segment, events, stopped, differential_on=False) -> Command:
         self.velocity_pid.disable()
-        self.position_pid.disable()
+        self._position_i = 0.0
         self.flow_ff.reset()
         valve = self._last_valve_v * self._decay
         if abs(valve) < _VALVE_ZERO_SNAP_V:
@@ -495,7 +498,7 @@ class FlowValveController:
         0.7 s). Sensor fault (the position cannot be trusted): the command ramps to 0 V open loop, the force high pass
         from the pressure sensors (independent of the position sensor) on it."""
         p = self.params
-        self.position_pid.disable()
+        self._position_i = 0.0
         if self.supervisor.stop_reason == 'sensor_fault':
             self.velocity_pid.disable()
             static = self.safe_state_valve_v()

@@ -1,0 +1,163 @@
+"""The flow-valve controller (controller `actuator: hydraulic`, issue 13): feed-forward against the plant's own
+right-hand side, the loop analysis against the targets, the actuator selection, a few closed-loop runs and stops.
+Thresholds are the issue's targets (zones 0.68 / 0.24 m/s, lock 1.0 +- 0.25 mm, clamp force +- 2 %, peak <= 102 %,
+rest after a stop within 0.2 s; damping >= 0.3, PM >= 45 deg, GM >= 6 dB)."""
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from clamp_controller.flowvalve import FlowFeedforward, StepPosition
+from clamp_controller.loop_analysis import HydraulicLoop, feasible_speed
+from clamp_harness.loop import run_in_process
+from clamp_harness.scenarios import RunOptions, ScenarioError, node_values
+from clamp_harness.summary import run_summary
+from clamp_harness.tracking import tracking_report
+from clamp_plant.spec import MachineSpec
+
+
+@pytest.fixture(scope='module')
+def loop():
+    return HydraulicLoop(MachineSpec.load())
+
+
+@pytest.mark.parametrize('q, v, diff, mold', [(0.3, -0.225, False, 0.0), (1.2, -1.1, True, 0.0),
+                                             (0.9, -0.6, True, 15000.0), (0.45, -0.5, False, 5000.0)])
+def test_feed_forward_gives_the_valve_of_the_plants_steady_motion(loop, q, v, diff, mold):
+    # the steady motion solved on clamp_plant's plant_rhs (fsolve), the feed-forward at its pressures: the same valve
+    x0, p_a, p_b, _, u0 = loop.operating_point(q, v, mold, diff)
+    ff = FlowFeedforward(loop.actuator, 1e-3, compressibility=False)
+    cmd = ff.command(q, v, p_a, p_b, diff)
+    assert cmd.valve_v == pytest.approx(u0, rel=0.01)
+    assert not cmd.pump_limited
+
+
+def test_pump_cap_without_the_differential_is_0_66_mps(loop):
+    ff = FlowFeedforward(loop.actuator, 1e-3, compressibility=False)
+    p_a, p_b = 50e5, 90e5
+    cap = loop.actuator.pump_max_flow_m3s / loop.actuator.area_a_m2
+    assert 0.65 < cap < 0.67
+    assert ff.command(0.5, -0.95 * cap, p_a, p_b, False).pump_limited is False
+    assert ff.command(0.5, -1.05 * cap, p_a, p_b, False).pump_limited is True
+    assert ff.command(1.2, -1.1, 110e5, 165e5, True).pump_limited is False     # differential: cap 1.32 m/s
+
+
+def test_loop_analysis_meets_the_targets_on_the_critical_points(loop):
+    # the die-kiss zone (oil column 14 Hz, open-loop damping 0.14) and the heavy mold at j max
+    for q, v, diff, mold in ((0.3, -0.225, False, 0.0), (0.3, -0.225, False, 15000.0), (0.9, -1.1, True, 15000.0),
+                             (0.6, -0.64, True, 15000.0)):
+        r = loop.point(q, feasible_speed(loop, q, v, mold, diff), mold, diff)
+        assert r.oil_closed_damping >= 0.3 and r.phase_margin_deg >= 45.0 and r.gain_margin_db >= 6.0
+        assert r.max_pole_radius < 1.0
+    open_loop = loop.point(0.3, -0.225, 0.0, False)
+    assert open_loop.oil_open_damping < 0.2 < open_loop.oil_closed_damping     # the damping is the controller's
+
+
+def test_step_position_finds_the_threshold_between_adc_levels():
+    lsb = 2.0 / 4095
+    sp = StepPosition(1e-3)
+    q_true, v = 3.3 * lsb, -0.02                       # 20 mm/s towards lower codes
+    est = []
+    for _ in range(200):
+        q_true += v * 1e-3
+        reading = round(q_true / lsb) * lsb
+        est.append((q_true, sp.step(reading, v)))
+    err = [abs(a - b) for a, b in est[60:]]             # after the first threshold crossing
+    assert max(err) < 0.05 * lsb
+
+
+def test_actuator_option_sets_plant_and_controller(tmp_path):
+    v = node_values('closing', RunOptions(actuator='hydraulic'))
+    assert v['plant']['actuator'] == v['controller']['actuator'] == 'hydraulic'
+    params = tmp_path / 'p.yaml'
+    params.write_text('plant:\n  ros__parameters:\n    actuator: hydraulic\n')
+    v = node_values('closing', RunOptions(params_file=str(params)))
+    assert v['controller']['actuator'] == 'hydraulic'
+    assert node_values('closing', RunOptions())['controller']['actuator'] == 'thesis'
+    params.write_text('plant:\n  ros__parameters:\n    actuator: hydraulic\n'
+                      'controller:\n  ros__parameters:\n    actuator: thesis\n')
+    with pytest.raises(ScenarioError, match='actuator'):
+        node_values('closing', RunOptions(params_file=str(params)))
+
+
+def test_mixed_actuator_params_file_exits_2_with_one_line(tmp_path):
+    params = tmp_path / 'mixed.yaml'
+    params.write_text('plant:\n  ros__parameters:\n    actuator: hydraulic\n'
+                      'controller:\n  ros__parameters:\n    actuator: thesis\n')
+    proc = subprocess.run([sys.executable, '-m', 'clamp_harness.cli', 'simulate', 'closing', '--params', str(params),
+                           '--bag', str(tmp_path / 'b')], capture_output=True, text=True, timeout=120)
+    lines = [line for line in proc.stderr.splitlines() if line.strip() and 'RuntimeWarning' not in line
+             and 'prefer_fresh_builds' not in line]
+    assert proc.returncode == 2 and len(lines) == 1 and 'actuator' in lines[0], proc.stderr
+
+
+def _run(scenario, mold, cp, max_duration_s=8.0, **overrides):
+    r = run_in_process(scenario, RunOptions(mold_mass_kg=mold, clamp_percent=cp, actuator='hydraulic',
+                                            max_duration_s=max_duration_s, overrides=overrides))
+    return r, run_summary(r), tracking_report(r)
+
+
+@pytest.mark.parametrize('mold, cp', [(15000.0, 100.0), (0.0, 60.0)])
+def test_closing_on_the_hydraulic_plant_meets_zones_lock_and_clamp_force(mold, cp):
+    r, s, t = _run('closing', mold, cp)
+    assert r.failure is None and math.isfinite(s['duration_s'])
+    assert s['limit_violations'] == []
+    assert s['speed_at_mold_protection_mps'] <= 0.68 and s['speed_at_die_kiss_mps'] <= 0.24
+    assert 0.75e-3 <= s['lock_position_m'] <= 1.25e-3
+    target = cp / 100.0 * 12.0e6
+    assert abs(s['clamp_force_settled_n'] - target) <= 0.02 * target
+    assert s['peak_clamp_force_n'] <= 1.02 * target
+    assert not s['stopped']
+
+
+def test_thesis_controller_on_the_hydraulic_plant_is_what_the_issue_reports():
+    # the reason for the flow-valve controller: a run that mixes them is refused by the scenario, so this is the
+    # controller core alone on a hydraulic plant through the in-process graph
+    from clamp_harness.loop import InProcessGraph, Recording
+    from clamp_plant.build import die_kiss_position
+    opts = RunOptions(actuator='hydraulic', max_duration_s=2.0)
+    values = node_values('closing', opts, die_kiss_position(node_values('closing', opts)['plant']))
+    values['controller'] = {**values['controller'], 'actuator': 'thesis'}
+    values['reference'] = {**values['reference'], 'v_fast': 1.25, 't_dec1': 0.21}
+    g = InProcessGraph(values)
+    rec = Recording()
+    speeds = []
+    while g.k < 1700:
+        g.tick(rec)
+        out = g.plant.output
+        if 0.27 <= out.crosshead_position_m <= 0.41 and out.crosshead_velocity_mps < 0:
+            speeds.append(-out.crosshead_velocity_mps)
+    assert max(speeds) > 0.68                             # through the mold-protection zone too fast
+
+
+def test_obstacle_stop_comes_to_rest_within_0_2_s():
+    r, s, t = _run('closing', 0.0, 100.0, max_duration_s=3.0,
+                   plant={'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02})
+    assert 'obstacle' in s['controller_events'] and s['limit_violations'] == []
+    assert t['rest_after_stop_s'] <= 0.2
+
+
+def test_watchdog_safe_state_ramps_the_valve_down():
+    from clamp_controller.lockstep import build_stepper
+    from clamp_controller.params import ControllerParams
+    from clamp_io import topics
+    stepper = build_stepper(ControllerParams({'actuator': 'hydraulic'}).as_dict())
+    nan = float('nan')
+    n_ref = len(topics.REFERENCE_FIELDS)
+    out = []
+    for k in range(200):
+        out += stepper.on_clock(k)
+        ref = [float(k), float(k), -0.5 if k > 5 else 0.0, 0.0, 1.0, 0.0, 0.0, nan][:n_ref]
+        out += stepper.on_reference(ref)
+        pos = 1.0 - 0.0005 * max(0, k - 5)
+        m = [float(k), float(k), pos, 60e5, 110e5, 0.0] if k < 60 else [float(k), float(k), nan, nan, nan, nan]
+        out += stepper.on_measurement(m[:len(topics.MEASUREMENT_FIELDS)])
+    trip = [k for k, _, cmd in out for e in cmd.events if e.kind == 'watchdog_trip']
+    assert trip == [65]
+    valve = np.array([data[2] for k, data, _ in out if k >= 64])
+    assert valve[0] > 1.0                               # moving at 0.5 m/s: the valve open
+    ramp = valve[1:]
+    assert np.all(np.diff(np.abs(ramp)) <= 1e-12)       # monotone down, no jump to 0 V
+    assert abs(ramp[1]) > 0.9 * abs(valve[0]) and ramp[-1] == 0.0
