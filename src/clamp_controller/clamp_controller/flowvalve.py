@@ -410,13 +410,14 @@ class FlowValveController:
 
     def _clamp_load_n(self, phase: str, q: float) -> float:
         """The clamp load G(q) [N] on the cylinder from the clamping phase on (feedforward.ClampLoadModel, the
-        contact where the clamping phase starts as in the thesis controller): its pressure rise is compressibility
-        flow the feed-forward plans."""
+        contact at clamp_contact_position_m, else where the clamping phase starts, as in the thesis controller; an
+        opening that starts clamped knows it from the parameter): its pressure change is compressibility flow the
+        feed-forward plans."""
         p = self.params
         if not p.clamp_ff or self.spec is None:
             return 0.0
         if phase in ('clamping', 'hold', 'easing', 'done'):
-            if self.clamp_model is None and phase == 'clamping':
+            if self.clamp_model is None and (phase == 'clamping' or p.clamp_contact_position_m > 0.0):
                 from clamp_controller.feedforward import ClampLoadModel
                 q_c = p.clamp_contact_position_m if p.clamp_contact_position_m > 0.0 else q - p.clamp_contact_margin_m
                 self.clamp_model = ClampLoadModel(self.spec, q_c)
