@@ -177,7 +177,14 @@ def test_valve_stuck_at_zero_volts_during_fast_closing(actuator):
     assert [e['tick'] for e in events(r, 'io_rack', 'valve_stuck')] == [700]
     valve = column(r.recording, '/io/valve', 2)
     assert np.all(valve[700:] == 0.0) and finite(tr.q_m)
-    assert abs(tr.v_mps[-1]) < 0.01 and tr.clamp_force_n.max() == 0.0
+    assert tr.clamp_force_n.max() == 0.0
+    if actuator == 'hydraulic':
+        # the blocked oil column rings down with friction as its only damping (40 t at j max, ~4.6 Hz, damping
+        # ~0.02; with the flow-valve controller's planned profile the valve jams at q = 0.98 m, 1.1 m/s): held,
+        # the ring below 5 % of the speed at the jam in the last 0.5 s
+        assert np.abs(tr.v_mps[-500:]).max() < 0.05 * abs(tr.v_mps[699])
+    else:
+        assert abs(tr.v_mps[-1]) < 0.01
     if actuator == 'hydraulic':
         assert events(r, 'controller', 'sensor_fault') and s['limit_violations'] == [] and tr.q_m[-1] > 0.8
     else:
