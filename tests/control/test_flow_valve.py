@@ -120,7 +120,11 @@ def test_thesis_controller_on_the_hydraulic_plant_is_what_the_issue_reports():
     opts = RunOptions(actuator='hydraulic', max_duration_s=2.0)
     values = node_values('closing', opts, die_kiss_position(node_values('closing', opts)['plant']))
     values['controller'] = {**values['controller'], 'actuator': 'thesis'}
-    values['reference'] = {**values['reference'], 'v_fast': 1.25, 't_dec1': 0.21}
+    from clamp_harness.scenarios import HYDRAULIC_PROFILE
+    from clamp_io.paramtable import table_by_name
+    from clamp_reference.params import PARAM_TABLE
+    stock = {k: table_by_name(PARAM_TABLE)[k].default for k in HYDRAULIC_PROFILE}   # the thesis run's profile
+    values['reference'] = {**values['reference'], **stock}
     g = InProcessGraph(values)
     rec = Recording()
     speeds = []

@@ -54,6 +54,20 @@ class Command:
     stopped: bool = False
 
 
+def reference_terms(reference):
+    """(phase, v_ref [m/s], a_ref [m/s^2], differential_on, target_position_m, has_target) of a reference sample
+    (duck-typed: telegrams.ReferenceSample or clamp_reference's Reference), the phase checked."""
+    phase = reference.phase
+    if phase not in _PHASE_SET:
+        raise ControllerError(f'reference phase {phase!r} is not one of {PHASES}')
+    v_ref = float(reference.v_ref_mps)
+    a_ref = float(getattr(reference, 'a_ref_mps2', 0.0) or 0.0)
+    differential_on = bool(getattr(reference, 'differential_on', False))
+    target = getattr(reference, 'target_position_m', None)
+    has_target = target is not None and math.isfinite(float(target))
+    return phase, v_ref, a_ref, differential_on, target, has_target
+
+
 def segment_for(phase: str, position_m: float, mold_protection_start_m: float) -> str:
     """Gain-schedule segment of a reference phase at a measured position."""
     if phase == 'opening':
@@ -139,14 +153,7 @@ class Controller:
         q = float(measured_position_m)
         if not math.isfinite(q):
             raise ControllerError(f'measured_position_m = {measured_position_m!r} must be finite')
-        phase = reference.phase
-        if phase not in _PHASE_SET:
-            raise ControllerError(f'reference phase {phase!r} is not one of {PHASES}')
-        v_ref = float(reference.v_ref_mps)
-        a_ref = float(getattr(reference, 'a_ref_mps2', 0.0) or 0.0)
-        differential_on = bool(getattr(reference, 'differential_on', False))
-        target = getattr(reference, 'target_position_m', None)
-        has_target = target is not None and math.isfinite(float(target))
+        phase, v_ref, a_ref, differential_on, target, has_target = reference_terms(reference)
 
         if not self._initialised:
             self.reset(q)

@@ -38,15 +38,12 @@ from dataclasses import dataclass
 
 from clamp_plant.hydraulics import HydraulicActuator, orifice_flow
 
-from clamp_controller.controller import PHASES, Command, segment_for
+from clamp_controller.controller import _VALVE_ZERO_SNAP_V, _ZERO_VALVE_PHASES, Command, reference_terms, segment_for
 from clamp_controller.errors import ControllerError, FeedforwardError
 from clamp_controller.estimators import LowPass1, make_estimator
 from clamp_controller.pid import Pid, PidGains
 from clamp_controller.supervisor import Supervisor
 
-_ZERO_VALVE_PHASES = ('hold', 'idle', 'done')
-_PHASE_SET = frozenset(PHASES)
-_VALVE_ZERO_SNAP_V = 1e-3
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
 
@@ -367,14 +364,7 @@ class FlowValveController:
         if not (math.isfinite(p_a_pa) and math.isfinite(p_b_pa)):
             raise ControllerError(f'the flow-valve controller needs the measured chamber pressures, got p_A = '
                                   f'{p_a_pa!r}, p_B = {p_b_pa!r} Pa (actuator hydraulic on a plant without them?)')
-        phase = reference.phase
-        if phase not in _PHASE_SET:
-            raise ControllerError(f'reference phase {phase!r} is not one of {PHASES}')
-        v_ref = float(reference.v_ref_mps)
-        a_ref = float(getattr(reference, 'a_ref_mps2', 0.0) or 0.0)
-        differential_on = bool(getattr(reference, 'differential_on', False))
-        target = getattr(reference, 'target_position_m', None)
-        has_target = target is not None and math.isfinite(float(target))
+        phase, v_ref, a_ref, differential_on, target, has_target = reference_terms(reference)
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)

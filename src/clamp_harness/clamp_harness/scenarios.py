@@ -42,8 +42,10 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
 # the profile of a hydraulic-actuator run where the params file sets none (docs/hydraulic_control.md): the stock
 # top speed of the sidecars (1.25 m/s needs the valve fully open at the 20 bar meter-in drop the differential leaves)
 # and a longer first deceleration: with the differential on B brakes against the 140 bar pump line (110 bar to the
-# 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate
-HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35}
+# 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate. It starts
+# at 0.85 m so that it has reached v_mp (below that cap) where the differential goes off (q_dec2 0.5 m): from 0.75 m
+# it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85}
 
 
 @dataclass
