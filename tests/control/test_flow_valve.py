@@ -165,3 +165,22 @@ def test_watchdog_safe_state_ramps_the_valve_down():
     ramp = valve[1:]
     assert np.all(np.diff(np.abs(ramp)) <= 1e-12)       # monotone down, no jump to 0 V
     assert abs(ramp[1]) > 0.9 * abs(valve[0]) and ramp[-1] == 0.0
+
+
+def test_flow_valve_lockstep_graph_is_identical_to_in_process(tmp_path):
+    # the controller node builds the same flow-valve core (lockstep.build_stepper): the ROS graph in lockstep
+    # reproduces the in-process run sample for sample
+    pytest.importorskip('rclpy')
+    import json
+
+    def clamp(*args):
+        proc = subprocess.run([sys.executable, '-m', 'clamp_harness.cli', *args, '--json'], capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        return json.loads(proc.stdout)
+    sim = clamp('simulate', 'closing', '--actuator', 'hydraulic', '--bag', str(tmp_path / 'sim'))
+    launch = clamp('launch', 'closing', '--actuator', 'hydraulic', '--mode', 'lockstep', '--bag',
+                   str(tmp_path / 'lockstep'))
+    assert sim['limit_violations'] == [] and launch['limit_violations'] == []
+    assert clamp('compare', str(tmp_path / 'sim'), str(tmp_path / 'lockstep'))['identical'] is True
+    assert sim['duration_s'] == launch['duration_s']
