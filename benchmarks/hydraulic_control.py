@@ -18,10 +18,7 @@ import math
 import time
 from pathlib import Path
 
-import matplotlib
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt   # noqa: E402
-import numpy as np                # noqa: E402
+from control_loop_analysis import bode_figure   # benchmarks/ (the script's directory is on sys.path)
 
 LIMITS = {'mold_protection_mps': 0.68, 'die_kiss_mps': 0.24, 'lock_m': (0.75e-3, 1.25e-3), 'force_tol': 0.02,
           'peak_max': 1.02, 'band_rms_mps': 5e-3, 'rest_s': 0.2, 'damping': 0.3, 'pm_deg': 45.0, 'gm_db': 6.0}
@@ -38,7 +35,7 @@ def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[
             f"{'oil open [Hz]':>13} {'zeta open':>9} {'oil closed [Hz]':>15} {'zeta closed':>11} {'w_c [rad/s]':>11} "
             f"{'PM [deg]':>8} {'GM [dB]':>7} {'max |z|':>7} ok")
     print(head)
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
+    curves = []
     for m in ANALYSIS_MOLDS_KG:
         for q, v_plan, diff in HYDRAULIC_STROKE:
             v = feasible_speed(loop, q, v_plan, m, diff)
@@ -52,20 +49,9 @@ def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[
                   f'{r.crossover_rad_s:11.1f} {r.phase_margin_deg:8.1f} {r.gain_margin_db:7.1f} {r.max_pole_radius:7.4f} '
                   f'{"yes" if ok else "NO"}{"  (valve-limited speed)" if v != v_plan else ""}', flush=True)
             w, h = loop.response(q, v, m, diff)
-            ph = np.degrees(np.unwrap(np.angle(h)))
-            ph -= 360.0 * np.ceil(ph[0] / 360.0)
-            ls = '-' if m == 0 else '--'
-            ax1.semilogx(w, 20 * np.log10(np.abs(h)), ls, label=f'q={q} m, {m / 1000:.0f} t, v={v:.2f}')
-            ax2.semilogx(w, ph, ls)
-    ax1.axhline(0, color='k', lw=0.5)
-    ax2.axhline(-180, color='k', lw=0.5)
-    ax1.set_ylabel('|L| [dB]')
-    ax2.set_ylabel('phase L [deg]')
-    ax2.set_xlabel('w [rad/s]')
-    ax1.legend(fontsize=6, ncol=2)
-    ax1.set_title('flow-valve loop at the plant input: PI x estimator + force high pass + FF pressure path, 2 ms delay')
-    fig.tight_layout()
-    fig.savefig(out / 'loop_bode.png', dpi=110)
+            curves.append((w, h, '-' if m == 0 else '--', f'q={q} m, {m / 1000:.0f} t, v={v:.2f}'))
+    bode_figure(curves, 'flow-valve loop at the plant input: PI x estimator + force high pass + FF pressure path, '
+                '2 ms delay', out / 'loop_bode.png', (9, 8), 110)
     (out / 'loop_table.json').write_text(json.dumps(rows, indent=1) + '\n')
     lines = ['| q [m] | mold [kg] | v [m/s] | diff | oil open [Hz] | zeta open | oil closed [Hz] | zeta closed | '
              'w_c [rad/s] | PM [deg] | GM [dB] | ok |', '|' + '---|' * 12]
