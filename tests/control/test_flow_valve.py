@@ -82,6 +82,23 @@ def test_actuator_option_sets_plant_and_controller(tmp_path):
         node_values('closing', RunOptions(params_file=str(params)))
 
 
+def test_a_fitted_model_of_one_actuator_sets_it(tmp_path):
+    import json
+    from pathlib import Path
+    both = Path(__file__).resolve().parents[2] / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'
+    doc = json.loads(both.read_text())
+    v = node_values('closing', RunOptions(overrides={'plant': {'fitted_model': str(both)}}))
+    assert v['plant']['actuator'] == v['controller']['actuator'] == 'thesis'      # both channels: no choice
+    from clamp_plant.model_file import effect_actuator
+    doc['effects'] = [e for e in doc['effects'] if effect_actuator(e) != 'thesis']
+    one = tmp_path / 'hydraulic_only.json'
+    one.write_text(json.dumps(doc))
+    params = tmp_path / 'p.yaml'
+    params.write_text(f'plant:\n  ros__parameters:\n    fitted_model: {one}\n')
+    v = node_values('closing', RunOptions(params_file=str(params)))
+    assert v['plant']['actuator'] == v['controller']['actuator'] == 'hydraulic'
+
+
 def test_mixed_actuator_params_file_exits_2_with_one_line(tmp_path):
     params = tmp_path / 'mixed.yaml'
     params.write_text('plant:\n  ros__parameters:\n    actuator: hydraulic\n'

@@ -92,7 +92,8 @@ def resolved_options(opts: RunOptions) -> RunOptions:
 
 def _actuator(opts: RunOptions, values: dict) -> str:
     """The one actuator of a run, for the plant and the controller built for it: the option given, else the params
-    file's (plant and controller sections must agree), else the table default. A file that mixes them is refused."""
+    file's (plant and controller sections must agree), else the fitted-model file's when it was fitted for one
+    actuator only, else the table default. A file that mixes them is refused."""
     if opts.actuator is not None:
         return opts.actuator
     plant, controller = values['plant'].get('actuator'), values['controller'].get('actuator')
@@ -101,7 +102,24 @@ def _actuator(opts: RunOptions, values: dict) -> str:
                             f'{controller!r}; a run has one actuator (set both alike, or use --actuator)')
     if plant is not None or controller is not None:
         return plant if plant is not None else controller
+    fitted = values['plant'].get('fitted_model') or values['controller'].get('ff_model_file')
+    if fitted:                      # a fitted-model file whose actuator-channel effects are all of one actuator
+        tags = fitted_model_actuators(fitted)
+        if len(tags) == 1:
+            return tags[0]
     return table_by_name(PLANT_PARAMS)['actuator'].default
+
+
+def fitted_model_actuators(path) -> list:
+    """The actuators the actuator-channel effects of a fitted-model file were fitted for (clamp validate fits both
+    channels: then both, and the file does not choose; a file of one channel chooses its actuator)."""
+    import json
+    from clamp_plant.model_file import ModelFileError, effect_actuator
+    try:
+        effects = json.loads(Path(path).read_text())['effects']
+        return sorted({t for t in (effect_actuator(e) for e in effects) if t is not None})
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ScenarioError(f'fitted-model file {path}: {ModelFileError.__name__}: {exc}') from None
 
 
 def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None) -> dict:
