@@ -39,6 +39,15 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
                  'svf_hz': ('controller', 'svf_hz')}
 
 
+# the profile of a hydraulic-actuator run where the params file sets none (docs/hydraulic_control.md): the stock
+# top speed of the sidecars (1.25 m/s needs the valve fully open at the 20 bar meter-in drop the differential leaves)
+# and a longer first deceleration: with the differential on B brakes against the 140 bar pump line (110 bar to the
+# 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate. It starts
+# at 0.85 m so that it has reached v_mp (below that cap) where the differential goes off (q_dec2 0.5 m): from 0.75 m
+# it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85}
+
+
 @dataclass
 class RunOptions:
     """The options shared by simulate, launch and tune (cli-contract). An option left None is not given: the
@@ -81,6 +90,38 @@ def resolved_options(opts: RunOptions) -> RunOptions:
     return replace(opts, **filled)
 
 
+def _actuator(opts: RunOptions, values: dict) -> str:
+    """The one actuator of a run, for the plant and the controller built for it: the option given, else the params
+    file's (plant and controller sections must agree), else the fitted-model file's when it was fitted for one
+    actuator only, else the table default. A file that mixes them is refused."""
+    if opts.actuator is not None:
+        return opts.actuator
+    plant, controller = values['plant'].get('actuator'), values['controller'].get('actuator')
+    if plant is not None and controller is not None and plant != controller:
+        raise ScenarioError(f'params file {opts.params_file}: plant actuator {plant!r} but controller actuator '
+                            f'{controller!r}; a run has one actuator (set both alike, or use --actuator)')
+    if plant is not None or controller is not None:
+        return plant if plant is not None else controller
+    fitted = values['plant'].get('fitted_model') or values['controller'].get('ff_model_file')
+    if fitted:                      # a fitted-model file whose actuator-channel effects are all of one actuator
+        tags = fitted_model_actuators(fitted)
+        if len(tags) == 1:
+            return tags[0]
+    return table_by_name(PLANT_PARAMS)['actuator'].default
+
+
+def fitted_model_actuators(path) -> list:
+    """The actuators the actuator-channel effects of a fitted-model file were fitted for (clamp validate fits both
+    channels: then both, and the file does not choose; a file of one channel chooses its actuator)."""
+    import json
+    from clamp_plant.model_file import ModelFileError, effect_actuator
+    try:
+        effects = json.loads(Path(path).read_text())['effects']
+        return sorted({t for t in (effect_actuator(e) for e in effects) if t is not None})
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ScenarioError(f'fitted-model file {path}: {ModelFileError.__name__}: {exc}') from None
+
+
 def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None) -> dict:
     """Validated parameter dicts per node for a scenario (table defaults < params file < options given <
     explicit overrides). The feed-forward's mold mass follows the plant's unless the file sets its own."""
@@ -90,6 +131,8 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
     for name, (node, param) in OPTION_PARAMS.items():
         if getattr(opts, name) is not None:
             values[node][param] = getattr(opts, name)
+    actuator = _actuator(opts, values)
+    values['plant']['actuator'] = values['controller']['actuator'] = actuator
     if scenario == 'opening':
         values['plant'].setdefault('initial_position_m', values['reference'].get('q_lock', 0.001))
     values['reference'].update(scenario=scenario)
@@ -102,6 +145,8 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         values['controller'].setdefault('ff_mold_mass_kg', values['plant'].get('mold_mass_kg', 0.0))
     if values['plant'].get('actuator') == 'hydraulic':   # its 0 V blocks the flow: a sensor-fault stop needs no brake
         values['controller'].setdefault('sensor_fault_brake_mps2', 0.0)
+        for name, value in HYDRAULIC_PROFILE.items():   # the profile planned with the pump and the circuit
+            values['reference'].setdefault(name, value)
     for n, d in opts.overrides.items():
         if n not in TABLES:
             raise ScenarioError(f'override for unknown node {n!r}')

@@ -1,0 +1,519 @@
+"""The flow-valve controller: the velocity loop for the hydraulic actuator (issue 13; controller `actuator: hydraulic`).
+
+The thesis controller (controller.py) treats the actuator as a force source, F_cyl = 31300 N/V u (Fig. 2-15).
+The machine of the measurements has a proportional FLOW valve on a cylinder with compressible oil
+(clamp_plant.hydraulics): the valve opening sets a flow, the flow sets the speed; the force follows from the
+pressures. This controller keeps the thesis structure (estimator, PI velocity loop, feed-forward, supervisor,
+position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
+
+* Feed-forward (:class:`FlowFeedforward`): the valve command that delivers the flow the reference needs,
+  A v_set plus the compressibility flow V / beta dp/dt of the planned chamber pressures, at the pressure drops
+  across the metering edges computed from the MEASURED chamber pressures and the supply / tank pressures, with
+  the differential circuit (B -> pump line). The orifice law and its parameters are clamp_plant.hydraulics'
+  (`orifice_flow`, the HydraulicActuator built from the machine spec or the fitted model file): nothing is
+  copied. Where the pump and not the valve limits the flow (Q > Q_max: v > Q_max / A_A = 0.66 m/s without the
+  differential) the pump cannot fill the meter-in chamber: the meter-out edge alone sets the speed, the command is
+  the one for its flow and the tick is flagged ``pump_limited``. The profile checks these caps itself
+  (clamp_reference.profile, the pump-flow speed limits); for this actuator the harness plans it with them
+  (clamp_harness.scenarios: the stock v_fast 1.1 m/s, differential off where the first deceleration starts, so
+  that B brakes against the tank and not against the 140 bar pump line).
+* Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
+  a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
+  (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
+  circuit), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
+  (it acts as a leakage across the piston for the mode and not at all for the static load).
+* Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; a stop
+  (obstacle, sensor fault) brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
+  flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
+  valve decays to 0 V and the trapped oil holds the crosshead. Where the measurement cannot be trusted (the
+  watchdog's safe state, lockstep.py, and a sensor-fault stop) the last command ramps down to 0 V open loop over
+  ``fv_open_loop_ramp_s``.
+
+Sign conventions: DESIGN.md (positive valve -> P->A, B->T: closing; v < 0 closing; F_cyl = p_A A_A - p_B A_B).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from clamp_plant.hydraulics import HydraulicActuator, orifice_flow
+
+from clamp_controller.controller import _VALVE_ZERO_SNAP_V, _ZERO_VALVE_PHASES, Command, reference_terms, segment_for
+from clamp_controller.errors import ControllerError, FeedforwardError
+from clamp_controller.estimators import LowPass1, make_estimator
+from clamp_controller.pid import Pid, PidGains
+from clamp_controller.supervisor import Supervisor
+
+_MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
+
+
+@dataclass(slots=True)
+class FlowCommand:
+    """One feed-forward evaluation: valve [V], its slope du/dv [V/(m/s)] (the inverse flow gain), flags."""
+
+    valve_v: float
+    du_dv: float
+    pump_limited: bool
+
+
+class FlowFeedforward:
+    """Valve command for a crosshead speed from the hydraulic model (clamp_plant.hydraulics.HydraulicActuator).
+
+    Closing (v < 0, spool x > 0): meter-in P->A, Q_PA = -A_A v + V_A/beta dp_A/dt; meter-out B->T (or B->P
+    with the differential, through the check valve), Q_BT = -A_B v - V_B/beta dp_B/dt. Opening (v > 0, x < 0):
+    meter-in P->B, Q_PB = A_B v + V_B/beta dp_B/dt; meter-out A->T, Q_AT = A_A v - V_A/beta dp_A/dt. Both
+    edges share the opening |x|; with g_e = orifice_flow(K_e, 1, dp_e) at the measured drops the opening that
+    passes the sum of both flows over the sum of both edges' conductances is
+
+        |x| = (Q_in + Q_out) / (g_in + g_out)          (= each edge's own value in the steady state)
+
+    so a drop that vanishes on one edge (a cavitating chamber) does not make the command infinite. The
+    pump-line pressure is the supply setting less the compensator droop at the pump flow the motion needs
+    (Q_in - Q_diff); above Q_max the flow is capped (``pump_limited``).
+    """
+
+    def __init__(self, actuator: HydraulicActuator, sample_time_s: float, compressibility: bool = True,
+                 correction_hz: float = 1.0):
+        if not isinstance(actuator, HydraulicActuator):
+            raise FeedforwardError(f'flow feed-forward needs a clamp_plant HydraulicActuator, got '
+                                   f'{type(actuator).__name__}')
+        self.actuator = actuator
+        self.sample_time_s = float(sample_time_s)
+        self.compressibility = bool(compressibility)
+        a = actuator
+        self.area_a_m2, self.area_b_m2 = a.area_a_m2, a.area_b_m2
+        self.u_full_v = a.full_opening_v
+        self._planned = None        # planned (p_A, p_B) of the previous tick, for dp/dt
+        self._comp = [0.0, 0.0]     # the compressibility flows, low-passed with the spool's time constant
+        self._comp_gain = min(1.0, self.sample_time_s / a.params.spool_time_constant_s)
+        self.correction = [LowPass1(correction_hz, sample_time_s), LowPass1(correction_hz, sample_time_s)]
+        self._corrected = False     # the correction filters hold a value
+
+    def reset(self):
+        self._planned = None
+        self._comp = [0.0, 0.0]
+        self._corrected = False
+
+    def _g(self, k: float, dp: float) -> float:
+        return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
+
+    def planned_pressures(self, force_n: float, closing: bool, differential_on: bool):
+        """Steady chamber pressures (p_A, p_B) [Pa] that give the cylinder force ``force_n`` while moving (turbulent
+        edges, both passing the flow of their chamber): the pressures the compressibility flow is planned from."""
+        a = self.actuator
+        aa, ab = self.area_a_m2, self.area_b_m2
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        if closing:
+            rho2 = ((aa / a.k_pa) / (ab / a.k_bt)) ** 2
+            if differential_on:
+                dpc = a.params.check_valve_cracking_pa
+                dp_out = (ps * (aa - ab) - dpc * ab - force_n) / (rho2 * aa + ab)
+                dp_out = max(dp_out, 0.0)
+                return ps - rho2 * dp_out, ps + dpc + dp_out
+            dp_out = max((ps * aa - pt * ab - force_n) / (rho2 * aa + ab), 0.0)
+            return ps - rho2 * dp_out, pt + dp_out
+        rho2 = ((ab / a.k_pb) / (aa / a.k_at)) ** 2
+        dp_out = max((force_n - pt * aa + ps * ab) / (aa + rho2 * ab), 0.0)
+        return pt + dp_out, ps - rho2 * dp_out
+
+    def drop_pressures(self, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
+                       force_n: float = math.nan):
+        """The chamber pressures the metering drops are computed from (one call per tick: it keeps the history).
+
+        Without a load force: the measured ones. With one: the planned ones (:meth:`planned_pressures` of the force)
+        plus the measured-minus-planned difference through a low pass at ``correction_hz``: the measurement corrects
+        what the model lacks (an unmodelled load, a fitted-model error) without a fast loop through the valve (the
+        measured pressures used directly met a load that builds fast, the clamp force, 12 ms late: 34 mm/s of 5-30
+        Hz ripple in the clamping stretch against 12 with the model's). With the differential on: the planned ones
+        alone. There both drops are differences
+        of the unmeasured pump-line pressure and a chamber pressure near it, and the measured pressures close a
+        feedback through the feed-forward whose gain margin the loop analysis finds at 0-1 dB over the fast stroke
+        (an oscillation of about 2.5 Hz in the simulation); the planned ones close none."""
+        if not math.isfinite(force_n):
+            return p_a_pa, p_b_pa
+        planned = self.planned_pressures(force_n, v_mps <= 0.0, differential_on)
+        if differential_on:
+            return planned
+        da, db = p_a_pa - planned[0], p_b_pa - planned[1]
+        lp_a, lp_b = self.correction
+        if not self._corrected:
+            lp_a.reset(da)
+            lp_b.reset(db)
+            self._corrected = True
+        return planned[0] + lp_a.step(da), planned[1] + lp_b.step(db)
+
+    def command(self, q_m: float, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
+                force_n: float = math.nan) -> FlowCommand:
+        """The valve command for speed ``v_mps`` at the measured pressures; ``force_n``: the cylinder force the
+        motion needs (eq. 4.3 model), for the compressibility flow (NaN: none)."""
+        a = self.actuator
+        aa, ab = self.area_a_m2, self.area_b_m2
+        closing = v_mps < 0.0
+        ca = cb = 0.0                                 # compressibility flows V/beta dp/dt [m^3/s]
+        if self.compressibility and math.isfinite(force_n):
+            key = (closing or v_mps == 0.0, differential_on)
+            planned = (key,) + self.planned_pressures(force_n, key[0], differential_on)
+            if self._planned is not None and self._planned[0] == key:   # a circuit switch: no rate across it
+                v_a, v_b = a.chamber_volumes_m3(q_m)
+                ca = v_a / a.beta * (planned[1] - self._planned[1]) / self.sample_time_s
+                cb = v_b / a.beta * (planned[2] - self._planned[2]) / self.sample_time_s
+            self._planned = planned
+            # low pass with the spool lag: a step of the planned pressure (the reference's acceleration jumps) asks
+            # for a flow impulse no valve delivers; spread over the spool's own time constant
+            c = self._comp
+            c[0] += self._comp_gain * (ca - c[0])
+            c[1] += self._comp_gain * (cb - c[1])
+            ca, cb = c
+        else:
+            self._planned = None
+        p_a_pa, p_b_pa = self.drop_pressures(v_mps, p_a_pa, p_b_pa, differential_on, force_n)
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        band = a.params.compensator_band_pa
+        if v_mps == 0.0 and ca == 0.0 and cb == 0.0:
+            return FlowCommand(0.0, self._slope(q_m, p_a_pa, p_b_pa, differential_on, True), False)
+        if closing or (v_mps == 0.0 and ca > 0.0):
+            q_in = -aa * v_mps + ca
+            q_out = -ab * v_mps - cb
+            q_pump = q_in - (q_out if differential_on else 0.0)
+            limited = q_pump > a.pump_max_flow_m3s
+            p_p = ps - band * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
+            if differential_on:
+                g_out = self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa)
+            else:
+                g_out = self._g(a.k_bt, p_b_pa - pt)
+            if limited:                               # the pump cannot fill A: the meter-out edge sets the speed
+                x = q_out / g_out
+                du_dv = self.u_full_v * ab / g_out
+            else:
+                g_in = self._g(a.k_pa, p_p - p_a_pa)
+                x = (q_in + q_out) / (g_in + g_out)
+                du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
+        else:
+            q_in = ab * v_mps + cb
+            q_out = aa * v_mps - ca
+            limited = q_in > a.pump_max_flow_m3s
+            p_p = ps - band * max(0.0, min(1.0, q_in / a.pump_max_flow_m3s))
+            g_out = self._g(a.k_at, p_a_pa - pt)
+            if limited:                               # the pump cannot fill B: the meter-out edge sets the speed
+                x = -q_out / g_out
+                du_dv = self.u_full_v * aa / g_out
+            else:
+                g_in = self._g(a.k_pb, p_p - p_b_pa)
+                x = -(q_in + q_out) / (g_in + g_out)
+                du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
+        return FlowCommand(max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
+
+    def _slope(self, q_m, p_a_pa, p_b_pa, differential_on, closing) -> float:
+        a = self.actuator
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        if closing:
+            g_in = self._g(a.k_pa, ps - p_a_pa)
+            g_out = self._g(a.k_bt, (p_b_pa - ps - a.params.check_valve_cracking_pa) if differential_on
+                            else p_b_pa - pt)
+        else:
+            g_in = self._g(a.k_pb, ps - p_b_pa)
+            g_out = self._g(a.k_at, p_a_pa - pt)
+        return self.u_full_v * (self.area_a_m2 + self.area_b_m2) / (g_in + g_out)
+
+
+class HighPass1:
+    """First-order high pass s / (s + w) (backward Euler): y_k = a (y_{k-1} + x_k - x_{k-1}), a = 1 / (1 + w T)."""
+
+    def __init__(self, corner_hz: float, sample_time_s: float):
+        if not (math.isfinite(corner_hz) and corner_hz > 0.0):
+            raise ControllerError(f"controller parameter 'fv_force_hp_hz' = {corner_hz!r} must be > 0")
+        self.a = 1.0 / (1.0 + 2.0 * math.pi * corner_hz * sample_time_s)
+        self._x = None
+        self._y = 0.0
+
+    def reset(self, x: float | None = None):
+        self._x = x
+        self._y = 0.0
+
+    def step(self, x: float) -> float:
+        if self._x is None:
+            self._x = x
+        self._y = self.a * (self._y + x - self._x)
+        self._x = x
+        return self._y
+
+    @staticmethod
+    def transfer_function(corner_hz: float, sample_time_s: float):
+        """(b, a) in descending powers of z of :meth:`step`: a (z - 1) / (z - a)."""
+        a = 1.0 / (1.0 + 2.0 * math.pi * corner_hz * sample_time_s)
+        return [a, -a], [1.0, -a]
+
+
+class StepPosition:
+    """Position between the ADC steps: at each change of the quantized measurement the true position is the
+    threshold between the two levels (the midpoint: the ADC rounds), known to a few um; in between it is dead
+    reckoned with the velocity set point (a flow valve at low speed delivers it closely), kept within half a step
+    of the reading. For the final positioning, where the 0.49 mm step of the 12-bit position ADC is as large as the
+    lock tolerance (1.0 +- 0.25 mm)."""
+
+    def __init__(self, sample_time_s: float):
+        self.sample_time_s = float(sample_time_s)
+        self.reset(math.nan)
+
+    def reset(self, q_m: float):
+        self._reading = q_m
+        self._q = q_m
+        self._half_step = math.nan
+
+    def step(self, q_meas_m: float, v_set_mps: float) -> float:
+        """The estimate at this tick from the reading and the set point of the previous tick."""
+        if not math.isfinite(self._reading):
+            self.reset(q_meas_m)
+            return q_meas_m
+        if q_meas_m != self._reading:
+            step = abs(q_meas_m - self._reading)
+            if not step > 2.0 * (self._half_step if math.isfinite(self._half_step) else math.inf):
+                self._half_step = 0.5 * step              # one level (a jump of more is a fast motion)
+            self._q = 0.5 * (q_meas_m + self._reading) if step <= 2.0 * self._half_step + 1e-12 else q_meas_m
+            self._reading = q_meas_m
+        else:
+            self._q += v_set_mps * self.sample_time_s
+        h = self._half_step
+        if math.isfinite(h):
+            self._q = min(q_meas_m + h, max(q_meas_m - h, self._q))
+        return self._q
+
+
+def scheduled_kp(loop_gain: float, du_dv: float, kp_min: float, kp_max: float) -> float:
+    """The velocity PI's Kp [V/(m/s)] for the valve's inverse flow gain du/dv at the operating point: the open-loop
+    DC gain Kp dv/du stays ``loop_gain`` (the one schedule of the controller and of loop_analysis)."""
+    return min(kp_max, max(kp_min, loop_gain * du_dv))
+
+
+class FlowValveController:
+    """``FlowValveController(params, flow_ff, force_model=None)``; ``step(t_s, q, reference, p_a_pa, p_b_pa)``.
+
+    ``flow_ff``: :class:`FlowFeedforward`; ``force_model``: eq. 4.3 feed-forward (controller.Feedforward) whose
+    force is the cylinder force the motion needs (compressibility flow; None: without it)."""
+
+    uses_pressures = True
+
+    def __init__(self, params, flow_ff: FlowFeedforward, force_model=None, spec=None):
+        self.params = params
+        p = params
+        self.flow_ff = flow_ff
+        self.force_model = force_model
+        self.spec = spec                 # machine spec of the clamp-load model (None: no clamp load in the FF)
+        self.clamp_model = None
+        self.area_a_m2, self.area_b_m2 = flow_ff.area_a_m2, flow_ff.area_b_m2
+        self.estimator = make_estimator(p.estimator, p.sample_time_s, p.stork_position_hz, p.stork_velocity_hz,
+                                        p.svf_hz, p.svf_damping)
+        self.supervisor = Supervisor(p.supervisor_limits())
+        self.velocity_gains = PidGains(kp=p.fv_kp_min_v_per_mps, tau_i=p.fv_tau_i_s, u_max=p.u_max_v,
+                                       anti_windup=p.anti_windup, tt=p.tt_s)
+        self.velocity_pid = Pid(self.velocity_gains)
+        self._position_gains = {opening: p.position_gains(opening=opening) for opening in (False, True)}
+        self._position_i = 0.0       # the position loop's integral [m/s]
+        self.force_hp = HighPass1(p.fv_force_hp_hz, p.sample_time_s)
+        self._decay = math.exp(-p.sample_time_s / p.soft_stop_tau_s)
+        self._initialised = False
+        self._last_valve_v = 0.0
+        self._standstill_s = 0.0
+        self._stop_v = None          # the braking set point after a stop (None: not braking yet)
+        self._stop_hold = False
+        self.step_position = StepPosition(p.sample_time_s)
+        self._last_v_set = 0.0
+        self._ramp = None            # open-loop ramp to 0 V: [start valve, ticks done]
+        self._static_v = 0.0         # a stop's command without the force high pass
+        self._last_damp_v = 0.0      # the force high pass's part of the last command
+        self.pump_limited_ticks = 0
+
+    # ---- state ------------------------------------------------------------------------------
+    def reset(self, position_m: float):
+        self.estimator.reset(float(position_m))
+        self.velocity_pid.reset()
+        self._position_i = 0.0
+        self.force_hp.reset()
+        self.flow_ff.reset()
+        self._last_valve_v = 0.0
+        self._standstill_s = 0.0
+        self._stop_v = None
+        self._stop_hold = False
+        self.step_position.reset(float(position_m))
+        self._last_v_set = 0.0
+        self._ramp = None
+        self._initialised = True
+
+    def reset_stop(self, t_s: float, position_m: float):
+        self._ramp = None
+        self._stop_v = None
+        self._stop_hold = False
+        self._standstill_s = 0.0
+        return self.supervisor.reset_stop(int(round(t_s / self.params.sample_time_s)), t_s, position_m)
+
+    @property
+    def stopped(self) -> bool:
+        return self.supervisor.stopped
+
+    @property
+    def last_valve_v(self) -> float:
+        return self._last_valve_v
+
+    # ---- one tick ---------------------------------------------------------------------------
+    def step(self, t_s: float, measured_position_m: float, reference, p_a_pa: float, p_b_pa: float) -> Command:
+        p = self.params
+        dt = p.sample_time_s
+        q = float(measured_position_m)
+        if not math.isfinite(q):
+            raise ControllerError(f'measured_position_m = {measured_position_m!r} must be finite')
+        if not (math.isfinite(p_a_pa) and math.isfinite(p_b_pa)):
+            raise ControllerError(f'the flow-valve controller needs the measured chamber pressures, got p_A = '
+                                  f'{p_a_pa!r}, p_B = {p_b_pa!r} Pa (actuator hydraulic on a plant without them?)')
+        phase, v_ref, a_ref, differential_on, target, has_target = reference_terms(reference)
+        if not self._initialised:
+            self.reset(q)
+        v_est = self.estimator.step(q)
+        q_fine = self.step_position.step(q, self._last_v_set)
+        force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
+        u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
+        events = self.supervisor.step(int(round(t_s / dt)), t_s, dt, q, v_est, v_ref, phase, force)
+        segment = segment_for(phase, q, p.mold_protection_start_m)
+
+        if self.supervisor.stopped:
+            return self._stop_step(q, v_est, p_a_pa, p_b_pa, u_damp, segment, events)
+        if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
+            return self._decay_step(v_est, segment, events, False, differential_on)
+        v_set = v_ref
+        if has_target:
+            # while the reference moves towards the target its final law is the position loop's P part (v_ref =
+            # k (q_target - q)); a flow valve follows v_set, so a second P term would jump v_set where the target
+            # appears (0.2 -> 0.31 m/s at the opening: an overshoot of the open position). There only the integral
+            # of the position table (kx / tau_i) is added, from 0; once the reference stands (v_ref = 0: the lock
+            # hold, the settled opening) the P term kx (q_target - q) acts too. Limited to position_v_max_mps
+            gains = self._position_gains[phase == 'opening']
+            error = float(target) - q_fine
+            ki = gains.kp / gains.tau_i if gains.has_integral else 0.0
+            v_max = gains.u_max
+            self._position_i = min(v_max, max(-v_max, self._position_i + ki * error * dt))
+            v_pos = self._position_i + (gains.kp * error if v_ref == 0.0 else 0.0)
+            v_set = v_ref + min(v_max, max(-v_max, v_pos))
+        else:
+            self._position_i = 0.0
+        v_set = self._zone_clip(q, v_set, phase)
+        return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
+                               False, self._clamp_load_n(phase, q))
+
+    def _clamp_load_n(self, phase: str, q: float) -> float:
+        """The clamp load G(q) [N] on the cylinder from the clamping phase on (feedforward.ClampLoadModel, the
+        contact at clamp_contact_position_m, else where the clamping phase starts, as in the thesis controller; an
+        opening that starts clamped knows it from the parameter): its pressure change is compressibility flow the
+        feed-forward plans."""
+        p = self.params
+        if not p.clamp_ff or self.spec is None:
+            return 0.0
+        if phase in ('clamping', 'hold', 'easing', 'done'):
+            if self.clamp_model is None and (phase == 'clamping' or p.clamp_contact_position_m > 0.0):
+                from clamp_controller.feedforward import ClampLoadModel
+                q_c = p.clamp_contact_position_m if p.clamp_contact_position_m > 0.0 else q - p.clamp_contact_margin_m
+                self.clamp_model = ClampLoadModel(self.spec, q_c)
+            return 0.0 if self.clamp_model is None else self.clamp_model.load_n(q)
+        self.clamp_model = None
+        return 0.0
+
+    def _zone_clip(self, q: float, v_set: float, phase: str) -> float:
+        """Closing inside a speed zone: |v_set| at most the zone limit less ``fv_zone_margin_mps``."""
+        p = self.params
+        if phase != 'closing' or v_set >= 0.0 or self.supervisor.die_kiss_detected:
+            return v_set
+        if q <= p.die_kiss_position_m + p.fv_zone_lead_m:
+            return max(v_set, -(p.die_kiss_speed_mps - p.fv_zone_margin_mps))
+        if q <= p.mold_protection_start_m + p.fv_zone_lead_m:
+            return max(v_set, -(p.mold_protection_speed_mps - p.fv_zone_margin_mps))
+        return v_set
+
+    def _loop_step(self, q, v_est, v_set, a_set, p_a, p_b, u_damp, differential_on, segment, events, stopped,
+                   clamp_load_n=0.0):
+        p = self.params
+        force_needed = math.nan
+        if self.force_model is not None and p.fv_compressibility_ff:     # F_cyl = -F_q (eq. 4.3) + G(q)
+            force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n + clamp_load_n
+        ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
+        if ff.pump_limited:
+            self.pump_limited_ticks += 1
+        kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        pid = self.velocity_pid
+        pid.set_gains(self.velocity_gains.with_kp(kp))
+        u_off = ff.valve_v + u_damp
+        error = v_est - v_set
+        if not pid.enabled:
+            pid.enable(self._last_valve_v, error, error, u_off)
+        out = pid.step(error, p.sample_time_s, error, u_off)
+        self._last_valve_v = out.command
+        self._last_v_set = v_set
+        self._last_damp_v = u_damp
+        return Command(out.command, differential_on, v_est, out.command - ff.valve_v, ff.valve_v, events, v_set,
+                       segment, stopped)
+
+    def _decay_step(self, v_est, segment, events, stopped, differential_on=False) -> Command:
+        self.velocity_pid.disable()
+        self._position_i = 0.0
+        self.flow_ff.reset()
+        valve = self._last_valve_v * self._decay
+        if abs(valve) < _VALVE_ZERO_SNAP_V:
+            valve = 0.0
+        self._last_valve_v = valve
+        self._last_v_set = 0.0
+        self._last_damp_v = 0.0
+        return Command(valve, differential_on, v_est, valve, 0.0, events, 0.0, segment, stopped)
+
+    # ---- open-loop stops ---------------------------------------------------------------------
+    def safe_state_valve_v(self) -> float:
+        """One tick of the open-loop ramp of the last command to 0 V (the watchdog's safe state,
+        lockstep.ControllerStepper, and the sensor-fault stop): linear, over the time the last velocity set point
+        needs to brake at ``fv_stop_decel_mps2`` (speed follows command: a planned deceleration; a ramp as long as
+        the oil column's period leaves it little to ring), at least ``fv_open_loop_ramp_s``."""
+        p = self.params
+        if self._ramp is None:           # as long as the braking ramp of the last set point needs, at least the minimum
+            t_ramp = max(p.fv_open_loop_ramp_s, abs(self._last_v_set) / p.fv_stop_decel_mps2)
+            self._ramp = [self._last_valve_v - self._last_damp_v, 0, max(1, int(round(t_ramp / p.sample_time_s)))]
+        start, n, n_ramp = self._ramp
+        n += 1
+        self._ramp[1] = n
+        valve = 0.0 if n >= n_ramp else start * (1.0 - n / n_ramp)
+        self._last_valve_v = valve
+        return valve
+
+    def safe_state_reset(self):
+        self._ramp = None
+
+    def _stop_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:
+        """A latched stop. Obstacle: the set point brakes from the estimated speed at the stop to 0 at
+        ``fv_stop_decel_mps2`` with the loop closed; from then on the static command decays to 0 V (the centred spool
+        blocks every edge: the trapped oil holds the crosshead) and the force high pass alone stays on the valve: it
+        damps the oil column against the obstacle, which with the valve closed has only friction (a 16 Hz ring for
+        0.7 s). Sensor fault (the position cannot be trusted): the command ramps to 0 V open loop, the force high pass
+        from the pressure sensors (independent of the position sensor) on it."""
+        p = self.params
+        self._position_i = 0.0
+        if self.supervisor.stop_reason == 'sensor_fault':
+            self.velocity_pid.disable()
+            static = self.safe_state_valve_v()
+            return self._damped_stop(static, u_damp, v_est, segment, events)
+        if self._stop_hold:
+            self.velocity_pid.disable()
+            static = self._static_v * self._decay
+            return self._damped_stop(0.0 if abs(static) < _VALVE_ZERO_SNAP_V else static, u_damp, v_est, segment,
+                                     events)
+        if self._stop_v is None:
+            self._stop_v = v_est
+        step = p.fv_stop_decel_mps2 * p.sample_time_s
+        v = self._stop_v
+        self._stop_v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
+        a_set = 0.0 if self._stop_v == 0.0 else -math.copysign(p.fv_stop_decel_mps2, v)
+        cmd = self._loop_step(q, v_est, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events, True)
+        if self._stop_v == 0.0:
+            self._stop_hold = True
+            self._static_v = cmd.valve_v - u_damp
+        return cmd
+
+    def _damped_stop(self, static_v, u_damp, v_est, segment, events) -> Command:
+        self._static_v = static_v
+        valve = max(-self.params.u_max_v, min(self.params.u_max_v, static_v + u_damp))
+        self._last_valve_v = valve
+        self._last_damp_v = u_damp
+        return Command(valve, False, v_est, u_damp, static_v, events, 0.0, segment, True)
