@@ -28,6 +28,15 @@ REQUIRED_COLUMNS = ('t_s', 'crosshead_position_m', 'valve_command_v', 'reference
 KNOWN_COLUMNS = NUMERIC_COLUMNS + ('phase',)
 AREA_TOLERANCE = 0.005        # relative, sidecar areas vs machine spec
 TIME_TOLERANCE = 0.01         # fraction of the sample period
+# the unit each column is read in (its name says it); a sidecar declaring another unit is refused: two
+# declarations of one column disagree, and reading it either way could be silently wrong
+COLUMN_UNITS = {'t_s': ('s',), 'crosshead_position_m': ('m',), 'p_a_bar': ('bar', 'bar (gauge)', 'barg', 'bar(g)'),
+                'p_b_bar': ('bar', 'bar (gauge)', 'barg', 'bar(g)'), 'valve_command_v': ('v',),
+                'reference_velocity_mps': ('m/s', 'mps'), 'differential_on': ('1', '-', ''),
+                'cylinder_force_n': ('n',), 'phase': ('-', '', '1')}
+# excitation: a recording identifies the valve/actuator parameters only when the valve moved it
+MIN_VALVE_EXCITATION_V = 0.05          # RMS of the valve command over the moving samples
+MIN_TRAVEL_M = 0.01                    # crosshead travel above which a silent valve is a contradiction
 
 
 @dataclass
@@ -86,6 +95,78 @@ def _range(sc: dict, sensor: str, key: str):
         raise MeasurementError(f'sidecar: missing or bad key sensors.{sensor}.{key}') from None
 
 
+def _check_unit(entry) -> None:
+    """The sidecar's declared unit of a column must be the one its name says (COLUMN_UNITS)."""
+    if not isinstance(entry, dict):
+        raise MeasurementError('sidecar: every entry of columns must be an object')
+    name = entry.get('name')
+    if 'unit' not in entry:
+        raise MeasurementError('sidecar declares no unit for the column', column=name)
+    unit = entry['unit']
+    allowed = COLUMN_UNITS.get(name)
+    if allowed is None:
+        return
+    if not isinstance(unit, str) or unit.strip().lower() not in allowed:
+        raise MeasurementError(f'sidecar declares unit {unit!r}, the column is read in {allowed[0]!r} '
+                               '(convert the column or correct the sidecar)', column=name)
+
+
+def _machine_range(sc: dict, sensor: str, key: str, machine: tuple, scale: float, unit: str):
+    """The sidecar's sensor range, refused when it reaches outside the machine's I/O range (spec `io`, in SI;
+    `scale` converts the sidecar's unit to SI): a widened range would let any value through."""
+    lo, hi = _range(sc, sensor, key)
+    m_lo, m_hi = machine[0] / scale, machine[1] / scale
+    eps = 1e-9 * max(1.0, abs(m_hi - m_lo))
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+        raise MeasurementError(f'sidecar: sensors.{sensor}.{key} = [{lo:g}, {hi:g}] is not a range')
+    if lo < m_lo - eps or hi > m_hi + eps:
+        raise MeasurementError(f'sidecar: sensors.{sensor}.{key} = [{lo:g}, {hi:g}] {unit} reaches outside the '
+                               f"machine's I/O range [{m_lo:g}, {m_hi:g}] {unit} (machine spec io)")
+    return lo, hi
+
+
+def machine_identity(meas: 'Measurement') -> str | None:
+    """The sidecar's `machine_id` (None when it declares none)."""
+    value = meas.sidecar.get('machine_id')
+    return None if value is None else str(value)
+
+
+def check_same_machine(recordings) -> str | None:
+    """Recordings fitted together must come from one machine: their `machine_id` values must agree (a
+    recording without one is refused next to one with one). Returns the machine id."""
+    ids = {m.recording_id: machine_identity(m) for m in recordings}
+    distinct = set(ids.values())
+    if len(distinct) > 1:
+        listing = ', '.join(f'{r}: {i if i is not None else "none"}' for r, i in ids.items())
+        raise MeasurementError(f'recordings of different machines cannot be fitted together (machine_id {listing})')
+    return distinct.pop() if distinct else None
+
+
+def excitation(meas: 'Measurement') -> dict:
+    """What the recording can identify: the crosshead travel and the valve command's RMS while moving.
+    `valve_identifiable` False: the valve did not move the crosshead (all zeros or constant while it travels),
+    so no valve or actuator parameter can be fitted from it."""
+    q = meas.crosshead_position_m
+    travel = float(np.max(q) - np.min(q)) if q.size else 0.0
+    moving = np.abs(np.gradient(q, meas.t_s)) > 1e-3 if q.size > 1 else np.zeros(q.size, bool)
+    u = meas.valve_command_v[moving] if moving.any() else meas.valve_command_v
+    u_rms = float(np.sqrt(np.mean((u - np.mean(u)) ** 2) + np.mean(u) ** 2)) if u.size else 0.0
+    u_var = float(np.std(meas.valve_command_v)) if q.size else 0.0
+    return {'travel_m': travel, 'valve_rms_v': u_rms, 'valve_std_v': u_var,
+            'valve_identifiable': bool(u_rms >= MIN_VALVE_EXCITATION_V and u_var >= MIN_VALVE_EXCITATION_V)}
+
+
+def check_excitation(meas: 'Measurement') -> dict:
+    """Refuse a recording whose valve command contradicts its motion (the crosshead travels but the valve is
+    silent: a dead or mislabelled column). Returns `excitation(meas)`."""
+    ex = excitation(meas)
+    if ex['travel_m'] > MIN_TRAVEL_M and not ex['valve_identifiable']:
+        raise MeasurementError(f'{meas.recording_id}: the crosshead travels {ex["travel_m"]:.3f} m but the valve '
+                               f'command is silent (RMS {ex["valve_rms_v"]:.3g} V, std {ex["valve_std_v"]:.3g} V): '
+                               'the recording cannot identify the valve or actuator parameters', column='valve_command_v')
+    return ex
+
+
 def load_measurement(csv_path, spec=None, sidecar_path=None) -> Measurement:
     """Load and check CSV + sidecar (default: same stem, .json). `spec`: MachineSpec (default: shipped)."""
     from clamp_plant.spec import MachineSpec
@@ -137,6 +218,8 @@ def load_measurement(csv_path, spec=None, sidecar_path=None) -> Measurement:
     for name in sc_names:
         if name not in seen:
             raise MeasurementError('sidecar describes a column the CSV lacks', column=name)
+    for entry in sc_cols:
+        _check_unit(entry)
 
     n = len(body)
     data = {name: np.empty(n) for name in header if name != 'phase'}
@@ -208,12 +291,12 @@ def load_measurement(csv_path, spec=None, sidecar_path=None) -> Measurement:
                                row=int(bad[0]) + 1, column='t_s')
 
     # --- sensor ranges --------------------------------------------------------------------------
-    checks = [('crosshead_position_m', _range(sc, 'position', 'range_m'), 1.0),
-              ('valve_command_v', _range(sc, 'valve_dac', 'range_v'), 1.0)]
+    checks = [('crosshead_position_m', _machine_range(sc, 'position', 'range_m', spec.io.position_range_m, 1.0, 'm')),
+              ('valve_command_v', _machine_range(sc, 'valve_dac', 'range_v', spec.io.valve_range_v, 1.0, 'V'))]
     if has_p:
-        checks += [('p_a_bar', _range(sc, 'pressure_A', 'range_bar'), 1.0),
-                   ('p_b_bar', _range(sc, 'pressure_B', 'range_bar'), 1.0)]
-    for name, (lo, hi), _ in checks:
+        checks += [(name, _machine_range(sc, sensor, 'range_bar', spec.io.pressure_range_pa, BAR_PA, 'bar'))
+                   for name, sensor in (('p_a_bar', 'pressure_A'), ('p_b_bar', 'pressure_B'))]
+    for name, (lo, hi) in checks:
         x = data[name]
         eps = 1e-9 * max(1.0, abs(hi - lo))
         bad = np.flatnonzero((x < lo - eps) | (x > hi + eps))

@@ -22,7 +22,7 @@ import numpy as np
 
 from . import candidates as cand_mod
 from .errors import AnalysisError, FitError
-from .measurement import Measurement, load_measurement
+from .measurement import Measurement, check_excitation, check_same_machine, load_measurement
 from .params import DEFAULTS
 from .residuals import by_phase, by_position, channel_summary, prepare, regressor_correlations, rms, whiteness
 
@@ -142,6 +142,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     hold_m = _load(holdout or (), spec)
     if not fit_m:
         raise AnalysisError('validation needs at least one recording')
+    machine_id = check_same_machine(fit_m + hold_m)        # one machine per fit
+    excitations = {m.recording_id: check_excitation(m) for m in fit_m + hold_m}
     log(f'validate: {len(fit_m)} fit recording(s) {[m.recording_id for m in fit_m]}, '
         f'{len(hold_m)} held out {[m.recording_id for m in hold_m]}')
     preps = [prepare(m, spec, settings.savgol_window_s) for m in fit_m]
@@ -258,8 +260,17 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                                          'position_rms_n': where['position_rms_n']},
                           'rms_force_residual_n': final['mechanics']['rms_n'],
                           'rms_residual_n': final[ch]['rms_n'], 'explained_fraction': 0.0})
+    final_thetas = {c.name: (c, th) for ch in CHANNELS for c, th in model[ch]}
     for a in added:
         a.pop('_rms', None)
+        if a['name'] in final_thetas:        # the parameters the model ends with (the model file's), not
+            c, th = final_thetas[a['name']]  # those of the iteration that added the effect
+            a['parameters_when_added'] = a['parameters']
+            a['parameters'] = c.params_dict(th)
+            se = fits[c.name][1]
+            a['stderr'] = {n: _fin(x) for n, x in zip(c.param_names, se)}
+            a['ci95'] = _ci(c, th, se)
+            a['actuator_model'] = 'thesis' if a['channel'] == 'actuator' else None
     summary = {
         'baseline': {'rms_force_residual_n': base['mechanics']['rms_n'], 'nrmse': base['mechanics']['nrmse']},
         'effects_added': added,
@@ -273,6 +284,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         'ranking': ranking_log,
         'rejected': rejected,
         'interrupted': interrupted,
+        'machine_id': machine_id,
+        'excitation': excitations,
     }
     if hpreps:
         summary['holdout'] = {'rms_force_residual_before_n': hbase['mechanics']['rms_n'],
@@ -309,7 +322,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     provenance = {'recordings': [m.path for m in fit_m], 'holdout': [m.path for m in hold_m],
                   'command': command or 'clamp_analysis.validate.run_validation',
                   'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
-                  'interrupted': interrupted}
+                  'interrupted': bool(summary['interrupted']), 'complete': not summary['interrupted']}
+    summary['complete'] = not summary['interrupted']
     if report_dir is not None:
         report_dir = Path(report_dir)
         report_dir.mkdir(parents=True, exist_ok=True)
@@ -352,6 +366,17 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log):
         hyd.update(holdout_before=ch['actuator'].get('holdout_before'), holdout_after=res['final']['holdout_rms_n'])
     if hyd['after'] < ch['actuator']['after']:
         ch['actuator'] = hyd
+        # the headline actuator figure is the hydraulic model's: effects_added lists its effects (the model
+        # file's parameters), each with `actuator_model`; the thesis-actuator ones stay, tagged 'thesis'
+        base_rms = summary['final']['rms_force_residual_n']
+        ref = hyd['before'] if hyd['before'] else 0.0
+        before = res['baseline']['fit_rms_n']
+        for e in res['effects']:
+            after = e['rms_residual_n']
+            summary['effects_added'].append({**e, 'actuator_model': 'hydraulic', 'rms_force_residual_n': base_rms,
+                                             'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2)
+                                             if ref > 0 else 0.0})
+            before = after
     summary['hydraulic_effects'] = res['effects']
     log(f'actuator (hydraulic) RMS {res["baseline"]["fit_rms_n"]:.4g} -> {res["final"]["fit_rms_n"]:.4g} N'
         + (f'; held out {res["baseline"]["holdout_rms_n"]:.4g} -> {res["final"]["holdout_rms_n"]:.4g} N' if hpreps else ''))

@@ -38,6 +38,8 @@ DEFAULT_CHUNK_BYTES = 256 * 1024
 # topics whose content is wall-clock dependent: not part of a determinism comparison by default
 COMPARE_IGNORED_TOPICS = (RUN_CONFIG_TOPIC, TIMING_TOPIC)
 _NO_TIME = 2**63 - 1
+COMPLETE_KEY = 'clamp.complete'      # metadata custom data: 'true' when the recorded run reached its end
+REINDEX_HINT = 'the bag looks truncated (recorder killed?): run `clamp reindex {bag}` to recover it'
 
 
 @lru_cache(maxsize=1)
@@ -118,6 +120,11 @@ class BagRecorder:
         self._writer: _ClampWriter | None = None
         self._connections: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
+        self.complete = True       # written as metadata custom data `clamp.complete` at close
+
+    def mark_incomplete(self) -> None:
+        """The run stopped before its end (interrupted, failed): the bag says `clamp.complete: false`."""
+        self.complete = False
 
     @staticmethod
     def check_new(path: str | Path) -> Path:
@@ -131,7 +138,9 @@ class BagRecorder:
         self.open()
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type, *exc: object) -> None:
+        if exc_type is not None:
+            self.mark_incomplete()
         self.close()
 
     @property
@@ -201,6 +210,7 @@ class BagRecorder:
         """Finalize: last chunk, summary, footer, metadata.yaml. Idempotent."""
         writer, self._writer = self._writer, None
         if writer is not None:
+            writer.set_custom_data(COMPLETE_KEY, 'true' if self.complete else 'false')
             writer.close()
 
 
@@ -348,6 +358,7 @@ def reindex(bag: str | Path) -> dict[str, Any]:
     writer = _ClampWriter(tmp_bag, version=8, storage_plugin=StoragePlugin.MCAP)
     for key, value in _run_config_custom_data(scans).items():
         writer.set_custom_data(key, value)
+    writer.set_custom_data(COMPLETE_KEY, 'false')     # the recorder died: the run did not reach its end here
     writer.open()
     counts: dict[str, int] = defaultdict(int)
     connections: dict[tuple[str, str], Any] = {}
@@ -421,14 +432,47 @@ def read_bag(path: str | Path, topics: Sequence[str] | None = None) -> dict[str,
     except BagFormatError:
         raise
     except Exception as exc:  # rosbags raises its own errors on damaged bags
-        raise BagFormatError(f'cannot read bag {bag}: {exc}') from exc
+        raise _damaged(bag, exc) from exc
     return {t: (np.asarray(stamps[t], dtype=np.int64), msgs[t]) for t in stamps}
+
+
+def _damaged(bag: Path, exc: Exception) -> BagFormatError:
+    """The error of a bag rosbags cannot read; a damaged MCAP file (no footer, bad magic) gets the hint to
+    `clamp reindex` it."""
+    hint = ''
+    for mcap in sorted(bag.glob('*.mcap')):
+        try:
+            complete = scan_mcap(mcap).complete
+        except (BagFormatError, OSError, struct.error, ValueError):
+            complete = False
+        if not complete:
+            hint = '; ' + REINDEX_HINT.format(bag=bag)
+            break
+    return BagFormatError(f'cannot read bag {bag}: {exc}{hint}')
 
 
 def bag_types(path: str | Path) -> dict[str, str]:
     """topic -> message type of a bag."""
-    with _open_reader(Path(path)) as reader:
-        return {c.topic: c.msgtype for c in reader.connections}
+    bag = Path(path)
+    try:
+        with _open_reader(bag) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except BagFormatError:
+        raise
+    except Exception as exc:  # rosbags raises its own errors on damaged bags
+        raise _damaged(bag, exc) from exc
+
+
+def bag_complete(path: str | Path) -> bool | None:
+    """The bag's `clamp.complete` flag (None: a bag written before the flag existed)."""
+    import yaml  # noqa: PLC0415
+    meta = Path(path) / 'metadata.yaml'
+    try:
+        info = (yaml.safe_load(meta.read_text()) or {}).get('rosbag2_bagfile_information', {})
+    except (OSError, yaml.YAMLError) as exc:
+        raise BagFormatError(f'cannot read {meta}: {exc}') from exc
+    value = (info.get('custom_data') or {}).get(COMPLETE_KEY)
+    return None if value is None else value == 'true'
 
 
 def run_config(path: str | Path) -> dict[str, Any]:
@@ -467,8 +511,46 @@ def topic_table(path: str | Path, topics: Sequence[str] | None = None) -> dict[s
     return out
 
 
+# a column whose name ends with a unit suffix is a physical quantity (a float even when its values are whole)
+_UNIT_SUFFIXES = ('_m', '_mps', '_mps2', '_pa', '_n', '_v', '_s', '_kg', '/position', '/velocity', '/effort')
+
+
+def _column_name(name: str) -> str:
+    """A column name MATLAB and pandas take as an identifier: `crosshead/position` -> `crosshead__position`."""
+    out = ''.join(c if c.isalnum() or c == '_' else '_' for c in name.replace('/', '__'))
+    return out if out and not out[0].isdigit() else f'c_{out}'
+
+
+def _is_integer_column(name: str, values: np.ndarray) -> bool:
+    finite = values[np.isfinite(values)]
+    return (not name.endswith(_UNIT_SUFFIXES) and finite.size == values.size
+            and bool(np.all(finite == np.round(finite))))
+
+
+def export_columns(entry: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The export columns of one topic: `t_s` (stamp in s), `stamp_ns` (int), then every field once, named
+    as identifiers (a message field named like the stamp, e.g. a JointState header stamp, becomes
+    `header_stamp_ns`); integer-valued counters and flags as int64."""
+    stamps = entry['stamps_ns'].astype(np.int64)
+    cols: dict[str, np.ndarray] = {'t_s': stamps / 1e9, 'stamp_ns': stamps}
+    for name, values in entry['columns'].items():
+        key = _column_name(name)
+        if key in cols:
+            key = f'header_{key}' if key == 'stamp_ns' else f'{key}_2'
+        cols[key] = values.astype(np.int64) if _is_integer_column(name, values) else values
+    return cols
+
+
+def _csv_cell(value: Any) -> str:
+    if isinstance(value, (np.integer, int)):
+        return str(int(value))
+    value = float(value)
+    return repr(value) if math.isfinite(value) else ('nan' if math.isnan(value) else repr(value))
+
+
 def export_csv(bag: str | Path, out_dir: str | Path) -> list[str]:
-    """One CSV per topic (`plant__analog.csv` for /plant/analog): stamp_ns, then the message's fields."""
+    """One CSV per topic (`plant__analog.csv` for /plant/analog), see `export_columns`; String topics as
+    `t_s, stamp_ns, data`. Writes into `out_dir` (the caller stages it: clamp_harness.outputs)."""
     table = topic_table(bag)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -477,17 +559,37 @@ def export_csv(bag: str | Path, out_dir: str | Path) -> list[str]:
         target = out / (topic.strip('/').replace('/', '__') + '.csv')
         with target.open('w', newline='') as handle:
             writer = csv.writer(handle)
+            stamps = entry['stamps_ns'].tolist()
             if entry['text'] is not None:
-                writer.writerow(['stamp_ns', 'data'])
-                writer.writerows(zip(entry['stamps_ns'].tolist(), entry['text']))
+                writer.writerow(['t_s', 'stamp_ns', 'data'])
+                writer.writerows((repr(s / 1e9), s, text) for s, text in zip(stamps, entry['text']))
             else:
-                names = list(entry['columns'])
-                writer.writerow(['stamp_ns'] + names)
-                cols = [entry['columns'][n] for n in names]
-                for i, stamp in enumerate(entry['stamps_ns'].tolist()):
-                    writer.writerow([stamp] + [repr(float(c[i])) for c in cols])
+                cols = export_columns(entry)
+                writer.writerow(list(cols))
+                arrays = list(cols.values())
+                for i in range(len(stamps)):
+                    writer.writerow([_csv_cell(c[i]) for c in arrays])
         files.append(str(target))
     return files
+
+
+def export_mat(bag: str | Path, out_file: str | Path) -> list[str]:
+    """The bag as one MATLAB file: a struct per topic (`plant__analog.t_s`, `.crosshead_position_m`, ...,
+    see `export_columns`), String topics as cell arrays of text. `load('run.mat')` in MATLAB,
+    `scipy.io.loadmat` in Python."""
+    from scipy.io import savemat  # noqa: PLC0415
+    table = topic_table(bag)
+    data: dict[str, Any] = {}
+    for topic, entry in sorted(table.items()):
+        name = _column_name(topic.strip('/'))
+        if entry['text'] is not None:
+            data[name] = {'t_s': entry['stamps_ns'] / 1e9, 'stamp_ns': entry['stamps_ns'],
+                          'data': np.array(entry['text'], dtype=object)}
+        else:
+            data[name] = export_columns(entry)
+    with Path(out_file).open('wb') as handle:
+        savemat(handle, data, long_field_names=True, do_compression=True)
+    return [str(out_file)]
 
 
 # --------------------------------------------------------------------------------------- comparing

@@ -1,8 +1,12 @@
 """The `clamp` umbrella command (docs/cli-contract: ../shared/cli-contract.md).
 
-Exit codes: 0 ok, 1 the run failed (a node died or timed out, a limit was violated, the safety chain stopped the
-machine: `safety_stops`), 2 bad input with ONE clear message on stderr. With --json exactly one JSON object goes
-to stdout; progress to stderr.
+Exit codes (clamp_harness.outcome, the same for every subcommand): 0 ok; 1 the run failed (a node died or timed
+out, a limit was violated, the safety chain stopped the machine: `safety_stops`) or was interrupted (SIGINT/SIGTERM:
+what was finished is written, flagged `complete: false`); 2 bad input with ONE clear message on stderr. Without
+--json the last line on stdout is the outcome (`ok ...`, `FAILED: <reason>`, `STOPPED: <safety stop> ...`); with
+--json exactly one JSON object goes to stdout (its `outcome` key holds that line); progress to stderr. Outputs are
+checked before the work, written under a temporary name and moved into place (clamp_harness.outputs); an existing
+output is replaced only with --force.
 Every subcommand imports its owning module lazily, so a missing module gives a clear error instead of
 breaking the whole command.
 """
@@ -11,11 +15,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from . import jsonout
+from . import jsonout, outcome, outputs
 from .errors import ConfigError, HarnessError, Interrupted, RunFailed
 
 PROG = 'clamp'
@@ -23,12 +26,19 @@ SCENARIOS = ('closing', 'opening', 'cycle')
 ESTIMATORS = ('stork', 'svf1', 'svf2')
 
 
+class _BadUsage(ConfigError):
+    """A command line argparse refused (exit 2, one line)."""
+
+    def __init__(self, prog: str, message: str) -> None:
+        super().__init__(message)
+        self.prog = prog
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with ONE error line on stderr and exit code 2."""
+    """argparse with ONE error line on stderr and exit code 2 (main() reports it)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        jsonout.error(self.prog, message)
-        raise SystemExit(2)
+        raise _BadUsage(self.prog, message)
 
 
 class _ModuleMissing(HarnessError):
@@ -55,100 +65,197 @@ def _positive(kind: type, name: str, allow_zero: bool = False) -> Callable[[str]
 
 
 def _run_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('scenario', choices=SCENARIOS, help='closing, opening or cycle')
-    # an option not given leaves the params file's value, else the parameter table's default (noted in brackets)
+    parser.add_argument('scenario', choices=SCENARIOS, help='closing, opening or cycle (close, clamp, hold, ease, open)')
+    # an option not given leaves the params file's value, else the parameter table's default (in the help)
     parser.add_argument('--mold-mass', type=_positive(float, '--mold-mass', True), default=None,
-                        metavar='KG', help='mold mass on the moving platen [kg] (0)')
+                        metavar='KG', help='mold mass on the moving platen [kg], 0 .. 15000 (default 0)')
     parser.add_argument('--clamp-percent', type=_positive(float, '--clamp-percent'), default=None,
-                        metavar='P', help='clamp force in percent of nominal (100)')
+                        metavar='P', help='clamp force in percent of the nominal 12000 kN [%%] (default 100)')
     parser.add_argument('--ff', dest='ff', action=argparse.BooleanOptionalAction, default=None,
-                        help='velocity feed-forward from the reduced model (on)')
-    parser.add_argument('--adc-bits', type=_positive(int, '--adc-bits'), default=None, metavar='N', help='(12)')
-    parser.add_argument('--velocity-estimator', choices=ESTIMATORS, default=None, help='(stork)')
-    parser.add_argument('--svf-hz', type=_positive(float, '--svf-hz'), default=None, metavar='F', help='(50)')
+                        help='velocity feed-forward from the reduced model, eqs. 4.3-4.4 (default on)')
+    parser.add_argument('--adc-bits', type=_positive(int, '--adc-bits'), default=None, metavar='N',
+                        help='resolution of the I/O rack ADC and DAC [bits] (default 12)')
+    parser.add_argument('--velocity-estimator', choices=ESTIMATORS, default=None,
+                        help='velocity estimate of the controller: stork (eq. F.9), svf1 (F.4), svf2 (F.6) '
+                             '(default stork)')
+    parser.add_argument('--svf-hz', type=_positive(float, '--svf-hz'), default=None, metavar='F',
+                        help='corner frequency of the state-variable filter (svf1/svf2) [Hz] (default 50)')
     parser.add_argument('--params', type=Path, default=None, metavar='FILE.yaml',
-                        help='ROS 2 parameter file (node: ros__parameters: {...})')
+                        help='ROS 2 parameter file (node: ros__parameters: {...}); options given override it '
+                             '(default: none, the parameter tables)')
     parser.add_argument('--bag', type=Path, default=None, metavar='DIR',
-                        help='record the run there (default bags/<scenario>-<timestamp>)')
+                        help='record the run there (default bags/<scenario>-<YYYYmmdd-HHMMSS>, -2, -3 ... when '
+                             'taken)')
+    parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
+                        help='also draw the run (clamp plot) into FILE.png, its data into FILE.json (default: no plot)')
+    _force_flag(parser)
+
+
+def _force_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--force', action='store_true',
+                        help='replace an existing output (default: refuse, nothing is written)')
 
 
 def _json_flag(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--json', action='store_true', help='print one JSON object on stdout')
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object on stdout, the full result (default: a summary and the outcome '
+                             'line)')
+    parser.add_argument('--result', type=Path, default=None, metavar='FILE.json',
+                        help='also write the full result there, with `complete` (default: not written)')
+
+
+EXAMPLES = {
+    'kinematics': 'clamp kinematics --at 1.59 0.89 0.005',
+    'simulate': 'clamp simulate closing --mold-mass 10000 --no-ff --plot closing.png',
+    'launch': 'clamp launch cycle --mode lockstep --bag bags/cycle-graph\n  '
+              'clamp launch closing --mode realtime --kill plant:1.0',
+    'play': 'clamp play bags/A --topics /io/valve --record bags/A-replay --plot replay.png',
+    'export': 'clamp export bags/A --csv out/A      (pandas: pd.read_csv("out/A/plant__state.csv"))\n  '
+              'clamp export bags/A --mat out/A.mat  (MATLAB: load("out/A.mat"); plot(plant__state.t_s, ...))',
+    'reindex': 'clamp reindex bags/A',
+    'compare': 'clamp compare bags/A bags/B --plot a_vs_b.png',
+    'import': 'clamp import ../shared/measurements/M01.csv --out bags/M01',
+    'validate': 'clamp validate M01.csv M03.csv --holdout M02.csv --report reports/val',
+    'tune': 'clamp tune closing --cycles 10 --mold-mass 5000',
+    'plot': 'clamp plot bags/A --out A.png\n  clamp plot bags/A bags/B --out A_vs_B.png',
+}
+
+
+def _sub(sub, name: str, help_text: str) -> argparse.ArgumentParser:
+    return sub.add_parser(name, help=help_text, description=help_text, epilog=f'example:\n  {EXAMPLES[name]}',
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description='Digital twin of the clamp of a 12000 kN toggle-clamp machine')
+    parser = _Parser(prog=PROG, description='Digital twin of the clamp of a 12000 kN toggle-clamp machine',
+                     epilog='every subcommand: clamp SUBCOMMAND --help (options with unit and default, an example)')
     sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser, metavar='SUBCOMMAND')
 
-    p = sub.add_parser('kinematics', help='knee-lever table from the machine spec')
-    p.add_argument('--at', type=float, nargs='+', metavar='X', help='crosshead positions [m]')
+    p = _sub(sub, 'kinematics', 'knee-lever table from the machine spec')
+    p.add_argument('--at', type=float, nargs='+', metavar='X',
+                   help='crosshead positions [m] (default the grid 0 .. 1.62 m in 10 mm steps)')
     _json_flag(p)
 
-    p = sub.add_parser('simulate', help='one run, all cores in one process')
+    p = _sub(sub, 'simulate', 'one run, all cores in one process')
     _run_options(p)
     _json_flag(p)
 
-    p = sub.add_parser('launch', help='the same run as a ROS 2 graph, one process per node')
+    p = _sub(sub, 'launch', 'the same run as a ROS 2 graph, one process per node')
     _run_options(p)
-    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                   help='lockstep: the harness is the clock master; realtime: wall-clock 1 kHz (default lockstep)')
     p.add_argument('--max-duration', type=_positive(float, '--max-duration'), default=15.0, metavar='S',
-                   help='end the run after this much simulated time [s]')
-    p.add_argument('--tick-timeout', type=_positive(float, '--tick-timeout'), default=1.0, metavar='S')
+                   help='end the run after this much simulated time [s] (default 15)')
+    p.add_argument('--tick-timeout', type=_positive(float, '--tick-timeout'), default=1.0, metavar='S',
+                   help='lockstep: a node silent this long [s, wall time] fails the run (default 1)')
     p.add_argument('--kill', action='append', default=[], metavar='NODE:T[:SIGNAL]',
-                   help='fault injection: send SIGKILL (or SIGINT/SIGTERM) to NODE at T s (repeatable)')
+                   help='fault injection: send SIGKILL (or SIGINT/SIGTERM) to NODE at T [s] (repeatable; default none)')
     p.add_argument('--no-cpu-latency', dest='cpu_latency', action='store_false',
-                   help='real time: do not hold /dev/cpu_dma_latency at 0 during the run')
+                   help='real time: do not hold /dev/cpu_dma_latency at 0 during the run (default: hold it)')
     p.add_argument('--kill-linger', type=_positive(float, '--kill-linger', True), default=0.0, metavar='S',
-                   help='keep recording this long after an injected kill before the run fails')
+                   help='keep recording this long [s] after an injected kill before the run fails (default 0)')
     _json_flag(p)
 
-    p = sub.add_parser('play', help='republish a bag on its recorded timeline, recording the result')
-    p.add_argument('bag', type=Path, metavar='BAG')
+    p = _sub(sub, 'play', 'republish a bag on its recorded timeline, recording the result')
+    p.add_argument('bag', type=Path, metavar='BAG', help='the bag to republish (a folder)')
     p.add_argument('--topics', nargs='+', metavar='T', help='topics to republish (default /io/valve)')
     p.add_argument('--record', type=Path, metavar='BAG_OUT', help='record into (default BAG-play)')
     p.add_argument('--into', choices=('plant', 'graph'), default='plant',
-                   help='plant: start the plant node alone; graph: a graph running in ROS_DOMAIN_ID')
+                   help='plant: start the plant node alone; graph: a graph running in ROS_DOMAIN_ID (default plant)')
     p.add_argument('--fitted-model', type=Path, metavar='FILE',
-                   help='--into plant: the plant runs this fitted model (clamp validate) instead of the thesis model')
+                   help='--into plant: the plant runs this fitted model (clamp validate) instead of the thesis '
+                        'model (default: the thesis model)')
+    p.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
+                   help='draw the played bag and the recording overlaid into FILE.png (+ FILE.json) (default: none)')
     _json_flag(p)
 
-    p = sub.add_parser('export', help='every topic of a bag as CSV')
-    p.add_argument('bag', type=Path, metavar='BAG')
-    p.add_argument('--csv', type=Path, required=True, metavar='DIR')
+    p = _sub(sub, 'export', 'every topic of a bag as CSV (t_s, stamp_ns, named columns) or one MATLAB file')
+    p.add_argument('bag', type=Path, metavar='BAG', help='the bag (a folder)')
+    target = p.add_mutually_exclusive_group(required=True)
+    target.add_argument('--csv', type=Path, metavar='DIR', help='one CSV per topic into this new folder')
+    target.add_argument('--mat', type=Path, metavar='FILE.mat', help='one MATLAB file, a struct per topic')
+    _force_flag(p)
     _json_flag(p)
 
-    p = sub.add_parser('reindex', help='rebuild the metadata of a bag whose recorder died')
-    p.add_argument('bag', type=Path, metavar='BAG')
+    p = _sub(sub, 'reindex', 'rebuild the metadata of a bag whose recorder died')
+    p.add_argument('bag', type=Path, metavar='BAG', help='the bag folder (rewritten in place)')
     _json_flag(p)
 
-    p = sub.add_parser('compare', help='bag playback comparison')
-    p.add_argument('bag_a', type=Path, metavar='BAG_A')
-    p.add_argument('bag_b', type=Path, metavar='BAG_B')
+    p = _sub(sub, 'compare', 'bag playback comparison')
+    p.add_argument('bag_a', type=Path, metavar='BAG_A', help='first bag (a folder)')
+    p.add_argument('bag_b', type=Path, metavar='BAG_B', help='second bag (a folder)')
     p.add_argument('--include-all', action='store_true',
-                   help='also compare /run/config and /diagnostics/timing (wall-clock dependent)')
+                   help='also compare /run/config and /diagnostics/timing (wall-clock dependent; default: left out)')
+    p.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
+                   help='draw both runs overlaid and their difference into FILE.png (+ FILE.json) (default: none)')
+    _force_flag(p)
     _json_flag(p)
 
-    p = sub.add_parser('import', help='measurement (CSV + JSON sidecar) to a bag')
-    p.add_argument('file', type=Path, metavar='FILE.csv')
-    p.add_argument('--out', type=Path, required=True, metavar='BAG')
+    p = _sub(sub, 'import', 'measurement (CSV + JSON sidecar) to a bag')
+    p.add_argument('file', type=Path, metavar='FILE.csv', help='the measurement; its sidecar FILE.json beside it')
+    p.add_argument('--out', type=Path, required=True, metavar='BAG', help='the bag folder to write (new)')
+    _force_flag(p)
     _json_flag(p)
 
-    p = sub.add_parser('validate', help='residual -> effect -> add -> refit loop')
-    p.add_argument('recordings', type=Path, nargs='+', metavar='REC')
-    p.add_argument('--holdout', type=Path, nargs='+', default=[], metavar='REC')
-    p.add_argument('--report', type=Path, metavar='DIR')
+    p = _sub(sub, 'validate', 'residual -> effect -> add -> refit loop')
+    p.add_argument('recordings', type=Path, nargs='+', metavar='REC',
+                   help='measurements to fit (CSV with JSON sidecar; one machine_id)')
+    p.add_argument('--holdout', type=Path, nargs='+', default=[], metavar='REC',
+                   help='measurements held out: effects are accepted only when they lower their error (default none)')
+    p.add_argument('--report', type=Path, metavar='DIR',
+                   help='write summary.json, fitted_model.json and the plots into this new folder (default: none)')
+    _force_flag(p)
     _json_flag(p)
 
-    p = sub.add_parser('tune', help='cycle-to-cycle tuning of the deceleration points')
+    p = _sub(sub, 'tune', 'cycle-to-cycle tuning of the deceleration points')
     _run_options(p)
-    p.add_argument('--cycles', type=_positive(int, '--cycles'), required=True, metavar='N')
+    p.add_argument('--cycles', type=_positive(int, '--cycles'), required=True, metavar='N',
+                   help='at most this many cycles (required)')
+    _json_flag(p)
+
+    p = _sub(sub, 'plot', 'velocity vs position with the zone limits, the signals vs time, two runs overlaid')
+    p.add_argument('bags', type=Path, nargs='+', metavar='BAG', help='one bag, or two to overlay')
+    p.add_argument('--out', type=Path, required=True, metavar='FILE.png',
+                   help='the figure; the series, axes and labels drawn go to FILE.json beside it')
+    _force_flag(p)
     _json_flag(p)
     return parser
 
 
 # --------------------------------------------------------------------------------------- helpers
 def _default_bag(scenario: str) -> Path:
-    return Path('bags') / f'{scenario}-{time.strftime("%Y%m%d-%H%M%S")}'
+    """bags/<scenario>-<timestamp>; a name another run took (same second) gets -2, -3, ..."""
+    return outputs.unique_default(Path('bags'), scenario)
+
+
+def _bag_target(args: argparse.Namespace) -> Path:
+    """The bag of a run, checked before the work: new (or --force), its folder writable."""
+    bag = args.bag or _default_bag(args.scenario)
+    return outputs.check_target(bag, getattr(args, 'force', False), '--bag')
+
+
+def _plot_target(args: argparse.Namespace) -> Path | None:
+    """--plot FILE.png (and FILE.json), checked before the work."""
+    out = getattr(args, 'plot', None)
+    if out is None:
+        return None
+    if Path(out).suffix.lower() != '.png':
+        raise ConfigError(f'--plot {out}: the figure is written as PNG; name it FILE.png')
+    for target in (Path(out), Path(out).with_suffix('.json')):
+        outputs.check_target(target, getattr(args, 'force', False), '--plot')
+    return Path(out)
+
+
+def _with_plot(result: dict, out: Path | None, bags: Sequence[Any], force: bool) -> dict:
+    """Draw `bags` into `out` after the work; a failing plot is reported, the result is kept."""
+    if out is None:
+        return result
+    from .plots import plot  # noqa: PLC0415
+    try:
+        result['plot'] = plot([b for b in bags if b], out, force)['out']
+    except (ValueError, OSError) as exc:
+        result['plot_error'] = f'--plot {out}: {exc}'
+    return result
 
 
 def run_options(args: argparse.Namespace, **extra: Any):
@@ -180,19 +287,15 @@ def cmd_kinematics(args: argparse.Namespace) -> dict:
 
 def cmd_simulate(args: argparse.Namespace) -> dict:
     loop = _load('clamp_harness.loop', 'the in-process loop (clamp_harness.loop)')
-    bag = args.bag or _default_bag(args.scenario)
-    from .bags import BagRecorder  # noqa: PLC0415
-    BagRecorder.check_new(bag)
+    bag = _bag_target(args)
+    plot_out = _plot_target(args)
     opts = run_options(args)
-    runner = getattr(loop, 'simulate', None)
-    if runner is not None:     # the lead's full command (summary + bag) when provided
-        return runner(args.scenario, opts, bag=bag, log=jsonout.progress)
-    result = loop.run_in_process(args.scenario, opts, log=jsonout.progress)
-    summary = _load('clamp_harness.summary', 'the run summary').run_summary(result)
-    summary['bag'] = None
-    if result.failure:
-        summary.setdefault('failure', result.failure)
-    return summary
+    from .launcher import SignalGuard  # noqa: PLC0415
+    with SignalGuard() as guard, outputs.staged(bag, args.force, '--bag') as tmp:
+        summary = loop.simulate(args.scenario, opts, bag=tmp, log=jsonout.progress,
+                                stop_flag=lambda: guard.received is not None)
+    summary['bag'] = str(bag)
+    return _with_plot(summary, plot_out, [bag], args.force)
 
 
 def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Path | None = None):
@@ -212,10 +315,12 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
 
 
 def cmd_launch(args: argparse.Namespace) -> dict:
-    from .bags import BagRecorder  # noqa: PLC0415
     from .launcher import run_graph  # noqa: PLC0415
-    bag = args.bag or _default_bag(args.scenario)
-    BagRecorder.check_new(bag)
+    bag = _bag_target(args)
+    if bag.exists():        # --force: the old bag goes only now, the graph records live into the named folder
+        import shutil  # noqa: PLC0415
+        shutil.rmtree(bag)
+    plot_out = _plot_target(args)
     config = launch_config(args, bag=bag)
     result = run_graph(config)
     out: dict[str, Any] = {'scenario': args.scenario}
@@ -228,20 +333,33 @@ def cmd_launch(args: argparse.Namespace) -> dict:
     except ImportError as exc:
         out['summary_error'] = f'run summary unavailable: {exc}'
     out.update(bag=result.bag, timing=result.timing, ticks=result.ticks, stopped_by=result.stopped_by,
-               messages=result.messages)
+               messages=result.messages, complete=True)
     if out.get('limit_violations'):
         out['failed'] = True
-    return out
+    return _with_plot(out, plot_out, [result.bag], args.force)
 
 
 def cmd_play(args: argparse.Namespace) -> dict:
     from .play import play  # noqa: PLC0415
-    return play(args.bag, args.topics, args.record, args.into, log=jsonout.progress, fitted_model=args.fitted_model)
+    record = args.record if args.record is not None else args.bag.with_name(args.bag.name + '-play')
+    outputs.check_target(record, False, '--record')
+    plot_out = _plot_target(args)
+    result = play(args.bag, args.topics, record, args.into, log=jsonout.progress, fitted_model=args.fitted_model)
+    return _with_plot(result, plot_out, [args.bag, result.get('bag')], False)
 
 
 def cmd_export(args: argparse.Namespace) -> dict:
-    from .bags import export_csv  # noqa: PLC0415
-    return {'bag': str(args.bag), 'files': export_csv(args.bag, args.csv)}
+    from .bags import bag_types, export_csv, export_mat  # noqa: PLC0415
+    target = args.csv if args.csv is not None else args.mat
+    what = '--csv' if args.csv is not None else '--mat'
+    if what == '--mat' and target.suffix.lower() != '.mat':
+        raise ConfigError(f'--mat {target}: name the MATLAB file FILE.mat')
+    outputs.check_target(target, args.force, what)
+    bag_types(args.bag)             # a bag that cannot be read is refused before anything is written
+    with outputs.staged(target, args.force, what) as tmp:
+        files = export_csv(args.bag, tmp) if what == '--csv' else export_mat(args.bag, tmp)
+    files = [str(target / Path(f).name) if what == '--csv' else str(target) for f in files]
+    return {'bag': str(args.bag), 'files': files, ('csv' if what == '--csv' else 'mat'): str(target)}
 
 
 def cmd_reindex(args: argparse.Namespace) -> dict:
@@ -254,7 +372,9 @@ def cmd_compare(args: argparse.Namespace) -> dict:
     for bag in (args.bag_a, args.bag_b):
         if not Path(bag).is_dir():
             raise ConfigError(f'bag {bag} does not exist')
-    return compare_bags(args.bag_a, args.bag_b, () if args.include_all else COMPARE_IGNORED_TOPICS)
+    plot_out = _plot_target(args)
+    result = compare_bags(args.bag_a, args.bag_b, () if args.include_all else COMPARE_IGNORED_TOPICS)
+    return _with_plot(result, plot_out, [args.bag_a, args.bag_b], args.force)
 
 
 def _analysis_call(names: Sequence[str], *call_args: Any, **kwargs: Any) -> dict:
@@ -274,65 +394,108 @@ def _analysis_call(names: Sequence[str], *call_args: Any, **kwargs: Any) -> dict
 def cmd_import(args: argparse.Namespace) -> dict:
     if not args.file.is_file():
         raise ConfigError(f'measurement file {args.file} does not exist')
-    from .bags import BagRecorder  # noqa: PLC0415
-    BagRecorder.check_new(args.out)
+    outputs.check_target(args.out, args.force, '--out')
     from .measurement_bag import import_measurement  # noqa: PLC0415
-    return import_measurement(args.file, args.out)
+    with outputs.staged(args.out, args.force, '--out') as tmp:
+        result = import_measurement(args.file, tmp)
+    result['bag'] = str(args.out)
+    return result
 
 
 def cmd_validate(args: argparse.Namespace) -> dict:
     for rec in [*args.recordings, *args.holdout]:
         if not Path(rec).exists():
             raise ConfigError(f'recording {rec} does not exist')
+    if args.report is not None:
+        outputs.check_target(args.report, args.force, '--report')
     validate = _load('clamp_analysis.validate', 'the validation pipeline (clamp_analysis.validate)')
     command = 'clamp validate ' + ' '.join(str(x) for x in args.recordings)
     if args.holdout:
         command += ' --holdout ' + ' '.join(str(x) for x in args.holdout)
-    model_out = Path(args.report) / 'fitted_model.json' if args.report else None
-    return validate.run_validation([str(r) for r in args.recordings], [str(r) for r in args.holdout],
-                                   report_dir=args.report, log=jsonout.progress, model_out=model_out,
-                                   command=command)
+    call = dict(log=jsonout.progress, command=command)
+    if args.report is None:
+        return validate.run_validation([str(r) for r in args.recordings], [str(r) for r in args.holdout], **call)
+    with outputs.staged(args.report, args.force, '--report') as tmp:
+        result = validate.run_validation([str(r) for r in args.recordings], [str(r) for r in args.holdout],
+                                         report_dir=tmp, model_out=tmp / 'fitted_model.json', **call)
+        result['model_file'] = str(args.report / 'fitted_model.json')
+        result['report'] = str(args.report)
+        (tmp / 'summary.json').write_text(jsonout.dumps_indented(result))
+    return result
 
 
 def cmd_tune(args: argparse.Namespace) -> dict:
     tune = _load('clamp_harness.tune', 'the tuner (clamp_harness.tune)')
+    plot_out = _plot_target(args)
     opts = run_options(args)
     opts = _load('clamp_harness.scenarios', 'the scenario table').resolved_options(opts)
     reference = {**tune.tuning_profile(opts.mold_mass_kg), **opts.overrides.get('reference', {})}
     opts.overrides = {**opts.overrides, 'reference': reference}
-    return tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)
+    result = tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)
+    result['complete'] = not result.get('interrupted')
+    if plot_out is not None:
+        from .plots import plot_tuning  # noqa: PLC0415
+        result['plot'] = plot_tuning(result, plot_out, args.force)['out']
+    return result
+
+
+def cmd_plot(args: argparse.Namespace) -> dict:
+    from .plots import plot  # noqa: PLC0415
+    return plot(args.bags, args.out, args.force)
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], dict]] = {
     'kinematics': cmd_kinematics, 'simulate': cmd_simulate, 'launch': cmd_launch, 'play': cmd_play,
     'export': cmd_export, 'reindex': cmd_reindex, 'compare': cmd_compare, 'import': cmd_import,
-    'validate': cmd_validate, 'tune': cmd_tune,
+    'validate': cmd_validate, 'tune': cmd_tune, 'plot': cmd_plot,
 }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except _BadUsage as exc:
+        return _refused(exc.prog, argparse.Namespace(json='--json' in argv), str(exc), outcome.EXIT_BAD_INPUT)
     prog = f'{PROG} {args.command}'
     try:
+        if getattr(args, 'result', None) is not None:
+            outputs.check_target(args.result, getattr(args, 'force', False), '--result')
         result = COMMANDS[args.command](args)
-    except Interrupted as exc:
-        jsonout.error(prog, str(exc))
-        return 1
+    except (Interrupted, KeyboardInterrupt) as exc:
+        return _refused(prog, args, f'interrupted ({exc or "SIGINT"}); what was finished is written with '
+                                    'complete: false', outcome.EXIT_FAILED)
     except RunFailed as exc:
-        jsonout.error(prog, str(exc))
-        return 1
+        return _refused(prog, args, str(exc), outcome.EXIT_FAILED)
     except (ValueError, FileNotFoundError) as exc:   # every package's bad-input error is a ValueError
-        jsonout.error(prog, str(exc))
-        return 2
-    except KeyboardInterrupt:
-        jsonout.error(prog, 'interrupted')
-        return 1
-    if isinstance(result, dict):
-        _mark_safety_stops(result)
-    jsonout.emit(result, args.json)
-    failed = bool(result.get('failed') or result.get('limit_violations') or result.get('failure')) \
-        if isinstance(result, dict) else False
-    return 1 if failed else 0
+        return _refused(prog, args, str(exc), outcome.EXIT_BAD_INPUT)
+    except OSError as exc:                           # a write failed after the checks (the message names where
+        return _refused(prog, args, str(exc), outcome.EXIT_FAILED)    # the computed result was kept)
+    if not isinstance(result, dict):
+        result = {'result': result}
+    _mark_safety_stops(result)
+    code, line = outcome.outcome(args.command, result)
+    if code != outcome.EXIT_OK and not result.get('failure'):
+        result['failure'] = line.split(': ', 1)[1] if ': ' in line else line
+    result['outcome'] = line
+    result.setdefault('complete', not result.get('interrupted'))
+    if getattr(args, 'result', None) is not None:
+        outputs.write_json(args.result, result, bool(result['complete']), getattr(args, 'force', False), '--result')
+    if args.json:
+        jsonout.emit(result, True)
+    else:
+        view = outcome.terminal_view({k: v for k, v in result.items() if k != 'outcome'})
+        jsonout.emit(view, False)
+        print(line, flush=True)
+    return code
+
+
+def _refused(prog: str, args: argparse.Namespace, message: str, code: int) -> int:
+    """One line on stderr; without --json the outcome line on stdout as well."""
+    jsonout.error(prog, message)
+    if not getattr(args, 'json', False):
+        print(f'FAILED: {message.strip().splitlines()[0] if message.strip() else "unknown error"}', flush=True)
+    return code
 
 
 def _mark_safety_stops(result: dict) -> None:

@@ -44,7 +44,7 @@ def summary_from_bag(bag: str | Path, scenario: str, values: dict) -> dict:
 
 
 def bag_from_recording(recording, bag: str | Path, run_config: dict | None = None,
-                       machine: dict | None = None) -> dict:
+                       machine: dict | None = None, complete: bool = True) -> dict:
     """Write an in-process loop.Recording as a bag with the graph's topics and message layouts.
 
     Float64MultiArray payloads get an empty layout (as the nodes publish them), /plant/state a
@@ -57,6 +57,8 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
     types = typestore().types
     count = 0
     with BagRecorder(bag, topics=list(specs.values()), run_config=run_config, machine=machine) as rec:
+        if not complete:
+            rec.mark_incomplete()
         rows = sorted(((stamp, topic, payload) for topic, items in recording.rows.items()
                        for stamp, payload in items), key=lambda r: r[0])
         for stamp, topic, payload in rows:

@@ -74,6 +74,11 @@ def emit(result: Mapping[str, Any], as_json: bool, out: TextIO | None = None) ->
     out.flush()
 
 
+def dumps_indented(result: Mapping[str, Any]) -> str:
+    """The result as indented strict JSON (a file's content)."""
+    return json.dumps(plain(result), indent=2, allow_nan=False) + '\n'
+
+
 def progress(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 

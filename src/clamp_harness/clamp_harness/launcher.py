@@ -464,6 +464,9 @@ class _SignalGuard:
             raise Interrupted(f'harness received {signal.Signals(self.received).name}: run stopped')
 
 
+SignalGuard = _SignalGuard      # the same SIGINT/SIGTERM semantics for every command (clamp_harness.cli)
+
+
 # ------------------------------------------------------------------------------------ the master
 def _msg_class(msg_type: str):
     import importlib  # noqa: PLC0415
@@ -843,6 +846,9 @@ class GraphRun:
                 timing['rss_mb'] = {p.name: p.rss_mb() for p in self.processes}   # end of run, before stop
                 return LaunchResult(str(cfg.bag), cfg.mode, ticks, timing, dict(recorder.counts),
                                     domain_id, stopped_by)
+            except BaseException:
+                recorder.mark_incomplete()      # interrupted or failed: the bag says complete: false
+                raise
             finally:
                 for proc in self.processes:
                     proc.stop()

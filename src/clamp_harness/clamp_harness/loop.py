@@ -276,19 +276,23 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     return RunResult(scenario, values, rec, graph.k, failure)
 
 
-def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, values: dict | None = None) -> dict:
-    """`clamp simulate`: the in-process run, recorded as a bag with the graph's layout, and its summary."""
+def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, values: dict | None = None,
+             stop_flag=None) -> dict:
+    """`clamp simulate`: the in-process run, recorded as a bag with the graph's layout, and its summary.
+    ``stop_flag`` (SIGINT/SIGTERM seen): the run stops, what ran is recorded with ``complete: false``."""
     from .graph_result import bag_from_recording
     from .summary import run_summary
     opts = opts or RunOptions()
     from .faults import faults_seen
-    result = run_in_process(scenario, opts, values=values, log=log)
+    result = run_in_process(scenario, opts, values=values, log=log, stop_flag=stop_flag)
+    interrupted = result.failure == 'interrupted'
     summary = run_summary(result)
     summary.update(faults_seen(result.recording.rows))
     if bag is not None:
         run_config = {'scenario': scenario, 'values': result.values, 'mode': 'in-process'}
-        bag_from_recording(result.recording, bag, run_config)
+        bag_from_recording(result.recording, bag, run_config, complete=not interrupted)
         summary['bag'] = str(bag)
     if result.failure:
         summary['failure'] = result.failure
+    summary.update(interrupted=interrupted, complete=not interrupted)
     return summary

@@ -106,7 +106,25 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         if n not in TABLES:
             raise ScenarioError(f'override for unknown node {n!r}')
         values[n].update(d)
+    _one_machine_spec(values)
     return {n: validate_params(TABLES[n], values[n], ScenarioError) for n in NODES}
+
+
+SPEC_NODES = ('plant', 'reference', 'controller')     # the nodes that read the machine spec (`machine_spec`)
+
+
+def _one_machine_spec(values: dict) -> None:
+    """One machine spec per run: a spec given to one node is given to every node that reads one; two different
+    specs are refused (the plant would run one machine and the controller model another)."""
+    given = {n: str(values[n]['machine_spec']) for n in SPEC_NODES if values[n].get('machine_spec')}
+    distinct = {str(Path(p).resolve()) for p in given.values()}
+    if len(distinct) > 1:
+        listing = ', '.join(f'{n}: {p}' for n, p in given.items())
+        raise ScenarioError(f'machine_spec differs between nodes ({listing}); one machine spec per run')
+    if given:
+        path = next(iter(given.values()))
+        for n in SPEC_NODES:
+            values[n]['machine_spec'] = path
 
 
 def write_params_yaml(values: dict, path: Path) -> Path:
