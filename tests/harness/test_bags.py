@@ -133,7 +133,8 @@ def test_export_csv_one_file_per_topic(tmp_path):
     assert names == ['plant__analog.csv', 'plant__state.csv', 'run__config.csv']
     with open(tmp_path / 'csv' / 'plant__analog.csv') as handle:
         rows = list(csv.reader(handle))
-    assert rows[0] == ['stamp_ns', 'tick', 'crosshead_position_m']
+    assert rows[0] == ['t_s', 'stamp_ns', 'tick', 'crosshead_position_m']
     assert len(rows) == 21
-    assert float(rows[6][2]) == np.sin(0.5)
-    assert int(rows[6][0]) == 5_000_000
+    assert float(rows[6][3]) == np.sin(0.5)
+    assert rows[6][1] == '5000000' and rows[6][2] == '5'          # integers as integers
+    assert float(rows[6][0]) == 0.005

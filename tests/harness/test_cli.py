@@ -31,7 +31,7 @@ def test_unknown_scenario_exits_2_with_one_message(tmp_path):
     proc = clamp('launch', 'sideways', '--bag', tmp_path / 'x')
     assert proc.returncode == 2
     assert 'sideways' in _one_error_line(proc)
-    assert proc.stdout == ''
+    assert proc.stdout.splitlines() == [f'FAILED: {_one_error_line(proc).split("error: ", 1)[1]}']   # the outcome
     assert not (tmp_path / 'x').exists()
 
 

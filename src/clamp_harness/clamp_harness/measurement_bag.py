@@ -13,9 +13,10 @@ from .loop import PERIOD_NS, Recording
 def import_measurement(csv_path, out) -> dict:
     """Validate the measurement (clamp_analysis, exit 2 on any malformed row/column: nothing is written
     then) and write it as a bag at `out`."""
-    from clamp_analysis.measurement import load_measurement, measurement_topics
+    from clamp_analysis.measurement import check_excitation, load_measurement, measurement_topics
     from clamp_io import topics
     meas = load_measurement(csv_path)                  # raises MeasurementError (a ValueError) naming row/column
+    check_excitation(meas)                             # a silent valve under a travelling crosshead: refused
     layouts = {t.name: t.fields for t in topics.TOPICS}
     rec = Recording()
     for topic, columns in measurement_topics(meas).items():

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -42,8 +43,12 @@ def check_target(path: str | Path, force: bool = False, what: str = 'output') ->
     base = _nearest_existing(path)
     if not base.is_dir():
         raise ConfigError(f'{what} {path}: {base} is not a folder')
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise ConfigError(f'{what} {path}: folder {base} is not writable')
+    try:                       # a real probe: permissions, read-only file systems, quotas (root included)
+        handle, probe = tempfile.mkstemp(prefix='.clamp-write-probe-', dir=base)
+    except OSError as exc:
+        raise ConfigError(f'{what} {path}: folder {base} is not writable ({exc.strerror or exc})') from None
+    os.close(handle)
+    os.unlink(probe)
     return path
 
 
