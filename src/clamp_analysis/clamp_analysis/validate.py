@@ -259,7 +259,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                                          'dominant_position_m': where['position_m'],
                                          'position_rms_n': where['position_rms_n']},
                           'rms_force_residual_n': final['mechanics']['rms_n'],
-                          'rms_residual_n': final[ch]['rms_n'], 'explained_fraction': 0.0})
+                          'rms_residual_n': final[ch]['rms_n'], 'explained_fraction': 0.0,
+                          'actuator_model': 'thesis' if ch == 'actuator' else None})
     final_thetas = {c.name: (c, th) for ch in CHANNELS for c, th in model[ch]}
     for a in added:
         a.pop('_rms', None)

@@ -420,7 +420,11 @@ def cmd_validate(args: argparse.Namespace) -> dict:
                                          report_dir=tmp, model_out=tmp / 'fitted_model.json', **call)
         result['model_file'] = str(args.report / 'fitted_model.json')
         result['report'] = str(args.report)
+        from .plots import write_waterfall  # noqa: PLC0415
+        write_waterfall(result, tmp / 'residual_waterfall.png')
+        result['complete'] = not result.get('interrupted')
         (tmp / 'summary.json').write_text(jsonout.dumps_indented(result))
+    jsonout.progress(f'report in {args.report} (summary.json, fitted_model.json, residual_waterfall.png, plots)')
     return result
 
 

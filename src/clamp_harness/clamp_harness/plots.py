@@ -245,3 +245,49 @@ def plot_tuning(summary: dict, out_png: str | Path, force: bool = False) -> dict
         draw(figure, tmp)
     write_json(out_json, {'png': str(out_png), **figure}, figure['complete'], force, '--plot')
     return {'out': str(out_png), 'json': str(out_json)}
+
+
+def residual_waterfall(summary: dict) -> dict[str, Any]:
+    """The figure (as data) of a validation: per channel, the RMS residual from the baseline through each added
+    effect, in the order added; the actuator channel in the model its headline figure comes from."""
+    channels = summary.get('channels') or {}
+    panels = []
+    for ch in ('mechanics', 'actuator'):
+        info = channels.get(ch) or {}
+        model = info.get('model', 'thesis') if ch == 'actuator' else None
+        steps = [e for e in summary.get('effects_added') or [] if e.get('channel') == ch
+                 and e.get('category') != 'unexplained' and (ch != 'actuator' or e.get('actuator_model') == model)]
+        start = info.get('untuned_hydraulic') if model == 'hydraulic' else info.get('before')
+        labels = ['baseline' if model != 'hydraulic' else 'untuned hydraulic'] + [e['name'] for e in steps]
+        values = [start] + [e.get('rms_residual_n') for e in steps]
+        title = f'{ch} channel' + (f' ({model} actuator: the headline figure)' if model else '')
+        panels.append({'title': f'residual waterfall, {title}', 'xlabel': 'effect added (in order)',
+                       'ylabel': 'RMS force residual [N] (fit recordings)', 'limits': [], 'bars': True,
+                       'series': [{'label': 'rms_residual_n', 'bag': None, 'x': labels, 'y': values, 'stride': 1,
+                                   'x_quantity': 'effect', 'y_quantity': 'rms_residual_n'}]})
+    return {'bags': summary.get('recordings', []), 'panels': panels, 'complete': not summary.get('interrupted')}
+
+
+def write_waterfall(summary: dict, out_png: Path) -> Path:
+    """The residual waterfall as PNG + JSON (the report folder is staged by the caller)."""
+    import matplotlib  # noqa: PLC0415
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    figure = residual_waterfall(summary)
+    fig, axes = plt.subplots(1, len(figure['panels']), figsize=(13, 4.5), squeeze=False)
+    for ax, panel in zip(axes.flat, figure['panels']):
+        s = panel['series'][0]
+        y = [math.nan if v is None else v for v in s['y']]
+        ax.bar(range(len(y)), y, color=['grey'] + ['tab:blue'] * (len(y) - 1))
+        ax.set_xticks(range(len(y)), s['x'], rotation=30, ha='right', fontsize=8)
+        ax.set_title(panel['title'], fontsize=10)
+        ax.set_xlabel(panel['xlabel'])
+        ax.set_ylabel(panel['ylabel'])
+        ax.grid(True, axis='y', alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=90)
+    plt.close(fig)
+    from .jsonout import plain  # noqa: PLC0415
+    import json  # noqa: PLC0415
+    out_png.with_suffix('.json').write_text(json.dumps({'png': out_png.name, **plain(figure)}, indent=2) + '\n')
+    return out_png
