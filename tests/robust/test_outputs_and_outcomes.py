@@ -86,14 +86,16 @@ def test_a_read_only_bag_folder_is_refused_before_the_work(tmp_path):
 
 def test_default_names_of_runs_started_in_the_same_second_differ(tmp_path):
     first = outputs.unique_default(tmp_path, 'closing', stamp='20261222-050000')
-    first.mkdir()
-    second = outputs.unique_default(tmp_path, 'closing', stamp='20261222-050000')
+    second = outputs.unique_default(tmp_path, 'closing', stamp='20261222-050000')    # reserved at once
     assert first.name == 'closing-20261222-050000' and second.name == 'closing-20261222-050000-2'
+    assert outputs.is_reservation(first) and outputs.check_target(first) == first    # ours to write
+    outputs.release(first)
+    assert not first.exists()
 
 
 def test_an_output_that_appears_during_the_work_keeps_the_result_under_a_named_temporary(tmp_path):
     target = tmp_path / 'result.txt'
-    with pytest.raises(outputs.OutputExistsError) as info:
+    with pytest.raises(outputs.OutputKeptError) as info:      # a failed write (exit 1), not bad input
         with outputs.staged(target) as tmp:
             tmp.write_text('computed result')
             target.write_text('another run')           # appeared meanwhile

@@ -287,9 +287,10 @@ def cmd_kinematics(args: argparse.Namespace) -> dict:
 
 def cmd_simulate(args: argparse.Namespace) -> dict:
     loop = _load('clamp_harness.loop', 'the in-process loop (clamp_harness.loop)')
-    bag = _bag_target(args)
-    plot_out = _plot_target(args)
     opts = run_options(args)
+    _scenario_values(args.scenario, opts)        # params and options refused before anything is made
+    plot_out = _plot_target(args)
+    bag = _bag_target(args)
     from .launcher import SignalGuard  # noqa: PLC0415
     with SignalGuard() as guard, outputs.staged(bag, args.force, '--bag') as tmp:
         summary = loop.simulate(args.scenario, opts, bag=tmp, log=jsonout.progress,
@@ -316,12 +317,16 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
 
 def cmd_launch(args: argparse.Namespace) -> dict:
     from .launcher import run_graph  # noqa: PLC0415
+    _scenario_values(args.scenario, run_options(args))      # refused before anything is made
+    plot_out = _plot_target(args)
     bag = _bag_target(args)
+    try:
+        config = launch_config(args, bag=bag)
+    finally:
+        outputs.release(bag)    # a default name's reservation: the recorder makes the folder itself
     if bag.exists():        # --force: the old bag goes only now, the graph records live into the named folder
         import shutil  # noqa: PLC0415
         shutil.rmtree(bag)
-    plot_out = _plot_target(args)
-    config = launch_config(args, bag=bag)
     result = run_graph(config)
     out: dict[str, Any] = {'scenario': args.scenario}
     try:

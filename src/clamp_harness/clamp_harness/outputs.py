@@ -37,7 +37,7 @@ def _nearest_existing(path: Path) -> Path:
 def check_target(path: str | Path, force: bool = False, what: str = 'output') -> Path:
     """Refuse `path` up front: exists (without force), its folder not writable, or a file where a folder is."""
     path = Path(path)
-    if path.exists() or path.is_symlink():
+    if (path.exists() or path.is_symlink()) and not is_reservation(path):
         if not force:
             raise OutputExistsError(f'{what} {path} exists already; choose another name or pass --force')
     base = _nearest_existing(path)
@@ -52,16 +52,47 @@ def check_target(path: str | Path, force: bool = False, what: str = 'output') ->
     return path
 
 
+RESERVED = '.clamp-reserved'       # marker inside a folder a run reserved as its default output name
+
+
 def unique_default(parent: str | Path, stem: str, stamp: str | None = None) -> Path:
-    """`parent/<stem>-<timestamp>`, or the first free `...-N` (two runs in the same second get two names)."""
+    """`parent/<stem>-<timestamp>`, or the first free `...-N`, reserved at once (an empty folder made with an
+    exclusive mkdir, holding RESERVED): two runs started in the same second get two names."""
     parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
     stamp = stamp or time.strftime('%Y%m%d-%H%M%S')
     base = parent / f'{stem}-{stamp}'
     candidate, n = base, 1
-    while candidate.exists() or any(parent.glob(f'.{candidate.name}.partial-*')):
-        n += 1
-        candidate = parent / f'{base.name}-{n}'
-    return candidate
+    while True:
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            n += 1
+            candidate = parent / f'{base.name}-{n}'
+            continue
+        (candidate / RESERVED).write_text(str(os.getpid()))
+        return candidate
+
+
+def is_reservation(path: Path) -> bool:
+    """`path` is a folder this process reserved by `unique_default` and left empty."""
+    marker = path / RESERVED
+    try:
+        return sorted(os.listdir(path)) == [RESERVED] and marker.read_text() == str(os.getpid())
+    except OSError:
+        return False
+
+
+def release(path: Path) -> None:
+    """Remove this process's empty reservation of `path` (before a writer that wants to create it)."""
+    if is_reservation(path):
+        (path / RESERVED).unlink()
+        path.rmdir()
+
+
+class OutputKeptError(OSError):
+    """The work was done but its output could not be moved into place; the message names where it was kept
+    (a failed run, exit 1: not bad input)."""
 
 
 def partial_name(path: Path) -> Path:
@@ -79,6 +110,7 @@ def staged(path: str | Path, force: bool = False, what: str = 'output') -> Itera
     An exception inside the block removes the temporary output and propagates. When the final move fails,
     the temporary output is kept and an OSError names where it is."""
     path = Path(path)
+    made = _nearest_existing(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = partial_name(path)
     if tmp.parent.exists():
@@ -88,27 +120,42 @@ def staged(path: str | Path, force: bool = False, what: str = 'output') -> Itera
         yield tmp
     except BaseException:
         _remove(tmp.parent)
+        _remove_empty_parents(path.parent, made)
+        release(path)
         raise
     if not tmp.exists():
         _remove(tmp.parent)
         return
     old = None
+    release(path)
     try:
         if path.exists() or path.is_symlink():
             if not force:      # appeared while the work ran (another run): keep ours under its own name
-                raise OutputExistsError(f'{what} {path} appeared while this command ran; '
-                                        f'the result is kept in {tmp}')
+                raise OutputKeptError(f'{what} {path} appeared while this command ran; '
+                                      f'the result is kept in {tmp}')
             old = path.parent / f'.{path.name}.old-{os.getpid()}'
             os.replace(path, old)
         os.replace(tmp, path)
+    except OutputKeptError:
+        raise
     except OSError as exc:
         if old is not None and not path.exists():
             os.replace(old, path)
-        raise OSError(f'{what} {path} could not be written ({exc.strerror or exc}); '
-                      f'the result is kept in {tmp}') from exc
+        raise OutputKeptError(f'{what} {path} could not be written ({exc.strerror or exc}); '
+                              f'the result is kept in {tmp}') from exc
     _remove(tmp.parent)
     if old is not None:
         _remove(old)
+
+
+def _remove_empty_parents(folder: Path, stop: Path) -> None:
+    """Remove the folders `staged` made for an output that was not written (up to the one that existed)."""
+    while folder != stop and folder != folder.parent:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        folder = folder.parent
 
 
 def _remove(path: Path) -> None:
