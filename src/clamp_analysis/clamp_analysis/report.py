@@ -10,7 +10,11 @@ from . import candidates as cand_mod
 from .residuals import whiteness
 
 
-def write_plots(report_dir, preps, hpreps, spec, model, log=lambda m: None, decimation: int = 50):
+def write_plots(report_dir, preps, hpreps, spec, model, log=lambda m: None, decimation: int = 50,
+                actuator_headline: str = 'thesis'):
+    """Per recording and channel: force comparison, residual vs position, residual autocorrelation. The actuator
+    plots draw the thesis-actuator fit; when the headline actuator figure is another model's
+    (`actuator_headline`), the title says so."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -29,7 +33,12 @@ def write_plots(report_dir, preps, hpreps, spec, model, log=lambda m: None, deci
             ax[0].plot(p.t_s, f1 / 1e3, 'b', lw=1, label='fitted model')
             ax[0].set_xlabel('t [s]')
             ax[0].set_ylabel('cylinder force [kN]')
-            ax[0].set_title(f'{p.recording_id} ({tag}) {ch} channel: force comparison (cf. Fig 3-8/3-9)')
+            note = ''
+            if ch == 'actuator' and actuator_headline != 'thesis':
+                note = (f'\nthesis-actuator fit; the headline actuator figure is the {actuator_headline} model '
+                        '(residual_waterfall.png)')
+            ax[0].set_title(f'{p.recording_id} ({tag}) {ch} channel: force comparison (cf. Fig 3-8/3-9){note}',
+                            fontsize=9)
             ax[0].legend(fontsize=8)
             m = p.mask
             ax[1].plot(p.q_m[m], r0[m] / 1e3, 'r.', ms=1, label='residual, thesis model')

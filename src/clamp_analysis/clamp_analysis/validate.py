@@ -332,7 +332,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             model_out = report_dir / 'fitted_model.json'
         try:
             from . import report
-            report.write_plots(report_dir, preps, hpreps, spec, model, log=log)
+            report.write_plots(report_dir, preps, hpreps, spec, model, log=log,
+                               actuator_headline=summary['channels']['actuator'].get('model', 'thesis'))
         except Exception as exc:     # plots are a convenience; never lose the summary for them
             log(f'plots failed: {exc}')
     if model_out is not None:

@@ -64,22 +64,39 @@ def _positive(kind: type, name: str, allow_zero: bool = False) -> Callable[[str]
     return parse
 
 
+def _table_note(option: str) -> str:
+    """' [unit], low .. high (default D)' of a run option, read from its node's parameter table
+    (scenarios.OPTION_PARAMS), so the help cannot drift from the tables."""
+    try:
+        scenarios = importlib.import_module('clamp_harness.scenarios')
+        from clamp_io.paramtable import table_by_name  # noqa: PLC0415
+        node, name = scenarios.OPTION_PARAMS[option]
+        param = table_by_name(scenarios.TABLES[node])[name]
+    except (ImportError, KeyError):
+        return ''
+    unit = f' [{param.unit}]' if param.unit not in ('-', '1', '') else ''
+    span = f', {param.low:g} .. {param.high:g}' if param.low is not None and param.high is not None else ''
+    default = {True: 'on', False: 'off'}.get(param.default, param.default) if param.type is bool else param.default
+    return f'{unit}{span} (default {default}; node {node}, parameter {name})'
+
+
 def _run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('scenario', choices=SCENARIOS, help='closing, opening or cycle (close, clamp, hold, ease, open)')
     # an option not given leaves the params file's value, else the parameter table's default (in the help)
     parser.add_argument('--mold-mass', type=_positive(float, '--mold-mass', True), default=None,
-                        metavar='KG', help='mold mass on the moving platen [kg], 0 .. 15000 (default 0)')
+                        metavar='KG', help='mold mass on the moving platen' + _table_note('mold_mass_kg'))
     parser.add_argument('--clamp-percent', type=_positive(float, '--clamp-percent'), default=None,
-                        metavar='P', help='clamp force in percent of the nominal 12000 kN [%%] (default 100)')
+                        metavar='P', help='clamp force setting in percent of the nominal'
+                                          + _table_note('clamp_percent').replace('%', '%%'))
     parser.add_argument('--ff', dest='ff', action=argparse.BooleanOptionalAction, default=None,
-                        help='velocity feed-forward from the reduced model, eqs. 4.3-4.4 (default on)')
+                        help='velocity feed-forward from the reduced model, eqs. 4.3-4.4' + _table_note('use_ff'))
     parser.add_argument('--adc-bits', type=_positive(int, '--adc-bits'), default=None, metavar='N',
-                        help='resolution of the I/O rack ADC and DAC [bits] (default 12)')
+                        help='resolution of the I/O rack ADC channels' + _table_note('adc_bits'))
     parser.add_argument('--velocity-estimator', choices=ESTIMATORS, default=None,
-                        help='velocity estimate of the controller: stork (eq. F.9), svf1 (F.4), svf2 (F.6) '
-                             '(default stork)')
+                        help='velocity estimate of the controller: stork (eq. F.9), svf1 (F.4), svf2 (F.6)'
+                             + _table_note('velocity_estimator'))
     parser.add_argument('--svf-hz', type=_positive(float, '--svf-hz'), default=None, metavar='F',
-                        help='corner frequency of the state-variable filter (svf1/svf2) [Hz] (default 50)')
+                        help='bandwidth of the state-variable filter (svf1/svf2)' + _table_note('svf_hz'))
     parser.add_argument('--params', type=Path, default=None, metavar='FILE.yaml',
                         help='ROS 2 parameter file (node: ros__parameters: {...}); options given override it '
                              '(default: none, the parameter tables)')
