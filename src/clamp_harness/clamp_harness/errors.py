@@ -25,6 +25,15 @@ class ConfigError(HarnessError):
     """A run option or parameter-file key is invalid (the message names it)."""
 
 
+class OutputExistsError(HarnessError):
+    """An output to write exists already and `--force` was not given (nothing is written)."""
+
+
+class OutputKeptError(OSError):
+    """The work was done but its output could not be moved into place; the message names where it was kept
+    (a failed run, exit 1: not bad input)."""
+
+
 class RunFailed(RuntimeError):
     """The run itself failed: a node died or timed out, a limit was violated (exit code 1).
 

@@ -20,11 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
-from .errors import ConfigError, HarnessError
-
-
-class OutputExistsError(HarnessError):
-    """The output to write exists already and `--force` was not given (nothing is written)."""
+from .errors import ConfigError, OutputExistsError, OutputKeptError
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -88,11 +84,6 @@ def release(path: Path) -> None:
     if is_reservation(path):
         (path / RESERVED).unlink()
         path.rmdir()
-
-
-class OutputKeptError(OSError):
-    """The work was done but its output could not be moved into place; the message names where it was kept
-    (a failed run, exit 1: not bad input)."""
 
 
 def partial_name(path: Path) -> Path:
