@@ -73,13 +73,10 @@ def unit(col, u):
 
 
 def one_cell(row, col, value):
-    def edit(lines):
-        hdr = lines[0].split(',')
-        f = lines[row + 1].split(',')
-        f[hdr.index(col)] = value
-        lines[row + 1] = ','.join(f)
-        return lines
-    return edit
+    """The edit of one CSV cell (the fault tests' helper: one definition)."""
+    sys.path.insert(0, str(REPO / 'tests' / 'faults'))
+    from test_faults_bad_input import _cell  # noqa: PLC0415
+    return _cell(row, col, value)
 
 
 def params(d: Path, sections: dict) -> Path:
