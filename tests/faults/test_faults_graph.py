@@ -263,4 +263,5 @@ def test_realtime_plant_slower_than_real_time_trips_a_watchdog_never_a_violation
     trips = [f for f in s['faults'] if 'watchdog_trip' in f['event']]
     # its samples fall behind the rack's ticks: the measurements stop, a watchdog latches 0 V
     assert trips and trips[0]['tick'] < 200
-    assert s['limit_violations'] == [] and s.get('failure') is None
+    assert s['limit_violations'] == []
+    assert code == 1 and s['outcome'].startswith('STOPPED: ') and 'watchdog_trip' in s['failure']   # says why
