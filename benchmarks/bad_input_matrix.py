@@ -64,6 +64,11 @@ def measurement(d: Path, rec: str = 'M03', side=None, cell=None, lines=None) -> 
     return d / f'{rec}.csv'
 
 
+def cut(d: Path, rec: str, n: int) -> Path:
+    """The first n rows of a shared recording with a consistent sidecar (a short validation)."""
+    return measurement(d, rec, side=lambda sc: sc.update(n_samples=n), lines=lambda L: L[:n + 1])
+
+
 def unit(col, u):
     def edit(sc):
         for c in sc['columns']:
@@ -134,6 +139,31 @@ def lines_at_most(n: int, then=None) -> Callable[[Path, str], str | None]:
         if count > n:
             return f'{count} lines on stdout'
         return then(d, out) if then else None
+    return check
+
+
+def validation_agrees(report: str, interrupted: bool) -> Callable[[Path, str], str | None]:
+    """summary.json, fitted_model.json and the waterfall agree: the interruption, the parameters of every added
+    effect, the actuator model of the headline figure."""
+    def check(d: Path, _out: str):
+        s = json.loads((d / report / 'summary.json').read_text())
+        doc = json.loads((d / report / 'fitted_model.json').read_text())
+        if doc['provenance']['interrupted'] is not interrupted or s['interrupted'] is not interrupted:
+            return f'interrupted: summary {s["interrupted"]}, model file {doc["provenance"]["interrupted"]}'
+        if s['complete'] is interrupted or doc['provenance']['complete'] is interrupted:
+            return 'complete flag'
+        in_file = {(e['name'], e.get('actuator', 'thesis')): e['fitted_parameters'] for e in doc['effects']}
+        for e in s['effects_added']:
+            if e['category'] == 'unexplained':
+                continue
+            got = in_file.get((e['name'], e.get('actuator_model') or 'thesis'))
+            if got != e['parameters']:
+                return f'{e["name"]}: summary {e["parameters"]} vs model file {got}'
+        fig = json.loads((d / report / 'residual_waterfall.json').read_text())
+        model = s['channels']['actuator'].get('model', 'thesis')
+        if model != 'thesis' and model not in fig['panels'][1]['title']:
+            return f'waterfall does not name the {model} model'
+        return None
     return check
 
 
@@ -238,6 +268,13 @@ def cases(fx: dict) -> list[Case]:
              'exists already', lambda d: (d / 'rep').mkdir()))
     add(Case('validate --report into a read-only folder', lambda d: ['validate', M01, '--report', f'{READ_ONLY}/rep'],
              'error', 'not writable'))
+    add(Case('validate: effects_added, model file and report agree',
+             lambda d: ['validate', d / 'M01.csv', '--holdout', d / 'M02.csv', '--report', d / 'rep'], 'ok', 'effects',
+             lambda d: (cut(d, 'M01', 3000), cut(d, 'M02', 3000)), check=validation_agrees('rep', False),
+             issue='effects_added parameters differ from fitted_model.json; actuator PNGs of another model'))
+    add(Case('SIGINT in the hydraulic stage of validate', lambda d: ['validate', d / 'M01.csv', '--report', d / 'rep'],
+             'failed', 'interrupted', lambda d: cut(d, 'M01', 3000), signal_after='hydraulic actuator channel',
+             check=validation_agrees('rep', True), issue='interrupted: True but provenance.interrupted: false'))
     # --- bags: truncated, missing, overwrite, export forms
     add(Case('compare a truncated bag', lambda d: ['compare', d / 'cut', run], 'error', 'clamp reindex',
              lambda d: truncated(d, run), issue='"File end magic is invalid" without a hint'))
@@ -245,6 +282,8 @@ def cases(fx: dict) -> list[Case]:
              lambda d: truncated(d, run), issue='"File end magic is invalid" without a hint'))
     add(Case('plot a truncated bag', lambda d: ['plot', d / 'cut', '--out', d / 'p.png'], 'error', 'clamp reindex',
              lambda d: truncated(d, run)))
+    add(Case('play a truncated bag', lambda d: ['play', d / 'cut'], 'error', 'clamp reindex',
+             lambda d: truncated(d, run), issue='"File end magic is invalid" without a hint'))
     add(Case('reindex a truncated bag', lambda d: ['reindex', d / 'cut'], 'ok', 'messages',
              lambda d: truncated(d, run), check=bag_complete('cut', False)))
     add(Case('reindex a file, not a bag', lambda d: ['reindex', d / 'f.txt'], 'error', 'not a directory',

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -362,7 +363,9 @@ def cmd_launch(args: argparse.Namespace) -> dict:
 
 
 def cmd_play(args: argparse.Namespace) -> dict:
+    from .bags import bag_types  # noqa: PLC0415
     from .play import play  # noqa: PLC0415
+    bag_types(args.bag)             # a bag that cannot be read (truncated: the reindex hint) is refused first
     record = args.record if args.record is not None else args.bag.with_name(args.bag.name + '-play')
     outputs.check_target(record, False, '--record')
     plot_out = _plot_target(args)
@@ -497,6 +500,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _refused(prog, args, str(exc), outcome.EXIT_BAD_INPUT)
     except OSError as exc:                           # a write failed after the checks (the message names where
         return _refused(prog, args, str(exc), outcome.EXIT_FAILED)    # the computed result was kept)
+    except Exception as exc:                         # a bug: one line all the same, the traceback on request
+        if os.environ.get('CLAMP_TRACEBACK'):
+            raise
+        return _refused(prog, args, f'internal error {type(exc).__name__}: {exc} (CLAMP_TRACEBACK=1 shows where)',
+                        outcome.EXIT_FAILED)
     if not isinstance(result, dict):
         result = {'result': result}
     _mark_safety_stops(result)
