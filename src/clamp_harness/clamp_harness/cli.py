@@ -365,7 +365,8 @@ def cmd_launch(args: argparse.Namespace) -> dict:
 def cmd_play(args: argparse.Namespace) -> dict:
     from .bags import bag_types  # noqa: PLC0415
     from .play import play  # noqa: PLC0415
-    bag_types(args.bag)             # a bag that cannot be read (truncated: the reindex hint) is refused first
+    if Path(args.bag).is_dir():     # a bag that cannot be read (truncated: the reindex hint) is refused first
+        bag_types(args.bag)
     record = args.record if args.record is not None else args.bag.with_name(args.bag.name + '-play')
     outputs.check_target(record, False, '--record')
     plot_out = _plot_target(args)
