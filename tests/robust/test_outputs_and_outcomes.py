@@ -254,3 +254,15 @@ def test_export_has_t_s_named_columns_integers_and_a_matlab_form(run_bag, tmp_pa
     table = bags.topic_table(d / 'closing', ['/plant/state'])['/plant/state']
     assert np.array_equal(mat['plant__state']['crosshead__position'], table['columns']['crosshead/position'])
     assert np.array_equal(mat['plant__state']['t_s'], table['stamps_ns'] / 1e9)
+
+
+def test_the_tuning_plot_json_holds_each_cycle(tmp_path):
+    from clamp_harness.plots import plot_tuning
+    summary = {'cycles': [{'duration_s': 2.6, 'margins_m': {'q_dec1': 0.05, 'q_dec2': 0.04}},
+                          {'duration_s': 2.4, 'margins_m': {'q_dec1': 0.03, 'q_dec2': 0.021}}], 'interrupted': True}
+    plot_tuning(summary, tmp_path / 't.png')
+    fig = json.loads((tmp_path / 't.json').read_text())
+    assert (tmp_path / 't.png').exists() and fig['complete'] is False       # an interrupted tuning says so
+    assert fig['panels'][0]['series'][0]['y'] == [2.6, 2.4]
+    margins = {s['label']: s['y'] for s in fig['panels'][1]['series']}
+    assert margins == {'q_dec1': [50.0, 30.0], 'q_dec2': [40.0, 21.0]} and fig['panels'][1]['ylabel'] == 'margin [mm]'

@@ -174,6 +174,8 @@ def run_summary(result, end_position_m: float = CLOSING_END_M, open_position_m: 
         ease = np.nonzero(tr.phase == 'easing')[0]
         i_ease = int(ease[0]) if ease.size else 0
         t_open, _ = _first_crossing(t, q, open_position_m - OPENING_END_TOL_M, below=False, start=i_ease)
+        if not ease.size:        # a run stopped before easing (interrupted, failed) never reached the open end
+            t_open = math.nan
         t0 = float(tr.t_s[i_ease]) if scenario == 'opening' else t_cmd
         t_end, window_start = t_open, int(round(t0 * 1e3))
     summary['duration_s'] = float(t_end - t0) if math.isfinite(t_end) else math.nan
