@@ -88,7 +88,9 @@ def test_sigint_stops_children_and_finalizes_bag(tmp_path):
     while time.monotonic() < deadline:      # wait until ticks are flowing
         time.sleep(0.5)
         if (bag / 'launch' / 'controller.log').exists() and len(_children_of(proc.pid)) == 4:
-            time.sleep(2.5)
+            flowing = time.monotonic() + 30      # ticks flowing (a fixed 2.5 s was too short under load: the
+            while time.monotonic() < flowing and sum(f.stat().st_size for f in bag.glob('*.mcap')) < 100_000:
+                time.sleep(0.2)                  # SIGINT came during discovery, 0 ticks recorded)
             break
     children = _children_of(proc.pid)
     assert len(children) == 4
