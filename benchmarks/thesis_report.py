@@ -227,7 +227,7 @@ def section_s0212010(out):
                f'{1e3 * (S10_FROM_M - lim):.1f} mm shorter at the start (at v_fast = {ref_default("v_fast")} m/s about '
                f'{1e3 * (S10_FROM_M - lim) / ref_default("v_fast"):.0f} ms of the fast plateau). The thesis\'s profit is '
                f'misprinted: {THESIS_T43[0]} - {THESIS_T43[1]} s = {profit(*THESIS_T43)[0]:.1f} ms / '
-               f'{profit(*THESIS_T43)[1]:.2f} % (printed {THESIS_T43_PRINTED}; docs/errata_additions.md).\n')
+               f'{profit(*THESIS_T43)[1]:.2f} % (printed {THESIS_T43_PRINTED}; docs/errata.md).\n')
     rows = movement_rows('t43', 'closing', lim, S10_TO_M)
     movement_table(out, f'Table 4-3, closing {lim} -> {S10_TO_M} m (nearest to S0212010)',
                    (THESIS_T43[0], math.nan, THESIS_T43[1]), rows, ('Fig 4-24', '-', 'Fig 4-26'))
@@ -708,7 +708,7 @@ def _plot_linkage(r):
 def section_errata(out):
     from clamp_controller.estimators import Svf1, Svf2
     from clamp_controller.loop_analysis import ramp_lag_s
-    out.append('## Errata found by the reproduction (docs/errata_additions.md, each with its test)\n')
+    out.append('## Errata found by the reproduction (docs/errata.md, each with its test)\n')
     out.append('Section 4.5: "100 Hz -> about 2.5 ms, 1 Hz -> about 25 ms". The delay of the project\'s estimators, '
                'measured (position a t^2 / 2, `loop_analysis.ramp_lag_s`), against 2 zeta / w (svf2, zeta 0.7) and '
                '1 / K (svf1):\n')
@@ -722,7 +722,7 @@ def section_errata(out):
     ms, pct = profit(*THESIS_T43)
     out.append(f'\nTable 4-3: {THESIS_T43[0]} - {THESIS_T43[1]} s = {ms:.1f} ms / {pct:.2f} % (printed '
                f'{THESIS_T43_PRINTED}). Eq. 2.3 vs Table 3-1, section 4.2\'s mass range, section 4.8.2\'s "feed back" '
-               'for Fig 4-30: docs/errata_additions.md.\n')
+               'for Fig 4-30: docs/errata.md.\n')
 
 
 if __name__ == '__main__':

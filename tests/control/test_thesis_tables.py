@@ -1,4 +1,4 @@
-"""Erratum Table 4-3 (docs/errata_additions.md): the profit the thesis prints in Tables 4-2 and 4-4 is the
+"""Erratum Table 4-3 (docs/errata.md): the profit the thesis prints in Tables 4-2 and 4-4 is the
 reduction against the first row, (t0 - t) / t0; on its own durations Table 4-3's is 314.9 ms / 10.92 %, not the
 printed 311 ms / 10.79 %. The report's profit is that definition (benchmarks/thesis_report.py)."""
 import importlib.util

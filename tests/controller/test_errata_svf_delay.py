@@ -1,4 +1,4 @@
-"""Erratum (section 4.5, docs/errata_additions.md): the SVF's delay is 2 zeta / omega, so "1 Hz -> 25 ms" is
+"""Erratum (section 4.5, docs/errata.md): the SVF's delay is 2 zeta / omega, so "1 Hz -> 25 ms" is
 misprinted (1 Hz gives 223 ms; 25 ms is about 10 Hz, the bandwidth of Fig 4-6). Checked on the project's
 estimator, not on the formula: a constant acceleration a gives a position a t^2 / 2, and the estimate then
 trails the true velocity a t by a fixed time lag."""

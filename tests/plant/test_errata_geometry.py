@@ -1,4 +1,4 @@
-"""Errata from the machine geometry (docs/errata_additions.md), checked on the project's kinematics."""
+"""Errata from the machine geometry (docs/errata.md), checked on the project's kinematics."""
 import math
 
 import numpy as np

@@ -180,7 +180,7 @@ def margin_table(spec=None, controller_values=None, positions=ANALYSIS_POSITIONS
 def ramp_lag_s(estimator, duration_s: float, acceleration_mps2: float = 1.0) -> float:
     """Time lag of a velocity estimator's output behind the true velocity a t when its position input is a t^2 / 2
     (constant acceleration from rest), after ``duration_s`` (long against its settling): the low-frequency group
-    delay of the estimator, 2 zeta / w for the SVF2 (section 4.5; erratum in docs/errata_additions.md)."""
+    delay of the estimator, 2 zeta / w for the SVF2 (section 4.5; erratum in docs/errata.md)."""
     if not duration_s > 0.0:
         raise ControllerError(f'ramp_lag_s: duration_s must be > 0, got {duration_s!r}')
     t_s = estimator.sample_time_s
