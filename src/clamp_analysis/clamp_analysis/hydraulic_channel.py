@@ -47,7 +47,7 @@ def replay(prep, spec, params=None, extra_delay_s: float = 0.0, deadband_v: floa
     q, v = prep.q_m, prep.v_mps
     # the plant's kernel, driven: the measured (q, v) are held inputs, only the actuator states are integrated
     model = PlantModel(spec, actuator=act)
-    kernel = PlantKernel(model, driven=True)
+    kernel = PlantKernel(model, 'hydraulic', driven=True)
     nb = model.n_base
     x = [0.0] * model.n_states
     x[nb:nb + act.n_states] = act.initial_state(float(q[0]), 0.0)

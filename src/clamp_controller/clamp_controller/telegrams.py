@@ -19,7 +19,7 @@ from clamp_io import topics
 
 from clamp_controller.errors import TelegramLayoutError
 
-COMMAND_DIAGNOSTIC_FIELDS = ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
+COMMAND_DIAGNOSTIC_FIELDS = topics.COMMAND_DIAGNOSTIC_FIELDS     # the topic table's names of the terms encoded below
 
 
 @dataclass(slots=True)

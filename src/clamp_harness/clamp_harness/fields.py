@@ -27,6 +27,8 @@ def array_labels(msg: Any, fields: Sequence[str] | None = None) -> list[str]:
         return list(fields)
     if fields and len(fields) < count and not dims:   # the table's fields are a required prefix
         return list(fields) + [f'data_{i}' for i in range(len(fields), count)]
+    if fields and len(fields) > count and not dims:   # a message that ends after a prefix of the layout
+        return list(fields[:count])
     if len(dims) == 1 and ',' in dims[0].label:
         labels = [s.strip() for s in dims[0].label.split(',')]
         if len(labels) == count:
