@@ -20,7 +20,8 @@ def import_measurement(csv_path, out) -> dict:
     layouts = {t.name: t.fields for t in topics.TOPICS}
     rec = Recording()
     for topic, columns in measurement_topics(meas).items():
-        fields = layouts[topic]
+        layout = layouts[topic]      # a measurement carries a prefix of it (the command without the controller's terms)
+        fields = layout[:next((i for i, f in enumerate(layout) if f not in columns), len(layout))]
         data = np.column_stack([np.asarray(columns[f], dtype=float) for f in fields])
         for row in data:
             rec.add(topic, int(row[fields.index('tick')]) * PERIOD_NS, [float(x) for x in row])
