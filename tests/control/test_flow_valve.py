@@ -187,7 +187,6 @@ def test_watchdog_safe_state_ramps_the_valve_down():
 def test_flow_valve_lockstep_graph_is_identical_to_in_process(tmp_path):
     # the controller node builds the same flow-valve core (lockstep.build_stepper): the ROS graph in lockstep
     # reproduces the in-process run sample for sample
-    pytest.importorskip('rclpy')
     import json
 
     def clamp(*args):

@@ -17,7 +17,6 @@ from project_data import MEASUREMENTS
 TARGET_RMS_V = 0.05                 # issue 13, must-show 1
 DAC_STEP_V = 20.0 / 4096.0
 T = 1e-3
-needs_recordings = pytest.mark.skipif(not (MEASUREMENTS / 'M01.csv').exists(), reason='measurements not available')
 
 
 def _sidecar(name='M01'):
@@ -36,7 +35,6 @@ def _ref(phase, v_ref=0.0, diff=False, k=0):
 
 # ---- against the recordings, held out ---------------------------------------------------------------------
 
-@needs_recordings
 @pytest.mark.parametrize('fit_ids, judge_ids', [(('M01', 'M03', 'M05'), ('M02', 'M04')),
                                                 (('M02', 'M04'), ('M01', 'M03', 'M05'))])
 def test_replica_reproduces_held_out_valve_command_per_phase(fit_ids, judge_ids):
@@ -162,7 +160,6 @@ def test_phase_errors_per_phase():
 
 # ---- sidecar loader and selection -------------------------------------------------------------------------
 
-@needs_recordings
 def test_sidecar_values_take_the_sidecar_gains():
     sc = _sidecar()
     values = sidecar_values(sc)
@@ -176,7 +173,6 @@ def test_sidecar_values_take_the_sidecar_gains():
     assert kept['stock_tau_switch_s'] == pid['tau_switch']
 
 
-@needs_recordings
 @pytest.mark.parametrize('mutate, words', [
     (lambda sc: sc['controller']['pid'].update(Kd=0.1), "unknown key(s) ['Kd']"),
     (lambda sc: sc['controller']['pid'].pop('Ti_sched'), "lacks ['Ti_sched']"),

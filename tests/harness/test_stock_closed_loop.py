@@ -42,8 +42,6 @@ def test_the_in_process_graph_builds_the_replica():
     assert isinstance(InProcessGraph(values).controller.controller, StockController)
 
 
-@pytest.mark.skipif(not (MEASUREMENTS / 'M04.csv').exists() or not MODEL_A.exists(),
-                    reason='measurements or the fitted model not available')
 @pytest.mark.parametrize('rid', ['M02', 'M04'])          # held out from the twin's fit (split A)
 def test_closed_loop_cycle_durations_match_the_held_out_recording(rid):
     sc, opts = _options(rid)
@@ -71,7 +69,6 @@ def _stock_params_script():
     return mod
 
 
-@pytest.mark.skipif(not (MEASUREMENTS / 'M03.json').exists(), reason='measurements not available')
 def test_stock_params_file_sets_up_the_recordings_machine(tmp_path, capsys):
     out = tmp_path / 'stock.yaml'
     assert _stock_params_script().main([str(MEASUREMENTS / 'M03.json'), '--out', str(out)]) == 0
