@@ -33,7 +33,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 import yaml
 
 from clamp_io.schedule import WAIT_FOR_PEERS_PARAM
-from clamp_io.topics import HARNESS_NODE, NODE_NAMES
+from clamp_io.topics import HARNESS_NODE, LOOP_NODES
 
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
@@ -42,7 +42,6 @@ from .timing import TimingRow, lockstep_timing, realtime_timing
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, TIMING_TOPIC, TopicSpec, project_topics
 
 MODES = ('lockstep', 'realtime')
-LOOP_NODES = tuple(n for n in NODE_NAMES if n != 'harness')
 DOMAIN_LOCK_DIR = Path('/tmp')
 _PR_SET_PDEATHSIG = 1
 

@@ -13,8 +13,9 @@ import json
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 
 from clamp_io import cdr
-from clamp_io.schedule import WAIT_FOR_PEERS_PARAM
 from clamp_io.errors import CdrError
+from clamp_io.schedule import WAIT_FOR_PEERS_PARAM, links_waiting
+from clamp_io.topics import CLOCK_TOPIC, GRAPH_READY, HARNESS_NODE, loop_links
 
 
 def create_publisher(node, msg_type, name: str, qos):
@@ -84,18 +85,16 @@ def array_subscription(node, topic, callback):
 class StartGate:
     """Opens once every loop link of the node (`topics.loop_links`: the topics it exchanges with the other nodes)
     is in its view of the graph and matched (`schedule.links_waiting`); then it reports the node ready on
-    /graph/ready (with the digest of the machine spec the node runs) and calls ``on_open``. Nodes started one by
+    /graph/ready (with the digest of the machine spec the node runs). Nodes started one by
     one (`ros2 run`, any order) may see the clock master, or the rack start its epoch, before they have matched
     each other, and a loop message sent before its reader matched is lost (volatile QoS).
     Lockstep: the node's /clock ticks (`on_clock`) are held until the gate opens, then go to ``handler`` in order.
     Checked on every tick that comes and every 20 ms (steady clock: sim time stands still until tick 0 is
     answered)."""
 
-    def __init__(self, node, handler=None, log=None, spec_digest: str = '', on_open=None):
+    def __init__(self, node, handler=None, log=None, spec_digest: str = ''):
         from rclpy.clock import Clock, ClockType
         from std_msgs.msg import String
-
-        from clamp_io.topics import GRAPH_READY, loop_links
         # a graph that is not the whole loop (`clamp play` drives the plant alone, the harness in the rack's
         # place) has nothing to wait for: the harness that started it matched every endpoint itself
         self._wait = bool(node.declare_parameter(WAIT_FOR_PEERS_PARAM, True).value)
@@ -103,7 +102,6 @@ class StartGate:
         self._name = node.get_name()
         self._handler = handler
         self._log = log
-        self._on_open = on_open
         self._ready = String(data=json.dumps({'node': self._name, 'spec_digest': spec_digest}))
         self._pub_ready = publisher(node, String, GRAPH_READY)
         self._outputs, self._inputs = loop_links(self._name)
@@ -111,16 +109,10 @@ class StartGate:
         self._open = False
         self._timer = node.create_timer(0.02, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    @property
-    def is_open(self) -> bool:
-        return self._open
-
     def waiting(self) -> list[str]:
         """The links not yet there (schedule.links_waiting), in this node's view of the graph."""
         if not self._wait:
             return []
-        from clamp_io.schedule import links_waiting
-        from clamp_io.topics import HARNESS_NODE
         node, own = self._node, self._name
         pubs = {p.topic_name: p for p in node.publishers}
         subs = {s.topic_name: s for s in node.subscriptions}
@@ -154,19 +146,15 @@ class StartGate:
             self._log.info(f'{self._name}: every loop link matched'
                            + (f'; {len(self._held)} held tick(s) go on' if self._handler is not None else ''))
         self._pub_ready.publish(self._ready)
-        if self._on_open is not None:
-            self._on_open(self._ready.data)
         held, self._held = self._held, []
         for msg in held:
             self._handler(msg)
 
 
-def start_gate(node, lockstep: bool, clock_handler=None, log=None, spec_digest: str = '', on_open=None) -> StartGate:
+def start_gate(node, lockstep: bool, clock_handler=None, log=None, spec_digest: str = '') -> StartGate:
     """The node's `StartGate`; in lockstep the node's /clock subscription goes through it to ``clock_handler``."""
     from rosgraph_msgs.msg import Clock as ClockMsg
-
-    from clamp_io.topics import CLOCK_TOPIC
-    gate = StartGate(node, clock_handler if lockstep else None, log, spec_digest, on_open)
+    gate = StartGate(node, clock_handler if lockstep else None, log, spec_digest)
     if lockstep:
         subscription(node, ClockMsg, CLOCK_TOPIC, gate.on_clock)
     return gate

@@ -68,7 +68,6 @@ class IoRackNode(Node):
         endpoints.array_subscription(self, topics.PLANT_ANALOG, self._on_analog)
         endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log)
-        self._formation = GraphFormation()     # real time without a given epoch: who has reported ready
         self._t0_ns = None
         self._clock_thread = None
         self._stopping = threading.Event()
@@ -78,6 +77,7 @@ class IoRackNode(Node):
             if self._config.start_time_ns:      # the epoch shared by a launcher
                 self._start_clock(self._config.start_time_ns)
             else:                               # started by hand: tick 0 once the graph has formed
+                self._formation = GraphFormation()     # who has reported ready
                 endpoints.subscription(self, String, topics.GRAPH_READY, self._on_ready)
         self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '

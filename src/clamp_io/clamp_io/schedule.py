@@ -160,7 +160,7 @@ class GraphFormation:
     has reported its links matched on /graph/ready, and only when the nodes that run a machine spec run the same
     one (their digests agree)."""
 
-    def __init__(self, nodes: tuple[str, ...] = tuple(n for n in topics.NODE_NAMES if n != 'harness')):
+    def __init__(self, nodes: tuple[str, ...] = topics.LOOP_NODES):
         self.nodes = tuple(nodes)
         self.digests: dict[str, str] = {}
 

@@ -154,15 +154,15 @@ _BY_NAME = {t.name: t for t in TOPICS}
 
 
 HARNESS_NODE = 'clamp_harness'     # the ROS node name of the harness (clock master, recorder)
-_LOOP_NODES = tuple(n for n in NODE_NAMES if n != 'harness')
+LOOP_NODES = tuple(n for n in NODE_NAMES if n != 'harness')   # the four nodes of the loop
 
 
 def loop_links(node: str) -> tuple[tuple[tuple[Topic, int], ...], tuple[tuple[Topic, int], ...]]:
     """The loop topics by which `node` talks to the other nodes of the graph, from this table:
     ``(outputs, inputs)``, each a tuple of (topic, how many other nodes are at the other end)."""
-    outputs = tuple((t, sum(s in _LOOP_NODES for s in t.subscribers)) for t in TOPICS
-                    if t.qos == 'loop' and t.publisher == node and any(s in _LOOP_NODES for s in t.subscribers))
-    inputs = tuple((t, 1) for t in TOPICS if t.qos == 'loop' and node in t.subscribers and t.publisher in _LOOP_NODES)
+    outputs = tuple((t, sum(s in LOOP_NODES for s in t.subscribers)) for t in TOPICS
+                    if t.qos == 'loop' and t.publisher == node and any(s in LOOP_NODES for s in t.subscribers))
+    inputs = tuple((t, 1) for t in TOPICS if t.qos == 'loop' and node in t.subscribers and t.publisher in LOOP_NODES)
     return outputs, inputs
 
 
