@@ -32,14 +32,14 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import yaml
 
-from clamp_io.schedule import WAIT_FOR_PEERS_PARAM
+from clamp_io.schedule import WAIT_FOR_PEERS_PARAM, GraphFormation
 from clamp_io.topics import HARNESS_NODE, LOOP_NODES
 
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
 from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
 from .timing import TimingRow, lockstep_timing, realtime_timing
-from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, TIMING_TOPIC, TopicSpec, project_topics
+from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, GRAPH_READY_TOPIC, TIMING_TOPIC, TopicSpec, project_topics
 
 MODES = ('lockstep', 'realtime')
 DOMAIN_LOCK_DIR = Path('/tmp')
@@ -541,6 +541,9 @@ class ClockMaster:
         self.timing_rows: list[TimingRow] = []
         self.receive_offsets_s: list[float] = []
         self.specs = {t.name: t for t in topics}
+        # the loop nodes' /graph/ready reports: a node reports once its own ends of its loop links are matched, so
+        # when every node has reported, both ends of every link are (the harness sees only its own ends)
+        self.formation = GraphFormation(tuple(n.name for n in nodes if n.name in LOOP_NODES))
         self.publishers: dict[str, Any] = {}
         clock_spec = self.specs.get(CLOCK_TOPIC, TopicSpec(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
         self.clock_pub = endpoints.create_publisher(self.node, Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
@@ -552,6 +555,11 @@ class ClockMaster:
                 continue
             self.subscriptions[spec.name] = endpoints.create_subscription(
                 self.node, _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec), raw=True)
+        if GRAPH_READY_TOPIC not in self.subscriptions:      # not recorded in this run, still read
+            from std_msgs.msg import String  # noqa: PLC0415
+            ready = next(t for t in project_topics() if t.name == GRAPH_READY_TOPIC)
+            self._ready_sub = endpoints.create_subscription(
+                self.node, String, GRAPH_READY_TOPIC, lambda m: self.formation.on_ready(m.data), _rclpy_qos(ready))
 
     def _callback(self, spec: TopicSpec):
         cls = _msg_class(spec.msg_type)
@@ -564,6 +572,8 @@ class ClockMaster:
             if msg is None:
                 msg = self._deserialize(raw, cls)
             tick = tick_of(spec.msg_type, msg, spec.fields)
+            if spec.name == GRAPH_READY_TOPIC:
+                self.formation.on_ready(msg.data)
             if self.mode == 'lockstep':
                 stamp = (tick if tick is not None else max(self.current_tick, 0)) * NS_PER_TICK
             else:
@@ -635,6 +645,11 @@ class ClockMaster:
                     missing.append(f'subscribers of {topic}')
         return missing
 
+    def not_ready(self) -> list[str]:
+        """The loop nodes that have a /graph/ready publisher in the graph but have not reported on it."""
+        reporting = {i.node_name for i in self.node.get_publishers_info_by_topic(GRAPH_READY_TOPIC)}
+        return [n for n in self.formation.waiting() if n in reporting]
+
     def destroy(self) -> None:
         self.executor.remove_node(self.node)
         self.executor.shutdown(timeout_sec=0.5)
@@ -689,7 +704,7 @@ class GraphRun:
             guard.check()
             self._check_processes(-1)
             master.spin_once(0.05)
-            missing = master.graph_missing(nodes)
+            missing = self._graph_missing(master, nodes)
             if not missing and self._stays_complete(master, nodes, guard):
                 return
         raise RunFailed(f'discovery timed out after {self.config.discovery_timeout_s:.0f} s; '
@@ -702,9 +717,23 @@ class GraphRun:
         while time.monotonic() < settle_end:
             guard.check()
             master.spin_once(0.02)
-            if master.graph_missing(nodes):
+            if self._graph_missing(master, nodes):
                 return False
         return True
+
+    def _graph_missing(self, master: ClockMaster, nodes) -> list[str]:
+        """What the graph still lacks before tick 0: endpoints not matched in the harness's view and, in
+        lockstep, nodes that report on /graph/ready (the project's nodes) but have not yet: a node reports once its
+        own ends of its loop links are matched, and a node that opened its start gate on its own view answers tick
+        0 at once, so a peer whose reader has not yet matched that writer would never get the answer (volatile loop
+        topics; seen with the controller started first). A node without a /graph/ready publisher (a foreign
+        simulator, a test's stand-in) is taken as the harness sees it."""
+        missing = master.graph_missing(nodes)
+        if missing or self.config.mode != 'lockstep':
+            return missing
+        if master.formation.mismatch() is not None:
+            raise RunFailed(master.formation.mismatch())
+        return [f'{n} (not ready on {GRAPH_READY_TOPIC})' for n in master.not_ready()]
 
     def _lockstep(self, master: ClockMaster, guard: _SignalGuard) -> tuple[int, dict[str, Any], str]:
         cfg = self.config
