@@ -5,7 +5,7 @@ import pytest
 @pytest.fixture
 def ros():
     """rclpy initialised for one test (nodes built in-process, no executor spinning)."""
-    rclpy = pytest.importorskip('rclpy')
+    import rclpy
     rclpy.init()
     yield rclpy
     rclpy.try_shutdown()

@@ -102,7 +102,7 @@ def test_real_time_stepper_holds_a_late_reference():
 
 
 def test_rclpy_node_publishes_a_command_for_a_clock_tick():
-    rclpy = pytest.importorskip('rclpy')
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock

@@ -10,6 +10,9 @@ runs must produce identical bags:
   reference:  on /clock k: R_k = speed profile of k (+ M_{k-1} echo), done when k >= done_tick
   controller: on /clock k: U_k = gain * (R_{k-1} - M_{k-1})
 Parameter die_at_tick (int, -1 = never): the process SIGKILLs itself on that /clock tick.
+Each reports on /graph/ready once its loop links are matched (clamp_io.endpoints.StartGate, without holding
+/clock: the harness sends tick 0 only after every reporting node has reported), as docs/plant_interface.md asks of
+a node that joins the loop.
 """
 import math
 import os
@@ -22,6 +25,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from clamp_io import topics as T
+from clamp_io.endpoints import StartGate
 
 ROLES = ('io_rack', 'plant', 'reference', 'controller')
 # tick of each input a node needs for its step at /clock k: k + offset (default k - 1)
@@ -66,6 +70,7 @@ class StandIn(Node):
         for topic in listens:
             self.create_subscription(Float64MultiArray, topic.name, self._store(topic), qos)
         self.create_subscription(Clock, '/clock', self.on_clock, T.qos_profile('clock'))
+        self.gate = StartGate(self)
 
     def _store(self, topic):
         def cb(msg):

@@ -12,8 +12,9 @@ import clamp_plant
 from clamp_io.compiled import MANIFEST, PURE_ENV, stale_builds
 
 PLANT_DIR = Path(clamp_plant.__file__).parent
-needs_build = pytest.mark.skipif(not (PLANT_DIR / MANIFEST).is_file(),
-                                 reason='nothing compiled (scripts/build_ext.py did not run or could not build)')
+# the set-up compiles (and fails when a module does not): a missing build is a failure here, except when the
+# pure-Python build was asked for
+needs_build = pytest.mark.skipif(os.environ.get(PURE_ENV) == '1', reason=f'{PURE_ENV}=1: the pure-Python build')
 
 
 def _run(args, pure: bool):

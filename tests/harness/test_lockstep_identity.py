@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-pytest.importorskip('rclpy')
+import rclpy  # noqa: E402,F401  (a dependency: a broken rclpy fails here, never skips)
 
 
 def _clamp(*args, timeout=300):

@@ -6,7 +6,7 @@ import pytest
 from clamp_io import cdr
 from clamp_io.errors import CdrError
 
-serialization = pytest.importorskip('rclpy.serialization')
+from rclpy import serialization
 
 
 @pytest.mark.parametrize('n', [0, 1, 2, 5, 20])

@@ -1,7 +1,7 @@
 """Smoke test of the thin node: parameters declared with ranges, lockstep ticks call the core."""
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy
 
 
 def _capture(node):

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy
 
 
 def test_non_finite_valve_rejected_counted_state_untouched(ros):
