@@ -42,7 +42,7 @@ cd "$ROOT"
 run ros2 pkg executables clamp_harness
 run ros2 pkg executables clamp_io
 # lockstep: the clock master holds the graph at tick 0 until all four nodes are ready, then runs the closing
-setsid ros2 run clamp_harness clock --bag "$WS/attached" --max-ticks 15000 > "$WS/clock.log" 2>&1 &
+setsid ros2 run clamp_harness clock --bag "$WS/attached" --max-ticks 15000 --max-rate 150 > "$WS/clock.log" 2>&1 &
 PIDS+=($!)
 for pn in "clamp_io io_rack" "clamp_plant plant" "clamp_reference reference" "clamp_controller controller"; do
   set -- $pn
@@ -50,12 +50,18 @@ for pn in "clamp_io io_rack" "clamp_plant plant" "clamp_reference reference" "cl
   PIDS+=($!)
 done
 sleep 8
+TOPICS="/plant/analog /io/measurement /io/valve /reference/setpoint /controller/command /plant/state /plant/forces /io/counters"
+for topic in $TOPICS; do     # in parallel: the paced run lasts about 20 s
+  timeout 25 ros2 topic echo --once "$topic" --no-daemon > "$WS/echo_${topic//\//_}.txt" 2>&1 &
+done
+ECHOS=$(jobs -p | tail -8)
 run ros2 node list --no-daemon
 run ros2 topic list -t --no-daemon
 run ros2 topic info /io/valve --verbose --no-daemon
-for topic in /plant/analog /io/measurement /io/valve /reference/setpoint /controller/command /plant/state /plant/forces /io/counters; do
-  log "\$ timeout 20 ros2 topic echo --once $topic --no-daemon"
-  timeout 20 ros2 topic echo --once "$topic" --no-daemon 2>&1 | head -40 | tee -a "$TMP_OUT"
+wait $ECHOS 2>/dev/null
+for topic in $TOPICS; do
+  log "\$ ros2 topic echo --once $topic --no-daemon"
+  head -40 "$WS/echo_${topic//\//_}.txt" | tee -a "$TMP_OUT"
   log ""
 done
 run ros2 param list /controller --no-daemon
@@ -72,8 +78,8 @@ for pn in "clamp_io io_rack" "clamp_plant plant" "clamp_reference reference" "cl
   PIDS+=($!)
 done
 sleep 6
-log "\$ timeout -s INT 12 ros2 topic hz /io/valve --window 2000 --no-daemon"
-timeout -s INT 12 ros2 topic hz /io/valve --window 2000 --no-daemon 2>&1 | tail -8 | tee -a "$TMP_OUT"
+log "\$ timeout -s INT 12 ros2 topic hz /io/valve --window 2000"
+timeout -s INT 12 ros2 topic hz /io/valve --window 2000 2>&1 | tail -8 | tee -a "$TMP_OUT"
 log ""
 log "# nodes' last log lines (wall clock):"
 for n in io_rack plant reference controller; do log "## $n"; tail -4 "$WS/rt_$n.log" | tee -a "$TMP_OUT"; done

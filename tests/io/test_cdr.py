@@ -29,6 +29,25 @@ def test_float64_values_reads_any_layout(labels):
     assert cdr.float64_values(serialization.serialize_message(msg)) == [1.5, -2.0, 3.25]
 
 
+@pytest.mark.parametrize('fields,n', [(('seq', 'tick', 'valve_v'), 3), (('seq', 'tick', 'valve_v', 'x_m'), 2),
+                                      (('q',), 1), (('abcdefg', 'h'), 2), (('a',), 2), (('a', 'b'), 0)])
+def test_labelled_rows_are_what_rclpy_reads(fields, n):
+    """A row written with its field names: rclpy reads the values and one dimension labelled with the names of
+    the values sent (none for a row longer than the layout or an empty one), and our reader reads it back."""
+    from std_msgs.msg import Float64MultiArray
+    values = [0.25 * i - 3.0 for i in range(n)]
+    raw = cdr.Float64ArrayEncoder(fields).encode(values)
+    back = serialization.deserialize_message(raw, Float64MultiArray)
+    assert list(back.data) == values
+    if 0 < n <= len(fields):
+        assert [(d.label, d.size, d.stride) for d in back.layout.dim] == [(','.join(fields[:n]), n, n)]
+    else:
+        assert list(back.layout.dim) == []
+    assert back.layout.data_offset == 0
+    assert cdr.float64_values(raw) == values
+    assert cdr.Float64ArrayEncoder(fields).encode(values) == raw     # cached layout: the same bytes again
+
+
 def test_float64_values_names_what_is_wrong():
     good = cdr.float64_array([1.0, 2.0])
     with pytest.raises(CdrError, match='shorter'):

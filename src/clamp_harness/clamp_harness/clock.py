@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
                    '0.3; each node holds its first tick until its own links are matched)')
     p.add_argument('--tick-timeout', type=float, default=5.0,
                    help='seconds of wall time a node may take to answer a tick before the run fails (default 5)')
+    p.add_argument('--max-rate', type=float, default=0.0, metavar='TICKS_PER_S',
+                   help='at most this many ticks per second of wall time, to watch a run (e.g. 1000 for a sim time '
+                   'that keeps pace with the wall clock when the graph is fast enough; default 0: as fast as the '
+                   'nodes answer)')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     return p
 
@@ -46,11 +50,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
     bag = args.bag or Path('bags') / time.strftime('attached-%Y%m%d-%H%M%S')
     try:
-        if args.max_ticks <= 0 or args.wait <= 0 or args.tick_timeout <= 0 or args.settle < 0:
-            raise ValueError('--max-ticks, --wait and --tick-timeout must be positive, --settle >= 0')
+        if args.max_ticks <= 0 or args.wait <= 0 or args.tick_timeout <= 0 or args.settle < 0 or args.max_rate < 0:
+            raise ValueError('--max-ticks, --wait and --tick-timeout must be positive, --settle and --max-rate >= 0')
         config = LaunchConfig(bag=bag, mode='lockstep', attach=True, max_ticks=args.max_ticks,
                               discovery_timeout_s=args.wait, tick_timeout_s=args.tick_timeout,
-                              settle_s=args.settle,
+                              settle_s=args.settle, pace_s=1.0 / args.max_rate if args.max_rate > 0 else 0.0,
                               run_config={'clock': 'attached'}, log=jsonout.progress)
         result = run_graph(config)
     except (RunFailed, Interrupted) as exc:

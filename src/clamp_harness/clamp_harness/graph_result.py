@@ -59,6 +59,8 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
     store = typestore()
     specs = {t.name: t for t in project_topics()}
     joint_encoders = {}
+    array_encoders = {name: cdr.Float64ArrayEncoder(spec.fields or ()) for name, spec in specs.items()
+                      if spec.msg_type == FLOAT64_ARRAY}
     count = 0
     with BagRecorder(bag, topics=list(specs.values()), run_config=run_config, machine=machine) as rec:
         if not complete:
@@ -70,7 +72,7 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
             if spec is None:
                 continue
             if spec.msg_type == FLOAT64_ARRAY and len(payload):
-                data = cdr.float64_array(payload)
+                data = array_encoders[topic].encode(payload)
             elif spec.msg_type == FLOAT64_ARRAY:      # rosbags writes an empty sequence without the pad
                 data = store.serialize_cdr(store.types[FLOAT64_ARRAY](
                     layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),

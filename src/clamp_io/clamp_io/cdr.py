@@ -46,6 +46,34 @@ def float64_array(values: Sequence[float]) -> bytes:
     return _array_struct(len(values)).pack(HEADER_LE, _NO_LAYOUT, len(values), *values)
 
 
+class Float64ArrayEncoder:
+    """Float64MultiArray rows of one topic serialized with their field names: layout.dim holds one dimension whose
+    label is the comma-separated names of the values sent (a prefix of the table's layout when the row is shorter),
+    size = stride = the count, so `ros2 topic echo` and every bag reader show what each value is (the same
+    convention `clamp_harness.fields.array_labels` reads). A row longer than the layout, or an empty one, goes
+    without a label. The label part is built once per row length."""
+
+    def __init__(self, fields: Sequence[str]):
+        self.fields = tuple(fields)
+        self._prefix: dict[int, tuple[bytes, struct.Struct]] = {}
+
+    def _layout(self, n: int) -> tuple[bytes, struct.Struct]:
+        if n == 0 or n > len(self.fields):
+            return HEADER_LE + _NO_LAYOUT + struct.pack('<I', n) + b'\x00' * 4, struct.Struct(f'<{n}d')
+        label = ','.join(self.fields[:n]).encode() + b'\x00'
+        body = struct.pack('<II', 1, len(label)) + label            # dim count, string length, label + NUL
+        body += b'\x00' * (-len(body) % 4) + struct.pack('<IIII', n, n, 0, n)   # size, stride, data_offset, count
+        body += b'\x00' * (-len(body) % 8)                          # the doubles sit on 8 (from the header's end)
+        return HEADER_LE + body, struct.Struct(f'<{n}d')
+
+    def encode(self, values: Sequence[float]) -> bytes:
+        n = len(values)
+        entry = self._prefix.get(n)
+        if entry is None:
+            entry = self._prefix[n] = self._layout(n)
+        return entry[0] + entry[1].pack(*values)
+
+
 def _align(pos: int, n: int) -> int:
     """`pos` (a buffer offset) moved up to a multiple of n counted from the end of the header."""
     return pos + (-(pos - 4)) % n

@@ -50,19 +50,20 @@ def event_message(tick: int, source: str, event: str, detail: dict):
 
 class ArrayPublisher:
     """A std_msgs/Float64MultiArray publisher that takes the row (a sequence of floats) and sends it
-    serialized (clamp_io.cdr): no Python message object per tick."""
+    serialized (clamp_io.cdr), its field names in the layout's label: no Python message object per tick."""
 
-    def __init__(self, pub):
+    def __init__(self, pub, fields=()):
         self._pub = pub
+        self._encode = cdr.Float64ArrayEncoder(fields).encode
 
     def publish(self, values) -> None:
-        self._pub.publish(cdr.float64_array(values))
+        self._pub.publish(self._encode(values))
 
 
 def array_publisher(node, topic) -> ArrayPublisher:
-    """An ArrayPublisher for a Float64MultiArray row of the topic table."""
+    """An ArrayPublisher for a Float64MultiArray row of the topic table (its fields name the values)."""
     from std_msgs.msg import Float64MultiArray
-    return ArrayPublisher(publisher(node, Float64MultiArray, topic))
+    return ArrayPublisher(publisher(node, Float64MultiArray, topic), topic.fields)
 
 
 def array_subscription(node, topic, callback):
