@@ -7,7 +7,13 @@ loop_bode.png. Runs (must-show 3): closing, opening and cycle in process, molds 
 criteria from the true plant signals (clamp_harness.summary, clamp_harness.tracking), and stops (obstacle, frozen
 position sensor) with the time to rest -> runs.md/.json.
 
-Usage: .venv/bin/python benchmarks/hydraulic_control.py [--part loop|runs|all] [--fitted-model FILE]
+Diagnosis (--part diagnose, also in all): where the 5-30 Hz content of v - v_ref sits, per constant-reference
+stretch of one cycle (0 t, 100 %): the literal figure (the run's error band-passed, RMS over the stretch), the same
+against the controller's own set point v_set, the error of the stretch alone band-passed (nothing leaks in from the
+ramps around it), the spectral peak, the mean error, and which command term carries the band (u_ff, u_pid) ->
+ripple_diagnosis.md, ripple_diagnosis.png.
+
+Usage: .venv/bin/python benchmarks/hydraulic_control.py [--part loop|runs|diagnose|all] [--fitted-model FILE]
        [--molds 0 5000 10000 15000] [--clamp 100 60] [--out reports/hydraulic_control]
 """
 from __future__ import annotations
@@ -83,6 +89,103 @@ def judge(scenario: str, clamp_percent: float, s: dict, t: dict) -> dict:
         c['force'] = f is not None and math.isfinite(f) and abs(f - target) <= LIMITS['force_tol'] * target
         c['peak'] = s['peak_clamp_force_n'] <= LIMITS['peak_max'] * target
     return c
+
+
+def _band(x):
+    import numpy as np
+    from scipy.signal import butter, sosfiltfilt
+    from clamp_harness.tracking import BAND_HZ
+    return sosfiltfilt(butter(4, BAND_HZ, btype='bandpass', fs=1000.0, output='sos'), np.nan_to_num(x))
+
+
+def stretch_diagnosis(result) -> list[dict]:
+    """Per constant-reference stretch (clamp_harness.tracking): the 5-30 Hz RMS of v - v_ref as judged (whole-run
+    band pass), of v - v_set (the set point the controller tracks: + the position loop), of the stretch's own error
+    alone (linear trend removed, band-passed inside the stretch), of the first 100 ms and of the rest, the spectral
+    peak in the band, the mean error, and the band RMS of the command's feed-forward and PI terms [V]."""
+    import numpy as np
+    from scipy.signal import detrend, periodogram
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    from clamp_controller.telegrams import COMMAND_DIAGNOSTIC_FIELDS
+    from clamp_io import topics
+    tr = run_trace(result)
+    cm = result.recording.rows[topics.CONTROLLER_COMMAND.name][:tr.n]
+    i_set = len(topics.COMMAND_FIELDS) + COMMAND_DIAGNOSTIC_FIELDS.index('v_set_mps')
+    v_set = np.array([p[i_set] for _, p in cm])
+    err = tr.v_at_tick_mps - tr.v_ref_mps
+    b_ref, b_set = _band(err), _band(tr.v_at_tick_mps - v_set)
+    b_ff, b_pid = _band(tr.u_ff_v), _band(tr.u_pid_v)
+    rms = lambda x: float(np.sqrt(np.mean(x ** 2))) if x.size else math.nan
+    out = []
+    for st in constant_reference_stretches(tr):
+        i, j = int(round(st.start_s * 1000)), int(round(st.end_s * 1000))
+        e = 20
+        seg = err[i:j]
+        own = _band(detrend(seg))[e:-e]
+        f, pw = periodogram(detrend(seg), fs=1000.0, window='hann', nfft=4096)
+        band = (f >= 5.0) & (f <= 30.0)
+        out.append({'phase': st.phase, 'start_s': st.start_s, 'end_s': st.end_s, 'v_ref_mps': st.v_ref_mps,
+                    'band_rms_mps': st.band_rms_mps, 'band_rms_vs_v_set_mps': rms(b_set[i + e:j - e]),
+                    'band_rms_stretch_alone_mps': rms(own), 'band_rms_first_100ms_mps': rms(b_ref[i + e:i + 100]),
+                    'band_rms_after_100ms_mps': rms(b_ref[i + 100:j - e]),
+                    'peak_hz': float(f[band][np.argmax(pw[band])]), 'mean_error_mps': float(np.mean(seg)),
+                    'rms_error_mps': rms(seg), 'band_u_ff_v': rms(b_ff[i + e:j - e]),
+                    'band_u_pid_v': rms(b_pid[i + e:j - e])})
+    return out
+
+
+def diagnose_part(out: Path, fitted_model=None) -> list[dict]:
+    import numpy as np
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from clamp_harness.summary import run_trace
+    r, _, _, _ = run_one('cycle', 0.0, 100.0, fitted_model)
+    rows = stretch_diagnosis(r)
+    head = ('| phase | stretch [s] | v_ref [m/s] | 5-30 Hz RMS of v - v_ref (as judged) | of v - v_set | stretch '
+            'alone | first 100 ms | after | peak [Hz] | mean error | RMS error | u_ff band [V] | u_pid band [V] |')
+    lines = ['5-30 Hz content per constant-reference stretch, one cycle (0 t, 100 %, ' +
+             ('fitted' if fitted_model else 'nominal') + ' plant); speeds in mm/s', '', head, '|' + '---|' * 13]
+    print(head)
+    for d in rows:
+        line = (f"| {d['phase']} | {d['start_s']:.3f}-{d['end_s']:.3f} | {d['v_ref_mps']:+.3f} | "
+                f"{d['band_rms_mps'] * 1e3:.1f} | {d['band_rms_vs_v_set_mps'] * 1e3:.1f} | "
+                f"{d['band_rms_stretch_alone_mps'] * 1e3:.1f} | {d['band_rms_first_100ms_mps'] * 1e3:.1f} | "
+                f"{d['band_rms_after_100ms_mps'] * 1e3:.1f} | {d['peak_hz']:.1f} | {d['mean_error_mps'] * 1e3:+.1f} | "
+                f"{d['rms_error_mps'] * 1e3:.1f} | {d['band_u_ff_v']:.3f} | {d['band_u_pid_v']:.3f} |")
+        lines.append(line)
+        print(line, flush=True)
+    (out / 'ripple_diagnosis.md').write_text('\n'.join(lines) + '\n')
+    (out / 'ripple_diagnosis.json').write_text(json.dumps(rows, indent=1) + '\n')
+    tr = run_trace(r)
+    from clamp_io import topics
+    an = np.array([p for _, p in r.recording.rows[topics.PLANT_ANALOG.name][:tr.n]])
+    fig, ax = plt.subplots(5, 3, figsize=(15, 12), sharex='col')
+    for c, ph in enumerate(('clamping', 'hold', 'easing')):
+        st = [d for d in rows if d['phase'] == ph]
+        if not st:
+            continue
+        t0, t1 = st[0]['start_s'] - 0.1, st[0]['end_s'] + 0.1
+        s = (tr.t_s >= t0) & (tr.t_s <= t1)
+        t = tr.t_s[s]
+        ax[0, c].plot(t, tr.v_at_tick_mps[s], label='v (true)')
+        ax[0, c].plot(t, tr.v_ref_mps[s], label='v_ref')
+        ax[0, c].plot(t, tr.v_est_mps[s], lw=0.6, label='v_est')
+        ax[0, c].set_title(f"{ph} {st[0]['start_s']:.2f}-{st[0]['end_s']:.2f} s")
+        ax[1, c].plot(t, _band(tr.v_at_tick_mps - tr.v_ref_mps)[s] * 1e3, label='5-30 Hz of v - v_ref [mm/s]')
+        ax[2, c].plot(t, tr.u_ff_v[s], label='u_ff [V]')
+        ax[2, c].plot(t, tr.valve_v[s], lw=0.8, label='valve [V]')
+        ax[3, c].plot(t, tr.u_pid_v[s], label='u_pid (+ damping) [V]')
+        ax[4, c].plot(t, an[s, topics.ANALOG_FIELDS.index('p_a_pa')] / 1e5, label='p_A [bar]')
+        ax[4, c].plot(t, an[s, topics.ANALOG_FIELDS.index('p_b_pa')] / 1e5, label='p_B [bar]')
+        for a in ax[:, c]:
+            a.axvspan(st[0]['start_s'], st[0]['end_s'], color='0.9')
+            a.legend(fontsize=7)
+    ax[4, 1].set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(out / 'ripple_diagnosis.png', dpi=80)
+    return rows
 
 
 def run_one(scenario, mold, cp, fitted_model=None, overrides=None, max_duration_s=15.0):
@@ -172,7 +275,7 @@ def write_runs(out: Path, rows: list[dict]) -> None:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--part', choices=('loop', 'runs', 'all'), default='all')
+    ap.add_argument('--part', choices=('loop', 'runs', 'diagnose', 'all'), default='all')
     ap.add_argument('--fitted-model', default=None, help='also run on the twin this fitted-model file describes')
     ap.add_argument('--molds', type=float, nargs='+', default=[0.0, 5000.0, 10000.0, 15000.0])
     ap.add_argument('--clamp', type=float, nargs='+', default=[100.0, 60.0])
@@ -183,6 +286,8 @@ def main():
     t0 = time.perf_counter()
     if a.part in ('loop', 'all'):
         loop_part(out)
+    if a.part in ('diagnose', 'all'):
+        diagnose_part(out)
     if a.part in ('runs', 'all'):
         rows = runs_part(out, a.molds, a.clamp)
         if a.fitted_model:

@@ -200,3 +200,31 @@ def test_flow_valve_lockstep_graph_is_identical_to_in_process(tmp_path):
     assert sim['limit_violations'] == [] and launch['limit_violations'] == []
     assert clamp('compare', str(tmp_path / 'sim'), str(tmp_path / 'lockstep'))['identical'] is True
     assert sim['duration_s'] == launch['duration_s']
+
+
+def test_sensor_fault_stop_balances_the_chambers_no_rebound():
+    # frozen position at 1.1 m/s: braking cavitates chamber A (meter-out braking on a 2:1 cylinder); a centred spool
+    # then let B's compressed oil push the crosshead ~75 mm back onto the cavity and it floated for > 1 s. The force-
+    # nulling stop refills A and vents B: the crosshead comes to rest and stays (issue target 0.2 s not reached:
+    # the B relief bounds the braking of ~38 t from 1.1 m/s to >= 0.15 s before any tail)
+    r, s, t = _run('closing', 0.0, 100.0, max_duration_s=3.0,
+                   io_rack={'fault_position_freeze_start_tick': 700, 'fault_position_freeze_ticks': 200})
+    assert 'sensor_fault' in s['controller_events'] and s['limit_violations'] == []
+    assert t['rest_after_stop_s'] < 0.6                       # was not at rest by the end of the 3 s run
+    from clamp_harness.summary import run_trace
+    tr = run_trace(r)
+    k0 = int(round(t['stop_t_s'] * 1000))
+    q = tr.q_m[k0:]
+    k_min = int(np.argmin(q))
+    assert q[k_min:].max() - q[k_min] < 2e-3                 # no rebound (it was ~75 mm)
+
+
+def test_closing_plateaus_meet_the_band_rms_target():
+    # the constant-reference stretches of the closing stroke (fast plateau, die-kiss plateau): 5-30 Hz RMS of v - v_ref
+    # < 5 mm/s (the clamping and hold stretches do not meet it: docs/hydraulic_control.md)
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    r, s, t = _run('closing', 15000.0, 100.0)
+    closing = [st for st in constant_reference_stretches(run_trace(r)) if st.phase == 'closing']
+    assert len(closing) >= 2
+    assert all(st.band_rms_mps < 5e-3 for st in closing), [(st.start_s, st.band_rms_mps) for st in closing]

@@ -25,8 +25,10 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
 * Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; a stop
   (obstacle, sensor fault) brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
   flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
-  valve decays to 0 V and the trapped oil holds the crosshead. Where the measurement cannot be trusted (the
-  watchdog's safe state, lockstep.py, and a sensor-fault stop) the last command ramps down to 0 V open loop over
+  valve decays to 0 V and the trapped oil holds the crosshead. A sensor-fault stop (position frozen, pressures
+  valid) nulls the measured cylinder force against the static load (acceleration feedback on a flow valve: it
+  brakes without a speed signal and at rest balances the chambers, refilling a cavity in A). Without any usable
+  measurement (the watchdog's safe state, lockstep.py) the last command ramps down to 0 V open loop over
   ``fv_open_loop_ramp_s``.
 
 Sign conventions: DESIGN.md (positive valve -> P->A, B->T: closing; v < 0 closing; F_cyl = p_A A_A - p_B A_B).
@@ -464,7 +466,7 @@ class FlowValveController:
     # ---- open-loop stops ---------------------------------------------------------------------
     def safe_state_valve_v(self) -> float:
         """One tick of the open-loop ramp of the last command to 0 V (the watchdog's safe state,
-        lockstep.ControllerStepper, and the sensor-fault stop): linear, over the time the last velocity set point
+        lockstep.ControllerStepper: no usable measurement): linear, over the time the last velocity set point
         needs to brake at ``fv_stop_decel_mps2`` (speed follows command: a planned deceleration; a ramp as long as
         the oil column's period leaves it little to ring), at least ``fv_open_loop_ramp_s``."""
         p = self.params
@@ -486,14 +488,11 @@ class FlowValveController:
         ``fv_stop_decel_mps2`` with the loop closed; from then on the static command decays to 0 V (the centred spool
         blocks every edge: the trapped oil holds the crosshead) and the force high pass alone stays on the valve: it
         damps the oil column against the obstacle, which with the valve closed has only friction (a 16 Hz ring for
-        0.7 s). Sensor fault (the position cannot be trusted): the command ramps to 0 V open loop, the force high pass
-        from the pressure sensors (independent of the position sensor) on it."""
+        0.7 s). Sensor fault (the position cannot be trusted): :meth:`_pressure_brake_step`."""
         p = self.params
         self._position_i = 0.0
         if self.supervisor.stop_reason == 'sensor_fault':
-            self.velocity_pid.disable()
-            static = self.safe_state_valve_v()
-            return self._damped_stop(static, u_damp, v_est, segment, events)
+            return self._pressure_brake_step(q, v_est, p_a, p_b, u_damp, segment, events)
         if self._stop_hold:
             self.velocity_pid.disable()
             static = self._static_v * self._decay
@@ -510,6 +509,22 @@ class FlowValveController:
             self._stop_hold = True
             self._static_v = cmd.valve_v - u_damp
         return cmd
+
+    def _pressure_brake_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:
+        """Sensor-fault stop (the position cannot be trusted, the pressures can): the valve nulls the cylinder force
+        against the static load, u = -k_s (F_meas - F_static(q)), plus the force high pass. On a flow valve this is
+        acceleration feedback (F = M a + load): the speed decays with tau = k_s M dv/du (~75 ms at 1e-5 V/N, 38 t,
+        0.2 (m/s)/V) whatever the speed was, with no speed or position signal; at rest it balances the chambers:
+        where chamber A cavitated while B braked (meter-out braking on this 2:1 cylinder with a symmetric valve:
+        p_B <= p_s/4 without cavitation), F < 0 opens P->A and B->T until the cavity is refilled and B vented,
+        so B does not push the crosshead back onto A's cavity (what a centred spool does: the 75 mm rebound)."""
+        p = self.params
+        self.velocity_pid.disable()
+        force = p_a * self.area_a_m2 - p_b * self.area_b_m2
+        static = 0.0 if self.force_model is None else -self.force_model.terms(q, 0.0, 0.0, False).force_n
+        u = -p.fv_fault_force_gain_v_per_n * (force - static)
+        self._last_v_set = 0.0
+        return self._damped_stop(u, u_damp, v_est, segment, events)
 
     def _damped_stop(self, static_v, u_damp, v_est, segment, events) -> Command:
         self._static_v = static_v

@@ -190,10 +190,13 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('fv_zone_margin_mps', float, 0.02, 'm/s', 'closing: velocity set point at most the zone limit less this',
           0.0, 1.0),
     Param('fv_zone_lead_m', float, 0.0, 'm', 'the zone clip starts this far before each zone', 0.0, 0.5),
-    Param('fv_stop_decel_mps2', float, 5.0, 'm/s^2', 'stop (obstacle, sensor fault): closed-loop braking ramp of '
+    Param('fv_stop_decel_mps2', float, 5.0, 'm/s^2', 'obstacle stop: closed-loop braking ramp of '
           'the set point to rest', 0.01, 100.0),
-    Param('fv_open_loop_ramp_s', float, 0.08, 's', 'stops without a trusted measurement (watchdog safe state, '
-          'sensor fault): the last valve command ramps linearly to 0 V, open loop, over the time the last set point '
+    Param('fv_fault_force_gain_v_per_n', float, 1.0e-5, 'V/N', 'sensor-fault stop (no position signal): the valve '
+          'nulls the measured cylinder force against the static load, u = -k (F - F_static) (acceleration feedback: '
+          'the speed decays with k M dv/du; at rest the chambers balance, a cavity in A is refilled)', 0.0, 1.0e-3),
+    Param('fv_open_loop_ramp_s', float, 0.08, 's', 'stop without a usable measurement (watchdog safe state): '
+          'the last valve command ramps linearly to 0 V, open loop, over the time the last set point '
           'needs to brake at fv_stop_decel_mps2, at least this long (a flow valve: the speed follows the command; an '
           'instant 0 V rings the oil column)', 0.0, 10.0),
     # node only: what the feed-forward model is built from
