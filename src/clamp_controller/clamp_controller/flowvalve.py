@@ -324,6 +324,7 @@ class FlowValveController:
         self._static_v = 0.0         # a stop's command without the force high pass
         self._last_damp_v = 0.0      # the force high pass's part of the last command
         self.pump_limited_ticks = 0
+        self._hold = False           # the lock hold (its own velocity-loop gain)
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -370,6 +371,7 @@ class FlowValveController:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
+        self._hold = phase == 'hold'
         q_fine = self.step_position.step(q, self._last_v_set)
         force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
         u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
@@ -437,7 +439,14 @@ class FlowValveController:
         ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1
-        kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        # the lock hold: the crosshead stands within a few ADC steps of the target and each 0.49 mm step is a
+        # +-40 mm/s pulse of the velocity estimate; through the full loop gain a 10 Hz ring of the nearly closed
+        # valve's oil column (docs/hydraulic_control.md). There the flow feed-forward of the position loop's set
+        # point does the positioning and the PI only trims (fv_hold_loop_gain, without the schedule's lower bound)
+        if self._hold:
+            kp = scheduled_kp(p.fv_hold_loop_gain, ff.du_dv, 0.0, p.fv_kp_max_v_per_mps)
+        else:
+            kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
         pid = self.velocity_pid
         pid.set_gains(self.velocity_gains.with_kp(kp))
         u_off = ff.valve_v + u_damp

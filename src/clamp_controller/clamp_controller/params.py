@@ -172,6 +172,8 @@ PARAMS: tuple[Param, ...] = tuple([
           'equal the plant\'s actuator', choices=ACTUATORS),
     Param('fv_loop_gain', float, 0.5, '1', 'flow-valve velocity PI: open-loop DC gain Kp dv/du (Kp scheduled with '
           'the valve flow gain at the operating point; loop_analysis.HydraulicLoop)', 0.0, 100.0),
+    Param('fv_hold_loop_gain', float, 0.15, '1', 'flow-valve velocity PI in the lock hold (phase hold): its DC loop '
+          'gain (the position ADC steps reach the valve through it)', 0.0, 10.0),
     Param('fv_tau_i_s', float, 0.1, 's', 'flow-valve velocity PI integral time', 1e-4, 100.0),
     Param('fv_kp_min_v_per_mps', float, 1.0, 'V/(m/s)', 'flow-valve Kp schedule: lower bound', 0.0, 1000.0),
     Param('fv_kp_max_v_per_mps', float, 20.0, 'V/(m/s)', 'flow-valve Kp schedule: upper bound', 0.0, 1000.0),

@@ -44,8 +44,12 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
 # and a longer first deceleration: with the differential on B brakes against the 140 bar pump line (110 bar to the
 # 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate. It starts
 # at 0.85 m so that it has reached v_mp (below that cap) where the differential goes off (q_dec2 0.5 m): from 0.75 m
-# it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin
-HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85}
+# it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin.
+# Clamping at 0.4 m/s: the clamp-force build-up compresses chamber A (~2.4 l/s) on top of A_A v, and at 0.6 m/s
+# (13.6 l/s) the demand met the pump's 15 l/s: the crosshead sagged to 0.45 and overshot to 0.70 m/s (14 mm/s of
+# 5-30 Hz error, 3 at 0.4). The lock hold from 0.5 mm before the lock (not 3): the hold's reference is 0 where the
+# lock law still moves the crosshead at k_lock d_pos_lock (60 mm/s at 3 mm, 35 mm/s of 5-30 Hz in its first 100 ms)
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.4, 'd_pos_lock': 0.0005}
 
 
 @dataclass
