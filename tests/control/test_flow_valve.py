@@ -220,11 +220,37 @@ def test_sensor_fault_stop_balances_the_chambers_no_rebound():
 
 
 def test_closing_plateaus_meet_the_band_rms_target():
-    # the constant-reference stretches of the closing stroke (fast plateau, die-kiss plateau): 5-30 Hz RMS of v - v_ref
-    # < 5 mm/s (the clamping and hold stretches do not meet it: docs/hydraulic_control.md)
+    # the constant-reference stretches of the closing stroke at the heavy mold (fast plateau, die-kiss plateau):
+    # 5-30 Hz RMS of v - v_ref < 5 mm/s
     from clamp_harness.summary import run_trace
     from clamp_harness.tracking import constant_reference_stretches
     r, s, t = _run('closing', 15000.0, 100.0)
     closing = [st for st in constant_reference_stretches(run_trace(r)) if st.phase == 'closing']
     assert len(closing) >= 2
     assert all(st.band_rms_mps < 5e-3 for st in closing), [(st.start_s, st.band_rms_mps) for st in closing]
+
+
+@pytest.mark.parametrize('mold, cp', [(0.0, 100.0), (5000.0, 60.0)])
+def test_every_closing_stretch_meets_the_band_rms_target(mold, cp):
+    # closing, clamping (0.4 m/s: below what the pump delivers with the build-up's compression flow) and the lock
+    # hold (from 0.5 mm before the lock, the hold's PI at loop gain 0.15): every stretch < 5 mm/s
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    r, s, t = _run('closing', mold, cp)
+    stretches = constant_reference_stretches(run_trace(r))
+    assert {st.phase for st in stretches} >= {'closing', 'clamping', 'hold'}
+    assert all(st.band_rms_mps < 5e-3 for st in stretches), [(st.phase, st.band_rms_mps) for st in stretches]
+    assert 0.75e-3 <= s['lock_position_m'] <= 1.25e-3
+
+
+def test_the_holds_loop_gain_is_what_quiets_the_hold():
+    # with the full loop gain in the hold the 0.49 mm ADC steps, through the velocity estimate and the PI, ring the
+    # nearly closed valve's oil column
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+
+    def hold_rms(**controller):
+        r, _, _ = _run('closing', 0.0, 100.0, controller=controller)
+        return [st.band_rms_mps for st in constant_reference_stretches(run_trace(r)) if st.phase == 'hold'][0]
+    quiet, full = hold_rms(), hold_rms(fv_hold_loop_gain=0.5)
+    assert quiet < 5e-3 < full
