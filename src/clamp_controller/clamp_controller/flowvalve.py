@@ -20,10 +20,10 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
 * Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
   a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
   (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
-  circuit), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
+  circuit; in the lock hold ``fv_hold_loop_gain``), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
   (it acts as a leakage across the piston for the mode and not at all for the static load).
-* Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; a stop
-  (obstacle, sensor fault) brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
+* Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; an obstacle
+  stop brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
   flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
   valve decays to 0 V and the trapped oil holds the crosshead. A sensor-fault stop (position frozen, pressures
   valid) nulls the measured cylinder force against the static load (acceleration feedback on a flow valve: it
