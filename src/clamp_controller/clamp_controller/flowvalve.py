@@ -20,13 +20,15 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
 * Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
   a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
   (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
-  circuit), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
+  circuit; in the lock hold ``fv_hold_loop_gain``), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
   (it acts as a leakage across the piston for the mode and not at all for the static load).
-* Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; a stop
-  (obstacle, sensor fault) brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
+* Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; an obstacle
+  stop brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
   flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
-  valve decays to 0 V and the trapped oil holds the crosshead. Where the measurement cannot be trusted (the
-  watchdog's safe state, lockstep.py, and a sensor-fault stop) the last command ramps down to 0 V open loop over
+  valve decays to 0 V and the trapped oil holds the crosshead. A sensor-fault stop (position frozen, pressures
+  valid) nulls the measured cylinder force against the static load (acceleration feedback on a flow valve: it
+  brakes without a speed signal and at rest balances the chambers, refilling a cavity in A). Without any usable
+  measurement (the watchdog's safe state, lockstep.py) the last command ramps down to 0 V open loop over
   ``fv_open_loop_ramp_s``.
 
 Sign conventions: DESIGN.md (positive valve -> P->A, B->T: closing; v < 0 closing; F_cyl = p_A A_A - p_B A_B).
@@ -322,6 +324,7 @@ class FlowValveController:
         self._static_v = 0.0         # a stop's command without the force high pass
         self._last_damp_v = 0.0      # the force high pass's part of the last command
         self.pump_limited_ticks = 0
+        self._hold = False           # the lock hold (its own velocity-loop gain)
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -368,6 +371,7 @@ class FlowValveController:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
+        self._hold = phase == 'hold'
         q_fine = self.step_position.step(q, self._last_v_set)
         force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
         u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
@@ -435,7 +439,14 @@ class FlowValveController:
         ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1
-        kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
+        # the lock hold: the crosshead stands within a few ADC steps of the target and each 0.49 mm step is a
+        # +-40 mm/s pulse of the velocity estimate; through the full loop gain a 10 Hz ring of the nearly closed
+        # valve's oil column (docs/hydraulic_control.md). There the flow feed-forward of the position loop's set
+        # point does the positioning and the PI only trims (fv_hold_loop_gain, without the schedule's lower bound)
+        if self._hold:
+            kp = scheduled_kp(p.fv_hold_loop_gain, ff.du_dv, 0.0, p.fv_kp_max_v_per_mps)
+        else:
+            kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
         pid = self.velocity_pid
         pid.set_gains(self.velocity_gains.with_kp(kp))
         u_off = ff.valve_v + u_damp
@@ -464,7 +475,7 @@ class FlowValveController:
     # ---- open-loop stops ---------------------------------------------------------------------
     def safe_state_valve_v(self) -> float:
         """One tick of the open-loop ramp of the last command to 0 V (the watchdog's safe state,
-        lockstep.ControllerStepper, and the sensor-fault stop): linear, over the time the last velocity set point
+        lockstep.ControllerStepper: no usable measurement): linear, over the time the last velocity set point
         needs to brake at ``fv_stop_decel_mps2`` (speed follows command: a planned deceleration; a ramp as long as
         the oil column's period leaves it little to ring), at least ``fv_open_loop_ramp_s``."""
         p = self.params
@@ -486,14 +497,11 @@ class FlowValveController:
         ``fv_stop_decel_mps2`` with the loop closed; from then on the static command decays to 0 V (the centred spool
         blocks every edge: the trapped oil holds the crosshead) and the force high pass alone stays on the valve: it
         damps the oil column against the obstacle, which with the valve closed has only friction (a 16 Hz ring for
-        0.7 s). Sensor fault (the position cannot be trusted): the command ramps to 0 V open loop, the force high pass
-        from the pressure sensors (independent of the position sensor) on it."""
+        0.7 s). Sensor fault (the position cannot be trusted): :meth:`_pressure_brake_step`."""
         p = self.params
         self._position_i = 0.0
         if self.supervisor.stop_reason == 'sensor_fault':
-            self.velocity_pid.disable()
-            static = self.safe_state_valve_v()
-            return self._damped_stop(static, u_damp, v_est, segment, events)
+            return self._pressure_brake_step(q, v_est, p_a, p_b, u_damp, segment, events)
         if self._stop_hold:
             self.velocity_pid.disable()
             static = self._static_v * self._decay
@@ -510,6 +518,22 @@ class FlowValveController:
             self._stop_hold = True
             self._static_v = cmd.valve_v - u_damp
         return cmd
+
+    def _pressure_brake_step(self, q, v_est, p_a, p_b, u_damp, segment, events) -> Command:
+        """Sensor-fault stop (the position cannot be trusted, the pressures can): the valve nulls the cylinder force
+        against the static load, u = -k_s (F_meas - F_static(q)), plus the force high pass. On a flow valve this is
+        acceleration feedback (F = M a + load): the speed decays with tau = k_s M dv/du (~75 ms at 1e-5 V/N, 38 t,
+        0.2 (m/s)/V) whatever the speed was, with no speed or position signal; at rest it balances the chambers:
+        where chamber A cavitated while B braked (meter-out braking on this 2:1 cylinder with a symmetric valve:
+        p_B <= p_s/4 without cavitation), F < 0 opens P->A and B->T until the cavity is refilled and B vented,
+        so B does not push the crosshead back onto A's cavity (what a centred spool does: the 75 mm rebound)."""
+        p = self.params
+        self.velocity_pid.disable()
+        force = p_a * self.area_a_m2 - p_b * self.area_b_m2
+        static = 0.0 if self.force_model is None else -self.force_model.terms(q, 0.0, 0.0, False).force_n
+        u = -p.fv_fault_force_gain_v_per_n * (force - static)
+        self._last_v_set = 0.0
+        return self._damped_stop(u, u_damp, v_est, segment, events)
 
     def _damped_stop(self, static_v, u_damp, v_est, segment, events) -> Command:
         self._static_v = static_v
