@@ -20,7 +20,10 @@ def topics_md() -> str:
         lines.append(f'| `{t.name}` | `{t.msg_type}` | {t.qos} | {rate} | {t.publisher} | '
                      f'{", ".join(t.subscribers)} | {fields}: {t.description} |')
     lines += ['', 'QoS profiles: ' + '; '.join(f'**{k}** = {v.reliability}, {v.durability}, depth {v.depth}'
-                                              for k, v in topics.QOS_PROFILES.items()), '']
+                                              for k, v in topics.QOS_PROFILES.items()), '',
+              'A `Float64MultiArray` row names its values: `layout.dim[0].label` is the comma-separated field names '
+              'of the values sent (`ros2 topic echo` shows them; `clamp_io.cdr.Float64ArrayEncoder`), size = stride = '
+              'the count.', '']
     return '\n'.join(lines)
 
 
