@@ -92,7 +92,7 @@ INJECTED = {
     'mass': ('mass_error', ({'class': 'MassError', 'parameters': {'crosshead_kg': 0.0, 'lsp_kg': 9000.0}},)),
     'delay': ('transport_delay', ({'class': 'TransportDelay', 'parameters': {'delay_steps': 20}},)),
     'deadband': ('valve_deadband', ({'class': 'ValveDeadband', 'parameters': {'deadband_v': 0.8}},)),
-    'posfric': ('position_dependent_friction', ({'class': 'PositionDependentFriction', 'parameters': {
-        'positions_m': [0.0, 0.9, 1.7], 'coefficients_ns_per_m': [0.0, 0.0, 90000.0]}},)),
+    'posfric': ('position_dependent_friction', ({'class': 'StretchFriction', 'parameters': {
+        'coordinate': 'crosshead', 'force_n': 25000.0, 'x_from_m': 0.9, 'x_to_m': 1.3}},)),
     'sine': ('unexplained', (), lambda t: 20000.0 * np.sin(2 * np.pi * 3.7 * t + 0.3)),
 }

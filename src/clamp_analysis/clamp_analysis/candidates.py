@@ -35,6 +35,7 @@ class Candidate:
     grid: tuple = ()               # alternative start vectors for the last (new) effect of a fit
     category = 'unexplained'
     channel = 'mechanics'
+    pointwise = True               # delta at a sample needs that sample only (a fit may use the fit samples alone)
     stage = 0                      # actuator chain position
     param_names: tuple = ()
     units: tuple = ()
@@ -51,6 +52,10 @@ class Candidate:
 
     def params_dict(self, theta):
         return {f'{n}': float(t) for n, t in zip(self.param_names, theta)}
+
+    def canonical(self, theta, se):
+        """The one representation of a fitted (theta, se) (the model is the same for both)."""
+        return theta, se
 
     def to_effect(self, theta, mold_mass_kg, spec):
         """{'class', 'parameters'} for clamp_plant.effects.effect_from_dict, or {'spec_changes': ...}."""
@@ -102,7 +107,7 @@ class ViscousCrosshead(Candidate):
     category = 'viscous_friction'
     param_names = ('coefficient_ns_per_m',)
     units = ('N s/m',)
-    x0, lower, upper = (0.0,), (-1.0e6,), (1.0e6,)
+    x0, lower, upper = (0.0,), (0.0,), (1.0e6,)          # friction >= 0
 
     def delta(self, prep, theta):
         return -theta[0] * prep.v_mps
@@ -116,7 +121,7 @@ class ViscousLsp(Candidate):
     category = 'viscous_friction'
     param_names = ('coefficient_ns_per_m',)
     units = ('N s/m',)
-    x0, lower, upper = (0.0,), (-1.0e6,), (1.0e6,)
+    x0, lower, upper = (0.0,), (0.0,), (1.0e6,)          # friction >= 0
 
     def delta(self, prep, theta):
         j = prep.comps['j']
@@ -144,38 +149,98 @@ class StribeckCrosshead(Candidate):
             'stribeck_velocity_mps': float(theta[2]), 'v_eps_mps': V_EPS_MPS}}
 
 
-class PositionFriction(Candidate):
-    """Viscous crosshead friction whose coefficient is piecewise linear along the stroke (5 knots)."""
+class StretchFrictionCandidate(Candidate):
+    """Coulomb friction on a located stretch of one body's coordinate (a rough patch of a guide):
+    Q = -F_c w(x) sign(v_body) lever, x the crosshead's q (lever 1) or the LSP's x_lsp (lever j); the stretch
+    [x_from, x_to] is fitted (start: the best stretch of bins of the current residual, F_c >= 0 by
+    non-negative least squares per stretch), the window is clamp_plant's `stretch_window` (one copy)."""
 
-    name = 'position_friction'
     category = 'position_dependent_friction'
-    knots_m = (0.0, 0.4, 0.8, 1.2, 1.62)
+    param_names = ('force_n', 'x_from_m', 'x_to_m')
+    units = ('N', 'm', 'm')
+    edge_m = 0.005
+    n_bins = 40
 
-    def __init__(self):
-        self.param_names = tuple(f'c_at_{k:.2f}_m' for k in self.knots_m)
-        self.units = ('N s/m',) * len(self.knots_m)
-        self.x0 = (0.0,) * len(self.knots_m)
-        self.lower = (-1.0e6,) * len(self.knots_m)
-        self.upper = (1.0e6,) * len(self.knots_m)
+    def __init__(self, spec, coordinate: str):
+        from clamp_plant.kinematics import Kinematics
+        self.coordinate = coordinate
+        self.name = f'stretch_friction_{coordinate}'
+        stroke = spec.cylinder.stroke_m
+        if coordinate == 'crosshead':
+            x_lo, x_hi = 0.0, stroke
+        else:
+            kin = Kinematics(spec.geometry)
+            xs = [kin.lsp_position(q) for q in np.linspace(0.0, stroke, 60)]
+            x_lo, x_hi = min(xs), max(xs)
+        self.x_range = (x_lo, x_hi)
+        self.x0 = (1.0e3, x_lo + 0.25 * (x_hi - x_lo), x_lo + 0.5 * (x_hi - x_lo))
+        self.lower = (0.0, x_lo, x_lo)
+        self.upper = (3.0e5, x_hi, x_hi)
 
-    def hats(self, q):
-        k = np.asarray(self.knots_m)
-        out = []
-        for i in range(k.size):
-            e = np.zeros(k.size)
-            e[i] = 1.0
-            out.append(np.interp(q, k, e))
-        return np.array(out)
+    def coord(self, prep):
+        """(x, v_body, lever) of the body along the recording."""
+        if self.coordinate == 'crosshead':
+            return prep.q_m, prep.v_mps, 1.0
+        j = prep.comps['j']
+        return prep.comps['x_lsp_m'], j * prep.v_mps, j
 
     def delta(self, prep, theta):
-        return -(np.asarray(theta) @ self.hats(prep.q_m)) * prep.v_mps
+        from clamp_plant.effects import stretch_window
+        x, vb, lever = self.coord(prep)
+        w = stretch_window(x, theta[1], theta[2], self.edge_m, tanh=np.tanh)
+        return -theta[0] * w * np.tanh(vb / V_EPS_MPS) * lever
+
+    def params_dict(self, theta):
+        lo, hi = sorted((float(theta[1]), float(theta[2])))
+        return {'force_n': float(theta[0]), 'coordinate': self.coordinate, 'x_from_m': lo, 'x_to_m': hi}
+
+    def canonical(self, theta, se):
+        if theta[1] > theta[2]:          # the window takes its ends in either order: keep x_from < x_to
+            theta, se = np.array(theta, float)[[0, 2, 1]], np.array(se, float)[[0, 2, 1]]
+        return theta, se
+
+    def initial(self, preps, residuals, sel):
+        """Start vector from the residual the other effects leave: for every stretch of bins [i, k] of the
+        coordinate, the non-negative LS force and its SSE reduction (r.g)^2 / g.g from per-bin sums."""
+        x_lo, x_hi = self.x_range
+        edges = np.linspace(x_lo, x_hi, self.n_bins + 1)
+        rg = np.zeros(self.n_bins)
+        gg = np.zeros(self.n_bins)
+        for p, r, s in zip(preps, residuals, sel):
+            x, vb, lever = self.coord(p)
+            g = -(np.tanh(vb / V_EPS_MPS) * lever * np.ones_like(x))[s]
+            b = np.clip(np.digitize(x[s], edges) - 1, 0, self.n_bins - 1)
+            rg += np.bincount(b, weights=r * g, minlength=self.n_bins)
+            gg += np.bincount(b, weights=g * g, minlength=self.n_bins)
+        crg = np.concatenate([[0.0], np.cumsum(rg)])
+        cgg = np.concatenate([[0.0], np.cumsum(gg)])
+        best = (0.0, None)
+        for i in range(self.n_bins):
+            a = crg[i + 1:] - crg[i]
+            d = cgg[i + 1:] - cgg[i]
+            ok = (a > 0.0) & (d > 0.0)
+            if not np.any(ok):
+                continue
+            gain = np.where(ok, a * a / np.where(d > 0, d, 1.0), 0.0)
+            k = int(np.argmax(gain))
+            if gain[k] > best[0]:
+                best = (float(gain[k]), (float(a[k] / d[k]), edges[i], edges[i + k + 1]))
+        if best[1] is None:
+            return np.asarray(self.x0, dtype=float)
+        return np.asarray(best[1], dtype=float)
 
     def to_effect(self, theta, mold_mass_kg, spec):
-        return {'class': 'PositionDependentFriction', 'parameters': {
-            'positions_m': list(self.knots_m), 'coefficients_ns_per_m': [float(t) for t in theta]}}
+        d = self.params_dict(theta)
+        return {'class': 'StretchFriction', 'parameters': {
+            'coordinate': self.coordinate, 'force_n': d['force_n'], 'x_from_m': d['x_from_m'],
+            'x_to_m': d['x_to_m'], 'v_eps_mps': V_EPS_MPS, 'edge_m': self.edge_m}}
 
 
 class MassErrorCandidate(Candidate):
+    """Mass errors of the crosshead and of the LSP (reflected with j^2). Bounded so that each body keeps a
+    mass > 0: the lower bounds are clamp_plant's MassError limits (-3000 kg of the 3500 kg crosshead,
+    -14000 kg of the 14680 kg LSP)."""
+
     name = 'mass_error'
     category = 'mass_error'
     param_names = ('crosshead_kg', 'lsp_kg')
@@ -193,8 +258,8 @@ class MassErrorCandidate(Candidate):
 
 
 def _contact_force(contact, x_lsp, v_lsp, a=None, b=None, x_c=None):
-    """clamp_plant's ClampContact.force over arrays, for a copy of `contact` with a, b, x_c replaced
-    (the plant's own contact law, so a change there is followed here)."""
+    """clamp_plant's ClampContact law over arrays (`force_array`, the plant's own law), for a copy of
+    `contact` with a, b, x_c replaced."""
     c = copy.copy(contact)
     if a is not None:
         c.a = a
@@ -202,11 +267,7 @@ def _contact_force(contact, x_lsp, v_lsp, a=None, b=None, x_c=None):
         c.b = b
     if x_c is not None:
         c.contact_position_m = x_c
-    out = np.zeros(np.shape(x_lsp))
-    idx = np.flatnonzero(np.asarray(x_lsp) < c.contact_position_m)
-    for i in idx:
-        out.flat[i] = c.force(float(x_lsp.flat[i]), float(v_lsp.flat[i]))
-    return out
+    return c.force_array(x_lsp, v_lsp)
 
 
 class StiffnessError(Candidate):
@@ -248,7 +309,7 @@ class ContactOffset(Candidate):
     category = 'clearance_backlash'
     param_names = ('offset_m',)
     units = ('m',)
-    x0, lower, upper = (0.0,), (-0.01, ), (0.01,)
+    x0, lower, upper = (0.0,), (0.0,), (0.01,)          # a clearance: >= 0
 
     def delta(self, prep, theta):
         c = prep.inverse.contact
@@ -259,6 +320,70 @@ class ContactOffset(Candidate):
     def to_effect(self, theta, mold_mass_kg, spec):
         return {'class': None, 'spec_changes': {'contact_offset_m': float(theta[0])},
                 'parameters': self.params_dict(theta)}
+
+
+class AplClearanceCandidate(Candidate):
+    """Clearance of the APL adjustment (clamp_plant.effects.AplClearance, section 2.4.2, App. A): the APL (a
+    body of the spec's mass) shifts by x_apl in [0, clearance] towards the mold while the total force on it
+    (eq. 2.7, from the measured motion: F_APL = -p_u a + p_uu v^2 + F_clamp - friction_x, as the plant's
+    output) pulls it forward, m_apl x_apl'' = -F_APL, stops inelastic; the shift adds clamp interference,
+    Q = (F_clamp(x_lsp - x_apl) - F_clamp(x_lsp)) j."""
+
+    name = 'apl_clearance'
+    category = 'clearance_backlash'
+    pointwise = False              # the APL's motion integrates the force history
+    param_names = ('clearance_m',)
+    units = ('m',)
+    x0, lower, upper = (0.001,), (0.0,), (0.01,)          # a clearance: >= 0
+    grid = tuple((c,) for c in (0.0005, 0.001, 0.002, 0.004, 0.008))
+
+    def __init__(self, spec):
+        self.m_apl = spec.bodies.apl.mass_kg
+
+    def apl_force(self, prep):
+        f = prep.extra.get('apl_force_n')
+        if f is None:
+            inv = prep.inverse
+            t = inv.terms(prep.q_m)
+            v, a, j = prep.v_mps, prep.a_mps2, prep.comps['j']
+            f = -t['p_u'] * a + t['p_uu'] * v * v + prep.comps['clamp_force_n'] - (inv.c_chd * v + inv.c_lsp * j * v)
+            prep.extra['apl_force_n'] = f
+        return f
+
+    step_samples = 4                       # the APL's integration step: 4 samples (its motion is slow)
+
+    def shift(self, prep, clearance_m):
+        f = self.apl_force(prep)
+        m = self.step_samples
+        n = f.size
+        nb = -(-n // m)
+        fb = np.concatenate([f, np.repeat(f[-1:], nb * m - n)]).reshape(nb, m).mean(axis=1)
+        acc = (-fb / self.m_apl).tolist()
+        dt = m / prep.fs_hz
+        out = [0.0] * nb
+        x = xd = 0.0
+        c = float(clearance_m)
+        for k in range(nb):                # semi-implicit Euler between inelastic stops
+            xd += dt * acc[k]
+            x += dt * xd
+            if x < 0.0:
+                x, xd = 0.0, (xd if xd > 0.0 else 0.0)
+            elif x > c:
+                x, xd = c, (xd if xd < 0.0 else 0.0)
+            out[k] = x
+        tb = (np.arange(nb) + 1.0) * m - 1.0          # state at the end of each step
+        return np.interp(np.arange(n, dtype=float), tb, np.asarray(out), left=0.0)
+
+    def delta(self, prep, theta):
+        sh = self.shift(prep, theta[0])
+        j = prep.comps['j']
+        if not np.any(sh > 0.0):
+            return np.zeros(sh.size)
+        f_new = _contact_force(prep.inverse.contact, prep.comps['x_lsp_m'] - sh, j * prep.v_mps)
+        return (f_new - prep.comps['clamp_force_n']) * j
+
+    def to_effect(self, theta, mold_mass_kg, spec):
+        return {'class': 'AplClearance', 'parameters': {'clearance_m': float(theta[0]), 'apl_mass_kg': self.m_apl}}
 
 
 # -------------------------------------------------------------------------------------------- actuator
@@ -407,18 +532,28 @@ class HydraulicComplianceCandidate(ActuatorCandidate):
         vol = self.a_a * (self.q_end - prep.q_m) + 0.1 * self.a_a * self.q_end
         tau = np.maximum(theta[0] * vol, 1e-4)
         alpha = np.exp(-1.0 / (prep.fs_hz * tau))
-        y = np.empty_like(u)
-        s = float(u[0])
-        for k in range(u.size):
-            s = alpha[k] * s + (1.0 - alpha[k]) * u[k]
-            y[k] = s
-        return y
+        return varying_lag(u, alpha)
+
+
+def varying_lag(u, alpha):
+    """y[k] = alpha[k] y[k-1] + (1 - alpha[k]) u[k], y[-1] = u[0]: a first-order lag with a time-varying pole
+    (a recursion: on plain floats, faster than any block-vectorised form measured for 6500 samples)."""
+    al = np.asarray(alpha, dtype=float).tolist()
+    ul = np.asarray(u, dtype=float).tolist()
+    y = [0.0] * len(ul)
+    s = ul[0]
+    for k in range(len(ul)):
+        a = al[k]
+        s = a * s + (1.0 - a) * ul[k]
+        y[k] = s
+    return np.asarray(y)
 
 
 def library(spec):
     """All candidates (fresh instances)."""
     return [CoulombCrosshead(), CoulombLsp(spec), ViscousCrosshead(), ViscousLsp(), StribeckCrosshead(),
-            PositionFriction(), MassErrorCandidate(), StiffnessError(), ContactOffset(),
+            StretchFrictionCandidate(spec, 'lsp'), StretchFrictionCandidate(spec, 'crosshead'),
+            MassErrorCandidate(), StiffnessError(), ContactOffset(), AplClearanceCandidate(spec),
             TransportDelayCandidate(), ValveDeadbandCandidate(), ActuatorLagCandidate(),
             DifferentialGainCandidate(), ValvePressureFlowCandidate(), PumpFlowLimitCandidate(spec),
             HydraulicComplianceCandidate(spec)]
@@ -462,6 +597,7 @@ class FitResult:
     cost: float
     n_samples: int
     n_eff: float
+    cov: np.ndarray = None    # joint covariance of all parameters (concatenated in effect order), SI units
 
 
 def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) -> FitResult:
@@ -481,6 +617,9 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     n = sum(s.size for s in sel)
     if n < 10 * x0.size:
         raise FitError(f'only {n} samples for {x0.size} parameters')
+    if channel == 'mechanics' and all(c.pointwise for c in cands):     # evaluate on the fit samples only
+        preps = [p.subset(s) for p, s in zip(preps, sel)]
+        sel = [np.arange(s.size) for s in sel]
 
     def split(x):
         out, k = [], 0
@@ -498,6 +637,13 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
         return np.concatenate(parts) * 1e-3        # kN: better conditioned
 
     last = cands[-1]
+    if hasattr(last, 'initial'):   # a start from the residual the other effects leave (a located stretch)
+        k0 = x0.size - last.n_params
+        th = split(x0)
+        rest = [(p.force_n - model_force(p, spec, channel, list(zip(cands[:-1], th[:-1]))))[s]
+                for p, s in zip(preps, sel)]
+        x0[k0:] = np.clip(last.initial(preps, rest, sel), lo[k0:], hi[k0:])
+        scale = np.maximum(np.abs(x0), 1e-3 * span)
     if last.grid:                  # multi-start over the new effect's grid (non-convex: delay, deadband, ...)
         k0 = x0.size - last.n_params
         best = (float(np.sum(resid(x0) ** 2)), x0)
@@ -511,19 +657,45 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
         scale = np.maximum(np.abs(x0), 1e-3 * span)
     res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, method='trf',
                                  max_nfev=max_nfev * x0.size, diff_step=1e-4)
+    cov, se = covariance(res.jac, res.fun)
+    xs, ses, k = [], [], 0
+    perm = []
+    for c, n in zip(cands, sizes):
+        th, sd = c.canonical(res.x[k:k + n], se[k:k + n])
+        xs.append(np.asarray(th, float))
+        ses.append(np.asarray(sd, float))
+        idx = np.arange(k, k + n)
+        if n == 3 and res.x[k + 1] > res.x[k + 2] and th[1] <= th[2] and c.name.startswith('stretch_friction'):
+            idx = idx[[0, 2, 1]]
+        perm.extend(idx)
+        k += n
+    perm = np.asarray(perm)
+    cov = cov[np.ix_(perm, perm)]
     r = res.fun
-    dof = max(1, r.size - x0.size)
+    n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
+    return FitResult(xs, ses, float(r @ r) * 1e6, int(r.size), float(n_eff), cov)
+
+
+def covariance(jac, resid):
+    """(cov, se) of a least-squares fit from its Jacobian and residual (the residual's unit squared times the
+    parameters' per unit): s^2 (J^T J)^-1, inflated by N / N_eff (residual autocorrelation, Bartlett); a
+    parameter the data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf."""
+    r = np.asarray(resid, dtype=float)
+    J = np.asarray(jac, dtype=float)
+    k = J.shape[1]
+    dof = max(1, r.size - k)
     s2 = float(r @ r) / dof
     n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
     infl = r.size / max(n_eff, 1.0)
-    J = res.jac
     try:
         jtj = J.T @ J
         cov = np.linalg.pinv(jtj) * s2 * infl
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        # a parameter the data do not determine (zero Jacobian column, e.g. at a bound) has no finite CI
         weak = np.diag(jtj) <= 1e-12 * max(float(np.max(np.diag(jtj))), 1e-300)
         se[weak] = np.inf
+        cov[weak, :] = np.nan
+        cov[:, weak] = np.nan
     except np.linalg.LinAlgError:
-        se = np.full(x0.size, np.nan)
-    return FitResult(split(res.x), split(se), float(r @ r) * 1e6, int(r.size), float(n_eff))
+        cov = np.full((k, k), np.nan)
+        se = np.full(k, np.nan)
+    return cov, se

@@ -72,3 +72,12 @@ class ClampContact:
         f_el = 2.0 * delta / (self.b + math.sqrt(self.b * self.b + 4.0 * self.a * delta))
         f = f_el * (1.0 - self.beta_s_per_m * v_lsp_mps)      # d(delta)/dt = -v_lsp
         return f if f > 0.0 else 0.0
+
+    def force_array(self, x_lsp_m, v_lsp_mps):
+        """`force` over numpy arrays (the same law, term by term; clamp_analysis evaluates recordings with it)."""
+        import numpy as np
+        delta = self.contact_position_m - np.asarray(x_lsp_m, dtype=float)
+        d = np.maximum(delta, 0.0)
+        f_el = 2.0 * d / (self.b + np.sqrt(self.b * self.b + 4.0 * self.a * d))
+        f = f_el * (1.0 - self.beta_s_per_m * np.asarray(v_lsp_mps, dtype=float))
+        return np.where((delta > 0.0) & (f > 0.0), f, 0.0)

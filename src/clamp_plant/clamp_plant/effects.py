@@ -415,3 +415,49 @@ class AplClearance(Effect):
 
 
 EFFECT_CLASSES['AplClearance'] = AplClearance
+
+
+def stretch_window(x, x_from_m, x_to_m, edge_m, tanh=math.tanh):
+    """1 on the stretch [x_from, x_to] of a coordinate, 0 outside, tanh edges of width `edge_m` (the ends in
+    either order). `tanh=numpy.tanh` evaluates it over arrays (clamp_analysis' candidate uses this one copy)."""
+    lo, hi = (x_from_m, x_to_m) if x_from_m <= x_to_m else (x_to_m, x_from_m)
+    return 0.5 * (tanh((x - lo) / edge_m) - tanh((x - hi) / edge_m))
+
+
+class StretchFriction(Effect):
+    """Coulomb friction on a located stretch of a body's travel (a rough patch of a guide, a worn bush):
+    F = -F_c w(x) sign(v_body) on the body while its own coordinate x (the crosshead's q or the LSP's x_lsp)
+    lies in [x_from, x_to] (`stretch_window`); on the LSP it acts on q through j (virtual work)."""
+
+    category = 'position_dependent_friction'
+    has_force = True
+
+    def __init__(self, coordinate='lsp', force_n=0.0, x_from_m=0.0, x_to_m=0.0, v_eps_mps=0.005, edge_m=0.005):
+        if coordinate not in ('crosshead', 'lsp'):
+            raise EffectError(f"effect parameter 'coordinate' must be 'crosshead' or 'lsp', got {coordinate!r}")
+        self.coordinate = coordinate
+        self.name = f'stretch_friction_{coordinate}'
+        self.force_n = _check('force_n', force_n, 0.0)
+        self.x_from_m = _check('x_from_m', x_from_m, -0.1, 2.0)
+        self.x_to_m = _check('x_to_m', x_to_m, -0.1, 2.0)
+        self.v_eps = _check('v_eps_mps', v_eps_mps, 1e-6)
+        self.edge_m = _check('edge_m', edge_m, 1e-5, 0.1)
+        self._tables = None
+
+    def parameters(self):
+        return {'coordinate': self.coordinate, 'force_n': self.force_n, 'x_from_m': self.x_from_m,
+                'x_to_m': self.x_to_m, 'v_eps_mps': self.v_eps, 'edge_m': self.edge_m}
+
+    def bind(self, contact_position_m: float, tables) -> None:
+        self._tables = tables
+
+    def generalized_force(self, q, v, j, xs):
+        if self.coordinate == 'crosshead':
+            x, vb, lever = q, v, 1.0
+        else:
+            x, vb, lever = self._tables.at(q).x_lsp_m, j * v, j
+        w = stretch_window(x, self.x_from_m, self.x_to_m, self.edge_m)
+        return -self.force_n * w * _smooth_sign(vb, self.v_eps) * lever, ()
+
+
+EFFECT_CLASSES['StretchFriction'] = StretchFriction

@@ -86,6 +86,9 @@ class InverseModel:
         self.c_chd = spec.friction.mu_crosshead_s_per_m * spec.bodies.crosshead.mass_kg * g
         self.c_lsp = spec.friction.mu_lsp_s_per_m * (spec.bodies.lsp.mass_kg + mold_mass_kg) * g
         self.effects = tuple(effects)
+        for e in self.effects:               # position effects read the tables (as PlantModel binds them)
+            if hasattr(e, 'bind'):
+                e.bind(self.contact.contact_position_m, self.tables)
         self._grid = np.arange(self.tables.n) * self.tables.dq + self.tables.q0
 
     def terms(self, q):
