@@ -43,27 +43,27 @@ def replay(prep, spec, params=None, extra_delay_s: float = 0.0, deadband_v: floa
         a = np.abs(u)
         fs = spec.cylinder.input_limit_v
         u = np.where(a <= deadband_v, 0.0, np.sign(u) * (a - deadband_v) * fs / (fs - deadband_v))
-    dif = delayed(np.asarray(prep.differential_on, bool), prep.command_delay)
-    q, v = prep.q_m, prep.v_mps
-    # the plant's kernel, driven: the measured (q, v) are held inputs, only the actuator states are integrated
+    dif = delayed(np.asarray(prep.differential_on, bool), prep.command_delay).astype(float)
+    q = np.ascontiguousarray(prep.q_m, dtype=float)
+    v = np.ascontiguousarray(prep.v_mps, dtype=float)
+    # the plant's kernel, driven: the measured (q, v) are held inputs, only the actuator states are integrated,
+    # the whole recording in one call (PlantKernel.drive)
     model = PlantModel(spec, actuator=act)
     kernel = PlantKernel(model, 'hydraulic', driven=True)
     nb = model.n_base
-    x = [0.0] * model.n_states
+    ns = model.n_states
+    x = [0.0] * ns
     x[nb:nb + act.n_states] = act.initial_state(float(q[0]), 0.0)
     if prep.p_b_pa is not None:
         x[nb + 2] = float(prep.p_b_pa[0])
-    h = 1e-3 / substeps
-    f_out = np.empty(n)
-    pa = np.empty(n)
-    pb = np.empty(n)
-    for k in range(n):
-        qk, vk = float(q[k]), float(v[k])
-        x[0] = qk
-        x[1] = vk
-        x = kernel.step(x, float(u[k]), bool(dif[k]), 0.0, h, substeps)
-        pa[k], pb[k] = act.pressures(qk, vk, x[nb:])
-        f_out[k] = pa[k] * act.area_a_m2 - pb[k] * act.area_b_m2
+    out = np.empty(n * ns)
+    kernel.drive(x, q, v, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(dif), 1e-3 / substeps,
+                 substeps, out)
+    states = out.reshape(n, ns)
+    fl = act.floor                                   # HydraulicActuator.pressures, over arrays
+    pa = np.maximum(states[:, nb + 1], fl)
+    pb = np.maximum(states[:, nb + 2], fl)
+    f_out = pa * act.area_a_m2 - pb * act.area_b_m2
     return f_out, pa, pb
 
 
@@ -110,11 +110,12 @@ def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: 
 
     theta = {}
     score_set = hpreps or preps
-    cur_fit = channel_sse(preps, spec, theta)[0]
-    cur_score = channel_sse(score_set, spec, theta)[0] if hpreps else cur_fit
-    base = {'fit_rms_n': float(np.sqrt(np.mean(np.concatenate(channel_sse(preps, spec, theta)[2]) ** 2))),
-            'holdout_rms_n': (float(np.sqrt(np.mean(np.concatenate(channel_sse(hpreps, spec, theta)[2]) ** 2)))
-                              if hpreps else None)}
+    fit0 = channel_sse(preps, spec, theta)
+    hold0 = channel_sse(hpreps, spec, theta) if hpreps else None
+    cur_fit = fit0[0]
+    cur_score = hold0[0] if hpreps else cur_fit
+    base = {'fit_rms_n': float(np.sqrt(np.mean(np.concatenate(fit0[2]) ** 2))),
+            'holdout_rms_n': float(np.sqrt(np.mean(np.concatenate(hold0[2]) ** 2))) if hpreps else None}
     log(f'hydraulic actuator channel, untuned HydraulicActuator: fit RMS {base["fit_rms_n"]:.4g} N'
         + (f', held out {base["holdout_rms_n"]:.4g} N' if hpreps else ''))
     added = []
@@ -125,7 +126,7 @@ def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: 
                 continue
             fun = lambda x, key=key: channel_sse(preps, spec, {**theta, key: float(x)})[0]
             res = optimize.minimize_scalar(fun, bounds=(lo, hi), method='bounded',
-                                           options={'xatol': 1e-3 * (hi - lo), 'maxiter': 14})
+                                           options={'xatol': 5e-3 * (hi - lo), 'maxiter': 10})
             gain_fit = 1.0 - res.fun / cur_fit
             sc = channel_sse(score_set, spec, {**theta, key: float(res.x)})[0] if hpreps else res.fun
             gain = 1.0 - sc / cur_score
@@ -189,3 +190,33 @@ def model_file_entries(result) -> list:
             d['spec_changes'] = {'hydraulics.pump_max_flow_m3s': x}
         out.append(d)
     return out
+
+
+def bounds_of(key):
+    for _, _, k, _, (lo, hi) in HYDRAULIC_CANDIDATES:
+        if k == key:
+            return lo, hi
+    raise KeyError(key)
+
+
+def joint_fit(preps, spec, theta: dict, decimation: int = 5, max_nfev: int = 40):
+    """Joint bounded least squares of every accepted hydraulic parameter (the greedy search held the earlier
+    ones fixed): scipy.optimize.least_squares over the replayed force, started at `theta`.
+    Returns (theta, names, J, residual) with J the Jacobian [kN per unit] and the residual [kN] at the optimum
+    (the covariance is assembled by the caller, `validate._covariance`)."""
+    from scipy import optimize
+
+    names = list(theta)
+    if not names:
+        return {}, [], np.zeros((0, 0)), np.zeros(0)
+    lo = np.array([bounds_of(k)[0] for k in names])
+    hi = np.array([bounds_of(k)[1] for k in names])
+    x0 = np.clip(np.array([theta[k] for k in names], dtype=float), lo, hi)
+
+    def resid(x):
+        _, _, rs = channel_sse(preps, spec, dict(zip(names, x)), decimation)
+        return np.concatenate([r[::decimation] for r in rs]) * 1e-3
+
+    res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=hi - lo, method='trf', diff_step=1e-3,
+                                 max_nfev=max_nfev)
+    return dict(zip(names, (float(v) for v in res.x))), names, res.jac, res.fun

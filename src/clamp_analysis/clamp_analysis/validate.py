@@ -2,9 +2,12 @@
 
 Per iteration, every candidate not yet in the model is scored by leave-one-recording-out cross-validation
 over the fit recordings (the whole current model of its channel refitted with the candidate on the other
-recordings, evaluated on the left-out one): gain = 1 - SSE_cv(new) / SSE_cv(current), minus a BIC-like
-penalty k ln(N_eff) / N_eff per extra parameter. The best candidate is added only when its penalised gain
-exceeds `min_relative_gain` and (with --holdout) it does not increase the held-out error. The loop stops
+recordings, evaluated on the left-out one): gain = 1 - SSE_cv(new) / SSE_cv(current). Candidates are ranked
+by the gain net of its parameters' cost, gain - k (min_relative_gain + pen) with the BIC-like penalty
+pen = ln(N_eff) / N_eff; the best one is added when that is >= 0 (its gain per added parameter, gain / k - pen,
+clears `min_relative_gain`) and (with --holdout) it does not increase the held-out error.
+After the loop every accepted effect of a channel is refitted jointly; `joint` reports the covariance and
+correlation matrix of all parameters of both channels and names the pairs that trade off. The loop stops
 when both channels are white, nothing gains enough, or `max_effects` is reached. A non-white residual
 that no candidate explains is reported as an `unexplained` entry (with where it lives).
 With one fit recording the CV falls back to in-sample SSE with the same penalty.
@@ -15,6 +18,7 @@ import datetime
 import json
 import math
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +35,25 @@ CHANNELS = ('mechanics', 'actuator')
 
 def print_to_stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
+
+
+class Stopwatch:
+    """Wall time per stage of the loop: `lap(name)` books the time since the previous lap under `name`
+    (summed when repeated) and prints a progress line."""
+
+    def __init__(self, log):
+        self.log = log
+        self.t0 = self.t = time.perf_counter()
+        self.stages = {}
+
+    def lap(self, name):
+        now = time.perf_counter()
+        self.stages[name] = self.stages.get(name, 0.0) + now - self.t
+        self.log(f'[stage] {name}: {now - self.t:.2f} s (total {now - self.t0:.1f} s)')
+        self.t = now
+
+    def summary(self):
+        return {'stages_s': dict(self.stages), 'total_s': time.perf_counter() - self.t0}
 
 
 @dataclass(frozen=True)
@@ -135,7 +158,10 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     """
     from clamp_plant.spec import MachineSpec, default_spec_path
 
+    from .blas_threads import limit_blas_threads
+    limit_blas_threads(1)          # small matrices on a shared machine: one BLAS thread (blas_threads.py)
     settings = settings or ValidationSettings()
+    sw = Stopwatch(log)
     spec_path = spec_path or default_spec_path()
     spec = spec if spec is not None else MachineSpec.load(spec_path)
     fit_m = _load(recordings, spec)
@@ -148,13 +174,15 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         f'{len(hold_m)} held out {[m.recording_id for m in hold_m]}')
     preps = [prepare(m, spec, settings.savgol_window_s) for m in fit_m]
     hpreps = [prepare(m, spec, settings.savgol_window_s) for m in hold_m]
+    sw.lap('load and condition')
     lib = library if library is not None else cand_mod.library(spec)
     dec = settings.fit_decimation
     wkw = dict(max_lag=settings.whiteness_max_lag, decimation=settings.whiteness_decimation,
                fraction=settings.whiteness_fraction)
 
     model = {ch: [] for ch in CHANNELS}             # accepted (candidate, theta)
-    fits = {}                                       # candidate name -> FitResult (last refit)
+    fits = {}                                       # candidate name -> (theta, stderr) of the last refit
+    chan_fit = {}                                   # channel -> FitResult of its last joint refit
     base = {ch: channel_summary(preps, _channel_residuals(preps, spec, ch, []), ch, **wkw) for ch in CHANNELS}
     hbase = {ch: (channel_summary(hpreps, _channel_residuals(hpreps, spec, ch, []), ch, **wkw) if hpreps else None)
              for ch in CHANNELS}
@@ -168,6 +196,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     ranking_log = []
     interrupted = False
     n_tot = _n(preps)
+    sw.lap('baseline')
     try:
         while len(added) < settings.max_effects:
             white_now = {}
@@ -190,15 +219,23 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                     continue
                 gain = 1.0 - sse / cur_cv[c.channel] if cur_cv[c.channel] > 0 else 0.0
                 n_eff = max(10.0, n_tot / max(1, settings.whiteness_decimation))
-                pen = settings.bic_weight * c.n_params * math.log(n_eff) / n_eff
-                scores.append((gain - pen, gain, c, sse))
-                log(f'  candidate {c.name:22s} ({c.channel:9s}) CV gain {gain:+.4f}  penalised {gain - pen:+.4f}')
+                pen = settings.bic_weight * math.log(n_eff) / n_eff
+                per_param = gain / c.n_params - pen      # cross-validated gain per added parameter, penalised
+                # ranking: the gain net of what its parameters cost (each must earn min_relative_gain + pen):
+                # a supermodel (Stribeck over Coulomb) wins only by more than its extra parameters' cost, a
+                # cheap partial explanation does not pre-empt the right effect with more parameters
+                net = gain - c.n_params * (settings.min_relative_gain + pen)
+                scores.append((net, per_param, c, sse, gain))
+                log(f'  candidate {c.name:26s} ({c.channel:9s}) CV gain {gain:+.4f}, per parameter (penalised) '
+                    f'{per_param:+.4f}, net {net:+.4f}')
             scores.sort(key=lambda s: -s[0])
             ranking_log.append([{'name': c.name, 'category': c.category, 'channel': c.channel,
-                                 'cv_gain': float(g), 'penalised_gain': float(s)} for s, g, c, _ in scores])
+                                 'cv_gain': float(g), 'n_params': c.n_params, 'net_gain': float(nt),
+                                 'gain_per_parameter': float(s)} for nt, s, c, _, g in scores])
             accepted = None
-            for s, g, c, sse in scores:
-                if s < settings.min_relative_gain:
+            # accepted when its gain per added parameter (penalised) clears min_relative_gain (net >= 0)
+            for nt, s, c, sse, g in scores:
+                if nt < 0.0:
                     break
                 eff, res = _refit(preps, spec, c.channel, model[c.channel] + [(c, np.asarray(c.x0, float))], dec)
                 if hpreps:
@@ -208,13 +245,17 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                         rejected.append(c.name)
                         continue
                     cur_hold[c.channel] = hs
-                accepted = (c, eff, res, sse)
+                alts = [{'name': c2.name, 'category': c2.category, 'cv_gain': float(g2)}
+                        for _, _, c2, _, g2 in scores if c2 is not c and c2.channel == c.channel and abs(g2 - g) < 0.01]
+                accepted = (c, eff, res, sse, alts)
                 break
             if accepted is None:
+                sw.lap('selection (equation error, both channels)')
                 log('no candidate improves the held-out error enough: stop')
                 break
-            c, eff, res, sse = accepted
+            c, eff, res, sse, alts = accepted
             model[c.channel] = eff
+            chan_fit[c.channel] = res
             cur_cv[c.channel] = sse
             for (ce, _), th, se in zip(eff, res.thetas, res.stderr):
                 fits[ce.name] = (th, se)
@@ -236,18 +277,31 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                      'rms_residual_n': summ[c.channel]['rms_n'],
                      'rms_holdout_residual_n': hsum[c.channel]['rms_n'] if hsum else None,
                      'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2) if ref > 0 else 0.0,
+                     # candidates these data cannot tell from the chosen one (CV gain within 0.01): e.g. the
+                     # LSP's and the crosshead's coordinate of a stretch where the lever j is nearly constant
+                     'alternatives': alts,
                      '_rms': after}
             added.append(entry)
             log(f'added {c.name} ({c.category}, {c.channel}): ' +
-                ', '.join(f'{k} = {v:.4g} +- ' + (f'{1.96 * entry["stderr"][k]:.2g}' if entry['stderr'][k] is not None
-                                                   else 'undetermined') for k, v in entry['parameters'].items())
+                ', '.join(f'{k} = {v}' if isinstance(v, str) else
+                          f'{k} = {v:.4g} +- ' + (f'{1.96 * entry["stderr"][k]:.2g}'
+                                                  if entry['stderr'].get(k) is not None else 'undetermined')
+                          for k, v in entry['parameters'].items())
                 + f'; RMS {entry["rms_residual_n"]:.4g} N' +
                 (f', held out {entry["rms_holdout_residual_n"]:.4g} N' if hsum else ''))
-            # refit the other channel's effects is not needed (channels are independent)
+            sw.lap('selection (equation error, both channels)')
     except KeyboardInterrupt:
         interrupted = True
         log('interrupted: summarising what was finished')
 
+    for ch in CHANNELS:          # the joint refit of every accepted effect of the channel, at the end
+        if model[ch] and not interrupted:
+            eff, res = _refit(preps, spec, ch, model[ch], dec)
+            model[ch] = eff
+            chan_fit[ch] = res
+            for (ce, _), th, se in zip(eff, res.thetas, res.stderr):
+                fits[ce.name] = (th, se)
+    sw.lap('joint refit (mechanics, thesis actuator)')
     final = {ch: channel_summary(preps, _channel_residuals(preps, spec, ch, model[ch]), ch, **wkw) for ch in CHANNELS}
     hfinal = ({ch: channel_summary(hpreps, _channel_residuals(hpreps, spec, ch, model[ch]), ch, **wkw)
                for ch in CHANNELS} if hpreps else None)
@@ -317,8 +371,21 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                                      'uncertainty': {n: _fin(s) for n, s in zip(c.param_names, se)},
                                      **({'spec_changes': e['spec_changes']} if 'spec_changes' in e else {}),
                                      **{k: e[k] for k in ('weight_proportional', 'actuator_parameters') if k in e}})
+    sw.lap('summary and diagnostics')
+    blocks = []
+    for ch in CHANNELS:
+        if model[ch] and ch in chan_fit:
+            names = [(c.name, n, u) for c, _ in model[ch] for n, u in zip(c.param_names, c.units)]
+            vals = np.concatenate([np.asarray(th, float) for _, th in model[ch]])
+            blocks.append((ch, 'thesis' if ch == 'actuator' else None, names, vals, chan_fit[ch].cov))
     if settings.hydraulic_channel and not interrupted and all(p.p_a_pa is not None for p in preps + hpreps):
-        _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log)
+        hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw)
+        if hb is not None:
+            blocks.append(hb)
+    summary['joint'] = joint_report(blocks)
+    for pair in summary['joint']['trade_offs']:
+        log(f"trade-off {pair['a']} vs {pair['b']}: correlation {pair['correlation']:+.2f}, joint 95 % "
+            f"intervals {pair['joint_ci95'][pair['a']]} / {pair['joint_ci95'][pair['b']]}")
     summary['fitted_effects'] = effects_for_file
     provenance = {'recordings': [m.path for m in fit_m], 'holdout': [m.path for m in hold_m],
                   'command': command or 'clamp_analysis.validate.run_validation',
@@ -336,52 +403,136 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                                actuator_headline=summary['channels']['actuator'].get('model', 'thesis'))
         except Exception as exc:     # plots are a convenience; never lose the summary for them
             log(f'plots failed: {exc}')
+        sw.lap('plots')
     if model_out is not None:
         from clamp_plant.model_file import save_fitted_model
         save_fitted_model(model_out, spec_path, effects_for_file, provenance)
         summary['model_file'] = str(model_out)
         log(f'fitted model written to {model_out}')
+    summary['timing'] = sw.summary()
     if report_dir is not None:
         (Path(report_dir) / 'summary.json').write_text(json.dumps(summary, indent=2, default=_json_default))
         log(f'report written to {report_dir}')
     return json.loads(json.dumps(summary, default=_json_default))
 
 
-def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log):
+def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=None):
     """Actuator channel with the plant's HydraulicActuator replayed on the measured motion and valve
-    command (clamp_analysis.hydraulic_channel; recordings with chamber pressures only): its parameters are selected on the held-out error (or the
-    fit error without hold-out). The actuator channel's `after` is the better of the two actuator models;
-    the thesis-actuator figures stay under `actuator_thesis`."""
+    command (clamp_analysis.hydraulic_channel; recordings with chamber pressures only): its parameters are
+    selected greedily, then refitted jointly (all accepted parameters together, bounded least squares).
+    The actuator channel's `after` is the better of the two actuator models; the thesis-actuator figures
+    stay under `actuator_thesis`. Every hydraulic effect is listed in `effects_added` (channel 'actuator',
+    actuator_model 'hydraulic'). Returns the joint block for `joint_report` (None when nothing was added)."""
     from . import hydraulic_channel
+    from .candidates import covariance
+    from .residuals import rms
     try:
         res = hydraulic_channel.search(preps, hpreps, spec, log=log)
+        if sw is not None:
+            sw.lap('hydraulic channel: greedy search')
+        block = None
+        if res['theta']:
+            theta, names, J, r = hydraulic_channel.joint_fit(preps, spec, res['theta'])
+            cov, se = covariance(J, r)
+            res['theta_greedy'] = dict(res['theta'])
+            res['theta'] = theta
+            fit_rms = rms(np.concatenate(hydraulic_channel.channel_sse(preps, spec, theta)[2]))
+            hold_rms = (rms(np.concatenate(hydraulic_channel.channel_sse(hpreps, spec, theta)[2]))
+                        if hpreps else None)
+            res['final'] = {'fit_rms_n': fit_rms, 'holdout_rms_n': hold_rms}
+            sed = dict(zip(names, se))
+            for e in res['effects']:
+                (key, _), = e['parameters'].items()
+                x, sx = theta[key], float(sed[key])
+                e['parameters_when_added'] = dict(e['parameters'])
+                e['parameters'] = {key: x}
+                e['stderr'] = {key: _fin(sx)}
+                e['ci95'] = {key: [x - 1.96 * sx, x + 1.96 * sx] if math.isfinite(sx) else None}
+            units = {k: u for _, _, k, u, _ in hydraulic_channel.HYDRAULIC_CANDIDATES}
+            ename = {k: n for n, _, k, _, _ in hydraulic_channel.HYDRAULIC_CANDIDATES}
+            block = ('actuator', 'hydraulic', [(ename[k], k, units[k]) for k in names],
+                     np.array([theta[k] for k in names]), cov)
+            if sw is not None:
+                sw.lap('hydraulic channel: joint refit')
+            log(f'hydraulic joint refit: ' + ', '.join(f'{k} = {theta[k]:.4g} +- {1.96 * sed[k]:.2g}' for k in names)
+                + f'; RMS {fit_rms:.4g} N' + (f', held out {hold_rms:.4g} N' if hpreps else ''))
     except KeyboardInterrupt:
         log('hydraulic channel interrupted; the thesis-actuator channel stands')
         summary['interrupted'] = True
-        return
+        return None
     effects_for_file.extend(hydraulic_channel.model_file_entries(res))
     ch = summary['channels']
     ch['actuator_thesis'] = dict(ch['actuator'])
     hyd = {'unit': 'N', 'model': 'hydraulic', 'before': ch['actuator']['before'],
            'after': res['final']['fit_rms_n'], 'untuned_hydraulic': res['baseline']['fit_rms_n']}
     if hpreps:
-        hyd.update(holdout_before=ch['actuator'].get('holdout_before'), holdout_after=res['final']['holdout_rms_n'])
+        hyd.update(holdout_before=ch['actuator'].get('holdout_before'), holdout_after=res['final']['holdout_rms_n'],
+                   holdout_untuned_hydraulic=res['baseline']['holdout_rms_n'])
     if hyd['after'] < ch['actuator']['after']:
-        ch['actuator'] = hyd
-        # the headline actuator figure is the hydraulic model's: effects_added lists its effects (the model
-        # file's parameters), each with `actuator_model`; the thesis-actuator ones stay, tagged 'thesis'
-        base_rms = summary['final']['rms_force_residual_n']
-        ref = hyd['before'] if hyd['before'] else 0.0
-        before = res['baseline']['fit_rms_n']
-        for e in res['effects']:
-            after = e['rms_residual_n']
-            summary['effects_added'].append({**e, 'actuator_model': 'hydraulic', 'rms_force_residual_n': base_rms,
-                                             'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2)
-                                             if ref > 0 else 0.0})
-            before = after
+        ch['actuator'] = hyd          # the headline actuator figure is the hydraulic model's
+    base_rms = summary['final']['rms_force_residual_n']
+    ref = res['baseline']['fit_rms_n']
+    before = ref
+    for e in res['effects']:
+        after = e['rms_residual_n']
+        summary['effects_added'].append({**e, 'actuator_model': 'hydraulic', 'rms_force_residual_n': base_rms,
+                                         'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2)
+                                         if ref > 0 else 0.0})
+        before = after
     summary['hydraulic_effects'] = res['effects']
+    summary['hydraulic_untuned'] = res['baseline']
     log(f'actuator (hydraulic) RMS {res["baseline"]["fit_rms_n"]:.4g} -> {res["final"]["fit_rms_n"]:.4g} N'
         + (f'; held out {res["baseline"]["holdout_rms_n"]:.4g} -> {res["final"]["holdout_rms_n"]:.4g} N' if hpreps else ''))
+    return block
+
+
+CHI2_2DOF_95 = 5.991            # chi^2 quantile, 2 degrees of freedom, 95 %
+TRADE_OFF_CORRELATION = 0.8
+
+
+def joint_report(blocks) -> dict:
+    """The parameters of every accepted effect of both channels with their joint covariance and correlation
+    matrix. `blocks`: (channel, actuator_model, [(effect, parameter, unit)], values, cov) per jointly fitted
+    set; the equation-error channels share no parameter (each residual is a function of its own channel's
+    parameters only), so the covariance is block-diagonal across blocks by construction. Pairs with
+    |correlation| > 0.8 are named with their joint 95 % intervals: the projections of the 95 % confidence
+    ellipse of the pair (theta_i +- sqrt(chi2_2(0.95)) se_i), wider than the single-parameter ones."""
+    labels, vals, units, chans = [], [], [], []
+    covs = []
+    for ch, am, names, v, cov in blocks:
+        for (e, n, u) in names:
+            labels.append(f'{e}.{n}')
+            units.append(u)
+            chans.append(ch if am is None else f'{ch}:{am}')
+        vals.extend(float(x) for x in v)
+        covs.append(np.asarray(cov, dtype=float) if cov is not None else np.full((len(names), len(names)), np.nan))
+    k = len(labels)
+    C = np.zeros((k, k))
+    i = 0
+    for c in covs:
+        m = c.shape[0]
+        C[i:i + m, i:i + m] = c
+        i += m
+    se = np.sqrt(np.abs(np.diag(C))) if k else np.zeros(0)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        R = C / np.outer(se, se) if k else np.zeros((0, 0))
+    pairs = []
+    z2 = math.sqrt(CHI2_2DOF_95)
+    for a in range(k):
+        for b in range(a + 1, k):
+            r = R[a, b]
+            if math.isfinite(r) and abs(r) > TRADE_OFF_CORRELATION:
+                pairs.append({'a': labels[a], 'b': labels[b], 'correlation': float(r),
+                              'joint_ci95': {labels[a]: [vals[a] - z2 * se[a], vals[a] + z2 * se[a]],
+                                             labels[b]: [vals[b] - z2 * se[b], vals[b] + z2 * se[b]]},
+                              'ci95_alone': {labels[a]: [vals[a] - 1.96 * se[a], vals[a] + 1.96 * se[a]],
+                                             labels[b]: [vals[b] - 1.96 * se[b], vals[b] + 1.96 * se[b]]}})
+    fin = lambda x: float(x) if math.isfinite(float(x)) else None
+    return {'parameters': labels, 'channels': chans, 'units': units, 'values': vals,
+            'stderr': [fin(x) for x in se], 'covariance': [[fin(x) for x in row] for row in C],
+            'correlation': [[fin(x) for x in row] for row in R], 'trade_offs': pairs,
+            'note': 'block-diagonal across channels: the equation-error residual of a channel depends on its '
+                    'own parameters only'}
 
 
 def _json_default(o):
