@@ -9,10 +9,11 @@
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
-from scipy import signal
+from scipy import ndimage, signal
 
 from .errors import AnalysisError
 
@@ -32,6 +33,24 @@ def _odd_window(window_s: float, fs_hz: float, order: int) -> int:
     return max(w, order + 2 + ((order + 2) % 2 == 0))
 
 
+def savgol_smooth(x, fs_hz: float, window_s: float = 0.031, order: int = 3, mode: str = 'interp'):
+    """The smoothed x of `savgol_derivatives` alone (the same filter; a third of its cost). `mode` is
+    scipy's edge handling: it changes only the first and last window/2 samples ('nearest' skips the edge
+    polynomial fits, for signals whose edges are masked)."""
+    x = np.asarray(x, dtype=float)
+    w = _odd_window(window_s, fs_hz, order)
+    if w >= x.size:
+        raise AnalysisError(f'savgol window {w} samples is longer than the signal ({x.size})')
+    if mode == 'nearest':          # what savgol_filter does, with the coefficients computed once
+        return ndimage.convolve1d(x, _savgol_coeffs(w, order), mode='nearest')
+    return signal.savgol_filter(x, w, order, mode=mode)
+
+
+@functools.lru_cache(maxsize=16)
+def _savgol_coeffs(window: int, order: int):
+    return signal.savgol_coeffs(window, order)
+
+
 def savgol_derivatives(x, fs_hz: float, window_s: float = 0.031, order: int = 3):
     """(smoothed x, dx/dt, d2x/dt2) by Savitzky-Golay over `window_s`."""
     if order < 2:
@@ -41,7 +60,7 @@ def savgol_derivatives(x, fs_hz: float, window_s: float = 0.031, order: int = 3)
     if w >= x.size:
         raise AnalysisError(f'savgol window {w} samples is longer than the signal ({x.size})')
     dt = 1.0 / fs_hz
-    xs = signal.savgol_filter(x, w, order)
+    xs = savgol_smooth(x, fs_hz, window_s, order)
     v = signal.savgol_filter(x, w, order, deriv=1, delta=dt)
     a = signal.savgol_filter(x, w, order, deriv=2, delta=dt)
     return xs, v, a

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .conditioning import savgol_derivatives
+from .conditioning import savgol_derivatives, savgol_smooth
 from .errors import AnalysisError
 
 Z99 = 2.5758
@@ -53,8 +53,22 @@ class Prepared:
     extra: dict = field(default_factory=dict)
 
     def smooth(self, x):
-        """The zero-phase Savitzky-Golay smoothing applied to the measured force."""
-        return savgol_derivatives(x, self.fs_hz, self.extra['window_s'], self.extra['order'])[0]
+        """The zero-phase Savitzky-Golay smoothing applied to the measured force (the same over the fit mask,
+        which leaves out more than half a window at either end; the edge samples are not fitted)."""
+        return savgol_smooth(x, self.fs_hz, self.extra['window_s'], self.extra['order'], mode='nearest')
+
+    def subset(self, idx):
+        """The recording at the samples `idx` only (all of them used): for effects that act sample by sample
+        (`Candidate.pointwise`), a fit on it is the fit on those samples of the whole, at their cost only."""
+        from dataclasses import replace
+        take = lambda a: None if a is None else np.asarray(a)[idx]
+        return replace(self, t_s=take(self.t_s), q_m=take(self.q_m), v_mps=take(self.v_mps), a_mps2=take(self.a_mps2),
+                       force_n=take(self.force_n), valve_v=take(self.valve_v),
+                       differential_on=take(self.differential_on), phase=take(self.phase), p_a_pa=take(self.p_a_pa),
+                       p_b_pa=take(self.p_b_pa), comps={k: (np.asarray(v)[idx] if np.ndim(v) else v)
+                                                        for k, v in self.comps.items()},
+                       force_model_n=take(self.force_model_n), force_actuator_n=take(self.force_actuator_n),
+                       mask=np.ones(len(idx), dtype=bool), extra={**self.extra, 'subset': True})
 
     @property
     def residual_mechanics_n(self):
@@ -100,7 +114,7 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     f_act = savgol_derivatives(thesis_actuator_force(spec, meas.valve_command_v, meas.differential_on, d),
                                fs, window_s, order)[0]
     mask = np.ones(q.size, dtype=bool)
-    e = int(edge_s * fs)
+    e = max(int(edge_s * fs), int(window_s * fs) // 2 + 1)      # at least half a smoothing window (`smooth`)
     mask[:e] = False
     mask[-e:] = False
     return Prepared(meas.recording_id, meas.t_s, q, v, a, f_s, meas.valve_command_v, meas.differential_on,

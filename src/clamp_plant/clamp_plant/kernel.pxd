@@ -39,11 +39,19 @@ cdef class PlantKernel:
     @cython.locals(xn=list)
     cpdef tuple advance(self, object x, double u, bint diff, double f_thesis, double h, Py_ssize_t substeps)
 
+    @cython.locals(n=cython.Py_ssize_t, xb=cython.double[:], m=cython.Py_ssize_t)
+    cpdef list step(self, object x, double u, bint diff, double f_thesis, double h, Py_ssize_t substeps)
+
     @cython.locals(n=cython.Py_ssize_t, ns=cython.Py_ssize_t, xb=cython.double[:], y=cython.double[:],
                    kb=cython.double[:], ta=cython.double[:], tb=cython.double[:], hb=cython.double,
                    m=cython.Py_ssize_t, s=cython.Py_ssize_t, r=cython.Py_ssize_t, acc=cython.double,
                    c=cython.double, ch=cython.double, _=cython.Py_ssize_t)
-    cpdef list step(self, object x, double u, bint diff, double f_thesis, double h, Py_ssize_t substeps)
+    cpdef int integrate(self, double u, bint diff, double f_thesis, double h, Py_ssize_t substeps) except -1
+
+    @cython.locals(n=cython.Py_ssize_t, ns=cython.Py_ssize_t, xb=cython.double[:], m=cython.Py_ssize_t,
+                   kk=cython.Py_ssize_t)
+    cpdef Py_ssize_t drive(self, object x, double[:] q, double[:] v, double[:] u, double[:] diff, double h,
+                           Py_ssize_t substeps, double[:] out) except -1
 
 
 @cython.locals(fl=cython.double, x=cython.double, p_a=cython.double, p_b=cython.double, p_p=cython.double,

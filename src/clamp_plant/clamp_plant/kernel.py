@@ -174,6 +174,19 @@ class PlantKernel:
         """``substeps`` explicit Runge-Kutta steps of length h (the tableau) from the state list x under the
         held input (u, diff) (``f_thesis``: the thesis actuator's force for it); returns the new state list."""
         n = self.n
+        xb = self.xb
+        if len(x) != n:
+            raise PlantError(f'the plant state has {n} values, got {len(x)}')
+        self.gate_m = self.contact.contact_position_m          # fixed over the step (effects move it between)
+        for m in range(n):
+            xb[m] = x[m]
+        self.integrate(u, diff, f_thesis, h, substeps)
+        return [xb[m] for m in range(n)]
+
+    def integrate(self, u, diff, f_thesis, h, substeps):
+        """``substeps`` explicit Runge-Kutta steps of length h (the tableau) of the state held in ``xb``, in place
+        (the one integrator: `step` and `drive` call it)."""
+        n = self.n
         ns = self.n_stages
         xb = self.xb
         y = self.y
@@ -181,11 +194,6 @@ class PlantKernel:
         ta = self.a
         tb = self.b
         hb = h / self.b_den
-        if len(x) != n:
-            raise PlantError(f'the plant state has {n} values, got {len(x)}')
-        self.gate_m = self.contact.contact_position_m          # fixed over the step (effects move it between)
-        for m in range(n):
-            xb[m] = x[m]
         for _ in range(substeps):
             self.derivative(xb, u, diff, f_thesis, kb, 0)
             for s in range(1, ns):                       # stage s: x + sum_r (a_sr h) k_r, zero a_sr skipped
@@ -203,7 +211,30 @@ class PlantKernel:
                 for s in range(1, ns):
                     acc = acc + tb[s] * kb[s * n + m]
                 xb[m] = xb[m] + hb * acc
-        return [xb[m] for m in range(n)]
+        return 0
+
+    def drive(self, x, q, v, u, diff, h, substeps, out):
+        """A driven kernel's replay in one call (the actuator channel of clamp_analysis): per sample k the
+        mechanical states q[k], v[k] (inputs), then `integrate` under the held (u[k], diff[k] != 0); the state
+        after sample k into ``out[k n:(k + 1) n]`` (n states). Returns the number of samples."""
+        n = self.n
+        ns = len(q)
+        if not self.driven:
+            raise PlantError('drive: the kernel is not driven (its mechanical states are not inputs)')
+        if len(x) != n or len(v) != ns or len(u) != ns or len(diff) != ns or len(out) < ns * n:
+            raise PlantError(f'drive: state of {len(x)} values ({n}), {ns} positions, {len(v)} velocities, '
+                             f'{len(u)} commands, {len(diff)} circuit flags, output of {len(out)} ({ns * n})')
+        xb = self.xb
+        self.gate_m = self.contact.contact_position_m
+        for m in range(n):
+            xb[m] = x[m]
+        for kk in range(ns):
+            xb[0] = q[kk]
+            xb[1] = v[kk]
+            self.integrate(u[kk], diff[kk] != 0.0, 0.0, h, substeps)
+            for m in range(n):
+                out[kk * n + m] = xb[m]
+        return ns
 
 
 # The flattened parameters of `hydraulic_rhs` (HydraulicActuator.flat), in this order (the plant kernel is data:
