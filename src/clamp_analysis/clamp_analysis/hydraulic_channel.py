@@ -220,3 +220,16 @@ def joint_fit(preps, spec, theta: dict, decimation: int = 5, max_nfev: int = 40)
     res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=hi - lo, method='trf', diff_step=1e-3,
                                  max_nfev=max_nfev)
     return dict(zip(names, (float(v) for v in res.x))), names, res.jac, res.fun
+
+
+def pressure_errors(preps, spec, theta: dict) -> dict:
+    """RMS of the replayed chamber pressures against the measured ones [Pa] (per recording, over the fit mask):
+    the hydraulic channel compared on its outputs p_A and p_B, beside the force."""
+    params, kw = _kwargs(theta)
+    out = {}
+    for p in preps:
+        _, pa, pb = replay(p, spec, params, **kw)
+        m = p.mask
+        out[p.recording_id] = {'p_a_rms_pa': float(np.sqrt(np.mean((pa - p.p_a_pa)[m] ** 2))),
+                               'p_b_rms_pa': float(np.sqrt(np.mean((pb - p.p_b_pa)[m] ** 2)))}
+    return out

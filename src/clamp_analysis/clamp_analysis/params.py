@@ -23,8 +23,9 @@ PARAMS = (
     Param('savgol_window_s', float, 0.031, 's', (0.005, 0.5), 'Savitzky-Golay window for velocity/acceleration'),
     Param('savgol_order', int, 3, '-', (2, 6), 'Savitzky-Golay polynomial order'),
     Param('min_speed_mps', float, 0.0, 'm/s', (0.0, 1.0), 'samples slower than this are excluded from the fit'),
-    Param('min_relative_gain', float, 0.02, '-', (0.0, 0.5),
-          'minimum held-out residual-variance reduction (fraction of the current variance) to add an effect'),
+    Param('min_relative_gain', float, 0.01, '-', (0.0, 0.5),
+          'minimum cross-validated residual-variance reduction per added parameter (fraction of the current '
+          'variance, beside the BIC-like penalty) to add an effect'),
     Param('max_effects', int, 6, '-', (1, 14), 'maximum number of effects added by the loop'),
     Param('whiteness_fraction', float, 0.05, '-', (0.0, 1.0),
           'residual counts as white when at most this fraction of lags 1..max_lag lies outside the 99 % band'),

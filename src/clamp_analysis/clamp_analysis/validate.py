@@ -8,7 +8,7 @@ pen = ln(N_eff) / N_eff; the best one is added when that is >= 0 (its gain per a
 clears `min_relative_gain`) and (with --holdout) it does not increase the held-out error.
 After the loop every accepted effect of a channel is refitted jointly; `joint` reports the covariance and
 correlation matrix of all parameters of both channels and names the pairs that trade off. The loop stops
-when both channels are white, nothing gains enough, or `max_effects` is reached. A non-white residual
+when both channels are white, nothing gains enough, or `max_effects` (per channel) is reached. A non-white residual
 that no candidate explains is reported as an `unexplained` entry (with where it lives).
 With one fit recording the CV falls back to in-sample SSE with the same penalty.
 """
@@ -119,6 +119,32 @@ def _cv_sse(preps, spec, channel, effects, dec):
     return total
 
 
+def _prune(preps, spec, channel, effects, dec, settings, n_tot, log):
+    """Backward elimination after the greedy loop: an accepted effect whose cross-validated gain in the final
+    model (against the model without it, refitted) no longer pays for its parameters (the acceptance rule)
+    is dropped, one at a time, the weakest first, until every remaining effect pays."""
+    gone = []
+    n_eff = max(10.0, n_tot / max(1, settings.whiteness_decimation))
+    pen = settings.bic_weight * math.log(n_eff) / n_eff
+    while len(effects) > 1:
+        full = _cv_sse(preps, spec, channel, effects, dec)
+        worst = None
+        for i, (c, _) in enumerate(effects):
+            rest = effects[:i] + effects[i + 1:]
+            sse = _cv_sse(preps, spec, channel, rest, dec)
+            net = (1.0 - full / sse if sse > 0 else 0.0) - c.n_params * (settings.min_relative_gain + pen)
+            if worst is None or net < worst[0]:
+                worst = (net, i, c)
+        net, i, c = worst
+        if net >= 0.0:
+            break
+        log(f'pruned {c.name} ({channel}): in the final model its CV gain no longer pays for its parameters '
+            f'(net {net:+.4f})')
+        gone.append(c.name)
+        effects = effects[:i] + effects[i + 1:]
+    return effects, gone
+
+
 def _channel_residuals(preps, spec, channel, effects):
     return {p.recording_id: p.force_n - cand_mod.model_force(p, spec, channel, effects) for p in preps}
 
@@ -198,7 +224,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     n_tot = _n(preps)
     sw.lap('baseline')
     try:
-        while len(added) < settings.max_effects:
+        while any(len(model[ch]) < settings.max_effects for ch in CHANNELS):    # max_effects per channel
             white_now = {}
             for ch in CHANNELS:
                 cs = channel_summary(preps, _channel_residuals(preps, spec, ch, model[ch]), ch, **wkw)
@@ -209,8 +235,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             used = {c.name for ch in CHANNELS for c, _ in model[ch]} | set(rejected)
             scores = []
             for c in lib:
-                if c.name in used:           # a 'white' channel is still scored: the gain threshold decides
-                    continue
+                if c.name in used or len(model[c.channel]) >= settings.max_effects:
+                    continue                 # a 'white' channel is still scored: the gain threshold decides
                 trial = model[c.channel] + [(c, np.asarray(c.x0, dtype=float))]
                 try:
                     sse = _cv_sse(preps, spec, c.channel, trial, dec)
@@ -294,6 +320,13 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         interrupted = True
         log('interrupted: summarising what was finished')
 
+    pruned = []
+    for ch in CHANNELS:          # backward check: an effect the joint model no longer needs is dropped
+        if not interrupted:
+            model[ch], gone = _prune(preps, spec, ch, model[ch], dec, settings, n_tot, log)
+            pruned.extend(gone)
+    if pruned:
+        added = [a for a in added if a['name'] not in pruned]
     for ch in CHANNELS:          # the joint refit of every accepted effect of the channel, at the end
         if model[ch] and not interrupted:
             eff, res = _refit(preps, spec, ch, model[ch], dec)
@@ -338,6 +371,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         'holdout_recordings': [m.recording_id for m in hold_m],
         'ranking': ranking_log,
         'rejected': rejected,
+        'pruned': pruned,
         'interrupted': interrupted,
         'machine_id': machine_id,
         'excitation': excitations,
@@ -481,6 +515,10 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
         before = after
     summary['hydraulic_effects'] = res['effects']
     summary['hydraulic_untuned'] = res['baseline']
+    cmp = hpreps or preps          # the replay compared on both chamber pressures, untuned vs fitted
+    summary['hydraulic_pressures'] = {'recordings': [p.recording_id for p in cmp], 'held_out': bool(hpreps),
+                                      'untuned': hydraulic_channel.pressure_errors(cmp, spec, {}),
+                                      'fitted': hydraulic_channel.pressure_errors(cmp, spec, res['theta'])}
     log(f'actuator (hydraulic) RMS {res["baseline"]["fit_rms_n"]:.4g} -> {res["final"]["fit_rms_n"]:.4g} N'
         + (f'; held out {res["baseline"]["holdout_rms_n"]:.4g} -> {res["final"]["holdout_rms_n"]:.4g} N' if hpreps else ''))
     return block
