@@ -418,8 +418,9 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             blocks.append(hb)
     summary['joint'] = joint_report(blocks)
     for pair in summary['joint']['trade_offs']:
+        ja, jb = pair['joint_ci95'][pair['a']], pair['joint_ci95'][pair['b']]
         log(f"trade-off {pair['a']} vs {pair['b']}: correlation {pair['correlation']:+.2f}, joint 95 % "
-            f"intervals {pair['joint_ci95'][pair['a']]} / {pair['joint_ci95'][pair['b']]}")
+            f"intervals [{ja[0]:.4g}, {ja[1]:.4g}] / [{jb[0]:.4g}, {jb[1]:.4g}]")
     summary['fitted_effects'] = effects_for_file
     provenance = {'recordings': [m.path for m in fit_m], 'holdout': [m.path for m in hold_m],
                   'command': command or 'clamp_analysis.validate.run_validation',
@@ -560,11 +561,10 @@ def joint_report(blocks) -> dict:
         for b in range(a + 1, k):
             r = R[a, b]
             if math.isfinite(r) and abs(r) > TRADE_OFF_CORRELATION:
+                iv = lambda i, z: [float(vals[i] - z * se[i]), float(vals[i] + z * se[i])]
                 pairs.append({'a': labels[a], 'b': labels[b], 'correlation': float(r),
-                              'joint_ci95': {labels[a]: [vals[a] - z2 * se[a], vals[a] + z2 * se[a]],
-                                             labels[b]: [vals[b] - z2 * se[b], vals[b] + z2 * se[b]]},
-                              'ci95_alone': {labels[a]: [vals[a] - 1.96 * se[a], vals[a] + 1.96 * se[a]],
-                                             labels[b]: [vals[b] - 1.96 * se[b], vals[b] + 1.96 * se[b]]}})
+                              'joint_ci95': {labels[a]: iv(a, z2), labels[b]: iv(b, z2)},
+                              'ci95_alone': {labels[a]: iv(a, 1.96), labels[b]: iv(b, 1.96)}})
     fin = lambda x: float(x) if math.isfinite(float(x)) else None
     return {'parameters': labels, 'channels': chans, 'units': units, 'values': vals,
             'stderr': [fin(x) for x in se], 'covariance': [[fin(x) for x in row] for row in C],
