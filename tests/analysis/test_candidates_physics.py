@@ -86,3 +86,26 @@ def test_every_candidate_is_bounded_to_its_physical_range():
         if c.name == 'mass_error':
             assert lo['crosshead_kg'] > -h.SPEC.bodies.crosshead.mass_kg
             assert lo['lsp_kg'] > -h.SPEC.bodies.lsp.mass_kg
+
+
+def test_apl_clearance_shift_follows_the_apl_as_a_body():
+    """The APL candidate's body: pulled forward by a constant force F it moves x = F t^2 / (2 m) from the rear
+    stop until it meets the front stop at the clearance, where it stays; pushed back it stays on the rear stop
+    (a clearance never goes negative). The force is set by construction, not taken from a recording."""
+    m = h.make_measurement('apl', (), 0.0, 0.8)
+    p = prepare(m, h.SPEC, 0.101)
+    c = cm.AplClearanceCandidate(h.SPEC)
+    n = p.q_m.size
+    f_pull = 2.0e4
+    p.extra['apl_force_n'] = np.full(n, -f_pull)                 # F_APL < 0: pulls the APL forward
+    clearance = 0.003
+    x = c.shift(p, clearance)
+    t = (np.arange(n) + 1) / p.fs_hz
+    free = f_pull / c.m_apl * t ** 2 / 2.0
+    before = free < 0.8 * clearance
+    assert np.allclose(x[before], free[before], rtol=0.03, atol=2e-5)
+    assert np.all(x <= clearance + 1e-12) and x[-1] == pytest.approx(clearance)
+    p.extra['apl_force_n'] = np.full(n, f_pull)                   # pushed back onto the rear stop
+    assert np.all(c.shift(p, clearance) == 0.0)
+    assert c.to_effect(np.array([clearance]), 0.0, h.SPEC)['class'] == 'AplClearance'
+    fx.effect_from_dict(c.to_effect(np.array([clearance]), 0.0, h.SPEC))    # the plant accepts it

@@ -363,9 +363,9 @@ class AplClearanceCandidate(Candidate):
         out = [0.0] * nb
         x = xd = 0.0
         c = float(clearance_m)
-        for k in range(nb):                # semi-implicit Euler between inelastic stops
+        for k in range(nb):                # exact for the step's mean force, between inelastic stops
+            x += dt * xd + 0.5 * dt * dt * acc[k]
             xd += dt * acc[k]
-            x += dt * xd
             if x < 0.0:
                 x, xd = 0.0, (xd if xd > 0.0 else 0.0)
             elif x > c:
