@@ -6,9 +6,9 @@ A machine (seed s): 2 or 3 effects drawn without replacement from the effect typ
 uniformly in physical ranges at >= 3x the synthetic recording's force noise floor (12-bit force over
 +-2 MN: step 977 N, RMS ~280 N). Its four recordings are those of the analysis tests (tests/analysis/
 sim_helpers: the plant with the effects, a P velocity loop on a closing stroke, 1 + 1 ms I/O delay, 12-bit
-position and force): three fit, one held out. What this is not yet (stated in the report): the hydraulic
-actuator, the stock controller in closed loop, the sidecars' noise, effects of the actuator channel, and
-20 machines.
+position and force; the stroke speeds jittered +-10 % per machine): three fit, one held out. What this is not yet (stated in the report): the hydraulic
+actuator, the stock controller in closed loop, the sidecars' noise, effects of the actuator channel,
+effects outside the library.
 
     nice .venv/bin/python benchmarks/recovery_study.py [--machines 5] [--out reports/validation_recovery]
 """
@@ -81,9 +81,10 @@ def machine(seed, null=False):
 
 def run_machine(seed, log, null=False):
     effects = machine(seed, null)
+    jit = np.random.default_rng(5000 + seed).uniform(0.9, 1.1, len(h.CONDITIONS))   # each machine its own runs
     recs = []
-    for i, (mold, v) in enumerate(h.CONDITIONS):
-        recs.append(h.make_measurement(f's{seed}r{i}', [mk(mold) for _, _, mk in effects], mold, v))
+    for i, ((mold, v), jv) in enumerate(zip(h.CONDITIONS, jit)):
+        recs.append(h.make_measurement(f's{seed}r{i}', [mk(mold) for _, _, mk in effects], mold, v * jv))
     t0 = time.perf_counter()
     s = run_validation(recs[:-1], recs[-1:], log=lambda m: None, settings=SETTINGS)
     wall = time.perf_counter() - t0
@@ -134,8 +135,8 @@ def run_machine(seed, log, null=False):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument('--machines', type=int, default=5)
-    ap.add_argument('--null-machines', type=int, default=2, help='machines without any library effect')
+    ap.add_argument('--machines', type=int, default=20)
+    ap.add_argument('--null-machines', type=int, default=20, help='machines without any library effect')
     ap.add_argument('--out', default='reports/validation_recovery')
     a = ap.parse_args(argv)
     results = []
