@@ -234,6 +234,16 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(p)
     p.add_argument('--cycles', type=_positive(int, '--cycles'), required=True, metavar='N',
                    help='at most this many cycles (required)')
+    p.add_argument('--fitted-model', type=Path, default=None, metavar='FILE',
+                   help='tune on the twin this `clamp validate` fitted_model.json describes (plant fitted_model and '
+                        'controller ff_model_file; checked: the run\'s machine and actuator) (default: none)')
+    p.add_argument('--write-params', type=Path, default=None, metavar='OUT.yaml',
+                   help='write the tuned setting as a ROS 2 params file (every node, plus a provenance block that '
+                        'simulate / launch / tune --params check; docs/tuning.md) (default: not written)')
+    p.add_argument('--margins', choices=('project', 'thesis'), default='project',
+                   help='margin definition (clamp_reference.margins): project = 30 / 20 / 20 mm on the worst of the '
+                        'cycle and the variation band corners; thesis = 30 / 20 / 45 mm on the cycle alone '
+                        '(default project)')
     _json_flag(p)
 
     p = _sub(sub, 'plot', 'velocity vs position with the zone limits, the signals vs time, two runs overlaid')
@@ -462,13 +472,37 @@ def cmd_validate(args: argparse.Namespace) -> dict:
 
 def cmd_tune(args: argparse.Namespace) -> dict:
     tune = _load('clamp_harness.tune', 'the tuner (clamp_harness.tune)')
+    scenarios = _load('clamp_harness.scenarios', 'the scenario table')
+    from clamp_reference.margins import margin_definition  # noqa: PLC0415
     plot_out = _plot_target(args)
-    opts = run_options(args)
-    opts = _load('clamp_harness.scenarios', 'the scenario table').resolved_options(opts)
-    reference = {**tune.tuning_profile(opts.mold_mass_kg), **opts.overrides.get('reference', {})}
+    if args.write_params is not None:
+        if args.write_params.suffix.lower() not in ('.yaml', '.yml'):
+            raise ConfigError(f'--write-params {args.write_params}: a ROS 2 params file; name it FILE.yaml')
+        outputs.check_target(args.write_params, args.force, '--write-params')
+    if args.fitted_model is not None and not args.fitted_model.is_file():
+        raise ConfigError(f'--fitted-model: file {args.fitted_model} does not exist')
+    opts = run_options(args, fitted_model=str(args.fitted_model) if args.fitted_model else None)
+    opts = scenarios.resolved_options(opts)
+    values = _scenario_values(args.scenario, opts)      # refused before any cycle runs (machine, actuator, file)
+    definition = margin_definition(args.margins)
+    reference = {**tune.tuning_profile(opts.mold_mass_kg, values['plant']['actuator']),
+                 **opts.overrides.get('reference', {})}
+    file_reference = scenarios._file_values(opts)['reference']      # what the params file sets stays
+    reference = {k: v for k, v in reference.items() if k not in file_reference}
     opts.overrides = {**opts.overrides, 'reference': reference}
-    result = tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress)
+    result = tune.tune(args.scenario, opts, cycles=args.cycles, log=jsonout.progress, definition=definition)
     result['complete'] = not result.get('interrupted')
+    if args.write_params is not None:
+        try:
+            doc = tune.tuned_params(args.scenario, opts, result, definition)
+        except tune.TuneError as exc:
+            result.update(failed=True, failure=f'--write-params {args.write_params} not written: {exc}')
+        else:
+            tune.write_tuned_params(args.write_params, doc, args.force)
+            prov = doc[scenarios.PROVENANCE_SECTION]['ros__parameters']
+            result['params_file'] = str(args.write_params)
+            result['provenance'] = prov
+            jsonout.progress(f'tuned params (cycle {prov["deployed_cycle"]}) written to {args.write_params}')
     if plot_out is not None:
         from .plots import plot_tuning  # noqa: PLC0415
         result['plot'] = plot_tuning(result, plot_out, args.force)['out']

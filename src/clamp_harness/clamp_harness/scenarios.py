@@ -61,7 +61,8 @@ class RunOptions:
     svf_hz: float | None = None
     params_file: str | None = None
     actuator: str | None = None
-    max_duration_s: float = 15.0
+    fitted_model: str | None = None     # the twin a `clamp validate` file describes: plant fitted_model + controller
+    max_duration_s: float = 15.0        # ff_model_file (tune --fitted-model)
     overrides: dict = field(default_factory=dict)   # node -> {param: value}
 
 
@@ -72,7 +73,7 @@ def _file_values(opts: RunOptions) -> dict:
         path = Path(opts.params_file)
         for n in NODES:
             values[n].update(load_yaml_params(path, n))
-        known = set(NODES) | {'/**'} | {'/' + n for n in NODES}
+        known = set(NODES) | {'/**', PROVENANCE_SECTION} | {'/' + n for n in NODES}
         tree = yaml.safe_load(path.read_text()) or {}
         for key in tree:
             if key not in known:
@@ -87,6 +88,10 @@ def resolved_options(opts: RunOptions) -> RunOptions:
     for name, (node, param) in OPTION_PARAMS.items():
         if getattr(opts, name) is None:
             filled[name] = values[node].get(param, table_by_name(TABLES[node])[param].default)
+    if opts.actuator is None:       # the run's one actuator: a file whose plant and controller disagree is refused
+        if opts.fitted_model:
+            values['plant']['fitted_model'] = str(opts.fitted_model)
+        filled['actuator'] = _actuator(opts, values)
     return replace(opts, **filled)
 
 
@@ -131,6 +136,8 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
     for name, (node, param) in OPTION_PARAMS.items():
         if getattr(opts, name) is not None:
             values[node][param] = getattr(opts, name)
+    if opts.fitted_model:
+        values['plant']['fitted_model'] = values['controller']['ff_model_file'] = str(opts.fitted_model)
     actuator = _actuator(opts, values)
     values['plant']['actuator'] = values['controller']['actuator'] = actuator
     if scenario == 'opening':
@@ -152,6 +159,11 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
             raise ScenarioError(f'override for unknown node {n!r}')
         values[n].update(d)
     _one_machine_spec(values)
+    provenance = tuned_provenance(opts.params_file) if opts.params_file else None
+    if opts.fitted_model or provenance is not None:      # the twin and the deployed setting must be one machine's
+        check_fitted_model(values, actuator)
+    if provenance is not None:
+        check_tuned_file(opts.params_file, provenance, values, actuator, opts.fitted_model)
     return {n: validate_params(TABLES[n], values[n], ScenarioError) for n in NODES}
 
 
@@ -176,3 +188,147 @@ def write_params_yaml(values: dict, path: Path) -> Path:
     """The ROS 2 params file (node: ros__parameters: {...}) of a run."""
     path.write_text(yaml.safe_dump({n: {'ros__parameters': dict(values[n])} for n in NODES}, sort_keys=True))
     return path
+
+
+# ------------------------------------------------------------ tuned params files (clamp tune --write-params)
+# A tuned params file is a ROS 2 params file with every node's section plus the section PROVENANCE_SECTION: a ROS 2
+# params loader treats it as the parameters of a node of that name, which no node has (ignored); the project's
+# loader (this module, simulate / launch / tune --params) checks it: docs/tuning.md.
+PROVENANCE_SECTION = 'tuning_provenance'
+TUNED_FORMAT = 'clamp-tuned-params'
+TUNED_VERSION = 1
+
+
+def file_sha256(path) -> str:
+    """sha256 of a file's bytes (the digest a tuned file records of its fitted-model file)."""
+    import hashlib
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise ScenarioError(f'fitted-model file {path}: cannot read ({exc.strerror or exc})') from None
+
+
+def fitted_model_identity(path) -> dict:
+    """What a fitted-model file says about the machine it describes: its file digest, the digest of its embedded
+    machine spec (clamp_plant.spec.MachineSpec.digest), the machine_id of its recordings (when it records one), the
+    actuators its actuator channel was fitted for, its format version. A malformed file or another format
+    version is refused (clamp_plant.model_file, one line naming the key)."""
+    import json
+    from clamp_plant.model_file import ModelFileError, load_fitted_model
+    from clamp_plant.spec import MachineSpec
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f'fitted-model file {path} does not exist')
+    try:
+        load_fitted_model(path)                              # format, version, keys, the spec copy's sha256
+        doc = json.loads(path.read_text())
+        spec = MachineSpec.from_dict(doc['machine_spec']['copy'], source=f'{path}:machine_spec.copy')
+    except ModelFileError as exc:
+        raise ScenarioError(f'fitted-model file {path}: {exc}') from None
+    return {'path': str(path.resolve()), 'sha256': file_sha256(path), 'spec_sha256': spec.digest(),
+            'machine_id': str(doc['provenance'].get('machine_id') or ''), 'version': int(doc['version']),
+            'actuators': fitted_model_actuators(path)}
+
+
+def run_spec_digest(values: dict) -> str:
+    """MachineSpec.digest of the machine spec the run's reference and controller read (`machine_spec` of the nodes;
+    empty: the spec shipped with clamp_plant)."""
+    from clamp_plant.spec import spec_digest
+    path = next((values[n]['machine_spec'] for n in SPEC_NODES if values[n].get('machine_spec')), '')
+    try:
+        return spec_digest(path or None)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def check_fitted_model(values: dict, actuator: str) -> dict | None:
+    """The fitted-model file of the run (plant `fitted_model`, controller `ff_model_file`), checked: one file for both,
+    the machine the run's spec describes (the plant runs the file's embedded spec, the reference and the controller
+    the run's: another machine's file would split the loop over two machines), fitted for the run's actuator (a
+    file whose actuator channel was fitted for another actuator only would run the actuator unfitted)."""
+    plant, ctrl = values['plant'].get('fitted_model') or '', values['controller'].get('ff_model_file') or ''
+    if not plant and not ctrl:
+        return None
+    if plant and ctrl and Path(plant).resolve() != Path(ctrl).resolve():
+        raise ScenarioError(f'plant fitted_model {plant} but controller ff_model_file {ctrl}: one twin per run')
+    ident = fitted_model_identity(plant or ctrl)
+    spec = run_spec_digest(values)
+    if ident['spec_sha256'] != spec:
+        raise ScenarioError(f'fitted-model file {plant or ctrl}: fitted for another machine (its machine spec digest '
+                            f'{ident["spec_sha256"][:12]} differs from the run\'s {spec[:12]})')
+    if ident['actuators'] and actuator not in ident['actuators']:
+        raise ScenarioError(f'fitted-model file {plant or ctrl}: its actuator channel was fitted for '
+                            f'{"/".join(ident["actuators"])}, the run\'s actuator is {actuator}')
+    return ident
+
+
+def tuned_provenance(params_file) -> dict | None:
+    """The provenance block of a tuned params file (None: an ordinary params file)."""
+    tree = yaml.safe_load(Path(params_file).read_text()) or {}
+    block = tree.get(PROVENANCE_SECTION) if isinstance(tree, dict) else None
+    if block is None:
+        return None
+    if not isinstance(block, dict) or not isinstance(block.get('ros__parameters'), dict):
+        raise ScenarioError(f"params file {params_file}: section {PROVENANCE_SECTION!r} must be a mapping with a "
+                            "'ros__parameters' key")
+    return block['ros__parameters']
+
+
+PROVENANCE_KEYS = ('format', 'version', 'actuator', 'machine', 'fitted_model', 'margin_definition',
+                   'margins_reached_m', 'targets_m', 'tolerance_m')
+
+
+def check_tuned_file(params_file, prov: dict, values: dict, actuator: str, fitted_model: str | None = None) -> None:
+    """A tuned params file is run only on what it was tuned for, and only when its margins reached the targets:
+    format and version, the actuator, the machine (spec digest, machine_id), the fitted-model file (its digest;
+    also against a --fitted-model given), the margins reached per zone >= target - tolerance, the targets >= the
+    margin definition's. No override: the margins are the safety zones' distances (mold damage when the die-kiss
+    speed is exceeded, thesis 4.8); a setting below them is tuned again, not forced onto the machine."""
+    from clamp_reference.margins import margin_definition
+    where = f'tuned params file {params_file}'
+    missing = [k for k in PROVENANCE_KEYS if k not in prov]
+    if missing:
+        raise ScenarioError(f'{where}: provenance lacks {", ".join(missing)}')
+    if prov['format'] != TUNED_FORMAT or prov['version'] != TUNED_VERSION:
+        raise ScenarioError(f'{where}: provenance format {prov["format"]!r} version {prov["version"]!r}; this '
+                            f'reader: {TUNED_FORMAT!r} version {TUNED_VERSION}')
+    if prov['actuator'] != actuator:
+        raise ScenarioError(f'{where}: tuned for the {prov["actuator"]} actuator, the run\'s actuator is {actuator}')
+    machine = prov['machine'] if isinstance(prov['machine'], dict) else {}
+    spec = run_spec_digest(values)
+    if machine.get('spec_sha256') != spec:
+        raise ScenarioError(f'{where}: tuned for another machine (spec digest {str(machine.get("spec_sha256"))[:12]}, '
+                            f'the run\'s {spec[:12]})')
+    recorded = prov['fitted_model'] if isinstance(prov['fitted_model'], dict) else {}
+    run_model = values['plant'].get('fitted_model') or values['controller'].get('ff_model_file') or ''
+    if fitted_model and recorded.get('sha256') and file_sha256(fitted_model) != recorded['sha256']:
+        raise ScenarioError(f'{where}: tuned on the fitted model {recorded["sha256"][:12]}, --fitted-model '
+                            f'{fitted_model} is {file_sha256(fitted_model)[:12]}')
+    if recorded.get('sha256'):
+        if not run_model:
+            raise ScenarioError(f'{where}: tuned on a fitted model, the run has none (plant fitted_model)')
+        if file_sha256(run_model) != recorded['sha256']:
+            raise ScenarioError(f'{where}: tuned on the fitted model {recorded["sha256"][:12]}, the run\'s '
+                                f'{run_model} is {file_sha256(run_model)[:12]}')
+        ident = fitted_model_identity(run_model)
+        if machine.get('machine_id') and ident['machine_id'] and machine['machine_id'] != ident['machine_id']:
+            raise ScenarioError(f'{where}: tuned for machine_id {machine["machine_id"]!r}, the fitted model is of '
+                                f'{ident["machine_id"]!r}')
+    try:
+        definition = margin_definition(str(prov['margin_definition']))
+        tol = float(prov['tolerance_m'])
+        targets = {k: float(v) for k, v in dict(prov['targets_m']).items()}
+        reached = {k: float(v) for k, v in dict(prov['margins_reached_m']).items()}
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f'{where}: provenance margins: {exc}') from None
+    low_target = {z: t for z, t in targets.items() if t < definition.target(z) - 1e-12}
+    if low_target or tol > definition.tolerance_m + 1e-12:
+        raise ScenarioError(f'{where}: targets below the {definition.name} margin definition\'s ('
+                            + ', '.join(f'{z} {1e3 * t:.1f} < {1e3 * definition.target(z):.1f} mm'
+                                        for z, t in low_target.items()) + (f' tolerance {1e3 * tol:.1f} mm' if
+                                                                           not low_target else '') + ')')
+    short = definition.shortfalls(reached, targets)
+    if short or not reached:
+        raise ScenarioError(f'{where}: margins reached below the targets ('
+                            + ', '.join(f'{z} {1e3 * m:.1f} mm < {1e3 * targets[z]:.1f} - {1e3 * tol:.1f} mm'
+                                        for z, m in short.items()) + '); tune again, it is not loaded')

@@ -43,10 +43,11 @@ import copy
 import math
 import sys
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
-from clamp_reference.margins import opening_margin
+from clamp_reference.margins import MARGIN_DEFINITIONS, MarginDefinition, opening_margin
 from clamp_reference.params import profile_values
 from clamp_reference.profile import ProfileParams
 
@@ -57,7 +58,9 @@ from .summary import run_summary, run_trace
 
 #: point -> (margin key, sign of dq for "later" (towards the zone))
 POINTS = {'q_dec1': ('mold_protection', -1.0), 'q_dec2': ('die_kiss', -1.0), 'q_open_dec': ('opening', +1.0)}
-OPEN_LIMIT_FACTOR = 1.5
+#: the margin definition every tuning uses unless told (clamp_reference.margins: one definition, named variants)
+PROJECT_MARGINS = MARGIN_DEFINITIONS['project']
+OPEN_LIMIT_FACTOR = PROJECT_MARGINS.opening_limit_factor
 SCENARIO_POINTS = {'closing': ('q_dec1', 'q_dec2'), 'opening': ('q_open_dec',),
                    'cycle': ('q_dec1', 'q_dec2', 'q_open_dec')}
 
@@ -227,8 +230,10 @@ def _merged(opts: RunOptions, extra: dict) -> RunOptions:
 
 
 # ----------------------------------------------------------------------------------- one cycle
-def measure(result, end_position_m: float | None, open_limit_mps: float | None = None) -> dict:
-    """Run summary of one cycle plus the opening margin (when the run opens)."""
+def measure(result, end_position_m: float | None, open_limit_mps: float | None = None,
+            definition: MarginDefinition = PROJECT_MARGINS) -> dict:
+    """Run summary of one cycle plus the opening margin (when the run opens); the opening's limit speed is the
+    margin definition's (``open_limit_mps`` overrides it)."""
     kw = {} if end_position_m is None else {'end_position_m': end_position_m}
     s = run_summary(result, **kw)
     margins = dict(s.get('margins_m', {})) if result.scenario != 'opening' else {}
@@ -236,7 +241,7 @@ def measure(result, end_position_m: float | None, open_limit_mps: float | None =
     if result.scenario in ('opening', 'cycle'):
         ref = result.values['reference']
         zone_m = ref['q_open'] - ref['d_pos_open']
-        limit = open_limit_mps if open_limit_mps is not None else OPEN_LIMIT_FACTOR * ref['v_open_low']
+        limit = open_limit_mps if open_limit_mps is not None else definition.opening_limit_mps(ref['v_open_low'])
         tr = run_trace(result)
         start = int(np.argmax(tr.phase == 'easing')) if np.any(tr.phase == 'easing') else 0
         try:
@@ -266,26 +271,43 @@ def deceleration_time_s(mold_mass_kg: float) -> float:
     return 0.21 if mold_mass_kg <= 10000.0 else 0.35
 
 
-def tuning_profile(mold_mass_kg: float) -> dict:
+def tuning_profile(mold_mass_kg: float, actuator: str = 'thesis') -> dict:
     """Reference parameters the tuner works with: an unfinished ramp to v_mp keeps acting after q_dec2
-    (dec1_overlap), and the deceleration time for the mold mass."""
+    (dec1_overlap), and on the thesis actuator the deceleration time for the mold mass (the hydraulic actuator keeps
+    the profile planned with its pump and circuit, scenarios.HYDRAULIC_PROFILE: its t_dec1 0.35 s for every mold)."""
+    if actuator == 'hydraulic':
+        return {'dec1_overlap': 1.0}
     return {'dec1_overlap': 1.0, 't_dec1': deceleration_time_s(mold_mass_kg)}
 
 
+_BAND_OF_DEFINITION = object()
+
+
 def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed: int = 0,
-         targets: tuple[float, float] = (0.030, 0.020), open_target_m: float = 0.020, tol_m: float = 0.002,
+         targets: tuple[float, float] | None = None, open_target_m: float | None = None, tol_m: float | None = None,
          rule: StepRule = StepRule(), variation: CycleVariation = CycleVariation(),
          end_position_m: float | None = None, open_limit_mps: float | None = None,
-         start_points: dict | None = None, band: RobustBand | None = RobustBand()) -> dict:
+         start_points: dict | None = None, band: RobustBand | None = _BAND_OF_DEFINITION,
+         definition: MarginDefinition = PROJECT_MARGINS) -> dict:
     """Tune the deceleration points of ``scenario`` over at most ``cycles`` cycles (cli-contract
     tuning summary). Starts from the profile's (stock, safe) points or ``start_points``; stops when
     every ROBUST margin (worst of the cycle and the ``band`` corner runs) is within ``tol_m`` of its
-    target; ``band=None`` tunes on the measured margins alone. Ctrl-C returns the cycles finished so far."""
+    target; ``band=None`` tunes on the measured margins alone. Targets, tolerance, the opening's limit speed and
+    whether a band is run come from the margin ``definition`` (clamp_reference.margins; ``targets``,
+    ``open_target_m``, ``tol_m``, ``open_limit_mps``, ``band`` override them). Ctrl-C returns the cycles finished
+    so far."""
     if scenario not in SCENARIO_POINTS:
         raise TuneError(f'scenario {scenario!r}: choose one of {", ".join(SCENARIO_POINTS)}')
     if not isinstance(cycles, int) or isinstance(cycles, bool) or cycles < 1:
         raise TuneError(f'cycles must be an integer >= 1, got {cycles!r}')
     names = SCENARIO_POINTS[scenario]
+    if band is _BAND_OF_DEFINITION:
+        band = RobustBand() if definition.robust else None
+    if targets is not None:
+        definition = definition.with_targets(mold_protection=targets[0], die_kiss=targets[1])
+    if open_target_m is not None:
+        definition = definition.with_targets(opening=open_target_m)
+    tol_m = definition.tolerance_m if tol_m is None else tol_m
     opts = resolved_options(opts)          # the mold mass the run uses (option, params file or default)
     if band is not None and band.mass_fraction > 0.0:
         centre_kg = centred_mold_mass_kg(opts.mold_mass_kg, band.mass_fraction)
@@ -293,8 +315,10 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
             log(f'mold mass centred at {centre_kg:.0f} kg so that the +{100 * band.mass_fraction:.0f} % corner '
                 f'stays within the machine limit')
             opts = replace(opts, mold_mass_kg=centre_kg)
-    target = {'q_dec1': targets[0], 'q_dec2': targets[1], 'q_open_dec': open_target_m}
+    target = {n: definition.target(POINTS[n][0]) for n in POINTS}
     base_values = node_values(scenario, opts)
+    if open_limit_mps is None:
+        open_limit_mps = definition.opening_limit_mps(base_values['reference']['v_open_low'])
     profile = _profile(base_values)
     points = {n: profile.decel_points_m[n] for n in names}
     if start_points:
@@ -342,7 +366,10 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     except KeyboardInterrupt:
         interrupted = True
         log('interrupted: returning the finished cycles')
-    return _summary(rows, converged_at, interrupted, names, target)
+    out = _summary(rows, converged_at, interrupted, names, target)
+    out.update(margin_definition=definition.name, robust=band is not None, tolerance_m=tol_m,
+               mold_mass_tuned_kg=opts.mold_mass_kg)
+    return out
 
 
 def _settled_margin(history: list[tuple[float, float]], n_max: int = 3) -> float:
@@ -481,3 +508,102 @@ def monte_carlo(scenario: str, opts: RunOptions, points: dict, n: int, seed: int
             'lock_position_min_m': float(np.nanmin(lk)) if np.isfinite(lk).any() else math.nan,
             'lock_position_max_m': float(np.nanmax(lk)) if np.isfinite(lk).any() else math.nan,
             'margin_min_m': {k: float(min(m.get(k, math.nan) for m in margins)) for k in keys}}
+
+
+# ------------------------------------------------------------------------- the deliverable: a tuned params file
+#: parameters a params file must not pin: they follow the scenario (its start position, its name) or the clamp
+#: setting of the run (die-kiss contact), set by scenarios.node_values
+SCENARIO_PARAMS = {'plant': ('initial_position_m',), 'reference': ('scenario', 'q_contact'),
+                   'controller': ('clamp_contact_position_m',)}
+
+
+def deployable_cycle(summary: dict, definition: MarginDefinition = PROJECT_MARGINS) -> dict | None:
+    """The cycle whose points a tuning deploys: the last cycle without a violation whose tuned (robust) margins are
+    all within the tolerance of the targets or above; None when no cycle is."""
+    targets = summary['targets_m']
+    for row in reversed(summary['cycles']):
+        margins = row['robust_margins_m']
+        if row['violations'] == 0 and not row.get('corner_violations') and \
+                not definition.shortfalls(margins, targets) and margins:
+            return row
+    return None
+
+
+def _commit() -> str:
+    import subprocess
+    from pathlib import Path
+    try:
+        out = subprocess.run(['git', '-C', str(Path(__file__).resolve().parent), 'rev-parse', 'HEAD'],
+                             capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() if out.returncode == 0 else 'unknown'
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+
+
+def tuned_params(scenario: str, opts: RunOptions, summary: dict, definition: MarginDefinition = PROJECT_MARGINS,
+                 verify: bool = True) -> dict:
+    """The tuned params file as a mapping {node: {ros__parameters: ...}, PROVENANCE_SECTION: {...}}: every node's
+    parameters of the run with the deployed cycle's points (no cycle variation), and the provenance. ``verify``
+    runs those values once (nominal, in process): the duration a load of the file reproduces.
+    Raises TuneError when no cycle is deployable (margins below the targets or violations)."""
+    import datetime
+    from importlib import metadata
+    from clamp_plant.build import die_kiss_position
+    from .scenarios import NODES, PROVENANCE_SECTION, TUNED_FORMAT, TUNED_VERSION, fitted_model_identity, \
+        run_spec_digest
+    row = deployable_cycle(summary, definition)
+    if row is None:
+        raise TuneError('no tuned cycle reached the margin targets without a violation; nothing to deploy')
+    run_opts = _merged(opts, {'reference': dict(row['decel_points_m'])})
+    first = node_values(scenario, run_opts)
+    values = node_values(scenario, run_opts, die_kiss_position(first['plant']))
+    nominal = None
+    if verify:
+        s = measure(run_in_process(scenario, run_opts), None, definition=definition)
+        nominal = {'duration_s': s['duration_s'], 'violations': len(s['limit_violations']),
+                   'margins_m': s['margins_m']}
+    model = values['plant'].get('fitted_model') or ''
+    ident = fitted_model_identity(model) if model else None
+    out = {}
+    for n in NODES:
+        params = {k: v for k, v in values[n].items() if k not in SCENARIO_PARAMS.get(n, ())}
+        for key in ('fitted_model', 'ff_model_file', 'machine_spec'):
+            if params.get(key):
+                params[key] = str(Path(params[key]).resolve())
+        out[n] = {'ros__parameters': params}
+    try:
+        version = metadata.version('clamp_harness')
+    except metadata.PackageNotFoundError:
+        version = 'unknown'
+    prov = {'format': TUNED_FORMAT, 'version': TUNED_VERSION, 'scenario': scenario,
+            'actuator': values['plant']['actuator'],
+            'machine': {'spec_sha256': run_spec_digest(values), 'machine_id': ident['machine_id'] if ident else ''},
+            'fitted_model': {'path': ident['path'], 'sha256': ident['sha256']} if ident else {'path': '', 'sha256': ''},
+            'margin_definition': definition.name, 'robust': bool(summary.get('robust')),
+            'margins_reached_m': dict(row['robust_margins_m']), 'margins_measured_m': dict(row['margins_m']),
+            'targets_m': dict(summary['targets_m']), 'tolerance_m': float(summary.get('tolerance_m',
+                                                                                        definition.tolerance_m)),
+            'decel_points_m': dict(row['decel_points_m']), 'deployed_cycle': int(row['cycle']),
+            'tuned_cycle_duration_s': float(row['duration_s']), 'cycles_run': len(summary['cycles']),
+            'converged': bool(summary['converged']), 'violations_while_tuning': int(summary['violations']),
+            'mold_mass_kg': float(values['plant']['mold_mass_kg']),
+            'clamp_percent': float(values['plant']['clamp_percent']),
+            'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+            'clamp_version': version, 'clamp_commit': _commit(),
+            'complete': not summary.get('interrupted')}
+    if nominal is not None:
+        prov.update(nominal_duration_s=float(nominal['duration_s']), nominal_violations=nominal['violations'])
+    out[PROVENANCE_SECTION] = {'ros__parameters': prov}
+    return out
+
+
+def write_tuned_params(path, doc: dict, force: bool = False, what: str = '--write-params') -> Path:
+    """Write ``doc`` (tuned_params) as YAML, staged (temporary name, then one rename; clamp_harness.outputs); its
+    provenance's ``complete`` says whether the tuning ran to its end."""
+    import yaml
+    from .jsonout import plain
+    from .outputs import staged
+    with staged(path, force, what) as tmp:
+        tmp.write_text('# clamp tune: tuned parameters of every node; provenance in tuning_provenance '
+                       '(docs/tuning.md)\n' + yaml.safe_dump(plain(doc), sort_keys=False))
+    return Path(path)

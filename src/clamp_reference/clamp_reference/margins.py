@@ -140,3 +140,97 @@ def opening_margin(t_s, position_m, velocity_mps, zone_start_m: float, speed_lim
                       reached_position_m=-m.reached_position_m, margin_m=m.margin_m,
                       speed_at_zone_mps=m.speed_at_zone_mps, max_speed_in_zone_mps=m.max_speed_in_zone_mps,
                       violated=m.violated)
+
+
+# ----------------------------------------------------------------------------- the tuning definition
+ZONES = ('mold_protection', 'die_kiss', 'opening')
+
+
+@dataclass(frozen=True)
+class MarginDefinition:
+    """THE margin a tuning steers and a tuned setting is judged on (one definition, named variants).
+
+    Every variant measures a zone's margin the same way: :func:`zone_margin` on the TRUE crosshead position
+    and speed (the signals the limit violations are judged on) -- closing zones (mold protection 0.68 m/s
+    before 0.41 m, die-kiss 0.24 m/s before 0.27 m: the machine spec's ``profile`` block) with
+    :func:`closing_margins`, the opening with :func:`opening_margin`, the zone start q_open - d_pos_open
+    and the limit speed ``opening_limit_factor`` v_open_low. The variants differ in the targets and in the
+    runs the margin is taken over:
+
+    * ``thesis``: section 4.8 -- 30 / 20 mm closing ("changed to respectively 30 mm and 20 mm"), 45 mm
+      opening (4.8.2: "still reached 45 mm too early ... for extra safety"), the margin of the cycle run
+      alone (the thesis tuned single simulation runs).
+    * ``project``: the same closing targets (the machine spec's ``safety_margins_m``), 20 mm opening, the
+      ROBUST margin: the worst of the cycle and of the runs at the corners of the tuner's variation band
+      (clamp_harness.tune.RobustBand) at the same points, so every plant inside the band keeps ~ the target.
+
+    ``tolerance_m``: the tuner stops within it of the targets; a tuned setting whose margin reached is
+    below target - tolerance is not deployable (:meth:`shortfalls`).
+    """
+
+    name: str
+    targets_m: tuple          # ((zone, metres), ...) over ZONES
+    opening_limit_factor: float = 1.5
+    robust: bool = True
+    tolerance_m: float = 0.002
+    source: str = ''
+
+    def __post_init__(self):
+        targets = dict(self.targets_m)
+        if set(targets) != set(ZONES):
+            raise MarginError(f'margin definition {self.name!r}: targets for {", ".join(ZONES)} needed, '
+                              f'got {", ".join(targets)}')
+        for zone, value in targets.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise MarginError(f'margin definition {self.name!r}: target {zone} must be > 0 m, got {value!r}')
+        if not self.opening_limit_factor >= 1.0:
+            raise MarginError(f'margin definition {self.name!r}: opening_limit_factor must be >= 1, '
+                              f'got {self.opening_limit_factor!r}')
+        if not self.tolerance_m >= 0.0:
+            raise MarginError(f'margin definition {self.name!r}: tolerance_m must be >= 0, got {self.tolerance_m!r}')
+
+    def target(self, zone: str) -> float:
+        return float(dict(self.targets_m)[zone])
+
+    def opening_limit_mps(self, v_open_low_mps: float) -> float:
+        """The opening's limit speed: the crosshead must be down to it before the final positioning."""
+        return self.opening_limit_factor * v_open_low_mps
+
+    def with_targets(self, **targets_m: float) -> 'MarginDefinition':
+        """The same definition with some targets changed (name kept: it says how margins are measured)."""
+        unknown = set(targets_m) - set(ZONES)
+        if unknown:
+            raise MarginError(f'margin definition: unknown zone(s) {", ".join(sorted(unknown))}; zones are '
+                              f'{", ".join(ZONES)}')
+        merged = {**dict(self.targets_m), **targets_m}
+        return MarginDefinition(self.name, tuple((z, float(merged[z])) for z in ZONES), self.opening_limit_factor,
+                                self.robust, self.tolerance_m, self.source)
+
+    def shortfalls(self, margins_m: dict, targets_m: dict | None = None) -> dict:
+        """{zone: margin} of every zone in ``margins_m`` whose margin is below its target less the tolerance
+        (or not finite); ``targets_m`` (default this definition's) for targets recorded elsewhere."""
+        targets = dict(self.targets_m) if targets_m is None else dict(targets_m)
+        out = {}
+        for zone, m in margins_m.items():
+            if zone not in targets:
+                continue
+            if not (isinstance(m, (int, float)) and math.isfinite(m)) or m < float(targets[zone]) - self.tolerance_m:
+                out[zone] = m
+        return out
+
+
+MARGIN_DEFINITIONS = {
+    'thesis': MarginDefinition('thesis', (('mold_protection', 0.030), ('die_kiss', 0.020), ('opening', 0.045)),
+                               robust=False, source='thesis section 4.8.1 (30 / 20 mm), 4.8.2 (45 mm)'),
+    'project': MarginDefinition('project', (('mold_protection', 0.030), ('die_kiss', 0.020), ('opening', 0.020)),
+                                robust=True, source='machine spec profile.safety_margins_m (30 / 20 mm); opening '
+                                                    '20 mm; worst of the cycle and the variation band corners'),
+}
+
+
+def margin_definition(name: str) -> MarginDefinition:
+    """The named variant (``thesis`` | ``project``)."""
+    try:
+        return MARGIN_DEFINITIONS[name]
+    except KeyError:
+        raise MarginError(f'margin definition {name!r}: choose one of {", ".join(MARGIN_DEFINITIONS)}') from None
