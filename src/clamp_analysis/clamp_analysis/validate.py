@@ -323,7 +323,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     provenance = {'recordings': [m.path for m in fit_m], 'holdout': [m.path for m in hold_m],
                   'command': command or 'clamp_analysis.validate.run_validation',
                   'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
-                  'interrupted': bool(summary['interrupted']), 'complete': not summary['interrupted']}
+                  'interrupted': bool(summary['interrupted']), 'complete': not summary['interrupted'],
+                  'machine_id': machine_id or ''}      # the recordings' machine (a tuned file checks it)
     summary['complete'] = not summary['interrupted']
     if report_dir is not None:
         report_dir = Path(report_dir)
