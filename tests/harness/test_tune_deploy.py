@@ -76,3 +76,18 @@ def test_simulate_with_the_written_file_reproduces_the_tuned_cycle(tuned, tmp_pa
     assert run['limit_violations'] == []
     assert run['duration_s'] == pytest.approx(prov['nominal_duration_s'], abs=1e-6)
     assert run['duration_s'] == pytest.approx(prov['tuned_cycle_duration_s'], rel=REPRODUCE_TOL)
+
+
+def test_tune_continues_online_from_the_deployed_points(tuned, capsys):
+    """C2C keeps running on what the file is deployed on: `clamp tune --params OUT.yaml` starts at its points, with
+    its profile (the hydraulic t_dec1 the file holds is not replaced by the tuner's)."""
+    code, summary, out = tuned
+    assert code == 0
+    doc = yaml.safe_load(out.read_text())
+    prov = doc[PROVENANCE_SECTION]['ros__parameters']
+    capsys.readouterr()
+    assert main(['tune', 'closing', '--params', str(out), '--cycles', '1', '--margins', 'thesis', '--json']) == 0
+    online = _json(capsys)
+    assert online['cycles'][0]['decel_points_m'] == pytest.approx(prov['decel_points_m'])
+    assert online['violations'] == 0
+    assert doc['reference']['ros__parameters']['t_dec1'] == 0.35      # scenarios.HYDRAULIC_PROFILE, kept
