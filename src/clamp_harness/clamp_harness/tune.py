@@ -420,7 +420,8 @@ def _checked_step(scenario, opts, points, corner, history, target, rule, base_va
                     for n in names}
         chk = _corner_check(scenario, opts, cand, band, end_position_m, open_limit_mps, names)
         later = [n for n in names if POINTS[n][1] * (cand[n] - points[n]) > 0.0]
-        ok = chk['safe'] and all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in later)
+        # every zone's corner margin, not only the moved point's own: a move can erode another zone (coupled_moves)
+        ok = chk['safe'] and (not later or all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in names))
         if ok or not later:
             if attempt:
                 log(f'  band corners: step {"halved" if attempt < 3 else "refused"} '
@@ -429,9 +430,72 @@ def _checked_step(scenario, opts, points, corner, history, target, rule, base_va
     return cand, chk
 
 
+def coupled_jacobian(history: dict, names, rule: StepRule) -> np.ndarray:
+    """dm/dd of the margins of ``names`` over their displacements towards the zones (d_j = later_j q_j), from the
+    cycles so far: the prior -prior_slope on the diagonal, nothing across, then one Broyden update per pair of
+    consecutive cycles whose points differ by at least min_distinct_m (diagonal clamped to [-max_slope,
+    -min_slope], the cross terms to [-max_slope, 0]). A point's move can change another zone's margin: on the hydraulic
+    plant the differential goes off where the deceleration to v_dk starts (q_dec2), and the speed surge after it
+    sets the mold-protection margin."""
+    k = len(names)
+    # prior: a point moved towards the zones lowers every margin (monotone: the crosshead arrives faster), its own
+    # zone's by prior_slope, the other zone's by half of it (learned from the cycles)
+    jac = -rule.prior_slope * (0.5 * np.ones((k, k)) + 0.5 * np.eye(k))
+    d = np.array([[POINTS[n][1] * q for q, _ in history[n]] for n in names]).T       # cycles x k
+    m = np.array([[mm for _, mm in history[n]] for n in names]).T
+    for i in range(1, len(d)):
+        dd, dm = d[i] - d[i - 1], m[i] - m[i - 1]
+        if float(np.linalg.norm(dd)) < rule.min_distinct_m:
+            continue
+        jac = jac + np.outer(dm - jac @ dd, dd) / float(dd @ dd)
+        for a in range(k):
+            for b in range(k):
+                lo, hi = (-rule.max_slope, -rule.min_slope) if a == b else (-rule.max_slope, 0.0)
+                jac[a, b] = min(max(jac[a, b], lo), hi)
+    return jac
+
+
+def coupled_moves(history: dict, names, target: dict, rule: StepRule, log=None, tol_m: float = 0.002) -> dict:
+    """The step of several points at once (signed dq per point): J d = target - margin (least squares), each
+    component at most max_step_m. While any zone is below its target less ``tol_m`` no point moves towards its zone:
+    the smallest moves away (bounded least squares) that bring those zones to their targets. Pessimistic prediction per zone: m + sum_j J_ij d_j f_ij with f = 1 + slope_uncertainty for a term
+    that lowers the margin, 1 / (1 + slope_uncertainty) for one that raises it, less k_sigma sigma; the step is
+    halved (up to 7 times, then refused) until every zone's prediction stays >= guard_m (a zone already below the
+    guard: >= its margin now); a step that moves every point away from its zone is taken."""
+    jac = coupled_jacobian(history, names, rule)
+    m = np.array([history[n][-1][1] for n in names])
+    sigma = np.array([local_model(history[n], POINTS[n][1], rule).sigma_m for n in names])
+    goal = np.array([target[n] for n in names])
+    low = m < goal - tol_m
+    if np.any(low):              # retreat only: the smallest moves away that bring the low zones to their targets
+        from scipy.optimize import lsq_linear
+        a = np.vstack([jac[low], 1e-2 * np.eye(len(names))])
+        b = np.concatenate([(goal - m)[low], np.zeros(len(names))])
+        want = lsq_linear(a, b, bounds=(-rule.max_step_m, 0.0)).x
+    else:
+        want = np.linalg.lstsq(jac, goal - m, rcond=None)[0]
+    d = np.clip(want, -rule.max_step_m, rule.max_step_m)
+    u = 1.0 + rule.slope_uncertainty
+    step = np.zeros(len(names))
+    for attempt in range(8):
+        trial = d * 0.5 ** attempt
+        terms = jac * trial[None, :]
+        pess = m + np.where(terms < 0.0, terms * u, terms / u).sum(axis=1) - rule.k_sigma * sigma
+        if np.all(trial <= 0.0) or np.all(pess >= np.minimum(rule.guard_m, m)):     # away from the zones: safe
+            step = trial
+            break
+    if log is not None:
+        log('  coupled step ' + ', '.join(f'{n} {1e3 * x:+.1f} mm' for n, x in zip(names, step)) + ' towards the zones'
+            + (' (wanted ' + ', '.join(f'{1e3 * x:+.1f}' for x in want) + ' mm)' if not np.allclose(step, want) else '')
+            + '; dm/dd ' + np.array2string(jac, precision=2, suppress_small=True).replace('\n', ''))
+    return {n: POINTS[n][1] * float(x) for n, x in zip(names, step)}
+
+
 def _next_points(points, history, target, rule, base_values, log) -> dict:
     moves = {}
-    for n, (_, later) in ((n, POINTS[n]) for n in points):
+    if len(points) > 1:                      # several points: one coupled step (coupled_moves)
+        moves = coupled_moves(history, list(points), target, rule, log)
+    for n, (_, later) in ((n, POINTS[n]) for n in (points if len(points) == 1 else ())):
         model = local_model(history[n], later, rule)
         p = propose(model, target[n], rule)
         moves[n] = later * p.d_m
@@ -607,3 +671,50 @@ def write_tuned_params(path, doc: dict, force: bool = False, what: str = '--writ
         tmp.write_text('# clamp tune: tuned parameters of every node; provenance in tuning_provenance '
                        '(docs/tuning.md)\n' + yaml.safe_dump(plain(doc), sort_keys=False))
     return Path(path)
+
+
+# ------------------------------------------------------------------ hydraulic variation (Monte-Carlo on the twin)
+@dataclass(frozen=True)
+class HydraulicVariation:
+    """Seeded per-cycle variation of the hydraulic actuator of a fitted twin (issue 13 must-show 4): uniform
+    valve flow +-``valve_flow_fraction``, spool time constant +-``spool_lag_fraction``, pump flow
+    +-``pump_flow_fraction``, bulk modulus in [1 + low, 1 + high] x the twin's. Applied as a varied copy of the
+    fitted-model file the plant runs (an appended hydraulic-channel entry: ``spec_changes`` valve_flow_scale /
+    pump_max_flow_m3s, ``hydraulic_parameters`` spool_time_constant_s / bulk_modulus_pa); the controller keeps the
+    nominal file (it does not know the variation)."""
+
+    valve_flow_fraction: float = 0.10
+    spool_lag_fraction: float = 0.30
+    pump_flow_fraction: float = 0.05
+    bulk_modulus_range: tuple = (-0.30, 0.20)
+
+    def draw(self, rng: np.random.Generator) -> dict:
+        """Scale factors of one cycle."""
+        u = rng.uniform(-1.0, 1.0, size=3)
+        lo, hi = self.bulk_modulus_range
+        return {'valve_flow': 1.0 + self.valve_flow_fraction * u[0], 'spool_lag': 1.0 + self.spool_lag_fraction * u[1],
+                'pump_flow': 1.0 + self.pump_flow_fraction * u[2], 'bulk_modulus': 1.0 + float(rng.uniform(lo, hi))}
+
+
+def varied_model_file(model_path, scales: dict, out_path) -> Path:
+    """A copy of the fitted-model file ``model_path`` with the hydraulic actuator scaled by ``scales``
+    (HydraulicVariation.draw) relative to the twin's fitted values, written to ``out_path``."""
+    import json
+    from clamp_plant.build import load_machine
+    from clamp_plant.hydraulics import HydraulicParams
+    from clamp_plant.model_file import hydraulic_params
+    spec, _, meta = load_machine({'fitted_model': str(model_path), 'machine_spec': '', 'mold_mass_kg': 0.0,
+                                  'lsp_mass_scale': 1.0, 'actuator': 'hydraulic'})
+    params = hydraulic_params(meta) if meta.get('hydraulic_parameters') else HydraulicParams()
+    flow_scale = float(meta.get('spec_changes', {}).get('hydraulics.valve_flow_scale', 1.0))
+    doc = json.loads(Path(model_path).read_text())
+    doc['effects'].append({
+        'name': 'monte_carlo_variation', 'class': None, 'category': 'valve_pressure_flow', 'channel': 'actuator',
+        'actuator': 'hydraulic', 'parameters': {}, 'uncertainty': {},
+        'spec_changes': {'hydraulics.valve_flow_scale': flow_scale * scales['valve_flow'],
+                         'hydraulics.pump_max_flow_m3s': spec.hydraulics.pump_max_flow_m3s * scales['pump_flow']},
+        'hydraulic_parameters': {'spool_time_constant_s': params.spool_time_constant_s * scales['spool_lag'],
+                                 'bulk_modulus_pa': params.bulk_modulus_pa * scales['bulk_modulus']}})
+    out_path = Path(out_path)
+    out_path.write_text(json.dumps(doc))
+    return out_path
