@@ -84,7 +84,8 @@ def c2c(scenario: str, mold_kg: float, model: Path, cycles: int, params_out: Pat
     from clamp_harness.scenarios import PROVENANCE_SECTION
     opts = _opts(mold_kg, model, tuning_profile(mold_kg, 'hydraulic'))
     t0 = time.perf_counter()
-    band = RobustBand() if band_kind == 'full' else RobustBand(gain_fraction=0.0)     # reduced: 4 corners, not 8
+    band = {'full': RobustBand(), 'reduced': RobustBand(gain_fraction=0.0),           # reduced: 4 corners, not 8
+            'hydraulic': RobustBand(gain_fraction=0.0, valve_flow_fraction=0.10)}[band_kind]
     summary = tune(scenario, opts, cycles, log=lambda m: log(f'  [{scenario} {mold_kg / 1000:.0f} t] {m}'), band=band)
     wall = time.perf_counter() - t0
     out = {'summary': summary, 'tune_wall_s': wall, 'band': band_kind}
@@ -208,9 +209,10 @@ def main(argv=None) -> int:
     ap.add_argument('--seed', type=int, default=13)
     ap.add_argument('--out', type=Path, default=ROOT / 'reports' / 'hydraulic_tune')
     ap.add_argument('--fresh', action='store_true')
-    ap.add_argument('--band', choices=('full', 'reduced'), default='full',
+    ap.add_argument('--band', choices=('full', 'reduced', 'hydraulic'), default='full',
                     help='robust band corners: full = friction +-10 %% x mass +-5 %% x supply +-2 %% (8, the project '
-                         'definition); reduced = without the supply axis (4)')
+                         'definition); reduced = without the supply axis (4); hydraulic = friction x mass x valve flow '
+                         '+-10 %% (8, the supply axis replaced by the valve flow)')
     ap.add_argument('--mc-from', type=int, default=0, help='first Monte-Carlo cycle (index) this process runs')
     ap.add_argument('--mc-step', type=int, default=1, help='run every N-th Monte-Carlo cycle (split over processes)')
     a = ap.parse_args(argv)
@@ -317,9 +319,12 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
     md = [f'# C2C on the hydraulic twin ({a.fitted_model.name} of {a.fitted_model.parent.name}) vs the sidecar '
           f'profile, flow-valve controller', '',
           f'`{out["command"]}`' + ('' if complete else ' (INCOMPLETE: interrupted)'), '',
-          f'C2C: {a.cycles} cycles per tuning, band corners ' + ('8 (friction +-10 % x mass +-5 % x supply +-2 %, the '
-          'project definition)' if a.band == 'full' else '4 (REDUCED: friction +-10 % x mass +-5 %; the supply +-2 % '
-          'axis of the project definition dropped)') + '; per-cycle variation friction +-5 %, supply +-2 %, '
+          f'C2C: {a.cycles} cycles per tuning, band corners ' + {
+              'full': '8 (friction +-10 % x mass +-5 % x supply +-2 %, the project definition)',
+              'reduced': '4 (REDUCED: friction +-10 % x mass +-5 %; the supply +-2 % axis of the project definition '
+                         'dropped)',
+              'hydraulic': '8 (friction +-10 % x mass +-5 % x valve flow +-10 %: the supply +-2 % axis of the project '
+                           'definition replaced by the valve flow)'}[a.band] + '; per-cycle variation friction +-5 %, supply +-2 %, '
           'position noise 0.1 mm. Twin: the split-A fitted model (plant and feed-forward).', '',
           '| scenario | mold t | baseline s | tuned s | cut s | reduction % | ideal cut s | cut / ideal | cycles '
           '| violations (tuning) | points stock -> tuned [m] | stock margins, nominal [mm] | tuned margins, robust [mm] '

@@ -57,3 +57,33 @@ def test_a_step_predicted_below_the_guard_is_shortened():
         - RULE.k_sigma * RULE.sigma_floor_m
     assert np.all(pess >= RULE.guard_m - 1e-12)
     assert d[1] > 0.0 and d[1] < RULE.max_step_m           # moved later, but less than the 60 mm it wanted
+
+
+def test_valve_flow_band_corners_need_a_fitted_twin():
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.tune import RobustBand, TuneError, _corner_check
+    band = RobustBand(gain_fraction=0.0, valve_flow_fraction=0.10)
+    corners = band.corners()
+    assert len(corners) == 8 and {c['valve_flow_scale'] for c in corners} == {0.9, 1.1}
+    with pytest.raises(TuneError, match='needs a fitted twin'):
+        _corner_check('closing', RunOptions(actuator='hydraulic'), {'q_dec1': 0.85, 'q_dec2': 0.5}, band, None, None,
+                      NAMES)
+
+
+def test_varied_model_file_scales_the_twins_hydraulics(tmp_path):
+    from pathlib import Path
+    from clamp_harness.tune import varied_model_file
+    from clamp_plant.build import load_machine
+    model = Path(__file__).resolve().parents[2] / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'
+    base = {'machine_spec': '', 'mold_mass_kg': 0.0, 'lsp_mass_scale': 1.0, 'actuator': 'hydraulic'}
+    spec0, _, meta0 = load_machine({**base, 'fitted_model': str(model)})
+    out = varied_model_file(model, {'valve_flow': 0.9, 'spool_lag': 1.3, 'pump_flow': 1.05, 'bulk_modulus': 0.7},
+                            tmp_path / 'v.json')
+    spec1, _, meta1 = load_machine({**base, 'fitted_model': str(out)})
+    for edge, q in spec0.hydraulics.valve_nominal_flow_m3s.items():
+        assert spec1.hydraulics.valve_nominal_flow_m3s[edge] == pytest.approx(0.9 * q)
+    assert spec1.hydraulics.pump_max_flow_m3s == pytest.approx(1.05 * spec0.hydraulics.pump_max_flow_m3s)
+    assert meta1['hydraulic_parameters']['spool_time_constant_s'] == pytest.approx(
+        1.3 * meta0['hydraulic_parameters']['spool_time_constant_s'])
+    from clamp_plant.hydraulics import HydraulicParams      # split A does not fit the bulk modulus: the default
+    assert meta1['hydraulic_parameters']['bulk_modulus_pa'] == pytest.approx(0.7 * HydraulicParams().bulk_modulus_pa)

@@ -191,22 +191,28 @@ NO_VARIATION = CycleVariation(0.0, 0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class RobustBand:
-    """The band of plant variation the tuned points must survive: its corners are run in process."""
+    """The band of plant variation the tuned points must survive: its corners are run in process.
+
+    ``valve_flow_fraction`` (hydraulic actuator on a fitted twin only): the valve's flow scale, run as a varied copy
+    of the twin's fitted-model file (varied_model_file; the controller keeps the file it was given)."""
 
     friction_fraction: float = 0.10
     mass_fraction: float = 0.05
     gain_fraction: float = 0.02
+    valve_flow_fraction: float = 0.0
 
     def __post_init__(self):
-        for name in ('friction_fraction', 'mass_fraction', 'gain_fraction'):
+        for name in ('friction_fraction', 'mass_fraction', 'gain_fraction', 'valve_flow_fraction'):
             if not 0.0 <= getattr(self, name) < 0.5:
                 raise TuneError(f'RobustBand.{name} must be in [0, 0.5), got {getattr(self, name)!r}')
 
     def corners(self) -> list[dict]:
-        """Plant overrides of every corner (2^k for the k nonzero fractions)."""
+        """Plant overrides of every corner (2^k for the k nonzero fractions; ``valve_flow_scale`` is not a plant
+        parameter: _corner_check turns it into a varied fitted-model file)."""
         axes = [(key, f) for key, f in (('friction_scale', self.friction_fraction),
                                          ('lsp_mass_scale', self.mass_fraction),
-                                         ('gain_scale', self.gain_fraction)) if f > 0.0]
+                                         ('gain_scale', self.gain_fraction),
+                                         ('valve_flow_scale', self.valve_flow_fraction)) if f > 0.0]
         out = [{}]
         for key, f in axes:
             out = [{**c, key: 1.0 + sign * f} for c in out for sign in (-1.0, 1.0)]
@@ -394,9 +400,26 @@ def _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, 
         return None
     worst = {POINTS[n][0]: math.inf for n in names}
     violations = 0
+    import tempfile
     for plant in band.corners():
-        s = measure(run_in_process(scenario, _merged(opts, {'plant': plant, 'reference': dict(points)})),
-                    end_position_m, open_limit_mps)
+        plant = dict(plant)
+        run_opts, folder = opts, None
+        flow = plant.pop('valve_flow_scale', None)
+        if flow is not None:             # a varied twin for the plant, the given one for the controller
+            model = opts.fitted_model or node_values(scenario, opts)['plant']['fitted_model']
+            if not model:
+                raise TuneError('RobustBand.valve_flow_fraction needs a fitted twin (--fitted-model)')
+            folder = tempfile.TemporaryDirectory(prefix='clamp-band-')
+            plant['fitted_model'] = str(varied_model_file(model, {'valve_flow': flow, 'spool_lag': 1.0,
+                                                                  'pump_flow': 1.0, 'bulk_modulus': 1.0},
+                                                          Path(folder.name) / 'corner.json'))
+            run_opts = _merged(replace(opts, fitted_model=None), {'controller': {'ff_model_file': str(model)}})
+        try:
+            s = measure(run_in_process(scenario, _merged(run_opts, {'plant': plant, 'reference': dict(points)})),
+                        end_position_m, open_limit_mps)
+        finally:
+            if folder is not None:
+                folder.cleanup()
         violations += len(s['limit_violations'])
         for n in names:
             m = s['margins_m'].get(POINTS[n][0], math.nan)
