@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8829735366864665
+    q_dec1: 0.9726550211643612
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.4997268367101672
+    q_dec2: 0.5560164496521477
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -194,28 +194,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.0297334664232054
-      die_kiss: 0.07596009046898589
+      mold_protection: 0.07606714431004047
+      die_kiss: 0.031238400365726227
     margins_measured_m:
-      mold_protection: 0.03279108916187046
-      die_kiss: 0.07942982304153634
+      mold_protection: 0.08555244517207317
+      die_kiss: 0.14190968717562735
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8829735366864665
-      q_dec2: 0.4997268367101672
-    deployed_cycle: 5
-    tuned_cycle_duration_s: 2.7613238556304727
+      q_dec1: 0.9726550211643612
+      q_dec2: 0.5560164496521477
+    deployed_cycle: 6
+    tuned_cycle_duration_s: 3.006925238252979
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:19:15+00:00'
+    date: '2026-12-22T07:46:25+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: 5c13632d168785c973ad58f6d090e3291e3dda6a
     complete: true
-    nominal_duration_s: 2.7881837210545615
+    nominal_duration_s: 3.0093723677722966
     nominal_violations: 0

@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.894346625589429
+    q_dec1: 0.9122189899848651
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5081681472854425
+    q_dec2: 0.536428506213822
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -194,28 +194,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.02957677492326355
-      die_kiss: 0.08488116804522744
+      mold_protection: 0.05079315268185319
+      die_kiss: 0.01821431425416903
     margins_measured_m:
-      mold_protection: 0.032788504377797456
-      die_kiss: 0.0896805571470945
+      mold_protection: 0.05566763224434551
+      die_kiss: 0.11785326149626185
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.894346625589429
-      q_dec2: 0.5081681472854425
+      q_dec1: 0.9122189899848651
+      q_dec2: 0.536428506213822
     deployed_cycle: 6
-    tuned_cycle_duration_s: 2.843327869400441
+    tuned_cycle_duration_s: 2.9360671420566877
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 10000.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:27:03+00:00'
+    date: '2026-12-22T07:54:27+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: a08665b01e805405cdfd01ccbfe7768194580046
     complete: true
-    nominal_duration_s: 2.8455222087808085
+    nominal_duration_s: 2.9424912163599344
     nominal_violations: 0

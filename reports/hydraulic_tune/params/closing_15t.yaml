@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8918534593404926
+    q_dec1: 0.8770816091901059
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5134877428258324
+    q_dec2: 0.6546100298736379
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -194,28 +194,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.0296225081549622
-      die_kiss: 0.08528196349298311
+      mold_protection: 0.18379191895999164
+      die_kiss: 0.037288945196931766
     margins_measured_m:
-      mold_protection: 0.03190631610744854
-      die_kiss: 0.09119465093241974
+      mold_protection: 0.19653502835314257
+      die_kiss: 0.1083801942111054
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8918534593404926
-      q_dec2: 0.5134877428258324
+      q_dec1: 0.8770816091901059
+      q_dec2: 0.6546100298736379
     deployed_cycle: 6
-    tuned_cycle_duration_s: 2.8652955187987708
+    tuned_cycle_duration_s: 3.1782418010932756
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:19:10+00:00'
+    date: '2026-12-22T07:46:36+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: 5c13632d168785c973ad58f6d090e3291e3dda6a
     complete: true
-    nominal_duration_s: 2.86337191053055
+    nominal_duration_s: 3.17589135422572
     nominal_violations: 0

@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8875652230200435
+    q_dec1: 0.9820723450434612
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5042281988268471
+    q_dec2: 0.5155197082309113
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -194,28 +194,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.029189764541386443
-      die_kiss: 0.07894615409845218
+      mold_protection: 0.03914756674493741
+      die_kiss: 0.021593098272400024
     margins_measured_m:
-      mold_protection: 0.03301939055044256
-      die_kiss: 0.08468555591375998
+      mold_protection: 0.04551460510325389
+      die_kiss: 0.10121460077880656
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8875652230200435
-      q_dec2: 0.5042281988268471
+      q_dec1: 0.9820723450434612
+      q_dec2: 0.5155197082309113
     deployed_cycle: 6
-    tuned_cycle_duration_s: 2.8001317521009863
+    tuned_cycle_duration_s: 2.9125932761245674
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 5000.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:26:21+00:00'
+    date: '2026-12-22T07:54:24+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: a08665b01e805405cdfd01ccbfe7768194580046
     complete: true
-    nominal_duration_s: 2.800185497495835
+    nominal_duration_s: 2.9132685884783367
     nominal_violations: 0

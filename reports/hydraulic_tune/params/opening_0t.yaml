@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.524840504154468
+    q_open_dec: 1.5121309355167825
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -194,24 +194,24 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.023033441565818435
+      opening: 0.02446979356181167
     margins_measured_m:
-      opening: 0.02346303733454369
+      opening: 0.029518371413552957
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.524840504154468
+      q_open_dec: 1.5121309355167825
     deployed_cycle: 6
-    tuned_cycle_duration_s: 2.2800029602597847
+    tuned_cycle_duration_s: 2.2969017746791534
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:21:56+00:00'
+    date: '2026-12-22T07:51:20+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: a08665b01e805405cdfd01ccbfe7768194580046
     complete: true
-    nominal_duration_s: 2.2809724955222936
+    nominal_duration_s: 2.297182017138509
     nominal_violations: 0

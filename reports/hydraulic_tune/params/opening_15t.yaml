@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4352457073258167
+    q_open_dec: 1.523193525393925
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -194,24 +194,24 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.06937237236643434
+      opening: 0.01893970355448138
     margins_measured_m:
-      opening: 0.07371133853558165
+      opening: 0.02602420966014507
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.4352457073258167
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 2.486209884793108
-    cycles_run: 6
-    converged: false
+      q_open_dec: 1.523193525393925
+    deployed_cycle: 5
+    tuned_cycle_duration_s: 2.378000914143289
+    cycles_run: 5
+    converged: true
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:22:23+00:00'
+    date: '2026-12-22T07:51:21+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: a08665b01e805405cdfd01ccbfe7768194580046
     complete: true
-    nominal_duration_s: 2.500966424955299
+    nominal_duration_s: 2.3814178788910305
     nominal_violations: 0

@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.527816397959031
+    q_open_dec: 1.5153279909820425
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -194,24 +194,24 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.019866166396823814
+      opening: 0.021895635294503224
     margins_measured_m:
-      opening: 0.02028282028933659
+      opening: 0.02648658697634243
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.527816397959031
+      q_open_dec: 1.5153279909820425
     deployed_cycle: 6
-    tuned_cycle_duration_s: 2.299623594907731
+    tuned_cycle_duration_s: 2.31319316377316
     cycles_run: 6
     converged: true
     violations_while_tuning: 0
     mold_mass_kg: 5000.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:31:08+00:00'
+    date: '2026-12-22T07:56:42+00:00'
     clamp_version: 0.1.0
-    clamp_commit: e0d95a03426b32e4f4c7981179cb75bc88a878c6
+    clamp_commit: a08665b01e805405cdfd01ccbfe7768194580046
     complete: true
-    nominal_duration_s: 2.296321621096689
+    nominal_duration_s: 2.313117239390116
     nominal_violations: 0
