@@ -43,10 +43,11 @@ import copy
 import math
 import sys
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
-from clamp_reference.margins import opening_margin
+from clamp_reference.margins import MARGIN_DEFINITIONS, MarginDefinition, opening_margin
 from clamp_reference.params import profile_values
 from clamp_reference.profile import ProfileParams
 
@@ -57,7 +58,9 @@ from .summary import run_summary, run_trace
 
 #: point -> (margin key, sign of dq for "later" (towards the zone))
 POINTS = {'q_dec1': ('mold_protection', -1.0), 'q_dec2': ('die_kiss', -1.0), 'q_open_dec': ('opening', +1.0)}
-OPEN_LIMIT_FACTOR = 1.5
+#: the margin definition every tuning uses unless told (clamp_reference.margins: one definition, named variants)
+PROJECT_MARGINS = MARGIN_DEFINITIONS['project']
+OPEN_LIMIT_FACTOR = PROJECT_MARGINS.opening_limit_factor
 SCENARIO_POINTS = {'closing': ('q_dec1', 'q_dec2'), 'opening': ('q_open_dec',),
                    'cycle': ('q_dec1', 'q_dec2', 'q_open_dec')}
 
@@ -188,22 +191,28 @@ NO_VARIATION = CycleVariation(0.0, 0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class RobustBand:
-    """The band of plant variation the tuned points must survive: its corners are run in process."""
+    """The band of plant variation the tuned points must survive: its corners are run in process.
+
+    ``valve_flow_fraction`` (hydraulic actuator on a fitted twin only): the valve's flow scale, run as a varied copy
+    of the twin's fitted-model file (varied_model_file; the controller keeps the file it was given)."""
 
     friction_fraction: float = 0.10
     mass_fraction: float = 0.05
     gain_fraction: float = 0.02
+    valve_flow_fraction: float = 0.0
 
     def __post_init__(self):
-        for name in ('friction_fraction', 'mass_fraction', 'gain_fraction'):
+        for name in ('friction_fraction', 'mass_fraction', 'gain_fraction', 'valve_flow_fraction'):
             if not 0.0 <= getattr(self, name) < 0.5:
                 raise TuneError(f'RobustBand.{name} must be in [0, 0.5), got {getattr(self, name)!r}')
 
     def corners(self) -> list[dict]:
-        """Plant overrides of every corner (2^k for the k nonzero fractions)."""
+        """Plant overrides of every corner (2^k for the k nonzero fractions; ``valve_flow_scale`` is not a plant
+        parameter: _corner_check turns it into a varied fitted-model file)."""
         axes = [(key, f) for key, f in (('friction_scale', self.friction_fraction),
                                          ('lsp_mass_scale', self.mass_fraction),
-                                         ('gain_scale', self.gain_fraction)) if f > 0.0]
+                                         ('gain_scale', self.gain_fraction),
+                                         ('valve_flow_scale', self.valve_flow_fraction)) if f > 0.0]
         out = [{}]
         for key, f in axes:
             out = [{**c, key: 1.0 + sign * f} for c in out for sign in (-1.0, 1.0)]
@@ -227,8 +236,10 @@ def _merged(opts: RunOptions, extra: dict) -> RunOptions:
 
 
 # ----------------------------------------------------------------------------------- one cycle
-def measure(result, end_position_m: float | None, open_limit_mps: float | None = None) -> dict:
-    """Run summary of one cycle plus the opening margin (when the run opens)."""
+def measure(result, end_position_m: float | None, open_limit_mps: float | None = None,
+            definition: MarginDefinition = PROJECT_MARGINS) -> dict:
+    """Run summary of one cycle plus the opening margin (when the run opens); the opening's limit speed is the
+    margin definition's (``open_limit_mps`` overrides it)."""
     kw = {} if end_position_m is None else {'end_position_m': end_position_m}
     s = run_summary(result, **kw)
     margins = dict(s.get('margins_m', {})) if result.scenario != 'opening' else {}
@@ -236,7 +247,7 @@ def measure(result, end_position_m: float | None, open_limit_mps: float | None =
     if result.scenario in ('opening', 'cycle'):
         ref = result.values['reference']
         zone_m = ref['q_open'] - ref['d_pos_open']
-        limit = open_limit_mps if open_limit_mps is not None else OPEN_LIMIT_FACTOR * ref['v_open_low']
+        limit = open_limit_mps if open_limit_mps is not None else definition.opening_limit_mps(ref['v_open_low'])
         tr = run_trace(result)
         start = int(np.argmax(tr.phase == 'easing')) if np.any(tr.phase == 'easing') else 0
         try:
@@ -266,26 +277,43 @@ def deceleration_time_s(mold_mass_kg: float) -> float:
     return 0.21 if mold_mass_kg <= 10000.0 else 0.35
 
 
-def tuning_profile(mold_mass_kg: float) -> dict:
+def tuning_profile(mold_mass_kg: float, actuator: str = 'thesis') -> dict:
     """Reference parameters the tuner works with: an unfinished ramp to v_mp keeps acting after q_dec2
-    (dec1_overlap), and the deceleration time for the mold mass."""
+    (dec1_overlap), and on the thesis actuator the deceleration time for the mold mass (the hydraulic actuator keeps
+    the profile planned with its pump and circuit, scenarios.HYDRAULIC_PROFILE: its t_dec1 0.35 s for every mold)."""
+    if actuator == 'hydraulic':
+        return {'dec1_overlap': 1.0}
     return {'dec1_overlap': 1.0, 't_dec1': deceleration_time_s(mold_mass_kg)}
 
 
+_BAND_OF_DEFINITION = object()
+
+
 def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed: int = 0,
-         targets: tuple[float, float] = (0.030, 0.020), open_target_m: float = 0.020, tol_m: float = 0.002,
+         targets: tuple[float, float] | None = None, open_target_m: float | None = None, tol_m: float | None = None,
          rule: StepRule = StepRule(), variation: CycleVariation = CycleVariation(),
          end_position_m: float | None = None, open_limit_mps: float | None = None,
-         start_points: dict | None = None, band: RobustBand | None = RobustBand()) -> dict:
+         start_points: dict | None = None, band: RobustBand | None = _BAND_OF_DEFINITION,
+         definition: MarginDefinition = PROJECT_MARGINS) -> dict:
     """Tune the deceleration points of ``scenario`` over at most ``cycles`` cycles (cli-contract
     tuning summary). Starts from the profile's (stock, safe) points or ``start_points``; stops when
     every ROBUST margin (worst of the cycle and the ``band`` corner runs) is within ``tol_m`` of its
-    target; ``band=None`` tunes on the measured margins alone. Ctrl-C returns the cycles finished so far."""
+    target; ``band=None`` tunes on the measured margins alone. Targets, tolerance, the opening's limit speed and
+    whether a band is run come from the margin ``definition`` (clamp_reference.margins; ``targets``,
+    ``open_target_m``, ``tol_m``, ``open_limit_mps``, ``band`` override them). Ctrl-C returns the cycles finished
+    so far."""
     if scenario not in SCENARIO_POINTS:
         raise TuneError(f'scenario {scenario!r}: choose one of {", ".join(SCENARIO_POINTS)}')
     if not isinstance(cycles, int) or isinstance(cycles, bool) or cycles < 1:
         raise TuneError(f'cycles must be an integer >= 1, got {cycles!r}')
     names = SCENARIO_POINTS[scenario]
+    if band is _BAND_OF_DEFINITION:
+        band = RobustBand() if definition.robust else None
+    if targets is not None:
+        definition = definition.with_targets(mold_protection=targets[0], die_kiss=targets[1])
+    if open_target_m is not None:
+        definition = definition.with_targets(opening=open_target_m)
+    tol_m = definition.tolerance_m if tol_m is None else tol_m
     opts = resolved_options(opts)          # the mold mass the run uses (option, params file or default)
     if band is not None and band.mass_fraction > 0.0:
         centre_kg = centred_mold_mass_kg(opts.mold_mass_kg, band.mass_fraction)
@@ -293,8 +321,10 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
             log(f'mold mass centred at {centre_kg:.0f} kg so that the +{100 * band.mass_fraction:.0f} % corner '
                 f'stays within the machine limit')
             opts = replace(opts, mold_mass_kg=centre_kg)
-    target = {'q_dec1': targets[0], 'q_dec2': targets[1], 'q_open_dec': open_target_m}
+    target = {n: definition.target(POINTS[n][0]) for n in POINTS}
     base_values = node_values(scenario, opts)
+    if open_limit_mps is None:
+        open_limit_mps = definition.opening_limit_mps(base_values['reference']['v_open_low'])
     profile = _profile(base_values)
     points = {n: profile.decel_points_m[n] for n in names}
     if start_points:
@@ -342,7 +372,10 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     except KeyboardInterrupt:
         interrupted = True
         log('interrupted: returning the finished cycles')
-    return _summary(rows, converged_at, interrupted, names, target)
+    out = _summary(rows, converged_at, interrupted, names, target)
+    out.update(margin_definition=definition.name, robust=band is not None, tolerance_m=tol_m,
+               mold_mass_tuned_kg=opts.mold_mass_kg)
+    return out
 
 
 def _settled_margin(history: list[tuple[float, float]], n_max: int = 3) -> float:
@@ -367,9 +400,26 @@ def _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, 
         return None
     worst = {POINTS[n][0]: math.inf for n in names}
     violations = 0
+    import tempfile
     for plant in band.corners():
-        s = measure(run_in_process(scenario, _merged(opts, {'plant': plant, 'reference': dict(points)})),
-                    end_position_m, open_limit_mps)
+        plant = dict(plant)
+        run_opts, folder = opts, None
+        flow = plant.pop('valve_flow_scale', None)
+        if flow is not None:             # a varied twin for the plant, the given one for the controller
+            model = opts.fitted_model or node_values(scenario, opts)['plant']['fitted_model']
+            if not model:
+                raise TuneError('RobustBand.valve_flow_fraction needs a fitted twin (--fitted-model)')
+            folder = tempfile.TemporaryDirectory(prefix='clamp-band-')
+            plant['fitted_model'] = str(varied_model_file(model, {'valve_flow': flow, 'spool_lag': 1.0,
+                                                                  'pump_flow': 1.0, 'bulk_modulus': 1.0},
+                                                          Path(folder.name) / 'corner.json'))
+            run_opts = _merged(replace(opts, fitted_model=None), {'controller': {'ff_model_file': str(model)}})
+        try:
+            s = measure(run_in_process(scenario, _merged(run_opts, {'plant': plant, 'reference': dict(points)})),
+                        end_position_m, open_limit_mps)
+        finally:
+            if folder is not None:
+                folder.cleanup()
         violations += len(s['limit_violations'])
         for n in names:
             m = s['margins_m'].get(POINTS[n][0], math.nan)
@@ -393,7 +443,8 @@ def _checked_step(scenario, opts, points, corner, history, target, rule, base_va
                     for n in names}
         chk = _corner_check(scenario, opts, cand, band, end_position_m, open_limit_mps, names)
         later = [n for n in names if POINTS[n][1] * (cand[n] - points[n]) > 0.0]
-        ok = chk['safe'] and all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in later)
+        # every zone's corner margin, not only the moved point's own: a move can erode another zone (coupled_moves)
+        ok = chk['safe'] and (not later or all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in names))
         if ok or not later:
             if attempt:
                 log(f'  band corners: step {"halved" if attempt < 3 else "refused"} '
@@ -402,9 +453,72 @@ def _checked_step(scenario, opts, points, corner, history, target, rule, base_va
     return cand, chk
 
 
+def coupled_jacobian(history: dict, names, rule: StepRule) -> np.ndarray:
+    """dm/dd of the margins of ``names`` over their displacements towards the zones (d_j = later_j q_j), from the
+    cycles so far: the prior -prior_slope on the diagonal, nothing across, then one Broyden update per pair of
+    consecutive cycles whose points differ by at least min_distinct_m (diagonal clamped to [-max_slope,
+    -min_slope], the cross terms to [-max_slope, 0]). A point's move can change another zone's margin: on the hydraulic
+    plant the differential goes off where the deceleration to v_dk starts (q_dec2), and the speed surge after it
+    sets the mold-protection margin."""
+    k = len(names)
+    # prior: a point moved towards the zones lowers every margin (monotone: the crosshead arrives faster), its own
+    # zone's by prior_slope, the other zone's by half of it (learned from the cycles)
+    jac = -rule.prior_slope * (0.5 * np.ones((k, k)) + 0.5 * np.eye(k))
+    d = np.array([[POINTS[n][1] * q for q, _ in history[n]] for n in names]).T       # cycles x k
+    m = np.array([[mm for _, mm in history[n]] for n in names]).T
+    for i in range(1, len(d)):
+        dd, dm = d[i] - d[i - 1], m[i] - m[i - 1]
+        if float(np.linalg.norm(dd)) < rule.min_distinct_m:
+            continue
+        jac = jac + np.outer(dm - jac @ dd, dd) / float(dd @ dd)
+        for a in range(k):
+            for b in range(k):
+                lo, hi = (-rule.max_slope, -rule.min_slope) if a == b else (-rule.max_slope, 0.0)
+                jac[a, b] = min(max(jac[a, b], lo), hi)
+    return jac
+
+
+def coupled_moves(history: dict, names, target: dict, rule: StepRule, log=None, tol_m: float = 0.002) -> dict:
+    """The step of several points at once (signed dq per point): J d = target - margin (least squares), each
+    component at most max_step_m. While any zone is below its target less ``tol_m`` no point moves towards its zone:
+    the smallest moves away (bounded least squares) that bring those zones to their targets. Pessimistic prediction per zone: m + sum_j J_ij d_j f_ij with f = 1 + slope_uncertainty for a term
+    that lowers the margin, 1 / (1 + slope_uncertainty) for one that raises it, less k_sigma sigma; the step is
+    halved (up to 7 times, then refused) until every zone's prediction stays >= guard_m (a zone already below the
+    guard: >= its margin now); a step that moves every point away from its zone is taken."""
+    jac = coupled_jacobian(history, names, rule)
+    m = np.array([history[n][-1][1] for n in names])
+    sigma = np.array([local_model(history[n], POINTS[n][1], rule).sigma_m for n in names])
+    goal = np.array([target[n] for n in names])
+    low = m < goal - tol_m
+    if np.any(low):              # retreat only: the smallest moves away that bring the low zones to their targets
+        from scipy.optimize import lsq_linear
+        a = np.vstack([jac[low], 1e-2 * np.eye(len(names))])
+        b = np.concatenate([(goal - m)[low], np.zeros(len(names))])
+        want = lsq_linear(a, b, bounds=(-rule.max_step_m, 0.0)).x
+    else:
+        want = np.linalg.lstsq(jac, goal - m, rcond=None)[0]
+    d = np.clip(want, -rule.max_step_m, rule.max_step_m)
+    u = 1.0 + rule.slope_uncertainty
+    step = np.zeros(len(names))
+    for attempt in range(8):
+        trial = d * 0.5 ** attempt
+        terms = jac * trial[None, :]
+        pess = m + np.where(terms < 0.0, terms * u, terms / u).sum(axis=1) - rule.k_sigma * sigma
+        if np.all(trial <= 0.0) or np.all(pess >= np.minimum(rule.guard_m, m)):     # away from the zones: safe
+            step = trial
+            break
+    if log is not None:
+        log('  coupled step ' + ', '.join(f'{n} {1e3 * x:+.1f} mm' for n, x in zip(names, step)) + ' towards the zones'
+            + (' (wanted ' + ', '.join(f'{1e3 * x:+.1f}' for x in want) + ' mm)' if not np.allclose(step, want) else '')
+            + '; dm/dd ' + np.array2string(jac, precision=2, suppress_small=True).replace('\n', ''))
+    return {n: POINTS[n][1] * float(x) for n, x in zip(names, step)}
+
+
 def _next_points(points, history, target, rule, base_values, log) -> dict:
     moves = {}
-    for n, (_, later) in ((n, POINTS[n]) for n in points):
+    if len(points) > 1:                      # several points: one coupled step (coupled_moves)
+        moves = coupled_moves(history, list(points), target, rule, log)
+    for n, (_, later) in ((n, POINTS[n]) for n in (points if len(points) == 1 else ())):
         model = local_model(history[n], later, rule)
         p = propose(model, target[n], rule)
         moves[n] = later * p.d_m
@@ -481,3 +595,149 @@ def monte_carlo(scenario: str, opts: RunOptions, points: dict, n: int, seed: int
             'lock_position_min_m': float(np.nanmin(lk)) if np.isfinite(lk).any() else math.nan,
             'lock_position_max_m': float(np.nanmax(lk)) if np.isfinite(lk).any() else math.nan,
             'margin_min_m': {k: float(min(m.get(k, math.nan) for m in margins)) for k in keys}}
+
+
+# ------------------------------------------------------------------------- the deliverable: a tuned params file
+#: parameters a params file must not pin: they follow the scenario (its start position, its name) or the clamp
+#: setting of the run (die-kiss contact), set by scenarios.node_values
+SCENARIO_PARAMS = {'plant': ('initial_position_m',), 'reference': ('scenario', 'q_contact'),
+                   'controller': ('clamp_contact_position_m',)}
+
+
+def deployable_cycle(summary: dict, definition: MarginDefinition = PROJECT_MARGINS) -> dict | None:
+    """The cycle whose points a tuning deploys: the last cycle without a violation whose tuned (robust) margins are
+    all within the tolerance of the targets or above; None when no cycle is."""
+    targets = summary['targets_m']
+    for row in reversed(summary['cycles']):
+        margins = row['robust_margins_m']
+        if row['violations'] == 0 and not row.get('corner_violations') and \
+                not definition.shortfalls(margins, targets) and margins:
+            return row
+    return None
+
+
+def _commit() -> str:
+    import subprocess
+    from pathlib import Path
+    try:
+        out = subprocess.run(['git', '-C', str(Path(__file__).resolve().parent), 'rev-parse', 'HEAD'],
+                             capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() if out.returncode == 0 else 'unknown'
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+
+
+def tuned_params(scenario: str, opts: RunOptions, summary: dict, definition: MarginDefinition = PROJECT_MARGINS,
+                 verify: bool = True) -> dict:
+    """The tuned params file as a mapping {node: {ros__parameters: ...}, PROVENANCE_SECTION: {...}}: every node's
+    parameters of the run with the deployed cycle's points (no cycle variation), and the provenance. ``verify``
+    runs those values once (nominal, in process): the duration a load of the file reproduces.
+    Raises TuneError when no cycle is deployable (margins below the targets or violations)."""
+    import datetime
+    from importlib import metadata
+    from clamp_plant.build import die_kiss_position
+    from .scenarios import NODES, PROVENANCE_SECTION, TUNED_FORMAT, TUNED_VERSION, fitted_model_identity, \
+        run_spec_digest
+    row = deployable_cycle(summary, definition)
+    if row is None:
+        raise TuneError('no tuned cycle reached the margin targets without a violation; nothing to deploy')
+    run_opts = _merged(opts, {'reference': dict(row['decel_points_m'])})
+    first = node_values(scenario, run_opts)
+    values = node_values(scenario, run_opts, die_kiss_position(first['plant']))
+    nominal = None
+    if verify:
+        s = measure(run_in_process(scenario, run_opts), None, definition=definition)
+        nominal = {'duration_s': s['duration_s'], 'violations': len(s['limit_violations']),
+                   'margins_m': s['margins_m']}
+    model = values['plant'].get('fitted_model') or ''
+    ident = fitted_model_identity(model) if model else None
+    out = {}
+    for n in NODES:
+        params = {k: v for k, v in values[n].items() if k not in SCENARIO_PARAMS.get(n, ())}
+        for key in ('fitted_model', 'ff_model_file', 'machine_spec'):
+            if params.get(key):
+                params[key] = str(Path(params[key]).resolve())
+        out[n] = {'ros__parameters': params}
+    try:
+        version = metadata.version('clamp_harness')
+    except metadata.PackageNotFoundError:
+        version = 'unknown'
+    prov = {'format': TUNED_FORMAT, 'version': TUNED_VERSION, 'scenario': scenario,
+            'actuator': values['plant']['actuator'],
+            'machine': {'spec_sha256': run_spec_digest(values), 'machine_id': ident['machine_id'] if ident else ''},
+            'fitted_model': {'path': ident['path'], 'sha256': ident['sha256']} if ident else {'path': '', 'sha256': ''},
+            'margin_definition': definition.name, 'robust': bool(summary.get('robust')),
+            'margins_reached_m': dict(row['robust_margins_m']), 'margins_measured_m': dict(row['margins_m']),
+            'targets_m': dict(summary['targets_m']), 'tolerance_m': float(summary.get('tolerance_m',
+                                                                                        definition.tolerance_m)),
+            'decel_points_m': dict(row['decel_points_m']), 'deployed_cycle': int(row['cycle']),
+            'tuned_cycle_duration_s': float(row['duration_s']), 'cycles_run': len(summary['cycles']),
+            'converged': bool(summary['converged']), 'violations_while_tuning': int(summary['violations']),
+            'mold_mass_kg': float(values['plant']['mold_mass_kg']),
+            'clamp_percent': float(values['plant']['clamp_percent']),
+            'date': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+            'clamp_version': version, 'clamp_commit': _commit(),
+            'complete': not summary.get('interrupted')}
+    if nominal is not None:
+        prov.update(nominal_duration_s=float(nominal['duration_s']), nominal_violations=nominal['violations'])
+    out[PROVENANCE_SECTION] = {'ros__parameters': prov}
+    return out
+
+
+def write_tuned_params(path, doc: dict, force: bool = False, what: str = '--write-params') -> Path:
+    """Write ``doc`` (tuned_params) as YAML, staged (temporary name, then one rename; clamp_harness.outputs); its
+    provenance's ``complete`` says whether the tuning ran to its end."""
+    import yaml
+    from .jsonout import plain
+    from .outputs import staged
+    with staged(path, force, what) as tmp:
+        tmp.write_text('# clamp tune: tuned parameters of every node; provenance in tuning_provenance '
+                       '(docs/tuning.md)\n' + yaml.safe_dump(plain(doc), sort_keys=False))
+    return Path(path)
+
+
+# ------------------------------------------------------------------ hydraulic variation (Monte-Carlo on the twin)
+@dataclass(frozen=True)
+class HydraulicVariation:
+    """Seeded per-cycle variation of the hydraulic actuator of a fitted twin (issue 13 must-show 4): uniform
+    valve flow +-``valve_flow_fraction``, spool time constant +-``spool_lag_fraction``, pump flow
+    +-``pump_flow_fraction``, bulk modulus in [1 + low, 1 + high] x the twin's. Applied as a varied copy of the
+    fitted-model file the plant runs (an appended hydraulic-channel entry: ``spec_changes`` valve_flow_scale /
+    pump_max_flow_m3s, ``hydraulic_parameters`` spool_time_constant_s / bulk_modulus_pa); the controller keeps the
+    nominal file (it does not know the variation)."""
+
+    valve_flow_fraction: float = 0.10
+    spool_lag_fraction: float = 0.30
+    pump_flow_fraction: float = 0.05
+    bulk_modulus_range: tuple = (-0.30, 0.20)
+
+    def draw(self, rng: np.random.Generator) -> dict:
+        """Scale factors of one cycle."""
+        u = rng.uniform(-1.0, 1.0, size=3)
+        lo, hi = self.bulk_modulus_range
+        return {'valve_flow': 1.0 + self.valve_flow_fraction * u[0], 'spool_lag': 1.0 + self.spool_lag_fraction * u[1],
+                'pump_flow': 1.0 + self.pump_flow_fraction * u[2], 'bulk_modulus': 1.0 + float(rng.uniform(lo, hi))}
+
+
+def varied_model_file(model_path, scales: dict, out_path) -> Path:
+    """A copy of the fitted-model file ``model_path`` with the hydraulic actuator scaled by ``scales``
+    (HydraulicVariation.draw) relative to the twin's fitted values, written to ``out_path``."""
+    import json
+    from clamp_plant.build import load_machine
+    from clamp_plant.hydraulics import HydraulicParams
+    from clamp_plant.model_file import hydraulic_params
+    spec, _, meta = load_machine({'fitted_model': str(model_path), 'machine_spec': '', 'mold_mass_kg': 0.0,
+                                  'lsp_mass_scale': 1.0, 'actuator': 'hydraulic'})
+    params = hydraulic_params(meta) if meta.get('hydraulic_parameters') else HydraulicParams()
+    flow_scale = float(meta.get('spec_changes', {}).get('hydraulics.valve_flow_scale', 1.0))
+    doc = json.loads(Path(model_path).read_text())
+    doc['effects'].append({
+        'name': 'monte_carlo_variation', 'class': None, 'category': 'valve_pressure_flow', 'channel': 'actuator',
+        'actuator': 'hydraulic', 'parameters': {}, 'uncertainty': {},
+        'spec_changes': {'hydraulics.valve_flow_scale': flow_scale * scales['valve_flow'],
+                         'hydraulics.pump_max_flow_m3s': spec.hydraulics.pump_max_flow_m3s * scales['pump_flow']},
+        'hydraulic_parameters': {'spool_time_constant_s': params.spool_time_constant_s * scales['spool_lag'],
+                                 'bulk_modulus_pa': params.bulk_modulus_pa * scales['bulk_modulus']}})
+    out_path = Path(out_path)
+    out_path.write_text(json.dumps(doc))
+    return out_path
