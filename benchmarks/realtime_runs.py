@@ -4,8 +4,12 @@ summary: late ticks (> 0.5 ms after t_k or skipped, from the rack's timing rows)
 whether the run completed cleanly (the reference finished, no watchdog trip, no limit violation).
 
     .venv/bin/python benchmarks/realtime_runs.py [--runs 5] [--scenario closing] [--no-cpu-latency] [--params F]
+        [--design processes,composed]
 
 Each run is `clamp launch SCENARIO --mode realtime --json` in a fresh temporary bag, killed after 90 s wall.
+--design with several designs (comma-separated) alternates them run by run (--runs of each: p c p c ...), so
+the host's load falls on every design alike; the summary is per design. Each run's line has its trip cause
+(clamp_harness.rt_cause: host_stall / node_overrun / lost_message) and the loop CPU's steal during the run.
 Progress on stderr; Ctrl-C keeps the runs finished so far and prints their summary.
 
 Before and after the runs, a host probe (--probe-s seconds, 0: none): a thread at normal priority spins on the
@@ -49,7 +53,8 @@ def host_stalls(seconds: float, cpu: int) -> dict:
     return out
 
 
-def one_run(scenario: str, extra: list, bag: Path) -> dict:
+def one_run(scenario: str, extra: list, bag: Path, design: str | None = None) -> dict:
+    extra = [*extra, '--design', design] if design else extra
     proc = subprocess.run([*CLAMP, 'launch', scenario, '--mode', 'realtime', '--bag', str(bag), '--json', *extra],
                           capture_output=True, text=True, timeout=90)
     out = json.loads(proc.stdout)
@@ -61,7 +66,25 @@ def one_run(scenario: str, extra: list, bag: Path) -> dict:
             'p99_lateness_ms': t.get('p99_lateness_ms'), 'p99_jitter_ms': t.get('p99_jitter_ms'),
             'closing_duration_s': out.get('closing_duration_s'), 'clean': clean,
             'trips': [f"{f['source']}/{f['event']}@{f['tick']}" for f in trips],
-            'violations': [v['kind'] for v in out.get('limit_violations', [])]}
+            'violations': [v['kind'] for v in out.get('limit_violations', [])],
+            'design': out.get('design', design), 'trip_cause': (out.get('trip_cause') or {}).get('cause'),
+            'trip_detail': (out.get('trip_cause') or {}).get('detail'),
+            'steal_ms': t.get('loop_cpu_steal_ms'), 'outcome': out.get('outcome')}
+
+
+def summarize(rows: list, label: str = '') -> None:
+    late = np.array([r['late_fraction'] for r in rows if r.get('late_fraction') is not None]) * 100
+    clean = sum(bool(r['clean']) for r in rows)
+    causes = {}
+    for r in rows:
+        if r.get('trip_cause'):
+            causes[r['trip_cause']] = causes.get(r['trip_cause'], 0) + 1
+    if late.size:
+        print(f'{label}{len(rows)} runs: late ticks {late.min():.2f}-{late.max():.2f} % (median {np.median(late):.2f} %, '
+              f'under 2 % in {int(np.sum(late < 2))}), clean completions {clean} of {len(rows)}'
+              + (f', trips by cause {json.dumps(causes)}' if causes else ''), flush=True)
+    else:
+        print(f'{label}{len(rows)} runs: no timing (clean completions {clean})', flush=True)
 
 
 def main():
@@ -71,6 +94,8 @@ def main():
     ap.add_argument('--no-cpu-latency', action='store_true')
     ap.add_argument('--params', help='a ROS params YAML for every run (clamp launch --params)')
     ap.add_argument('--probe-s', type=float, default=10.0, help='host probe before and after the runs [s]')
+    ap.add_argument('--design', default='', help='real-time design(s), comma-separated, alternated run by run '
+                                                 '(default: the launcher default)')
     a = ap.parse_args()
     from clamp_harness.launcher import LOOP_CPU
     if a.probe_s > 0:
@@ -78,24 +103,26 @@ def main():
     extra = ['--no-cpu-latency'] if a.no_cpu_latency else []
     if a.params:
         extra += ['--params', a.params]
+    designs = [d for d in a.design.split(',') if d] or [None]
     rows = []
+    total = a.runs * len(designs)
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            for i in range(a.runs):
+            for i in range(total):
+                design = designs[i % len(designs)]
                 try:
-                    r = one_run(a.scenario, extra, Path(tmp) / f'run{i}')
+                    r = one_run(a.scenario, extra, Path(tmp) / f'run{i}', design)
                 except (subprocess.TimeoutExpired, json.JSONDecodeError, KeyError) as exc:
-                    r = {'exit': None, 'late_fraction': None, 'clean': False, 'error': type(exc).__name__}
+                    r = {'exit': None, 'late_fraction': None, 'clean': False, 'error': type(exc).__name__,
+                         'design': design}
                 rows.append(r)
-                print(f'run {i + 1}: ' + json.dumps(r), flush=True)
-                print(f'realtime_runs: {i + 1}/{a.runs} done', file=sys.stderr, flush=True)
+                print(f'run {i + 1}' + (f' ({design})' if design else '') + ': ' + json.dumps(r), flush=True)
+                print(f'realtime_runs: {i + 1}/{total} done', file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print('realtime_runs: interrupted, summary of the runs finished', file=sys.stderr)
-    late = np.array([r['late_fraction'] for r in rows if r.get('late_fraction') is not None]) * 100
-    clean = sum(bool(r['clean']) for r in rows)
-    if late.size:
-        print(f'{len(rows)} runs: late ticks {late.min():.2f}-{late.max():.2f} % (median {np.median(late):.2f} %, '
-              f'under 2 % in {int(np.sum(late < 2))}), clean completions {clean} of {len(rows)}')
+    for design in designs:
+        mine = [r for r in rows if r.get('design') == design or design is None]
+        summarize(mine, f'{design}: ' if design else '')
     if a.probe_s > 0:
         print('host probe after: ' + json.dumps(host_stalls(a.probe_s, LOOP_CPU)), flush=True)
 

@@ -22,7 +22,9 @@ $CLAMP simulate cycle --bag "bags/cycle-sim-$stamp"
 $CLAMP launch cycle --mode lockstep --bag "bags/cycle-lockstep-$stamp"
 $CLAMP compare "bags/cycle-sim-$stamp" "bags/cycle-lockstep-$stamp"
 echo "== 3. closing in real time"
-$CLAMP launch closing --mode realtime --bag "bags/closing-realtime-$stamp" || echo "(real-time run failed: see its summary)"
+# a real-time failure does not stop the other stages, but the job says so and exits non-zero at the end
+realtime_exit=0
+$CLAMP launch closing --mode realtime --bag "bags/closing-realtime-$stamp" || realtime_exit=$?
 MEAS=data/measurements     # the development recordings, shipped (a copy of ../shared/measurements)
 echo "== 4. validation: fit M01 M03 M05, hold out M02 M04"
 $CLAMP validate "$MEAS/M01.csv" "$MEAS/M03.csv" "$MEAS/M05.csv" --holdout "$MEAS/M02.csv" "$MEAS/M04.csv" \
@@ -32,3 +34,9 @@ echo "== 4b. held-out M02 M04 replayed open loop through the plant node: thesis 
   --plot "reports/validation-$stamp/replay_open_loop.png"
 echo "== 5. cycle-to-cycle tuning of the closing"
 $CLAMP tune closing --cycles 10
+if [ "$realtime_exit" -ne 0 ]; then
+  echo "main: FAILED: the real-time closing run (stage 3) exited $realtime_exit (its outcome line above says why;" \
+       "bag bags/closing-realtime-$stamp); every other stage finished"
+  exit "$realtime_exit"
+fi
+echo "main: ok (every stage, the real-time closing included)"

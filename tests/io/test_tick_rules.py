@@ -46,3 +46,16 @@ def test_a_link_is_waited_for_until_its_nodes_are_in_the_graph_and_every_endpoin
     assert links_waiting([('/io/measurement', 2, 2, 2, 3)], []) == ['/io/measurement: 2 of 3 subscribers matched']
     assert links_waiting([], [('/plant/analog', 1, 0, 0, 0)]) == ['/plant/analog: 0 of 1 publishers in the graph']
     assert links_waiting([('/io/measurement', 2, 2, 3, 3)], [('/plant/analog', 1, 1, 1, 1)]) == []
+
+
+def test_wall_clock_ticks_run_each_tick_once_at_its_time_and_skip_to_the_one_due_after_a_stall():
+    from clamp_io.schedule import WallClockTicks
+    ticks = WallClockTicks(t0_ns=1_000_000_000, period_ns=1_000_000, phase_ns=50_000)
+    assert ticks.wake_ns() == 1_000_050_000
+    assert ticks.due(1_000_049_999) is None                 # not yet
+    assert ticks.due(1_000_060_000) == 0
+    assert ticks.due(1_000_070_000) is None                 # tick 0 ran; tick 1 is due at 1.00105 s
+    assert ticks.due(1_001_050_000) == 1
+    assert ticks.due(1_004_500_000) == 4                    # woke 3.45 ms late: ticks 2 and 3 are skipped
+    assert ticks.wake_ns() == 1_005_050_000
+    assert abs(ticks.lateness_s(4, 1_004_500_000) - 0.5e-3) < 1e-12

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from clamp_io import endpoints, topics
+from clamp_io import endpoints, ticktrace, topics
 from clamp_io.paramtable import declare_on_node
 from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_io.timing import StepTimer
@@ -41,6 +41,7 @@ class ControllerNode(Node):
         self._period_ns = round(params.sample_time_s * 1e9)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
+        self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME)   # CLAMP_TICK_TRACE
         self._timer = StepTimer(NODE_NAME)
         self._log = endpoints.LoopLogger(self)
 
@@ -59,6 +60,8 @@ class ControllerNode(Node):
 
     # ---- callbacks: hand over and publish ----
     def _on_measurement(self, data: list):
+        if self._trace is not None and len(data) > 1:
+            self._trace.mark('controller_meas_rx', int(data[1]))
         self._guarded(self._stepper.on_measurement, data)
         if not self._lockstep and data:
             k_due = self._due.on_measurement_seq(data[_SEQ])     # real time: only the tick due now
@@ -66,6 +69,8 @@ class ControllerNode(Node):
                 self._guarded(self._stepper.on_clock, k_due, False)
 
     def _on_reference(self, data: list):
+        if self._trace is not None and len(data) > 1:
+            self._trace.mark('controller_ref_rx', int(data[1]))
         self._guarded(self._stepper.on_reference, data)
 
     def _on_clock(self, msg: Clock):
@@ -80,6 +85,8 @@ class ControllerNode(Node):
             return
         for k, data, cmd in results:
             self._pub_command.publish(data)
+            if self._trace is not None:
+                self._trace.mark('controller_tx', k)
             for e in cmd.events:
                 self._pub_events.publish(endpoints.event_message(
                     e.tick, NODE_NAME, e.kind, {'t_s': e.t_s, 'position_m': e.position_m, 'value': e.value}))
@@ -90,6 +97,12 @@ class ControllerNode(Node):
             row = self._timer.record(k, time.time(), time.monotonic() - started_s, lateness_s)
             if row is not None:
                 self._pub_timing.publish(row)
+
+
+    def stop(self):
+        """At the node's end (endpoints.run_node): the tick trace, when one was asked for."""
+        if self._trace is not None:
+            self._trace.dump()
 
 
 def main(args=None):

@@ -175,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='fault injection: send SIGKILL (or SIGINT/SIGTERM) to NODE at T [s] (repeatable; default none)')
     p.add_argument('--no-cpu-latency', dest='cpu_latency', action='store_false',
                    help='real time: do not hold /dev/cpu_dma_latency at 0 during the run (default: hold it)')
+    p.add_argument('--design', choices=('processes', 'composed'), default=None,
+                   help='real time: one process per node, or the four nodes composed in one process with one '
+                        'executor (default: ' + _realtime_design() + '; runs with --kill: processes)')
     p.add_argument('--kill-linger', type=_positive(float, '--kill-linger', True), default=0.0, metavar='S',
                    help='keep recording this long [s] after an injected kill before the run fails (default 0)')
     _json_flag(p)
@@ -323,6 +326,11 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     return _with_plot(summary, plot_out, [bag], args.force)
 
 
+def _realtime_design() -> str:
+    from .launcher import REALTIME_DESIGN  # noqa: PLC0415
+    return REALTIME_DESIGN
+
+
 def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Path | None = None):
     """LaunchConfig of a `clamp launch` (real nodes, node values from the scenario table)."""
     from .launcher import NODE_TABLE, LaunchConfig, NodeFault, with_parameters  # noqa: PLC0415
@@ -334,7 +342,7 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
     return LaunchConfig(bag=bag or args.bag or _default_bag(args.scenario), mode=args.mode, nodes=nodes,
                         max_ticks=int(round(args.max_duration * 1000)), run_config=run_config,
                         tick_timeout_s=args.tick_timeout, log=jsonout.progress,
-                        cpu_latency=getattr(args, 'cpu_latency', True),
+                        cpu_latency=getattr(args, 'cpu_latency', True), design=getattr(args, 'design', None),
                         faults=[NodeFault.parse(text, getattr(args, 'kill_linger', 0.0))
                                 for text in getattr(args, 'kill', [])])
 
@@ -363,6 +371,10 @@ def cmd_launch(args: argparse.Namespace) -> dict:
         out['summary_error'] = f'run summary unavailable: {exc}'
     out.update(bag=result.bag, timing=result.timing, ticks=result.ticks, stopped_by=result.stopped_by,
                messages=result.messages, complete=True)
+    if result.mode == 'realtime':
+        from .rt_cause import classify_run  # noqa: PLC0415
+        out['design'] = config.resolved_design
+        out['trip_cause'] = classify_run(out.get('faults') or [], result.timing_rows, result.steal_samples)
     if out.get('limit_violations'):
         out['failed'] = True
     return _with_plot(out, plot_out, [result.bag], args.force)

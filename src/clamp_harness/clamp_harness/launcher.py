@@ -38,10 +38,17 @@ from clamp_io.topics import HARNESS_NODE, LOOP_NODES
 from .bags import BagRecorder
 from .errors import ConfigError, Interrupted, RunFailed
 from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
+from .rt_cause import parse_steal
 from .timing import TimingRow, lockstep_timing, realtime_timing
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, GRAPH_READY_TOPIC, TIMING_TOPIC, TopicSpec, project_topics
 
 MODES = ('lockstep', 'realtime')
+# real time: one OS process per node ('processes'), or the four loop nodes in one process with one executor and
+# one thread ('composed', clamp_harness.container). Lockstep and runs with injected faults (a fault kills a node's
+# process) are 'processes'.
+DESIGNS = ('processes', 'composed')
+REALTIME_DESIGN = 'processes'        # the default of a real-time run without faults
+CONTAINER = 'loop'                   # the composed process's name in the run (logs, failures, CPU plan)
 DOMAIN_LOCK_DIR = Path('/tmp')
 _PR_SET_PDEATHSIG = 1
 
@@ -156,6 +163,7 @@ class LaunchConfig:
     faults: Sequence[NodeFault] = ()                   # nodes killed/stopped mid-run
     attach: bool = False                               # clock and record a graph the user started (`clock`):
     #                                                    no node processes, the environment's domain and DDS set-up
+    design: str | None = None                          # DESIGNS; None: REALTIME_DESIGN in real time without faults
 
     def __post_init__(self) -> None:
         self.bag = Path(self.bag)
@@ -172,6 +180,25 @@ class LaunchConfig:
         if self.attach and (self.mode != 'lockstep' or self.faults):
             raise ConfigError('an attached graph (nodes started by the user) is clocked in lockstep, without '
                               'injected faults')
+        if self.design is not None and self.design not in DESIGNS:
+            raise ConfigError(f'--design must be one of {", ".join(DESIGNS)}, not {self.design!r}')
+        if self.design == 'composed':
+            if self.mode != 'realtime':
+                raise ConfigError('--design composed is a real-time design (lockstep runs one process per node)')
+            if self.faults:
+                raise ConfigError('--design composed runs the nodes in one process, so an injected fault cannot '
+                                  'kill one node: use --design processes with --kill')
+            if sorted(names) != sorted(LOOP_NODES):
+                raise ConfigError(f'--design composed runs the loop\'s nodes {", ".join(LOOP_NODES)}, not {names}')
+
+    @property
+    def resolved_design(self) -> str:
+        """The design this run uses."""
+        if self.design is not None:
+            return self.design
+        if self.mode != 'realtime' or self.faults or self.attach or sorted(n.name for n in self.nodes) != sorted(LOOP_NODES):
+            return 'processes'
+        return REALTIME_DESIGN
 
 
 @dataclass
@@ -183,6 +210,8 @@ class LaunchResult:
     messages: dict[str, int]
     domain_id: int
     stopped_by: str
+    timing_rows: list = field(default_factory=list)        # real time: the nodes' /diagnostics/timing rows
+    steal_samples: list = field(default_factory=list)      # real time: (ns since the epoch, loop CPU steal ns)
 
 
 # ------------------------------------------------------------------------------------ domain ids
@@ -280,7 +309,8 @@ def realtime_cpus(node_name: str) -> set | None:
     n = os.cpu_count() or 1
     if n < 2:
         return None
-    plan = {'io_rack': LOOP_CPU, 'plant': LOOP_CPU, 'controller': LOOP_CPU, 'reference': 1, 'harness': n - 1}
+    plan = {'io_rack': LOOP_CPU, 'plant': LOOP_CPU, 'controller': LOOP_CPU, 'reference': 1, 'harness': n - 1,
+            CONTAINER: LOOP_CPU}
     return {plan[node_name] % n} if node_name in plan else None
 
 
@@ -831,9 +861,11 @@ class GraphRun:
             timer.start()
         stopped_by = 'max_ticks'
         last_check = wall_start
+        self.steal_samples = []
         while time.time_ns() < end_ns:
             guard.check()
             master.spin_once(0.01 if not cfg.faults else 0.002)
+            self._sample_steal(epoch_ns)
             now = time.perf_counter()
             if cfg.faults:
                 t_s = (time.time_ns() - epoch_ns) * 1e-9
@@ -851,7 +883,19 @@ class GraphRun:
         wall_s = time.perf_counter() - wall_start
         ticks = min(cfg.max_ticks, int(round(wall_s * 1e3)))
         timing = realtime_timing(master.timing_rows, ticks, wall_s, master.receive_offsets_s)
+        if len(self.steal_samples) > 1:      # the host probe's total over the run
+            timing['loop_cpu_steal_ms'] = (self.steal_samples[-1][1] - self.steal_samples[0][1]) * 1e-6
         return ticks, timing, stopped_by
+
+    def _sample_steal(self, epoch_ns: int) -> None:
+        """The independent host probe of a real-time run: the loop CPU's steal time (/proc/stat), read about every
+        10 ms by the harness (on the other CPU); rt_cause tells a host stall by it."""
+        try:
+            steal = parse_steal(Path('/proc/stat').read_text(), LOOP_CPU)
+        except OSError:
+            return
+        if steal is not None:
+            self.steal_samples.append((time.time_ns() - epoch_ns, steal))
 
     def _start_nodes(self, launch_dir: Path, env: Mapping[str, str], epoch_ns: int) -> None:
         """One process per node, with the run's parameters file (and, in real time, the epoch)."""
@@ -865,6 +909,12 @@ class GraphRun:
         if {n.name for n in cfg.nodes} != set(LOOP_NODES):   # not the whole loop (play): no peers to wait for
             common[WAIT_FOR_PEERS_PARAM] = False
         write_params_file(params_file, cfg.nodes, common)
+        if cfg.resolved_design == 'composed':    # the four nodes in one process (clamp_harness.container)
+            spec = NodeSpec(CONTAINER, (sys.executable, '-m', 'clamp_harness.container'), ())
+            argv = [*spec.command, '--ros-args', '-p', 'use_sim_time:=false', '--params-file', str(params_file)]
+            self.processes.append(NodeProcess(spec, argv, env, launch_dir / f'{CONTAINER}.log',
+                                              rt_priority=cfg.rt_priority, cpus=realtime_cpus(CONTAINER)))
+            return
         for spec in cfg.nodes:
             self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
                                               launch_dir / f'{spec.name}.log',
@@ -884,6 +934,7 @@ class GraphRun:
             run_config = {**dict(cfg.run_config), 'mode': cfg.mode, 'domain_id': domain_id,
                           'nodes': [n.name for n in cfg.nodes],
                           'faults': [vars(f) for f in cfg.faults], 'attached': cfg.attach,
+                          'design': cfg.resolved_design,
                           'start_time_ns': epoch_ns if cfg.mode == 'realtime' else None}
             recorder = BagRecorder(cfg.bag, topics=topics, run_config=run_config, machine=cfg.machine)
             recorder.open()
@@ -902,14 +953,16 @@ class GraphRun:
                 self.log(f'clamp launch: domain {domain_id}, waiting for {len(cfg.nodes)} nodes'
                          + (f' ({", ".join(n.name for n in cfg.nodes)}, started by the user)' if cfg.attach else ''))
                 self._wait_discovery(master, guard)
-                self.log(f'clamp launch: graph matched, running {cfg.mode}')
+                self.log(f'clamp launch: graph matched, running {cfg.mode}'
+                         + (f' ({cfg.resolved_design})' if cfg.mode == 'realtime' else ''))
                 if cfg.mode == 'lockstep':
                     ticks, timing, stopped_by = self._lockstep(master, guard)
                 else:
                     ticks, timing, stopped_by = self._realtime(master, guard, epoch_ns)
                 timing['rss_mb'] = {p.name: p.rss_mb() for p in self.processes}   # end of run, before stop
                 return LaunchResult(str(cfg.bag), cfg.mode, ticks, timing, dict(recorder.counts),
-                                    domain_id, stopped_by)
+                                    domain_id, stopped_by, list(master.timing_rows) if cfg.mode == 'realtime' else [],
+                                    list(getattr(self, 'steal_samples', [])))
             except BaseException:
                 recorder.mark_incomplete()      # interrupted or failed: the bag says complete: false
                 raise

@@ -107,7 +107,9 @@ def outcome(command: str, result: Mapping[str, Any]) -> tuple[int, str]:
         first = stops[0]
         what = f'{first.get("source", "?")}/{first.get("event", "?")}' if isinstance(first, Mapping) else str(first)
         more = f' (+{len(stops) - 1} more)' if len(stops) > 1 else ''
-        return EXIT_FAILED, f'STOPPED: {what}{_at(first)}{more}; {key_figures(command, result)}'.rstrip('; ')
+        cause = result.get('trip_cause')       # real time: why the first watchdog tripped (rt_cause)
+        why = f'; cause {cause["cause"]}: {cause["detail"]}' if isinstance(cause, Mapping) else ''
+        return EXIT_FAILED, f'STOPPED: {what}{_at(first)}{more}{why}; {key_figures(command, result)}'.rstrip('; ')
     reason = failure_reason(result)
     if reason is not None:
         figs = key_figures(command, result)

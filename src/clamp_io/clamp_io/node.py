@@ -28,12 +28,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from clamp_io import endpoints, topics
+from clamp_io import endpoints, ticktrace, topics
 from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
-from clamp_io.schedule import GraphFormation, RackSchedule, clock_tick
+from clamp_io.schedule import GraphFormation, RackSchedule, WallClockTicks, clock_tick
 from clamp_io.telegram import pack
 from clamp_io.timing import StepTimer
 
@@ -46,8 +46,12 @@ _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 
 class IoRackNode(Node):
 
-    def __init__(self, **kwargs):
+    def __init__(self, own_clock: bool = True, **kwargs):
+        """``own_clock`` False (real time, composed): no clock thread; the process's loop runs the ticks
+        (run_due_tick)."""
         super().__init__(NODE_NAME, **kwargs)
+        self._own_clock = bool(own_clock)
+        self._ticks = None
         values = declare_on_node(self, RACK_PARAMS)
         self._config = RackConfig.from_params(values)
         self._rack = IoRack(self._config)
@@ -57,6 +61,7 @@ class IoRackNode(Node):
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._log = endpoints.LoopLogger(self)
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
+        self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME)   # CLAMP_TICK_TRACE
 
         def pub(t):
             return endpoints.array_publisher(self, t)
@@ -73,7 +78,8 @@ class IoRackNode(Node):
         self._stopping = threading.Event()
         if not self._lockstep:   # real time: the clock thread is the loop's clock; ticks counted from the epoch
             # the clock thread must not wait the default 5 ms for the GIL while a callback runs
-            sys.setswitchinterval(GIL_SWITCH_S)
+            if self._own_clock:
+                sys.setswitchinterval(GIL_SWITCH_S)
             if self._config.start_time_ns:      # the epoch shared by a launcher
                 self._start_clock(self._config.start_time_ns)
             else:                               # started by hand: tick 0 once the graph has formed
@@ -85,6 +91,8 @@ class IoRackNode(Node):
 
     # ---- callbacks: store (the schedule), run the tick it says is due ----
     def _on_analog(self, data: list):
+        if self._trace is not None and data:
+            self._trace.mark('rack_analog_rx', int(data[0]))
         with self._lock:
             due, rejected = self._schedule.on_analog(data)
             if rejected is not None:                # NaN / inf: never measured, the last sample holds
@@ -92,6 +100,8 @@ class IoRackNode(Node):
             self._run_due(due)
 
     def _on_command(self, data: list):
+        if self._trace is not None and len(data) > 1:
+            self._trace.mark('rack_command_rx', int(data[1]))
         with self._lock:
             self._run_due(self._schedule.on_command(data))
 
@@ -116,34 +126,59 @@ class IoRackNode(Node):
 
     def _start_clock(self, epoch_ns: int):
         self._t0_ns = epoch_ns
-        self._clock_thread = threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True)
-        self._clock_thread.start()
+        self._ticks = WallClockTicks(epoch_ns, self._period_ns, round(TIMER_PHASE_S * 1e9))
+        if self._trace is not None:
+            self._trace.mark('epoch', 0, epoch_ns)
+        if self._own_clock:      # composed (clamp_harness.container): the loop's one thread calls run_due_tick
+            self._clock_thread = threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True)
+            self._clock_thread.start()
 
     def stop(self):
         """End the clock thread before the node goes (endpoints.run_node, on SIGINT / SIGTERM)."""
         self._stopping.set()
         if self._clock_thread is not None:
             self._clock_thread.join(timeout=1.0)
+        if self._trace is not None:
+            self._trace.dump()
 
     def _run_clock(self):
         """Real time, own thread: wake at t_k + TIMER_PHASE_S for k = 0, 1, ... and run tick k (a wake-up after
         the next tick's time skips to the tick due then; the StepTimer counts the skipped ones)."""
-        phase_ns = round(TIMER_PHASE_S * 1e9)
-        k = 0
+        ticks = self._ticks
         while self.context.ok() and not self._stopping.is_set():
-            delay = self._t0_ns + k * self._period_ns + phase_ns - time.time_ns()
+            delay = ticks.wake_ns() - time.time_ns()
             if delay > 0:
                 time.sleep(delay * 1e-9)
-            now_ns = time.time_ns()
-            k = max(k, (now_ns - self._t0_ns - phase_ns) // self._period_ns)
-            try:
-                with self._lock:
-                    self._tick(k, time.monotonic(), (now_ns - (self._t0_ns + k * self._period_ns)) * 1e-9)
-            except Exception as exc:    # noqa: BLE001 -- e.g. the node destroyed at shutdown: the clock ends
-                if self.context.ok():
-                    self.get_logger().error(f'clock thread: {exc}')
+            if not self.run_due_tick(time.time_ns()):
                 return
-            k += 1
+
+    @property
+    def next_tick_ns(self) -> int | None:
+        """Real time: the wall time [ns] the next tick is due (None: the epoch is not set yet)."""
+        return None if self._ticks is None else self._ticks.wake_ns()
+
+    def run_due_tick(self, now_ns: int) -> bool:
+        """Real time: run the tick due at now_ns (schedule.WallClockTicks), if one is; the clock thread's body, and
+        what the composed loop (clamp_harness.container) calls between callbacks. False: the node is going (the
+        clock ends)."""
+        ticks, trace = self._ticks, self._trace
+        k = None if ticks is None else ticks.due(now_ns)
+        if k is None:
+            return True
+        if trace is not None:
+            trace.mark('rack_wake', k, now_ns)
+        try:
+            with self._lock:
+                if trace is not None:
+                    trace.mark('rack_locked', k)
+                self._tick(k, time.monotonic(), ticks.lateness_s(k, now_ns))
+                if trace is not None:
+                    trace.mark('rack_published', k)
+        except Exception as exc:    # noqa: BLE001 -- e.g. the node destroyed at shutdown: the clock ends
+            if self.context.ok():
+                self.get_logger().error(f'clock: {exc}')
+            return False
+        return True
 
     # ---- the tick ----
     def _tick(self, k: int, started_s: float, lateness_s: float = 0.0):

@@ -136,6 +136,33 @@ class MeasurementTicks:
         return k
 
 
+class WallClockTicks:
+    """Real time: the I/O rack's tick grid on the shared epoch t_0 (wall clock, integer ns). Tick k is due at
+    t_k + phase; a wake-up after the next tick's time skips to the tick due then (not caught up: the StepTimer
+    counts the skipped ones). One rule for the rack's clock thread and for the composed loop (clamp_harness.container),
+    whose single thread runs the rack's tick between the executor's callbacks."""
+
+    def __init__(self, t0_ns: int, period_ns: int, phase_ns: int):
+        self.t0_ns, self.period_ns, self.phase_ns = int(t0_ns), int(period_ns), int(phase_ns)
+        self.next_k = 0
+
+    def wake_ns(self) -> int:
+        """When the next tick is due."""
+        return self.t0_ns + self.next_k * self.period_ns + self.phase_ns
+
+    def due(self, now_ns: int) -> int | None:
+        """The tick to run at wall time now_ns (None: not yet due); the next one is due after it."""
+        if now_ns < self.wake_ns():
+            return None
+        k = max(self.next_k, (now_ns - self.t0_ns - self.phase_ns) // self.period_ns)
+        self.next_k = k + 1
+        return k
+
+    def lateness_s(self, k: int, now_ns: int) -> float:
+        """How long after t_k the tick runs [s] (the phase included)."""
+        return (now_ns - (self.t0_ns + k * self.period_ns)) * 1e-9
+
+
 WAIT_FOR_PEERS_PARAM = 'wait_for_peers'   # node parameter: hold tick 0 until the loop's other nodes are matched
 
 

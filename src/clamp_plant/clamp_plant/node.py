@@ -14,7 +14,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from clamp_io import endpoints, topics
+from clamp_io import endpoints, ticktrace, topics
 from clamp_io.cdr import JointStateEncoder
 from clamp_io.paramtable import declare_on_node
 from clamp_io.schedule import clock_tick
@@ -49,6 +49,7 @@ class PlantNode(Node):
         self._failed = False
         self._timer = StepTimer(NODE_NAME)
         self._log = endpoints.LoopLogger(self)
+        self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME)   # CLAMP_TICK_TRACE
 
         self._pub_analog = endpoints.array_publisher(self, topics.PLANT_ANALOG)
         self._pub_state = endpoints.publisher(self, JointState, topics.PLANT_STATE)   # serialized (clamp_io.cdr)
@@ -79,6 +80,8 @@ class PlantNode(Node):
             self._pub_analog.publish(analog_row(0, self._plant.output))
 
     def _on_valve(self, data: list):
+        if self._trace is not None and len(data) > 1:
+            self._trace.mark('plant_valve_rx', int(data[1]))
         due = self._schedule.on_valve(data)
         if isinstance(due, Rejected):                   # never into the plant state: the valve holds its value
             self._pub_events.publish(endpoints.event_message(
@@ -90,6 +93,11 @@ class PlantNode(Node):
     def _integrate(self, periods):
         for k, valve_v, differential_on in periods:
             self._tick(k, valve_v, differential_on)
+
+    def stop(self):
+        """At the node's end (endpoints.run_node): the tick trace, when one was asked for."""
+        if self._trace is not None:
+            self._trace.dump()
 
     # ---- the tick ----
     def _tick(self, k: int, valve_v: float, differential_on: bool):
@@ -107,6 +115,8 @@ class PlantNode(Node):
             self._first_timer.cancel()
             self._first_timer = None
         self._pub_analog.publish(analog_row(k + 1, o))
+        if self._trace is not None:
+            self._trace.mark('plant_analog_tx', k + 1)
         self._pub_state.publish(self._joint_state.encode(*stamp(k, self._period_ns), *joint_state(o)))
         self._pub_forces.publish(forces_row(k, o))
         if self._values['fault_step_sleep_s'] > 0.0:       # injected: a plant slower than real time

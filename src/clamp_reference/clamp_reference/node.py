@@ -11,7 +11,7 @@ import sys
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from clamp_io import endpoints, topics
+from clamp_io import endpoints, ticktrace, topics
 from clamp_io.paramtable import declare_on_node
 from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_plant.spec import spec_digest
@@ -38,6 +38,7 @@ class ReferenceNode(Node):
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._period_ns = round(self._stepper.period_s * 1e9)
         self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
+        self._trace = None if self._lockstep else ticktrace.from_environment('reference')   # CLAMP_TICK_TRACE
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(values['machine_spec']))
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
@@ -47,6 +48,8 @@ class ReferenceNode(Node):
         self._publish(self._stepper.on_clock(clock_tick(msg.clock.sec, msg.clock.nanosec, self._period_ns)))
 
     def _on_measurement(self, data: list) -> None:
+        if self._trace is not None and len(data) > 1:
+            self._trace.mark('reference_meas_rx', int(data[1]))
         try:
             self._publish(self._stepper.on_measurement(data))
         except ReferenceError as exc:
@@ -62,10 +65,18 @@ class ReferenceNode(Node):
     def _publish(self, setpoints) -> None:
         for data in setpoints:
             self._pub.publish(data)
+            if self._trace is not None:
+                self._trace.mark('reference_tx', int(data[1]))
         ref = self._stepper.last_reference
         if ref is not None and ref.phase != self._last_phase:
             self._last_phase = ref.phase
             self._log.info(f'phase {ref.phase}')
+
+
+    def stop(self) -> None:
+        """At the node's end (endpoints.run_node): the tick trace, when one was asked for."""
+        if self._trace is not None:
+            self._trace.dump()
 
 
 def main(args=None):

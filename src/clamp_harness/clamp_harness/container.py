@@ -1,0 +1,96 @@
+"""The loop's four nodes composed in ONE process for real time (the ROS composition idea, a component container):
+still four rclpy nodes -- io_rack, plant, reference, controller -- with their own names, parameters and the same
+topics, but one executor and one thread.
+
+    python -m clamp_harness.container --ros-args -p use_sim_time:=false --params-file PARAMS.yaml
+    (clamp launch --mode realtime --design composed starts it so; PARAMS.yaml has a section per node)
+
+The one thread runs the I/O rack's tick itself when it is due (schedule.WallClockTicks through
+IoRackNode.run_due_tick) and the executor's callbacks between ticks, one at a time; so the tick's chain -- the
+rack publishes M_k and V_k, the plant integrates V_k and answers Y_{k+1}, the reference and the controller answer
+R_{k+1} and U_{k+1} -- runs within the period in that one thread, and nothing waits for the GIL (no clock thread)
+or for another process to be scheduled (four Python processes on two CPUs). The recorder stays in the harness's
+process, on the other CPU, fed by DDS: off the loop. Lockstep is not composed (the launcher refuses it): a
+lockstep graph is the processes' round trip by design.
+"""
+from __future__ import annotations
+
+import gc
+import signal
+import sys
+import threading
+import time
+
+POLL_S = 0.1          # the executor's wait when no tick is due yet (before the epoch is known)
+
+
+def build_nodes():
+    """The four loop nodes, the rack without its own clock thread (the loop's thread runs its ticks)."""
+    from clamp_controller.node import ControllerNode  # noqa: PLC0415
+    from clamp_io.node import IoRackNode  # noqa: PLC0415
+    from clamp_plant.node import PlantNode  # noqa: PLC0415
+    from clamp_reference.node import ReferenceNode  # noqa: PLC0415
+    rack = IoRackNode(own_clock=False)
+    return rack, [rack, PlantNode(), ReferenceNode(), ControllerNode()]
+
+
+def spin_composed(executor, rack, keep_going) -> None:
+    """The composed loop: the rack's tick when due, else the executor's next callback (waiting at most until the
+    tick)."""
+    while keep_going():
+        next_ns = rack.next_tick_ns
+        if next_ns is None:
+            executor.spin_once(timeout_sec=POLL_S)
+            continue
+        wait_ns = next_ns - time.time_ns()
+        if wait_ns <= 0:
+            if not rack.run_due_tick(time.time_ns()):
+                return
+            continue
+        executor.spin_once(timeout_sec=min(POLL_S, wait_ns * 1e-9))
+
+
+def main(args=None) -> int:
+    """init, the four nodes, the composed loop until SIGINT/SIGTERM, then every node stopped and destroyed (as
+    endpoints.run_node does for one node); bad parameters: one line, exit 2."""
+    import rclpy  # noqa: PLC0415
+    from rclpy.exceptions import ParameterException  # noqa: PLC0415
+    from rclpy.executors import ExternalShutdownException  # noqa: PLC0415
+    from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
+
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    nodes = []
+    try:
+        rack, nodes = build_nodes()
+        if bool(rack.get_parameter('use_sim_time').value):
+            print('container: the composed loop runs in real time only (use_sim_time:=false)', file=sys.stderr)
+            return 2
+        gc.collect()
+        gc.freeze()
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+        executor = EventsExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        spin_composed(executor, rack, lambda: rclpy.ok() and not stop.is_set())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+    except (ValueError, ParameterException) as exc:
+        print(f'container: {exc}', file=sys.stderr, flush=True)
+        return 2
+    finally:
+        for node in nodes:
+            if hasattr(node, 'stop'):
+                node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
