@@ -65,9 +65,13 @@ def previous_rq(traces: dict, node: str, t_ns: int) -> int | None:
     return int(sel[-1, 3]) if len(sel) else None
 
 
-def analyse(traces: dict) -> dict:
+def analyse(traces: dict, until_tick: int | None = None) -> dict:
+    """Per-tick rows of the rack's ticks up to `until_tick` (the first watchdog trip: after it the loop is in its
+    safe state and its timing says nothing about the deadlines)."""
     epoch = marks(traces, 'io_rack', 'epoch').get(0, (0, 0))[0]
     wake = marks(traces, 'io_rack', 'rack_wake')
+    if until_tick is not None:
+        wake = {k: v for k, v in wake.items() if k <= until_tick}
     locked = marks(traces, 'io_rack', 'rack_locked')
     pub = marks(traces, 'io_rack', 'rack_published')
     hops = {name: marks(traces, node, ev) for name, node, ev in (
@@ -121,7 +125,7 @@ def chain(a: dict, k: int) -> list[tuple[str, str, float | None, float | None]]:
     add('reference got M_k', 'reference', h['reference_meas_rx'], k)
     add('reference published R_k+1', 'reference', h['reference_tx'], k + 1)
     add('controller got M_k', 'controller', h['controller_meas_rx'], k)
-    add('controller got R_k+1', 'controller', h['controller_ref_rx'], k + 1)
+    add('controller got R_k (made from M_k-1; U_k+1 uses it)', 'controller', h['controller_ref_rx'], k)
     add('controller published U_k+1', 'controller', h['controller_tx'], k + 1)
     add('rack got U_k+1 (due at tick k+2)', 'io_rack', h['rack_command_rx'], k + 1)
     nxt = a['by_tick'].get(k + 2)
@@ -143,6 +147,18 @@ def causes(a: dict) -> dict:
     def delays(src, dst, offset=0):
         d = [(h[dst][k + offset][0] - src[k][0]) / 1e6 for k in src if k + offset in h[dst]]
         return np.asarray(d)
+
+    def receiver_rq(src, dst, node, offset=0):
+        """The receiver's run-queue delay [ms] between the sender's publish and its callback (its CPU was busy)."""
+        times, rqs = _callback_marks(a['traces'], node)
+        out = []
+        for k in src:
+            if k + offset not in h[dst]:
+                continue
+            i = np.searchsorted(times, src[k][0]) - 1
+            if i >= 0:
+                out.append((h[dst][k + offset][1] - rqs[i]) / 1e6)
+        return np.asarray(out)
     pub = a['pub']
     hop_stats = {
         'rack publish -> plant got V_k': delays(pub, 'plant_valve_rx'),
@@ -153,9 +169,30 @@ def causes(a: dict) -> dict:
         'controller got M_k -> published U_k+1': _pair(h['controller_meas_rx'], h['controller_tx'], 1),
         'controller published U -> rack got it': _pair(h['controller_tx'], h['rack_command_rx'], 0),
     }
-    return {'ticks': len(rows) + len(a['skipped']), 'late': sorted(late), 'late_wake': late_wake,
+    receiver = {
+        'plant (V_k)': receiver_rq(pub, 'plant_valve_rx', 'plant'),
+        'rack (Y_k+1)': receiver_rq(h['plant_analog_tx'], 'rack_analog_rx', 'io_rack'),
+        'reference (M_k)': receiver_rq(pub, 'reference_meas_rx', 'reference'),
+        'controller (M_k)': receiver_rq(pub, 'controller_meas_rx', 'controller'),
+        'rack (U_k+1)': receiver_rq(h['controller_tx'], 'rack_command_rx', 'io_rack'),
+    }
+    return {'receiver_rq': receiver, 'ticks': len(rows) + len(a['skipped']), 'late': sorted(late), 'late_wake': late_wake,
             'late_wake_runqueue': wake_rq, 'command_late': cmd_late, 'analog_late': ana_late,
             'skipped': a['skipped'], 'hops': hop_stats}
+
+
+_CALLBACK_EVENTS = ('plant_valve_rx', 'plant_analog_tx', 'reference_meas_rx', 'reference_tx', 'controller_meas_rx',
+                    'controller_ref_rx', 'controller_tx', 'rack_analog_rx', 'rack_command_rx')
+
+
+def _callback_marks(traces: dict, node: str) -> tuple[np.ndarray, np.ndarray]:
+    """(times, run-queue delays) of a node's callback-thread marks, in time order."""
+    rows = traces.get(node)
+    if rows is None or not len(rows):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    sel = rows[np.isin(rows[:, 0], [CODE[e] for e in _CALLBACK_EVENTS])]
+    sel = sel[np.argsort(sel[:, 2], kind='stable')]
+    return sel[:, 2], sel[:, 3]
 
 
 def _pair(src: dict, dst: dict, offset: int) -> np.ndarray:
@@ -197,6 +234,9 @@ def report(a: dict, c: dict, meta: dict) -> str:
               f'| rack waits for its lock (a callback holds it) | {_q(lock)} |']
     for name, x in c['hops'].items():
         lines.append(f'| {name} | {_q(x)} |')
+    for name, x in c['receiver_rq'].items():
+        lines.append(f'| of a delivery to the {name}: the receiver\'s run-queue delay (its CPU busy with another '
+                     f'process / thread) | {_q(x)} |')
     lines.append('')
     pick = _pick(a, c)
     for title, k in pick:
@@ -213,14 +253,16 @@ def report(a: dict, c: dict, meta: dict) -> str:
 
 def _pick(a: dict, c: dict) -> list[tuple[str, int]]:
     out = []
-    if c['command_late']:
-        r = max(c['command_late'], key=lambda r: r['k'] > 10)
+    steady = [r for r in c['command_late'] if r['k'] > 100] or c['command_late']
+    if steady:
+        r = steady[len(steady) // 2]
         out.append(('U_(k-1) not in at tick k (shown: the tick k-2 whose U_(k-1) it was)', r['k'] - 2))
     if c['late_wake']:
         r = max(c['late_wake'], key=lambda r: r['wake_late_ns'])
         out.append(('the latest rack wake-up', r['k']))
-    if c['analog_late']:
-        r = c['analog_late'][len(c['analog_late']) // 2]
+    steady = [r for r in c['analog_late'] if r['k'] > 100] or c['analog_late']
+    if steady:
+        r = steady[len(steady) // 2]
         out.append(('plant behind: Y_k not in at tick k (shown: tick k-1, whose V gave Y_k)', r['k'] - 1))
     return out
 
@@ -241,22 +283,28 @@ def main():
         env = {**os.environ, TRACE_ENV: str(trace_dir)}
         print('late_tick_trace: running ' + ' '.join(['clamp', *launch]), file=sys.stderr, flush=True)
         proc = subprocess.run([*CLAMP, *launch], capture_output=True, text=True, timeout=120, env=env)
+        until = None
         try:
             out = json.loads(proc.stdout)
             outcome = out.get('outcome', '?')
+            trips = [f['tick'] for f in out.get('faults', []) if str(f.get('event', '')).endswith('watchdog_trip')]
+            until = min(trips) if trips else None
         except json.JSONDecodeError:
             outcome = f'exit {proc.returncode}, no JSON: {proc.stderr.strip().splitlines()[-1:]}'
         time.sleep(0.5)
         traces = load(trace_dir)
+        tmp = str(Path(tmp) / 'bag')
     probe_after = host_stalls(a.probe_s, LOOP_CPU) if a.probe_s > 0 else {}
     if 'io_rack' not in traces:
         raise SystemExit(f'late_tick_trace: no rack trace (nodes traced: {sorted(traces)}); outcome: {outcome}')
-    an = analyse(traces)
+    an = analyse(traces, until)
     c = causes(an)
     meta = {'design': a.design, 'when': time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
             'command': 'benchmarks/late_tick_trace.py ' + ' '.join(sys.argv[1:]),
-            'launch': 'clamp ' + ' '.join(launch[:-4]) + ' --json', 'outcome': outcome,
-            'probe_before': json.dumps(probe_before), 'probe_after': json.dumps(probe_after)}
+            'launch': 'clamp ' + ' '.join(x for x in launch if not x.startswith(tmp)), 'outcome': outcome,
+            'probe_before': json.dumps(probe_before), 'probe_after': json.dumps(probe_after),
+            'notes': ([f'Ticks after the first watchdog trip (tick {until}) are left out: the loop is in its safe '
+                       'state then.', ''] if until is not None else [])}
     text = report(an, c, meta)
     print(text)
     if a.out:
