@@ -57,7 +57,11 @@ def one_run(scenario: str, extra: list, bag: Path, design: str | None = None) ->
     extra = [*extra, '--design', design] if design else extra
     proc = subprocess.run([*CLAMP, 'launch', scenario, '--mode', 'realtime', '--bag', str(bag), '--json', *extra],
                           capture_output=True, text=True, timeout=90)
-    out = json.loads(proc.stdout)
+    try:
+        out = json.loads(proc.stdout)
+    except json.JSONDecodeError:         # the run failed before it had a result (e.g. discovery too slow)
+        return {'exit': proc.returncode, 'late_fraction': None, 'clean': False, 'design': design,
+                'error': (proc.stderr.strip().splitlines() or ['no output'])[-1][:300]}
     t = out['timing']
     trips = [f for f in out.get('faults', []) if 'watchdog_trip' in f['event']]
     clean = (out.get('stopped_by', '').endswith(':done') and not trips and not out.get('limit_violations')

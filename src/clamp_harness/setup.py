@@ -22,6 +22,7 @@ setup(
         'console_scripts': [
             'clamp = clamp_harness.cli:main',
             'clock = clamp_harness.clock:main',
+            'container = clamp_harness.container:main',
         ],
     },
 )

@@ -68,3 +68,11 @@ def test_steal_is_read_from_the_eighth_value_of_the_cpu_line():
     assert parse_steal(text, 0) == 2010 * 10_000_000
     assert parse_steal(text, 1) == 5 * 10_000_000
     assert parse_steal(text, 2) is None
+
+
+def test_a_step_long_in_wall_time_but_short_in_cpu_time_was_held_off_not_an_overrun():
+    held = [TimingRow(CONTROLLER, 1149, 2.4e-3, 0.0, 50, 1, 0, (), 0, 0.15e-3)]    # 2.4 ms wall, 0.15 ms CPU
+    c = classify(1152, 'controller', 'watchdog_trip', rows() + held)
+    assert c.cause == 'cpu_contention'
+    own = [TimingRow(CONTROLLER, 1149, 2.4e-3, 0.0, 50, 1, 0, (), 0, 2.2e-3)]      # its own work: 2.2 ms CPU
+    assert classify(1152, 'controller', 'watchdog_trip', rows() + own).detail.startswith('controller step 2.20 ms')

@@ -55,3 +55,22 @@ def test_cpu_latency_request_is_held_only_inside_the_block():
         assert path.read_text().strip() == before
     with cpu_latency_request(False) as held:
         assert held is False
+
+
+def test_a_tick_run_without_the_command_of_the_tick_before_is_late_end_to_end_and_counted_once():
+    """Issue 18's late tick: the rack woke > 0.5 ms late, skipped the tick, or ran tick k without U_{k-1}. A tick
+    both woken late and without its command is one late tick; the CPU time of the steps goes with the row."""
+    from clamp_io import topics
+    from clamp_io.timing import StepTimer
+    rack = StepTimer('io_rack', every=5, keep_lateness=True)
+    # tick: (lateness, ran without U_{k-1}); tick 2 without its command, tick 3 late AND without it
+    ticks = {0: (0.1e-3, False), 1: (0.1e-3, False), 2: (0.1e-3, True), 3: (0.7e-3, True), 4: (0.1e-3, False)}
+    data = None
+    for k, (late, no_command) in ticks.items():
+        data = rack.record(k, 0.0, 0.2e-3, late, no_command, cpu_s=0.05e-3 * (k + 1))
+    labels = list(topics.TIMING_FIELDS) + [f'data_{i}' for i in range(len(topics.TIMING_FIELDS), len(data))]
+    row = TimingRow.from_data(data, labels)
+    assert row.command_late == 1 and row.worst_cpu_step_s == pytest.approx(0.25e-3)
+    assert row.lateness_s == tuple(late for late, _ in ticks.values())
+    out = realtime_timing([row], ticks=5, wall_s=0.005)
+    assert (out['late_ticks'], out['woke_late_ticks'], out['command_late_ticks']) == (2, 1, 1)

@@ -78,6 +78,7 @@ class ControllerNode(Node):
 
     def _guarded(self, fn, *args):
         started_s = time.monotonic()
+        cpu0 = time.thread_time()
         try:
             results = fn(*args)
         except ControllerError as exc:
@@ -94,7 +95,8 @@ class ControllerNode(Node):
                 self._log.warn(f'tick {e.tick}: {e.kind} at q = {e.position_m:.4f} m ({e.value:.4g})',
                                key=e.kind, every_s=1.0)
             lateness_s = 0.0          # event-driven: the I/O rack's timer carries the loop's lateness
-            row = self._timer.record(k, time.time(), time.monotonic() - started_s, lateness_s)
+            row = self._timer.record(k, time.time(), time.monotonic() - started_s, lateness_s,
+                                     cpu_s=time.thread_time() - cpu0)
             if row is not None:
                 self._pub_timing.publish(row)
 

@@ -327,7 +327,7 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
 
 
 def _realtime_design() -> str:
-    from .launcher import REALTIME_DESIGN  # noqa: PLC0415
+    from .container import REALTIME_DESIGN  # noqa: PLC0415  (stdlib only: the CLI starts as fast)
     return REALTIME_DESIGN
 
 

@@ -23,6 +23,13 @@ import time
 
 POLL_S = 0.1          # the executor's wait when no tick is due yet (before the epoch is known)
 
+# real time: one OS process per node ('processes'), or the four loop nodes in this one process ('composed').
+# Lockstep and runs with injected faults (a fault kills a node's own process) are 'processes'.
+DESIGNS = ('processes', 'composed')
+# the default of `clamp launch --mode realtime` without faults: composed, measured better interleaved on the 2-core
+# host (reports/realtime/design-comparison-2026-12-22.txt: benchmarks/realtime_runs.py --design processes,composed)
+REALTIME_DESIGN = 'composed'
+
 
 def build_nodes():
     """The four loop nodes, the rack without its own clock thread (the loop's thread runs its ticks)."""

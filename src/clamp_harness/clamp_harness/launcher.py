@@ -36,6 +36,7 @@ from clamp_io.schedule import WAIT_FOR_PEERS_PARAM, GraphFormation
 from clamp_io.topics import HARNESS_NODE, LOOP_NODES
 
 from .bags import BagRecorder
+from .container import DESIGNS, REALTIME_DESIGN
 from .errors import ConfigError, Interrupted, RunFailed
 from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
 from .rt_cause import parse_steal
@@ -43,11 +44,6 @@ from .timing import TimingRow, lockstep_timing, realtime_timing
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, GRAPH_READY_TOPIC, TIMING_TOPIC, TopicSpec, project_topics
 
 MODES = ('lockstep', 'realtime')
-# real time: one OS process per node ('processes'), or the four loop nodes in one process with one executor and
-# one thread ('composed', clamp_harness.container). Lockstep and runs with injected faults (a fault kills a node's
-# process) are 'processes'.
-DESIGNS = ('processes', 'composed')
-REALTIME_DESIGN = 'processes'        # the default of a real-time run without faults
 CONTAINER = 'loop'                   # the composed process's name in the run (logs, failures, CPU plan)
 DOMAIN_LOCK_DIR = Path('/tmp')
 _PR_SET_PDEATHSIG = 1

@@ -5,11 +5,12 @@ happened in the periods before the trip:
 
 * ``host_stall``   -- no node ran: the host's steal counter of the loop CPU (/proc/stat, the independent probe the
   harness reads on the other CPU) grew around the trip: the hypervisor had the CPU.
-* ``node_overrun`` -- a node's own step took longer than a period (its /diagnostics/timing worst step) in those
-  periods: that node held the loop up.
-* ``cpu_contention`` -- no host steal and no single step over a period, yet the loop's clock (the I/O rack's
-  wake-up) was held off HOST_GAP_S or more or skipped ticks: the nodes ran, but together (their processes on the
-  loop CPU, the GIL of the rack's process) they kept the rack's clock thread from running in time.
+* ``node_overrun`` -- a node's own work took longer than a period (its /diagnostics/timing worst step in CPU
+  time) in those periods: that node held the loop up.
+* ``cpu_contention`` -- no host steal and no node's own work (its step in CPU time) over a period, yet the loop's
+  clock (the I/O rack's wake-up) was held off HOST_GAP_S or more, skipped ticks, or a step took longer than a
+  period in wall time: the threads were held off the CPU by each other (the nodes' processes on the loop CPU, the
+  GIL) or by a host stall too short for the steal counter's 10 ms resolution.
 * ``lost_message`` -- the rack ran on time and every node's step fit the period, yet the watched input did not
   arrive: it was lost or late on the wire / in a receiver's queue (the link named).
 
@@ -54,6 +55,10 @@ def _window_rows(rows: Sequence[TimingRow], first: int, last: int) -> list[Timin
     return [r for r in rows if r.tick >= first and r.tick - r.window_ticks - r.missed < last]
 
 
+def _own_step_s(row: TimingRow) -> float:
+    return row.worst_step_s if row.worst_cpu_step_s is None else row.worst_cpu_step_s
+
+
 def steal_in(samples: Sequence[tuple[int, int]], t0_ns: int, t1_ns: int) -> float:
     """Steal of the loop CPU [s] between the last sample before t0 and the first after t1 (0: no samples)."""
     before = [s for t, s in samples if t <= t0_ns]
@@ -71,8 +76,11 @@ def classify(tick: int, source: str, event: str, rows: Sequence[TimingRow],
     rack = [r for r in window if r.node_code == CLOCK_MASTER_CODE]
     worst_wake_s = max((r.worst_lateness_s for r in rack), default=0.0)
     skipped = sum(r.missed for r in rack)
-    overruns = sorted(((r.worst_step_s, NODE_NAMES[r.node_code]) for r in window
-                       if r.worst_step_s > PERIOD_S and 0 <= r.node_code < len(NODE_NAMES)), reverse=True)
+    # a node's own work: its step in CPU time (a wall-time step also holds the time it was preempted or the host
+    # had the CPU); bags from before the CPU-time field: wall time
+    overruns = sorted(((_own_step_s(r), NODE_NAMES[r.node_code]) for r in window
+                       if _own_step_s(r) > PERIOD_S and 0 <= r.node_code < len(NODE_NAMES)), reverse=True)
+    held = max((r.worst_step_s for r in window), default=0.0)
     t0 = int((first * PERIOD_S - STEAL_MARGIN_S) * 1e9)
     t1 = int(((tick + 1) * PERIOD_S + STEAL_MARGIN_S) * 1e9)
     steal_s = steal_in(steal_samples, t0, t1)
@@ -83,10 +91,11 @@ def classify(tick: int, source: str, event: str, rows: Sequence[TimingRow],
                      f'{rack_text})', tick, source, event)
     if overruns:
         step_s, node = overruns[0]
-        return Cause('node_overrun', f'{node} step {step_s * 1e3:.2f} ms > the {PERIOD_S * 1e3:g} ms period ({where}; '
+        return Cause('node_overrun', f'{node} step {step_s * 1e3:.2f} ms (CPU time) > the {PERIOD_S * 1e3:g} ms period ({where}; '
                      f'{rack_text})', tick, source, event)
-    if worst_wake_s >= HOST_GAP_S or skipped:
-        return Cause('cpu_contention', f'{rack_text} with no host steal and every node step within the period: '
+    if worst_wake_s >= HOST_GAP_S or skipped or held > PERIOD_S:
+        return Cause('cpu_contention', f'{rack_text}, a step held up to {held * 1e3:.2f} ms (wall) with no host '
+                     f'steal and every node\'s own work (CPU time) within the period: '
                      f'the nodes\' processes / the GIL held the rack\'s clock off ({where})', tick, source, event)
     link = WATCHED.get((source, event), 'the watched input')
     return Cause('lost_message', f'rack on time ({rack_text}), every node step within the period, {link} not '

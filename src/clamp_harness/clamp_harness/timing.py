@@ -1,7 +1,8 @@
 """Timing figures of a graph run (pure: arrays in, numbers out).
 
 Real time: from the nodes' /diagnostics/timing `lateness_s` (wake-up lateness after the tick start);
-a tick is late when any node woke up later than LATE_THRESHOLD_S (0.5 ms, Table 2-3 budget).
+a tick is late end to end when the rack woke up later than LATE_THRESHOLD_S (0.5 ms, Table 2-3 budget), skipped
+it, or ran it without U_{k-1} (`window_command_late`).
 Lockstep: from the harness's own per-tick round trip (publish /clock k .. last tick-k answer);
 a tick is late when its round trip exceeded the 1 ms period by more than LATE_THRESHOLD_S.
 p99_jitter_ms: 99th percentile of |lateness - median lateness| (real time) or of
@@ -14,7 +15,9 @@ from typing import Sequence
 
 import numpy as np
 
-LATE_THRESHOLD_S = 0.5e-3
+from clamp_io.timing import BUDGET_S
+
+LATE_THRESHOLD_S = BUDGET_S     # the 500 us of Table 2-3; the rack counts its command-late ticks with it too
 # node codes as in clamp_io.topics.NODE_NAMES (the I/O rack is the real-time loop's clock)
 NODE_NAMES = ('harness', 'plant', 'io_rack', 'reference', 'controller')
 CLOCK_MASTER_CODE = NODE_NAMES.index('io_rack')
@@ -51,14 +54,19 @@ class TimingRow:
     over_budget: int
     missed: int
     lateness_s: tuple = ()
+    command_late: int = 0
+    worst_cpu_step_s: float | None = None     # None: a bag from before the field (then only wall time is known)
 
     @classmethod
     def from_data(cls, data, labels) -> 'TimingRow':
         i = labels.index
-        n_fixed = labels.index('window_missed') + 1
+        last = next(f for f in ('cpu_step_s', 'window_command_late', 'window_missed') if f in labels)  # older bags
+        n_fixed = labels.index(last) + 1
+        late = int(data[i('window_command_late')]) if 'window_command_late' in labels else 0
+        cpu = float(data[i('cpu_step_s')]) if 'cpu_step_s' in labels else None
         return cls(int(data[i('node_code')]), int(data[i('tick')]), float(data[i('step_duration_s')]),
                    float(data[i('lateness_s')]), int(data[i('window_ticks')]), int(data[i('window_over_budget')]),
-                   int(data[i('window_missed')]), tuple(float(x) for x in data[n_fixed:]))
+                   int(data[i('window_missed')]), tuple(float(x) for x in data[n_fixed:]), late, cpu)
 
 
 def realtime_timing(rows: Sequence[TimingRow], ticks: int, wall_s: float,
@@ -75,11 +83,14 @@ def realtime_timing(rows: Sequence[TimingRow], ticks: int, wall_s: float,
     out: dict = {}
     if samples.size:
         missed = sum(r.missed for r in rack)
-        late_ticks = int(np.count_nonzero(samples > LATE_THRESHOLD_S)) + missed
+        command_late = sum(r.command_late for r in rack)
+        woke_late = int(np.count_nonzero(samples > LATE_THRESHOLD_S))
+        late_ticks = woke_late + missed + command_late
         jitter = _p99_ms(samples - np.median(samples))
         source = 'io_rack'
         span = samples.size + missed
-        out.update(missed_ticks=missed, late_fraction=late_ticks / span, rack_ticks=span,
+        out.update(missed_ticks=missed, woke_late_ticks=woke_late, command_late_ticks=command_late,
+                   late_fraction=late_ticks / span, rack_ticks=span,
                    p99_lateness_ms=float(np.percentile(samples, 99) * 1e3))
     else:
         offsets = np.asarray(receive_offsets_s, dtype=float)
@@ -93,6 +104,7 @@ def realtime_timing(rows: Sequence[TimingRow], ticks: int, wall_s: float,
         name = NODE_NAMES[code] if 0 <= code < len(NODE_NAMES) else str(code)
         compute[name] = {'steps': sum(r.window_ticks for r in mine),
                          'worst_step_ms': max(r.worst_step_s for r in mine) * 1e3,
+                         'worst_cpu_step_ms': max((r.worst_cpu_step_s or 0.0) for r in mine) * 1e3,
                          'steps_over_500us': sum(r.over_budget for r in mine),
                          'missed': sum(r.missed for r in mine)}
     if compute:

@@ -182,6 +182,7 @@ class IoRackNode(Node):
 
     # ---- the tick ----
     def _tick(self, k: int, started_s: float, lateness_s: float = 0.0):
+        cpu0 = time.thread_time()
         inputs = self._schedule.inputs(k)
         if inputs is None:
             return   # duplicate clock message
@@ -200,7 +201,9 @@ class IoRackNode(Node):
         if counters_due(k, self._config.sample_rate_hz):
             self._pub_counters.publish(counter_row(self._rack, k, self._schedule.malformed))
         done_s = time.monotonic()
-        row = self._timer.record(k, time.time(), done_s - started_s, lateness_s)
+        command_late = not self._lockstep and k >= 2 and not any(c.tick == k - 1 for c in commands)
+        row = self._timer.record(k, time.time(), done_s - started_s, lateness_s, command_late,
+                                 time.thread_time() - cpu0)
         if row is not None:
             self._pub_timing.publish(row)
 

@@ -31,10 +31,15 @@ class StepTimer:
         self._n = 0
         self._n_over = 0
         self._n_missed = 0
+        self._n_command_late = 0
+        self._worst_cpu_s = 0.0
         self._lateness = []
 
-    def record(self, k: int, wall_s: float, step_s: float, lateness_s: float = 0.0) -> list | None:
-        """Account the step of tick k; the /diagnostics/timing row when the window is complete."""
+    def record(self, k: int, wall_s: float, step_s: float, lateness_s: float = 0.0,
+               command_late: bool = False, cpu_s: float | None = None) -> list | None:
+        """Account the step of tick k; the /diagnostics/timing row when the window is complete. ``command_late``
+        (the real-time rack): tick k ran without U_{k-1}; counted when the wake-up itself was in time (a tick is
+        late once). ``cpu_s``: the step's CPU time (thread time; None: taken as ``step_s``)."""
         if self._last_k is not None and k > self._last_k + 1:
             self._n_missed += k - self._last_k - 1
             self.missed += k - self._last_k - 1
@@ -46,11 +51,15 @@ class StepTimer:
             self.over_budget += 1
         self._worst_step_s = max(self._worst_step_s, step_s)
         self._worst_late_s = max(self._worst_late_s, lateness_s)
+        self._worst_cpu_s = max(self._worst_cpu_s, step_s if cpu_s is None else cpu_s)
+        if command_late and lateness_s <= BUDGET_S:
+            self._n_command_late += 1
         if self.keep_lateness:
             self._lateness.append(lateness_s)
         if self._n < self.every:
             return None
         row = [self.node_code, float(k), wall_s, self._worst_step_s, self._worst_late_s, float(self._n),
-               float(self._n_over), float(self._n_missed), *self._lateness]
+               float(self._n_over), float(self._n_missed), float(self._n_command_late),
+               self._worst_cpu_s, *self._lateness]
         self._reset()
         return row

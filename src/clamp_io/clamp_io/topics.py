@@ -51,7 +51,12 @@ COMMAND_DIAGNOSTIC_FIELDS = ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'sto
 REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
                     'target_position_m')   # target: NaN when the reference asks for no position loop
 TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s', 'window_ticks',
-                 'window_over_budget', 'window_missed')   # then, from the clock master, one lateness [s] per tick
+                 'window_over_budget', 'window_missed',
+                 'window_command_late', 'cpu_step_s')   # then, from the clock master, one lateness [s] per tick
+# window_command_late (the real-time rack): ticks k >= 2 of the window that woke in time but ran without U_{k-1}
+# (the command of the tick before had not arrived): late end to end (0 in lockstep and for the other nodes).
+# cpu_step_s: the window's longest step in the thread's CPU time (step_duration_s is wall time, so it includes the
+# time the thread was preempted or the host had the CPU; this is the node's own work)
 RACK_COUNTER_FIELDS = ('tick', 'commands_received', 'commands_lost', 'commands_late', 'commands_duplicate',
                        'commands_superseded', 'commands_rejected_nonfinite', 'commands_rejected_range',
                        'commands_rejected_malformed', 'watchdog_trips', 'commands_dropped_injected',

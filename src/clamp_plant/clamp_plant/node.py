@@ -104,6 +104,7 @@ class PlantNode(Node):
         if self._failed:
             return
         started = time.monotonic()
+        cpu0 = time.thread_time()
         try:
             o = self._plant.step(valve_v, differential_on)
         except PlantError as exc:
@@ -121,7 +122,7 @@ class PlantNode(Node):
         self._pub_forces.publish(forces_row(k, o))
         if self._values['fault_step_sleep_s'] > 0.0:       # injected: a plant slower than real time
             time.sleep(self._values['fault_step_sleep_s'])
-        row = self._timer.record(k, time.time(), time.monotonic() - started)
+        row = self._timer.record(k, time.time(), time.monotonic() - started, cpu_s=time.thread_time() - cpu0)
         if row is not None:
             self._pub_timing.publish(row)
 
