@@ -9,7 +9,13 @@ whether the run completed cleanly (the reference finished, no watchdog trip, no 
 Each run is `clamp launch SCENARIO --mode realtime --json` in a fresh temporary bag, killed after 90 s wall.
 --design with several designs (comma-separated) alternates them run by run (--runs of each: p c p c ...), so
 the host's load falls on every design alike; the summary is per design. Each run's line has its trip cause
-(clamp_harness.rt_cause: host_stall / node_overrun / lost_message) and the loop CPU's steal during the run.
+(clamp_harness.rt_cause: host_stall / node_overrun / cpu_contention / lost_message) and the loop CPU's steal during
+the run. --cpu-hog runs a CPU-bound process (a busy loop at normal priority) on the other CPU for the whole
+benchmark (the issue's second set of 20).
+
+The issue's must-show 1, on a quiet machine (the lead runs it):
+    nice .venv/bin/python benchmarks/realtime_runs.py --runs 20 --scenario cycle
+    nice .venv/bin/python benchmarks/realtime_runs.py --runs 20 --scenario cycle --cpu-hog
 Progress on stderr; Ctrl-C keeps the runs finished so far and prints their summary.
 
 Before and after the runs, a host probe (--probe-s seconds, 0: none): a thread at normal priority spins on the
@@ -98,6 +104,7 @@ def main():
     ap.add_argument('--no-cpu-latency', action='store_true')
     ap.add_argument('--params', help='a ROS params YAML for every run (clamp launch --params)')
     ap.add_argument('--probe-s', type=float, default=10.0, help='host probe before and after the runs [s]')
+    ap.add_argument('--cpu-hog', action='store_true', help='a busy loop on the other CPU during the runs')
     ap.add_argument('--design', default='', help='real-time design(s), comma-separated, alternated run by run '
                                                  '(default: the launcher default)')
     a = ap.parse_args()
@@ -108,6 +115,11 @@ def main():
     if a.params:
         extra += ['--params', a.params]
     designs = [d for d in a.design.split(',') if d] or [None]
+    hog = None
+    if a.cpu_hog:
+        other = sorted(set(os.sched_getaffinity(0)) - {LOOP_CPU})[:1] or [LOOP_CPU]
+        hog = subprocess.Popen([sys.executable, '-c', 'import os\nos.sched_setaffinity(0, {%d})\nwhile True: pass' % other[0]])
+        print(f'cpu hog: a busy loop on CPU {other[0]} (pid {hog.pid})', flush=True)
     rows = []
     total = a.runs * len(designs)
     try:
@@ -124,6 +136,10 @@ def main():
                 print(f'realtime_runs: {i + 1}/{total} done', file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         print('realtime_runs: interrupted, summary of the runs finished', file=sys.stderr)
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
     for design in designs:
         mine = [r for r in rows if r.get('design') == design or design is None]
         summarize(mine, f'{design}: ' if design else '')
