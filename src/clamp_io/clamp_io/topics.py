@@ -140,7 +140,8 @@ REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', L
 DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
                            'per node every 50 ticks: node code (index in NODE_NAMES), last tick, wall clock [s], worst '
                            'step duration [s] and lateness after t_k [s] of the window, window ticks, steps over the '
-                           '500 us budget, missed ticks; the I/O rack in real time then lists each tick\'s lateness [s]',
+                           '500 us budget, missed ticks, ticks run without the command of the tick before (real-time rack), '
+                           'the worst step in CPU time [s]; the I/O rack in real time then lists each tick\'s lateness [s]',
                            'every node', ('harness',))
 SUPERVISOR_EVENTS = Topic('/supervisor/events', STRING, 'events', 0.0, EVENT_KEYS,
                           'JSON object {tick, source (node name), event (snake_case name), detail (object)}',
