@@ -84,7 +84,11 @@ class IoRackNode(Node):
                 self._start_clock(self._config.start_time_ns)
             else:                               # started by hand: tick 0 once the graph has formed
                 self._formation = GraphFormation()     # who has reported ready
-                endpoints.subscription(self, String, topics.GRAPH_READY, self._on_ready)
+                # one message kept per loop node: reports that arrive together (the nodes composed in one process,
+                # or started at once) must not overwrite each other in a depth-1 history before they are taken
+                qos = topics.qos_profile(topics.GRAPH_READY.qos)
+                qos.depth = max(qos.depth, len(topics.LOOP_NODES))
+                endpoints.create_subscription(self, String, topics.GRAPH_READY.name, self._on_ready, qos)
         self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
                                f'DAC {self._config.dac_bits} bit')
@@ -193,9 +197,13 @@ class IoRackNode(Node):
             self._publish_event(k, 'rack_error', {'message': str(exc)})
             self._log.error(f'tick {k}: {exc}', key='rack_error', every_s=1.0)
             return
+        valve = pack(out.valve_telegram)
+        if not self._lockstep:    # real time: V_k first, the plant's answer Y_{k+1} is due in one period (the
+            self._pub_valve.publish(valve)    # controller's U_{k+1} in two); composed, the executor takes it first
         for row in measurement_rows(out):
             self._pub_measurement.publish(row)
-        self._pub_valve.publish(pack(out.valve_telegram))
+        if self._lockstep:
+            self._pub_valve.publish(valve)
         for event in out.events:
             self._publish_event(k, event, event_detail(self._rack, out))
         if counters_due(k, self._config.sample_rate_hz):
