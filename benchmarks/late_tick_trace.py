@@ -273,6 +273,7 @@ def main():
     ap.add_argument('--scenario', default='closing')
     ap.add_argument('--out', type=Path)
     ap.add_argument('--probe-s', type=float, default=5.0)
+    ap.add_argument('--keep', type=Path, help='copy the nodes\' raw traces (.npy) into this folder')
     a = ap.parse_args()
     from clamp_harness.launcher import LOOP_CPU
     probe_before = host_stalls(a.probe_s, LOOP_CPU) if a.probe_s > 0 else {}
@@ -293,6 +294,9 @@ def main():
             outcome = f'exit {proc.returncode}, no JSON: {proc.stderr.strip().splitlines()[-1:]}'
         time.sleep(0.5)
         traces = load(trace_dir)
+        if a.keep:
+            import shutil
+            shutil.copytree(trace_dir, a.keep, dirs_exist_ok=True)
         tmp = str(Path(tmp) / 'bag')
     probe_after = host_stalls(a.probe_s, LOOP_CPU) if a.probe_s > 0 else {}
     if 'io_rack' not in traces:

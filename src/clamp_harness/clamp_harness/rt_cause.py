@@ -85,7 +85,8 @@ def classify(tick: int, source: str, event: str, rows: Sequence[TimingRow],
     t1 = int(((tick + 1) * PERIOD_S + STEAL_MARGIN_S) * 1e9)
     steal_s = steal_in(steal_samples, t0, t1)
     where = f'ticks {first}-{tick}'
-    rack_text = f'rack woke up to {worst_wake_s * 1e3:.2f} ms late, {skipped} tick(s) skipped'
+    rack_text = (f'rack woke up to {worst_wake_s * 1e3:.2f} ms late, {skipped} tick(s) skipped' if rack else
+                 'no rack timing row covers these ticks')
     if steal_s >= STEAL_S:
         return Cause('host_stall', f'no node ran: host steal {steal_s * 1e3:.0f} ms on the loop CPU ({where}; '
                      f'{rack_text})', tick, source, event)
@@ -98,7 +99,8 @@ def classify(tick: int, source: str, event: str, rows: Sequence[TimingRow],
                      f'steal and every node\'s own work (CPU time) within the period: '
                      f'the nodes\' processes / the GIL held the rack\'s clock off ({where})', tick, source, event)
     link = WATCHED.get((source, event), 'the watched input')
-    return Cause('lost_message', f'rack on time ({rack_text}), every node step within the period, {link} not '
+    return Cause('lost_message', f'{"rack on time (" + rack_text + ")" if rack else rack_text}, every node step '
+                 f'within the period, {link} not '
                  f'in time ({where})', tick, source, event)
 
 

@@ -61,7 +61,7 @@ class IoRackNode(Node):
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._log = endpoints.LoopLogger(self)
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
-        self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME)   # CLAMP_TICK_TRACE
+        self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME, gc_marks=True)
 
         def pub(t):
             return endpoints.array_publisher(self, t)

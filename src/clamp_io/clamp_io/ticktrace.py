@@ -33,6 +33,8 @@ EVENTS = ('epoch',            # rack: tick = 0, t = the epoch t_0 [ns] (the run'
           'controller_ref_rx',   # controller: R_j received (tick = j)
           'controller_tx',    # controller: U_k published (tick = k)
           'rack_command_rx',  # rack: U_j received (tick = j)
+          'gc_start',         # the process's cyclic garbage collector starts (tick = its generation)
+          'gc_stop',          # ... and ends
           )
 CODE = {name: i for i, name in enumerate(EVENTS)}
 
@@ -82,10 +84,20 @@ class TickTrace:
         return self.path
 
 
-def from_environment(node: str) -> TickTrace | None:
-    """The node's trace when ``CLAMP_TICK_TRACE`` names a directory, else None (no tracing)."""
+def from_environment(node: str, gc_marks: bool = False) -> TickTrace | None:
+    """The node's trace when ``CLAMP_TICK_TRACE`` names a directory, else None (no tracing). ``gc_marks``: the
+    trace also marks the process's garbage collections (one node per process asks: the rack)."""
     directory = os.environ.get(TRACE_ENV, '')
-    return TickTrace(node, Path(directory)) if directory else None
+    if not directory:
+        return None
+    trace = TickTrace(node, Path(directory))
+    if gc_marks:
+        import gc
+
+        def on_gc(phase: str, info: dict) -> None:
+            trace.mark('gc_start' if phase == 'start' else 'gc_stop', int(info.get('generation', -1)))
+        gc.callbacks.append(on_gc)
+    return trace
 
 
 def load(directory: Path) -> dict[str, np.ndarray]:
