@@ -76,3 +76,10 @@ def test_a_step_long_in_wall_time_but_short_in_cpu_time_was_held_off_not_an_over
     assert c.cause == 'cpu_contention'
     own = [TimingRow(CONTROLLER, 1149, 2.4e-3, 0.0, 50, 1, 0, (), 0, 2.2e-3)]      # its own work: 2.2 ms CPU
     assert classify(1152, 'controller', 'watchdog_trip', rows() + own).detail.startswith('controller step 2.20 ms')
+
+
+def test_without_a_rack_row_for_the_ticks_the_cause_does_not_claim_the_rack_was_on_time():
+    only_nodes = [r for r in rows() if r.node_code != RACK]
+    c = classify(452, 'io_rack', 'analog_watchdog_trip', only_nodes)
+    assert c.cause == 'lost_message' and 'no rack timing row covers these ticks' in c.detail
+    assert 'rack on time' not in c.detail
