@@ -25,6 +25,7 @@ cdef class Controller:
     cdef public object spec
     cdef public object mass_model
     cdef public object clamp_model
+    cdef public object clamp_grid
     cdef public object _brake                     # None, False or [q, v, a]
 
     @cython.locals(dt=cython.double, q=cython.double, v_ref=cython.double, a_ref=cython.double,

@@ -116,6 +116,10 @@ class Controller:
             mass_model = model
         self.mass_model = mass_model
         self.clamp_model = None
+        self.clamp_grid = None       # the clamp load model's kinematics, computed here, not in the tick (ClampLoadGrid)
+        if params.clamp_ff and spec is not None:
+            from clamp_controller.feedforward import ClampLoadGrid
+            self.clamp_grid = ClampLoadGrid(spec)
         self._brake = None           # sensor-fault stop: [predicted q, predicted v, deceleration] (open loop)
 
     # ---- state ------------------------------------------------------------------------------
@@ -201,7 +205,7 @@ class Controller:
             if self.clamp_model is None and phase == 'clamping':
                 from clamp_controller.feedforward import ClampLoadModel
                 q_c = p.clamp_contact_position_m if p.clamp_contact_position_m > 0.0 else q - p.clamp_contact_margin_m
-                self.clamp_model = ClampLoadModel(self.spec, q_c)
+                self.clamp_model = ClampLoadModel(self.spec, q_c, grid=self.clamp_grid)
             if self.clamp_model is not None:
                 gain = p.cylinder_gain_differential_n_per_v if differential_on else p.cylinder_gain_n_per_v
                 return self.clamp_model.load_n(q) / gain

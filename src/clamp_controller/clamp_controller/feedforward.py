@@ -144,6 +144,22 @@ class Feedforward:
         return VALVE_VOLTS_PER_Q_FORCE_SIGN * force / self.gain(differential_on)              # eq. 4.4
 
 
+class ClampLoadGrid:
+    """The clamp load model's kinematics on its grid over the whole stroke, computed once, when the controller is
+    built: the ClampLoadModel of a contact position q_c then takes the prefix up to q_c (the same values:
+    np.arange's i-th element is start + i step whatever its stop, and the kinematics are elementwise). Building it
+    in the tick that enters the clamping phase took 1.2-1.6 ms here, more than the 1 ms period (a real-time run's
+    controller held up at die-kiss; benchmarks/late_tick_trace.py)."""
+
+    def __init__(self, spec, grid_step_m: float = 2.5e-4):
+        from clamp_plant.kinematics import Kinematics
+        self.kinematics = Kinematics(spec.geometry)
+        self.step_m = float(grid_step_m)
+        full = np.arange(-0.015, spec.cylinder.stroke_m + grid_step_m, grid_step_m)
+        self.lsp_position_m = self.kinematics.lsp_position(full)
+        self.transformation_ratio = self.kinematics.transformation_ratio(full)
+
+
 class ClampLoadModel:
     """Static clamp load on the crosshead after die-kiss (sections 2.4.3, 2.4.4), for the clamping phase.
 
@@ -159,18 +175,24 @@ class ClampLoadModel:
     ~1.4 MN/m): the crosshead snaps through the lock position.
     """
 
-    def __init__(self, spec, contact_position_q_m: float, grid_step_m: float = 2.5e-4):
+    def __init__(self, spec, contact_position_q_m: float, grid_step_m: float = 2.5e-4, grid=None):
+        """``grid``: a ClampLoadGrid of the spec and step, computed beforehand (the controller's construction), so
+        that entering the clamping phase takes only a prefix of it."""
         from clamp_plant.kinematics import Kinematics
         if not (math.isfinite(contact_position_q_m) and 0.0 < contact_position_q_m < spec.cylinder.stroke_m):
             raise FeedforwardError(f"clamp load model: 'clamp_contact_position_m' = {contact_position_q_m!r} "
                                    f'must lie in (0, {spec.cylinder.stroke_m}) m')
-        kin = Kinematics(spec.geometry)
+        kin = Kinematics(spec.geometry) if grid is None else grid.kinematics
         k_lin = spec.compliance.linear_stiffness_n_per_m
         self.contact_position_q_m = float(contact_position_q_m)
         x_c = kin.lsp_position(self.contact_position_q_m)
         self._grid = np.arange(-0.015, self.contact_position_q_m + grid_step_m, grid_step_m)
-        x = kin.lsp_position(self._grid)                 # vectorised over the grid
-        j = kin.transformation_ratio(self._grid)
+        if grid is None or grid.step_m != grid_step_m:
+            x = kin.lsp_position(self._grid)                 # vectorised over the grid
+            j = kin.transformation_ratio(self._grid)
+        else:                                                # the same values: a prefix of the full-stroke grid
+            n = len(self._grid)
+            x, j = grid.lsp_position_m[:n], grid.transformation_ratio[:n]
         self._clamp_force = k_lin * np.maximum(x_c - x, 0.0)
         self._load = self._clamp_force * j
         self._t_clamp = UniformTable.on_grid(self._grid, self._clamp_force, right=0.0)
