@@ -14,646 +14,41 @@ and the plant coasting after the controller died). The faults are recorded in /r
 
 Each run uses one ROS_DOMAIN_ID (1..100) derived from the harness PID and reserved with a lock file
 so that parallel runs do not see each other; discovery is restricted to localhost.
+
+The launcher's parts, one module per job (re-exported here): launch_config (nodes, faults, LaunchConfig), dds_env
+(domain ids, the Fast DDS profile and environment), rt_process (the node processes and Linux real-time control),
+signal_guard (SIGINT/SIGTERM), clock_master (the harness node); here the run loops (GraphRun).
 """
 from __future__ import annotations
 
-import ctypes
-import fcntl
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
-from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Mapping
 
-import yaml
-
-from clamp_io.schedule import WAIT_FOR_PEERS_PARAM, GraphFormation
-from clamp_io.topics import HARNESS_NODE, LOOP_NODES
+from clamp_io.schedule import WAIT_FOR_PEERS_PARAM
+from clamp_io.topics import LOOP_NODES
 
 from .bags import BagRecorder
-from .errors import ConfigError, Interrupted, RunFailed
-from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
-from .timing import TimingRow, lockstep_timing, realtime_timing
-from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, GRAPH_READY_TOPIC, TIMING_TOPIC, TopicSpec, project_topics
-
-MODES = ('lockstep', 'realtime')
-DOMAIN_LOCK_DIR = Path('/tmp')
-_PR_SET_PDEATHSIG = 1
-
-
-@dataclass(frozen=True)
-class NodeSpec:
-    """One node process: ROS node name, argv before --ros-args, per-tick answers, subscriptions.
-
-    On /clock k the harness waits for a message with tick >= k + answer_offsets.get(topic, 0) on every
-    topic of `answers` (the plant answers /clock k with /plant/analog tick k+1 = y(t_{k+1})).
-    """
-
-    name: str
-    command: tuple[str, ...]
-    answers: tuple[str, ...]
-    listens: tuple[str, ...] = (CLOCK_TOPIC,)
-    parameters: Mapping[str, Any] = field(default_factory=dict)
-    answer_offsets: Mapping[str, int] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if not self.name.isidentifier():
-            raise ConfigError(f'node name {self.name!r} is not a valid ROS node name')
-        if not self.command:
-            raise ConfigError(f'node {self.name}: empty command')
-
-
-def module_node(name: str, module: str, answers: Sequence[str], listens: Sequence[str] = (CLOCK_TOPIC,),
-                parameters: Mapping[str, Any] | None = None,
-                answer_offsets: Mapping[str, int] | None = None) -> NodeSpec:
-    """A node started as `python -m <module>` with the harness's interpreter."""
-    return NodeSpec(name, (sys.executable, '-m', module), tuple(answers), tuple(listens),
-                    dict(parameters or {}), dict(answer_offsets or {}))
-
-
-def with_parameters(spec: NodeSpec, parameters: Mapping[str, Any]) -> NodeSpec:
-    """The same node with (more) parameters."""
-    return replace(spec, parameters={**dict(spec.parameters), **dict(parameters)})
-
-
-# The real nodes of the project (package node modules expose main() and run it under __main__).
-# io_rack: /io/measurement is recorded but not awaited (fault injection may drop a telegram).
-# plant: /plant/analog tick k is y(t_k): the sample y(t_0) goes out on /clock 0, the answer to
-# /clock k (after integrating V_k) is tick k+1.
-NODE_TABLE: tuple[NodeSpec, ...] = (
-    module_node('io_rack', 'clamp_io.node', ('/io/valve',),
-                (CLOCK_TOPIC, '/plant/analog', '/controller/command')),
-    module_node('plant', 'clamp_plant.node', ('/plant/analog',), (CLOCK_TOPIC, '/io/valve'),
-                answer_offsets={'/plant/analog': 1}),
-    module_node('reference', 'clamp_reference.node', ('/reference/setpoint',),
-                (CLOCK_TOPIC, '/io/measurement')),
-    module_node('controller', 'clamp_controller.node', ('/controller/command',),
-                (CLOCK_TOPIC, '/io/measurement', '/reference/setpoint')),
-)
-
-
-KILL_SIGNALS = ('SIGKILL', 'SIGINT', 'SIGTERM')
-
-
-@dataclass(frozen=True)
-class NodeFault:
-    """Send ``signal`` to node ``node`` at ``at_s`` (lockstep: simulated time, tick round(at_s / 1 ms);
-    real time: wall time since the epoch); keep the run going for ``linger_s`` after it."""
-
-    node: str
-    at_s: float
-    signal: str = 'SIGKILL'
-    linger_s: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.signal not in KILL_SIGNALS:
-            raise ConfigError(f'fault signal must be one of {", ".join(KILL_SIGNALS)}, not {self.signal!r}')
-        if not (self.at_s >= 0.0 and self.linger_s >= 0.0):
-            raise ConfigError(f'fault times must be >= 0: at_s={self.at_s}, linger_s={self.linger_s}')
-
-    @classmethod
-    def parse(cls, text: str, linger_s: float = 0.0) -> 'NodeFault':
-        """'NODE:T' or 'NODE:T:SIGNAL' (the --kill option)."""
-        parts = text.split(':')
-        if len(parts) not in (2, 3):
-            raise ConfigError(f'--kill {text!r}: expected NODE:T or NODE:T:SIGNAL')
-        try:
-            at_s = float(parts[1])
-        except ValueError:
-            raise ConfigError(f'--kill {text!r}: time {parts[1]!r} is not a number') from None
-        return cls(parts[0], at_s, parts[2] if len(parts) == 3 else 'SIGKILL', linger_s)
-
-
-@dataclass
-class LaunchConfig:
-    """Everything one graph run needs."""
-
-    bag: Path
-    mode: str = 'lockstep'
-    nodes: Sequence[NodeSpec] = NODE_TABLE
-    topics: Sequence[TopicSpec] | None = None          # recorded topics (default: project table)
-    max_ticks: int = 10_000
-    stop_topic: str | None = '/reference/setpoint'     # the run ends after the tick where
-    stop_field: str | None = 'done'                    # stop_topic's stop_field >= 0.5
-    run_config: Mapping[str, Any] = field(default_factory=dict)
-    machine: Mapping[str, Any] = field(default_factory=dict)
-    tick_timeout_s: float = 1.0
-    discovery_timeout_s: float = 30.0
-    settle_s: float = 0.3
-    startup_s: float = 5.0                             # real time: epoch = launch + startup_s
-    clock_driver: Callable[[int], Sequence[tuple[str, Any]]] | None = None  # play: extra msgs per tick
-    publish_topics: Sequence[str] = ()                 # topics the clock_driver publishes
-    domain_id: int | None = None                       # None: reserve a free one (1..100) for the run
-    pace_s: float = 0.0                                # lockstep: at least this wall time per tick
-    rt_priority: int = 50                              # real time: SCHED_FIFO priority of the nodes (0: off)
-    cpu_latency: bool = True                           # real time: the loop's CPU polls when idle (cpu_latency_request)
-    log: Callable[[str], None] = lambda text: print(text, file=sys.stderr, flush=True)
-    faults: Sequence[NodeFault] = ()                   # nodes killed/stopped mid-run
-    attach: bool = False                               # clock and record a graph the user started (`clock`):
-    #                                                    no node processes, the environment's domain and DDS set-up
-
-    def __post_init__(self) -> None:
-        self.bag = Path(self.bag)
-        if self.mode not in MODES:
-            raise ConfigError(f'--mode must be one of {", ".join(MODES)}, not {self.mode!r}')
-        if self.max_ticks <= 0:
-            raise ConfigError(f'max_ticks must be positive, got {self.max_ticks}')
-        names = [n.name for n in self.nodes]
-        if len(set(names)) != len(names):
-            raise ConfigError(f'node names must be unique: {names}')
-        for fault in self.faults:
-            if fault.node not in names:
-                raise ConfigError(f'fault for unknown node {fault.node!r}; nodes are {", ".join(names)}')
-        if self.attach and (self.mode != 'lockstep' or self.faults):
-            raise ConfigError('an attached graph (nodes started by the user) is clocked in lockstep, without '
-                              'injected faults')
-
-
-@dataclass
-class LaunchResult:
-    bag: str
-    mode: str
-    ticks: int
-    timing: dict[str, Any]
-    messages: dict[str, int]
-    domain_id: int
-    stopped_by: str
-
-
-# ------------------------------------------------------------------------------------ domain ids
-@contextmanager
-def reserved_domain_id(preferred: int | None = None) -> Iterator[int]:
-    """A ROS_DOMAIN_ID in 1..100 (from the PID) held by an flock for the duration of the run.
-
-    `preferred` (e.g. the domain of a graph that runs already) is used as is, without a lock.
-    """
-    if preferred is not None:
-        yield int(preferred)
-        return
-    start = os.getpid() % 100 + 1
-    for offset in range(100):
-        candidate = (start - 1 + offset) % 100 + 1
-        path = DOMAIN_LOCK_DIR / f'clamp_ros_domain_{candidate}.lock'
-        handle = path.open('a')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        try:
-            yield candidate
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
-        return
-    raise RunFailed('no free ROS_DOMAIN_ID in 1..100 (100 clamp runs in parallel?)')
-
-
-# Fast DDS profile of the graph's participants (nodes and harness): UDPv4 on loopback, discovery by unicast to
-# 127.0.0.1, no shared-memory transport (the file says why: a SIGKILLed peer stalled a survivor's writer 1 s on CI).
-# rmw_fastrtps adds SHM itself under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so the range is SYSTEM_DEFAULT
-# (rmw leaves the profile alone) and the profile confines discovery and traffic to the host.
-GRAPH_DDS_PROFILE = Path(__file__).with_name('data') / 'fastdds_graph.xml'
-
-
-def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    env = dict(os.environ if base is None else base)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='SYSTEM_DEFAULT',
-               FASTRTPS_DEFAULT_PROFILES_FILE=str(GRAPH_DDS_PROFILE), PYTHONUNBUFFERED='1')
-    # ROS_LOCALHOST_ONLY is deprecated in Jazzy (a warning per process) and would make rmw add SHM again;
-    # static peers are the profile's.
-    env.pop('ROS_LOCALHOST_ONLY', None)
-    env.pop('ROS_STATIC_PEERS', None)
-    return env
-
-
-@contextmanager
-def _environment_domain() -> Iterator[int]:
-    """The ROS_DOMAIN_ID of this process's environment (0 when unset): the domain of a graph the user started."""
-    text = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
-    if not text.isdigit() or not 0 <= int(text) <= 232:
-        raise ConfigError(f'ROS_DOMAIN_ID must be a whole number in 0..232, got {text!r}')
-    yield int(text)
-
-
-@contextmanager
-def _harness_environment(env: Mapping[str, str]) -> Iterator[None]:
-    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', 'ROS_STATIC_PEERS',
-            'FASTRTPS_DEFAULT_PROFILES_FILE')
-    saved = {k: os.environ.get(k) for k in keys}
-    try:
-        for key in keys:
-            if key in env:
-                os.environ[key] = env[key]
-            else:
-                os.environ.pop(key, None)
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
-# ------------------------------------------------------------------------------------- processes
-def _die_with_parent() -> None:
-    """preexec: the child gets SIGTERM if the harness dies (no orphans even after SIGKILL)."""
-    try:
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
-
-
-def realtime_cpus(node_name: str) -> set | None:
-    """CPU of a node in a real-time run; None on a single-CPU machine. The rack and both partners its
-    watchdogs watch (plant: analog, controller: commands) share LOOP_CPU, which polls when idle
-    (cpu_latency_request); the reference and the recorder the last CPU. Measured here (2 cores): a CPU the
-    hypervisor withdraws for 5 ms or more freezes a co-located pair together (the watchdogs count executed
-    periods), while a pair split over two CPUs trips (closings completed: 5 of 10 co-located, 1 of 5 with the
-    controller on the other CPU)."""
-    n = os.cpu_count() or 1
-    if n < 2:
-        return None
-    plan = {'io_rack': LOOP_CPU, 'plant': LOOP_CPU, 'controller': LOOP_CPU, 'reference': 1, 'harness': n - 1}
-    return {plan[node_name] % n} if node_name in plan else None
-
-
-LOOP_CPU = 0   # real time: the CPU of the loop's watchdog pairs (rack + plant + controller), kept polling
-
-
-@contextmanager
-def cpu_latency_request(wanted: bool = True, cpus=(LOOP_CPU,)) -> Iterator[bool]:
-    """Keep the loop's CPU out of its idle halt for a real-time run (per-CPU PM QoS resume latency 'n/a':
-    the idle loop polls), restoring the old setting afterwards. Measured on this VM (haltpoll cpuidle), a bare
-    1 kHz SCHED_FIFO loop on that CPU: wake-up 76 -> 20 us late (median), p99 0.9 -> 0.03 ms, none over
-    0.5 ms in 15 s (benchmarks/vcpu_stalls.py). Only that CPU: with every CPU polling (/dev/cpu_dma_latency 0)
-    the hypervisor takes a CPU away for up to 100 ms several times in 15 s. Yields False when not
-    permitted or not wanted."""
-    saved = {}
-    if wanted:
-        for cpu in cpus:
-            path = Path(f'/sys/devices/system/cpu/cpu{cpu}/power/pm_qos_resume_latency_us')
-            try:
-                old = path.read_text().strip()
-                path.write_text('n/a')
-            except OSError:
-                continue
-            saved[path] = old
-    try:
-        yield bool(saved)
-    finally:
-        for path, old in saved.items():
-            try:
-                path.write_text(old)
-            except OSError:
-                pass
-
-
-def set_realtime_priority(pid: int, priority: int) -> int:
-    """SCHED_FIFO at `priority` for a real-time run (as ros2_control's RT loop; needs root or
-    CAP_SYS_NICE); returns the priority set, 0 when not permitted or not asked (the run goes on).
-
-    Every node, the rack's clock thread and every harness thread run at the one level `rt_priority`: equal
-    FIFO priorities do not preempt each other, so on the shared loop CPU each thread runs its bounded work
-    per period in turn and none is starved while the host slows the CPU; the watchdogs count executed rack
-    periods, so a slowed loop is late (reported) rather than tripped. Measured on this VM
-    (`benchmarks/realtime_runs.py --runs 10`, 2026-12-13): one level 9 of 10 closings clean, then 10 of 10;
-    plant and rack clock 5 above the controller 6 of 8 (the lower one starved for 5 ms while the host
-    slowed the CPU 2-10x); plant and controller above the rack 5 of 10 (its callbacks starved)."""
-    if priority <= 0:
-        return 0
-    try:
-        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError):
-        return 0
-    return priority
-
-
-def leave_loop_cpu(pid: int) -> None:
-    """Before an injected SIGKILL/SIGINT in real time: every thread of `pid` to SCHED_OTHER, off LOOP_CPU. The
-    fault is the node's loss to the graph; the kernel's teardown of a dying 70 MB Python process runs in its own
-    context, and at SCHED_FIFO on the loop CPU it held the I/O rack's clock thread off for 3-4 ms (measured
-    2026-12-13: rack ticks 1001-1003 not executed after the plant's kill at 1000, the analog trip at 1009
-    instead of 1006)."""
-    n = os.cpu_count() or 1
-    others = {c for c in range(n) if c != LOOP_CPU} or {LOOP_CPU}
-    for tid in process_threads(pid):
-        try:
-            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-        except OSError:
-            pass
-        _set_affinity(tid, others)
-
-
-def process_threads(pid: int | str = 'self') -> list[int]:
-    """The thread ids of process `pid` (default this one; Linux /proc; elsewhere just the process itself,
-    0 = the calling thread)."""
-    try:
-        return [int(t) for t in os.listdir(f'/proc/{pid}/task')]
-    except OSError:
-        return [0 if pid == 'self' else int(pid)]
-
-
-def _set_affinity(tid: int, cpus) -> None:
-    try:
-        os.sched_setaffinity(tid, cpus)
-    except OSError:          # a thread that ended meanwhile
-        pass
-
-
-class NodeProcess:
-    """One child process in its own process group, output to a log file."""
-
-    def __init__(self, spec: NodeSpec, argv: list[str], env: Mapping[str, str], log_path: Path,
-                 rt_priority: int = 0, cpus: set | None = None) -> None:
-        self.spec = spec
-        self.log_path = log_path
-        self._log = log_path.open('wb')
-
-        def child_setup() -> None:
-            _die_with_parent()
-            if cpus:                     # before exec: every thread of the node (DDS ones too) inherits it
-                try:
-                    os.sched_setaffinity(0, cpus)
-                except OSError:
-                    pass
-        self.popen = subprocess.Popen(argv, env=dict(env), stdout=self._log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, start_new_session=True,
-                                      preexec_fn=child_setup)
-        self.rt_priority = set_realtime_priority(self.popen.pid, rt_priority)
-
-    @property
-    def name(self) -> str:
-        return self.spec.name
-
-    def poll(self) -> int | None:
-        return self.popen.poll()
-
-    def rss_mb(self) -> float | None:
-        """Resident memory of the running node [MB] (/proc; None once it has exited)."""
-        try:
-            for line in Path(f'/proc/{self.popen.pid}/status').read_text().splitlines():
-                if line.startswith('VmRSS:'):
-                    return round(int(line.split()[1]) / 1024.0, 1)
-        except OSError:
-            return None
-        return None
-
-    def describe_exit(self) -> str:
-        code = self.popen.returncode
-        if code is None:
-            return 'running'
-        if code < 0:
-            return f'killed by {signal.Signals(-code).name}'
-        return f'exited with code {code}'
-
-    def tail(self, lines: int = 8) -> str:
-        try:
-            text = self.log_path.read_text(errors='replace').rstrip().splitlines()
-        except OSError:
-            return ''
-        return '\n'.join(text[-lines:])
-
-    def stop(self, grace_s: float = 3.0) -> None:
-        """SIGINT to the process group, SIGKILL after grace_s; always reaps."""
-        if self.popen.poll() is None:
-            try:
-                os.killpg(self.popen.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                self.popen.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                pass
-        try:  # also members of the group that outlived the leader
-            os.killpg(self.popen.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-        try:
-            self.popen.wait(grace_s)
-        except subprocess.TimeoutExpired:
-            pass
-        self._log.close()
-
-
-def node_argv(spec: NodeSpec, params_file: Path, sim_time: bool) -> list[str]:
-    return [*spec.command, '--ros-args', '-p', f'use_sim_time:={"true" if sim_time else "false"}',
-            '--params-file', str(params_file), '-r', f'__node:={spec.name}']
-
-
-def write_params_file(path: Path, nodes: Sequence[NodeSpec], common: Mapping[str, Any]) -> None:
-    """One ROS 2 parameter file with a section per node (node parameters; the run's common ones, such as
-    the real-time epoch, override a node's default)."""
-    doc = {f'/{n.name}': {'ros__parameters': {**dict(n.parameters), **common}} for n in nodes}
-    path.write_text(yaml.safe_dump(doc, sort_keys=True))
-
-
-# ---------------------------------------------------------------------------------- signal guard
-class _SignalGuard:
-    """Turns SIGINT/SIGTERM into a flag checked by the loop (main thread only)."""
-
-    def __init__(self) -> None:
-        self.received: int | None = None
-        self._saved: dict[int, Any] = {}
-
-    def __enter__(self) -> '_SignalGuard':
-        import threading  # noqa: PLC0415
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._saved[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, _frame: object) -> None:
-        self.received = signum
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._saved.items():
-            signal.signal(sig, handler)
-
-    def check(self) -> None:
-        if self.received is not None:
-            raise Interrupted(f'harness received {signal.Signals(self.received).name}: run stopped')
-
-
-SignalGuard = _SignalGuard      # the same SIGINT/SIGTERM semantics for every command (clamp_harness.cli)
-
-
-# ------------------------------------------------------------------------------------ the master
-def _msg_class(msg_type: str):
-    import importlib  # noqa: PLC0415
-    pkg, _, name = msg_type.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
-
-
-def _rclpy_qos(spec: TopicSpec):
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: PLC0415
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(spec.depth, 100),
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.latched
-                      else DurabilityPolicy.VOLATILE)
-
-
-def make_executor(context):
-    """rclpy's C++ EventsExecutor when available (several times less overhead per callback)."""
-    try:
-        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
-    except ImportError:
-        from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
-
-
-class ClockMaster:
-    """The harness node: /clock publisher, recorder subscriptions, per-tick answer bookkeeping."""
-
-    def __init__(self, context, topics: Sequence[TopicSpec], recorder: BagRecorder, nodes: Sequence[NodeSpec],
-                 mode: str, stop_topic: str | None, stop_field: str | None,
-                 publish_topics: Sequence[str] = ()) -> None:
-        import rclpy  # noqa: PLC0415
-        from clamp_io import endpoints  # noqa: PLC0415  (rclpy-dependent)
-        from rclpy.serialization import deserialize_message, serialize_message  # noqa: PLC0415
-        from rosgraph_msgs.msg import Clock  # noqa: PLC0415
-        self._endpoints = endpoints
-        self._serialize = serialize_message
-        self._deserialize = deserialize_message
-        self._clock_cls = Clock
-        self.node = rclpy.create_node(HARNESS_NODE, context=context,
-                                      start_parameter_services=False, enable_rosout=False)
-        self.executor = make_executor(context)
-        self.executor.add_node(self.node)
-        self.recorder = recorder
-        self.mode = mode
-        self.current_tick = -1
-        self.epoch_ns = 0
-        self.stop_topic, self.stop_field = stop_topic, stop_field
-        self.stop_requested_tick: int | None = None
-        self._owner = {t: n.name for n in nodes for t in n.answers}
-        self._offset = {t: int(n.answer_offsets.get(t, 0)) for n in nodes for t in n.answers}
-        self.seen: dict[str, int] = {}
-        self.pending: set[str] = set()
-        self.answered_at: dict[int, float] = {}
-        self.timing_rows: list[TimingRow] = []
-        self.receive_offsets_s: list[float] = []
-        self.specs = {t.name: t for t in topics}
-        # the loop nodes' /graph/ready reports: a node reports once its own ends of its loop links are matched, so
-        # when every node has reported, both ends of every link are (the harness sees only its own ends)
-        self.formation = GraphFormation(tuple(n.name for n in nodes if n.name in LOOP_NODES))
-        self.publishers: dict[str, Any] = {}
-        clock_spec = self.specs.get(CLOCK_TOPIC, TopicSpec(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
-        self.clock_pub = endpoints.create_publisher(self.node, Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
-        for name in publish_topics:
-            self.publisher(self.specs[name])
-        self.subscriptions = {}
-        for spec in topics:
-            if spec.name in (CLOCK_TOPIC, '/run/config'):
-                continue
-            self.subscriptions[spec.name] = endpoints.create_subscription(
-                self.node, _msg_class(spec.msg_type), spec.name, self._callback(spec), _rclpy_qos(spec), raw=True)
-        if GRAPH_READY_TOPIC not in self.subscriptions:      # not recorded in this run, still read
-            from std_msgs.msg import String  # noqa: PLC0415
-            ready = next(t for t in project_topics() if t.name == GRAPH_READY_TOPIC)
-            self._ready_sub = endpoints.create_subscription(
-                self.node, String, GRAPH_READY_TOPIC, lambda m: self.formation.on_ready(m.data), _rclpy_qos(ready))
-
-    def _callback(self, spec: TopicSpec):
-        cls = _msg_class(spec.msg_type)
-
-        def on_message(raw: bytes) -> None:
-            # raw CDR: recorded as received (no deserialize/serialize round trip); the few fields the
-            # clock master needs are read from it directly (fields.parse_raw) for the 1 kHz topics
-            now_ns = time.time_ns()
-            msg = parse_raw(spec.msg_type, raw)
-            if msg is None:
-                msg = self._deserialize(raw, cls)
-            tick = tick_of(spec.msg_type, msg, spec.fields)
-            if spec.name == GRAPH_READY_TOPIC:
-                self.formation.on_ready(msg.data)
-            if self.mode == 'lockstep':
-                stamp = (tick if tick is not None else max(self.current_tick, 0)) * NS_PER_TICK
-            else:
-                stamp = now_ns - self.epoch_ns
-            if self.recorder.is_open:
-                self.recorder.write_raw(spec.name, stamp, raw)
-            if spec.name == TIMING_TOPIC and spec.msg_type == FLOAT64_ARRAY:
-                labels = array_labels(msg, spec.fields)
-                if 'window_ticks' in labels and tick is not None:
-                    self.timing_rows.append(TimingRow.from_data(msg.data, labels))
-            if spec.name in self._owner and tick is not None:
-                self.seen[spec.name] = max(tick, self.seen.get(spec.name, tick))
-                if self.mode == 'lockstep' and tick >= self.current_tick + self._offset[spec.name]:
-                    self.pending.discard(spec.name)
-                elif self.mode == 'realtime':
-                    self.receive_offsets_s.append((now_ns - self.epoch_ns) / 1e9 - tick * 1e-3)
-            if spec.name == self.stop_topic and self.stop_field and spec.msg_type == FLOAT64_ARRAY:
-                labels = array_labels(msg, spec.fields)
-                if self.stop_field in labels and msg.data[labels.index(self.stop_field)] >= 0.5:
-                    if self.stop_requested_tick is None:
-                        self.stop_requested_tick = tick
-        return on_message
-
-    def publisher(self, spec: TopicSpec):
-        if spec.name not in self.publishers:
-            self.publishers[spec.name] = self._endpoints.create_publisher(
-                self.node, _msg_class(spec.msg_type), spec.name, _rclpy_qos(spec))
-        return self.publishers[spec.name]
-
-    def publish_clock(self, tick: int) -> None:
-        from builtin_interfaces.msg import Time  # noqa: PLC0415
-        ns = tick * NS_PER_TICK
-        msg = self._clock_cls(clock=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
-        self.current_tick = tick
-        self.pending = {t for t in self._owner if self.seen.get(t, -1) < tick + self._offset[t]}
-        if self.recorder.is_open:
-            self.recorder.write_raw(CLOCK_TOPIC, ns, self._serialize(msg))
-        self.clock_pub.publish(msg)
-
-    def spin_once(self, timeout_s: float) -> None:
-        self.executor.spin_once(timeout_sec=timeout_s)
-
-    def missing_nodes(self) -> dict[str, list[str]]:
-        out: dict[str, list[str]] = {}
-        for topic in sorted(self.pending):
-            out.setdefault(self._owner[topic], []).append(topic)
-        return out
-
-    def graph_missing(self, nodes: Sequence[NodeSpec]) -> list[str]:
-        """Nodes whose publishers/subscriptions are not yet in the harness's view of the graph."""
-        missing = []
-        for spec in nodes:
-            ok = all(any(i.node_name == spec.name for i in self.node.get_publishers_info_by_topic(t))
-                     for t in spec.answers)
-            ok = ok and all(any(i.node_name == spec.name
-                                for i in self.node.get_subscriptions_info_by_topic(t))
-                            for t in spec.listens)
-            if not ok:
-                missing.append(spec.name)
-        if not missing:
-            # every endpoint in the graph is matched with the harness's own endpoints
-            for topic in {t for n in nodes for t in n.answers}:
-                in_graph = len(self.node.get_publishers_info_by_topic(topic))
-                if self.subscriptions[topic].get_publisher_count() < in_graph:
-                    missing.append(self._owner[topic])
-            pubs = {CLOCK_TOPIC: self.clock_pub, **self.publishers}
-            for topic, pub in pubs.items():
-                if pub.get_subscription_count() < len(self.node.get_subscriptions_info_by_topic(topic)):
-                    missing.append(f'subscribers of {topic}')
-        return missing
-
-    def not_ready(self) -> list[str]:
-        """The loop nodes that have a /graph/ready publisher in the graph but have not reported on it."""
-        reporting = {i.node_name for i in self.node.get_publishers_info_by_topic(GRAPH_READY_TOPIC)}
-        return [n for n in self.formation.waiting() if n in reporting]
-
-    def destroy(self) -> None:
-        self.executor.remove_node(self.node)
-        self.executor.shutdown(timeout_sec=0.5)
-        self.node.destroy_node()
+from .errors import RunFailed
+from .fields import NS_PER_TICK
+from .rt_cause import parse_steal
+from .timing import lockstep_timing, realtime_timing
+from .topic_table import CLOCK_TOPIC, GRAPH_READY_TOPIC, project_topics
+# the launcher's parts, one module per job (re-exported: `from clamp_harness.launcher import X` as before)
+from .clock_master import ClockMaster, _msg_class, _rclpy_qos, make_executor  # noqa: F401
+from .dds_env import (DOMAIN_LOCK_DIR, GRAPH_DDS_PROFILE, _environment_domain, _harness_environment,  # noqa: F401
+                      graph_environment, reserved_domain_id)
+from .launch_config import (CONTAINER, DESIGNS, KILL_SIGNALS, MODES, NODE_TABLE, REALTIME_DESIGN,  # noqa: F401
+                            LaunchConfig, LaunchResult, NodeFault, NodeSpec, module_node, with_parameters)
+from .rt_process import (LOOP_CPU, NodeProcess, _die_with_parent, _set_affinity, cpu_latency_request,  # noqa: F401
+                         leave_loop_cpu, node_argv, process_threads, realtime_cpus, set_realtime_priority,
+                         write_params_file)
+from .signal_guard import SignalGuard, _SignalGuard  # noqa: F401
 
 
 class GraphRun:
@@ -831,9 +226,11 @@ class GraphRun:
             timer.start()
         stopped_by = 'max_ticks'
         last_check = wall_start
+        self.steal_samples = []
         while time.time_ns() < end_ns:
             guard.check()
             master.spin_once(0.01 if not cfg.faults else 0.002)
+            self._sample_steal(epoch_ns)
             now = time.perf_counter()
             if cfg.faults:
                 t_s = (time.time_ns() - epoch_ns) * 1e-9
@@ -851,7 +248,19 @@ class GraphRun:
         wall_s = time.perf_counter() - wall_start
         ticks = min(cfg.max_ticks, int(round(wall_s * 1e3)))
         timing = realtime_timing(master.timing_rows, ticks, wall_s, master.receive_offsets_s)
+        if len(self.steal_samples) > 1:      # the host probe's total over the run
+            timing['loop_cpu_steal_ms'] = (self.steal_samples[-1][1] - self.steal_samples[0][1]) * 1e-6
         return ticks, timing, stopped_by
+
+    def _sample_steal(self, epoch_ns: int) -> None:
+        """The independent host probe of a real-time run: the loop CPU's steal time (/proc/stat), read about every
+        10 ms by the harness (on the other CPU); rt_cause tells a host stall by it."""
+        try:
+            steal = parse_steal(Path('/proc/stat').read_text(), LOOP_CPU)
+        except OSError:
+            return
+        if steal is not None:
+            self.steal_samples.append((time.time_ns() - epoch_ns, steal))
 
     def _start_nodes(self, launch_dir: Path, env: Mapping[str, str], epoch_ns: int) -> None:
         """One process per node, with the run's parameters file (and, in real time, the epoch)."""
@@ -865,6 +274,12 @@ class GraphRun:
         if {n.name for n in cfg.nodes} != set(LOOP_NODES):   # not the whole loop (play): no peers to wait for
             common[WAIT_FOR_PEERS_PARAM] = False
         write_params_file(params_file, cfg.nodes, common)
+        if cfg.resolved_design == 'composed':    # the four nodes in one process (clamp_harness.container)
+            spec = NodeSpec(CONTAINER, (sys.executable, '-m', 'clamp_harness.container'), ())
+            argv = [*spec.command, '--ros-args', '-p', 'use_sim_time:=false', '--params-file', str(params_file)]
+            self.processes.append(NodeProcess(spec, argv, env, launch_dir / f'{CONTAINER}.log',
+                                              rt_priority=cfg.rt_priority, cpus=realtime_cpus(CONTAINER)))
+            return
         for spec in cfg.nodes:
             self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
                                               launch_dir / f'{spec.name}.log',
@@ -884,6 +299,7 @@ class GraphRun:
             run_config = {**dict(cfg.run_config), 'mode': cfg.mode, 'domain_id': domain_id,
                           'nodes': [n.name for n in cfg.nodes],
                           'faults': [vars(f) for f in cfg.faults], 'attached': cfg.attach,
+                          'design': cfg.resolved_design,
                           'start_time_ns': epoch_ns if cfg.mode == 'realtime' else None}
             recorder = BagRecorder(cfg.bag, topics=topics, run_config=run_config, machine=cfg.machine)
             recorder.open()
@@ -902,14 +318,16 @@ class GraphRun:
                 self.log(f'clamp launch: domain {domain_id}, waiting for {len(cfg.nodes)} nodes'
                          + (f' ({", ".join(n.name for n in cfg.nodes)}, started by the user)' if cfg.attach else ''))
                 self._wait_discovery(master, guard)
-                self.log(f'clamp launch: graph matched, running {cfg.mode}')
+                self.log(f'clamp launch: graph matched, running {cfg.mode}'
+                         + (f' ({cfg.resolved_design})' if cfg.mode == 'realtime' else ''))
                 if cfg.mode == 'lockstep':
                     ticks, timing, stopped_by = self._lockstep(master, guard)
                 else:
                     ticks, timing, stopped_by = self._realtime(master, guard, epoch_ns)
                 timing['rss_mb'] = {p.name: p.rss_mb() for p in self.processes}   # end of run, before stop
                 return LaunchResult(str(cfg.bag), cfg.mode, ticks, timing, dict(recorder.counts),
-                                    domain_id, stopped_by)
+                                    domain_id, stopped_by, list(master.timing_rows) if cfg.mode == 'realtime' else [],
+                                    list(getattr(self, 'steal_samples', [])))
             except BaseException:
                 recorder.mark_incomplete()      # interrupted or failed: the bag says complete: false
                 raise

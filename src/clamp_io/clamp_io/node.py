@@ -28,12 +28,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from clamp_io import endpoints, topics
+from clamp_io import endpoints, ticktrace, topics
 from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
-from clamp_io.schedule import GraphFormation, RackSchedule, clock_tick
+from clamp_io.schedule import GraphFormation, RackSchedule, WallClockTicks, clock_tick
 from clamp_io.telegram import pack
 from clamp_io.timing import StepTimer
 
@@ -46,8 +46,12 @@ _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 
 class IoRackNode(Node):
 
-    def __init__(self, **kwargs):
+    def __init__(self, own_clock: bool = True, **kwargs):
+        """``own_clock`` False (real time, composed): no clock thread; the process's loop runs the ticks
+        (run_due_tick)."""
         super().__init__(NODE_NAME, **kwargs)
+        self._own_clock = bool(own_clock)
+        self._ticks = None
         values = declare_on_node(self, RACK_PARAMS)
         self._config = RackConfig.from_params(values)
         self._rack = IoRack(self._config)
@@ -57,6 +61,7 @@ class IoRackNode(Node):
         self._timer = StepTimer(NODE_NAME, keep_lateness=not self._lockstep)
         self._log = endpoints.LoopLogger(self)
         self._lock = threading.Lock()      # real time: the clock thread's tick against the callbacks
+        self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME, gc_marks=True)
 
         def pub(t):
             return endpoints.array_publisher(self, t)
@@ -73,18 +78,25 @@ class IoRackNode(Node):
         self._stopping = threading.Event()
         if not self._lockstep:   # real time: the clock thread is the loop's clock; ticks counted from the epoch
             # the clock thread must not wait the default 5 ms for the GIL while a callback runs
-            sys.setswitchinterval(GIL_SWITCH_S)
+            if self._own_clock:
+                sys.setswitchinterval(GIL_SWITCH_S)
             if self._config.start_time_ns:      # the epoch shared by a launcher
                 self._start_clock(self._config.start_time_ns)
             else:                               # started by hand: tick 0 once the graph has formed
                 self._formation = GraphFormation()     # who has reported ready
-                endpoints.subscription(self, String, topics.GRAPH_READY, self._on_ready)
+                # one message kept per loop node: reports that arrive together (the nodes composed in one process,
+                # or started at once) must not overwrite each other in a depth-1 history before they are taken
+                qos = topics.qos_profile(topics.GRAPH_READY.qos)
+                qos.depth = max(qos.depth, len(topics.LOOP_NODES))
+                endpoints.create_subscription(self, String, topics.GRAPH_READY.name, self._on_ready, qos)
         self.get_logger().info(f'io_rack: {"lockstep" if self._lockstep else "real-time"} at '
                                f'{self._config.sample_rate_hz:g} Hz, ADC {self._config.adc_bits} bit, '
                                f'DAC {self._config.dac_bits} bit')
 
     # ---- callbacks: store (the schedule), run the tick it says is due ----
     def _on_analog(self, data: list):
+        if self._trace is not None and data:
+            self._trace.mark('rack_analog_rx', int(data[0]))
         with self._lock:
             due, rejected = self._schedule.on_analog(data)
             if rejected is not None:                # NaN / inf: never measured, the last sample holds
@@ -92,6 +104,8 @@ class IoRackNode(Node):
             self._run_due(due)
 
     def _on_command(self, data: list):
+        if self._trace is not None and len(data) > 1:
+            self._trace.mark('rack_command_rx', int(data[1]))
         with self._lock:
             self._run_due(self._schedule.on_command(data))
 
@@ -116,37 +130,63 @@ class IoRackNode(Node):
 
     def _start_clock(self, epoch_ns: int):
         self._t0_ns = epoch_ns
-        self._clock_thread = threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True)
-        self._clock_thread.start()
+        self._ticks = WallClockTicks(epoch_ns, self._period_ns, round(TIMER_PHASE_S * 1e9))
+        if self._trace is not None:
+            self._trace.mark('epoch', 0, epoch_ns)
+        if self._own_clock:      # composed (clamp_harness.container): the loop's one thread calls run_due_tick
+            self._clock_thread = threading.Thread(target=self._run_clock, name='io_rack_clock', daemon=True)
+            self._clock_thread.start()
 
     def stop(self):
         """End the clock thread before the node goes (endpoints.run_node, on SIGINT / SIGTERM)."""
         self._stopping.set()
         if self._clock_thread is not None:
             self._clock_thread.join(timeout=1.0)
+        if self._trace is not None:
+            self._trace.dump()
 
     def _run_clock(self):
         """Real time, own thread: wake at t_k + TIMER_PHASE_S for k = 0, 1, ... and run tick k (a wake-up after
         the next tick's time skips to the tick due then; the StepTimer counts the skipped ones)."""
-        phase_ns = round(TIMER_PHASE_S * 1e9)
-        k = 0
+        ticks = self._ticks
         while self.context.ok() and not self._stopping.is_set():
-            delay = self._t0_ns + k * self._period_ns + phase_ns - time.time_ns()
+            delay = ticks.wake_ns() - time.time_ns()
             if delay > 0:
                 time.sleep(delay * 1e-9)
-            now_ns = time.time_ns()
-            k = max(k, (now_ns - self._t0_ns - phase_ns) // self._period_ns)
-            try:
-                with self._lock:
-                    self._tick(k, time.monotonic(), (now_ns - (self._t0_ns + k * self._period_ns)) * 1e-9)
-            except Exception as exc:    # noqa: BLE001 -- e.g. the node destroyed at shutdown: the clock ends
-                if self.context.ok():
-                    self.get_logger().error(f'clock thread: {exc}')
+            if not self.run_due_tick(time.time_ns()):
                 return
-            k += 1
+
+    @property
+    def next_tick_ns(self) -> int | None:
+        """Real time: the wall time [ns] the next tick is due (None: the epoch is not set yet)."""
+        return None if self._ticks is None else self._ticks.wake_ns()
+
+    def run_due_tick(self, now_ns: int) -> bool:
+        """Real time: run the tick due at now_ns (schedule.WallClockTicks), if one is; the clock thread's body, and
+        what the composed loop (clamp_harness.container) calls between callbacks. False: the node is going (the
+        clock ends)."""
+        ticks, trace = self._ticks, self._trace
+        k = None if ticks is None else ticks.due(now_ns)
+        if k is None:
+            return True
+        if trace is not None:
+            trace.mark('rack_wake', k, now_ns)
+        try:
+            with self._lock:
+                if trace is not None:
+                    trace.mark('rack_locked', k)
+                self._tick(k, time.monotonic(), ticks.lateness_s(k, now_ns))
+                if trace is not None:
+                    trace.mark('rack_published', k)
+        except Exception as exc:    # noqa: BLE001 -- e.g. the node destroyed at shutdown: the clock ends
+            if self.context.ok():
+                self.get_logger().error(f'clock: {exc}')
+            return False
+        return True
 
     # ---- the tick ----
     def _tick(self, k: int, started_s: float, lateness_s: float = 0.0):
+        cpu0 = time.thread_time()
         inputs = self._schedule.inputs(k)
         if inputs is None:
             return   # duplicate clock message
@@ -157,15 +197,21 @@ class IoRackNode(Node):
             self._publish_event(k, 'rack_error', {'message': str(exc)})
             self._log.error(f'tick {k}: {exc}', key='rack_error', every_s=1.0)
             return
+        valve = pack(out.valve_telegram)
+        if not self._lockstep:    # real time: V_k first, the plant's answer Y_{k+1} is due in one period (the
+            self._pub_valve.publish(valve)    # controller's U_{k+1} in two); composed, the executor takes it first
         for row in measurement_rows(out):
             self._pub_measurement.publish(row)
-        self._pub_valve.publish(pack(out.valve_telegram))
+        if self._lockstep:
+            self._pub_valve.publish(valve)
         for event in out.events:
             self._publish_event(k, event, event_detail(self._rack, out))
         if counters_due(k, self._config.sample_rate_hz):
             self._pub_counters.publish(counter_row(self._rack, k, self._schedule.malformed))
         done_s = time.monotonic()
-        row = self._timer.record(k, time.time(), done_s - started_s, lateness_s)
+        command_late = not self._lockstep and k >= 2 and not any(c.tick == k - 1 for c in commands)
+        row = self._timer.record(k, time.time(), done_s - started_s, lateness_s, command_late,
+                                 time.thread_time() - cpu0)
         if row is not None:
             self._pub_timing.publish(row)
 

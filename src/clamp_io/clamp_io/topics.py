@@ -51,7 +51,12 @@ COMMAND_DIAGNOSTIC_FIELDS = ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'sto
 REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
                     'target_position_m')   # target: NaN when the reference asks for no position loop
 TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s', 'window_ticks',
-                 'window_over_budget', 'window_missed')   # then, from the clock master, one lateness [s] per tick
+                 'window_over_budget', 'window_missed',
+                 'window_command_late', 'cpu_step_s')   # then, from the clock master, one lateness [s] per tick
+# window_command_late (the real-time rack): ticks k >= 2 of the window that woke in time but ran without U_{k-1}
+# (the command of the tick before had not arrived): late end to end (0 in lockstep and for the other nodes).
+# cpu_step_s: the window's longest step in the thread's CPU time (step_duration_s is wall time, so it includes the
+# time the thread was preempted or the host had the CPU; this is the node's own work)
 RACK_COUNTER_FIELDS = ('tick', 'commands_received', 'commands_lost', 'commands_late', 'commands_duplicate',
                        'commands_superseded', 'commands_rejected_nonfinite', 'commands_rejected_range',
                        'commands_rejected_malformed', 'watchdog_trips', 'commands_dropped_injected',
@@ -135,7 +140,8 @@ REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', L
 DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
                            'per node every 50 ticks: node code (index in NODE_NAMES), last tick, wall clock [s], worst '
                            'step duration [s] and lateness after t_k [s] of the window, window ticks, steps over the '
-                           '500 us budget, missed ticks; the I/O rack in real time then lists each tick\'s lateness [s]',
+                           '500 us budget, missed ticks, ticks run without the command of the tick before (real-time rack), '
+                           'the worst step in CPU time [s]; the I/O rack in real time then lists each tick\'s lateness [s]',
                            'every node', ('harness',))
 SUPERVISOR_EVENTS = Topic('/supervisor/events', STRING, 'events', 0.0, EVENT_KEYS,
                           'JSON object {tick, source (node name), event (snake_case name), detail (object)}',
