@@ -44,18 +44,72 @@ TARGETS = {'duration_rel': 0.03, 'position_m': 0.010, 'valve_v': 0.5, 'pressure_
            'switch_s': 0.020}
 PHASE_SWITCHES = ('clamping', 'hold', 'easing', 'opening')
 SPEED_AT_M = (0.41, 0.27)
+DEFAULT_OUT = ROOT / 'reports' / 'stock_replica' / 'closed_loop'
 END_TOL_M = 0.002
 
 
-def run_twin(meas, model: Path):
+def run_options(meas, model: Path, overrides: dict | None = None) -> RunOptions:
+    """The run of a recording's set-up on a twin: the sidecar's controller values and profile, the recording's
+    mold and clamp setting (``overrides``: node -> values on top, diagnostics only)."""
     sc = meas.sidecar
-    opts = RunOptions(mold_mass_kg=meas.mold_mass_kg, clamp_percent=meas.clamp_percent, actuator='hydraulic',
-                      max_duration_s=meas.n_samples / 1000.0 + 2.0,
-                      overrides={'plant': {'fitted_model': str(model)},
-                                 'reference': from_sidecar_profile(sc['profile']),
-                                 'controller': sidecar_values(sc)})
+    ov = {'plant': {'fitted_model': str(model)}, 'reference': from_sidecar_profile(sc['profile']),
+          'controller': sidecar_values(sc)}
+    for node, values in (overrides or {}).items():
+        ov.setdefault(node, {}).update(values)
+    return RunOptions(mold_mass_kg=meas.mold_mass_kg, clamp_percent=meas.clamp_percent, actuator='hydraulic',
+                      max_duration_s=meas.n_samples / 1000.0 + 2.0, overrides=ov)
+
+
+class ChangeoverPlant:
+    """DIAGNOSTIC ONLY (not the twin of the report): the fitted twin with a differential changeover it lacks.
+
+    The twin's differential circuit moves the B discharge from the pump line to the tank within one tick; here
+    it moves over with a first-order time constant ``tau_s``: a changeover fraction s (1 = into the pump line)
+    follows the command, and the plant (the same fitted model, built with a 0.1 ms period and one RK4 step,
+    i.e. the 1 ms / 10 substeps it integrates anyway) gets the differential on for a fraction s of its 0.1 ms
+    steps (first-order sigma-delta), which is a B->T edge split s : 1 - s between pump line and tank as the
+    B chamber (tau ~ 17 ms) sees it. tau_s = 0 reproduces the twin exactly. Meets clamp_plant.interface."""
+
+    def __init__(self, plant_values: dict, tau_s: float, substeps: int = 10):
+        from clamp_plant.build import build_plant
+        values = dict(plant_values)
+        values['sample_period_s'] = 1e-3 / substeps
+        values['substeps'] = 1
+        self.inner = build_plant(values)
+        self.substeps = substeps
+        self.dt_s = 1e-3
+        self.decay = 0.0 if tau_s <= 0.0 else float(np.exp(-1e-3 / substeps / tau_s))
+        self.fraction = None
+        self.accumulator = 0.0
+        self.output = self.inner.output
+
+    def step(self, valve_v: float, differential_on: bool = False):
+        target = 1.0 if differential_on else 0.0
+        if self.fraction is None:
+            self.fraction = target
+        for _ in range(self.substeps):
+            self.fraction = target + (self.fraction - target) * self.decay
+            self.accumulator += self.fraction
+            on = self.accumulator >= 0.5
+            if on:
+                self.accumulator -= 1.0
+            self.inner.step(valve_v, on)
+        self.output = self.inner.output
+        return self.output
+
+
+def run_twin(meas, model: Path, overrides: dict | None = None, changeover_tau_s: float | None = None):
+    """The replica in closed loop on the twin; ``overrides`` / ``changeover_tau_s``: diagnostics only."""
+    opts = run_options(meas, model, overrides)
+    plant = None
+    if changeover_tau_s is not None:
+        from clamp_harness.scenarios import node_values
+        from clamp_plant.build import die_kiss_position
+        first = node_values('cycle', opts)
+        values = node_values('cycle', opts, die_kiss_position(first['plant']))
+        plant = ChangeoverPlant(values['plant'], changeover_tau_s)
     t0 = time.monotonic()
-    res = run_in_process('cycle', opts)
+    res = run_in_process('cycle', opts, plant=plant)
     wall = time.monotonic() - t0
     rows = res.recording.rows
     m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
@@ -148,15 +202,35 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     ap.add_argument('recordings', nargs='*', default=['M01', 'M02', 'M03', 'M04', 'M05'])
     ap.add_argument('--measurements', type=Path, default=MEASUREMENTS)
-    ap.add_argument('--out', type=Path, default=ROOT / 'reports' / 'stock_replica' / 'closed_loop')
+    ap.add_argument('--out', type=Path, default=DEFAULT_OUT)
     ap.add_argument('--model-a', type=Path, default=MODEL_A, help='twin for the recordings split A holds out')
     ap.add_argument('--model-b', type=Path, default=MODEL_B, help='twin for the recordings split B holds out')
+    ap.add_argument('--diagnostic-changeover-tau', type=float, default=None, metavar='TAU_S',
+                    help='DIAGNOSTIC: the twin with a first-order differential changeover of TAU_S (ChangeoverPlant); '
+                         'writes to OUT/diagnostic_* and labels the report as a diagnostic')
+    ap.add_argument('--diagnostic-reference', action='append', default=[], metavar='KEY=VALUE',
+                    help='DIAGNOSTIC: a reference parameter on top of the sidecar profile (repeatable)')
     args = ap.parse_args(argv)
+    diag_overrides = {}
+    label = []
+    for item in args.diagnostic_reference:
+        key, _, value = item.partition('=')
+        if not value:
+            ap.error(f'--diagnostic-reference {item!r}: expected KEY=VALUE')
+        diag_overrides.setdefault('reference', {})[key] = float(value)
+        label.append(f'reference {key} = {value}')
+    if args.diagnostic_changeover_tau is not None:
+        label.insert(0, f'differential changeover tau {args.diagnostic_changeover_tau:g} s')
+    diagnostic = '; '.join(label)
+    if diagnostic and args.out == DEFAULT_OUT:
+        parts = ([f'changeover_{args.diagnostic_changeover_tau:g}s'] if args.diagnostic_changeover_tau is not None
+                 else []) + [item.replace('=', '_') for item in args.diagnostic_reference]
+        args.out = DEFAULT_OUT / ('diagnostic_' + '_'.join(parts))
     results, traces = {}, {}
     for rid in args.recordings:
         meas = load_measurement(args.measurements / f'{rid}.csv')
         model = args.model_b if rid in FITTED_ON_A else args.model_a
-        twin, failure, wall = run_twin(meas, model)
+        twin, failure, wall = run_twin(meas, model, diag_overrides, args.diagnostic_changeover_tau)
         checks, _ = compare(meas, twin)
         results[rid] = {'model': str(model.relative_to(ROOT) if model.is_relative_to(ROOT) else model),
                         'failure': failure, 'wall_s': wall, 'checks': checks}
@@ -168,17 +242,22 @@ def main(argv=None):
                 continue
             detail = '  '.join(f'{k} {v:.4g}' for k, v in c.items() if k != 'met' and isinstance(v, float))
             print(f'  {key:28s} {detail}  {"met" if c["met"] else "MISSED"}')
-    write_report(args.out, results, traces)
+    write_report(args.out, results, traces, diagnostic)
     return 0
 
 
-def write_report(out: Path, results: dict, traces: dict):
+def write_report(out: Path, results: dict, traces: dict, diagnostic: str = ''):
     out.mkdir(parents=True, exist_ok=True)
-    (out / 'closed_loop.json').write_text(json.dumps({'targets': TARGETS, 'recordings': results}, indent=1) + '\n')
+    (out / 'closed_loop.json').write_text(json.dumps({'targets': TARGETS, 'diagnostic': diagnostic or None,
+                                                      'recordings': results}, indent=1) + '\n')
     keys = sorted({k for r in results.values() for k in r['checks']})
-    lines = ['# Replica of the stock controller in closed loop on the fitted twin, against the recordings', '',
-             'Generated by `.venv/bin/python benchmarks/stock_closed_loop.py`. Each cell: twin value '
-             '(recorded value); met / MISSED against the issue\'s target.', '',
+    lines = ['# Replica of the stock controller in closed loop on the fitted twin, against the recordings', '']
+    if diagnostic:
+        lines += [f'**DIAGNOSTIC, not the reported result**: {diagnostic} (changes that the fitted twin / the '
+                  'reference do not have; see ../diagnosis.md).', '']
+    lines += ['Generated by `.venv/bin/python benchmarks/stock_closed_loop.py' + (' ' + ' '.join(sys.argv[1:]) if
+              sys.argv[1:] else '') + '`. Each cell: twin value (recorded value); met / MISSED against the issue\'s '
+              'target.', '',
              '| check | ' + ' | '.join(results) + ' |', '|---' * (len(results) + 1) + '|']
     for key in keys:
         cells = []
