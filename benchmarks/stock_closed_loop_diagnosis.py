@@ -17,7 +17,9 @@ Tables (diagnosis_tables.md, generated): per phase segment the mean and RMS of t
 force p_A A_A - p_B A_B and the "common" pressure (p_A A_A + p_B A_B) / (A_A + A_B) (a static offset of the
 return line moves both chambers together, a force error moves them apart); the speed, valve command and
 pressures at 0.41 / 0.27 m; the valve command needed for the recorded speed; and the steady stretches.
-Plots: diagnosis_<rid>.png (p_A, p_B, v, valve over position per phase).
+Also: the same closed loop on a DIAGNOSTIC twin with a differential changeover (ChangeoverPlant, --tau), an
+open-loop scan of that changeover (and of a pure delay) on every recording, and a search of the clamping -> hold
+switch rule of the recordings. Plots: diagnosis_<rid>.png (p_A, p_B, v, valve over position per phase).
 Analysis tool: it prints what it finds; the reported result stays stock_closed_loop.py's.
 """
 import argparse
@@ -27,14 +29,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stock_closed_loop import FITTED_ON_A, MEASUREMENTS, MODEL_A, MODEL_B, ROOT, run_twin  # noqa: E402
+from stock_closed_loop import (FITTED_ON_A, MEASUREMENTS, MODEL_A, MODEL_B, ROOT, ChangeoverPlant,  # noqa: E402
+                               run_options, run_twin)
 
 from clamp_analysis.measurement import load_measurement  # noqa: E402
+from clamp_controller.estimators import Stork  # noqa: E402
 from clamp_controller.params import ControllerParams  # noqa: E402
 from clamp_controller.stock import replay, sidecar_values  # noqa: E402
-from clamp_harness.scenarios import RunOptions, node_values  # noqa: E402
+from clamp_harness.scenarios import node_values  # noqa: E402
 from clamp_plant.build import build_plant  # noqa: E402
-from clamp_reference.params import from_sidecar_profile  # noqa: E402
 
 A_A = np.pi / 4 * 0.17 ** 2
 A_B = A_A - np.pi / 4 * 0.1202 ** 2
@@ -49,36 +52,91 @@ def speed(q, half=10):
     t = np.arange(-half, half + 1) * 1e-3
     tt = t @ t
     for k in range(half, n - half):
-        v[k] = (q[k - half:k + half + 1] @ t) / tt
+        v[k] = abs(q[k - half:k + half + 1] @ t) / tt
     return v
 
 
-def opts_for(meas, model, overrides=None):
-    sc = meas.sidecar
-    ov = {'plant': {'fitted_model': str(model)}, 'reference': from_sidecar_profile(sc['profile']),
-          'controller': sidecar_values(sc)}
-    for node, d in (overrides or {}).items():
-        ov.setdefault(node, {}).update(d)
-    return RunOptions(mold_mass_kg=meas.mold_mass_kg, clamp_percent=meas.clamp_percent, actuator='hydraulic',
-                      max_duration_s=meas.n_samples / 1000.0 + 2.0, overrides=ov)
-
-
-def open_loop(meas, model, stop=None):
-    """The twin driven by the recorded valve command and differential (row k applied over tick k+1 -> k+2)."""
-    values = node_values('cycle', opts_for(meas, model))
+def plant_values(meas, model):
+    values = node_values('cycle', run_options(meas, model))
     pv = dict(values['plant'])
     pv['initial_position_m'] = float(meas.crosshead_position_m[0])
-    plant = build_plant(pv)
+    return pv
+
+
+class DelayedDifferential:
+    """DIAGNOSTIC alternative to ChangeoverPlant: the twin with the differential command delayed (pure delay)."""
+
+    def __init__(self, values, delay_ticks: int):
+        self.inner = build_plant(values)
+        self.dt_s = self.inner.dt_s
+        self.delay = int(delay_ticks)
+        self.queue = []
+        self.output = self.inner.output
+
+    def step(self, valve_v, differential_on=False):
+        self.queue.append(bool(differential_on))
+        on = self.queue[max(len(self.queue) - 1 - self.delay, 0)]
+        self.output = self.inner.step(valve_v, on)
+        return self.output
+
+
+def open_loop(meas, plant, stop=None):
+    """A plant driven by the recorded valve command and differential (row k applied over tick k+1 -> k+2)."""
     n = meas.n_samples if stop is None else stop
     u = np.concatenate([[0.0], meas.valve_command_v[:n - 1]])
     d = np.concatenate([[bool(meas.differential_on[0])], meas.differential_on[:n - 1]])
-    out = {k: np.empty(n) for k in ('q', 'v', 'p_a', 'p_b')}
+    out = {k: np.empty(n) for k in ('q', 'p_a', 'p_b')}
     for k in range(n):       # row k: the state at t_k (sampled by the rack at tick k)
         o = plant.output
-        out['q'][k], out['v'][k] = o.crosshead_position_m, -o.crosshead_velocity_mps
+        out['q'][k] = o.crosshead_position_m
         out['p_a'][k], out['p_b'][k] = o.p_a_pa / 1e5, o.p_b_pa / 1e5
         plant.step(float(u[k]), bool(d[k]))
     return out
+
+
+def changeover_scan(meas, model, taus=(0.0, 0.03, 0.05, 0.06, 0.07, 0.09), delays_ms=(20, 40, 60)):
+    """p_A / p_B RMS (bar) over the recording's differential-off closing rows, open loop on the recorded
+    command, for the twin with a first-order changeover tau and with a delayed differential command."""
+    seg = segments(meas.phase, meas.differential_on)
+    rows = np.flatnonzero(seg == 'closing diff off')
+    stop = int(rows[-1]) + 1
+    pv = plant_values(meas, model)
+    out = []
+    for kind, values in [('tau', t) for t in taus] + [('delay', d) for d in delays_ms]:
+        plant = ChangeoverPlant(pv, values) if kind == 'tau' else DelayedDifferential(pv, values)
+        o = open_loop(meas, plant, stop)
+        ea = o['p_a'][rows] - meas.p_a_pa[rows] / 1e5
+        eb = o['p_b'][rows] - meas.p_b_pa[rows] / 1e5
+        out.append((kind, values, float(np.sqrt(np.mean(ea * ea))), float(np.sqrt(np.mean(eb * eb)))))
+    return out
+
+
+def hold_trigger(measurements):
+    """The stock machine's clamping -> hold switch against candidate rules: for each (position signal, velocity
+    signal, lead time) the range of the threshold d (q_sig + t_lead v - q_lock <= d at the hold row, > d at every
+    clamping row before it) that all recordings allow; and the recorded values at the hold rows."""
+    recs = []
+    for meas in measurements:
+        q = meas.crosshead_position_m
+        est = Stork(1e-3, 40.0, 40.0)
+        est.reset(float(q[0]))
+        q_prev = np.concatenate([[q[0]], q[:-1]])
+        v_est = np.array([est.step(float(x)) for x in q_prev])
+        ph = np.asarray(meas.phase)
+        c, h = int(np.flatnonzero(ph == 'clamping')[0]), int(np.flatnonzero(ph == 'hold')[0])
+        q_lock = float(meas.sidecar['profile']['q_lock'])
+        recs.append((meas.recording_id, c, h, q_prev, v_est, q_lock))
+    found = []
+    for t_lead in np.round(np.arange(0.0, 0.0605, 0.001), 4):
+        lo, hi = -np.inf, np.inf
+        for _, c, h, q_prev, v_est, q_lock in recs:
+            pred = q_prev + v_est * t_lead - q_lock
+            lo, hi = max(lo, pred[h]), min(hi, float(np.min(pred[c:h])))
+        if lo < hi:
+            found.append((float(t_lead), lo, hi))
+    rows = [(rid, h, q_prev[h], v_est[h], (q_prev[h] - q_lock) / -v_est[h], (q_prev[h - 1] - q_lock) / -v_est[h - 1])
+            for rid, c, h, q_prev, v_est, q_lock in recs]
+    return found, rows
 
 
 def segments(phase, diff):
@@ -101,6 +159,9 @@ def main(argv=None):
     ap.add_argument('--measurements', type=Path, default=MEASUREMENTS)
     ap.add_argument('--model', type=Path, default=None, help='twin (default: the split not fitted on it)')
     ap.add_argument('--out', type=Path, default=ROOT / 'reports' / 'stock_replica' / 'closed_loop')
+    ap.add_argument('--tau', type=float, default=0.06, help='changeover time constant of the diagnostic twin [s]')
+    ap.add_argument('--scan', nargs='*', default=['M01', 'M02', 'M03', 'M04', 'M05'],
+                    help='recordings for the open-loop changeover scan and the hold-trigger search')
     args = ap.parse_args(argv)
     rid = args.recording
     meas = load_measurement(args.measurements / f'{rid}.csv')
@@ -117,9 +178,15 @@ def main(argv=None):
           'u': twin['valve_v'][:m]}
     cl['v'] = speed(cl['q'])
     cl_seg = segments(twin['phase'][:m], twin['differential_on'][:m])
+    print(f'closed loop, diagnostic twin (differential changeover {args.tau:g} s) ...', flush=True)
+    twin_c, _, _ = run_twin(meas, model, changeover_tau_s=args.tau)
+    mc = min(n, twin_c['position_m'].size)
+    clc = {'q': twin_c['position_m'][:mc], 'p_a': twin_c['p_a_bar'][:mc], 'p_b': twin_c['p_b_bar'][:mc],
+           'u': twin_c['valve_v'][:mc]}
+    clc['v'] = speed(clc['q'])
+    clc_seg = segments(twin_c['phase'][:mc], twin_c['differential_on'][:mc])
     print('open loop ...', flush=True)
-    ol = open_loop(meas, model)
-    ol['v_true'] = ol['v']
+    ol = open_loop(meas, build_plant(plant_values(meas, model)))
     ol['v'] = speed(ol['q'])
     print('replica fed the recorded samples ...', flush=True)
     params = ControllerParams(sidecar_values(meas.sidecar))
@@ -142,12 +209,13 @@ def main(argv=None):
               '| segment | rows | run | p_A mean | p_A RMS | p_B mean | p_B RMS | force mean | force RMS | '
               'common mean | common RMS |', '|---|---|---|---|---|---|---|---|---|---|---|']
     rd = derived(rec)
-    for run, d, sg in (('closed', cl, seg[:m]), ('open', ol, seg)):
+    for run, d, sg in (('closed', cl, seg[:m]), ('open', ol, seg), (f'closed, changeover {args.tau:g} s', clc,
+                                                                     seg[:mc])):
         dd = derived(d)
         k_all = min(d['p_a'].size, n)
         for s in SEGMENTS:
             rows = np.flatnonzero(sg[:k_all] == s)
-            if run == 'open' and s not in ('closing diff on', 'closing diff off'):
+            if run != 'closed' and s not in ('closing diff on', 'closing diff off'):
                 continue          # open loop drifts in position after the closing: judged over the closing only
             if not rows.size:
                 continue
@@ -177,7 +245,9 @@ def main(argv=None):
     rec_closing = np.asarray(meas.phase) == 'closing'
     for x in (0.75, 0.6, 0.5, 0.45, 0.41, 0.35, 0.27):
         for run, d, cr, uu in (('rec', rec, rec_closing, rec['u']), ('closed', cl, cl_closing, cl['u']),
-                               ('open', ol, rec_closing, rec['u'])):
+                               ('open', ol, rec_closing, rec['u']),
+                               (f'closed, changeover {args.tau:g} s', clc,
+                                np.asarray(twin_c['phase'][:mc]) == 'closing', clc['u'])):
             k, _ = at_position(d['q'], d['q'], x, cr[:d['q'].size])
             if k is None:
                 continue
@@ -201,16 +271,48 @@ def main(argv=None):
     e = fed - meas.valve_command_v
     lines += ['', f'Replica fed the recorded samples: valve RMS {np.sqrt(np.mean(e * e)):.4f} V over the recording.',
               '']
+    # 5. open-loop changeover scan over the recordings
+    lines += ['## Differential changeover: open loop on the recorded command, p_A / p_B RMS over the '
+              'differential-off closing rows (bar)', '',
+              'tau: the twin with a first-order changeover of the B discharge (pump line -> tank), '
+              'ChangeoverPlant; delay: the twin with the differential command delayed. tau 0 = the fitted twin.', '',
+              '| recording | twin | variant | p_A RMS | p_B RMS |',
+              '|---|---|---|---|---|']
+    scans = {}
+    for sid in args.scan:
+        ms = load_measurement(args.measurements / f'{sid}.csv')
+        mod = MODEL_B if sid in FITTED_ON_A else MODEL_A
+        print(f'changeover scan {sid} ...', flush=True)
+        scans[sid] = changeover_scan(ms, mod)
+        for kind, value, ra, rb in scans[sid]:
+            name = f'tau {value:g} s' if kind == 'tau' else f'delay {value} ms'
+            lines.append(f'| {sid} | {mod.parent.name} | {name} | {ra:.1f} | {rb:.1f} |')
+    best = {sid: min((r for r in sc if r[0] == 'tau'), key=lambda r: r[2] ** 2 + r[3] ** 2)[1]
+            for sid, sc in scans.items()}
+    lines += ['', 'Best tau per recording (p_A^2 + p_B^2): ' + ', '.join(f'{k} {v:g} s' for k, v in best.items()), '']
+    # 6. clamping -> hold switch
+    found, hold_rows = hold_trigger([load_measurement(args.measurements / f'{sid}.csv') for sid in args.scan])
+    lines += ['## Clamping -> hold switch of the recordings', '',
+              'Rule searched: hold at the first clamping row k with q_{k-1} + t_lead v_est,k - q_lock <= d '
+              '(v_est: the replica\'s estimator fed q_{k-1}, < 0 closing); every t_lead (1 ms grid, 0-60 ms) for '
+              'which one d fits all recordings:', '']
+    lines += [f'* t_lead {t * 1e3:.0f} ms: d in [{lo * 1e3:.3f}, {hi * 1e3:.3f}) mm' for t, lo, hi in found] or ['* none']
+    lines += ['', '(t_lead 0 is the position trigger q - q_lock <= d_pos_lock of clamp_reference.)', '',
+              '| recording | hold row | q_{k-1} [mm] | v_est [m/s] | (q_{k-1} - q_lock) / -v_est at the hold row [ms] | '
+              'the same one row before [ms] |', '|---|---|---|---|---|---|']
+    for sid, h, qh, vh, ttg, ttg_prev in hold_rows:
+        lines.append(f'| {sid} | {h} | {qh * 1e3:.3f} | {vh:.4f} | {ttg * 1e3:.1f} | {ttg_prev * 1e3:.1f} |')
+    lines.append('')
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / 'diagnosis_tables.md').write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines))
-    plot(out / f'diagnosis_{rid}.png', rid, rec, cl, ol, seg, cl_seg, m)
+    plot(out / f'diagnosis_{rid}.png', rid, rec, cl, ol, clc, seg, cl_seg, clc_seg, args.tau)
     print(f'wrote {out}/diagnosis_tables.md, diagnosis_{rid}.png')
     return 0
 
 
-def plot(path, rid, rec, cl, ol, seg, cl_seg, m):
+def plot(path, rid, rec, cl, ol, clc, seg, cl_seg, clc_seg, tau):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -223,6 +325,8 @@ def plot(path, rid, rec, cl, ol, seg, cl_seg, m):
             ax = axes[r, c]
             for name, d, sg, style in (('recorded', rec, seg, dict(lw=1.2, color='k')),
                                        ('closed loop (replica on twin)', cl, cl_seg, dict(lw=1.0, color='C1')),
+                                       (f'closed loop, diagnostic twin (changeover {tau:g} s)', clc, clc_seg,
+                                        dict(lw=0.9, color='C2', ls='--')),
                                        ('open loop (twin, recorded valve)', ol, seg, dict(lw=0.8, color='C0'))):
                 if key not in d or (name.startswith('open') and c > 0):
                     continue
