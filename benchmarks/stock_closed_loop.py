@@ -122,7 +122,7 @@ def run_twin(meas, model: Path, overrides: dict | None = None, changeover_tau_s:
     by_tick = lambda arr, col: _by_tick(arr[:, 1].astype(int), arr[:, col], n)   # noqa: E731
     out = {'position_m': by_tick(m, mi['crosshead_position_m']), 'p_a_bar': by_tick(m, mi['p_a_pa']) / 1e5,
            'p_b_bar': by_tick(m, mi['p_b_pa']) / 1e5, 'valve_v': by_tick(c, ci['valve_v']),
-           'differential_on': by_tick(c, ci['differential_on']) > 0.5,
+           'differential_on': by_tick(c, ci['differential_on']) > 0.5, 'v_ref_mps': by_tick(s, si['v_ref_mps']),
            'phase': np.array([topics.PHASE_NAMES[int(x)] for x in by_tick(s, si['phase_code'])])}
     return out, res.failure, wall
 

@@ -170,6 +170,7 @@ def main(argv=None):
     rec = {'q': meas.crosshead_position_m, 'p_a': meas.p_a_pa / 1e5, 'p_b': meas.p_b_pa / 1e5,
            'u': meas.valve_command_v}
     rec['v'] = speed(rec['q'])
+    rec['v_ref'] = np.abs(meas.reference_velocity_mps)
     seg = segments(meas.phase, meas.differential_on)
     print(f'{rid} on {model}: closed loop ...', flush=True)
     twin, failure, _ = run_twin(meas, model)
@@ -177,6 +178,7 @@ def main(argv=None):
     cl = {'q': twin['position_m'][:m], 'p_a': twin['p_a_bar'][:m], 'p_b': twin['p_b_bar'][:m],
           'u': twin['valve_v'][:m]}
     cl['v'] = speed(cl['q'])
+    cl['v_ref'] = np.abs(twin['v_ref_mps'][:m])
     cl_seg = segments(twin['phase'][:m], twin['differential_on'][:m])
     print(f'closed loop, diagnostic twin (differential changeover {args.tau:g} s) ...', flush=True)
     twin_c, _, _ = run_twin(meas, model, changeover_tau_s=args.tau)
@@ -184,6 +186,7 @@ def main(argv=None):
     clc = {'q': twin_c['position_m'][:mc], 'p_a': twin_c['p_a_bar'][:mc], 'p_b': twin_c['p_b_bar'][:mc],
            'u': twin_c['valve_v'][:mc]}
     clc['v'] = speed(clc['q'])
+    clc['v_ref'] = np.abs(twin_c['v_ref_mps'][:mc])
     clc_seg = segments(twin_c['phase'][:mc], twin_c['differential_on'][:mc])
     print('open loop ...', flush=True)
     ol = open_loop(meas, build_plant(plant_values(meas, model)))
@@ -240,7 +243,7 @@ def main(argv=None):
                      f'{np.sqrt(np.mean(e_a[w] ** 2)):.1f} | {np.sqrt(np.mean(e_b[w] ** 2)):.1f} |')
     # 2. at the zone positions
     lines += ['', '## At the zone positions while closing', '',
-              '| q [m] | run | row | speed [m/s] | valve [V] | p_A | p_B |', '|---|---|---|---|---|---|---|']
+              '| q [m] | run | row | v_ref [m/s] | speed [m/s] | valve [V] | p_A | p_B |', '|---|---|---|---|---|---|---|---|']
     cl_closing = np.asarray(twin['phase'][:m]) == 'closing'
     rec_closing = np.asarray(meas.phase) == 'closing'
     for x in (0.75, 0.6, 0.5, 0.45, 0.41, 0.35, 0.27):
@@ -252,7 +255,8 @@ def main(argv=None):
             if k is None:
                 continue
             u_cell = f'{uu[k]:.2f}' if run != 'open' else f'{uu[max(k - 1, 0)]:.2f} (rec)'
-            lines.append(f'| {x} | {run} | {k} | {d["v"][k]:.3f} | {u_cell} | {d["p_a"][k]:.1f} | '
+            v_ref = f'{d["v_ref"][k]:.3f}' if 'v_ref' in d else '-'
+            lines.append(f'| {x} | {run} | {k} | {v_ref} | {d["v"][k]:.3f} | {u_cell} | {d["p_a"][k]:.1f} | '
                          f'{d["p_b"][k]:.1f} |')
     # 3. closed-loop speed error vs position bins (closing) for the three runs
     lines += ['', '## Speed over position while closing (m/s; the open loop has the recorded command)', '',

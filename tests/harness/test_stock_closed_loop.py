@@ -84,3 +84,38 @@ def test_stock_params_file_sets_up_the_recordings_machine(tmp_path, capsys):
     assert _stock_params_script().main([str(bad), '--out', str(tmp_path / 'x.yaml')]) == 2
     err = capsys.readouterr().err.strip()
     assert 'unknown key' in err and '\n' not in err
+
+
+def _benchmark(name):
+    import importlib.util
+    import sys
+    sys.path.insert(0, str(ROOT / 'benchmarks'))
+    spec = importlib.util.spec_from_file_location(name, ROOT / 'benchmarks' / f'{name}.py')
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_diagnostic_changeover_twin_is_the_twin_at_tau_0_and_fits_the_switch_at_60_ms():
+    """reports/stock_replica/closed_loop/diagnosis.md, finding 4: the diagnostic ChangeoverPlant is the fitted twin
+    when tau = 0, and with tau = 60 ms it follows the recorded chamber pressures after the differential switch
+    (open loop on the recorded valve command) far better than the twin does."""
+    from clamp_analysis.measurement import load_measurement
+    from clamp_plant.build import build_plant
+    diag = _benchmark('stock_closed_loop_diagnosis')
+    meas = load_measurement(MEASUREMENTS / 'M02.csv')                  # held out from split A's fit
+    pv = diag.plant_values(meas, MODEL_A)
+    rows = np.flatnonzero(diag.segments(meas.phase, meas.differential_on) == 'closing diff off')
+    stop = int(rows[-1]) + 1
+    twin = diag.open_loop(meas, build_plant(pv), stop)
+    same = diag.open_loop(meas, diag.ChangeoverPlant(pv, 0.0), stop)
+    assert np.max(np.abs(same['q'] - twin['q'])) < 1e-9
+    assert np.max(np.abs(same['p_b'] - twin['p_b'])) < 1e-6            # bar
+    slow = diag.open_loop(meas, diag.ChangeoverPlant(pv, 0.06), stop)
+
+    def rms(run, key, column):
+        e = run[key][rows] - column[rows] / 1e5
+        return float(np.sqrt(np.mean(e * e)))
+    for key, column in (('p_a', meas.p_a_pa), ('p_b', meas.p_b_pa)):
+        assert rms(twin, key, column) > 10.0                             # the twin: 13.7 / 25.8 bar
+        assert rms(slow, key, column) < 0.5 * rms(twin, key, column)    # 60 ms: 2.4 / 6.3 bar
