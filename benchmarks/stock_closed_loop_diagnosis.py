@@ -243,7 +243,8 @@ def main(argv=None):
                      f'{np.sqrt(np.mean(e_a[w] ** 2)):.1f} | {np.sqrt(np.mean(e_b[w] ** 2)):.1f} |')
     # 2. at the zone positions
     lines += ['', '## At the zone positions while closing', '',
-              '| q [m] | run | row | v_ref [m/s] | speed [m/s] | valve [V] | p_A | p_B |', '|---|---|---|---|---|---|---|---|']
+              '| q [m] | run | row | v_ref [m/s] | speed [m/s] | valve [V] | p_A | p_B |',
+              '|---|---|---|---|---|---|---|---|']
     cl_closing = np.asarray(twin['phase'][:m]) == 'closing'
     rec_closing = np.asarray(meas.phase) == 'closing'
     for x in (0.75, 0.6, 0.5, 0.45, 0.41, 0.35, 0.27):
@@ -260,7 +261,8 @@ def main(argv=None):
                          f'{d["p_b"][k]:.1f} |')
     # 3. closed-loop speed error vs position bins (closing) for the three runs
     lines += ['', '## Speed over position while closing (m/s; the open loop has the recorded command)', '',
-              '| q bin [m] | v_ref rec | rec | closed | open | closed - rec | open - rec |', '|---|---|---|---|---|---|---|']
+              '| q bin [m] | v_ref rec | rec | closed | open | closed - rec | open - rec |',
+              '|---|---|---|---|---|---|---|']
     vref_rec = -meas.reference_velocity_mps
     for lo, hi in ((1.2, 1.0), (1.0, 0.75), (0.75, 0.6), (0.6, 0.5), (0.5, 0.45), (0.45, 0.41), (0.41, 0.35),
                    (0.35, 0.27), (0.27, 0.1)):
@@ -295,15 +297,18 @@ def main(argv=None):
             for sid, sc in scans.items()}
     lines += ['', 'Best tau per recording (p_A^2 + p_B^2): ' + ', '.join(f'{k} {v:g} s' for k, v in best.items()), '']
     # 6. clamping -> hold switch
-    found, hold_rows = hold_trigger([load_measurement(args.measurements / f'{sid}.csv') for sid in args.scan])
+    found, hold_rows = hold_trigger([load_measurement(args.measurements / f'{sid}.csv')
+                                     for sid in args.scan])
     lines += ['## Clamping -> hold switch of the recordings', '',
               'Rule searched: hold at the first clamping row k with q_{k-1} + t_lead v_est,k - q_lock <= d '
               '(v_est: the replica\'s estimator fed q_{k-1}, < 0 closing); every t_lead (1 ms grid, 0-60 ms) for '
               'which one d fits all recordings:', '']
-    lines += [f'* t_lead {t * 1e3:.0f} ms: d in [{lo * 1e3:.3f}, {hi * 1e3:.3f}) mm' for t, lo, hi in found] or ['* none']
+    lines += [f'* t_lead {t * 1e3:.0f} ms: d in [{lo * 1e3:.3f}, {hi * 1e3:.3f}) mm'
+              for t, lo, hi in found] or ['* none']
     lines += ['', '(t_lead 0 is the position trigger q - q_lock <= d_pos_lock of clamp_reference.)', '',
-              '| recording | hold row | q_{k-1} [mm] | v_est [m/s] | (q_{k-1} - q_lock) / -v_est at the hold row [ms] | '
-              'the same one row before [ms] |', '|---|---|---|---|---|---|']
+              '| recording | hold row | q_{k-1} [mm] | v_est [m/s] | '
+              '(q_{k-1} - q_lock) / -v_est at the hold row [ms] | the same one row before [ms] |',
+              '|---|---|---|---|---|---|']
     for sid, h, qh, vh, ttg, ttg_prev in hold_rows:
         lines.append(f'| {sid} | {h} | {qh * 1e3:.3f} | {vh:.4f} | {ttg * 1e3:.1f} | {ttg_prev * 1e3:.1f} |')
     lines.append('')
