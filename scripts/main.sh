@@ -9,6 +9,8 @@
 #      measurements played open loop through the plant node with the thesis and the fitted model (clamp import,
 #      clamp play --fitted-model; benchmarks/measurement_replay.py, with a plot)
 #   5. cycle-to-cycle tuning of the closing deceleration points (clamp tune)
+#   6. the flow-valve chain: C2C of the opening on the fitted twin (hydraulic actuator, flow-valve controller),
+#      the tuned params file written with its provenance, and a run that loads it (clamp tune --write-params)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -34,6 +36,10 @@ echo "== 4b. held-out M02 M04 replayed open loop through the plant node: thesis 
   --plot "reports/validation-$stamp/replay_open_loop.png"
 echo "== 5. cycle-to-cycle tuning of the closing"
 $CLAMP tune closing --cycles 10
+echo "== 6. the flow-valve chain: tune the opening on the twin stage 4 fitted, write the params file, load it"
+$CLAMP tune opening --actuator hydraulic --fitted-model "reports/validation-$stamp/fitted_model.json" --cycles 4 \
+  --write-params "reports/validation-$stamp/tuned_opening.yaml" --bag "bags/opening-tune-$stamp"
+$CLAMP simulate opening --params "reports/validation-$stamp/tuned_opening.yaml" --bag "bags/opening-tuned-$stamp"
 if [ "$realtime_exit" -ne 0 ]; then
   echo "main: FAILED: the real-time closing run (stage 3) exited $realtime_exit (its outcome line above says why;" \
        "bag bags/closing-realtime-$stamp); every other stage finished"
