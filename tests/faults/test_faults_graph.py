@@ -16,6 +16,9 @@ from clamp_harness import bags
 from fault_helpers import CLAMP, clamp_cli
 
 KILL_TICK = 1000     # --kill NODE:1.0: the harness sends the signal from a timer at t = 1.0 s after the epoch
+# the timer thread sends it within this many ticks (seen 16-35 ms late on a loaded host); every bound below is
+# counted from the tick it was sent in, which the harness logs
+KILL_SLACK_TICKS = 100
 
 
 def _ticks(data, topic, index=1):
@@ -124,7 +127,7 @@ def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
     assert len(trips) == 1 and trips[0]['source'] == 'io_rack'
     # the rack trips when the newest analog sample is 5 periods old: within 10 ms of the kill (the tick the
     # harness sent SIGKILL in; its timer thread may send it a few ticks after the 1.0 s asked for)
-    assert KILL_TICK <= kill_tick <= KILL_TICK + 20
+    assert KILL_TICK <= kill_tick <= KILL_TICK + KILL_SLACK_TICKS
     assert 0 < trips[0]['tick'] - kill_tick <= 10
     valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
     after = [v for k, v in valve if k >= trips[0]['tick']]
@@ -152,7 +155,7 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     trip = trips[0]['tick']
     last_applied = trips[0].get('detail', {}).get('last_command_tick')   # None: only in the node's log
     assert last_applied is not None
-    assert KILL_TICK <= kill_tick <= KILL_TICK + 20 and kill_tick - 2 <= last_applied <= kill_tick + 10
+    assert KILL_TICK <= kill_tick <= KILL_TICK + KILL_SLACK_TICKS and kill_tick - 2 <= last_applied <= kill_tick + 10
     # the rack's executed ticks in between (it publishes /io/valve every one): a stall of the rack itself shows here
     # (CI, 2026-12-13, SHM transport: none from 1004 to 2028, the trip at 2033; fixed by the graph's DDS profile)
     executed = [k for k, _ in valve if last_applied < k <= trip]
