@@ -62,19 +62,20 @@ class GraphRun:
 
     def _inject(self, tick: int, t_s: float, epoch_ns: int | None = None) -> None:
         """Send the faults that are due at time t_s (tick; real time: with `epoch_ns` the tick the signal went
-        out in, read after sending it -- the timer thread may be late)."""
+        out in -- the timer thread may be late -- read just before sending it: read after, a preemption of this
+        thread between the two made the logged tick up to 6 ticks later than the node's death)."""
         for fault in self.config.faults:
             if fault.node in self.injected or t_s < fault.at_s - 1e-9 or not self.processes:
                 continue
             proc = next(p for p in self.processes if p.name == fault.node)
             if proc.rt_priority:
                 leave_loop_cpu(proc.popen.pid)
+            if epoch_ns is not None:
+                tick = int((time.time_ns() - epoch_ns) // NS_PER_TICK)
             try:
                 os.killpg(proc.popen.pid, getattr(signal, fault.signal))
             except ProcessLookupError:
                 pass
-            if epoch_ns is not None:
-                tick = int((time.time_ns() - epoch_ns) // NS_PER_TICK)
             self.injected[fault.node] = (fault, tick, time.monotonic())
             self.log(f'clamp launch: fault injected: {fault.signal} to {fault.node} at tick {tick}')
 
