@@ -60,56 +60,31 @@ def run_options(meas, model: Path, overrides: dict | None = None) -> RunOptions:
                       max_duration_s=meas.n_samples / 1000.0 + 2.0, overrides=ov)
 
 
-class ChangeoverPlant:
-    """DIAGNOSTIC ONLY (not the twin of the report): the fitted twin with a differential changeover it lacks.
-
-    The twin's differential circuit moves the B discharge from the pump line to the tank within one tick; here
-    it moves over with a first-order time constant ``tau_s``: a changeover fraction s (1 = into the pump line)
-    follows the command, and the plant (the same fitted model, built with a 0.1 ms period and one RK4 step,
-    i.e. the 1 ms / 10 substeps it integrates anyway) gets the differential on for a fraction s of its 0.1 ms
-    steps (first-order sigma-delta), which is a B->T edge split s : 1 - s between pump line and tank as the
-    B chamber (tau ~ 17 ms) sees it. tau_s = 0 reproduces the twin exactly. Meets clamp_plant.interface."""
-
-    def __init__(self, plant_values: dict, tau_s: float, substeps: int = 10):
-        from clamp_plant.build import build_plant
-        values = dict(plant_values)
-        values['sample_period_s'] = 1e-3 / substeps
-        values['substeps'] = 1
-        self.inner = build_plant(values)
-        self.substeps = substeps
-        self.dt_s = 1e-3
-        self.decay = 0.0 if tau_s <= 0.0 else float(np.exp(-1e-3 / substeps / tau_s))
-        self.fraction = None
-        self.accumulator = 0.0
-        self.output = self.inner.output
-
-    def step(self, valve_v: float, differential_on: bool = False):
-        target = 1.0 if differential_on else 0.0
-        if self.fraction is None:
-            self.fraction = target
-        for _ in range(self.substeps):
-            self.fraction = target + (self.fraction - target) * self.decay
-            self.accumulator += self.fraction
-            on = self.accumulator >= 0.5
-            if on:
-                self.accumulator -= 1.0
-            self.inner.step(valve_v, on)
-        self.output = self.inner.output
-        return self.output
+def with_changeover(model: Path, tau_s: float, out_dir: Path) -> Path:
+    """DIAGNOSTIC: a copy of the fitted model file whose hydraulic actuator has the differential changeover time
+    constant ``tau_s`` (the plant parameter HydraulicParams.differential_changeover_time_constant_s, on top of
+    whatever the file fitted), written next to the diagnostic report; returns its path."""
+    doc = json.loads(model.read_text())
+    doc['effects'] = [e for e in doc['effects'] if 'differential_changeover_time_constant_s'
+                      not in (e.get('hydraulic_parameters') or {})]
+    doc['effects'].append({'name': 'differential_changeover', 'category': 'differential_circuit_gain',
+                           'channel': 'actuator', 'actuator': 'hydraulic', 'class': None,
+                           'parameters': {'differential_changeover_time_constant_s': tau_s},
+                           'fitted_parameters': {}, 'uncertainty': {},
+                           'hydraulic_parameters': {'differential_changeover_time_constant_s': tau_s}})
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f'{model.parent.name}_changeover_{tau_s:g}s.json'
+    tmp = path.with_suffix('.tmp')
+    tmp.write_text(json.dumps(doc, indent=1) + '\n')
+    tmp.replace(path)
+    return path
 
 
-def run_twin(meas, model: Path, overrides: dict | None = None, changeover_tau_s: float | None = None):
-    """The replica in closed loop on the twin; ``overrides`` / ``changeover_tau_s``: diagnostics only."""
+def run_twin(meas, model: Path, overrides: dict | None = None):
+    """The replica in closed loop on the twin; ``overrides``: diagnostics only."""
     opts = run_options(meas, model, overrides)
-    plant = None
-    if changeover_tau_s is not None:
-        from clamp_harness.scenarios import node_values
-        from clamp_plant.build import die_kiss_position
-        first = node_values('cycle', opts)
-        values = node_values('cycle', opts, die_kiss_position(first['plant']))
-        plant = ChangeoverPlant(values['plant'], changeover_tau_s)
     t0 = time.monotonic()
-    res = run_in_process('cycle', opts, plant=plant)
+    res = run_in_process('cycle', opts)
     wall = time.monotonic() - t0
     rows = res.recording.rows
     m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
@@ -206,7 +181,8 @@ def main(argv=None):
     ap.add_argument('--model-a', type=Path, default=MODEL_A, help='twin for the recordings split A holds out')
     ap.add_argument('--model-b', type=Path, default=MODEL_B, help='twin for the recordings split B holds out')
     ap.add_argument('--diagnostic-changeover-tau', type=float, default=None, metavar='TAU_S',
-                    help='DIAGNOSTIC: the twin with a first-order differential changeover of TAU_S (ChangeoverPlant); '
+                    help='DIAGNOSTIC: the twin with the differential changeover time constant TAU_S (the plant parameter '
+                         'differential_changeover_time_constant_s, set in a copy of the model file); '
                          'writes to OUT/diagnostic_* and labels the report as a diagnostic')
     ap.add_argument('--diagnostic-reference', action='append', default=[], metavar='KEY=VALUE',
                     help='DIAGNOSTIC: a reference parameter on top of the sidecar profile (repeatable)')
@@ -230,7 +206,9 @@ def main(argv=None):
     for rid in args.recordings:
         meas = load_measurement(args.measurements / f'{rid}.csv')
         model = args.model_b if rid in FITTED_ON_A else args.model_a
-        twin, failure, wall = run_twin(meas, model, diag_overrides, args.diagnostic_changeover_tau)
+        if args.diagnostic_changeover_tau is not None:
+            model = with_changeover(model, args.diagnostic_changeover_tau, args.out / 'models')
+        twin, failure, wall = run_twin(meas, model, diag_overrides)
         checks, _ = compare(meas, twin)
         results[rid] = {'model': str(model.relative_to(ROOT) if model.is_relative_to(ROOT) else model),
                         'failure': failure, 'wall_s': wall, 'checks': checks}

@@ -17,8 +17,8 @@ Tables (diagnosis_tables.md, generated): per phase segment the mean and RMS of t
 force p_A A_A - p_B A_B and the "common" pressure (p_A A_A + p_B A_B) / (A_A + A_B) (a static offset of the
 return line moves both chambers together, a force error moves them apart); the speed, valve command and
 pressures at 0.41 / 0.27 m; the valve command needed for the recorded speed; and the steady stretches.
-Also: the same closed loop on a DIAGNOSTIC twin with a differential changeover (ChangeoverPlant, --tau), an
-open-loop scan of that changeover (and of a pure delay) on every recording, and a search of the clamping -> hold
+Also: the same closed loop on a DIAGNOSTIC twin with a differential changeover (the plant parameter
+differential_changeover_time_constant_s, --tau, set in a copy of the model file), an open-loop scan of that changeover (and of a pure delay) on every recording, and a search of the clamping -> hold
 switch rule of the recordings. Plots: diagnosis_<rid>.png (p_A, p_B, v, valve over position per phase).
 Analysis tool: it prints what it finds; the reported result stays stock_closed_loop.py's.
 """
@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stock_closed_loop import (FITTED_ON_A, MEASUREMENTS, MODEL_A, MODEL_B, ROOT, ChangeoverPlant,  # noqa: E402
-                               run_options, run_twin)
+from stock_closed_loop import (FITTED_ON_A, MEASUREMENTS, MODEL_A, MODEL_B, ROOT, run_options,  # noqa: E402
+                               run_twin, with_changeover)
 
 from clamp_analysis.measurement import load_measurement  # noqa: E402
 from clamp_controller.estimators import Stork  # noqa: E402
@@ -64,7 +64,7 @@ def plant_values(meas, model):
 
 
 class DelayedDifferential:
-    """DIAGNOSTIC alternative to ChangeoverPlant: the twin with the differential command delayed (pure delay)."""
+    """DIAGNOSTIC alternative to the changeover time constant: the twin with the differential command delayed (pure delay)."""
 
     def __init__(self, values, delay_ticks: int):
         self.inner = build_plant(values)
@@ -78,6 +78,16 @@ class DelayedDifferential:
         on = self.queue[max(len(self.queue) - 1 - self.delay, 0)]
         self.output = self.inner.step(valve_v, on)
         return self.output
+
+
+def changeover_plant(values, tau_s: float):
+    """The twin of plant values ``values`` (a fitted model) with the plant's differential changeover time
+    constant set to ``tau_s`` (stock_closed_loop.with_changeover: a model copy, in a temporary directory)."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        v = dict(values)
+        v['fitted_model'] = str(with_changeover(Path(values['fitted_model']), tau_s, Path(tmp)))
+        return build_plant(v)
 
 
 def open_loop(meas, plant, stop=None):
@@ -103,7 +113,7 @@ def changeover_scan(meas, model, taus=(0.0, 0.03, 0.05, 0.06, 0.07, 0.09), delay
     pv = plant_values(meas, model)
     out = []
     for kind, values in [('tau', t) for t in taus] + [('delay', d) for d in delays_ms]:
-        plant = ChangeoverPlant(pv, values) if kind == 'tau' else DelayedDifferential(pv, values)
+        plant = changeover_plant(pv, values) if kind == 'tau' else DelayedDifferential(pv, values)
         o = open_loop(meas, plant, stop)
         ea = o['p_a'][rows] - meas.p_a_pa[rows] / 1e5
         eb = o['p_b'][rows] - meas.p_b_pa[rows] / 1e5
@@ -181,7 +191,9 @@ def main(argv=None):
     cl['v_ref'] = np.abs(twin['v_ref_mps'][:m])
     cl_seg = segments(twin['phase'][:m], twin['differential_on'][:m])
     print(f'closed loop, diagnostic twin (differential changeover {args.tau:g} s) ...', flush=True)
-    twin_c, _, _ = run_twin(meas, model, changeover_tau_s=args.tau)
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        twin_c, _, _ = run_twin(meas, with_changeover(model, args.tau, Path(tmp)))
     mc = min(n, twin_c['position_m'].size)
     clc = {'q': twin_c['position_m'][:mc], 'p_a': twin_c['p_a_bar'][:mc], 'p_b': twin_c['p_b_bar'][:mc],
            'u': twin_c['valve_v'][:mc]}
@@ -281,7 +293,7 @@ def main(argv=None):
     lines += ['## Differential changeover: open loop on the recorded command, p_A / p_B RMS over the '
               'differential-off closing rows (bar)', '',
               'tau: the twin with a first-order changeover of the B discharge (pump line -> tank), '
-              'ChangeoverPlant; delay: the twin with the differential command delayed. tau 0 = the fitted twin.', '',
+              'the plant parameter differential_changeover_time_constant_s; delay: the twin with the differential command delayed. tau 0 = the fitted twin.', '',
               '| recording | twin | variant | p_A RMS | p_B RMS |',
               '|---|---|---|---|---|']
     scans = {}

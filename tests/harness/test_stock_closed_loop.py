@@ -96,10 +96,11 @@ def _benchmark(name):
     return mod
 
 
-def test_diagnostic_changeover_twin_is_the_twin_at_tau_0_and_fits_the_switch_at_60_ms():
-    """reports/stock_replica/closed_loop/diagnosis.md, finding 4: the diagnostic ChangeoverPlant is the fitted twin
-    when tau = 0, and with tau = 60 ms it follows the recorded chamber pressures after the differential switch
-    (open loop on the recorded valve command) far better than the twin does."""
+def test_changeover_time_constant_is_the_twin_at_tau_0_and_fits_the_switch_at_60_ms():
+    """reports/stock_replica/closed_loop/diagnosis.md, finding 4: the plant's differential changeover time constant
+    (set in a copy of the fitted model, stock_closed_loop.with_changeover) leaves the fitted twin as it is at
+    tau = 0, and with tau = 60 ms it follows the recorded chamber pressures after the differential switch (open
+    loop on the recorded valve command) far better than the twin without it does."""
     from clamp_analysis.measurement import load_measurement
     from clamp_plant.build import build_plant
     diag = _benchmark('stock_closed_loop_diagnosis')
@@ -108,10 +109,9 @@ def test_diagnostic_changeover_twin_is_the_twin_at_tau_0_and_fits_the_switch_at_
     rows = np.flatnonzero(diag.segments(meas.phase, meas.differential_on) == 'closing diff off')
     stop = int(rows[-1]) + 1
     twin = diag.open_loop(meas, build_plant(pv), stop)
-    same = diag.open_loop(meas, diag.ChangeoverPlant(pv, 0.0), stop)
-    assert np.max(np.abs(same['q'] - twin['q'])) < 1e-9
-    assert np.max(np.abs(same['p_b'] - twin['p_b'])) < 1e-6            # bar
-    slow = diag.open_loop(meas, diag.ChangeoverPlant(pv, 0.06), stop)
+    same = diag.open_loop(meas, diag.changeover_plant(pv, 0.0), stop)
+    assert np.array_equal(same['q'], twin['q']) and np.array_equal(same['p_b'], twin['p_b'])
+    slow = diag.open_loop(meas, diag.changeover_plant(pv, 0.06), stop)
 
     def rms(run, key, column):
         e = run[key][rows] - column[rows] / 1e5

@@ -55,7 +55,8 @@ def run_plant(spec, valve_v, diff, seconds, q_stop_m=None, **kw):
         op = plant.model.actuator.operating_point(o.crosshead_position_m, o.crosshead_velocity_mps,
                                                   plant.x[plant.model.n_base:], valve_v, diff)
         rows.append((o.t_s, o.crosshead_position_m, o.crosshead_velocity_mps, op.p_a_pa, op.p_pump_pa,
-                     op.q_pump_m3s, o.cylinder_force_n, o.work_cylinder_j, plant.x[-1]))
+                     op.q_pump_m3s, o.cylinder_force_n, o.work_cylinder_j,
+                     plant.x[plant.model.n_base + HydraulicActuator.state_names.index("w_pump_j")]))
         if q_stop_m is not None and o.crosshead_position_m < q_stop_m:
             break
     return plant, np.array(rows)
@@ -240,10 +241,10 @@ def stall_cases(act, q_open_m):
     the mold), opening stalls up to the stroke end (the cylinder's end stop)."""
     ps, pt = act.supply_pressure_pa, act.tank_pressure_pa
     for q in np.linspace(0.0, q_open_m, 9):
-        yield q, [1.0, ps, pt, ps, 0.0], 10.0, False
-        yield q, [1.0, ps, ps, ps, 0.0], 10.0, True
+        yield q, [1.0, ps, pt, ps, 0.0, 0.0], 10.0, False
+        yield q, [1.0, ps, ps, ps, 0.0, 1.0], 10.0, True
     for q in np.linspace(0.0, act.stroke_m, 9):
-        yield q, [-1.0, pt, ps, ps, 0.0], -10.0, False
+        yield q, [-1.0, pt, ps, ps, 0.0, 0.0], -10.0, False
 
 
 def test_substeps_keep_rk4_stable_in_every_stall_state(spec, act):

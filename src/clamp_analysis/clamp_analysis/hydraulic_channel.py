@@ -7,7 +7,8 @@ right-hand side (clamp_plant.hydraulics.hydraulic_rhs) by the plant's integrator
 driven: the measured q and v held over each sample), classical RK4, `substeps` per 1 ms sample (the fastest
 mode, the pump line, has tau ~ 0.2 ms). The command reaches the valve `command_delay`
 samples after its row (io_timing), plus an optional extra transport delay and a spool overlap (deadband)
-applied to the command, as the plant's TransportDelay / ValveDeadband effects would.
+applied to the command, as the plant's TransportDelay / ValveDeadband effects would. The differential
+circuit's changeover time (HydraulicParams.differential_changeover_time_constant_s) is one of the candidates.
 
 Output: the modelled cylinder force F = p_A A_A - p_B A_B (eq. 2.5) and the chamber pressures.
 """
@@ -56,6 +57,7 @@ def replay(prep, spec, params=None, extra_delay_s: float = 0.0, deadband_v: floa
     x[nb:nb + act.n_states] = act.initial_state(float(q[0]), 0.0)
     if prep.p_b_pa is not None:
         x[nb + 2] = float(prep.p_b_pa[0])
+    x[nb + act.state_names.index('changeover')] = float(dif[0])     # the circuit settled before the recording
     out = np.empty(n * ns)
     kernel.drive(x, q, v, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(dif), 1e-3 / substeps,
                  substeps, out)
@@ -76,8 +78,11 @@ HYDRAULIC_CANDIDATES = (
     ('oil_compliance', 'hydraulic_compliance', 'bulk_modulus_pa', 'Pa', (1.5e8, 2.0e9)),
     ('valve_flow', 'valve_pressure_flow', 'flow_scale', '1', (0.3, 2.0)),
     ('pump_flow', 'pump_flow_limit', 'pump_max_flow_m3s', 'm^3/s', (3e-3, 3e-2)),
+    # the differential circuit's changeover time (first order, HydraulicParams; 0 = the instantaneous switch)
+    ('differential_changeover', 'differential_circuit_gain', 'differential_changeover_time_constant_s', 's',
+     (0.0, 0.2)),
 )
-PARAM_FIELDS = ('spool_time_constant_s', 'bulk_modulus_pa')
+PARAM_FIELDS = ('spool_time_constant_s', 'bulk_modulus_pa', 'differential_changeover_time_constant_s')
 
 
 def _kwargs(theta: dict):

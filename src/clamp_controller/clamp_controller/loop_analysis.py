@@ -332,9 +332,11 @@ class HydraulicLoop:
             self._models[mold_kg] = PlantModel(self.spec, self.actuator, (), mold_kg, 100.0)
         return self._models[mold_kg]
 
-    def _state(self, model, q, v, xa):
+    def _state(self, model, q, v, xa, differential_on):
+        """The plant state at (q, v) with the hydraulic states xa = (spool, p_A, p_B, p_pump), the pump energy 0
+        and the differential changeover settled at the circuit's position (steady motion)."""
         x = [q, v, model.tables.at(q).x_lsp_m, 0.0, 0.0, 0.0]
-        return x + list(xa) + [0.0]
+        return x + list(xa) + [0.0, 1.0 if differential_on else 0.0]
 
     def operating_point(self, q_m, v_mps, mold_kg, differential_on):
         """(spool, p_A, p_B, p_pump, valve V) of the steady motion at q, v (scipy fsolve on the plant's rhs)."""
@@ -352,7 +354,7 @@ class HydraulicLoop:
 
         def res(z):
             x0, pa, pb, pp = z * scale
-            xs = self._state(model, q_m, v_mps, (x0, pa, pb, pp, 0.0))
+            xs = self._state(model, q_m, v_mps, (x0, pa, pb, pp), differential_on)
             d = plant_rhs(0.0, xs, (x0 * self.actuator.full_opening_v, differential_on), model)
             return [d[1], d[nb + 1] * 1e-9, d[nb + 2] * 1e-9, d[nb + 3] * 1e-9]
 
@@ -375,7 +377,7 @@ class HydraulicLoop:
         nb = model.n_base
         op = self.operating_point(q_m, v_mps, mold_kg, differential_on)
         x0, pa, pb, pp, u0 = op
-        xs = np.array(self._state(model, q_m, v_mps, (x0, pa, pb, pp, 0.0)))
+        xs = np.array(self._state(model, q_m, v_mps, (x0, pa, pb, pp), differential_on))
         idx = [0, 1, nb, nb + 1, nb + 2, nb + 3]
         steps = [1e-5, 1e-5, 1e-6, 1e2, 1e2, 1e2]
         n = len(idx)

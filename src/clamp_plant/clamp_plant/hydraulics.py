@@ -43,7 +43,13 @@ Force (eq. 2.5): F_cyl = p_A A_A - p_B A_B (gauge pressures, > 0 pushes towards 
 Port relief valves (A, B, pump line -> tank): Q = Q_max (p - p_relief) / dp_override for p > p_relief.
 An energy state integrates the pump's hydraulic power p_P Q_pump (gauge) for the energy bookkeeping.
 
-State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pump_j.
+Differential changeover (`differential_changeover_time_constant_s` tau_c, default 0): the circuit does not
+switch the B discharge at once; a changeover state s in [0, 1] (1: into the pump line) lags the command,
+ds/dt = (differential_on - s) / tau_c (the spool's first-order lag, for the changeover valve), and the B->T
+edge's flow goes a fraction s into the pump line (through the check valve), 1 - s to the tank. tau_c = 0: the
+edge follows differential_on at once and s is not used (the model without the changeover, sample for sample).
+
+State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pump_j, changeover [-].
 
 The code of these equations is `clamp_plant.kernel.hydraulic_rhs`, on the flattened parameters
 `HydraulicActuator.flat` (the plant kernel's 1 kHz path); `force` and `operating_point` call it.
@@ -62,7 +68,7 @@ from .kernel import FLAT_PARAMETERS, hydraulic_rhs
 ATMOSPHERIC_PA = 1.01325e5
 BAR = 1.0e5
 LPM = 1.0e-3 / 60.0
-_ZEROS5 = (0.0,) * 5      # the derivative buffer of hydraulic_rhs (5 states)
+_ZEROS6 = (0.0,) * 6      # the derivative buffer of hydraulic_rhs (6 states)
 _ZEROS9 = (0.0,) * 9      # its extra values
 
 # The parameter table of this model: (name, type, default, unit, (low, high), description).
@@ -96,6 +102,10 @@ HYDRAULIC_PARAMETERS = (
     ('holding_pressure_a_pa', float, 10.0 * BAR, 'Pa gauge', (0.0, 140.0 * BAR),
      'chamber A pressure of the initial rest state (B = A_A / A_B times it: zero net force); the recordings '
      'M01-M05 start at 10 / 20 bar'),
+    ('differential_changeover_time_constant_s', float, 0.0, 's', (0.0, 0.5),
+     'first-order time constant of the differential circuit moving the B->T discharge between tank and pump '
+     'line (section 2.5.3); 0: at once (the switch within one tick). The recordings: ~0.05-0.06 s '
+     '(reports/stock_replica/closed_loop/diagnosis.md, = the stock sidecar\'s tau_switch)'),
 )
 
 
@@ -115,6 +125,7 @@ class HydraulicParams:
     relief_pressure_pa: float = 250.0 * BAR
     relief_override_pa: float = 10.0 * BAR
     holding_pressure_a_pa: float = 10.0 * BAR
+    differential_changeover_time_constant_s: float = 0.0
 
     def __post_init__(self):
         table = {row[0]: row for row in HYDRAULIC_PARAMETERS}
@@ -155,8 +166,8 @@ class HydraulicActuator(Actuator):
     """Valve + cylinder + pump + differential circuit, as the plant's actuator (see the module docstring)."""
 
     name = 'hydraulic'
-    n_states = 5
-    state_names = ('spool', 'p_a_pa', 'p_b_pa', 'p_pump_pa', 'w_pump_j')
+    n_states = 6
+    state_names = ('spool', 'p_a_pa', 'p_b_pa', 'p_pump_pa', 'w_pump_j', 'changeover')
     zero_volt_meaning = ('spool centred: every valve edge closed (critically lapped, no leakage), the crosshead '
                          'is held by the trapped, compressed oil in A and B')
 
@@ -198,15 +209,17 @@ class HydraulicActuator(Actuator):
         self.dead_volume_a_m3 = p.dead_volume_a_m3
         self.dead_volume_b_m3 = p.dead_volume_b_m3
         self.pump_line_volume_m3 = p.pump_line_volume_m3
+        tc = p.differential_changeover_time_constant_s
+        self.inv_tau_changeover = 1.0 / tc if tc > 0.0 else 0.0      # 0: the switch at once (kernel)
         self.flat = array('d', [getattr(self, name) for name in FLAT_PARAMETERS])   # what the kernel reads
 
     # -- interface -------------------------------------------------------------------------------------
     def initial_state(self, q: float, v: float) -> list:
         """Rest with the spool centred: A at holding_pressure_a_pa, B at A_A/A_B times it (zero net force),
-        the pump line dead-headed at the supply pressure. (For v != 0 the same pressures are used: the state
-        is then not a steady one.)"""
+        the pump line dead-headed at the supply pressure, the differential changeover at the tank (off). (For
+        v != 0 the same pressures are used: the state is then not a steady one.)"""
         p_a = self.params.holding_pressure_a_pa
-        return [0.0, p_a, p_a * self.area_a_m2 / self.area_b_m2, self.supply_pressure_pa, 0.0]
+        return [0.0, p_a, p_a * self.area_a_m2 / self.area_b_m2, self.supply_pressure_pa, 0.0, 0.0]
 
     def force(self, q, v, xa, valve_v, differential_on):
         r = self._evaluate(q, v, xa, valve_v, differential_on)
@@ -228,8 +241,8 @@ class HydraulicActuator(Actuator):
 
     # -- the right-hand side -------------------------------------------------------------------------------
     def _evaluate(self, q, v, xa, valve_v, differential_on, want_extra=False):
-        xs = array('d', (xa[0], xa[1], xa[2], xa[3]))
-        dxs = array('d', _ZEROS5)
+        xs = array('d', (xa[0], xa[1], xa[2], xa[3], 0.0, xa[5]))
+        dxs = array('d', _ZEROS6)
         extra = array('d', _ZEROS9)
         f_cyl = hydraulic_rhs(self.flat, q, v, xs, 0, valve_v, differential_on, dxs, 0, extra)
         if want_extra:

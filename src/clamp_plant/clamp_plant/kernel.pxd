@@ -59,6 +59,7 @@ cdef class PlantKernel:
                q_at=cython.double, q_pb=cython.double, q_bt=cython.double, q_diff=cython.double, dp=cython.double,
                s=cython.double, q_pump=cython.double, p_rel=cython.double, g=cython.double, r_a=cython.double,
                r_b=cython.double, r_p=cython.double, area_a=cython.double, area_b=cython.double,
-               v_a=cython.double, v_b=cython.double, beta=cython.double)
+               v_a=cython.double, v_b=cython.double, beta=cython.double, inv_tc=cython.double,
+               target=cython.double, sw=cython.double, dsw=cython.double)
 cpdef double hydraulic_rhs(double[:] par, double q, double v, double[:] xs, Py_ssize_t k, double valve_v,
                            bint differential_on, double[:] dxs, Py_ssize_t kd, double[:] extra) except? -1.0

@@ -242,17 +242,21 @@ class PlantKernel:
 FLAT_PARAMETERS = ('full_opening_v', 'inv_tau', 'dp_lam2', 'tank_pressure_pa', 'k_pa', 'k_at', 'k_pb', 'k_bt',
                    'check_valve_cracking_pa', 'supply_pressure_pa', 'inv_band', 'pump_max_flow_m3s',
                    'relief_pressure_pa', 'relief_gain', 'dead_volume_a_m3', 'area_a_m2', 'stroke_m',
-                   'dead_volume_b_m3', 'area_b_m2', 'beta', 'pump_line_volume_m3', 'floor')
+                   'dead_volume_b_m3', 'area_b_m2', 'beta', 'pump_line_volume_m3', 'floor', 'inv_tau_changeover')
 
 
 def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
-    """The one right-hand side of this model (see the module docstring): the state (spool, p_A, p_B, p_P) at
-    ``xs[k:k+4]``, the crosshead at (q, v) -> d/dt of (spool, p_A, p_B, p_P, w_pump) into ``dxs[kd:kd+5]``,
-    ``extra[0:9]`` = (p_A, p_B, p_P acting, Q_PA, Q_AT, Q_PB, Q_BT, Q_pump, Q_relief); returns F_cyl (eq. 2.5).
-    ``par``: the flattened parameters, `FLAT_PARAMETERS` order (`HydraulicActuator.flat`)."""
-    if len(par) != 22 or k < 0 or len(xs) < k + 4 or kd < 0 or len(dxs) < kd + 5 or len(extra) < 9:
-        raise PlantError(f'hydraulic_rhs: {len(par)} parameters (22), state of {len(xs)} from {k}, slopes of '
-                         f'{len(dxs)} from {kd}, {len(extra)} extra values (9)')
+    """The one right-hand side of this model (see the module docstring): the state (spool, p_A, p_B, p_P, w_pump,
+    changeover) at ``xs[k:k+6]``, the crosshead at (q, v) -> d/dt of (spool, p_A, p_B, p_P, w_pump, changeover)
+    into ``dxs[kd:kd+6]``, ``extra[0:9]`` = (p_A, p_B, p_P acting, Q_PA, Q_AT, Q_PB, Q_BT, Q_pump, Q_relief);
+    returns F_cyl (eq. 2.5). ``par``: the flattened parameters, `FLAT_PARAMETERS` order (`HydraulicActuator.flat`).
+    The differential changeover: with ``inv_tau_changeover`` 0 (time constant 0) the B->T edge follows
+    ``differential_on`` at once and the changeover state is not used (its slope 0); else the state s is a
+    first-order lag ds/dt = (target - s) / tau (target 1 with the differential on) and the edge's flow goes a
+    fraction s into the pump line (via the check valve), 1 - s to the tank."""
+    if len(par) != 23 or k < 0 or len(xs) < k + 6 or kd < 0 or len(dxs) < kd + 6 or len(extra) < 9:
+        raise PlantError(f'hydraulic_rhs: {len(par)} parameters (23), state of {len(xs)} from {k} (6), slopes of '
+                         f'{len(dxs)} from {kd} (6), {len(extra)} extra values (9)')
     fl = par[21]
     x = xs[k]
     p_a = xs[k + 1]
@@ -277,17 +281,35 @@ def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
     q_pb = 0.0
     q_bt = 0.0
     q_diff = 0.0
+    inv_tc = par[22]                                # differential changeover (1 / tau, 0: at once)
+    target = 1.0 if differential_on else 0.0
+    if inv_tc > 0.0:
+        sw = xs[k + 5]
+        dsw = (target - sw) * inv_tc
+        if sw > 1.0:
+            sw = 1.0
+        elif sw < 0.0:
+            sw = 0.0
+    else:
+        sw = target
+        dsw = 0.0
     if x > 0.0:                                     # P->A, B->T (Table 2-1, closing force)
         dp = p_p - p_a
         q_pa = par[4] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
-        if differential_on:                         # B->T edge into the pump line via the check valve
+        if sw >= 1.0:                               # B->T edge into the pump line via the check valve
             dp = p_b - p_p - par[8]
             if dp > 0.0:
                 q_bt = par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
                 q_diff = q_bt
-        else:
+        elif sw <= 0.0:
             dp = p_b - pt
             q_bt = par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+        else:                                       # changing over: fraction sw to the pump line, 1 - sw to tank
+            dp = p_b - p_p - par[8]
+            if dp > 0.0:
+                q_diff = sw * par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
+            dp = p_b - pt
+            q_bt = q_diff + (1.0 - sw) * par[7] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
     elif x < 0.0:                                   # P->B, A->T
         dp = p_p - p_b
         q_pb = -par[6] * x * dp / math.sqrt(math.sqrt(dp * dp + lam2))
@@ -310,6 +332,7 @@ def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
     dxs[kd + 2] = beta / v_b * (q_pb - q_bt - r_b - area_b * v)
     dxs[kd + 3] = beta / par[20] * (q_pump - q_pa - q_pb + q_diff - r_p)
     dxs[kd + 4] = p_p * q_pump
+    dxs[kd + 5] = dsw
     extra[0] = p_a
     extra[1] = p_b
     extra[2] = p_p
