@@ -17,6 +17,7 @@ from project_data import MEASUREMENTS
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'     # fitted on M01, M03, M05
+KEY = 'differential_changeover_time_constant_s'
 DURATION_TOLERANCE = 0.03                                                       # issue 13, must-show 1
 END_TOL_M = 0.002
 
@@ -96,11 +97,11 @@ def _benchmark(name):
     return mod
 
 
-def test_changeover_time_constant_is_the_twin_at_tau_0_and_fits_the_switch_at_60_ms():
-    """reports/stock_replica/closed_loop/diagnosis.md, finding 4: the plant's differential changeover time constant
-    (set in a copy of the fitted model, stock_closed_loop.with_changeover) leaves the fitted twin as it is at
-    tau = 0, and with tau = 60 ms it follows the recorded chamber pressures after the differential switch (open
-    loop on the recorded valve command) far better than the twin without it does."""
+def test_changeover_time_constant_fits_the_switch_and_the_model_copy_sets_it_exactly():
+    """reports/stock_replica/closed_loop/diagnosis.md, finding 4: the twin with the differential changeover time
+    (split A's model, fitted ~0.06 s) follows the recorded chamber pressures after the differential switch (open
+    loop on the recorded valve command) far better than the same twin without it (tau 0: the instantaneous
+    switch); stock_closed_loop.with_changeover at the fitted value is the fitted twin sample for sample."""
     from clamp_analysis.measurement import load_measurement
     from clamp_plant.build import build_plant
     diag = _benchmark('stock_closed_loop_diagnosis')
@@ -108,14 +109,18 @@ def test_changeover_time_constant_is_the_twin_at_tau_0_and_fits_the_switch_at_60
     pv = diag.plant_values(meas, MODEL_A)
     rows = np.flatnonzero(diag.segments(meas.phase, meas.differential_on) == 'closing diff off')
     stop = int(rows[-1]) + 1
-    twin = diag.open_loop(meas, build_plant(pv), stop)
-    same = diag.open_loop(meas, diag.changeover_plant(pv, 0.0), stop)
-    assert np.array_equal(same['q'], twin['q']) and np.array_equal(same['p_b'], twin['p_b'])
-    slow = diag.open_loop(meas, diag.changeover_plant(pv, 0.06), stop)
+    fitted = json.loads(MODEL_A.read_text())
+    (tau,) = [e['hydraulic_parameters'][KEY] for e in fitted['effects']
+              if KEY in (e.get('hydraulic_parameters') or {})]
+    assert 0.03 < tau < 0.1
+    slow = diag.open_loop(meas, build_plant(pv), stop)
+    same = diag.open_loop(meas, diag.changeover_plant(pv, tau), stop)
+    assert np.array_equal(same['q'], slow['q']) and np.array_equal(same['p_b'], slow['p_b'])
+    twin = diag.open_loop(meas, diag.changeover_plant(pv, 0.0), stop)
 
     def rms(run, key, column):
         e = run[key][rows] - column[rows] / 1e5
         return float(np.sqrt(np.mean(e * e)))
     for key, column in (('p_a', meas.p_a_pa), ('p_b', meas.p_b_pa)):
-        assert rms(twin, key, column) > 10.0                             # the twin: 13.7 / 25.8 bar
-        assert rms(slow, key, column) < 0.5 * rms(twin, key, column)    # 60 ms: 2.4 / 6.3 bar
+        assert rms(twin, key, column) > 10.0                             # without it: 13.5 / 24.9 bar
+        assert rms(slow, key, column) < 0.5 * rms(twin, key, column)    # with it: ~1.5 / 4 bar
