@@ -57,7 +57,6 @@ def replay(prep, spec, params=None, extra_delay_s: float = 0.0, deadband_v: floa
     x[nb:nb + act.n_states] = act.initial_state(float(q[0]), 0.0)
     if prep.p_b_pa is not None:
         x[nb + 2] = float(prep.p_b_pa[0])
-    x[nb + act.state_names.index('changeover')] = float(dif[0])     # the circuit settled before the recording
     out = np.empty(n * ns)
     kernel.drive(x, q, v, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(dif), 1e-3 / substeps,
                  substeps, out)
