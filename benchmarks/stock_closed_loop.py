@@ -181,7 +181,8 @@ def main(argv=None):
     ap.add_argument('--model-a', type=Path, default=MODEL_A, help='twin for the recordings split A holds out')
     ap.add_argument('--model-b', type=Path, default=MODEL_B, help='twin for the recordings split B holds out')
     ap.add_argument('--diagnostic-changeover-tau', type=float, default=None, metavar='TAU_S',
-                    help='DIAGNOSTIC: the twin with the differential changeover time constant TAU_S (the plant parameter '
+                    help='DIAGNOSTIC: the twin with the differential changeover time constant TAU_S (the plant '
+                         'parameter '
                          'differential_changeover_time_constant_s, set in a copy of the model file); '
                          'writes to OUT/diagnostic_* and labels the report as a diagnostic')
     ap.add_argument('--diagnostic-reference', action='append', default=[], metavar='KEY=VALUE',

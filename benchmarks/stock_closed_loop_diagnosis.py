@@ -18,8 +18,9 @@ force p_A A_A - p_B A_B and the "common" pressure (p_A A_A + p_B A_B) / (A_A + A
 return line moves both chambers together, a force error moves them apart); the speed, valve command and
 pressures at 0.41 / 0.27 m; the valve command needed for the recorded speed; and the steady stretches.
 Also: the same closed loop on a DIAGNOSTIC twin with a differential changeover (the plant parameter
-differential_changeover_time_constant_s, --tau, set in a copy of the model file), an open-loop scan of that changeover (and of a pure delay) on every recording, and a search of the clamping -> hold
-switch rule of the recordings. Plots: diagnosis_<rid>.png (p_A, p_B, v, valve over position per phase).
+differential_changeover_time_constant_s, --tau, set in a copy of the model file), an open-loop scan of that
+changeover (and of a pure delay) on every recording, and a search of the clamping -> hold switch rule of the
+recordings. Plots: diagnosis_<rid>.png (p_A, p_B, v, valve over position per phase).
 Analysis tool: it prints what it finds; the reported result stays stock_closed_loop.py's.
 """
 import argparse
@@ -64,7 +65,8 @@ def plant_values(meas, model):
 
 
 class DelayedDifferential:
-    """DIAGNOSTIC alternative to the changeover time constant: the twin with the differential command delayed (pure delay)."""
+    """DIAGNOSTIC alternative to the changeover time constant: the twin with the differential command delayed
+    (pure delay)."""
 
     def __init__(self, values, delay_ticks: int):
         self.inner = build_plant(values)
@@ -293,7 +295,8 @@ def main(argv=None):
     lines += ['## Differential changeover: open loop on the recorded command, p_A / p_B RMS over the '
               'differential-off closing rows (bar)', '',
               'tau: the twin with a first-order changeover of the B discharge (pump line -> tank), '
-              'the plant parameter differential_changeover_time_constant_s; delay: the twin with the differential command delayed. tau 0 = the fitted twin.', '',
+              'the plant parameter differential_changeover_time_constant_s; delay: the twin with the differential '
+              'command delayed. tau 0 = the twin without the changeover.', '',
               '| recording | twin | variant | p_A RMS | p_B RMS |',
               '|---|---|---|---|---|']
     scans = {}
