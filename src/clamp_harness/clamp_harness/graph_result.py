@@ -5,24 +5,62 @@ import json
 from pathlib import Path
 from typing import Any
 
+from clamp_io import topics
+
 from .bags import read_bag
+from .fields import NS_PER_TICK
 from .topic_table import FLOAT64_ARRAY, JOINT_STATE, STRING
 
 
+# the per-tick topics the run summary reads row by row (summary.run_trace: row i is tick i), with how a row names
+# its tick: the 'tick' field of the topic table's layout, or (JointState) the header stamp t_{k+1}
+_TICK_ALIGNED = {topics.PLANT_STATE.name: None, topics.PLANT_FORCES.name: topics.FORCES_FIELDS.index('tick'),
+                 topics.REFERENCE_SETPOINT.name: topics.REFERENCE_FIELDS.index('tick'),
+                 topics.CONTROLLER_COMMAND.name: topics.COMMAND_FIELDS.index('tick')}
+
+
+def tick_aligned(rows: list, tick_of) -> tuple[list, int]:
+    """`rows` (stamp, payload) as one row per tick 0..last: each at its tick (`tick_of(stamp, payload)`), a tick
+    without a row holding the previous tick's row (a real-time bag may miss messages: the recorder lost them, or
+    the node skipped the tick), a later duplicate of a tick replacing the earlier. Returns (rows, ticks filled)."""
+    by_tick: dict[int, tuple] = {}
+    for row in rows:
+        k = tick_of(*row)
+        if k >= 0:
+            by_tick[k] = row
+    if not by_tick:
+        return [], 0
+    out, filled, last = [], 0, None
+    for k in range(max(by_tick) + 1):
+        row = by_tick.get(k)
+        if row is None:
+            filled += 1
+            row = last if last is not None else by_tick[min(by_tick)]
+        out.append(row)
+        last = row
+    return out, filled
+
+
 def recording_from_bag(bag: str | Path):
-    """loop.Recording with the payload shapes of the in-process loop (lists, JointState triples, dicts)."""
+    """loop.Recording with the payload shapes of the in-process loop (lists, JointState triples, dicts); the
+    per-tick topics the summary reads (`_TICK_ALIGNED`) one row per tick (`tick_aligned`), as in process: a real-time
+    bag that lost 39 /plant/forces messages at tick 985 put the die-kiss contact 39 ms late when the rows were
+    taken in order, and the crosshead's clamping speed after contact counted as a die-kiss violation."""
     from .bags import bag_types  # noqa: PLC0415
     from .loop import Recording  # noqa: PLC0415
     types = bag_types(bag)
     rec = Recording()
     for topic, (stamps, msgs) in read_bag(bag).items():
         kind = types[topic]
+        rows = []
         for stamp, msg in zip(stamps.tolist(), msgs):
             if kind == FLOAT64_ARRAY:
                 payload: Any = [float(v) for v in msg.data]
             elif kind == JOINT_STATE:
                 payload = ([float(v) for v in msg.position], [float(v) for v in msg.velocity],
                            [float(v) for v in msg.effort])
+                if topic in _TICK_ALIGNED:      # the row stamp: the state's own time t_{k+1}, not its arrival
+                    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
             elif kind == STRING:
                 try:
                     payload = json.loads(msg.data)
@@ -30,7 +68,15 @@ def recording_from_bag(bag: str | Path):
                     payload = msg.data
             else:
                 continue
-            rec.add(topic, int(stamp), payload)
+            rows.append((int(stamp), payload))
+        if topic in _TICK_ALIGNED:
+            index = _TICK_ALIGNED[topic]
+            if index is None:
+                rows, _ = tick_aligned(rows, lambda stamp, _: int(round(stamp / NS_PER_TICK)) - 1)
+            else:
+                rows, _ = tick_aligned(rows, lambda _, p: int(p[index]) if len(p) > index else -1)
+        for stamp, payload in rows:
+            rec.add(topic, stamp, payload)
     return rec
 
 
