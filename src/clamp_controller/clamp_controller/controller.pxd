@@ -4,6 +4,7 @@ cimport cython
 
 
 cpdef segment_for(phase, double position_m, double mold_protection_start_m)
+cpdef tuple reference_terms(reference)
 
 
 cdef class Controller:

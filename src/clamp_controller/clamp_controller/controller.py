@@ -173,7 +173,7 @@ class Controller:
                     return brake
             return self._stop_step(v_est, segment, events)
         if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
-            return self._decay_step(v_est, segment, events, stopped=False, differential_on=differential_on)
+            return self._decay_step(v_est, segment, events, False, differential_on)   # positional: a C call
 
         # velocity set point, with the position loop for the final positioning
         v_set = v_ref
@@ -194,7 +194,7 @@ class Controller:
         if p.use_ff and self.feedforward is not None:
             u_ff = self.feedforward.valve_v(q, v_ref, a_ref, differential_on)
         u_ff += self._clamp_valve_v(phase, q, differential_on)
-        return self._pid_step(v_est, v_set, u_ff, segment, differential_on, events, q=q)
+        return self._pid_step(v_est, v_set, u_ff, segment, differential_on, events, False, q)   # positional: a C call
 
     def _clamp_valve_v(self, phase: str, q: float, differential_on: bool) -> float:
         """Clamp-load compensation (feedforward.ClampLoadModel) from the clamping phase on."""
@@ -295,10 +295,10 @@ class Controller:
             self._stop_hold = True
         hold_velocity = p.stop_hold_velocity and self.supervisor.stop_reason == 'obstacle'
         if self._stop_hold and not hold_velocity:
-            return self._decay_step(v_est, segment, events, stopped=True)
+            return self._decay_step(v_est, segment, events, True)
         self.position_pid.disable()
         if not self._stop_entered:
             # relieve the obstacle at once; the v = 0 loop then holds it. Sensor fault: the valve may
             # have been driven into saturation by the frozen estimate itself; start the stop from 0 V
             self._last_valve_v = 0.0
-        return self._pid_step(v_est, 0.0, 0.0, segment, False, events, stopped=True)
+        return self._pid_step(v_est, 0.0, 0.0, segment, False, events, True)

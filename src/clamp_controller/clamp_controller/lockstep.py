@@ -55,7 +55,8 @@ class ControllerStepper:
         self._pressures = bool(getattr(controller, 'uses_pressures', False))
 
     def on_measurement(self, data) -> list[tuple[int, list[float], Command]]:
-        m = decode_measurement(data, *self._areas)
+        areas = self._areas
+        m = decode_measurement(data, areas[0], areas[1])     # no *args: the compiled build calls it without a tuple
         self._measurements[m.tick] = m
         return self._drain()
 

@@ -15,6 +15,7 @@ import shutil
 import struct
 import zlib
 from collections import defaultdict
+from io import BytesIO
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -25,7 +26,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagExistsError, BagFormatError, TopicError
@@ -50,6 +51,36 @@ REINDEX_HINT = 'the bag looks truncated (recorder killed?): run `clamp reindex {
 def typestore():
     """The ROS 2 Jazzy type store (message definitions, hashes, CDR serialization)."""
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+SCHEMA_TABLE = Path(__file__).with_name('data') / 'bag_schemas.json'
+
+
+def schema_table_of(store) -> dict[str, Any]:
+    """{msg_type: {msgdef, rihs01}} of the project's recorded message types from a type store (what
+    `BagRecorder.open` writes as the MCAP schemas), with the rosbags version it came from."""
+    msg_types = sorted({t.msg_type for t in with_run_config(project_topics())})
+    return {'rosbags': _rosbags_version(), 'store': 'ros2_jazzy',
+            'types': {m: {'msgdef': store.generate_msgdef(m, ros_version=2)[0], 'rihs01': store.hash_rihs01(m)}
+                      for m in msg_types}}
+
+
+@lru_cache(maxsize=1)
+def _schemas() -> dict[str, dict[str, str]]:
+    """The message definitions and hashes of the project's message types, read from `SCHEMA_TABLE` (made by
+    `schema_table_of(typestore())`; tests/harness/test_bag_fast_write.py checks it against the type store) so
+    that writing a bag does not load rosbags' Jazzy type store (~0.1 s of `clamp simulate`'s start). Empty
+    when the table was made with another rosbags version (then the type store answers)."""
+    try:
+        table = json.loads(SCHEMA_TABLE.read_text())
+    except (OSError, ValueError):
+        return {}
+    return table['types'] if table.get('rosbags') == _rosbags_version() else {}
+
+
+def _rosbags_version() -> str:
+    from importlib.metadata import version  # noqa: PLC0415
+    return version('rosbags')
 
 
 # ----------------------------------------------------------------------------------------- writing
@@ -82,9 +113,74 @@ class _ChunkedMcapWriter(McapWriter):
         if bio.tell() > 2**20 or (chunk.msgs and bio.tell() >= self.chunk_bytes):
             self.close_chunk()
 
+    def write_many(self, items) -> None:
+        """`write` of each (connection, timestamp, data) in order, in one loop: the same records, chunk boundaries
+        and bookkeeping (a whole recording written at once)."""
+        span, limit, pack = self.chunk_span_ns, self.chunk_bytes, _MESSAGE_RECORD.pack
+        stats = self.channel_stats
+        lo, hi = self.message_start_time, self.message_end_time
+        chunk = self.chunk
+        bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
+        try:
+            for connection, timestamp, data in items:
+                if msgs and abs(timestamp - c_lo) >= span:
+                    chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
+                    self.close_chunk()
+                    chunk = self.chunk
+                    bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
+                cid = connection.id
+                if timestamp < lo:
+                    lo = timestamp
+                if timestamp > hi:
+                    hi = timestamp
+                stats[cid] += 1
+                if timestamp < c_lo:
+                    c_lo = timestamp
+                if timestamp > c_hi:
+                    c_hi = timestamp
+                msgs[cid].append((timestamp, bio.tell()))
+                bio.write(pack(0x05, _MESSAGE_FIELDS_BYTES + len(data), cid, 0, timestamp, timestamp))
+                bio.write(data)
+                if bio.tell() > 2**20 or (msgs and bio.tell() >= limit):
+                    chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
+                    self.close_chunk()
+                    chunk = self.chunk
+                    bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
+        finally:
+            chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
+            self.message_start_time, self.message_end_time = lo, hi
+
     def close_chunk(self) -> None:
-        super().close_chunk()
-        self.bio.flush()
+        """McapWriter.close_chunk (rosbags 0.11) with each record packed at once (the same bytes: the chunk, a
+        message index per channel, the chunk index kept for the summary), then flushed to the OS."""
+        chunk = self.chunk
+        start, end = chunk.message_start_time, chunk.message_end_time
+        raw = chunk.bio.getvalue()
+        compressed = self.compressor(raw)
+        compression = self.compression.encode()
+        comp = struct.pack('<I', len(compression)) + compression
+        record = b''.join((struct.pack('<QQQI', start, end, len(raw), 0), comp, struct.pack('<Q', len(compressed)),
+                           compressed))
+        bio = self.bio
+        chunk_start = bio.tell()
+        bio.write(struct.pack('<BQ', 0x06, len(record)))
+        bio.write(record)
+        chunk_end = bio.tell()
+        offsets = []
+        for cid, entries in chunk.msgs.items():
+            offsets.append((cid, bio.tell()))
+            flat = [v for entry in entries for v in entry]
+            body = struct.pack(f'<HI{len(flat)}Q', cid, 16 * len(entries), *flat)
+            bio.write(struct.pack('<BQ', 0x07, len(body)))
+            bio.write(body)
+        index = BytesIO()
+        index.write(struct.pack('<QQQQI', start, end, chunk_start, chunk_end - chunk_start, 10 * len(offsets)))
+        for cid, offset in offsets:
+            index.write(struct.pack('<HQ', cid, offset))
+        index.write(struct.pack('<Q', bio.tell() - chunk_end) + comp + struct.pack('<QQ', len(compressed), len(raw)))
+        self.chunks.append(index)
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        bio.flush()
 
     def flush_chunk(self) -> None:
         """Close the open chunk if it holds messages (makes them survive a SIGKILL)."""
@@ -180,15 +276,22 @@ class BagRecorder:
         storage.chunk_span_ns = self._chunk_span_ns
         storage.chunk_bytes = self._chunk_bytes
         self._writer = writer
-        store = typestore()
+        schemas = _schemas()
         for spec in self.topics:
-            if spec.msg_type not in store.types:
-                raise TopicError(f'topic {spec.name}: message type {spec.msg_type} unknown to rosbags')
-            self._connections[spec.name] = writer.add_connection(
-                spec.name, spec.msg_type, typestore=store, offered_qos_profiles=[_qos(spec)])
+            known = schemas.get(spec.msg_type)
+            if known is not None:       # the table of the store's definitions: the same schema records
+                connection = writer.add_connection(spec.name, spec.msg_type, msgdef=known['msgdef'],
+                                                   rihs01=known['rihs01'], offered_qos_profiles=[_qos(spec)])
+            else:
+                store = typestore()
+                if spec.msg_type not in store.types:
+                    raise TopicError(f'topic {spec.name}: message type {spec.msg_type} unknown to rosbags')
+                connection = writer.add_connection(spec.name, spec.msg_type, typestore=store,
+                                                   offered_qos_profiles=[_qos(spec)])
+            self._connections[spec.name] = connection
             self.counts[spec.name] = 0
-        config_msg = store.types[STRING](data=config_text)
-        self.write(RUN_CONFIG_TOPIC, 0, config_msg)
+        from clamp_io.cdr import string  # noqa: PLC0415  (the bytes rosbags' serializer gives a String)
+        self.write_raw(RUN_CONFIG_TOPIC, 0, string(config_text))
         storage.flush_chunk()  # schemas, channels and the config are on disk before the first tick
 
     def write_raw(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
@@ -210,6 +313,32 @@ class BagRecorder:
         if stamp > writer.max_timestamp:
             writer.max_timestamp = stamp
         self.counts[topic] += 1
+
+    def write_raw_many(self, items: Iterable[tuple[int, str, bytes]]) -> None:
+        """`write_raw` of each (stamp_ns, topic, data) in order, in one loop (a whole recording at once: the same
+        bytes and counts as one call per message, ~2x faster)."""
+        if self._writer is None:
+            raise BagFormatError(f'bag {self.path} is not open')
+        writer, connections, counts = self._writer, self._connections, self.counts
+        stats = writer.counts
+        lo, hi = writer.min_timestamp, writer.max_timestamp
+        batch = []
+        for stamp_ns, topic, data in items:
+            connection = connections.get(topic)
+            if connection is None:
+                writer.storage.write_many(batch)          # what came before it is written, as by write_raw
+                writer.min_timestamp, writer.max_timestamp = lo, hi
+                raise TopicError(f'topic {topic!r} is not recorded in bag {self.path}')
+            stamp = stamp_ns if stamp_ns > 0 else 0
+            batch.append((connection, stamp, data))
+            stats[connection.id] += 1
+            if stamp < lo:
+                lo = stamp
+            if stamp > hi:
+                hi = stamp
+            counts[topic] += 1
+        writer.storage.write_many(batch)
+        writer.min_timestamp, writer.max_timestamp = lo, hi
 
     def write(self, topic: str, stamp_ns: int, msg: Any) -> None:
         """Write a rosbags message object (typestore().types[msg_type](...))."""

@@ -328,7 +328,7 @@ def cmd_simulate(args: argparse.Namespace) -> dict:
     _scenario_values(args.scenario, opts)        # params and options refused before anything is made
     plot_out = _plot_target(args)
     bag = _bag_target(args)
-    from .launcher import SignalGuard  # noqa: PLC0415
+    from .signal_guard import SignalGuard  # noqa: PLC0415  (not the launcher: rclpy-side imports)
     with SignalGuard() as guard, outputs.staged(bag, args.force, '--bag') as tmp:
         summary = loop.simulate(args.scenario, opts, bag=tmp, log=jsonout.progress,
                                 stop_flag=lambda: guard.received is not None)

@@ -99,42 +99,51 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
     rosbags' serializer gives, without building its message objects). Returns {bag, messages}.
     """
     from clamp_io import cdr  # noqa: PLC0415
-    import numpy as np  # noqa: PLC0415
-    from .bags import BagRecorder, typestore  # noqa: PLC0415
+    from .bags import BagRecorder  # noqa: PLC0415
     from .topic_table import CLOCK, project_topics  # noqa: PLC0415
-    store = typestore()
     specs = {t.name: t for t in project_topics()}
-    joint_encoders = {}
-    array_encoders = {name: cdr.Float64ArrayEncoder(spec.fields or ()) for name, spec in specs.items()
-                      if spec.msg_type == FLOAT64_ARRAY}
-    count = 0
+    messages = []       # (stamp, topic, data) of every topic in the recording's order, then sorted by stamp
+    for topic, items in recording.rows.items():
+        spec = specs.get(topic)
+        if spec is None:
+            continue
+        kind = spec.msg_type
+        if kind == FLOAT64_ARRAY:
+            encode = cdr.Float64ArrayEncoder(spec.fields or ()).encode
+            empty = None
+            for stamp, payload in items:
+                if len(payload):
+                    messages.append((stamp, topic, encode(payload)))
+                else:                         # rosbags writes an empty sequence without the pad
+                    if empty is None:
+                        empty = _empty_float64_array()
+                    messages.append((stamp, topic, empty))
+        elif kind == JOINT_STATE:
+            encode = cdr.JointStateEncoder(list(spec.fields or ())).encode
+            messages += [(stamp, topic, encode(stamp // 10**9, stamp % 10**9, *payload)) for stamp, payload in items]
+        elif kind == CLOCK:
+            clock = cdr.clock
+            messages += [(stamp, topic, clock(stamp // 10**9, stamp % 10**9)) for stamp, _ in items]
+        elif kind == STRING:
+            string, dumps = cdr.string, json.dumps
+            messages += [(stamp, topic, string(payload if isinstance(payload, str) else dumps(payload)))
+                         for stamp, payload in items]
+    messages.sort(key=_stamp_of)          # stable: equal stamps keep the order above
     with BagRecorder(bag, topics=list(specs.values()), run_config=run_config, machine=machine) as rec:
         if not complete:
             rec.mark_incomplete()
-        rows = sorted(((stamp, topic, payload) for topic, items in recording.rows.items()
-                       for stamp, payload in items), key=lambda r: r[0])
-        for stamp, topic, payload in rows:
-            spec = specs.get(topic)
-            if spec is None:
-                continue
-            if spec.msg_type == FLOAT64_ARRAY and len(payload):
-                data = array_encoders[topic].encode(payload)
-            elif spec.msg_type == FLOAT64_ARRAY:      # rosbags writes an empty sequence without the pad
-                data = store.serialize_cdr(store.types[FLOAT64_ARRAY](
-                    layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
-                    data=np.zeros(0)), FLOAT64_ARRAY)
-            elif spec.msg_type == JOINT_STATE:
-                enc = joint_encoders.get(topic)
-                if enc is None:
-                    enc = joint_encoders[topic] = cdr.JointStateEncoder(list(spec.fields or ()))
-                position, velocity, effort = payload
-                data = enc.encode(stamp // 10**9, stamp % 10**9, position, velocity, effort)
-            elif spec.msg_type == CLOCK:
-                data = cdr.clock(stamp // 10**9, stamp % 10**9)
-            elif spec.msg_type == STRING:
-                data = cdr.string(payload if isinstance(payload, str) else json.dumps(payload))
-            else:
-                continue
-            rec.write_raw(topic, stamp, data)
-            count += 1
-    return {'bag': str(bag), 'messages': count}
+        rec.write_raw_many(messages)
+    return {'bag': str(bag), 'messages': len(messages)}
+
+
+def _stamp_of(message: tuple) -> int:
+    return message[0]
+
+
+def _empty_float64_array() -> bytes:
+    """A Float64MultiArray with no values, as rosbags' serializer writes it."""
+    import numpy as np  # noqa: PLC0415
+    from .bags import typestore  # noqa: PLC0415
+    store = typestore()
+    return store.serialize_cdr(store.types[FLOAT64_ARRAY](
+        layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0), data=np.zeros(0)), FLOAT64_ARRAY)
