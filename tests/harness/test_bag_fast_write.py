@@ -1,6 +1,10 @@
 """The bag's fast write path gives the bytes of the rosbags path it replaces: clamp_io.cdr's serialization
-equals rosbags' serializer for each message kind the in-process bag writes, and the packed MCAP Message
-records of bags._ChunkedMcapWriter equal rosbags' McapWriter.write (a whole bag, byte for byte)."""
+equals rosbags' serializer for each message kind the in-process bag writes, and the packed MCAP records of
+bags._ChunkedMcapWriter (Message records, one at a time and in a batch; chunk, message index and chunk index
+records) and the schemas from bags.SCHEMA_TABLE equal rosbags' McapWriter with the Jazzy type store (a whole
+bag, byte for byte)."""
+import json
+
 import numpy as np
 import pytest
 from rosbags.rosbag2.storage_mcap import McapWriter
@@ -44,24 +48,42 @@ class _RosbagsPathWriter(bags._ChunkedMcapWriter):
         if self.chunk.msgs and self.chunk.bio.tell() >= self.chunk_bytes:
             self.close_chunk()
 
+    def close_chunk(self):
+        McapWriter.close_chunk(self)
+        self.bio.flush()
+
 
 def _write_bag(path, reference: bool, monkeypatch):
     if reference:
         monkeypatch.setitem(bags._ClampWriter.STORAGE_PLUGINS, next(iter(bags._ClampWriter.STORAGE_PLUGINS)),
                             _RosbagsPathWriter)
-    topics = [t for t in project_topics() if t.msg_type == FLOAT64_ARRAY][:3]
+        monkeypatch.setattr(bags, '_schemas', lambda: {})          # the schemas from the type store
+    written = [t for t in project_topics() if t.msg_type == FLOAT64_ARRAY][:3]
     rng = np.random.default_rng(7)
-    with BagRecorder(path, topics=topics, chunk_bytes=4096) as rec:
+    batch = []
+    with BagRecorder(path, topics=project_topics(), chunk_bytes=4096) as rec:   # every message type's schema
         for k in range(600):
-            for spec in topics:
+            for spec in written:
                 data = cdr.float64_array(rng.normal(size=1 + k % 5).tolist())
                 if reference:
                     rec._writer.write(rec._connections[spec.name], k * 1_000_000, data)
                     rec.counts[spec.name] += 1
-                else:
+                elif k < 300:
                     rec.write_raw(spec.name, k * 1_000_000, data)
+                else:
+                    batch.append((k * 1_000_000, spec.name, data))
+        rec.write_raw_many(batch)
     monkeypatch.undo()
     return path
+
+
+def test_schema_table_is_the_type_stores():
+    """bags.SCHEMA_TABLE (what a bag is written with, instead of loading the type store) is what the installed
+    rosbags' Jazzy store gives; regenerate it with bags.schema_table_of(bags.typestore()) after a rosbags update."""
+    table = json.loads(bags.SCHEMA_TABLE.read_text())
+    assert table == bags.schema_table_of(typestore())
+    assert set(table['types']) == {CLOCK, FLOAT64_ARRAY, JOINT_STATE, STRING}
+    assert bags._schemas() == table['types']
 
 
 def test_fast_mcap_records_equal_the_rosbags_writer(tmp_path, monkeypatch):
