@@ -168,6 +168,8 @@ class ControllerStepper:
         """Drop telegrams older than ``tick`` except the newest of each store (what can no longer be used;
         keeps the stores bounded even while the other input is missing)."""
         for store in (self._measurements, self._references):
+            if len(store) < 2:                 # the usual tick: the one entry is the newest, which stays
+                continue
             old = [t for t in store if t < tick]
             if old:
                 keep = max(store)

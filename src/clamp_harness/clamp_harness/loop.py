@@ -20,7 +20,7 @@ from clamp_controller.telegrams import COMMAND_DIAGNOSTIC_FIELDS
 from clamp_io import topics
 from clamp_io.rack import (IoRack, RackConfig, counter_row, counters_interval, event_detail, measurement_rows,
                            split_due)
-from clamp_io.telegram import Telegram, pack
+from clamp_io.telegram import Telegram
 from clamp_plant.build import build_plant, die_kiss_position
 from clamp_plant.interface import check_plant
 from clamp_plant.spec import MachineSpec
@@ -193,7 +193,7 @@ class InProcessGraph:
         cmds, self.commands = split_due(self.commands, k)   # U_{k-1}; a U_k already in waits for k+1
         out = self.rack.step(k, y_row[1:], cmds)
         m_rows = measurement_rows(out)
-        v_row = pack(out.valve_telegram)
+        v_row = out.valve_row()
         o = plant.step(out.valve_v, out.differential_on)
         setpoints = reference.on_clock(k)
         commands = controller.on_clock(k)
@@ -273,8 +273,11 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
             except ValueError as exc:     # PlantError / StateError: the plant failed
                 failure = f'plant: {exc}'
                 break
-            if done_at is None and any(sp[_DONE] > 0.5 for sp in setpoints):
-                done_at = graph.k
+            if done_at is None:
+                for sp in setpoints:          # a loop, not any(generator): no generator object per tick
+                    if sp[_DONE] > 0.5:
+                        done_at = graph.k
+                        break
             if done_at is not None and graph.k >= done_at + SETTLE_TICKS_AFTER_DONE:
                 break
             if log is not None and graph.k % 1000 == 0:

@@ -132,8 +132,14 @@ class RackOutput:
 
     @property
     def valve_telegram(self) -> Telegram:
-        """The /io/valve payload [seq, tick, valve_v, differential_on] with seq = tick = k."""
+        """The /io/valve telegram: seq = tick = k, values (valve_v, differential_on)."""
         return Telegram.trusted(self.tick, self.tick, (self.valve_v, 1.0 if self.differential_on else 0.0))
+
+    def valve_row(self) -> list:
+        """The /io/valve payload [seq, tick, valve_v, differential_on], ``pack(self.valve_telegram)`` without the
+        telegram object (the 1 kHz path)."""
+        k = float(self.tick)
+        return [k, k, self.valve_v, 1.0 if self.differential_on else 0.0]
 
 
 def make_command(seq: int, tick: int, valve_v: float, differential_on: bool | float, extra=()) -> Telegram:
@@ -382,7 +388,10 @@ def analog_measurable(values) -> bool:
 def split_due(commands: list, k: int) -> tuple[list, list]:
     """(due, waiting): the command telegrams for tick k (U_{k-1} and older) and those that wait for k+1 (a U_k
     already in). One rule for node.py and the harness."""
-    if not any(c.tick > k - 1 for c in commands):     # the usual case: everything in is due
+    for c in commands:
+        if c.tick > k - 1:
+            break
+    else:                                             # the usual case: everything in is due
         return commands, []
     return [c for c in commands if c.tick <= k - 1], [c for c in commands if c.tick > k - 1]
 

@@ -60,7 +60,10 @@ class Telegram:
         """A telegram built by this project's own code from already valid ints and a float tuple
         (skips the checks of __post_init__; the 1 kHz path)."""
         t = object.__new__(cls)
-        t.__dict__.update(seq=seq, tick=tick, values=values)    # the frozen fields, set once
+        d = t.__dict__                  # the frozen fields, set once (item by item: no keyword dict per call)
+        d['seq'] = seq
+        d['tick'] = tick
+        d['values'] = values
         return t
 
 
