@@ -49,6 +49,8 @@ _CALLS = (('rack', 'rack', ('step',)), ('plant', 'plant', ('step',)),
 
 
 def whole_run(scenario: str, repeat: int, actuator: str | None = None):
+    """(wall, set-up wall, ticks, failure, cpu) of the best of `repeat` runs of `run_in_process`; cpu = this
+    process's CPU time of the run (time.process_time: what the run costs whatever else the host runs)."""
     best = None
     opts = RunOptions(actuator=actuator)
     for _ in range(repeat):
@@ -56,11 +58,11 @@ def whole_run(scenario: str, repeat: int, actuator: str | None = None):
         values = node_values(scenario, opts, die_kiss_position(node_values(scenario, opts)['plant']))
         InProcessGraph(values)
         setup = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_in_process(scenario, opts)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         if best is None or wall < best[0]:
-            best = (wall, setup, res.ticks, res.failure)
+            best = (wall, setup, res.ticks, res.failure, cpu)
     return best
 
 
@@ -199,22 +201,26 @@ def main():
               f'{max(1, a.pairs)} fresh-process runs, best of {a.repeat} each; shared host):')
         for (tree, actuator, build), rs in sorted(runs.items()):
             print(f'  {tree:9s} {actuator:10s} {build:22s} {statistics.median(r["rtf"] for r in rs):6.1f}x / '
-                  f'{statistics.median(r["loop_rtf"] for r in rs):6.1f}x   failure: {rs[0]["failure"]}')
+                  f'{statistics.median(r["loop_rtf"] for r in rs):6.1f}x   per CPU second '
+                  f'{statistics.median(r["cpu_rtf"] for r in rs):6.1f}x   failure: {rs[0]["failure"]}')
+        print('  (per CPU second: simulated time / the CPU time of run_in_process with its set-up, the real-time factor '
+              'the run has when it gets a whole core)')
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)
             a.json.write_text(json.dumps([{'tree': t, 'actuator': ac, 'build': b, 'runs': rs}
                                           for (t, ac, b), rs in sorted(runs.items())], indent=1) + '\n')
         return
-    wall, setup, ticks, failure = whole_run(a.scenario, a.repeat, a.actuator)
+    wall, setup, ticks, failure, cpu = whole_run(a.scenario, a.repeat, a.actuator)
     sim = ticks * 1e-3
     if a.whole_json:
         print(json.dumps({'build': build_in_use(), 'rtf': sim / wall, 'loop_rtf': sim / (wall - setup),
-                          'failure': failure, 'ticks': ticks}))
+                          'cpu_rtf': sim / cpu, 'failure': failure, 'ticks': ticks}))
         return
     print(f'build: {build_in_use()}')
     print(f'{a.scenario}: {ticks} ticks = {sim:.3f} s simulated in {wall:.3f} s wall (best of {a.repeat}): '
           f'real-time factor {sim / wall:.1f}x with set-up ({setup * 1e3:.0f} ms), '
-          f'{sim / (wall - setup):.1f}x for the loop alone ({(wall - setup) / ticks * 1e6:.1f} us per tick)')
+          f'{sim / (wall - setup):.1f}x for the loop alone ({(wall - setup) / ticks * 1e6:.1f} us per tick); '
+          f'{sim / cpu:.1f}x per CPU second ({cpu:.3f} s CPU)')
     values = node_values(a.scenario, RunOptions(), die_kiss_position(node_values(a.scenario, RunOptions())['plant']))
     total, cost, calls = traced_loop(values)
     gc.disable()                     # the traced loop again with the cyclic collector paused, as run_in_process

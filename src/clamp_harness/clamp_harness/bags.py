@@ -192,6 +192,26 @@ class _ClampWriter(Writer):
     STORAGE_PLUGINS = {StoragePlugin.MCAP: _ChunkedMcapWriter}
 
 
+def _memoize_qos_dump() -> None:
+    """rosbags' Writer (0.11, version 8) turns each connection's QoS profiles into YAML text with ruamel.yaml twice,
+    in add_connection and in close: ~30% of writing a cycle's bag. The text is a function of the profiles alone,
+    so it is kept per profile list (the same text; installed once on rosbags' writer module)."""
+    from rosbags.rosbag2 import writer as module  # noqa: PLC0415
+    dump = module.dump_qos_v8
+    if getattr(dump, 'memoized', False):
+        return
+    memo: dict[str, str] = {}
+
+    def dump_qos_v8(qos):
+        key = repr(qos)          # Qos dataclasses: every field in the repr
+        text = memo.get(key)
+        if text is None:
+            text = memo[key] = dump(qos)
+        return text
+    dump_qos_v8.memoized = True
+    module.dump_qos_v8 = dump_qos_v8
+
+
 def _qos(spec: TopicSpec) -> Qos:
     zero = QosTime(0, 0)
     return Qos(
@@ -264,6 +284,7 @@ class BagRecorder:
 
     def open(self) -> None:
         self.check_new(self.path)
+        _memoize_qos_dump()
         writer = _ClampWriter(self.path, version=8, storage_plugin=StoragePlugin.MCAP)
         config_text = json.dumps({'run': self.run_config, 'machine': self.machine},
                                  default=json_default, sort_keys=True)

@@ -98,6 +98,12 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
     String topics the JSON of the payload. The messages are serialized directly (clamp_io.cdr: the bytes
     rosbags' serializer gives, without building its message objects). Returns {bag, messages}.
     """
+    from .loop import cyclic_gc_paused  # noqa: PLC0415
+    with cyclic_gc_paused():     # the messages are acyclic bytes and tuples: no collector passes over the recording
+        return _write_recording(recording, bag, run_config, machine, complete)
+
+
+def _write_recording(recording, bag, run_config, machine, complete) -> dict:
     from clamp_io import cdr  # noqa: PLC0415
     from .bags import BagRecorder  # noqa: PLC0415
     from .topic_table import CLOCK, project_topics  # noqa: PLC0415

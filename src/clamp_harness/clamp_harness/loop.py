@@ -46,7 +46,7 @@ _COLUMNS = ((_CLOCK, 1, False), (_ANALOG, len(topics.ANALOG_FIELDS), False),
 
 
 @contextmanager
-def _cyclic_gc_paused():
+def cyclic_gc_paused():
     """The cyclic garbage collector off for a block that makes many acyclic objects (reference counting frees
     them; the collector would traverse the growing rows again and again), back as it was afterwards. A cycle
     made inside anyway (an exception's traceback) waits for the next collection after the block."""
@@ -122,7 +122,7 @@ class Recording:
     @property
     def rows(self):
         if any(col.stamps for col in self._columns.values()):
-            with _cyclic_gc_paused():                   # ~10^5 new rows without cycles: no collector passes
+            with cyclic_gc_paused():                   # ~10^5 new rows without cycles: no collector passes
                 for topic in self._columns:
                     self._flush(topic)
         return self._rows
@@ -253,7 +253,7 @@ def run_in_process(scenario: str, opts: RunOptions | None = None, values: dict |
     reference reports done, at `max_duration_s`, or when the plant fails (failure names it). ``plant``: an
     object of the plant interface (`clamp_plant.interface`) in place of the plant the values describe."""
     opts = opts or RunOptions()
-    with _cyclic_gc_paused():         # set-up and ticks make (almost) no reference cycles: reference counting
+    with cyclic_gc_paused():         # set-up and ticks make (almost) no reference cycles: reference counting
         spec = None                   # frees what they make (a cycle run: 0 unreachable after it); no collector
         if values is None:
             first = node_values(scenario, opts)
@@ -298,12 +298,13 @@ def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, 
     from .faults import faults_seen
     result = run_in_process(scenario, opts, values=values, log=log, plant=plant, stop_flag=stop_flag)
     interrupted = result.failure == 'interrupted'
-    summary = run_summary(result)
-    summary.update(faults_seen(result.recording.rows))
-    if bag is not None:
-        run_config = {'scenario': scenario, 'values': result.values, 'mode': 'in-process'}
-        bag_from_recording(result.recording, bag, run_config, complete=not interrupted)
-        summary['bag'] = str(bag)
+    with cyclic_gc_paused():          # ~10^5 acyclic rows, bytes and tuples: ~150 collector passes over them else
+        summary = run_summary(result)
+        summary.update(faults_seen(result.recording.rows))
+        if bag is not None:
+            run_config = {'scenario': scenario, 'values': result.values, 'mode': 'in-process'}
+            bag_from_recording(result.recording, bag, run_config, complete=not interrupted)
+            summary['bag'] = str(bag)
     if result.failure:
         summary['failure'] = result.failure
     summary.update(interrupted=interrupted, complete=not interrupted)
