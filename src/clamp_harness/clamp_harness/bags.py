@@ -115,19 +115,25 @@ class _ChunkedMcapWriter(McapWriter):
 
     def write_many(self, items) -> None:
         """`write` of each (connection, timestamp, data) in order, in one loop: the same records, chunk boundaries
-        and bookkeeping (a whole recording written at once)."""
+        and bookkeeping (a whole recording written at once; a chunk's records joined and written when it closes,
+        their offsets counted instead of asked from the buffer)."""
         span, limit, pack = self.chunk_span_ns, self.chunk_bytes, _MESSAGE_RECORD.pack
+        head = _MESSAGE_RECORD.size                     # opcode, record length and the message fields
         stats = self.channel_stats
         lo, hi = self.message_start_time, self.message_end_time
         chunk = self.chunk
         bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
+        pos, parts = bio.tell(), []
         try:
             for connection, timestamp, data in items:
                 if msgs and abs(timestamp - c_lo) >= span:
+                    bio.write(b''.join(parts))
+                    parts = []
                     chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
                     self.close_chunk()
                     chunk = self.chunk
                     bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
+                    pos = bio.tell()
                 cid = connection.id
                 if timestamp < lo:
                     lo = timestamp
@@ -138,15 +144,21 @@ class _ChunkedMcapWriter(McapWriter):
                     c_lo = timestamp
                 if timestamp > c_hi:
                     c_hi = timestamp
-                msgs[cid].append((timestamp, bio.tell()))
-                bio.write(pack(0x05, _MESSAGE_FIELDS_BYTES + len(data), cid, 0, timestamp, timestamp))
-                bio.write(data)
-                if bio.tell() > 2**20 or (msgs and bio.tell() >= limit):
+                msgs[cid].append((timestamp, pos))
+                n = len(data)
+                parts.append(pack(0x05, _MESSAGE_FIELDS_BYTES + n, cid, 0, timestamp, timestamp))
+                parts.append(data)
+                pos += head + n
+                if pos > 2**20 or pos >= limit:         # (msgs holds this message)
+                    bio.write(b''.join(parts))
+                    parts = []
                     chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
                     self.close_chunk()
                     chunk = self.chunk
                     bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
+                    pos = bio.tell()
         finally:
+            bio.write(b''.join(parts))
             chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
             self.message_start_time, self.message_end_time = lo, hi
 
