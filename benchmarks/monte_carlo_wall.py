@@ -12,6 +12,7 @@ may trip on the hydraulic plant).
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -44,24 +45,27 @@ def main(argv=None):
         print(json.dumps(worker(a.scenario, a.actuator, a.cycles), default=str))
         return 0
     trees = [('this', None)] + ([('baseline', a.baseline)] if a.baseline is not None else [])
-    out = {'host': 'shared 2-core host (other sessions running)', 'runs': {}}
+    out = {'host': 'shared 2-core host (other sessions running)', 'load_average': os.getloadavg(), 'runs': {}}
     for label, tree in trees:
         env = dict(os.environ)
         if tree is not None:
             env['PYTHONPATH'] = os.pathsep.join(str(tree / 'src' / p) for p in PACKAGES)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         res = subprocess.run([sys.executable, __file__, '--worker', '--actuator', a.actuator, '--cycles',
                               str(a.cycles), '--scenario', a.scenario], capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         if res.returncode != 0:
             print(f'{label}: failed: {res.stderr[-800:]}', file=sys.stderr)
             out['runs'][label] = {'wall_s': wall, 'error': res.stderr[-800:]}
             continue
         r = json.loads(res.stdout.strip().splitlines()[-1])
-        out['runs'][label] = {'wall_s': wall, **r}
+        out['runs'][label] = {'wall_s': wall, 'cpu_s': cpu, **r}
         mc = r['result']
-        print(f'{label:9s} {a.scenario} x{a.cycles} ({a.actuator}): {wall:.1f} s wall for the process, '
-              f'{r["wall_s"]:.1f} s in monte_carlo; durations {mc["duration_mean_s"]:.3f} +- '
+        print(f'{label:9s} {a.scenario} x{a.cycles} ({a.actuator}): {wall:.1f} s wall for the process '
+              f'({cpu:.1f} s CPU), {r["wall_s"]:.1f} s in monte_carlo; durations {mc["duration_mean_s"]:.3f} +- '
               f'{mc["duration_std_s"]:.3f} s ({mc["duration_min_s"]:.3f}..{mc["duration_max_s"]:.3f}), '
               f'violations {mc["violations"]}')
     if a.json is not None:
