@@ -40,6 +40,7 @@ MEASUREMENTS = ROOT / 'data' / 'measurements'      # the shipped development rec
 MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'    # fitted on M01, M03, M05
 MODEL_B = ROOT / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'    # fitted on M02, M04
 FITTED_ON_A = ('M01', 'M03', 'M05')
+FITTED_ON_B = ('M02', 'M04')
 TARGETS = {'duration_rel': 0.03, 'position_m': 0.010, 'valve_v': 0.5, 'pressure_bar': 5.0, 'speed_mps': 0.02,
            'switch_s': 0.020}
 PHASE_SWITCHES = ('clamping', 'hold', 'easing', 'opening')
@@ -48,12 +49,15 @@ DEFAULT_OUT = ROOT / 'reports' / 'stock_replica' / 'closed_loop'
 END_TOL_M = 0.002
 
 
-def run_options(meas, model: Path, overrides: dict | None = None) -> RunOptions:
-    """The run of a recording's set-up on a twin: the sidecar's controller values and profile, the recording's
-    mold and clamp setting (``overrides``: node -> values on top, diagnostics only)."""
+def run_options(meas, model: Path, overrides: dict | None = None, controller: dict | None = None) -> RunOptions:
+    """The run of a recording's set-up on a twin: the sidecar's controller values and profile (the hold at the
+    replica's request: its lock lead trigger), the recording's mold and clamp setting (``controller``: values
+    fitted on the other split on top, e.g. stock_d_lock_lead_m; ``overrides``: node -> values on top, diagnostics
+    only)."""
     sc = meas.sidecar
-    ov = {'plant': {'fitted_model': str(model)}, 'reference': from_sidecar_profile(sc['profile']),
-          'controller': sidecar_values(sc)}
+    ov = {'plant': {'fitted_model': str(model)},
+          'reference': from_sidecar_profile(sc['profile'], hold_by_controller=True),
+          'controller': {**sidecar_values(sc), **(controller or {})}}
     for node, values in (overrides or {}).items():
         ov.setdefault(node, {}).update(values)
     return RunOptions(mold_mass_kg=meas.mold_mass_kg, clamp_percent=meas.clamp_percent, actuator='hydraulic',
@@ -80,9 +84,23 @@ def with_changeover(model: Path, tau_s: float, out_dir: Path) -> Path:
     return path
 
 
-def run_twin(meas, model: Path, overrides: dict | None = None):
+def lock_lead_fits(measurements: dict) -> dict:
+    """The hold trigger's margin (stock_d_lock_lead_m) fitted per split (stock.fit_lock_lead on the recordings
+    the split's twin was fitted on): {recording id: (the fit judged on it, the ids it was fitted on)}."""
+    from clamp_controller.params import ControllerParams
+    from clamp_controller.stock import fit_lock_lead
+    out = {}
+    for rid, meas in measurements.items():
+        train = [r for r in (FITTED_ON_A if rid not in FITTED_ON_A else FITTED_ON_B)]
+        recs = [load_measurement(MEASUREMENTS / f'{r}.csv') for r in train]
+        params = ControllerParams(sidecar_values(meas.sidecar))
+        out[rid] = (fit_lock_lead(params, [(m.crosshead_position_m, m.phase) for m in recs]), train)
+    return out
+
+
+def run_twin(meas, model: Path, overrides: dict | None = None, controller: dict | None = None):
     """The replica in closed loop on the twin; ``overrides``: diagnostics only."""
-    opts = run_options(meas, model, overrides)
+    opts = run_options(meas, model, overrides, controller)
     t0 = time.monotonic()
     res = run_in_process('cycle', opts)
     wall = time.monotonic() - t0
@@ -204,14 +222,18 @@ def main(argv=None):
                  else []) + [item.replace('=', '_') for item in args.diagnostic_reference]
         args.out = DEFAULT_OUT / ('diagnostic_' + '_'.join(parts))
     results, traces = {}, {}
-    for rid in args.recordings:
-        meas = load_measurement(args.measurements / f'{rid}.csv')
+    measurements = {rid: load_measurement(args.measurements / f'{rid}.csv') for rid in args.recordings}
+    lead = lock_lead_fits(measurements)
+    for rid, meas in measurements.items():
         model = args.model_b if rid in FITTED_ON_A else args.model_a
         if args.diagnostic_changeover_tau is not None:
             model = with_changeover(model, args.diagnostic_changeover_tau, args.out / 'models')
-        twin, failure, wall = run_twin(meas, model, diag_overrides)
+        fit, train = lead[rid]
+        controller = {'stock_d_lock_lead_m': fit['stock_d_lock_lead_m']}
+        twin, failure, wall = run_twin(meas, model, diag_overrides, controller)
         checks, _ = compare(meas, twin)
         results[rid] = {'model': str(model.relative_to(ROOT) if model.is_relative_to(ROOT) else model),
+                        'lock_lead_margin_m': fit['stock_d_lock_lead_m'], 'lock_lead_fitted_on': train,
                         'failure': failure, 'wall_s': wall, 'checks': checks}
         traces[rid] = (meas, twin)
         print(f'{rid} on {results[rid]["model"]} ({wall:.0f} s wall, shared host){": " + failure if failure else ""}')

@@ -6,7 +6,8 @@
 
 The file (ROS 2 params layout, every node's section) holds: controller `control_law: sidecar_stock` and the
 sidecar's stock-controller values (clamp_controller.stock.sidecar_values), reference = the sidecar's profile
-(clamp_reference.params.from_sidecar_profile), plant = hydraulic actuator, the recording's mold mass and clamp
+(clamp_reference.params.from_sidecar_profile) with the hold at the controller's request (the replica's lock lead
+trigger, hold_by_controller), plant = hydraulic actuator, the recording's mold mass and clamp
 setting, and the fitted model if given. Then: `clamp simulate cycle --params stock_M01.yaml` (or `clamp launch`).
 Bad input (no such file, a sidecar the replica does not implement): one line on stderr, exit 2.
 """
@@ -42,7 +43,7 @@ def main(argv=None) -> int:
             return 2
         plant['fitted_model'] = str(args.fitted_model)
     doc = {'plant': {'ros__parameters': plant},
-           'reference': {'ros__parameters': from_sidecar_profile(sc.get('profile', {}))},
+           'reference': {'ros__parameters': from_sidecar_profile(sc.get('profile', {}), hold_by_controller=True)},
            'controller': {'ros__parameters': controller}}
     args.out.write_text(yaml.safe_dump(doc, sort_keys=False))
     print(f'wrote {args.out}')

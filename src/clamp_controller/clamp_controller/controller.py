@@ -52,6 +52,7 @@ class Command:
     v_set_mps: float = 0.0
     segment: str = ''
     stopped: bool = False
+    hold_request: bool = False        # switched to hold by its own trigger; the reference is asked to follow (stock)
 
 
 def reference_terms(reference):

@@ -164,6 +164,14 @@ PARAMS: tuple[Param, ...] = tuple([
           'the final positioning (profile tau_pos_bias)', 1e-4, 10.0),
     Param('stock_tau_soft_stop_s', float, 0.02, 's', 'stock: soft stop of the valve command in hold and after '
           'the opening (profile tau_soft_stop)', 1e-4, 10.0),
+    Param('stock_t_lock_lead_s', float, 0.02, 's', 'stock: lock lead time of the hold trigger (profile '
+          't_lock_lead): in clamping the replica switches to hold at the first tick with q + t_lock_lead v_est <= '
+          'q_lock + d_lock_lead (its own velocity estimate) and asks the reference for the hold (command field '
+          'hold_request; the reference follows it, clamp_reference hold_by_controller)', 0.0, 1.0),
+    Param('stock_q_lock_m', float, 0.001, 'm', 'stock: lock position of the hold trigger (profile q_lock)', 0.0, 0.1),
+    Param('stock_d_lock_lead_m', float, 9.56e-5, 'm', 'stock: margin of the hold trigger above q_lock (inferred, '
+          'not in the sidecar; 0.0956 mm: the middle of the margins that fit M01-M05, benchmarks/stock_replica.py fits '
+          'it per split)', 0.0, 0.01),
     Param('stock_dac_bits', int, 12, 'bit', 'stock: resolution of the controller\'s valve DAC over +-u_max',
           1, 24),
     # ---- the actuator the controller is built for, and the flow-valve controller (flowvalve.py) ----

@@ -37,6 +37,11 @@ with the differential off, closing is limited to +-u_max_closing (the anti-windu
 Phases (inferred):
 
 * clamping continues the closing integrator (no reset);
+* hold trigger (the sidecar names t_lock_lead only): in clamping, at the first tick with
+  q + t_lock_lead v_est <= q_lock + d_lock_lead (q the ADC position of the tick before, v_est this tick's estimate,
+  < 0 closing) the replica itself switches to hold (soft stop from this tick) and sets ``hold_request`` on its
+  command until the reference's phase has left clamping: the hold is the machine controller's decision on its
+  own estimate (clamp_reference follows the request, its parameter hold_by_controller; docs/stock_controller.md);
 * hold: soft stop, u <- u exp(-T / tau_soft_stop) from the last command; the integrator is cleared;
 * easing starts with an empty integrator (I = 0, z = 0);
 * opening continues the easing integrator;
@@ -70,7 +75,7 @@ SIDECAR_PID_KEYS = {
 SIDECAR_PROFILE_KEYS = {
     'q_open': 'stock_q_open_m', 'd_pos_open': 'stock_d_pos_open_m', 'kx_open': 'stock_kx_open_per_s',
     'ti_pos_open': 'stock_ti_pos_open_s', 'tau_pos_bias': 'stock_tau_pos_bias_s',
-    'tau_soft_stop': 'stock_tau_soft_stop_s',
+    'tau_soft_stop': 'stock_tau_soft_stop_s', 't_lock_lead': 'stock_t_lock_lead_s', 'q_lock': 'stock_q_lock_m',
 }
 #: the switch constants whose sidecar values do not reproduce the recordings (module docstring)
 FITTED_SWITCH_KEYS = ('diff_switch_scale', 'tau_switch')
@@ -179,6 +184,7 @@ class StockController:
         self._last_diff = None
         self._last_phase = None
         self._moved = False                # opening: the reference has been non-zero
+        self._own_hold = False             # clamping: switched to hold by the lock lead trigger (hold_request)
         self._positioning = False
         self._bias = 0.0
         self.pid.set_gains(self._gains['diff'], bumpless=False)
@@ -206,6 +212,11 @@ class StockController:
             return 'closing', min(p.stock_kp_max, p.stock_kp_slow * ratio)
         return 'opening', min(p.stock_kp_max_open, p.stock_kp_slow * ratio)
 
+    def lock_lead_reached(self, position_m: float, v_est_mps: float) -> bool:
+        """The inferred hold trigger (module docstring): q + t_lock_lead v_est <= q_lock + d_lock_lead."""
+        p = self.params
+        return position_m + p.stock_t_lock_lead_s * v_est_mps <= p.stock_q_lock_m + p.stock_d_lock_lead_m
+
     def step(self, t_s: float, measured_position_m: float, reference, measured_force_n: float = math.nan):
         from clamp_controller.controller import Command
         p = self.params
@@ -222,6 +233,12 @@ class StockController:
             self._moved = True
         elif phase != 'opening':
             self._moved = False
+        if phase != 'clamping':
+            self._own_hold = False
+        elif not self._own_hold and self.lock_lead_reached(q, v_est):
+            self._own_hold = True
+        if self._own_hold:
+            return self._soft_stop('hold', diff, v_est, hold_request=True)
         if phase in _SOFT_STOP_PHASES or (phase == 'opening' and v_ref == 0.0 and self._moved):
             return self._soft_stop(phase, diff, v_est)
         if self._last_phase in _SOFT_STOP_PHASES and phase != self._last_phase:
@@ -261,14 +278,15 @@ class StockController:
         return Command(self.dac.quantize(out.command), diff, v_est, out.command - self._bias, self._bias, (), v_ref,
                        'positioning', False)
 
-    def _soft_stop(self, phase, diff, v_est):
+    def _soft_stop(self, phase, diff, v_est, hold_request: bool = False):
         from clamp_controller.controller import Command
         self._u *= self._soft
         self.pid.reset()
         self._z = self._z_target = 0.0
         self._positioning = False
         self._last_phase = phase
-        return Command(self.dac.quantize(self._u), diff, v_est, self._u, 0.0, (), 0.0, 'soft_stop', False)
+        return Command(self.dac.quantize(self._u), diff, v_est, self._u, 0.0, (), 0.0, 'soft_stop', False,
+                       hold_request)
 
 
 REPLAY_PHASES = ('closing', 'clamping', 'hold', 'easing', 'opening')
@@ -333,3 +351,51 @@ def fit_switch_constants(params, recordings, start=(0.7, 0.06)) -> dict[str, flo
     fit = least_squares(residuals, list(start), bounds=([0.0, 1e-3], [2.0, 1.0]), diff_step=1e-3)
     return {'stock_diff_switch_scale': float(fit.x[0]), 'stock_tau_switch_s': float(fit.x[1]),
             'rms_v': float(np.sqrt(np.mean(fit.fun ** 2)))}
+
+
+def lock_lead_values(params, position_m, phase):
+    """The hold trigger's left side minus q_lock, q_{k-1} + t_lock_lead v_est,k - q_lock [m], for every row of a
+    recording (the replica's estimator fed row k-1's ADC position, as replay), and the recorded (clamping start,
+    hold start) rows."""
+    import numpy as np
+    q = np.asarray(position_m, dtype=float)
+    ph = np.asarray(phase)
+    ctrl = StockController(params)
+    ctrl.reset(float(q[0]))
+    q_prev = np.r_[q[0], q[:-1]]
+    v_est = np.array([ctrl.estimator.step(float(x)) for x in q_prev])
+    clamping, hold = np.flatnonzero(ph == 'clamping'), np.flatnonzero(ph == 'hold')
+    if clamping.size == 0 or hold.size == 0:
+        raise ControllerParamError('lock_lead_values: the recording has no clamping -> hold switch')
+    return q_prev + params.stock_t_lock_lead_s * v_est - params.stock_q_lock_m, int(clamping[0]), int(hold[0])
+
+
+def lock_lead_interval(params, recordings) -> tuple[float, float]:
+    """The margins d [m] for which the hold trigger fires at the recorded hold row of every recording
+    (``recordings``: iterable of (position_m, phase)): [lo, hi) -- the trigger's value at the hold row <= d <
+    every value over the clamping rows before it. lo >= hi: no d fits them all."""
+    lo, hi = -math.inf, math.inf
+    for q, ph in recordings:
+        value, clamping, hold = lock_lead_values(params, q, ph)
+        lo = max(lo, float(value[hold]))
+        hi = min(hi, float(value[clamping:hold].min()))
+    return lo, hi
+
+
+def fit_lock_lead(params, recordings) -> dict[str, float]:
+    """stock_d_lock_lead_m fitted to recordings (t_lock_lead: the sidecar's, in ``params``): the middle of
+    :func:`lock_lead_interval`. Returns {'stock_d_lock_lead_m', 'lo_m', 'hi_m'}; ControllerParamError when no
+    margin fits every recording."""
+    lo, hi = lock_lead_interval(params, list(recordings))
+    if not lo < hi:
+        raise ControllerParamError(f'fit_lock_lead: no margin fits every recording at t_lock_lead = '
+                                   f'{params.stock_t_lock_lead_s} s (needs {lo * 1e3:.3f} <= d < {hi * 1e3:.3f} mm)')
+    return {'stock_d_lock_lead_m': 0.5 * (lo + hi), 'lo_m': lo, 'hi_m': hi}
+
+
+def predicted_hold_row(params, position_m, phase) -> int | None:
+    """The first row from the recorded clamping start at which the replica's hold trigger fires (None: never)."""
+    import numpy as np
+    value, clamping, _ = lock_lead_values(params, position_m, phase)
+    rows = np.flatnonzero(value[clamping:] <= params.stock_d_lock_lead_m)
+    return int(clamping + rows[0]) if rows.size else None

@@ -60,7 +60,7 @@ _R_SEQ, _R_TICK, _R_V, _R_A, _R_PHASE, _R_DIFF, _R_DONE, _R_TARGET = (
     _R[n] for n in ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done', 'target_position_m'))
 # encode_command writes the command telegram in this layout directly (as clamp_plant.telemetry does)
 assert topics.COMMAND_FIELDS == ('seq', 'tick', 'valve_v', 'differential_on')
-assert COMMAND_DIAGNOSTIC_FIELDS == ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
+assert COMMAND_DIAGNOSTIC_FIELDS == ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped', 'hold_request')
 
 
 def decode_measurement(data: Sequence[float], area_a_m2: float, area_b_m2: float) -> Measurement:
@@ -94,4 +94,4 @@ def encode_command(tick: int, command) -> list[float]:
     """U_k: COMMAND_FIELDS (seq = tick) followed by COMMAND_DIAGNOSTIC_FIELDS."""
     return [float(tick), float(tick), float(command.valve_v), 1.0 if command.differential_on else 0.0,
             float(command.v_est_mps), float(command.u_pid_v), float(command.u_ff_v), float(command.v_set_mps),
-            1.0 if command.stopped else 0.0]
+            1.0 if command.stopped else 0.0, 1.0 if command.hold_request else 0.0]

@@ -6,7 +6,8 @@ same payload functions (clamp_plant.telemetry, clamp_io.telegram.pack), so a loc
 reproduces this run sample for sample. At tick k:
 
     Y_k = y(t_k)  ->  rack: M_k = ADC(Y_k), V_k = DAC(U_{k-1})  ->  plant integrates [t_k, t_{k+1}] with V_k
-    R_k = ref(M_{k-1})        U_k = ctrl(M_{k-1}, R_{k-1})        (M_k, R_k, U_k delivered for tick k+1)
+    R_k = ref(M_{k-1})        U_k = ctrl(M_{k-1}, R_{k-1})        (M_k, R_k, U_k delivered for tick k+1;
+                                                                     U_k to the reference too: a hold request)
 """
 from __future__ import annotations
 
@@ -204,8 +205,10 @@ class InProcessGraph:
         for sp in setpoints:
             commands += controller.on_reference(sp)
         in_flight = self.commands
+        on_command = reference.on_command  # U_k to the reference too (a hold request; R_{k+1} follows it)
         for _, data, _ in commands:       # this process's own controller encoded them (lossless): what
             in_flight.append(Telegram.trusted(int(data[0]), int(data[1]), tuple(data[2:])))   # unpack would give
+            on_command(data)
         self._y_row, self._y_of = analog_row(k + 1, o), o
         if rec is not None:
             if rec is not self._rec:

@@ -47,7 +47,7 @@ MEASUREMENT_FIELDS = ('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa',
 VALVE_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')
 COMMAND_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')   # required prefix; extra trailing values are ignored by the rack
 # the controller's terms after that prefix (clamp_controller.telegrams.encode_command), named for bags, compare, export
-COMMAND_DIAGNOSTIC_FIELDS = ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
+COMMAND_DIAGNOSTIC_FIELDS = ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped', 'hold_request')
 REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
                     'target_position_m')   # target: NaN when the reference asks for no position loop
 TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s', 'window_ticks',
@@ -131,9 +131,11 @@ CONTROLLER_COMMAND = Topic('/controller/command', FLOAT64_MULTI_ARRAY, 'loop', L
                            COMMAND_FIELDS + COMMAND_DIAGNOSTIC_FIELDS,
                            'U_k telegram: valve command [V] in [-10, 10], differential 0/1 (the rack reads these); then '
                            'the controller\'s terms: velocity estimate [m/s], PID and feed-forward parts of the valve '
-                           'command [V], velocity set point [m/s], stopped 0/1 (a telegram may end after the prefix)',
+                           'command [V], velocity set point [m/s], stopped 0/1, hold_request 0/1 (the controller has '
+                           'switched to hold by its own trigger and asks the reference to follow; the sidecar stock '
+                           'replica) (a telegram may end after the prefix)',
                            'controller',
-                           ('io_rack',))
+                           ('io_rack', 'reference'))
 REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, REFERENCE_FIELDS,
                            'R_k telegram: v_ref [m/s], a_ref [m/s^2], phase code (index in PHASE_NAMES), '
                            'differential 0/1, done 0/1, target position [m] of the final position loop (NaN: none)', 'reference', ('controller',))

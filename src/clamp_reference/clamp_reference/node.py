@@ -1,4 +1,5 @@
-"""Thin rclpy node `reference` (ros2/demos talker style): /clock + /io/measurement -> /reference/setpoint.
+"""Thin rclpy node `reference` (ros2/demos talker style): /clock + /io/measurement (+ the hold request on
+/controller/command) -> /reference/setpoint.
 
 Lockstep (DESIGN tick schedule, step 3): at clock tick k it publishes R_k = ref(M_{k-1}, t_k) as
 soon as the measurement telegram of tick k-1 is in (see clamp_reference.setpoint). All logic is
@@ -35,6 +36,8 @@ class ReferenceNode(Node):
         self._log = endpoints.LoopLogger(self)
         self._pub = endpoints.array_publisher(self, topics.REFERENCE_SETPOINT)
         endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
+        # the controller's hold request (its own hold trigger, the stock replica): followed at the next setpoint
+        endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._stepper.on_command)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._period_ns = round(self._stepper.period_s * 1e9)
         self._due = MeasurementTicks()                  # real time: the tick a measurement makes due

@@ -81,6 +81,11 @@ PROFILE_TABLE: tuple[Param, ...] = (
           'acting and the reference is the slower of both (the ramp to v_dk restarts from the current value with zero '
           'slope and alone stalls the deceleration at the mold-protection zone: with tuned points it left the reference '
           'at 0.66 m/s there); 0: stock behaviour (M01), the new ramp replaces the old', 0.0, 1.0),
+    Param('hold_by_controller', float, 0.0, '-', '1: the hold starts when the controller asks for it (its command '
+          'telegram\'s hold_request: the sidecar stock replica switches to hold by its own lock lead trigger on its '
+          'velocity estimate, the machine\'s rule; docs/stock_controller.md), the hold time counted from the '
+          'controller\'s tick; q <= q_lock is then the only position trigger (fallback); 0: at q - q_lock <= '
+          'd_pos_lock (a request of the controller is followed as well)', 0.0, 1.0),
     Param('t_settle', float, 0.3, 's', 'time at the final position (q_open, or lock in the closing scenario) '
           'before done', 0.001, 60.0),
 )
@@ -112,6 +117,11 @@ def profile_values(values: Mapping[str, Any]) -> dict[str, float]:
     return {k: float(values[k]) for k in PROFILE_KEYS if k in values}
 
 
-def from_sidecar_profile(block: Mapping[str, Any]) -> dict[str, float]:
-    """The profile keys of a measurement sidecar's ``profile`` block (other keys dropped)."""
-    return {k: float(v) for k, v in block.items() if k in PROFILE_KEYS}
+def from_sidecar_profile(block: Mapping[str, Any], hold_by_controller: bool = False) -> dict[str, float]:
+    """The profile keys of a measurement sidecar's ``profile`` block (other keys dropped). ``hold_by_controller``:
+    the hold at the controller's request (the block's t_lock_lead is the controller's trigger; for a run with the
+    sidecar stock replica, which makes that request)."""
+    values = {k: float(v) for k, v in block.items() if k in PROFILE_KEYS}
+    if hold_by_controller:
+        values['hold_by_controller'] = 1.0
+    return values

@@ -11,7 +11,7 @@ cdef class ProfileGenerator:
     cdef public bint _started, _differential_on
     cdef public str _phase, _segment
     cdef public object _ramp, _pending_dec1, _curve, _target_m
-    cdef public double _t_phase_s, _t_last_s
+    cdef public double _t_phase_s, _t_last_s, _hold_request_s
 
     cdef _start(self, double t_s)
     cdef _ramp_value(self, double t_s)

@@ -12,7 +12,10 @@ Closing (A -> B -> C -> D, section 2.2.2)::
     clamping: at q <= q_contact + clamp_margin (or a contact flag): -> -v_clamp in t_clamp_acc
               (cycloid), then lock approach |v| = min(v_clamp, k_lock (q - q_lock))
     hold    : at q - q_lock <= d_pos_lock: v = 0, target_position_m = q_lock (the controller's PI
-              position loop finishes the stroke), for t_hold
+              position loop finishes the stroke), for t_hold; or when the controller asks for it
+              (:meth:`ProfileGenerator.request_hold`, the command telegram's hold_request: the sidecar stock
+              replica's lock lead trigger), the hold time then counted from the controller's tick; with
+              ``hold_by_controller`` = 1 only then (the position trigger kept as a fallback at q <= q_lock)
 Opening (D -> C -> A, section 2.2.3)::
 
     easing  : v_ease0 -> v_ease1 in t_ease (linear in time: releases the clamp force), constant
@@ -105,7 +108,7 @@ class MachineLimits:
 _TIMES = ('t_acc', 't_dec1', 't_dec2', 't_clamp_acc', 't_hold', 't_ease', 't_acc_open', 't_settle')
 _SPEEDS = ('v_fast', 'v_mp', 'v_dk', 'v_clamp', 'v_ease1', 'v_open', 'v_open_low')
 _POSITIVE = ('k_lock', 'd_pos_lock', 'd_pos_open', 'q_contact', 'q_open', 'pos_tolerance')
-_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap')
+_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap', 'hold_by_controller')
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,7 @@ class ProfileParams:
     pos_tolerance: float = 0.0002
     t_settle: float = 0.3
     dec1_overlap: float = 0.0   # 1: an unfinished dec1 keeps acting after q_dec2 (params.py)
+    hold_by_controller: float = 0.0   # 1: hold at the controller's request only (fallback q <= q_lock; params.py)
     limits: MachineLimits | None = None
 
     def __post_init__(self):
@@ -427,6 +431,13 @@ class ProfileGenerator:
         self._target_m: float | None = None
         self._t_phase_s = 0.0       # start of hold / settle timers
         self._t_last_s = -math.inf
+        self._hold_request_s = math.inf   # earliest tick time at which the controller asked for the hold
+
+    def request_hold(self, t_s: float) -> None:
+        """The controller switched to hold at tick time ``t_s`` (its command telegram's hold_request): while
+        clamping, the next step enters hold, the hold time counted from ``t_s``; ignored in any other phase."""
+        if self._phase == 'clamping':
+            self._hold_request_s = min(self._hold_request_s, float(t_s))
 
     @property
     def phase(self) -> str:
@@ -475,9 +486,14 @@ class ProfileGenerator:
                 self._phase, self._segment = 'clamping', 'clamp_acc'
                 self._differential_on = False
                 self._ramp = TimeRamp(t_s, p.t_clamp_acc, self._ramp_value(t_s), -p.v_clamp)
-        if self._phase == 'clamping' and q_m - p.q_lock <= p.d_pos_lock:
-            self._phase, self._segment, self._ramp = 'hold', 'hold', None
-            self._target_m, self._t_phase_s = p.q_lock, t_s
+        if self._phase == 'clamping':
+            requested = self._hold_request_s <= t_s + _TIME_EPS_S
+            distance_m = 0.0 if p.hold_by_controller > 0.5 else p.d_pos_lock
+            if requested or q_m - p.q_lock <= distance_m:
+                self._phase, self._segment, self._ramp = 'hold', 'hold', None
+                self._target_m, self._t_phase_s = p.q_lock, min(t_s, self._hold_request_s)
+        if self._phase != 'clamping':
+            self._hold_request_s = math.inf
         if self._phase == 'hold':
             hold_s = p.t_settle if self.scenario == 'closing' else p.t_hold
             if t_s - self._t_phase_s >= hold_s - _TIME_EPS_S:

@@ -1,6 +1,8 @@
 """Transport side of the reference, pure (no rclpy): setpoint layout and the lockstep tick rule.
 
-DESIGN tick schedule, step 3: R_k = ref(M_{k-1}, t_k). :class:`ReferenceStepper` receives clock
+DESIGN tick schedule, step 3: R_k = ref(M_{k-1}, t_k); a controller's hold request on its command telegram
+U_j (the sidecar stock replica's own hold trigger) is followed at the next setpoint (:meth:`ReferenceStepper.
+on_command`). :class:`ReferenceStepper` receives clock
 ticks and measurement telegrams in any order and emits R_k as soon as M_{k-1} is known. A
 measurement telegram with seq >= k proves M_{k-1} lost (in-order reliable transport); then the
 newest older measurement is used and ``stale_ticks`` counts it. A telegram whose position is not
@@ -24,6 +26,9 @@ SETPOINT_FIELDS = topics.REFERENCE_FIELDS if 'target_position_m' in topics.REFER
 
 _POSITION_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'crosshead_position_m')
 _SEQ_INDEX = topics.field_index(topics.MEASUREMENT_FIELDS, 'seq')
+_COMMAND_LAYOUT = topics.COMMAND_FIELDS + topics.COMMAND_DIAGNOSTIC_FIELDS
+_COMMAND_TICK = topics.field_index(_COMMAND_LAYOUT, 'tick')
+_HOLD_REQUEST = topics.field_index(_COMMAND_LAYOUT, 'hold_request')
 _TRANSPORT_CODES = {name: float(code) for code, name in enumerate(topics.PHASE_NAMES)}   # transport_phase_code
 _IDLE_CODE = _TRANSPORT_CODES['idle']
 # pack_setpoint writes the payload in this layout directly (as clamp_plant.telemetry does)
@@ -92,6 +97,13 @@ class ReferenceStepper:
                 self.rejected_nonfinite += 1
             self._unusable.add(seq)
         return self._drain()
+
+    def on_command(self, data: Sequence[float]) -> None:
+        """A command telegram U_j (topics.COMMAND_FIELDS + COMMAND_DIAGNOSTIC_FIELDS): its hold_request, when set,
+        goes to the generator (ProfileGenerator.request_hold at t_j); the next setpoint follows it. A telegram that
+        ends after the prefix or carries no request changes nothing."""
+        if len(data) > _HOLD_REQUEST and data[_HOLD_REQUEST] > 0.5:
+            self.generator.request_hold(int(data[_COMMAND_TICK]) * self.period_s)
 
     def _position_for(self, k: int) -> float | None:
         """M_{k-1}, a stale stand-in when M_{k-1} is provably lost, or None (wait)."""
