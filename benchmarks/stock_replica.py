@@ -8,7 +8,11 @@ velocity, phase and differential command, with its parameters from the recording
 (clamp_controller.stock.sidecar_values). The two constants the sidecar's values do not reproduce
 (diff_switch_scale, tau_switch) are fitted on one split and the replica is judged on the other, both ways:
 split A fits on M01, M03, M05 and judges M02, M04; split B the reverse. Every other rule is the same for all
-recordings (docs/stock_controller.md). Also printed: the replay with the sidecar's own switch values.
+recordings (docs/stock_controller.md). The hold trigger's margin d (stock_d_lock_lead_m: hold at
+q_{k-1} + t_lock_lead v_est <= q_lock + d, t_lock_lead the sidecar's) is fitted on the same split
+(clamp_controller.stock.fit_lock_lead: the middle of the margins that put the hold at every fitted recording's
+hold row) and judged as the row it predicts on the held-out recordings against the recorded one; the replay of the
+held-out recordings uses it. Also printed: the replay with the sidecar's own switch values.
 
 Printed and written (reports/stock_replica/): per split, per held-out recording and per phase the RMS and
 largest |replica - recorded| valve command [V] against the 0.05 V RMS target; table.md, results.json and
@@ -23,7 +27,8 @@ import numpy as np
 
 from clamp_analysis.measurement import load_measurement
 from clamp_controller.params import ControllerParams
-from clamp_controller.stock import REPLAY_PHASES, fit_switch_constants, phase_errors, replay, sidecar_values
+from clamp_controller.stock import (REPLAY_PHASES, fit_lock_lead, fit_switch_constants, phase_errors,
+                                    predicted_hold_row, replay, sidecar_values)
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASUREMENTS = ROOT / 'data' / 'measurements'      # the shipped development recordings
@@ -34,6 +39,10 @@ TARGET_RMS_V = 0.05
 def samples(meas):
     return (meas.crosshead_position_m, meas.reference_velocity_mps, meas.phase, meas.differential_on,
             meas.valve_command_v)
+
+
+def _shift(predicted, recorded) -> str:
+    return 'never fires' if predicted is None else f'{predicted - recorded:+d} ms'
 
 
 def run(meas, values):
@@ -58,11 +67,21 @@ def main(argv=None):
         fitted = fit_switch_constants(base, [samples(meas[i]) for i in fit_ids])
         print(f'split {split}: fitted on {", ".join(fit_ids)}: diff_switch_scale {fitted["stock_diff_switch_scale"]:.4f}, '
               f'tau_switch {fitted["stock_tau_switch_s"]:.4f} s (rms {fitted["rms_v"]:.4f} V over the fitted rows)')
-        out = {'fitted_on': list(fit_ids), 'judged_on': list(judge_ids), 'fitted': fitted, 'recordings': {}}
+        lead = fit_lock_lead(base, [(meas[i].crosshead_position_m, meas[i].phase) for i in fit_ids])
+        print(f'  hold trigger margin d {lead["stock_d_lock_lead_m"] * 1e3:.4f} mm (fits {lead["lo_m"] * 1e3:.4f} .. '
+              f'{lead["hi_m"] * 1e3:.4f} mm), t_lock_lead {base.stock_t_lock_lead_s} s (sidecar)')
+        out = {'fitted_on': list(fit_ids), 'judged_on': list(judge_ids), 'fitted': fitted, 'lock_lead': lead,
+               'recordings': {}, 'hold_rows': {}}
         for i in judge_ids:
-            rep, err = run(meas[i], {**values[i], 'stock_diff_switch_scale': fitted['stock_diff_switch_scale'],
-                                     'stock_tau_switch_s': fitted['stock_tau_switch_s']})
+            judged = {**values[i], 'stock_diff_switch_scale': fitted['stock_diff_switch_scale'],
+                      'stock_tau_switch_s': fitted['stock_tau_switch_s'],
+                      'stock_d_lock_lead_m': lead['stock_d_lock_lead_m']}
+            rep, err = run(meas[i], judged)
             out['recordings'][i] = err
+            recorded = int(np.flatnonzero(np.asarray(meas[i].phase) == 'hold')[0])
+            predicted = predicted_hold_row(ControllerParams(judged), meas[i].crosshead_position_m, meas[i].phase)
+            out['hold_rows'][i] = {'recorded': recorded, 'predicted': predicted}
+            print(f'  {i} hold row: predicted {predicted}, recorded {recorded} ({_shift(predicted, recorded)})')
             traces[(split, i)] = rep
             for ph in REPLAY_PHASES:
                 if ph in err:
@@ -93,6 +112,12 @@ def write_report(out: Path, results: dict, meas: dict, traces: dict):
         lines += [f'## Split {split}: fitted on {", ".join(s["fitted_on"])}, judged on {", ".join(s["judged_on"])}', '',
                   f'Fitted: diff_switch_scale = {f["stock_diff_switch_scale"]:.4f}, tau_switch = '
                   f'{f["stock_tau_switch_s"]:.4f} s (sidecar: 0.7, 0.06 s).', '',
+                  f'Hold trigger (q_{{k-1}} + t_lock_lead v_est <= q_lock + d, t_lock_lead 0.02 s from the sidecar): '
+                  f'd = {s["lock_lead"]["stock_d_lock_lead_m"] * 1e3:.4f} mm (the fitted recordings allow '
+                  f'{s["lock_lead"]["lo_m"] * 1e3:.4f} .. {s["lock_lead"]["hi_m"] * 1e3:.4f} mm); held out: '
+                  + ', '.join(f'{i} hold row {h["predicted"]} (recorded {h["recorded"]}, '
+                              f'{_shift(h["predicted"], h["recorded"])})' for i, h in s['hold_rows'].items()) + '.',
+                  '',
                   '| recording | phase | rows | RMS [V] | max [V] | target |', '|---|---|---|---|---|---|']
         for i, err in s['recordings'].items():
             for ph, e in err.items():

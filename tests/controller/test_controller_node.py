@@ -119,12 +119,17 @@ def test_rclpy_node_publishes_a_command_for_a_clock_tick():
         got = []
         helper.create_subscription(Float64MultiArray, topics.CONTROLLER_COMMAND.name,
                                    lambda m: got.append(list(m.data)), topics.qos_profile('loop'))
+        # the command's second loop reader (the reference: hold requests), so the node's start gate opens
+        reader = rclpy.create_node('controller_test_reader', context=ctx)
+        reader.create_subscription(Float64MultiArray, topics.CONTROLLER_COMMAND.name, lambda m: None,
+                                   topics.qos_profile('loop'))
         pubs = {t.name: helper.create_publisher(Float64MultiArray if t is not topics.CLOCK_TOPIC else Clock,
                                                 t.name, topics.qos_profile(t.qos))
                 for t in (topics.IO_MEASUREMENT, topics.REFERENCE_SETPOINT, topics.CLOCK_TOPIC)}
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(helper)
+        ex.add_node(reader)
         deadline = time.monotonic() + 10.0
         while not got and time.monotonic() < deadline:
             pubs[topics.IO_MEASUREMENT.name].publish(Float64MultiArray(data=meas(0, 1.0)))
@@ -137,5 +142,6 @@ def test_rclpy_node_publishes_a_command_for_a_clock_tick():
         ex.shutdown()
         node.destroy_node()
         helper.destroy_node()
+        reader.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)

@@ -223,3 +223,79 @@ def test_stepper_runs_the_replica_on_the_telegrams_of_the_previous_tick():
             assert cmd.valve_v == expected.valve_v and cmd.u_pid_v == expected.u_pid_v
         assert stepper.on_measurement([float(m[f]) for f in topics.MEASUREMENT_FIELDS]) == []
         assert stepper.on_reference([float(r[f]) for f in topics.REFERENCE_FIELDS]) == []
+
+
+# ---- the hold trigger (docs/stock_controller.md rule 14) --------------------------------------------------
+
+def _recorded_hold(meas):
+    return int(np.flatnonzero(np.asarray(meas.phase) == 'hold')[0])
+
+
+@pytest.mark.parametrize('fit_ids, judge_ids', [(('M01', 'M03', 'M05'), ('M02', 'M04')),
+                                                (('M02', 'M04'), ('M01', 'M03', 'M05'))])
+def test_hold_trigger_margin_fitted_on_one_split_puts_the_hold_at_the_held_out_recorded_row(fit_ids, judge_ids):
+    """The margin d fitted on one split (t_lock_lead the sidecar's 0.02 s) puts the hold of each held-out
+    recording within 5 rows of its recorded hold row (the closed-loop target is 20 ms); a position threshold alone
+    (t_lock_lead 0) fits no single d to all five recordings (hold at 2.93 mm in M01/M02/M04/M05, 2.44 mm in M03)."""
+    from clamp_analysis.measurement import load_measurement
+    from clamp_controller.stock import fit_lock_lead, lock_lead_interval, predicted_hold_row
+    meas = {i: load_measurement(MEASUREMENTS / f'{i}.csv') for i in fit_ids + judge_ids}
+    base = ControllerParams(sidecar_values(meas[fit_ids[0]].sidecar))
+    assert base.stock_t_lock_lead_s == meas[fit_ids[0]].sidecar['profile']['t_lock_lead']
+    fit = fit_lock_lead(base, [(meas[i].crosshead_position_m, meas[i].phase) for i in fit_ids])
+    assert fit['lo_m'] <= fit['stock_d_lock_lead_m'] < fit['hi_m']
+    judged = base.replace(stock_d_lock_lead_m=fit['stock_d_lock_lead_m'])
+    for i in fit_ids:                                            # exact on the recordings it was fitted on
+        assert predicted_hold_row(judged, meas[i].crosshead_position_m, meas[i].phase) == _recorded_hold(meas[i])
+    for i in judge_ids:
+        row = predicted_hold_row(judged, meas[i].crosshead_position_m, meas[i].phase)
+        assert row is not None and abs(row - _recorded_hold(meas[i])) <= 5, (i, row, _recorded_hold(meas[i]))
+    everything = [(m.crosshead_position_m, m.phase) for m in meas.values()]
+    lo, hi = lock_lead_interval(base.replace(stock_t_lock_lead_s=0.0), everything)
+    assert not lo < hi
+
+
+def test_hold_trigger_switches_the_replica_to_a_soft_stop_and_asks_the_reference():
+    """In clamping: the first tick with q + t_lock_lead v_est <= q_lock + d is a soft stop from the last command
+    with hold_request set (on the telegram too); the request stays while the reference still says clamping and
+    ends when it says hold (the soft stop goes on); before that tick the PI runs. The expected tick is the rule
+    evaluated on an estimator of the same kind fed the same positions."""
+    from clamp_controller.estimators import Stork
+    from clamp_controller.telegrams import encode_command
+    from clamp_io import topics
+    p = _params(stock_t_lock_lead_s=0.02, stock_q_lock_m=0.001, stock_d_lock_lead_m=1e-4)
+    ctrl = StockController(p)
+    ref_est = Stork(T, p.stork_position_hz, p.stork_velocity_hz)
+    q0, v = 0.006, -0.1                                    # 0.1 m/s towards the lock
+    ctrl.reset(q0)
+    ref_est.reset(q0)
+    expected, last_u = None, None
+    for k in range(60):
+        q = q0 + v * k * T
+        fires = q + 0.02 * ref_est.step(q) <= 0.001 + 1e-4
+        c = ctrl.step(k * T, q, _ref('clamping', -0.05))
+        if expected is None and fires:
+            expected = k
+            assert c.hold_request and c.segment == 'soft_stop'
+            assert c.u_pid_v == pytest.approx(last_u * math.exp(-T / p.stock_tau_soft_stop_s), rel=1e-12)
+            data = encode_command(k, c)
+            assert data[len(topics.COMMAND_FIELDS) + topics.COMMAND_DIAGNOSTIC_FIELDS.index('hold_request')] == 1.0
+        elif expected is None:
+            assert not c.hold_request and c.segment == 'clamping'
+        else:
+            assert c.hold_request and c.segment == 'soft_stop'   # latched while the reference says clamping
+        last_u = c.u_pid_v
+        if expected is not None and k >= expected + 3:
+            break
+    assert expected is not None and 0.0015 < q0 + v * expected * T < 0.004   # ~20 ms before the lock at 0.1 m/s
+    c = ctrl.step((k + 1) * T, q0 + v * (k + 1) * T, _ref('hold'))
+    assert not c.hold_request and c.segment == 'soft_stop'
+    assert c.u_pid_v == pytest.approx(last_u * math.exp(-T / p.stock_tau_soft_stop_s), rel=1e-12)
+
+
+def test_sidecar_values_take_the_hold_trigger_profile_keys():
+    sc = _sidecar('M03')
+    values = sidecar_values(sc)
+    assert values['stock_t_lock_lead_s'] == sc['profile']['t_lock_lead']
+    assert values['stock_q_lock_m'] == sc['profile']['q_lock']
+    assert 'stock_d_lock_lead_m' not in values                           # inferred, not a sidecar key

@@ -29,13 +29,27 @@ def _durations(q, phase):
     return closing, (opened - easing) * 1e-3
 
 
+SWITCH_TOLERANCE_S = 0.020                                                      # issue 13, must-show 1
+
+
+def _split_a_lock_lead_margin(sc):
+    """The hold trigger's margin fitted on split A's recordings (M01, M03, M05), as the twin."""
+    from clamp_analysis.measurement import load_measurement
+    from clamp_controller.params import ControllerParams
+    from clamp_controller.stock import fit_lock_lead
+    recs = [load_measurement(MEASUREMENTS / f'{r}.csv') for r in ('M01', 'M03', 'M05')]
+    fit = fit_lock_lead(ControllerParams(sidecar_values(sc)), [(m.crosshead_position_m, m.phase) for m in recs])
+    return fit['stock_d_lock_lead_m']
+
+
 def _options(rid):
     sc = json.loads((MEASUREMENTS / f'{rid}.json').read_text())
+    controller = {**sidecar_values(sc), 'stock_d_lock_lead_m': _split_a_lock_lead_margin(sc)}
     return sc, RunOptions(mold_mass_kg=sc['mold_mass_kg'], clamp_percent=sc['clamp_percent'], actuator='hydraulic',
                           max_duration_s=sc['duration_s'] + 2.0,
                           overrides={'plant': {'fitted_model': str(MODEL_A)},
-                                     'reference': from_sidecar_profile(sc['profile']),
-                                     'controller': sidecar_values(sc)})
+                                     'reference': from_sidecar_profile(sc['profile'], hold_by_controller=True),
+                                     'controller': controller})
 
 
 def test_the_in_process_graph_builds_the_replica():
@@ -60,6 +74,14 @@ def test_closed_loop_cycle_durations_match_the_held_out_recording(rid):
     closing, opening = _durations(q, phase)
     assert abs(closing - rec_closing) <= DURATION_TOLERANCE * rec_closing, (closing, rec_closing)
     assert abs(opening - rec_opening) <= DURATION_TOLERANCE * rec_opening, (opening, rec_opening)
+    # the hold comes from the replica's own trigger (hold_request; the reference follows): the hold, easing and
+    # opening switches within the issue's 20 ms of the recording's (they came 23-26 ms early with the
+    # reference's position trigger)
+    rec_phase = np.asarray(rec['phase'], dtype=str)
+    for name in ('hold', 'easing', 'opening'):
+        t_rec = np.flatnonzero(rec_phase == name)[0] * 1e-3
+        t_twin = np.flatnonzero(phase == name)[0] * 1e-3
+        assert abs(t_twin - t_rec) <= SWITCH_TOLERANCE_S, (name, t_twin, t_rec)
 
 
 def _stock_params_script():

@@ -33,8 +33,9 @@ def test_each_node_waits_for_exactly_the_loop_links_of_the_topic_table():
     assert links['io_rack'] == ({'/io/measurement': 2, '/io/valve': 1},
                                 {'/plant/analog': 1, '/controller/command': 1})
     assert links['plant'] == ({'/plant/analog': 1}, {'/io/valve': 1})
-    assert links['reference'] == ({'/reference/setpoint': 1}, {'/io/measurement': 1})
-    assert links['controller'] == ({'/controller/command': 1}, {'/io/measurement': 1, '/reference/setpoint': 1})
+    # the reference reads the controller's command too (its hold request: the stock replica's own hold trigger)
+    assert links['reference'] == ({'/reference/setpoint': 1}, {'/io/measurement': 1, '/controller/command': 1})
+    assert links['controller'] == ({'/controller/command': 2}, {'/io/measurement': 1, '/reference/setpoint': 1})
 
 
 def test_a_link_is_waited_for_until_its_nodes_are_in_the_graph_and_every_endpoint_matched():

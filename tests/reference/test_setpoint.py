@@ -62,3 +62,58 @@ def test_every_phase_decodes_with_the_topic_table(stock):
         assert name == ref.phase or (ref.phase == 'done' and data[SETPOINT_FIELDS.index('done')] == 1.0)
         seen.add(ref.phase)
     assert seen == {'closing', 'clamping', 'hold', 'easing', 'opening', 'done'}
+
+
+def _command(tick, hold_request):
+    layout = topics.COMMAND_FIELDS + topics.COMMAND_DIAGNOSTIC_FIELDS
+    data = [0.0] * len(layout)
+    data[layout.index('seq')] = data[layout.index('tick')] = tick
+    data[layout.index('hold_request')] = 1.0 if hold_request else 0.0
+    return data
+
+
+def _to_clamping(gen, p, k=0):
+    """From tick k: the position jumps to the clamping trigger after 5 ticks; returns the tick after clamping
+    started."""
+    k0, q = k, p.q_open
+    while gen.phase != 'clamping':
+        gen.step(k * 1e-3, q if k < k0 + 5 else p.q_contact + p.clamp_margin)
+        k += 1
+    return k
+
+
+def test_a_hold_request_on_the_command_telegram_starts_the_hold_from_the_controllers_tick(stock):
+    """hold_by_controller: the position trigger d_pos_lock is off (q <= q_lock the fallback); the hold starts at
+    the next setpoint after the controller's request of tick j, and the hold time counts from t_j (easing at
+    t_j + t_hold). A telegram without the request, or one that ends after the prefix, changes nothing."""
+    from dataclasses import replace
+    p = replace(stock, hold_by_controller=1.0)
+    st = ReferenceStepper(ProfileGenerator(p, 'cycle'), 1e-3, p.q_open)
+    k = _to_clamping(st.generator, p)
+    q_inside = p.q_lock + 0.5 * p.d_pos_lock                # inside d_pos_lock: no hold without the request
+    st.generator.step(k * 1e-3, q_inside)
+    assert st.generator.phase == 'clamping'
+    st.on_command(_command(k, False))
+    st.on_command(_command(k, True)[:len(topics.COMMAND_FIELDS)])
+    assert st.generator.step((k + 1) * 1e-3, q_inside).phase == 'clamping'
+    j = k + 1
+    st.on_command(_command(j, True))
+    assert st.generator.step((j + 1) * 1e-3, q_inside).phase == 'hold'
+    n = int(round(p.t_hold / 1e-3))
+    assert st.generator.step((j + n - 1) * 1e-3, p.q_lock).phase == 'hold'
+    assert st.generator.step((j + n) * 1e-3, p.q_lock).phase == 'easing'
+
+
+def test_without_hold_by_controller_the_position_trigger_stays_and_a_request_outside_clamping_is_ignored(stock):
+    gen = ProfileGenerator(stock, 'cycle')
+    gen.step(0.0, stock.q_open)
+    gen.request_hold(0.0)                                   # closing: ignored
+    assert gen.step(1e-3, stock.q_open).phase == 'closing'
+    k = _to_clamping(gen, stock, 2)
+    assert gen.step(k * 1e-3, stock.q_lock + 0.5 * stock.d_pos_lock).phase == 'hold'   # d_pos_lock as before
+    from dataclasses import replace
+    p = replace(stock, hold_by_controller=1.0)
+    gen = ProfileGenerator(p, 'cycle')
+    k = _to_clamping(gen, p)
+    assert gen.step(k * 1e-3, p.q_lock + 1e-5).phase == 'clamping'
+    assert gen.step((k + 1) * 1e-3, p.q_lock).phase == 'hold'                        # the fallback
