@@ -64,7 +64,7 @@ class StandIn(Node):
                       'reference': (T.REFERENCE_SETPOINT,), 'controller': (T.CONTROLLER_COMMAND,)}[role]:
             self.pubs[topic.name] = self.create_publisher(Float64MultiArray, topic.name, qos)
         listens = {'io_rack': (T.PLANT_ANALOG, T.CONTROLLER_COMMAND), 'plant': (T.IO_VALVE,),
-                   'reference': (T.IO_MEASUREMENT,),
+                   'reference': (T.IO_MEASUREMENT, T.CONTROLLER_COMMAND),   # the command: a hold request
                    'controller': (T.IO_MEASUREMENT, T.REFERENCE_SETPOINT)}[role]
         self.inputs = [t.name for t in listens]
         for topic in listens:
