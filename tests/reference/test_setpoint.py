@@ -95,6 +95,9 @@ def test_a_hold_request_on_the_command_telegram_starts_the_hold_from_the_control
     assert st.generator.phase == 'clamping'
     st.on_command(_command(k, False))
     st.on_command(_command(k, True)[:len(topics.COMMAND_FIELDS)])
+    corrupted = _command(k, True)
+    corrupted[topics.COMMAND_FIELDS.index('tick')] = math.nan
+    st.on_command(corrupted)
     assert st.generator.step((k + 1) * 1e-3, q_inside).phase == 'clamping'
     j = k + 1
     st.on_command(_command(j, True))

@@ -101,8 +101,8 @@ class ReferenceStepper:
     def on_command(self, data: Sequence[float]) -> None:
         """A command telegram U_j (topics.COMMAND_FIELDS + COMMAND_DIAGNOSTIC_FIELDS): its hold_request, when set,
         goes to the generator (ProfileGenerator.request_hold at t_j); the next setpoint follows it. A telegram that
-        ends after the prefix or carries no request changes nothing."""
-        if len(data) > _HOLD_REQUEST and data[_HOLD_REQUEST] > 0.5:
+        ends after the prefix, carries no request or no finite tick changes nothing."""
+        if len(data) > _HOLD_REQUEST and data[_HOLD_REQUEST] > 0.5 and math.isfinite(data[_COMMAND_TICK]):
             self.generator.request_hold(int(data[_COMMAND_TICK]) * self.period_s)
 
     def _position_for(self, k: int) -> float | None:
