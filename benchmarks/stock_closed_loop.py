@@ -9,6 +9,8 @@ For each recording, the in-process loop (clamp_harness.loop.run_in_process, scen
 fitted model of `clamp validate` (reports/validation/split_A/fitted_model.json, fitted on M01, M03, M05, for M02
 and M04; split_B, fitted on M02 and M04, for M01, M03, M05: each recording against a twin it was not fitted on),
 driven by clamp_reference set to the recording's sidecar profile, with the recording's mold mass and clamp setting.
+The hold is the replica's (its lock lead trigger, docs/stock_controller.md rule 14; the reference follows its
+hold_request), with the trigger's margin fitted (stock.fit_lock_lead) on the recordings the twin was fitted on.
 
 Compared with the recording, on the ADC-sampled signals of both sides (/io/measurement of the run, the CSV):
 closing duration (closing command to the first ADC position <= 2 mm), opening duration (start of easing to
