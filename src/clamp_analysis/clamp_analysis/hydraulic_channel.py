@@ -80,8 +80,15 @@ HYDRAULIC_CANDIDATES = (
     # the differential circuit's changeover time (first order, HydraulicParams; 0 = the instantaneous switch)
     ('differential_changeover', 'differential_circuit_gain', 'differential_changeover_time_constant_s', 's',
      (0.0, 0.2)),
+    # the pump compensator's droop: supply pressure p_s - band Q_pump / Q_max (HydraulicParams; the recordings'
+    # chamber pressures at full opening fall below the 3 bar default's line as the pump flow rises,
+    # benchmarks/twin_high_flow_evidence.py)
+    ('pump_droop', 'pump_flow_limit', 'compensator_band_pa', 'Pa', (1.0e5, 20.0e5)),
+    # laminar cross-port leakage past the piston, Q = G (p_A - p_B) (HydraulicParams; the oil column's damping)
+    ('piston_leakage', 'hydraulic_compliance', 'leakage_conductance_m3_per_s_pa', 'm^3/(s Pa)', (0.0, 1.0e-10)),
 )
-PARAM_FIELDS = ('spool_time_constant_s', 'bulk_modulus_pa', 'differential_changeover_time_constant_s')
+PARAM_FIELDS = ('spool_time_constant_s', 'bulk_modulus_pa', 'differential_changeover_time_constant_s',
+                'compensator_band_pa', 'leakage_conductance_m3_per_s_pa')
 
 
 def _kwargs(theta: dict):

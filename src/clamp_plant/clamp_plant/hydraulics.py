@@ -49,6 +49,12 @@ ds/dt = (differential_on - s) / tau_c (the spool's first-order lag, for the chan
 edge's flow goes a fraction s into the pump line (through the check valve), 1 - s to the tank. tau_c = 0: the
 edge follows differential_on at once and s is not used (the model without the changeover, sample for sample).
 
+Cross-port leakage (`leakage_conductance_m3_per_s_pa` G, default 0): laminar flow past the piston seal from A to
+B, Q_leak = G (p_A - p_B); it leaves the A balance and enters the B balance,
+dp_A/dt = beta / V_A (... - Q_leak), dp_B/dt = beta / V_B (... + Q_leak). A leakage coefficient is the
+classical damping of the valve-controlled cylinder's oil column (it adds to the valve's flow-pressure
+coefficient). G = 0: the terms are not evaluated (the model without leakage, sample for sample).
+
 State layout (`state_names`): spool [-], p_a_pa, p_b_pa, p_pump_pa (gauge), w_pump_j, changeover [-].
 
 The code of these equations is `clamp_plant.kernel.hydraulic_rhs`, on the flattened parameters
@@ -106,6 +112,9 @@ HYDRAULIC_PARAMETERS = (
      'first-order time constant of the differential circuit moving the B->T discharge between tank and pump '
      'line (section 2.5.3); 0: at once (the switch within one tick). The recordings: ~0.05-0.06 s '
      '(reports/stock_replica/closed_loop/diagnosis.md, = the stock sidecar\'s tau_switch)'),
+    ('leakage_conductance_m3_per_s_pa', float, 0.0, 'm^3/(s Pa)', (0.0, 1.0e-10),
+     'laminar cross-port leakage past the piston seal, Q_leak = G (p_A - p_B) from A to B (damps the oil '
+     'column); 0: a tight seal (the model without leakage, sample for sample); 1e-10 = 0.6 l/min per bar'),
 )
 
 
@@ -126,6 +135,7 @@ class HydraulicParams:
     relief_override_pa: float = 10.0 * BAR
     holding_pressure_a_pa: float = 10.0 * BAR
     differential_changeover_time_constant_s: float = 0.0
+    leakage_conductance_m3_per_s_pa: float = 0.0
 
     def __post_init__(self):
         table = {row[0]: row for row in HYDRAULIC_PARAMETERS}
@@ -211,6 +221,7 @@ class HydraulicActuator(Actuator):
         self.pump_line_volume_m3 = p.pump_line_volume_m3
         tc = p.differential_changeover_time_constant_s
         self.inv_tau_changeover = 1.0 / tc if tc > 0.0 else 0.0      # 0: the switch at once (kernel)
+        self.leakage_conductance_m3_per_s_pa = p.leakage_conductance_m3_per_s_pa
         self.flat = array('d', [getattr(self, name) for name in FLAT_PARAMETERS])   # what the kernel reads
 
     # -- interface -------------------------------------------------------------------------------------

@@ -60,6 +60,7 @@ cdef class PlantKernel:
                s=cython.double, q_pump=cython.double, p_rel=cython.double, g=cython.double, r_a=cython.double,
                r_b=cython.double, r_p=cython.double, area_a=cython.double, area_b=cython.double,
                v_a=cython.double, v_b=cython.double, beta=cython.double, inv_tc=cython.double,
-               target=cython.double, sw=cython.double, dsw=cython.double)
+               target=cython.double, sw=cython.double, dsw=cython.double, g_leak=cython.double,
+               q_leak=cython.double)
 cpdef double hydraulic_rhs(double[:] par, double q, double v, double[:] xs, Py_ssize_t k, double valve_v,
                            bint differential_on, double[:] dxs, Py_ssize_t kd, double[:] extra) except? -1.0

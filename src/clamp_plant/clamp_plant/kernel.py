@@ -242,7 +242,8 @@ class PlantKernel:
 FLAT_PARAMETERS = ('full_opening_v', 'inv_tau', 'dp_lam2', 'tank_pressure_pa', 'k_pa', 'k_at', 'k_pb', 'k_bt',
                    'check_valve_cracking_pa', 'supply_pressure_pa', 'inv_band', 'pump_max_flow_m3s',
                    'relief_pressure_pa', 'relief_gain', 'dead_volume_a_m3', 'area_a_m2', 'stroke_m',
-                   'dead_volume_b_m3', 'area_b_m2', 'beta', 'pump_line_volume_m3', 'floor', 'inv_tau_changeover')
+                   'dead_volume_b_m3', 'area_b_m2', 'beta', 'pump_line_volume_m3', 'floor', 'inv_tau_changeover',
+                   'leakage_conductance_m3_per_s_pa')
 
 
 def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
@@ -253,9 +254,11 @@ def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
     The differential changeover: with ``inv_tau_changeover`` 0 (time constant 0) the B->T edge follows
     ``differential_on`` at once and the changeover state is not used (its slope 0); else the state s is a
     first-order lag ds/dt = (target - s) / tau (target 1 with the differential on) and the edge's flow goes a
-    fraction s into the pump line (via the check valve), 1 - s to the tank."""
-    if len(par) != 23 or k < 0 or len(xs) < k + 6 or kd < 0 or len(dxs) < kd + 6 or len(extra) < 9:
-        raise PlantError(f'hydraulic_rhs: {len(par)} parameters (23), state of {len(xs)} from {k} (6), slopes of '
+    fraction s into the pump line (via the check valve), 1 - s to the tank.
+    Cross-port leakage (``leakage_conductance_m3_per_s_pa`` G, 0: none): laminar flow past the piston seal,
+    Q_leak = G (p_A - p_B) from A to B, out of the A balance and into the B balance."""
+    if len(par) != 24 or k < 0 or len(xs) < k + 6 or kd < 0 or len(dxs) < kd + 6 or len(extra) < 9:
+        raise PlantError(f'hydraulic_rhs: {len(par)} parameters (24), state of {len(xs)} from {k} (6), slopes of '
                          f'{len(dxs)} from {kd} (6), {len(extra)} extra values (9)')
     fl = par[21]
     x = xs[k]
@@ -328,8 +331,14 @@ def hydraulic_rhs(par, q, v, xs, k, valve_v, differential_on, dxs, kd, extra):
     v_b = par[17] + area_b * q                      # dV_B/dt = +A_B v
     beta = par[19]
     dxs[kd] = dx
-    dxs[kd + 1] = beta / v_a * (q_pa - q_at - r_a + area_a * v)
-    dxs[kd + 2] = beta / v_b * (q_pb - q_bt - r_b - area_b * v)
+    g_leak = par[23]
+    if g_leak > 0.0:                                # cross-port leakage A -> B (laminar, Q = G (p_A - p_B))
+        q_leak = g_leak * (p_a - p_b)
+        dxs[kd + 1] = beta / v_a * (q_pa - q_at - r_a - q_leak + area_a * v)
+        dxs[kd + 2] = beta / v_b * (q_pb - q_bt - r_b + q_leak - area_b * v)
+    else:
+        dxs[kd + 1] = beta / v_a * (q_pa - q_at - r_a + area_a * v)
+        dxs[kd + 2] = beta / v_b * (q_pb - q_bt - r_b - area_b * v)
     dxs[kd + 3] = beta / par[20] * (q_pump - q_pa - q_pb + q_diff - r_p)
     dxs[kd + 4] = p_p * q_pump
     dxs[kd + 5] = dsw
