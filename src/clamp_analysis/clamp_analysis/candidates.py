@@ -676,10 +676,13 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     return FitResult(xs, ses, float(r @ r) * 1e6, int(r.size), float(n_eff), cov)
 
 
-def covariance(jac, resid):
+def covariance(jac, resid, scale=None):
     """(cov, se) of a least-squares fit from its Jacobian and residual (the residual's unit squared times the
     parameters' per unit): s^2 (J^T J)^-1, inflated by N / N_eff (residual autocorrelation, Bartlett); a
-    parameter the data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf."""
+    parameter the data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf. ``scale``: the
+    parameters' typical sizes (e.g. their bound widths); the inverse and the zero-column test are taken in the
+    parameters divided by them, so that parameters in units of very different size (s beside Pa) are neither
+    taken for undetermined nor cut by the pseudo-inverse's cut-off."""
     r = np.asarray(resid, dtype=float)
     J = np.asarray(jac, dtype=float)
     k = J.shape[1]
@@ -687,11 +690,13 @@ def covariance(jac, resid):
     s2 = float(r @ r) / dof
     n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
     infl = r.size / max(n_eff, 1.0)
+    sc = np.ones(k) if scale is None else np.asarray(scale, dtype=float)
     try:
-        jtj = J.T @ J
-        cov = np.linalg.pinv(jtj) * s2 * infl
+        jtj = (J * sc).T @ (J * sc)                       # in the scaled parameters theta / scale
+        cov = np.linalg.pinv(jtj) * s2 * infl * np.outer(sc, sc)
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        weak = np.diag(jtj) <= 1e-12 * max(float(np.max(np.diag(jtj))), 1e-300)
+        d = np.diag(jtj)
+        weak = d <= 1e-12 * max(float(np.max(d)), 1e-300)
         se[weak] = np.inf
         cov[weak, :] = np.nan
         cov[:, weak] = np.nan

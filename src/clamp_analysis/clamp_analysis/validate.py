@@ -469,7 +469,7 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
         block = None
         if res['theta']:
             theta, names, J, r = hydraulic_channel.joint_fit(preps, spec, res['theta'])
-            cov, se = covariance(J, r)
+            cov, se = covariance(J, r, [np.subtract(*hydraulic_channel.bounds_of(k)[::-1]) for k in names])
             res['theta_greedy'] = dict(res['theta'])
             res['theta'] = theta
             fit_rms = rms(np.concatenate(hydraulic_channel.channel_sse(preps, spec, theta)[2]))
