@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stock_closed_loop import (DEFAULT_OUT, FITTED_ON_A, MEASUREMENTS, MODEL_A, MODEL_B, TARGETS,  # noqa: E402
                                lock_lead_fits, run_twin)
 from stock_closed_loop_diagnosis import open_loop, plant_values, speed  # noqa: E402
+from twin_high_flow_evidence import ringing  # noqa: E402
 
 from clamp_analysis.measurement import load_measurement  # noqa: E402
 from clamp_plant.build import build_plant  # noqa: E402
@@ -123,6 +124,17 @@ def main(argv=None):
         vo = speed(qo)
         sel = (qo < 1.2) & (qo > 0.8)
         lines.append(f'| {label} | {np.nanmean(vo[sel]) / np.nanmean(v_rec[fast]):.4f} |')
+    lines += ['', '## The oil column ringing over 0.33 .. 0.22 m of the closing (after the differential switch)', '',
+              'Standard deviation of the speed about its 60 ms running mean [m/s] (twin_high_flow_evidence.ringing).',
+              '', '| recording | recorded | closed, twin held out | open, twin held out | closed, twin fitted on it '
+              '| open, twin fitted on it |', '|---|---|---|---|---|---|']
+    for rid, rr in results.items():
+        stop = int(np.flatnonzero(np.asarray(meas[rid].phase) == 'clamping')[0]) + 50
+        cells = [f'{ringing(meas[rid].crosshead_position_m, stop=stop)[0]:.4f}']
+        for label, r in rr.items():
+            for kind in ('closed', 'open'):
+                cells.append(f'{ringing(r[kind]["q"], stop=stop)[0]:.4f}')
+        lines.append(f'| {rid} | ' + ' | '.join(cells) + ' |')
     lines.append('')
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'misses.md').write_text('\n'.join(lines))
