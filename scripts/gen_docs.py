@@ -21,9 +21,13 @@ def topics_md() -> str:
                      f'{", ".join(t.subscribers)} | {fields}: {t.description} |')
     lines += ['', 'QoS profiles: ' + '; '.join(f'**{k}** = {v.reliability}, {v.durability}, depth {v.depth}'
                                               for k, v in topics.QOS_PROFILES.items()), '',
-              'A `Float64MultiArray` row names its values: `layout.dim[0].label` is the comma-separated field names '
-              'of the values sent (`ros2 topic echo` shows them; `clamp_io.cdr.Float64ArrayEncoder`), size = stride = '
-              'the count.', '']
+              'The `clamp_interfaces` messages are generated from this table (`scripts/gen_interfaces.py` writes '
+              '`src/clamp_interfaces/msg/`; `ros2 interface show clamp_interfaces/msg/<Name>` prints one): a '
+              '`std_msgs/Header` (stamp t_k = tick * 1 ms, simulated time), then the fields above in this order, '
+              'each float64 (seq and tick too, exact to 2^53, so that a corrupted or non-finite value reaches the '
+              'receiver\'s checks); `/diagnostics/timing` then has `float64[] tick_lateness_s`; the event message '
+              'has `int64 tick`, `string source, event, detail` (detail: a JSON object). The nodes send them '
+              'serialized (`clamp_io.cdr.RowCodec`), `ros2 topic echo` and bags show every field by name.', '']
     return '\n'.join(lines)
 
 

@@ -106,9 +106,9 @@ def test_rclpy_node_publishes_a_command_for_a_clock_tick():
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64MultiArray
 
     from clamp_controller.node import ControllerNode
+    from clamp_interfaces.msg import CommandTelegram, MeasurementTelegram, Setpoint
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(os.environ.get('CLAMP_CONTROLLER_TEST_DOMAIN', '173')))
@@ -117,18 +117,21 @@ def test_rclpy_node_publishes_a_command_for_a_clock_tick():
             Parameter('use_sim_time', value=True), Parameter('use_ff', value=False)])
         helper = rclpy.create_node('controller_test_helper', context=ctx)
         got = []
-        helper.create_subscription(Float64MultiArray, topics.CONTROLLER_COMMAND.name,
-                                   lambda m: got.append(list(m.data)), topics.qos_profile('loop'))
-        pubs = {t.name: helper.create_publisher(Float64MultiArray if t is not topics.CLOCK_TOPIC else Clock,
-                                                t.name, topics.qos_profile(t.qos))
-                for t in (topics.IO_MEASUREMENT, topics.REFERENCE_SETPOINT, topics.CLOCK_TOPIC)}
+        # the helper uses the Python message classes by field name (the nodes send and read the same bytes raw)
+        helper.create_subscription(CommandTelegram, topics.CONTROLLER_COMMAND.name,
+                                   lambda m: got.append([getattr(m, f) for f in topics.CONTROLLER_COMMAND.fields]),
+                                   topics.qos_profile('loop'))
+        pubs = {t.name: helper.create_publisher(cls, t.name, topics.qos_profile(t.qos))
+                for t, cls in ((topics.IO_MEASUREMENT, MeasurementTelegram), (topics.REFERENCE_SETPOINT, Setpoint),
+                               (topics.CLOCK_TOPIC, Clock))}
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(helper)
         deadline = time.monotonic() + 10.0
         while not got and time.monotonic() < deadline:
-            pubs[topics.IO_MEASUREMENT.name].publish(Float64MultiArray(data=meas(0, 1.0)))
-            pubs[topics.REFERENCE_SETPOINT.name].publish(Float64MultiArray(data=ref(0)))
+            pubs[topics.IO_MEASUREMENT.name].publish(
+                MeasurementTelegram(**dict(zip(topics.MEASUREMENT_FIELDS, meas(0, 1.0)))))
+            pubs[topics.REFERENCE_SETPOINT.name].publish(Setpoint(**dict(zip(topics.REFERENCE_FIELDS, ref(0)))))
             clock = Clock()
             clock.clock.nanosec = 1_000_000
             pubs[topics.CLOCK_TOPIC.name].publish(clock)

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from clamp_harness import bags
+from clamp_harness.fields import event_payload, row_labels, row_values
+from clamp_io import topics
 
 from fault_helpers import CLAMP, clamp_cli
 
@@ -21,14 +23,19 @@ KILL_TICK = 1000     # --kill NODE:1.0: the harness sends the signal from a time
 KILL_SLACK_TICKS = 100
 
 
+def _rows(data, topic):
+    """The rows (fields in table order) of a row topic's messages in a bag read by bags.read_bag."""
+    return [row_values(topics.topic(topic), m) for m in data[topic][1]]
+
+
 def _ticks(data, topic, index=1):
-    return [int(m.data[index]) for m in data[topic][1]]
+    return [int(row[index]) for row in _rows(data, topic)]
 
 
 def _events(data, bag=None):
     """/supervisor/events of the bag; in real time also the rack's log lines 'tick N: EVENT' (the
     recorder may drop messages on an overloaded machine, the node's log does not)."""
-    out = [json.loads(m.data) for m in data.get('/supervisor/events', ([], []))[1]]
+    out = [event_payload(m) for m in data.get('/supervisor/events', ([], []))[1]]
     if bag is not None:
         for line in (bag / 'launch' / 'io_rack.log').read_text(errors='replace').splitlines():
             m = re.search(r'tick (\d+): (\w+)$', line.strip())
@@ -40,12 +47,11 @@ def _events(data, bag=None):
 def _skip_unless_realtime_capable(data):
     """Skip when the I/O rack's timer missed more than 2 % of its ticks before the kill (the issue's bound
     for a real-time run): then the timing assertions below say nothing about the watchdogs."""
-    from clamp_harness.fields import array_labels
     from clamp_harness.timing import TimingRow
-    from clamp_io import topics
     rows = []
     for msg in data.get('/diagnostics/timing', ((), ()))[1]:
-        row = TimingRow.from_data(list(msg.data), array_labels(msg, topics.TIMING_FIELDS))
+        values = row_values(topics.DIAGNOSTICS_TIMING, msg)
+        row = TimingRow.from_data(values, row_labels(topics.DIAGNOSTICS_TIMING, len(values)))
         if row.node_code == topics.NODE_NAMES.index('io_rack') and row.tick < KILL_TICK:
             rows.append(row)
     done = sum(r.window_ticks for r in rows)
@@ -129,14 +135,14 @@ def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
     # harness sent SIGKILL in; its timer thread may send it a few ticks after the 1.0 s asked for)
     assert KILL_TICK <= kill_tick <= KILL_TICK + KILL_SLACK_TICKS
     assert 0 < trips[0]['tick'] - kill_tick <= 10
-    valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
+    valve = [(int(r[1]), r[2]) for r in _rows(data, '/io/valve')]
     after = [v for k, v in valve if k >= trips[0]['tick']]
     assert after and all(v == 0.0 for v in after)
     # the controller sees the measurements stop (the rack sends lost markers once its newest analog sample is
     # analog_max_age_periods old) and its own watchdog commands 0 V, also within 10 ms of the kill
     mine = [e for e in events if e['source'] == 'controller' and e['event'] == 'watchdog_trip']
     assert len(mine) == 1 and 0 < mine[0]['tick'] - kill_tick <= 10
-    commands = [(int(m.data[1]), m.data[2]) for m in data['/controller/command'][1]]
+    commands = [(int(r[1]), r[2]) for r in _rows(data, '/controller/command')]
     assert all(v == 0.0 for k, v in commands if k >= mine[0]['tick'])
 
 
@@ -151,7 +157,7 @@ def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coast
     # controller's last telegrams: it was killed while sending them); 5 rack periods without a new one ->
     # trip (exactly 5 rack periods: tested in process; skipped rack ticks do not count, hence the slack); the
     # kill lands within a few ticks of 1.0 s (the harness's timer thread)
-    valve = [(int(m.data[1]), m.data[2]) for m in data['/io/valve'][1]]
+    valve = [(int(r[1]), r[2]) for r in _rows(data, '/io/valve')]
     trip = trips[0]['tick']
     last_applied = trips[0].get('detail', {}).get('last_command_tick')   # None: only in the node's log
     assert last_applied is not None

@@ -22,27 +22,21 @@ import sys
 import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
 from clamp_io import topics as T
-from clamp_io.endpoints import StartGate
+from clamp_io.endpoints import StartGate, message_class
 
 ROLES = ('io_rack', 'plant', 'reference', 'controller')
 # tick of each input a node needs for its step at /clock k: k + offset (default k - 1)
 INPUT_OFFSETS = {T.PLANT_ANALOG.name: 0, T.IO_VALVE.name: 0}
 
 
-def make(fields, **values):
-    """A Float64MultiArray laid out per the topic table; fields not given are 0."""
-    msg = Float64MultiArray()
-    n = len(fields)
-    msg.layout.dim = [MultiArrayDimension(label=','.join(fields), size=n, stride=n)]
-    msg.data = [float(values.get(name, 0.0)) for name in fields]
-    return msg
+def make(topic, **values):
+    """The topic's clamp_interfaces message (the topic table's fields by name); fields not given are 0."""
+    return message_class(topic.msg_type)(**{name: float(values.get(name, 0.0)) for name in topic.fields})
 
 
-def field(msg, fields, name):
-    return msg.data[fields.index(name)]
+def field(msg, name):
+    return getattr(msg, name)
 
 
 class StandIn(Node):
@@ -62,19 +56,19 @@ class StandIn(Node):
         self.x = 1.0
         for topic in {'io_rack': (T.IO_MEASUREMENT, T.IO_VALVE), 'plant': (T.PLANT_ANALOG,),
                       'reference': (T.REFERENCE_SETPOINT,), 'controller': (T.CONTROLLER_COMMAND,)}[role]:
-            self.pubs[topic.name] = self.create_publisher(Float64MultiArray, topic.name, qos)
+            self.pubs[topic.name] = self.create_publisher(message_class(topic.msg_type), topic.name, qos)
         listens = {'io_rack': (T.PLANT_ANALOG, T.CONTROLLER_COMMAND), 'plant': (T.IO_VALVE,),
                    'reference': (T.IO_MEASUREMENT,),
                    'controller': (T.IO_MEASUREMENT, T.REFERENCE_SETPOINT)}[role]
         self.inputs = [t.name for t in listens]
         for topic in listens:
-            self.create_subscription(Float64MultiArray, topic.name, self._store(topic), qos)
+            self.create_subscription(message_class(topic.msg_type), topic.name, self._store(topic), qos)
         self.create_subscription(Clock, '/clock', self.on_clock, T.qos_profile('clock'))
         self.gate = StartGate(self)
 
     def _store(self, topic):
         def cb(msg):
-            tick = int(field(msg, topic.fields, 'tick'))
+            tick = int(field(msg, 'tick'))
             history = self.received.setdefault(topic.name, {})
             history[tick] = msg
             for old in [t for t in history if t < tick - 5]:
@@ -96,7 +90,7 @@ class StandIn(Node):
             return
         if self.role == 'plant' and k == 0 and not self.sent_first:
             self.sent_first = True      # y(t_0) goes out on /clock 0 as /plant/analog tick 0
-            self.pubs[T.PLANT_ANALOG.name].publish(make(T.ANALOG_FIELDS, tick=0, crosshead_position_m=self.x))
+            self.pubs[T.PLANT_ANALOG.name].publish(make(T.PLANT_ANALOG, tick=0, crosshead_position_m=self.x))
         need = {t: k + INPUT_OFFSETS.get(t, -1) for t in self.inputs}
         if any(n >= 0 and n not in self.received.get(t, {}) for t, n in need.items()):
             return
@@ -107,37 +101,37 @@ class StandIn(Node):
     def io_rack_step(self):
         k = self.clock_tick
         cmd = self.latest.get(T.CONTROLLER_COMMAND.name)
-        valve = field(cmd, T.COMMAND_FIELDS, 'valve_v') if cmd is not None else 0.0
+        valve = field(cmd, 'valve_v') if cmd is not None else 0.0
         analog = self.latest.get(T.PLANT_ANALOG.name)
-        q = field(analog, T.ANALOG_FIELDS, 'crosshead_position_m') if analog is not None else 1.0
-        self.pubs[T.IO_VALVE.name].publish(make(T.VALVE_FIELDS, seq=k, tick=k, valve_v=round(valve, 3)))
+        q = field(analog, 'crosshead_position_m') if analog is not None else 1.0
+        self.pubs[T.IO_VALVE.name].publish(make(T.IO_VALVE, seq=k, tick=k, valve_v=round(valve, 3)))
         self.pubs[T.IO_MEASUREMENT.name].publish(
-            make(T.MEASUREMENT_FIELDS, seq=k, tick=k, crosshead_position_m=round(q, 6),
+            make(T.IO_MEASUREMENT, seq=k, tick=k, crosshead_position_m=round(q, 6),
                  p_a_pa=math.nan, p_b_pa=math.nan))
 
     def plant_step(self):
         k = self.clock_tick
-        valve = field(self.latest[T.IO_VALVE.name], T.VALVE_FIELDS, 'valve_v')
+        valve = field(self.latest[T.IO_VALVE.name], 'valve_v')
         self.x += 1e-3 * valve
         self.pubs[T.PLANT_ANALOG.name].publish(make(
-            T.ANALOG_FIELDS, tick=k + 1, crosshead_position_m=self.x, p_a_pa=math.nan, p_b_pa=math.nan,
+            T.PLANT_ANALOG, tick=k + 1, crosshead_position_m=self.x, p_a_pa=math.nan, p_b_pa=math.nan,
             cylinder_force_n=100 * valve))
 
     def reference_step(self):
         k = self.clock_tick
         v_ref = 0.5 * math.sin(k / 40.0)
         self.pubs[T.REFERENCE_SETPOINT.name].publish(
-            make(T.REFERENCE_FIELDS, seq=k, tick=k, v_ref_mps=v_ref, phase_code=1,
+            make(T.REFERENCE_SETPOINT, seq=k, tick=k, v_ref_mps=v_ref, phase_code=1,
                  done=1 if k >= self.done_tick else 0))
 
     def controller_step(self):
         k = self.clock_tick
         ref = self.latest.get(T.REFERENCE_SETPOINT.name)
         meas = self.latest.get(T.IO_MEASUREMENT.name)
-        v_ref = field(ref, T.REFERENCE_FIELDS, 'v_ref_mps') if ref is not None else 0.0
-        q = field(meas, T.MEASUREMENT_FIELDS, 'crosshead_position_m') if meas is not None else 1.0
+        v_ref = field(ref, 'v_ref_mps') if ref is not None else 0.0
+        q = field(meas, 'crosshead_position_m') if meas is not None else 1.0
         u = max(-10.0, min(10.0, self.gain * (v_ref - (q - 1.0))))
-        self.pubs[T.CONTROLLER_COMMAND.name].publish(make(T.COMMAND_FIELDS, seq=k, tick=k, valve_v=u))
+        self.pubs[T.CONTROLLER_COMMAND.name].publish(make(T.CONTROLLER_COMMAND, seq=k, tick=k, valve_v=u))
 
 
 def main(argv=None):

@@ -33,6 +33,27 @@ def test_direct_cdr_equals_the_rosbags_serializer():
         effort=np.asarray(e))
 
 
+def test_row_codec_equals_the_rosbags_serializer_of_each_interface_message():
+    """Each clamp_interfaces row message (typestore registered from the .msg text): clamp_io.cdr.RowCodec's bytes
+    are rosbags' serialization of the message filled by field name (tails of 0, 1 and 3 values)."""
+    from clamp_io import topics
+    t = typestore().types
+    for topic in topics.INTERFACE_TOPICS:
+        if not topic.is_row:
+            continue
+        for extra in ((0, 1, 3) if topic.tail else (0,)):
+            n = len(topic.fields)
+            row = [float(i) * 1.5 - 2.0 for i in range(n)] + [0.001 * j for j in range(extra)]
+            row[topic.fields.index('tick')] = 1234.0
+            kw = dict(zip(topic.fields, row[:n]))
+            if topic.tail:
+                kw[topic.tail] = np.asarray(row[n:], dtype=np.float64)
+            header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=1, nanosec=234000000),
+                                              frame_id='')
+            assert cdr.row_codec(topic).encode(row) == _rosbags_bytes(topic.msg_type, header=header, **kw), \
+                (topic.name, extra)
+
+
 class _RosbagsPathWriter(bags._ChunkedMcapWriter):
     """The chunking of _ChunkedMcapWriter with rosbags' own McapWriter.write for each message."""
 
@@ -49,12 +70,16 @@ def _write_bag(path, reference: bool, monkeypatch):
     if reference:
         monkeypatch.setitem(bags._ClampWriter.STORAGE_PLUGINS, next(iter(bags._ClampWriter.STORAGE_PLUGINS)),
                             _RosbagsPathWriter)
-    topics = [t for t in project_topics() if t.msg_type == FLOAT64_ARRAY][:3]
+    from clamp_io import topics as io_topics
+    topics = [t for t in project_topics() if io_topics.topic(t.name).is_row and not io_topics.topic(t.name).tail][:3]
+    codecs = {spec.name: cdr.row_codec(io_topics.topic(spec.name)) for spec in topics}
     rng = np.random.default_rng(7)
     with BagRecorder(path, topics=topics, chunk_bytes=4096) as rec:
         for k in range(600):
             for spec in topics:
-                data = cdr.float64_array(rng.normal(size=1 + k % 5).tolist())
+                row = rng.normal(size=len(spec.fields)).tolist()
+                row[spec.fields.index('tick')] = float(k)
+                data = codecs[spec.name].encode(row)
                 if reference:
                     rec._writer.write(rec._connections[spec.name], k * 1_000_000, data)
                     rec.counts[spec.name] += 1
@@ -75,6 +100,6 @@ def test_fast_mcap_records_equal_the_rosbags_writer(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize('topic', ['/nope'])
 def test_unknown_topic_still_named(tmp_path, topic):
-    with BagRecorder(tmp_path / 'bag', topics=[t for t in project_topics() if t.msg_type == FLOAT64_ARRAY][:1]) as rec:
+    with BagRecorder(tmp_path / 'bag', topics=[t for t in project_topics() if t.name == '/plant/analog']) as rec:
         with pytest.raises(bags.TopicError, match='/nope'):
             rec.write_raw(topic, 0, cdr.float64_array([1.0]))

@@ -80,3 +80,73 @@ def test_joint_state_alignment_for_any_names(names):
     values = [[float(i + j * n) for i in range(n)] for j in range(3)]
     msg = serialization.deserialize_message(cdr.JointStateEncoder(names).encode(1, 2, *values), JointState)
     assert list(msg.name) == names and [list(msg.position), list(msg.velocity), list(msg.effort)] == values
+
+
+# ---- the clamp_interfaces row messages (clamp_io.topics, Topic.is_row) ----
+def _row_topics():
+    from clamp_io import topics
+    return [t for t in topics.INTERFACE_TOPICS if t.is_row]
+
+
+def _message(topic, row):
+    """The rclpy message of a row, filled by field name (rclpy's own classes, not the codec)."""
+    import importlib
+    pkg, _, name = topic.msg_type.split('/')
+    cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+    n = len(topic.fields)
+    msg = cls(**dict(zip(topic.fields, row[:n])))
+    if topic.tail:
+        setattr(msg, topic.tail, row[n:])
+    k = row[topic.fields.index('tick')]
+    if math.isfinite(k) and k >= 0:
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(k) * 1_000_000, 1_000_000_000)
+    return msg
+
+
+def _row(topic, tick, extra=0):
+    vals = [tick if f == 'tick' else (0.25 * i - 3.0 if i % 3 else math.nan) for i, f in enumerate(topic.fields)]
+    return [float(v) for v in vals] + [1e-4 * j for j in range(extra)]
+
+
+@pytest.mark.parametrize('topic', _row_topics(), ids=lambda t: t.name)
+@pytest.mark.parametrize('tick', [0.0, 1.0, 1234.0, 2.0 ** 40])
+def test_row_codec_both_ways_with_rclpy(topic, tick):
+    codec = cdr.row_codec(topic)
+    for extra in ((0, 1, 7) if topic.tail else (0,)):
+        row = _row(topic, tick, extra)
+        back = serialization.deserialize_message(codec.encode(row), type(_message(topic, row)))
+        got = [getattr(back, f) for f in topic.fields] + (list(getattr(back, topic.tail)) if topic.tail else [])
+        assert len(got) == len(row)
+        assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(got, row)), (got, row)
+        assert back.header.stamp.sec * 10**9 + back.header.stamp.nanosec == int(tick) * 1_000_000
+        assert back.header.frame_id == ''
+        decoded = codec.decode(serialization.serialize_message(_message(topic, row)))
+        assert [str(v) for v in decoded] == [str(v) for v in row]
+
+
+def test_row_codec_reads_a_frame_id_and_names_what_is_wrong():
+    from clamp_io import topics
+    codec = cdr.row_codec(topics.IO_VALVE)
+    msg = _message(topics.IO_VALVE, [3.0, 3.0, -1.5, 1.0])
+    msg.header.frame_id = 'rack_frame'
+    assert codec.decode(serialization.serialize_message(msg)) == [3.0, 3.0, -1.5, 1.0]
+    good = codec.encode([3.0, 3.0, -1.5, 1.0])
+    with pytest.raises(CdrError, match='/io/valve: 30 bytes is shorter'):
+        codec.decode(good[:30])
+    with pytest.raises(CdrError, match='encapsulation'):
+        codec.decode(b'\x00\x07' + good[2:])
+    with pytest.raises(CdrError, match='a row of 5 values, the message has 4 fields'):
+        codec.encode([3.0, 3.0, -1.5, 1.0, 0.0])
+    # a row of the first fields only (an imported measurement's command): NaN in the fields it lacks
+    cmd = cdr.row_codec(topics.CONTROLLER_COMMAND)
+    back = cmd.decode(cmd.encode([4.0, 4.0, 0.5, 0.0]))
+    assert back[:4] == [4.0, 4.0, 0.5, 0.0] and all(math.isnan(v) for v in back[4:])
+
+
+def test_a_non_finite_tick_is_sent_with_a_zero_stamp():
+    from clamp_io import topics
+    codec = cdr.row_codec(topics.IO_VALVE)
+    for tick in (math.nan, math.inf, -1.0):
+        raw = codec.encode([0.0, tick, 1.0, 0.0])
+        assert raw[4:12] == b'\x00' * 8
+        assert str(codec.decode(raw)[1]) == str(tick)

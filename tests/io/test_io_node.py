@@ -95,7 +95,7 @@ def test_non_finite_analog_sample_rejected_counted_the_held_one_measured(ros):
         node._on_analog([1.0, math.nan, 50e5, 10e5, math.nan])          # NaN position: rejected
         node._on_analog([1.0, 1.0, math.inf, 10e5, math.nan])           # inf pressure: rejected
         assert node._schedule.analog_rejected == 2
-        events = [json.loads(m.data)['event'] for m in sent['_pub_events']]
+        events = [m.event for m in sent['_pub_events']]
         assert events == ['analog_rejected_nonfinite'] * 2
         rows = [unpack(r) for r in sent['_pub_measurement']]
         assert [r.tick for r in rows] == [0, 1]                         # tick 1 ran with the held sample

@@ -23,7 +23,7 @@ def test_non_finite_valve_rejected_counted_state_untouched(ros):
         node._on_valve([1.0, 1.0, math.nan, 0.0])             # rejected
         node._on_valve([2.0, 2.0, math.inf, 0.0])             # rejected
         assert node._plant.x == x and node._schedule.rejected_nonfinite == 2
-        assert [json.loads(m.data)['event'] for m in sent['events']] == ['valve_rejected_nonfinite'] * 2
+        assert [m.event for m in sent['events']] == ['valve_rejected_nonfinite'] * 2
         node._on_valve([3.0, 3.0, 2.0, 0.0])                  # V_3: ticks 1, 2 held at 2 V, then 3
         assert all(math.isfinite(v) for v in node._plant.x) and len(sent['analog']) == 4
     finally:

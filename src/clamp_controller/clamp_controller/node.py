@@ -14,7 +14,6 @@ import time
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import String
 
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.paramtable import declare_on_node
@@ -45,11 +44,11 @@ class ControllerNode(Node):
         self._timer = StepTimer(NODE_NAME)
         self._log = endpoints.LoopLogger(self)
 
-        self._pub_command = endpoints.array_publisher(self, topics.CONTROLLER_COMMAND)
-        self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
-        self._pub_timing = endpoints.array_publisher(self, topics.DIAGNOSTICS_TIMING)
-        endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
-        endpoints.array_subscription(self, topics.REFERENCE_SETPOINT, self._on_reference)
+        self._pub_command = endpoints.row_publisher(self, topics.CONTROLLER_COMMAND)
+        self._pub_events = endpoints.event_publisher(self)
+        self._pub_timing = endpoints.row_publisher(self, topics.DIAGNOSTICS_TIMING)
+        endpoints.row_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
+        endpoints.row_subscription(self, topics.REFERENCE_SETPOINT, self._on_reference)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(values['machine_spec']))
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving

@@ -28,8 +28,10 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_typestore
 
+from clamp_io import topics as io_topics
+
 from .errors import BagExistsError, BagFormatError, TopicError
-from .fields import flatten, tick_of
+from .fields import event_text, flatten, tick_of
 from .topic_table import (GRAPH_READY_TOPIC, RUN_CONFIG_TOPIC, STRING, TIMING_TOPIC, TopicSpec, project_topics,
                           with_run_config)
 
@@ -48,8 +50,17 @@ REINDEX_HINT = 'the bag looks truncated (recorder killed?): run `clamp reindex {
 
 @lru_cache(maxsize=1)
 def typestore():
-    """The ROS 2 Jazzy type store (message definitions, hashes, CDR serialization)."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The ROS 2 Jazzy type store (message definitions, hashes, CDR serialization) with the clamp_interfaces
+    messages registered from their .msg text (clamp_io.messages: what src/clamp_interfaces/msg/ holds), so a bag
+    written here stores each definition with its connection."""
+    from clamp_io import messages  # noqa: PLC0415
+    from rosbags.typesys import get_types_from_msg  # noqa: PLC0415
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict = {}
+    for name, text in messages.definitions().items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
 
 
 # ----------------------------------------------------------------------------------------- writing
@@ -534,8 +545,9 @@ def topic_table(path: str | Path, topics: Sequence[str] | None = None) -> dict[s
                     names.append(name)
         columns = {n: np.array([row.get(n, math.nan) for row in rows], dtype=float) for n in names}
         ticks = [tick_of(msg_type, m, fields) for m in msgs]
-        out[topic] = {'type': msg_type, 'stamps_ns': stamps, 'ticks': ticks, 'columns': columns,
-                      'text': [m.data for m in msgs] if msg_type == STRING else None}
+        text = ([m.data for m in msgs] if msg_type == STRING
+                else [event_text(m) for m in msgs] if msg_type == io_topics.SUPERVISOR_EVENTS.msg_type else None)
+        out[topic] = {'type': msg_type, 'stamps_ns': stamps, 'ticks': ticks, 'columns': columns, 'text': text}
     return out
 
 

@@ -6,19 +6,29 @@ import time
 from typing import Any, Sequence
 
 from clamp_io.schedule import GraphFormation
-from clamp_io.topics import HARNESS_NODE, LOOP_NODES
+from clamp_io.topics import HARNESS_NODE, LOOP_NODES, interface_topic
 
 from .bags import BagRecorder
-from .fields import NS_PER_TICK, array_labels, parse_raw, tick_of
+from .fields import NS_PER_TICK, array_labels, parse_raw, row_labels, row_values, tick_of
 from .launch_config import NodeSpec
 from .timing import TimingRow
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, GRAPH_READY_TOPIC, TIMING_TOPIC, TopicSpec, project_topics
 
 # ------------------------------------------------------------------------------------ the master
 def _msg_class(msg_type: str):
-    import importlib  # noqa: PLC0415
-    pkg, _, name = msg_type.split('/')
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    from clamp_io.endpoints import message_class  # noqa: PLC0415  (rclpy-dependent)
+    return message_class(msg_type)
+
+
+def _named_row(msg_type: str, msg, fields):
+    """(labels, values) of a row message (clamp_interfaces row or Float64MultiArray), or None for any other."""
+    topic = interface_topic(msg_type)
+    if topic is not None and topic.is_row:
+        row = row_values(topic, msg)
+        return row_labels(topic, len(row)), row
+    if msg_type == FLOAT64_ARRAY:
+        return array_labels(msg, fields), list(msg.data)
+    return None
 
 
 def _rclpy_qos(spec: TopicSpec):
@@ -110,19 +120,20 @@ class ClockMaster:
                 stamp = now_ns - self.epoch_ns
             if self.recorder.is_open:
                 self.recorder.write_raw(spec.name, stamp, raw)
-            if spec.name == TIMING_TOPIC and spec.msg_type == FLOAT64_ARRAY:
-                labels = array_labels(msg, spec.fields)
+            named = _named_row(spec.msg_type, msg, spec.fields) if spec.name in (TIMING_TOPIC, self.stop_topic) else None
+            if spec.name == TIMING_TOPIC and named is not None:
+                labels, values = named
                 if 'window_ticks' in labels and tick is not None:
-                    self.timing_rows.append(TimingRow.from_data(msg.data, labels))
+                    self.timing_rows.append(TimingRow.from_data(values, labels))
             if spec.name in self._owner and tick is not None:
                 self.seen[spec.name] = max(tick, self.seen.get(spec.name, tick))
                 if self.mode == 'lockstep' and tick >= self.current_tick + self._offset[spec.name]:
                     self.pending.discard(spec.name)
                 elif self.mode == 'realtime':
                     self.receive_offsets_s.append((now_ns - self.epoch_ns) / 1e9 - tick * 1e-3)
-            if spec.name == self.stop_topic and self.stop_field and spec.msg_type == FLOAT64_ARRAY:
-                labels = array_labels(msg, spec.fields)
-                if self.stop_field in labels and msg.data[labels.index(self.stop_field)] >= 0.5:
+            if spec.name == self.stop_topic and self.stop_field and named is not None:
+                labels, values = named
+                if self.stop_field in labels and values[labels.index(self.stop_field)] >= 0.5:
                     if self.stop_requested_tick is None:
                         self.stop_requested_tick = tick
         return on_message

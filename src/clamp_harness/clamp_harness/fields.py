@@ -1,7 +1,9 @@
 """Flatten messages (rosbags dataclasses or rclpy messages, same attribute names) to named numbers.
 
-Used for CSV export, bag comparison and the lockstep tick bookkeeping. See topic_table for the
-Float64MultiArray layout convention.
+Used for CSV export, bag comparison and the lockstep tick bookkeeping. The loop topics are clamp_interfaces
+messages (clamp_io.topics, clamp_io.messages): a row message's values are its fields by name (then its tail, named
+`<tail>_<i>`), the header left out (its stamp is the tick's t_k); the event message is its fields with the detail
+as JSON text. Float64MultiArray (older bags, other graphs): see topic_table for the layout convention.
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ from types import SimpleNamespace
 from typing import Any, Sequence
 
 from clamp_io import cdr
+from clamp_io import topics as io_topics
 from clamp_io.errors import CdrError
 
 from .topic_table import CLOCK, FLOAT64_ARRAY, JOINT_STATE, STRING, TICK_FIELD
@@ -36,6 +39,33 @@ def array_labels(msg: Any, fields: Sequence[str] | None = None) -> list[str]:
     if dims and len(dims) == count and all(int(d.size) == 1 for d in dims):
         return [d.label or f'data_{i}' for i, d in enumerate(dims)]
     return [f'data_{i}' for i in range(count)]
+
+
+def row_labels(topic, count: int) -> list[str]:
+    """Names of a row of `count` values of a row topic (clamp_io.topics): its fields, then `<tail>_<i>`."""
+    n = len(topic.fields)
+    return list(topic.fields[:count]) + [f'{topic.tail or "data"}_{i}' for i in range(count - n)]
+
+
+def row_values(topic, msg: Any) -> list:
+    """The row of a row message (a rosbags or rclpy message, or the stand-in of `parse_raw`)."""
+    data = getattr(msg, 'data', None)
+    if data is not None and not hasattr(msg, 'header'):        # parse_raw's stand-in: the row itself
+        return list(data)
+    row = [getattr(msg, name) for name in topic.fields]
+    if topic.tail:
+        row.extend(getattr(msg, topic.tail))
+    return row
+
+
+def event_payload(msg: Any) -> dict:
+    """A clamp_interfaces/msg/SupervisorEvent as the event dict of the in-process loop ({tick, source, event,
+    detail}, the detail parsed from its JSON text; kept as text if it is not JSON)."""
+    try:
+        detail = json.loads(msg.detail)
+    except ValueError:
+        detail = msg.detail
+    return {'tick': int(msg.tick), 'source': msg.source, 'event': msg.event, 'detail': detail}
 
 
 def _stamp_ns(stamp: Any) -> int:
@@ -69,6 +99,12 @@ def flatten(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> dic
     """Named numeric values of one message (strings are left out)."""
     if msg_type == FLOAT64_ARRAY:
         return {label: float(v) for label, v in zip(array_labels(msg, fields), msg.data)}
+    topic = io_topics.interface_topic(msg_type)
+    if topic is not None and topic.is_row:
+        row = row_values(topic, msg)
+        return {label: float(v) for label, v in zip(row_labels(topic, len(row)), row)}
+    if topic is not None:                   # the event: its tick (the text fields: `event_text`)
+        return {'tick': float(msg.tick)}
     if msg_type == CLOCK:
         return {'clock_ns': float(_stamp_ns(msg.clock))}
     if msg_type == JOINT_STATE:
@@ -94,6 +130,12 @@ def tick_of(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> int
             value = float(msg.data[labels.index(TICK_FIELD)])
             return int(round(value)) if math.isfinite(value) else None
         return None
+    topic = io_topics.interface_topic(msg_type)
+    if topic is not None:
+        data = getattr(msg, 'data', None)
+        value = float(data[topic.fields.index(TICK_FIELD)] if data is not None and not hasattr(msg, 'header')
+                      else msg.tick)
+        return int(round(value)) if math.isfinite(value) else None
     if msg_type == CLOCK:
         return int(round(_stamp_ns(msg.clock) / NS_PER_TICK))
     if msg_type == JOINT_STATE:
@@ -108,15 +150,28 @@ def tick_of(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> int
 
 
 _EMPTY_LAYOUT = SimpleNamespace(dim=(), data_offset=0)
+_ROW_CODECS = {t.msg_type: cdr.row_codec(t) for t in io_topics.INTERFACE_TOPICS if t.is_row}
+
+
+def event_text(msg: Any) -> str:
+    """The event as one JSON object text {tick, source, event, detail} (CSV/MAT export, bag comparison)."""
+    return json.dumps(event_payload(msg), sort_keys=True)
 
 
 def parse_raw(msg_type: str, raw: bytes):
     """A light stand-in (same attributes the harness reads) parsed straight from little-endian CDR for
-    the 1 kHz topics, or None (then the caller deserializes). Float64MultiArray with an empty layout:
+    the 1 kHz topics, or None (then the caller deserializes). A row message: SimpleNamespace(data=row) (RowCodec).
+    Float64MultiArray with an empty layout:
     read by clamp_io.cdr (the nodes send it so).
     JointState: header stamp sec/nanosec at bytes 4..11."""
     if len(raw) < 12 or raw[1] != 1:            # not CDR little endian
         return None
+    codec = _ROW_CODECS.get(msg_type)
+    if codec is not None:                       # a row message: the row as `data` (row_values, tick_of read it)
+        try:
+            return SimpleNamespace(data=codec.decode(raw))
+        except CdrError:
+            return None
     if msg_type == FLOAT64_ARRAY:
         if raw[4:8] != b'\x00\x00\x00\x00':           # labelled dimensions: the caller deserializes
             return None

@@ -8,7 +8,7 @@ from typing import Any
 from clamp_io import topics
 
 from .bags import read_bag
-from .fields import NS_PER_TICK
+from .fields import NS_PER_TICK, event_payload, row_values
 from .topic_table import FLOAT64_ARRAY, JOINT_STATE, STRING
 
 
@@ -52,10 +52,15 @@ def recording_from_bag(bag: str | Path):
     rec = Recording()
     for topic, (stamps, msgs) in read_bag(bag).items():
         kind = types[topic]
+        row_topic = topics.interface_topic(kind)
         rows = []
         for stamp, msg in zip(stamps.tolist(), msgs):
-            if kind == FLOAT64_ARRAY:
-                payload: Any = [float(v) for v in msg.data]
+            if row_topic is not None and row_topic.is_row:
+                payload: Any = [float(v) for v in row_values(row_topic, msg)]
+            elif row_topic is not None:
+                payload = event_payload(msg)
+            elif kind == FLOAT64_ARRAY:
+                payload = [float(v) for v in msg.data]
             elif kind == JOINT_STATE:
                 payload = ([float(v) for v in msg.position], [float(v) for v in msg.velocity],
                            [float(v) for v in msg.effort])
@@ -89,24 +94,34 @@ def summary_from_bag(bag: str | Path, scenario: str, values: dict) -> dict:
     return run_summary(RunResult(scenario, values, rec, ticks))
 
 
+def _event_message(store, msg_type: str, event: dict):
+    """The rosbags SupervisorEvent of an event dict {tick, source, event, detail} (header stamp t_k of the tick)."""
+    tick = int(event.get('tick', -1))
+    sec, nanosec = divmod(tick * NS_PER_TICK, 1_000_000_000) if tick >= 0 else (0, 0)
+    header = store.types['std_msgs/msg/Header'](stamp=store.types['builtin_interfaces/msg/Time'](sec=sec,
+                                                                                                  nanosec=nanosec),
+                                                 frame_id='')
+    return store.types[msg_type](header=header, tick=tick, source=str(event.get('source', '')),
+                                 event=str(event.get('event', '')), detail=json.dumps(event.get('detail', {})))
+
+
 def bag_from_recording(recording, bag: str | Path, run_config: dict | None = None,
                        machine: dict | None = None, complete: bool = True) -> dict:
     """Write an in-process loop.Recording as a bag with the graph's topics and message layouts.
 
-    Float64MultiArray payloads get an empty layout (as the nodes publish them), /plant/state a
-    JointState (names from the topic table, header stamp = the row stamp), /clock a Clock,
-    String topics the JSON of the payload. The messages are serialized directly (clamp_io.cdr: the bytes
-    rosbags' serializer gives, without building its message objects). Returns {bag, messages}.
+    A row topic's payload is its clamp_interfaces message (clamp_io.cdr.RowCodec, as the nodes publish it),
+    /plant/state a JointState (names from the topic table, header stamp = the row stamp), /clock a Clock, the
+    events their SupervisorEvent, String topics the JSON of the payload. The 1 kHz messages are serialized directly
+    (clamp_io.cdr: the bytes rosbags' serializer gives, without building its message objects). Returns
+    {bag, messages}.
     """
     from clamp_io import cdr  # noqa: PLC0415
-    import numpy as np  # noqa: PLC0415
     from .bags import BagRecorder, typestore  # noqa: PLC0415
     from .topic_table import CLOCK, project_topics  # noqa: PLC0415
     store = typestore()
     specs = {t.name: t for t in project_topics()}
     joint_encoders = {}
-    array_encoders = {name: cdr.Float64ArrayEncoder(spec.fields or ()) for name, spec in specs.items()
-                      if spec.msg_type == FLOAT64_ARRAY}
+    row_encoders = {t.name: cdr.row_codec(t).encode for t in topics.INTERFACE_TOPICS if t.is_row}
     count = 0
     with BagRecorder(bag, topics=list(specs.values()), run_config=run_config, machine=machine) as rec:
         if not complete:
@@ -117,12 +132,11 @@ def bag_from_recording(recording, bag: str | Path, run_config: dict | None = Non
             spec = specs.get(topic)
             if spec is None:
                 continue
-            if spec.msg_type == FLOAT64_ARRAY and len(payload):
-                data = array_encoders[topic].encode(payload)
-            elif spec.msg_type == FLOAT64_ARRAY:      # rosbags writes an empty sequence without the pad
-                data = store.serialize_cdr(store.types[FLOAT64_ARRAY](
-                    layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
-                    data=np.zeros(0)), FLOAT64_ARRAY)
+            encode = row_encoders.get(topic)
+            if encode is not None:
+                data = encode(payload)
+            elif spec.msg_type == topics.SUPERVISOR_EVENTS.msg_type:
+                data = store.serialize_cdr(_event_message(store, spec.msg_type, payload), spec.msg_type)
             elif spec.msg_type == JOINT_STATE:
                 enc = joint_encoders.get(topic)
                 if enc is None:

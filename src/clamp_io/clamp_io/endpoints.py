@@ -15,7 +15,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from clamp_io import cdr
 from clamp_io.errors import CdrError
 from clamp_io.schedule import WAIT_FOR_PEERS_PARAM, links_waiting
-from clamp_io.topics import CLOCK_TOPIC, GRAPH_READY, HARNESS_NODE, loop_links
+from clamp_io.topics import CLOCK_TOPIC, GRAPH_READY, HARNESS_NODE, SUPERVISOR_EVENTS, loop_links
 
 
 def create_publisher(node, msg_type, name: str, qos):
@@ -40,47 +40,61 @@ def subscription(node, msg_type, topic, callback):
     return create_subscription(node, msg_type, topic.name, callback, qos_profile(topic.qos))
 
 
+def message_class(msg_type: str):
+    """The rclpy message class of a type name 'pkg/msg/Name' (clamp_interfaces: built by scripts/setup.sh)."""
+    import importlib
+    pkg, _, name = msg_type.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
 def event_message(tick: int, source: str, event: str, detail: dict):
-    """A /supervisor/events message (std_msgs/String): the JSON object of clamp_io.topics.EVENT_KEYS."""
-    import json
+    """A /supervisor/events message (clamp_interfaces/msg/SupervisorEvent, the fields of topics.EVENT_KEYS; the
+    detail as JSON text); header stamp t_k of the tick."""
+    cls = message_class(SUPERVISOR_EVENTS.msg_type)
+    msg = cls(tick=int(tick), source=source, event=event, detail=json.dumps(detail))
+    if tick >= 0:
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(tick) * 1_000_000, 1_000_000_000)
+    return msg
 
-    from std_msgs.msg import String
-    return String(data=json.dumps({'tick': tick, 'source': source, 'event': event, 'detail': detail}))
+
+def event_publisher(node):
+    """The /supervisor/events publisher of a node (publish `event_message(...)`)."""
+    return publisher(node, message_class(SUPERVISOR_EVENTS.msg_type), SUPERVISOR_EVENTS)
 
 
-class ArrayPublisher:
-    """A std_msgs/Float64MultiArray publisher that takes the row (a sequence of floats) and sends it
-    serialized (clamp_io.cdr), its field names in the layout's label: no Python message object per tick."""
+class RowPublisher:
+    """A publisher of a row topic of the topic table (a clamp_interfaces message, `Topic.is_row`) that takes the
+    row (a sequence of floats in the table's field order) and sends it serialized (clamp_io.cdr.RowCodec): no
+    Python message object per tick."""
 
-    def __init__(self, pub, fields=()):
+    def __init__(self, pub, codec: cdr.RowCodec):
         self._pub = pub
-        self._encode = cdr.Float64ArrayEncoder(fields).encode
+        self._encode = codec.encode
 
     def publish(self, values) -> None:
         self._pub.publish(self._encode(values))
 
 
-def array_publisher(node, topic) -> ArrayPublisher:
-    """An ArrayPublisher for a Float64MultiArray row of the topic table (its fields name the values)."""
-    from std_msgs.msg import Float64MultiArray
-    return ArrayPublisher(publisher(node, Float64MultiArray, topic), topic.fields)
+def row_publisher(node, topic) -> RowPublisher:
+    """A RowPublisher for a row topic of the topic table."""
+    return RowPublisher(publisher(node, message_class(topic.msg_type), topic), cdr.row_codec(topic))
 
 
-def array_subscription(node, topic, callback):
-    """A raw subscription to a Float64MultiArray row of the topic table: `callback(values)` gets the data as
-    a list of floats, an empty list when the bytes were not a Float64MultiArray (the receiving node counts
-    that as malformed, as it does a row of the wrong length)."""
-    from std_msgs.msg import Float64MultiArray
-
+def row_subscription(node, topic, callback):
+    """A raw subscription to a row topic of the topic table: `callback(values)` gets the row (the message's fields
+    in table order, then its tail) as a list of floats, an empty list when the bytes were not that message (the
+    receiving node counts that as malformed, as it does a row of the wrong length)."""
     from clamp_io.topics import qos_profile
+    decode = cdr.row_codec(topic).decode
 
     def on_bytes(buf: bytes) -> None:
         try:
-            values = cdr.float64_values(buf)
+            values = decode(buf)
         except CdrError:
             values = []
         callback(values)
-    return create_subscription(node, Float64MultiArray, topic.name, on_bytes, qos_profile(topic.qos), raw=True)
+    return create_subscription(node, message_class(topic.msg_type), topic.name, on_bytes, qos_profile(topic.qos),
+                               raw=True)
 
 
 class StartGate:

@@ -64,14 +64,14 @@ class IoRackNode(Node):
         self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME, gc_marks=True)
 
         def pub(t):
-            return endpoints.array_publisher(self, t)
+            return endpoints.row_publisher(self, t)
         self._pub_measurement = pub(topics.IO_MEASUREMENT)
         self._pub_valve = pub(topics.IO_VALVE)
         self._pub_counters = pub(topics.IO_COUNTERS)
         self._pub_timing = pub(topics.DIAGNOSTICS_TIMING)
-        self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
-        endpoints.array_subscription(self, topics.PLANT_ANALOG, self._on_analog)
-        endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
+        self._pub_events = endpoints.event_publisher(self)
+        endpoints.row_subscription(self, topics.PLANT_ANALOG, self._on_analog)
+        endpoints.row_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log)
         self._t0_ns = None
         self._clock_thread = None

@@ -4,14 +4,15 @@ Other packages look names, field indices and QoS up here and never hard-code the
 
     from clamp_io import topics
     i = topics.MEASUREMENT_FIELDS.index('crosshead_position_m')      # or topics.field_index(...)
-    pub = node.create_publisher(Float64MultiArray, topics.IO_MEASUREMENT.name,
-                                topics.qos_profile(topics.IO_MEASUREMENT.qos))
+    pub = endpoints.row_publisher(node, topics.IO_MEASUREMENT)   # clamp_interfaces/msg/MeasurementTelegram
 
-Tick convention of the Float64MultiArray payloads (docs/DESIGN.md, tick schedule): the ``tick``
+Tick convention of the loop messages (docs/DESIGN.md, tick schedule): the ``tick``
 field is the tick k at which the message was produced: /plant/analog with tick k holds
 Y_k = y(t_k); /io/measurement tick k is M_k = ADC(Y_k); /io/valve tick k is V_k =
 DAC(U_{k-1}); /controller/command tick k is U_k; /reference/setpoint tick k is R_k.
 "seq" is the sender's telegram sequence number (= tick for every publisher of this project).
+The header stamp of a clamp_interfaces message is t_k = tick * 1 ms (simulated time; 0 when the tick is not a
+finite number >= 0), frame_id empty.
 
 QoS of the 1 kHz loop ("loop"): RELIABLE, KEEP_LAST depth 100, VOLATILE. Reliable because in
 lockstep every tick's message must arrive exactly once -- best effort would silently drop
@@ -29,10 +30,29 @@ from dataclasses import dataclass
 
 from clamp_io.errors import TopicError
 
-FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'   # the loop topics' type before clamp_interfaces (old bags)
 STRING = 'std_msgs/msg/String'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
+# the project's own messages (src/clamp_interfaces, generated from this table by scripts/gen_interfaces.py):
+# one per loop topic, a std_msgs/Header then the topic's fields, named as below, in this order
+INTERFACES_PACKAGE = 'clamp_interfaces'
+
+
+def interface(name: str) -> str:
+    """The full type name of a clamp_interfaces message."""
+    return f'{INTERFACES_PACKAGE}/msg/{name}'
+
+
+PLANT_ANALOG_MSG = interface('PlantAnalog')
+PLANT_FORCES_MSG = interface('PlantForces')
+MEASUREMENT_MSG = interface('MeasurementTelegram')
+VALVE_MSG = interface('ValveTelegram')
+RACK_COUNTERS_MSG = interface('RackCounters')
+COMMAND_MSG = interface('CommandTelegram')
+SETPOINT_MSG = interface('Setpoint')
+TIMING_MSG = interface('NodeTiming')
+EVENT_MSG = interface('SupervisorEvent')
 
 LOOP_RATE_HZ = 1000.0
 # /diagnostics/timing: one row per node every TIMING_LOCKSTEP_EVERY ticks (window of that many ticks: worst
@@ -40,7 +60,10 @@ LOOP_RATE_HZ = 1000.0
 # master appends every tick's lateness), so that the 1 kHz tick carries only loop traffic
 TIMING_LOCKSTEP_EVERY = 50
 
-# ---- field layouts (Float64MultiArray.data); never hard-code indices elsewhere ----
+# ---- field layouts: the fields of the clamp_interfaces messages in order (a node's row of floats is a message's
+# fields in this order: clamp_io.cdr.RowCodec); never hard-code indices elsewhere. Every value of a row is float64 on
+# the wire (seq and tick too, exact to 2**53) so that a corrupted or non-finite value reaches the receiver's checks
+# as on the real link (the rack and plant count them rejected) ----
 ANALOG_FIELDS = ('tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n')
 FORCES_FIELDS = ('tick', 'clamp_force_n', 'apl_force_n', 'cylinder_force_n')
 MEASUREMENT_FIELDS = ('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa', 'cylinder_force_n')
@@ -62,7 +85,8 @@ RACK_COUNTER_FIELDS = ('tick', 'commands_received', 'commands_lost', 'commands_l
                        'commands_rejected_malformed', 'watchdog_trips', 'commands_dropped_injected',
                        'measurements_dropped_injected', 'measurements_sent', 'analog_missing', 'faulted')
 JOINT_NAMES = ('crosshead', 'lsp')   # /plant/state JointState.name
-EVENT_KEYS = ('tick', 'source', 'event', 'detail')   # /supervisor/events JSON object keys
+EVENT_KEYS = ('tick', 'source', 'event', 'detail')   # /supervisor/events fields (detail: a JSON object as text)
+EVENT_TYPES = ('int64', 'string', 'string', 'string')
 # phase_code in /reference/setpoint = index in PHASE_NAMES (append only, never reorder)
 PHASE_NAMES = ('idle', 'closing', 'clamping', 'hold', 'easing', 'opening', 'done')
 _PHASE_BY_CODE = dict(enumerate(PHASE_NAMES))      # phase_name's table (1.0 finds 1: equal numbers hash alike)
@@ -95,10 +119,20 @@ class Topic:
     msg_type: str
     qos: str
     rate_hz: float          # nominal publish rate (0 = on event)
-    fields: tuple[str, ...]  # Float64MultiArray.data layout, JointState names, or JSON keys
+    fields: tuple[str, ...]  # the message's fields (a row: clamp_interfaces), JointState names, or JSON keys
     description: str        # units / meaning of the fields
     publisher: str          # node (or harness) that publishes it
     subscribers: tuple[str, ...] = ()
+    # a row message (clamp_interfaces, all fields float64): the name of a trailing float64[] field that takes the
+    # values of a row past `fields` ('' = none: the row is exactly the fields)
+    tail: str = ''
+    # the ROS types of `fields` in a clamp_interfaces message that is not a row (empty: a row, every field float64)
+    field_types: tuple[str, ...] = ()
+
+    @property
+    def is_row(self) -> bool:
+        """True for a clamp_interfaces row message: std_msgs/Header + `fields` as float64 (+ `tail` float64[])."""
+        return self.msg_type.startswith(INTERFACES_PACKAGE + '/') and not self.field_types
 
     @property
     def latched(self) -> bool:
@@ -109,43 +143,43 @@ class Topic:
 CLOCK_TOPIC = Topic('/clock', CLOCK, 'clock', LOOP_RATE_HZ, ('clock',),
                     'simulated time t_k = k * 1 ms; one message per tick in lockstep', 'harness',
                     ('plant', 'io_rack', 'reference', 'controller'))
-PLANT_ANALOG = Topic('/plant/analog', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, ANALOG_FIELDS,
+PLANT_ANALOG = Topic('/plant/analog', PLANT_ANALOG_MSG, 'loop', LOOP_RATE_HZ, ANALOG_FIELDS,
                      'Y_k = y(t_k) as analog signals: q [m], chamber gauge pressures [Pa] (NaN when the '
                      'actuator model has none), cylinder force F_cyl = p_A A_A - p_B A_B [N]', 'plant', ('io_rack',))
 PLANT_STATE = Topic('/plant/state', JOINT_STATE, 'loop', LOOP_RATE_HZ, JOINT_NAMES,
                     'true state at t_{k+1} (header.stamp): crosshead q [m], dq/dt [m/s], effort = F_cyl [N]; '
                     'lsp x_lsp [m], dx_lsp/dt [m/s], effort = F_clamp [N]', 'plant', ('harness',))
-PLANT_FORCES = Topic('/plant/forces', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, FORCES_FIELDS,
+PLANT_FORCES = Topic('/plant/forces', PLANT_FORCES_MSG, 'loop', LOOP_RATE_HZ, FORCES_FIELDS,
                      'tick k: true forces at t_{k+1} [N] (after integrating V_k): clamp (>= 0, pushes LSP open), APL (eq. 2.7), cylinder',
                      'plant', ('harness',))
-IO_MEASUREMENT = Topic('/io/measurement', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, MEASUREMENT_FIELDS,
+IO_MEASUREMENT = Topic('/io/measurement', MEASUREMENT_MSG, 'loop', LOOP_RATE_HZ, MEASUREMENT_FIELDS,
                        'M_k = ADC(Y_k) telegram: q [m] (0..2 m ADC), p_A, p_B [Pa] (0..250 bar ADC) or NaN, '
                        'F_cyl [N] (+-2 MN ADC) only when the pressures are NaN, else NaN', 'io_rack',
                        ('reference', 'controller'))
-IO_VALVE = Topic('/io/valve', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, VALVE_FIELDS,
+IO_VALVE = Topic('/io/valve', VALVE_MSG, 'loop', LOOP_RATE_HZ, VALVE_FIELDS,
                  'V_k = DAC(U_{k-1}) [V] (+-10 V, zero-order hold over [t_k, t_{k+1})), differential 0/1',
                  'io_rack', ('plant',))
-IO_COUNTERS = Topic('/io/counters', FLOAT64_MULTI_ARRAY, 'loop', 10.0, RACK_COUNTER_FIELDS,
+IO_COUNTERS = Topic('/io/counters', RACK_COUNTERS_MSG, 'loop', 10.0, RACK_COUNTER_FIELDS,
                     'I/O rack counters (cumulative counts; faulted 0/1), every 100 ticks', 'io_rack', ('harness',))
-CONTROLLER_COMMAND = Topic('/controller/command', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ,
+CONTROLLER_COMMAND = Topic('/controller/command', COMMAND_MSG, 'loop', LOOP_RATE_HZ,
                            COMMAND_FIELDS + COMMAND_DIAGNOSTIC_FIELDS,
                            'U_k telegram: valve command [V] in [-10, 10], differential 0/1 (the rack reads these); then '
                            'the controller\'s terms: velocity estimate [m/s], PID and feed-forward parts of the valve '
                            'command [V], velocity set point [m/s], stopped 0/1 (a telegram may end after the prefix)',
                            'controller',
                            ('io_rack',))
-REFERENCE_SETPOINT = Topic('/reference/setpoint', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, REFERENCE_FIELDS,
+REFERENCE_SETPOINT = Topic('/reference/setpoint', SETPOINT_MSG, 'loop', LOOP_RATE_HZ, REFERENCE_FIELDS,
                            'R_k telegram: v_ref [m/s], a_ref [m/s^2], phase code (index in PHASE_NAMES), '
                            'differential 0/1, done 0/1, target position [m] of the final position loop (NaN: none)', 'reference', ('controller',))
-DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', FLOAT64_MULTI_ARRAY, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
+DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', TIMING_MSG, 'loop', LOOP_RATE_HZ, TIMING_FIELDS,
                            'per node every 50 ticks: node code (index in NODE_NAMES), last tick, wall clock [s], worst '
                            'step duration [s] and lateness after t_k [s] of the window, window ticks, steps over the '
                            '500 us budget, missed ticks, ticks run without the command of the tick before (real-time rack), '
-                           'the worst step in CPU time [s]; the I/O rack in real time then lists each tick\'s lateness [s]',
-                           'every node', ('harness',))
-SUPERVISOR_EVENTS = Topic('/supervisor/events', STRING, 'events', 0.0, EVENT_KEYS,
-                          'JSON object {tick, source (node name), event (snake_case name), detail (object)}',
-                          'controller, io_rack', ('harness',))
+                           'the worst step in CPU time [s]; the I/O rack in real time then lists each tick\'s lateness [s] '
+                           '(tick_lateness_s)', 'every node', ('harness',), tail='tick_lateness_s')
+SUPERVISOR_EVENTS = Topic('/supervisor/events', EVENT_MSG, 'events', 0.0, EVENT_KEYS,
+                          'tick k, source (node name), event (snake_case name), detail (a JSON object as text)',
+                          'controller, io_rack', ('harness',), field_types=EVENT_TYPES)
 RUN_CONFIG = Topic('/run/config', STRING, 'config', 0.0, ('run', 'machine'),
                    'JSON object of the run configuration, published once at t = 0', 'harness', ())
 
@@ -157,6 +191,13 @@ GRAPH_READY = Topic('/graph/ready', STRING, 'config', 0.0, ('node', 'spec_digest
 TOPICS = (CLOCK_TOPIC, RUN_CONFIG, GRAPH_READY, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
           CONTROLLER_COMMAND, REFERENCE_SETPOINT, DIAGNOSTICS_TIMING, SUPERVISOR_EVENTS)
 _BY_NAME = {t.name: t for t in TOPICS}
+INTERFACE_TOPICS = tuple(t for t in TOPICS if t.msg_type.startswith(INTERFACES_PACKAGE + '/'))   # one message each
+_BY_TYPE = {t.msg_type: t for t in INTERFACE_TOPICS}
+
+
+def interface_topic(msg_type: str):
+    """The table row whose message is the clamp_interfaces type `msg_type`, or None for any other type."""
+    return _BY_TYPE.get(msg_type)
 
 
 HARNESS_NODE = 'clamp_harness'     # the ROS node name of the harness (clock master, recorder)

@@ -12,7 +12,6 @@ import time
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.cdr import JointStateEncoder
@@ -51,13 +50,13 @@ class PlantNode(Node):
         self._log = endpoints.LoopLogger(self)
         self._trace = None if self._lockstep else ticktrace.from_environment(NODE_NAME)   # CLAMP_TICK_TRACE
 
-        self._pub_analog = endpoints.array_publisher(self, topics.PLANT_ANALOG)
+        self._pub_analog = endpoints.row_publisher(self, topics.PLANT_ANALOG)
         self._pub_state = endpoints.publisher(self, JointState, topics.PLANT_STATE)   # serialized (clamp_io.cdr)
         self._joint_state = JointStateEncoder(topics.JOINT_NAMES)
-        self._pub_forces = endpoints.array_publisher(self, topics.PLANT_FORCES)
-        self._pub_timing = endpoints.array_publisher(self, topics.DIAGNOSTICS_TIMING)
-        self._pub_events = endpoints.publisher(self, String, topics.SUPERVISOR_EVENTS)
-        endpoints.array_subscription(self, topics.IO_VALVE, self._on_valve)
+        self._pub_forces = endpoints.row_publisher(self, topics.PLANT_FORCES)
+        self._pub_timing = endpoints.row_publisher(self, topics.DIAGNOSTICS_TIMING)
+        self._pub_events = endpoints.event_publisher(self)
+        endpoints.row_subscription(self, topics.IO_VALVE, self._on_valve)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(self._values['machine_spec']))
         if self._lockstep:

@@ -33,8 +33,8 @@ class ReferenceNode(Node):
         scenario = values['scenario']
         self._last_phase = None
         self._log = endpoints.LoopLogger(self)
-        self._pub = endpoints.array_publisher(self, topics.REFERENCE_SETPOINT)
-        endpoints.array_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
+        self._pub = endpoints.row_publisher(self, topics.REFERENCE_SETPOINT)
+        endpoints.row_subscription(self, topics.IO_MEASUREMENT, self._on_measurement)
         self._lockstep = bool(self.get_parameter('use_sim_time').value)
         self._period_ns = round(self._stepper.period_s * 1e9)
         self._due = MeasurementTicks()                  # real time: the tick a measurement makes due
