@@ -29,10 +29,13 @@ PARAMS = ROOT / 'config' / 'closing.yaml'
 def sourced_environment(install: Path, domain_id: int) -> dict:
     """What `source install/setup.bash` (and the run's own domain) give a shell."""
     env = graph_environment(domain_id)
-    prefixes = [install / pkg for pkg, _ in NODES] + [install / 'clamp_analysis', install / 'clamp_harness']
+    prefixes = [install / pkg for pkg, _ in NODES] + [install / 'clamp_analysis', install / 'clamp_harness',
+                                                     install / 'clamp_interfaces']
     sites = [str(p) for prefix in prefixes for p in prefix.glob('lib/python*/site-packages')]
     env['PYTHONPATH'] = os.pathsep.join(sites + [env.get('PYTHONPATH', '')])
     env['AMENT_PREFIX_PATH'] = os.pathsep.join(str(p) for p in prefixes)
+    # the message package's typesupport libraries (colcon's setup puts install/clamp_interfaces/lib there)
+    env['LD_LIBRARY_PATH'] = os.pathsep.join([str(install / 'clamp_interfaces' / 'lib'), env.get('LD_LIBRARY_PATH', '')])
     env['PATH'] = f'{Path(sys.executable).parent}{os.pathsep}{env.get("PATH", "")}'
     env.pop('CLAMP_PURE_PYTHON', None)
     return env
