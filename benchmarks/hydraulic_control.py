@@ -111,7 +111,7 @@ def stretch_diagnosis(result) -> list[dict]:
     from clamp_io import topics
     tr = run_trace(result)
     cm = result.recording.rows[topics.CONTROLLER_COMMAND.name][:tr.n]
-    i_set = len(topics.COMMAND_FIELDS) + COMMAND_DIAGNOSTIC_FIELDS.index('v_set_mps')
+    i_set = len(topics.COMMAND_FIELDS) + COMMAND_DIAGNOSTIC_FIELDS.index('setpoint_mps')
     v_set = np.array([p[i_set] for _, p in cm])
     err = tr.v_at_tick_mps - tr.v_ref_mps
     b_ref, b_set = _band(err), _band(tr.v_at_tick_mps - v_set)

@@ -37,7 +37,7 @@ def test_lockstep_runs_are_identical_and_complete(tmp_path, quiet_log):
     # the stand-in physics really ran: the plant moved and the controller acted on lagged samples
     stamps, msgs = bags.read_bag(tmp_path / 'a', ['/plant/analog'])['/plant/analog']
     assert stamps.tolist() == [k * 1_000_000 for k in range(TICKS + 1)]   # y(t_k) stamped t_k
-    x = [m.data[1] for m in msgs]
+    x = [m.crosshead_position_m for m in msgs]
     assert max(x) - min(x) > 1e-3
     timing = first.timing
     assert timing['ticks'] == TICKS and timing['wall_s'] > 0 and timing['ticks_per_s'] > 20

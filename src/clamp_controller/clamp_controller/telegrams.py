@@ -60,7 +60,7 @@ _R_SEQ, _R_TICK, _R_V, _R_A, _R_PHASE, _R_DIFF, _R_DONE, _R_TARGET = (
     _R[n] for n in ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done', 'target_position_m'))
 # encode_command writes the command telegram in this layout directly (as clamp_plant.telemetry does)
 assert topics.COMMAND_FIELDS == ('seq', 'tick', 'valve_v', 'differential_on')
-assert COMMAND_DIAGNOSTIC_FIELDS == ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
+assert COMMAND_DIAGNOSTIC_FIELDS == ('feedback_mps', 'pid_term_v', 'feedforward_term_v', 'setpoint_mps', 'stopped')
 
 
 def decode_measurement(data: Sequence[float], area_a_m2: float, area_b_m2: float) -> Measurement:

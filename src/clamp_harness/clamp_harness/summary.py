@@ -92,7 +92,8 @@ def run_trace(result) -> RunTrace:
                     v_at_tick_mps=np.concatenate([[0.0], v[:-1]]), clamp_force_n=fclamp, cylinder_force_n=fcyl,
                     v_ref_mps=_col(sp, _REF.index('v_ref_mps'), n, 0.0), phase=phase,
                     valve_v=_col(cm, topics.COMMAND_FIELDS.index('valve_v'), n, 0.0),
-                    u_pid_v=diag['u_pid_v'], u_ff_v=diag['u_ff_v'], v_est_mps=diag['v_est_mps'], events=events)
+                    u_pid_v=diag['pid_term_v'], u_ff_v=diag['feedforward_term_v'], v_est_mps=diag['feedback_mps'],
+                    events=events)
 
 
 def _first_crossing(t, x, level, below: bool, start: int = 0):

@@ -70,7 +70,9 @@ MEASUREMENT_FIELDS = ('seq', 'tick', 'crosshead_position_m', 'p_a_pa', 'p_b_pa',
 VALVE_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')
 COMMAND_FIELDS = ('seq', 'tick', 'valve_v', 'differential_on')   # required prefix; extra trailing values are ignored by the rack
 # the controller's terms after that prefix (clamp_controller.telegrams.encode_command), named for bags, compare, export
-COMMAND_DIAGNOSTIC_FIELDS = ('v_est_mps', 'u_pid_v', 'u_ff_v', 'v_set_mps', 'stopped')
+# named like control_toolbox's PidState (setpoint, feedback, the terms of the output): the velocity set point and
+# the velocity estimate [m/s], the PID and the feed-forward parts of the valve command [V], stopped 0/1
+COMMAND_DIAGNOSTIC_FIELDS = ('feedback_mps', 'pid_term_v', 'feedforward_term_v', 'setpoint_mps', 'stopped')
 REFERENCE_FIELDS = ('seq', 'tick', 'v_ref_mps', 'a_ref_mps2', 'phase_code', 'differential_on', 'done',
                     'target_position_m')   # target: NaN when the reference asks for no position loop
 TIMING_FIELDS = ('node_code', 'tick', 'wall_stamp_s', 'step_duration_s', 'lateness_s', 'window_ticks',
@@ -164,8 +166,9 @@ IO_COUNTERS = Topic('/io/counters', RACK_COUNTERS_MSG, 'loop', 10.0, RACK_COUNTE
 CONTROLLER_COMMAND = Topic('/controller/command', COMMAND_MSG, 'loop', LOOP_RATE_HZ,
                            COMMAND_FIELDS + COMMAND_DIAGNOSTIC_FIELDS,
                            'U_k telegram: valve command [V] in [-10, 10], differential 0/1 (the rack reads these); then '
-                           'the controller\'s terms: velocity estimate [m/s], PID and feed-forward parts of the valve '
-                           'command [V], velocity set point [m/s], stopped 0/1 (a telegram may end after the prefix)',
+                           'the controller\'s terms (named like control_toolbox\'s PidState): feedback = velocity estimate [m/s], '
+                           'PID and feed-forward terms of the valve command [V], setpoint = velocity set point [m/s], '
+                           'stopped 0/1',
                            'controller',
                            ('io_rack',))
 REFERENCE_SETPOINT = Topic('/reference/setpoint', SETPOINT_MSG, 'loop', LOOP_RATE_HZ, REFERENCE_FIELDS,
