@@ -2,6 +2,7 @@
 clamp_io.messages), a reader that knows nothing of the project (rosbags' AnyReader with only the bag) gets every
 field by name with the value written, and the harness's reader (bags.topic_table) names the same columns."""
 import math
+from pathlib import Path
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -69,3 +70,9 @@ def test_each_message_written_then_read_with_every_field_named(tmp_path):
             col = table[spec.name]['columns'][topic.fields[1]]
             assert np.array_equal(col, [r[1] for r in written[spec.name]], equal_nan=True)
     assert table[topics.SUPERVISOR_EVENTS.name]['ticks'] == [0, 1, 2, 3, 4]
+    # CSV export: a row topic's columns are its fields, the events' are their fields
+    files = {Path(f).name: Path(f) for f in bags.export_csv(bag, tmp_path / 'csv')}
+    assert files['io__valve.csv'].read_text().splitlines()[0] == 't_s,stamp_ns,' + ','.join(topics.VALVE_FIELDS)
+    events = files['supervisor__events.csv'].read_text().splitlines()
+    assert events[0] == 't_s,stamp_ns,tick,source,event,detail'
+    assert events[3].startswith('0.002,2000000,2,io_rack,event_2,')

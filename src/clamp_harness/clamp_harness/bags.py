@@ -545,9 +545,10 @@ def topic_table(path: str | Path, topics: Sequence[str] | None = None) -> dict[s
                     names.append(name)
         columns = {n: np.array([row.get(n, math.nan) for row in rows], dtype=float) for n in names}
         ticks = [tick_of(msg_type, m, fields) for m in msgs]
-        text = ([m.data for m in msgs] if msg_type == STRING
-                else [event_text(m) for m in msgs] if msg_type == io_topics.SUPERVISOR_EVENTS.msg_type else None)
-        out[topic] = {'type': msg_type, 'stamps_ns': stamps, 'ticks': ticks, 'columns': columns, 'text': text}
+        is_event = msg_type == io_topics.SUPERVISOR_EVENTS.msg_type
+        text = [m.data for m in msgs] if msg_type == STRING else [event_text(m) for m in msgs] if is_event else None
+        out[topic] = {'type': msg_type, 'stamps_ns': stamps, 'ticks': ticks, 'columns': columns, 'text': text,
+                      'events': [{k: getattr(m, k) for k in io_topics.EVENT_KEYS} for m in msgs] if is_event else None}
     return out
 
 
@@ -590,7 +591,7 @@ def _csv_cell(value: Any) -> str:
 
 def export_csv(bag: str | Path, out_dir: str | Path) -> list[str]:
     """One CSV per topic (`plant__analog.csv` for /plant/analog), see `export_columns`; String topics as
-    `t_s, stamp_ns, data`. Writes into `out_dir` (the caller stages it: clamp_harness.outputs)."""
+    `t_s, stamp_ns, data`, the events as `t_s, stamp_ns, tick, source, event, detail` (detail: JSON). Writes into `out_dir` (the caller stages it: clamp_harness.outputs)."""
     table = topic_table(bag)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -600,7 +601,11 @@ def export_csv(bag: str | Path, out_dir: str | Path) -> list[str]:
         with target.open('w', newline='') as handle:
             writer = csv.writer(handle)
             stamps = entry['stamps_ns'].tolist()
-            if entry['text'] is not None:
+            if entry.get('events') is not None:           # the event message: its fields by name
+                writer.writerow(['t_s', 'stamp_ns', *io_topics.EVENT_KEYS])
+                writer.writerows((repr(s / 1e9), s, *(e[k] for k in io_topics.EVENT_KEYS))
+                                 for s, e in zip(stamps, entry['events']))
+            elif entry['text'] is not None:
                 writer.writerow(['t_s', 'stamp_ns', 'data'])
                 writer.writerows((repr(s / 1e9), s, text) for s, text in zip(stamps, entry['text']))
             else:

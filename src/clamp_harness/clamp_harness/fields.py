@@ -47,15 +47,36 @@ def row_labels(topic, count: int) -> list[str]:
     return list(topic.fields[:count]) + [f'{topic.tail or "data"}_{i}' for i in range(count - n)]
 
 
+def named_row(msg: Any) -> tuple[list[str], list]:
+    """(names, values) of a row message (a rosbags or rclpy message) from its own definition, the header left out:
+    each float64 field by its name, a float64[] field as `<name>_<i>`. A bag stores the definitions it was written
+    with, so a bag of an older table (a field renamed) still reads with the names it was recorded under."""
+    if hasattr(msg, '__dataclass_fields__'):
+        names = [n for n in msg.__dataclass_fields__ if not n.startswith('__')]
+    else:
+        names = list(msg.get_fields_and_field_types())
+    labels, values = [], []
+    for name in names:
+        if name == 'header':
+            continue
+        value = getattr(msg, name)
+        if isinstance(value, (int, float)):
+            labels.append(name)
+            values.append(value)
+        else:
+            for i, item in enumerate(value):
+                labels.append(f'{name}_{i}')
+                values.append(item)
+    return labels, values
+
+
 def row_values(topic, msg: Any) -> list:
-    """The row of a row message (a rosbags or rclpy message, or the stand-in of `parse_raw`)."""
+    """The row of a row message (a rosbags or rclpy message, or the stand-in of `parse_raw`), in the order of the
+    message's definition (the table's, for a message of this table)."""
     data = getattr(msg, 'data', None)
     if data is not None and not hasattr(msg, 'header'):        # parse_raw's stand-in: the row itself
         return list(data)
-    row = [getattr(msg, name) for name in topic.fields]
-    if topic.tail:
-        row.extend(getattr(msg, topic.tail))
-    return row
+    return named_row(msg)[1]
 
 
 def event_payload(msg: Any) -> dict:
@@ -101,8 +122,12 @@ def flatten(msg_type: str, msg: Any, fields: Sequence[str] | None = None) -> dic
         return {label: float(v) for label, v in zip(array_labels(msg, fields), msg.data)}
     topic = io_topics.interface_topic(msg_type)
     if topic is not None and topic.is_row:
-        row = row_values(topic, msg)
-        return {label: float(v) for label, v in zip(row_labels(topic, len(row)), row)}
+        if hasattr(msg, 'header'):
+            labels, row = named_row(msg)
+        else:                               # parse_raw's stand-in: the table's names
+            row = list(msg.data)
+            labels = row_labels(topic, len(row))
+        return {label: float(v) for label, v in zip(labels, row)}
     if topic is not None:                   # the event: its tick (the text fields: `event_text`)
         return {'tick': float(msg.tick)}
     if msg_type == CLOCK:
