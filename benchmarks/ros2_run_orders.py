@@ -7,6 +7,7 @@ cleanly on SIGINT. Prints one line per order and the count.
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -26,8 +27,11 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)
         colcon = Path(sys.executable).parent / 'colcon'
+        # ament_cmake and rosidl (clamp_interfaces) are the venv's, as in tests/conftest.py's colcon_install
+        env = dict(os.environ, AMENT_PREFIX_PATH=sys.prefix, CMAKE_PREFIX_PATH=sys.prefix,
+                   PATH=f'{Path(sys.executable).parent}{os.pathsep}{os.environ.get("PATH", "")}')
         subprocess.run([str(colcon), 'build', '--base-paths', str(ROOT / 'src'), '--build-base', str(base / 'build'),
-                        '--install-base', str(base / 'install')], cwd=base, check=True, capture_output=True)
+                        '--install-base', str(base / 'install')], cwd=base, check=True, capture_output=True, env=env)
         ok = 0
         for n, order in enumerate(ORDERS[:args.orders]):
             run_dir = base / f'order{n}'
