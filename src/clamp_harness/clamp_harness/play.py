@@ -38,6 +38,14 @@ def _recorded(bag: Path, topics: Sequence[str]) -> tuple[dict[int, list[tuple[st
         if unknown:
             raise ConfigError(f'--topics: {", ".join(unknown)} not in bag {bag} '
                               f'(it has {", ".join(sorted(available))})')
+        # a bag of an older message layout (std_msgs/Float64MultiArray before clamp_interfaces) cannot be sent to
+        # nodes of this one: refused before anything starts
+        other = [f'{c.topic} is {c.msgtype}' for c in reader.connections
+                 if c.topic in topics and c.topic in specs and c.msgtype != specs[c.topic].msg_type]
+        if other:
+            raise ConfigError(f'bag {bag}: {"; ".join(other)}, the nodes take '
+                              + ', '.join(specs[t].msg_type for t in topics if t in specs)
+                              + ' (a bag of an older message layout: record it again)')
         wanted = [c for c in reader.connections if c.topic in topics or c.topic == RUN_CONFIG_TOPIC]
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
