@@ -27,7 +27,7 @@ if [ ! -f "$ifaces_stamp" ]; then
   venv=$(pwd)/.venv
   log=build/clamp_interfaces.log
   mkdir -p build
-  echo "setup: building clamp_interfaces (about 2 min; log: $log)"
+  echo "setup: building clamp_interfaces (2-6 min here; log: $log)"
   started=$(date +%s)
   rm -rf build/clamp_interfaces
   if ! { AMENT_PREFIX_PATH="$venv" CMAKE_PREFIX_PATH="$venv" PATH="$venv/bin:$PATH" \
