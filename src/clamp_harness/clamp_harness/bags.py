@@ -29,8 +29,10 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_typestore
 
+from clamp_io import topics as io_topics
+
 from .errors import BagExistsError, BagFormatError, TopicError
-from .fields import flatten, tick_of
+from .fields import event_text, flatten, tick_of
 from .topic_table import (GRAPH_READY_TOPIC, RUN_CONFIG_TOPIC, STRING, TIMING_TOPIC, TopicSpec, project_topics,
                           with_run_config)
 
@@ -49,8 +51,17 @@ REINDEX_HINT = 'the bag looks truncated (recorder killed?): run `clamp reindex {
 
 @lru_cache(maxsize=1)
 def typestore():
-    """The ROS 2 Jazzy type store (message definitions, hashes, CDR serialization)."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The ROS 2 Jazzy type store (message definitions, hashes, CDR serialization) with the clamp_interfaces
+    messages registered from their .msg text (clamp_io.messages: what src/clamp_interfaces/msg/ holds), so a bag
+    written here stores each definition with its connection."""
+    from clamp_io import messages  # noqa: PLC0415
+    from rosbags.typesys import get_types_from_msg  # noqa: PLC0415
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict = {}
+    for name, text in messages.definitions().items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
 
 
 SCHEMA_TABLE = Path(__file__).with_name('data') / 'bag_schemas.json'
@@ -696,8 +707,10 @@ def topic_table(path: str | Path, topics: Sequence[str] | None = None) -> dict[s
                     names.append(name)
         columns = {n: np.array([row.get(n, math.nan) for row in rows], dtype=float) for n in names}
         ticks = [tick_of(msg_type, m, fields) for m in msgs]
-        out[topic] = {'type': msg_type, 'stamps_ns': stamps, 'ticks': ticks, 'columns': columns,
-                      'text': [m.data for m in msgs] if msg_type == STRING else None}
+        is_event = msg_type == io_topics.SUPERVISOR_EVENTS.msg_type
+        text = [m.data for m in msgs] if msg_type == STRING else [event_text(m) for m in msgs] if is_event else None
+        out[topic] = {'type': msg_type, 'stamps_ns': stamps, 'ticks': ticks, 'columns': columns, 'text': text,
+                      'events': [{k: getattr(m, k) for k in io_topics.EVENT_KEYS} for m in msgs] if is_event else None}
     return out
 
 
@@ -740,7 +753,7 @@ def _csv_cell(value: Any) -> str:
 
 def export_csv(bag: str | Path, out_dir: str | Path) -> list[str]:
     """One CSV per topic (`plant__analog.csv` for /plant/analog), see `export_columns`; String topics as
-    `t_s, stamp_ns, data`. Writes into `out_dir` (the caller stages it: clamp_harness.outputs)."""
+    `t_s, stamp_ns, data`, the events as `t_s, stamp_ns, tick, source, event, detail` (detail: JSON). Writes into `out_dir` (the caller stages it: clamp_harness.outputs)."""
     table = topic_table(bag)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -750,7 +763,11 @@ def export_csv(bag: str | Path, out_dir: str | Path) -> list[str]:
         with target.open('w', newline='') as handle:
             writer = csv.writer(handle)
             stamps = entry['stamps_ns'].tolist()
-            if entry['text'] is not None:
+            if entry.get('events') is not None:           # the event message: its fields by name
+                writer.writerow(['t_s', 'stamp_ns', *io_topics.EVENT_KEYS])
+                writer.writerows((repr(s / 1e9), s, *(e[k] for k in io_topics.EVENT_KEYS))
+                                 for s, e in zip(stamps, entry['events']))
+            elif entry['text'] is not None:
                 writer.writerow(['t_s', 'stamp_ns', 'data'])
                 writer.writerows((repr(s / 1e9), s, text) for s, text in zip(stamps, entry['text']))
             else:

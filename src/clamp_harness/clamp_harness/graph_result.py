@@ -8,7 +8,7 @@ from typing import Any
 from clamp_io import topics
 
 from .bags import read_bag
-from .fields import NS_PER_TICK
+from .fields import NS_PER_TICK, event_payload, row_values
 from .topic_table import FLOAT64_ARRAY, JOINT_STATE, STRING
 
 
@@ -52,10 +52,15 @@ def recording_from_bag(bag: str | Path):
     rec = Recording()
     for topic, (stamps, msgs) in read_bag(bag).items():
         kind = types[topic]
+        row_topic = topics.interface_topic(kind)
         rows = []
         for stamp, msg in zip(stamps.tolist(), msgs):
-            if kind == FLOAT64_ARRAY:
-                payload: Any = [float(v) for v in msg.data]
+            if row_topic is not None and row_topic.is_row:
+                payload: Any = [float(v) for v in row_values(row_topic, msg)]
+            elif row_topic is not None:
+                payload = event_payload(msg)
+            elif kind == FLOAT64_ARRAY:
+                payload = [float(v) for v in msg.data]
             elif kind == JOINT_STATE:
                 payload = ([float(v) for v in msg.position], [float(v) for v in msg.velocity],
                            [float(v) for v in msg.effort])
@@ -89,14 +94,26 @@ def summary_from_bag(bag: str | Path, scenario: str, values: dict) -> dict:
     return run_summary(RunResult(scenario, values, rec, ticks))
 
 
+def _event_message(store, msg_type: str, event: dict):
+    """The rosbags SupervisorEvent of an event dict {tick, source, event, detail} (header stamp t_k of the tick)."""
+    tick = int(event.get('tick', -1))
+    sec, nanosec = divmod(tick * NS_PER_TICK, 1_000_000_000) if tick >= 0 else (0, 0)
+    header = store.types['std_msgs/msg/Header'](stamp=store.types['builtin_interfaces/msg/Time'](sec=sec,
+                                                                                                  nanosec=nanosec),
+                                                 frame_id='')
+    return store.types[msg_type](header=header, tick=tick, source=str(event.get('source', '')),
+                                 event=str(event.get('event', '')), detail=json.dumps(event.get('detail', {})))
+
+
 def bag_from_recording(recording, bag: str | Path, run_config: dict | None = None,
                        machine: dict | None = None, complete: bool = True) -> dict:
     """Write an in-process loop.Recording as a bag with the graph's topics and message layouts.
 
-    Float64MultiArray payloads get an empty layout (as the nodes publish them), /plant/state a
-    JointState (names from the topic table, header stamp = the row stamp), /clock a Clock,
-    String topics the JSON of the payload. The messages are serialized directly (clamp_io.cdr: the bytes
-    rosbags' serializer gives, without building its message objects). Returns {bag, messages}.
+    A row topic's payload is its clamp_interfaces message (clamp_io.cdr.RowCodec, as the nodes publish it),
+    /plant/state a JointState (names from the topic table, header stamp = the row stamp), /clock a Clock, the
+    events their SupervisorEvent, String topics the JSON of the payload. The 1 kHz messages are serialized directly
+    (clamp_io.cdr: the bytes rosbags' serializer gives, without building its message objects). Returns
+    {bag, messages}.
     """
     from .loop import cyclic_gc_paused  # noqa: PLC0415
     with cyclic_gc_paused():     # the messages are acyclic bytes and tuples: no collector passes over the recording
@@ -108,22 +125,23 @@ def _write_recording(recording, bag, run_config, machine, complete) -> dict:
     from .bags import BagRecorder  # noqa: PLC0415
     from .topic_table import CLOCK, project_topics  # noqa: PLC0415
     specs = {t.name: t for t in project_topics()}
+    row_encoders = {t.name: cdr.row_codec(t).encode for t in topics.INTERFACE_TOPICS if t.is_row}
+    store = None            # rosbags' type store, loaded only for a recording with events (the rare message)
     messages = []       # (stamp, topic, data) of every topic in the recording's order, then sorted by stamp
     for topic, items in recording.rows.items():
         spec = specs.get(topic)
         if spec is None:
             continue
         kind = spec.msg_type
-        if kind == FLOAT64_ARRAY:
-            encode = cdr.Float64ArrayEncoder(spec.fields or ()).encode
-            empty = None
-            for stamp, payload in items:
-                if len(payload):
-                    messages.append((stamp, topic, encode(payload)))
-                else:                         # rosbags writes an empty sequence without the pad
-                    if empty is None:
-                        empty = _empty_float64_array()
-                    messages.append((stamp, topic, empty))
+        encode = row_encoders.get(topic)
+        if encode is not None:
+            messages += [(stamp, topic, encode(payload)) for stamp, payload in items]
+        elif kind == topics.SUPERVISOR_EVENTS.msg_type:
+            if items and store is None:
+                from .bags import typestore  # noqa: PLC0415
+                store = typestore()
+            messages += [(stamp, topic, store.serialize_cdr(_event_message(store, kind, payload), kind))
+                         for stamp, payload in items]
         elif kind == JOINT_STATE:
             encode = cdr.JointStateEncoder(list(spec.fields or ())).encode
             messages += [(stamp, topic, encode(stamp // 10**9, stamp % 10**9, *payload)) for stamp, payload in items]
@@ -144,12 +162,3 @@ def _write_recording(recording, bag, run_config, machine, complete) -> dict:
 
 def _stamp_of(message: tuple) -> int:
     return message[0]
-
-
-def _empty_float64_array() -> bytes:
-    """A Float64MultiArray with no values, as rosbags' serializer writes it."""
-    import numpy as np  # noqa: PLC0415
-    from .bags import typestore  # noqa: PLC0415
-    store = typestore()
-    return store.serialize_cdr(store.types[FLOAT64_ARRAY](
-        layout=store.types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0), data=np.zeros(0)), FLOAT64_ARRAY)
