@@ -294,14 +294,16 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
          rule: StepRule = StepRule(), variation: CycleVariation = CycleVariation(),
          end_position_m: float | None = None, open_limit_mps: float | None = None,
          start_points: dict | None = None, band: RobustBand | None = _BAND_OF_DEFINITION,
-         definition: MarginDefinition = PROJECT_MARGINS) -> dict:
+         definition: MarginDefinition = PROJECT_MARGINS, plant_factory=None) -> dict:
     """Tune the deceleration points of ``scenario`` over at most ``cycles`` cycles (cli-contract
     tuning summary). Starts from the profile's (stock, safe) points or ``start_points``; stops when
     every ROBUST margin (worst of the cycle and the ``band`` corner runs) is within ``tol_m`` of its
     target; ``band=None`` tunes on the measured margins alone. Targets, tolerance, the opening's limit speed and
     whether a band is run come from the margin ``definition`` (clamp_reference.margins; ``targets``,
     ``open_target_m``, ``tol_m``, ``open_limit_mps``, ``band`` override them). Ctrl-C returns the cycles finished
-    so far."""
+    so far. ``plant_factory`` (online C2C on a machine that is not the twin): called with each cycle's RunOptions,
+    returns the object of the plant interface (clamp_plant.interface) the cycle runs on; the band corners and the
+    step checks stay on the twin the options describe."""
     if scenario not in SCENARIO_POINTS:
         raise TuneError(f'scenario {scenario!r}: choose one of {", ".join(SCENARIO_POINTS)}')
     if not isinstance(cycles, int) or isinstance(cycles, bool) or cycles < 1:
@@ -340,7 +342,8 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     try:
         for c in range(cycles):
             run_opts = _merged(opts, {**variation.draw(rng), 'reference': dict(points)})
-            result = run_in_process(scenario, run_opts)
+            result = run_in_process(scenario, run_opts,
+                                    plant=None if plant_factory is None else plant_factory(run_opts))
             s = measure(result, end_position_m, open_limit_mps)
             measured = {n: s['margins_m'].get(POINTS[n][0], math.nan) for n in names}
             margins = dict(measured) if corner is None else \
@@ -350,7 +353,9 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
                    'robust_margins_m': {POINTS[n][0]: margins[n] for n in names},
                    'corner_violations': None if corner is None else corner['violations'],
                    'violations': len(s['limit_violations']), 'violation_details': s['limit_violations'],
-                   'lock_position_m': s.get('lock_position_m', math.nan)}
+                   'lock_position_m': s.get('lock_position_m', math.nan),
+                   **{k: s.get(k, math.nan) for k in ('clamp_force_settled_n', 'peak_clamp_force_n',
+                                                      'speed_at_mold_protection_mps', 'speed_at_die_kiss_mps')}}
             rows.append(row)
             log(f'cycle {c + 1}/{cycles}: {s["duration_s"]:.4f} s, '
                 + ', '.join(f'{n} = {points[n]:.4f} m (margin {1e3 * measured[n]:.1f} mm, robust '

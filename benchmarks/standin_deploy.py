@@ -1,0 +1,409 @@
+#!/usr/bin/env python3
+"""Issue 13 must-show 5: record -> fit -> tune -> deploy on a machine that is not the twin.
+
+    nice .venv/bin/python benchmarks/standin_deploy.py [--quick] [--out reports/standin] [--fresh]
+        [--tune-cycles 4] [--online-cycles 3] [--jobs 1]
+
+The machine is the stand-in of tests/standin/standin_plant.py (the split-A twin with friction +20 %, masses
++10 %, valve flow -15 %, spool lag +50 %, bulk modulus -40 %, and a laminar seal leak A <-> B that the candidate
+library does not have), attached through the plant interface only. Stages (each one's output written atomically
+under OUT/stages/ with its `complete` flag, reused on a rerun; --fresh redoes them):
+
+1. directions  (full run only) each deviation alone and its opposite on the split-A twin, closing at 10 t, the
+               flow-valve controller with the hydraulic profile: do they erode the margins as the table claims?
+2. record      the sidecar stock controller replica (clamp_controller.stock, M01's sidecar gains and profile) on the
+               stand-in: cycles at 0 / 5 / 10 / 15 t, 100 %, and 10 t at 60 % -> OUT/recordings/S0*.csv + .json
+               (the measurement format of data/measurements: ADC position and pressures, the DAC command, the
+               reference, differential and phase per 1 ms row). These runs are also the stand-in's STOCK cycles.
+3. validate    `clamp validate` (the CLI, as a user) on them -> OUT/val/fitted_model.json (fit S01 S03 S04 S05,
+               hold out S02; --quick: fit both recordings).
+4. twin_stock  the stock controller and profile on the fitted twin (the twin's own stock cycle per mold).
+5. tune        `clamp tune cycle --actuator hydraulic --fitted-model OUT/val/fitted_model.json --mold-mass M
+               --cycles N --write-params OUT/params/cycle_<M>t.yaml` per mold (project margins): one params file
+               per mold (the file carries the mold's tuned points and its mold mass).
+6. deploy      per mold: the written params file loaded (scenarios.node_values with params_file: the provenance
+               checks of `clamp simulate --params`) on the stand-in, online C2C running
+               (clamp_harness.tune.tune with plant_factory = the stand-in; the band corners on the twin, as deployed),
+               --online-cycles cycles; every cycle judged (zone limits on the true speed, lock 1.0 +- 0.25 mm,
+               clamp force +- 2 %, peak <= 102 %).
+7. report      OUT/report.md, OUT/report.json, OUT/velocity_vs_position.png.
+
+--quick: molds 0 t only (recordings 0 t 100 % and 10 t 60 %), tune 1 cycle, 1 online cycle, no directions.
+Ctrl-C: the finished stages stay; the report is written from what exists (complete: false).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'tests' / 'standin'))     # the stand-in machine (one copy, in tests/)
+sys.path.insert(0, str(ROOT / 'benchmarks'))
+
+import standin_plant as sp                               # noqa: E402
+
+CLAMP = str(Path(sys.executable).parent / 'clamp')
+SIDECAR = ROOT / 'data' / 'measurements' / 'M01.json'    # the stock controller's gains and profile
+FULL_CONDITIONS = (('S01', 0.0, 100.0), ('S02', 5000.0, 100.0), ('S03', 10000.0, 100.0), ('S04', 15000.0, 100.0),
+                   ('S05', 10000.0, 60.0))
+QUICK_CONDITIONS = (('S01', 0.0, 100.0), ('S05', 10000.0, 60.0))
+FULL_MOLDS = (0.0, 5000.0, 10000.0, 15000.0)
+LIMITS = {'mold_protection_mps': 0.68, 'die_kiss_mps': 0.24, 'lock_m': (0.75e-3, 1.25e-3), 'force_tol': 0.02,
+          'peak_max': 1.02, 'first_cycle_cut': 0.05}
+POSITION_NOISE_M = 2e-5            # the rack's position-sensor noise on the recordings (40 um resolution sensor)
+
+
+def log(msg: str) -> None:
+    print(f'[{time.strftime("%H:%M:%S")}] {msg}', file=sys.stderr, flush=True)
+
+
+def _write(path: Path, data: dict, complete: bool) -> None:
+    from clamp_harness.outputs import write_json
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, data, complete, force=True, what='stage result')
+
+
+def _done(path: Path, fresh: bool) -> dict | None:
+    if fresh:
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if data.get('complete') else None
+
+
+def _sidecar() -> dict:
+    return json.loads(SIDECAR.read_text())
+
+
+def stock_overrides() -> dict:
+    from clamp_controller.stock import sidecar_values
+    from clamp_reference.params import from_sidecar_profile
+    sc = _sidecar()
+    return {'reference': from_sidecar_profile(sc['profile']), 'controller': sidecar_values(sc)}
+
+
+def judge(s: dict, clamp_percent: float) -> dict:
+    """Every criterion of one cycle: zones on the true speed (and no violation of any kind), lock, force."""
+    from clamp_plant.spec import MachineSpec
+    nominal = MachineSpec.load().clamping.max_clamp_force_n
+    target = clamp_percent / 100.0 * nominal
+    lock = s.get('lock_position_m', math.nan)
+    f = s.get('clamp_force_settled_n', math.nan)
+    peak = s.get('peak_clamp_force_n', math.nan)
+    vmp, vdk = s.get('speed_at_mold_protection_mps', math.nan), s.get('speed_at_die_kiss_mps', math.nan)
+    c = {'no_violation': not s.get('limit_violations') and not s.get('violations'),
+         'zones': bool(vmp <= LIMITS['mold_protection_mps'] and vdk <= LIMITS['die_kiss_mps']),
+         'lock': bool(LIMITS['lock_m'][0] <= lock <= LIMITS['lock_m'][1]),
+         'force': bool(abs(f - target) <= LIMITS['force_tol'] * target),
+         'peak': bool(peak <= LIMITS['peak_max'] * target)}
+    return {'checks': c, 'ok': all(c.values()), 'v_mp_max_mps': vmp, 'v_dk_max_mps': vdk, 'lock_mm': 1e3 * lock,
+            'force_ratio': f / target, 'peak_ratio': peak / target}
+
+
+def _trace(result) -> dict:
+    from clamp_harness.summary import run_trace
+    tr = run_trace(result)
+    closing = np.isin(tr.phase, ('closing', 'clamping'))
+    return {'q_m': tr.q_m[closing][::5].tolist(), 'v_mps': tr.v_mps[closing][::5].tolist()}
+
+
+# ----------------------------------------------------------------------------------------------- stages
+def stage_directions(machine_folder: Path) -> dict:
+    """Each deviation alone (and its opposite) on the split-A twin, closing 10 t, flow-valve controller."""
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.tune import measure
+    base = sp.NONE
+    cases = {'base': base}
+    for name, factor in (('friction', 1.2), ('mass', 1.1), ('valve_flow', 0.85), ('spool_lag', 1.5),
+                         ('bulk_modulus', 0.6)):
+        cases[f'{name} x{factor:g}'] = dataclasses.replace(base, **{name: factor})
+        cases[f'{name} x{2 - factor:g} (opposite)'] = dataclasses.replace(base, **{name: 2.0 - factor})
+    cases['leak only'] = dataclasses.replace(base, leak_m3_per_s_pa=sp.NOMINAL.leak_m3_per_s_pa)
+    cases['all (the stand-in)'] = sp.NOMINAL
+    rows = {}
+    for name, dev in cases.items():
+        m = sp.StandinMachine(machine_folder / 'directions', dev)
+        opts = RunOptions(actuator='hydraulic', mold_mass_kg=10000.0,
+                          overrides={'controller': {'ff_model_file': str(sp.BASE_MODEL)}})
+        t0 = time.perf_counter()
+        s = measure(run_in_process('closing', opts, plant=m.plant(10000.0, 100.0)), None)
+        rows[name] = {'margins_m': s['margins_m'], 'violations': len(s['limit_violations']),
+                      'duration_s': s['duration_s'], 'v_mp_max_mps': s['speed_at_mold_protection_mps'],
+                      'v_dk_max_mps': s['speed_at_die_kiss_mps'], 'wall_s': time.perf_counter() - t0}
+        log(f'  directions {name}: margins mp {1e3 * s["margins_m"]["mold_protection"]:.1f} / dk '
+            f'{1e3 * s["margins_m"]["die_kiss"]:.1f} mm, violations {len(s["limit_violations"])}')
+    return {'rows': rows, 'scenario': 'closing', 'mold_mass_kg': 10000.0}
+
+
+def write_recording(folder: Path, rid: str, mold_kg: float, clamp_percent: float, result) -> dict:
+    """The run as a measurement (CSV + JSON sidecar of data/measurements' format), written atomically."""
+    from clamp_io import topics
+    from clamp_reference.setpoint import SETPOINT_FIELDS
+    rows = result.recording.rows
+    m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
+    c = np.array([p for _, p in rows[topics.CONTROLLER_COMMAND.name]])
+    s = np.array([p for _, p in rows[topics.REFERENCE_SETPOINT.name]])
+    mi = {n: i for i, n in enumerate(topics.MEASUREMENT_FIELDS)}
+    ci = {n: i for i, n in enumerate(topics.COMMAND_FIELDS)}
+    si = {n: i for i, n in enumerate(SETPOINT_FIELDS)}
+    n = min(len(m), len(c), len(s))
+
+    def by_tick(arr, col):
+        out = np.full(n, np.nan)
+        ticks = arr[:, 1].astype(int)
+        keep = (ticks >= 0) & (ticks < n)
+        out[ticks[keep]] = arr[keep, col]
+        return out
+    q = by_tick(m, mi['crosshead_position_m'])
+    pa, pb = by_tick(m, mi['p_a_pa']) / 1e5, by_tick(m, mi['p_b_pa']) / 1e5
+    u = by_tick(c, ci['valve_v'])
+    diff = by_tick(c, ci['differential_on'])
+    vref = by_tick(s, si['v_ref_mps'])
+    phase = by_tick(s, si['phase_code'])
+    ok = np.isfinite(q) & np.isfinite(pa) & np.isfinite(pb) & np.isfinite(u) & np.isfinite(vref) & np.isfinite(phase)
+    n_ok = int(np.argmin(ok)) if not ok.all() else n          # the leading rows where every column is known
+    lines = ['t_s,crosshead_position_m,p_a_bar,p_b_bar,valve_command_v,reference_velocity_mps,differential_on,phase']
+    for k in range(n_ok):
+        lines.append(f'{k / 1000:.3f},{q[k]:.8f},{pa[k]:.6f},{pb[k]:.6f},{u[k]:.6f},{vref[k]:.6f},'
+                     f'{int(diff[k] > 0.5)},{topics.PHASE_NAMES[int(phase[k])]}')
+    sc = _sidecar()
+    sc.update(recording_id=rid, file=f'{rid}.csv', machine_id=sp.MACHINE_ID,
+              machine='stand-in of tests/standin/standin_plant.py (not the twin): split-A twin with deviations '
+                      'and a seal leak A<->B',
+              description=f'full cycle, mold {mold_kg / 1000:g} t, clamp {clamp_percent:g} %, sidecar stock '
+                          'controller and profile (M01\'s), recorded in simulation',
+              mold_mass_kg=mold_kg, clamp_percent=clamp_percent,
+              clamp_force_setpoint_kN=12000.0 * clamp_percent / 100.0, n_samples=n_ok, duration_s=(n_ok - 1) / 1000)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in ((f'{rid}.csv', '\n'.join(lines) + '\n'), (f'{rid}.json', json.dumps(sc, indent=2) + '\n')):
+        tmp = folder / f'.{name}.tmp'
+        tmp.write_text(text)
+        tmp.replace(folder / name)
+    return {'csv': str(folder / f'{rid}.csv'), 'rows': n_ok}
+
+
+def stage_record(out: Path, conditions) -> dict:
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.tune import measure
+    machine = sp.StandinMachine(out / 'machine')
+    rows = {}
+    for i, (rid, mold, clamp) in enumerate(conditions):
+        ov = stock_overrides()
+        ov['io_rack'] = {'position_noise_m': POSITION_NOISE_M, 'fault_seed': 100 + i}
+        opts = RunOptions(actuator='hydraulic', mold_mass_kg=mold, clamp_percent=clamp, overrides=ov,
+                          max_duration_s=12.0)
+        t0 = time.perf_counter()
+        plant = machine.plant(mold, clamp)
+        result = run_in_process('cycle', opts, plant=plant)
+        s = measure(result, None)
+        rec = write_recording(out / 'recordings', rid, mold, clamp, result)
+        rows[rid] = {'mold_mass_kg': mold, 'clamp_percent': clamp, 'stock_duration_s': s['duration_s'],
+                     'stock_closing_s': s.get('closing_duration_s'), 'failure': result.failure,
+                     'stock_violations': s['limit_violations'], 'stock_margins_m': s['margins_m'],
+                     'stock_judged': judge(s, clamp), 'leak_volume_l': 1e3 * plant.leak_volume_m3,
+                     'trace': _trace(result), 'wall_s': time.perf_counter() - t0, **rec}
+        log(f'  record {rid} ({mold / 1000:g} t, {clamp:g} %): stock cycle {s["duration_s"]:.4f} s, violations '
+            f'{len(s["limit_violations"])}, leak {1e3 * plant.leak_volume_m3:.2f} l, {rows[rid]["wall_s"]:.0f} s wall')
+    return {'recordings': rows, 'machine_model_file': str(machine.model_file), 'deviations': sp.NOMINAL.__dict__}
+
+
+def _cli(args: list[str], what: str) -> dict:
+    log(f'  $ clamp {" ".join(args)}')
+    t0 = time.perf_counter()
+    env = dict(os.environ)
+    proc = subprocess.run([CLAMP, *args], capture_output=True, text=True, cwd=ROOT, env=env)
+    wall = time.perf_counter() - t0
+    tail = (proc.stdout.strip().splitlines() or [''])[-1]
+    log(f'    exit {proc.returncode} in {wall:.0f} s: {tail[:200]}')
+    if proc.returncode not in (0, 1):
+        raise RuntimeError(f'{what}: clamp exited {proc.returncode}: {proc.stderr.strip()[-500:]}')
+    return {'command': 'clamp ' + ' '.join(args), 'exit': proc.returncode, 'wall_s': wall, 'last_line': tail,
+            'stderr_tail': proc.stderr[-3000:]}
+
+
+def _rel(p: Path) -> str:
+    try:
+        return str(p.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
+def stage_validate(out: Path, conditions, quick: bool) -> dict:
+    rec = out / 'recordings'
+    ids = [c[0] for c in conditions]
+    hold = [] if quick else ['S02']
+    fit = [r for r in ids if r not in hold]
+    report = out / 'val'
+    args = ['validate', *[_rel(rec / f'{r}.csv') for r in fit]]
+    if hold:
+        args += ['--holdout', *[_rel(rec / f'{r}.csv') for r in hold]]
+    args += ['--report', _rel(report), '--force', '--result', _rel(out / 'stages' / 'validate_result.json')]
+    run = _cli(args, 'validate')
+    summary = json.loads((report / 'summary.json').read_text())
+    model = json.loads((report / 'fitted_model.json').read_text())
+    return {'run': run, 'fit': fit, 'holdout': hold, 'fitted_model': str((report / 'fitted_model.json').resolve()),
+            'effects': [{k: e.get(k) for k in ('name', 'channel', 'category', 'actuator', 'parameters',
+                                               'spec_changes', 'hydraulic_parameters')} for e in model['effects']],
+            'effects_added': [{k: e.get(k) for k in ('name', 'category', 'channel', 'parameters', 'cv_gain',
+                                                     'alternatives')} for e in summary.get('effects_added', [])],
+            'holdout': summary.get('holdout'), 'hydraulic_pressures': summary.get('hydraulic_pressures'),
+            'summary_keys': sorted(summary)}
+
+
+def stage_twin_stock(out: Path, molds, model: str) -> dict:
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.tune import measure
+    rows = {}
+    for mold in molds:
+        ov = stock_overrides()
+        ov['plant'] = {'fitted_model': model}
+        s = measure(run_in_process('cycle', RunOptions(actuator='hydraulic', mold_mass_kg=mold, overrides=ov,
+                                                       max_duration_s=12.0)), None)
+        rows[f'{mold:.0f}'] = {'duration_s': s['duration_s'], 'violations': s['limit_violations'],
+                               'margins_m': s['margins_m']}
+        log(f'  twin stock {mold / 1000:g} t: {s["duration_s"]:.4f} s, violations {len(s["limit_violations"])}')
+    return {'rows': rows}
+
+
+def _tune_one(out: Path, mold: float, cycles: int, model: str) -> dict:
+    tag = f'{mold / 1000:.0f}t'
+    params = out / 'params' / f'cycle_{tag}.yaml'
+    params.parent.mkdir(parents=True, exist_ok=True)
+    result = out / 'stages' / f'tune_result_{tag}.json'
+    run = _cli(['tune', 'cycle', '--actuator', 'hydraulic', '--fitted-model', _rel(Path(model)), '--mold-mass',
+                f'{mold:g}', '--cycles', str(cycles), '--write-params', _rel(params), '--result', _rel(result),
+                '--force'], f'tune {tag}')
+    doc = json.loads(result.read_text()) if result.exists() else {}
+    prov = None
+    if params.exists():
+        import yaml
+        prov = yaml.safe_load(params.read_text())['tuning_provenance']['ros__parameters']
+    return {'run': run, 'params_file': str(params) if params.exists() else None, 'provenance': prov,
+            'tuning': {k: doc.get(k) for k in ('converged', 'violations', 'cycles', 'complete')}}
+
+
+def stage_deploy(out: Path, mold: float, params_file: str, online_cycles: int) -> dict:
+    """Load the written params file on the stand-in; online C2C (band corners on the twin) for online_cycles."""
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions, node_values
+    from clamp_harness.tune import NO_VARIATION, tune
+    machine = sp.StandinMachine(out / 'machine')
+    opts = RunOptions(params_file=params_file, max_duration_s=12.0)
+    values = node_values('cycle', opts)         # the loader's checks (provenance, machine, model digest)
+    loaded = {'reference_points_m': {k: values['reference'][k] for k in ('q_dec1', 'q_dec2', 'q_open_dec')},
+              'controller_actuator': values['controller']['actuator'], 'plant_actuator': values['plant']['actuator'],
+              'mold_mass_kg': values['plant']['mold_mass_kg'], 'ff_model_file': values['controller']['ff_model_file']}
+    traces = []
+
+    def on_standin(run_opts):
+        v = node_values('cycle', run_opts)
+        return machine.plant(v['plant']['mold_mass_kg'], v['plant']['clamp_percent'])
+    # the first deployed cycle once more with its trace (the same points, no variation: the figure's run)
+    from clamp_harness.tune import measure
+    first = run_in_process('cycle', opts, plant=on_standin(opts))
+    s_first = measure(first, None)
+    traces.append(_trace(first))
+    summary = tune('cycle', opts, online_cycles, log=lambda m: log(f'  [online {mold / 1000:g} t] {m}'),
+                   variation=NO_VARIATION, plant_factory=on_standin)
+    clamp = values['plant']['clamp_percent']
+    cycles = []
+    for r in summary['cycles']:
+        j = judge({**r, 'limit_violations': r['violation_details']}, clamp)
+        cycles.append({'cycle': r['cycle'], 'duration_s': r['duration_s'], 'decel_points_m': r['decel_points_m'],
+                       'margins_m': r['margins_m'], 'robust_margins_m': r['robust_margins_m'],
+                       'violations': r['violation_details'], **j})
+    return {'loaded': loaded, 'first_run': {'duration_s': s_first['duration_s'], **judge(s_first, clamp),
+                                            'violations': s_first['limit_violations'], 'margins_m': s_first['margins_m']},
+            'trace_first': traces[0], 'online': cycles, 'converged': summary.get('converged'),
+            'interrupted': summary.get('interrupted', False)}
+
+
+def twin_trace(params_file: str) -> dict:
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    return _trace(run_in_process('cycle', RunOptions(params_file=params_file, max_duration_s=12.0)))
+
+
+# ----------------------------------------------------------------------------------------------- main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--quick', action='store_true', help='one mold (0 t), 2 recordings, 1 tuning and 1 online cycle')
+    ap.add_argument('--out', type=Path, default=None, help='default reports/standin (reports/standin/quick with --quick)')
+    ap.add_argument('--fresh', action='store_true', help='redo every stage')
+    ap.add_argument('--tune-cycles', type=int, default=None, help='C2C cycles of clamp tune (default 4; quick 1)')
+    ap.add_argument('--online-cycles', type=int, default=None, help='online C2C cycles on the stand-in (3; quick 1)')
+    ap.add_argument('--molds', type=float, nargs='+', default=None, help='molds to tune and deploy [kg]')
+    ap.add_argument('--stages', nargs='+', default=None, help='run only these stages (the others must exist)')
+    a = ap.parse_args(argv)
+    out = (a.out or (ROOT / 'reports' / 'standin' / ('quick' if a.quick else ''))).resolve()
+    conditions = QUICK_CONDITIONS if a.quick else FULL_CONDITIONS
+    molds = tuple(a.molds) if a.molds else ((0.0,) if a.quick else FULL_MOLDS)
+    tune_cycles = a.tune_cycles or (1 if a.quick else 4)
+    online_cycles = a.online_cycles or (1 if a.quick else 3)
+    st = out / 'stages'
+    st.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    load_before = os.getloadavg()
+    res: dict = {}
+    want = lambda name: a.stages is None or name in a.stages   # noqa: E731
+
+    def stage(name, fn):
+        path = st / f'{name}.json'
+        done = None if (a.fresh and want(name)) else _done(path, False)
+        if done is None and want(name):
+            log(f'stage {name} ...')
+            t0 = time.perf_counter()
+            done = fn()
+            done['stage_wall_s'] = time.perf_counter() - t0
+            _write(path, done, True)
+            log(f'stage {name}: done in {done["stage_wall_s"]:.0f} s -> {_rel(path)}')
+        elif done is not None:
+            log(f'stage {name}: done before ({_rel(path)})')
+        res[name] = done
+        return done
+    complete = True
+    try:
+        if not a.quick:
+            stage('directions', lambda: stage_directions(out / 'machine'))
+        stage('record', lambda: stage_record(out, conditions))
+        val = stage('validate', lambda: stage_validate(out, conditions, a.quick))
+        model = val['fitted_model']
+        stage('twin_stock', lambda: stage_twin_stock(out, molds, model))
+        for mold in molds:
+            tag = f'{mold / 1000:.0f}t'
+            tuned = stage(f'tune_{tag}', lambda: _tune_one(out, mold, tune_cycles, model))
+            if not tuned or not tuned.get('params_file'):
+                log(f'  no params file written at {tag}: nothing to deploy')
+                continue
+            stage(f'twin_trace_{tag}', lambda: twin_trace(tuned['params_file']))
+            stage(f'deploy_{tag}', lambda: stage_deploy(out, mold, tuned['params_file'], online_cycles))
+    except KeyboardInterrupt:
+        log('interrupted: the finished stages are kept; the report holds what exists')
+        complete = False
+    from standin_report import write_report
+    ok = write_report(out, res, molds, conditions, {'quick': a.quick, 'tune_cycles': tune_cycles,
+                                                    'online_cycles': online_cycles, 'load_before': load_before,
+                                                    'load_after': os.getloadavg(),
+                                                    'wall_s': time.perf_counter() - t_start,
+                                                    'command': 'nice .venv/bin/python benchmarks/standin_deploy.py '
+                                                               + ' '.join(sys.argv[1:] if argv is None else argv)},
+                      complete)
+    return 0 if ok and complete else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,221 @@
+"""The report of benchmarks/standin_deploy.py (issue 13 must-show 5): report.md, report.json and the plot
+velocity vs position twin vs stand-in, written from the stage files that exist (complete: false when some
+stage is missing or the run was interrupted)."""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+import standin_plant as sp
+
+FIRST_CUT_MIN = 0.05
+
+
+def _f(x, fmt='.4f'):
+    return '-' if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def _mm(m: dict | None) -> str:
+    if not m:
+        return '-'
+    return ' / '.join(_f(1e3 * v, '.1f') if v is not None else '-' for v in m.values())
+
+
+def _truth_and_fit(machine_model: str | None, fitted: list | None) -> list[dict]:
+    """Hydraulic and mechanical quantities: the stand-in's truth against what the fit found."""
+    rows = []
+    if not machine_model or not fitted:
+        return rows
+    truth_doc = json.loads(Path(machine_model).read_text())
+    dev = [e for e in truth_doc['effects'] if e['name'] == 'standin_deviation'][0]
+    fit_h, fit_s = {}, {}
+    for e in fitted:
+        fit_h.update(e.get('hydraulic_parameters') or {})
+        fit_s.update(e.get('spec_changes') or {})
+    for k, v in dev['hydraulic_parameters'].items():
+        rows.append({'quantity': k, 'stand-in': v, 'fitted': fit_h.get(k)})
+    for k in ('hydraulics.valve_flow_scale', 'hydraulics.pump_max_flow_m3s'):
+        rows.append({'quantity': k, 'stand-in': dev['spec_changes'].get(k), 'fitted': fit_s.get(k)})
+    return rows
+
+
+def write_report(out: Path, res: dict, molds, conditions, meta: dict, complete: bool) -> bool:
+    rec = (res.get('record') or {}).get('recordings', {})
+    val = res.get('validate') or {}
+    twin_stock = (res.get('twin_stock') or {}).get('rows', {})
+    rows, all_ok, missing = [], True, []
+    for mold in molds:
+        tag = f'{mold / 1000:.0f}t'
+        stock = next((r for r in rec.values() if r['mold_mass_kg'] == mold and r['clamp_percent'] == 100.0), None)
+        tuned, dep, ts = res.get(f'tune_{tag}'), res.get(f'deploy_{tag}'), twin_stock.get(f'{mold:.0f}')
+        if stock is None or tuned is None or dep is None or ts is None:
+            missing.append(tag)
+            all_ok = False
+            rows.append({'mold_t': mold / 1000, 'missing': True,
+                         'tune_exit': None if tuned is None else tuned['run']['exit'],
+                         'tune_last_line': None if tuned is None else tuned['run']['last_line']})
+            continue
+        prov = tuned.get('provenance') or {}
+        twin_tuned = prov.get('nominal_duration_s', math.nan)
+        pred_cut = (ts['duration_s'] - twin_tuned) / ts['duration_s']
+        online = dep['online']
+        first = online[0] if online else None
+        first_s = first['duration_s'] if first else math.nan
+        deliv_cut = (stock['stock_duration_s'] - first_s) / stock['stock_duration_s']
+        cyc_ok = [c['ok'] for c in online] + [dep['first_run']['ok']]
+        r = {'mold_t': mold / 1000, 'stock_standin_s': stock['stock_duration_s'],
+             'stock_standin_violations': len(stock['stock_violations']),
+             'twin_stock_s': ts['duration_s'], 'twin_tuned_s': twin_tuned, 'predicted_cut': pred_cut,
+             'first_cycle_s': first_s, 'delivered_cut': deliv_cut, 'gap_pp': 100 * (pred_cut - deliv_cut),
+             'first_faster_5pct': bool(deliv_cut >= FIRST_CUT_MIN), 'online_cycles': len(online),
+             'online_durations_s': [c['duration_s'] for c in online],
+             'all_cycles_ok': bool(all(cyc_ok)), 'cycle_checks': [c['checks'] for c in online],
+             'violations_online': sum(len(c['violations']) for c in online),
+             'violations_first_run': len(dep['first_run']['violations']),
+             'v_mp_max': max(c['v_mp_max_mps'] for c in online + [dep['first_run']]),
+             'v_dk_max': max(c['v_dk_max_mps'] for c in online + [dep['first_run']]),
+             'lock_mm': [c['lock_mm'] for c in online + [dep['first_run']]],
+             'force_ratio': [c['force_ratio'] for c in online + [dep['first_run']]],
+             'peak_ratio': [c['peak_ratio'] for c in online + [dep['first_run']]],
+             'points_deployed': dep['loaded']['reference_points_m'],
+             'points_online': [c['decel_points_m'] for c in online],
+             'margins_online_mm': [{k: 1e3 * v for k, v in c['margins_m'].items()} for c in online],
+             'tune_converged': (tuned.get('tuning') or {}).get('converged'),
+             'tune_violations': prov.get('violations_while_tuning'),
+             'margins_reached_mm': {k: 1e3 * v for k, v in (prov.get('margins_reached_m') or {}).items()},
+             'params_file': tuned.get('params_file'), 'tune_wall_s': tuned['run']['wall_s']}
+        all_ok &= r['all_cycles_ok'] and r['first_faster_5pct']
+        rows.append(r)
+    report = {'complete': complete and not missing, 'meta': meta, 'rows': rows, 'missing': missing,
+              'all_criteria_met': bool(all_ok and not missing), 'deviations': sp.NOMINAL.__dict__,
+              'directions': (res.get('directions') or {}).get('rows'),
+              'recordings': {k: {kk: vv for kk, vv in v.items() if kk != 'trace'} for k, v in rec.items()},
+              'validate': val,
+              'truth_vs_fit': _truth_and_fit((res.get('record') or {}).get('machine_model_file'), val.get('effects'))}
+    from clamp_harness.outputs import write_json
+    write_json(out / 'report.json', report, report['complete'], force=True, what='report')
+    _markdown(out, report)
+    _plot(out, res, molds)
+    return report['all_criteria_met']
+
+
+def _markdown(out: Path, rep: dict) -> None:
+    m = rep['meta']
+    la, lb = m['load_before'], m['load_after']
+    md = ['# Must-show 5: deploy on a machine that is not the twin (stand-in)', '',
+          f'`{m["command"]}`' + ('' if rep['complete'] else '  **INCOMPLETE** (missing: '
+                                  + ', '.join(rep['missing'] or ['interrupted']) + ')'), '',
+          f'Written {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; this invocation {m["wall_s"]:.0f} s wall on the '
+          f'shared 2-core host, load average before {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f}, after '
+          f'{lb[0]:.1f} / {lb[1]:.1f} / {lb[2]:.1f} (stages reused from earlier invocations keep their own wall times '
+          'in stages/*.json). ' + ('QUICK run (one mold). ' if m['quick'] else '')
+          + f'`clamp tune cycle --cycles {m["tune_cycles"]}`, {m["online_cycles"]} online C2C cycles per mold.', '',
+          '## The stand-in (tests/standin/standin_plant.py)', '',
+          'The split-A twin (reports/validation/split_A/fitted_model.json) with these deviations, set before any fit, '
+          'plus a laminar seal leak A <-> B (not in the candidate library) and 0.15 bar pressure-sensor noise; attached '
+          'through the plant interface only (the project plant is composed, not edited).', '',
+          '| quantity | factor | Monte-Carlo band |', '|---|---|---|']
+    md += [f'| {r["quantity"]} | {r["factor"]:g} | {r["band"]} |' for r in sp.NOMINAL.table()]
+    if rep['directions']:
+        md += ['', '### Do the deviations erode the margin? (stage directions: closing, 10 t, flow-valve controller '
+               'with the hydraulic profile, controller on the split-A model; each deviation alone and its opposite)', '',
+               '| case | mold-protection margin mm | die-kiss margin mm | v max in MP zone | v max in DK zone | '
+               'violations | closing s |', '|---|---|---|---|---|---|---|']
+        for name, r in rep['directions'].items():
+            md.append(f'| {name} | {_f(1e3 * r["margins_m"]["mold_protection"], ".1f")} | '
+                      f'{_f(1e3 * r["margins_m"]["die_kiss"], ".1f")} | {_f(r["v_mp_max_mps"], ".3f")} | '
+                      f'{_f(r["v_dk_max_mps"], ".3f")} | {r["violations"]} | {_f(r["duration_s"])} |')
+    md += ['', '## Recordings (sidecar stock controller, M01\'s gains and profile, on the stand-in) = the stand-in\'s '
+           'stock cycles', '', '| id | mold t | clamp % | rows | stock cycle s | stock closing s | violations | '
+           'margins MP / DK mm | leak A->B l |', '|---|---|---|---|---|---|---|---|---|']
+    for rid, r in rep['recordings'].items():
+        md.append(f'| {rid} | {r["mold_mass_kg"] / 1000:g} | {r["clamp_percent"]:g} | {r["rows"]} | '
+                  f'{_f(r["stock_duration_s"])} | {_f(r["stock_closing_s"])} | {len(r["stock_violations"])} | '
+                  f'{_mm(r["stock_margins_m"])} | {_f(r["leak_volume_l"], ".2f")} |')
+    v = rep['validate']
+    if v:
+        md += ['', '## The fit (`' + v['run']['command'] + '`)', '',
+               f'exit {v["run"]["exit"]}, {v["run"]["wall_s"]:.0f} s; last line: `{v["run"]["last_line"]}`', '',
+               'Effects added (summary.json `effects_added`):', '', '| name | channel | category | parameters |',
+               '|---|---|---|---|']
+        for e in v['effects_added']:
+            par = ', '.join(f'{k} {x:.4g}' if isinstance(x, (int, float)) else f'{k} {x}'
+                            for k, x in (e.get('parameters') or {}).items())
+            md.append(f'| {e["name"]} | {e.get("channel")} | {e.get("category")} | {par} |')
+        if rep['truth_vs_fit']:
+            md += ['', 'Hydraulic quantities, stand-in truth vs fitted:', '', '| quantity | stand-in | fitted |',
+                   '|---|---|---|']
+            md += [f'| {r["quantity"]} | {_f(r["stand-in"], ".4g")} | {_f(r["fitted"], ".4g")} |'
+                   for r in rep['truth_vs_fit']]
+    md += ['', '## Deploy: the written params file on the stand-in, online C2C running', '',
+           '| mold t | stand-in stock s | twin stock s | twin tuned s | cut predicted | stand-in 1st cycle s | '
+           'cut delivered | gap pp | >= 5 % | cycles | violations | v max MP / DK m/s | lock mm | F / F_set | peak | '
+           'all ok |', '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for r in rep['rows']:
+        if r.get('missing'):
+            md.append(f'| {r["mold_t"]:g} | missing (tune exit {r["tune_exit"]}: {r["tune_last_line"]}) |'
+                      + ' |' * 14)
+            continue
+        md.append(f'| {r["mold_t"]:g} | {_f(r["stock_standin_s"])} | {_f(r["twin_stock_s"])} | '
+                  f'{_f(r["twin_tuned_s"])} | {100 * r["predicted_cut"]:.2f} % | {_f(r["first_cycle_s"])} | '
+                  f'{100 * r["delivered_cut"]:.2f} % | {r["gap_pp"]:+.2f} | {"yes" if r["first_faster_5pct"] else "NO"} '
+                  f'| {r["online_cycles"]} + 1 | {r["violations_online"] + r["violations_first_run"]} | '
+                  f'{r["v_mp_max"]:.3f} / {r["v_dk_max"]:.3f} | '
+                  f'{min(r["lock_mm"]):.3f}-{max(r["lock_mm"]):.3f} | '
+                  f'{min(r["force_ratio"]):.4f}-{max(r["force_ratio"]):.4f} | {max(r["peak_ratio"]):.4f} | '
+                  f'{"yes" if r["all_cycles_ok"] else "NO"} |')
+    md += ['', 'Cut = (stock - tuned) / stock of the cycle duration (run summary `duration_s`: closing command to '
+           'the end of the opening). Predicted: on the fitted twin, its stock cycle (the sidecar stock controller and '
+           'profile) against the tuned file\'s nominal run (provenance `nominal_duration_s`). Delivered: on the '
+           'stand-in, its stock cycle (the recording run) against the first online C2C cycle at the deployed points. '
+           'Cycles = online C2C cycles + the first deployed run recorded for the figure; every one judged: no limit '
+           'violation of any kind, zone maxima of the TRUE speed <= 0.68 / 0.24 m/s, lock 0.75-1.25 mm, settled '
+           'clamp force within 2 %, peak <= 102 %.', '']
+    for r in rep['rows']:
+        if r.get('missing'):
+            continue
+        md.append(f'* {r["mold_t"]:g} t: tuned file margins reached {", ".join(f"{k} {x:.1f}" for k, x in r["margins_reached_mm"].items())} mm '
+                  f'(converged {r["tune_converged"]}, violations while tuning {r["tune_violations"]}); points deployed '
+                  f'{ {k: round(x, 4) for k, x in r["points_deployed"].items()} }; online cycle durations '
+                  f'{", ".join(f"{d:.4f}" for d in r["online_durations_s"])} s, measured margins '
+                  + '; '.join(', '.join(f'{k} {x:.1f}' for k, x in mm.items()) for mm in r['margins_online_mm']) + ' mm.')
+    md += ['', f'All criteria met: {"yes" if rep["all_criteria_met"] else "NO"}.', '',
+           '![velocity vs position](velocity_vs_position.png)', '']
+    (out / 'report.md').write_text('\n'.join(md) + '\n')
+
+
+def _plot(out: Path, res: dict, molds) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    n = max(1, len(molds))
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.0), squeeze=False)
+    rec = (res.get('record') or {}).get('recordings', {})
+    for ax, mold in zip(axes[0], molds):
+        tag = f'{mold / 1000:.0f}t'
+        tw, dep = res.get(f'twin_trace_{tag}'), res.get(f'deploy_{tag}')
+        stock = next((r for r in rec.values() if r['mold_mass_kg'] == mold and r['clamp_percent'] == 100.0), None)
+        if stock:
+            ax.plot(stock['trace']['q_m'], np.abs(stock['trace']['v_mps']), color='0.6', lw=0.8,
+                    label='stand-in, stock')
+        if tw:
+            ax.plot(tw['q_m'], np.abs(tw['v_mps']), lw=1.0, label='twin, tuned file')
+        if dep:
+            ax.plot(dep['trace_first']['q_m'], np.abs(dep['trace_first']['v_mps']), lw=1.0, ls='--',
+                    label='stand-in, tuned file')
+        ax.plot([0.41, 0.0], [0.68, 0.68], color='r', lw=1.2, label='zone limits')
+        ax.plot([0.27, 0.0], [0.24, 0.24], color='r', lw=1.2)
+        ax.set_xlim(1.0, 0.0)
+        ax.set_ylim(0.0, 1.3)
+        ax.set_xlabel('crosshead position q [m]')
+        ax.set_ylabel('|true speed| [m/s]')
+        ax.set_title(f'closing, {mold / 1000:g} t')
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / 'velocity_vs_position.png', dpi=110)
+    plt.close(fig)

@@ -1,0 +1,200 @@
+"""A stand-in machine for issue 13 must-show 5: a plant that is NOT the twin, attached to the emulator only
+through the plant interface (clamp_plant.interface: ``dt_s``, ``output``, ``step(valve_v, differential_on)``).
+
+It composes the project's hydraulic plant (clamp_plant.build.build_plant on a deviated copy of the split-A
+fitted-model file, the twin of the measured machine A) and adds what the project's plant does not have:
+
+* a laminar seal leak across the piston, A <-> B: Q_leak = C_L (p_A - p_B) [m^3/s] taken out of chamber A and
+  put into chamber B, dp_A = -beta / V_A Q_leak dt, dp_B = +beta / V_B Q_leak dt (the chamber mass balances of
+  clamp_plant.hydraulics with one more flow). It is applied between the plant's periods (Lie splitting over the
+  1 ms period, the exact relaxation of the two-volume exchange: unconditionally stable), on the plant's public
+  state list ``x`` (spool, p_A, p_B, ... from ``n_base``). The project's plant is not edited and does not know it;
+  the effect is NOT in the candidate library (clamp_analysis/candidates.py has no cross-piston leak);
+* pressure-sensor noise (Gaussian, 0.15 bar, the sample-to-sample scatter of M01's hold: 0.16 / 0.18 bar) on the
+  sampled chamber pressures; the cylinder force it reports is p_A A_A - p_B A_B of the noisy pressures (what a
+  machine with pressure transducers measures). Position, velocity and the forces are the true ones (the summaries
+  judge zone speeds on them).
+
+Deviations of the stand-in from the split-A twin, set before any fit (the Monte-Carlo band of must-show 4 for
+comparison; "eroding" = the direction that costs safety margin against the zones, checked one at a time on the
+split-A twin with the flow-valve controller, `benchmarks/standin_deploy.py` stage `directions`,
+reports/standin/report.md):
+
+| quantity | stand-in | Monte-Carlo band | why that direction erodes the margin |
+|---|---|---|---|
+| viscous friction (spec mu, both bodies) and the fitted Coulomb / viscous effects | +20 % | +-10 % | a larger load takes pressure drop from the meter-in edge: the feed-forward (nominal drop) opens too little, the PI winds up on the fast stroke and the deceleration starts from a wound-up integrator (measured: stage directions) |
+| LSP + mold mass and crosshead mass | +10 % | +-5 % | more inertia to brake before the mold-protection and die-kiss zones with the same valve and oil column |
+| valve flow (all four edges) | -15 % | +-10 % | less braking authority of the meter-out edge; must-show 4's Monte-Carlo lost its die-kiss margin at valve flow ~ -9 % |
+| spool time constant | +50 % | +-30 % | the valve follows the deceleration command later |
+| bulk modulus | -40 % | -30 / +20 % | a softer oil column: lower frequency, less damping, a larger surge at the differential switch |
+| pump flow | 0 % | +-5 % | not changed (a smaller pump flow slows the pump-limited stroke: it would add margin) |
+| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library: the effect the fit cannot name |
+
+The direction column is the claim; the stage `directions` of the benchmark measures it (margins of each
+deviation alone and of its opposite) and the report says where the claim held and where it did not.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from clamp_plant.build import build_plant
+from clamp_plant.params import validate as plant_values
+
+ROOT = Path(__file__).resolve().parents[2]
+BASE_MODEL = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'   # the twin of machine A
+MACHINE_ID = 'standin'       # the recordings' machine_id (clamp validate refuses two machines in one fit)
+BAR = 1.0e5
+
+
+@dataclass(frozen=True)
+class Deviations:
+    """The stand-in's deviations from the base twin (factors; leak coefficient in m^3/(s Pa))."""
+
+    friction: float = 1.20
+    mass: float = 1.10
+    valve_flow: float = 0.85
+    spool_lag: float = 1.50
+    bulk_modulus: float = 0.60
+    pump_flow: float = 1.00
+    leak_m3_per_s_pa: float = 1.0e-11
+    pressure_noise_pa: float = 0.15 * BAR
+
+    def table(self) -> list[dict]:
+        """The deviations as rows (for the report), with the Monte-Carlo band they exceed."""
+        return [{'quantity': 'friction', 'factor': self.friction, 'band': '+-10 %'},
+                {'quantity': 'mass (LSP + mold, crosshead)', 'factor': self.mass, 'band': '+-5 %'},
+                {'quantity': 'valve flow', 'factor': self.valve_flow, 'band': '+-10 %'},
+                {'quantity': 'spool time constant', 'factor': self.spool_lag, 'band': '+-30 %'},
+                {'quantity': 'bulk modulus', 'factor': self.bulk_modulus, 'band': '-30 / +20 %'},
+                {'quantity': 'pump flow', 'factor': self.pump_flow, 'band': '+-5 %'},
+                {'quantity': 'seal leak A<->B [m^3/(s Pa)]', 'factor': self.leak_m3_per_s_pa, 'band': 'none'}]
+
+
+NOMINAL = Deviations()
+NONE = Deviations(1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0)     # the base twin itself, through the same wrapper
+
+
+def deviated_model_doc(base_model: Path, dev: Deviations, mold_mass_kg: float = 0.0) -> dict:
+    """The base fitted-model document with the library-expressible deviations applied (friction effects scaled,
+    the mass errors raised by (mass - 1) x the total masses: crosshead, LSP + ``mold_mass_kg``; the hydraulic
+    actuator scaled as tune.varied_model_file does). The spec's viscous friction goes through the plant parameter
+    friction_scale (build_plant); the masses through the MassError entry (the plant refuses a mold above 15 t, so
+    the mold's 10 % are LSP mass, where the mold sits)."""
+    from clamp_plant.build import load_machine
+    from clamp_plant.hydraulics import HydraulicParams
+    from clamp_plant.model_file import hydraulic_params
+    doc = json.loads(Path(base_model).read_text())
+    spec, _, meta = load_machine({'fitted_model': str(base_model), 'machine_spec': '', 'mold_mass_kg': 0.0,
+                                  'lsp_mass_scale': 1.0, 'actuator': 'hydraulic'})
+    hp = hydraulic_params(meta) if meta.get('hydraulic_parameters') else HydraulicParams()
+    flow_scale = float(meta.get('spec_changes', {}).get('hydraulics.valve_flow_scale', 1.0))
+    crosshead_total = spec.bodies.crosshead.mass_kg
+    lsp_total = spec.bodies.lsp.mass_kg + mold_mass_kg
+    for e in doc['effects']:
+        p = e.get('parameters') or {}
+        if e.get('class') in ('CoulombFriction', 'ViscousFriction', 'StretchFriction', 'StribeckFriction'):
+            for k in ('force_n', 'coefficient_ns_per_m', 'coulomb_n', 'static_n'):
+                if k in p:
+                    p[k] = p[k] * dev.friction
+        if e.get('class') == 'MassError':
+            crosshead_total += p.get('crosshead_kg', 0.0)
+            lsp_total += p.get('lsp_kg', 0.0)
+    for e in doc['effects']:
+        if e.get('class') == 'MassError':
+            e['parameters']['crosshead_kg'] += (dev.mass - 1.0) * crosshead_total
+            e['parameters']['lsp_kg'] += (dev.mass - 1.0) * lsp_total
+    doc['effects'].append({
+        'name': 'standin_deviation', 'class': None, 'category': 'valve_pressure_flow', 'channel': 'actuator',
+        'actuator': 'hydraulic', 'parameters': {}, 'uncertainty': {},
+        'spec_changes': {'hydraulics.valve_flow_scale': flow_scale * dev.valve_flow,
+                         'hydraulics.pump_max_flow_m3s': spec.hydraulics.pump_max_flow_m3s * dev.pump_flow},
+        'hydraulic_parameters': {'spool_time_constant_s': hp.spool_time_constant_s * dev.spool_lag,
+                                 'bulk_modulus_pa': hp.bulk_modulus_pa * dev.bulk_modulus}})
+    doc['provenance'] = {**(doc.get('provenance') or {}), 'standin': {'base_model': str(base_model),
+                                                                      'deviations': dev.__dict__}}
+    return doc
+
+
+class StandinMachine:
+    """Builds stand-in plants (one per run: mold mass, clamp setting, start position) for the deviations ``dev``;
+    the deviated model file (the stand-in's truth, not known to the twin) is written into ``folder``."""
+
+    def __init__(self, folder: Path, dev: Deviations = NOMINAL, base_model: Path = BASE_MODEL, seed: int = 0):
+        self.dev = dev
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.base_model = Path(base_model)
+        self.model_file = self.truth_file(0.0)
+        self._seed = seed
+        self._runs = 0
+
+    def truth_file(self, mold_mass_kg: float) -> Path:
+        """The deviated model file of a mold mass (the stand-in's truth; written once, atomically)."""
+        key = hashlib.sha256((json.dumps(self.dev.__dict__, sort_keys=True) + str(self.base_model)).encode())
+        path = self.folder / f'standin_truth_{key.hexdigest()[:10]}_{mold_mass_kg:.0f}kg.json'
+        if not path.exists():
+            tmp = path.with_suffix('.tmp')
+            tmp.write_text(json.dumps(deviated_model_doc(self.base_model, self.dev, mold_mass_kg), indent=1) + '\n')
+            tmp.replace(path)
+        return path
+
+    def plant(self, mold_mass_kg: float, clamp_percent: float = 100.0, q0_m: float = 1.62) -> 'StandinPlant':
+        values = plant_values({'actuator': 'hydraulic', 'fitted_model': str(self.truth_file(mold_mass_kg)),
+                               'mold_mass_kg': mold_mass_kg, 'clamp_percent': clamp_percent,
+                               'initial_position_m': q0_m, 'friction_scale': self.dev.friction})
+        self._runs += 1
+        return StandinPlant(build_plant(values), self.dev, np.random.default_rng([self._seed, self._runs]))
+
+
+class StandinPlant:
+    """The in-process plant interface around a project hydraulic plant plus the seal leak and pressure noise."""
+
+    def __init__(self, inner, dev: Deviations, rng: np.random.Generator):
+        self._inner = inner
+        self.dt_s = inner.dt_s
+        self._dev = dev
+        self._rng = rng
+        m = inner.model
+        self._act = m.actuator
+        self._i_pa = m.n_base + self._act.state_names.index('p_a_pa')
+        self._i_pb = m.n_base + self._act.state_names.index('p_b_pa')
+        self._beta = self._act.params.bulk_modulus_pa
+        self._floor = self._act.params.cavitation_pressure_pa
+        self.leak_volume_m3 = 0.0            # oil passed A -> B so far (for the report)
+        self.output = self._sensed(inner.output)
+
+    def _sensed(self, out):
+        s = self._dev.pressure_noise_pa
+        if s <= 0.0:
+            return out
+        p_a = out.p_a_pa + s * float(self._rng.standard_normal())
+        p_b = out.p_b_pa + s * float(self._rng.standard_normal())
+        a_a, a_b = self._act.area_a_m2, self._act.area_b_m2
+        return replace(out, p_a_pa=p_a, p_b_pa=p_b, cylinder_force_n=p_a * a_a - p_b * a_b)
+
+    def _leak(self) -> None:
+        c = self._dev.leak_m3_per_s_pa
+        if c <= 0.0:
+            return
+        x = self._inner.x
+        q = x[0]
+        v_a, v_b = self._act.chamber_volumes_m3(q)
+        p_a, p_b = max(x[self._i_pa], self._floor), max(x[self._i_pb], self._floor)
+        rate = c * self._beta * (1.0 / v_a + 1.0 / v_b)       # relaxation rate of p_A - p_B [1/s]
+        volume = c * (p_a - p_b) * (1.0 - math.exp(-rate * self.dt_s)) / rate   # oil A -> B over the period
+        x[self._i_pa] -= self._beta / v_a * volume
+        x[self._i_pb] += self._beta / v_b * volume
+        self._inner.x = x
+        self.leak_volume_m3 += volume
+
+    def step(self, valve_v: float, differential_on: bool = False):
+        self._leak()
+        out = self._inner.step(valve_v, differential_on)
+        self.output = self._sensed(out)
+        return self.output
