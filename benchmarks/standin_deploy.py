@@ -2,7 +2,8 @@
 """Issue 13 must-show 5: record -> fit -> tune -> deploy on a machine that is not the twin.
 
     nice .venv/bin/python benchmarks/standin_deploy.py [--quick] [--out reports/standin] [--fresh]
-        [--tune-cycles 4] [--online-cycles 3] [--jobs 1]
+        [--tune-cycles 6] [--online-cycles 3] [--molds KG ...]
+        [--stages NAME ...]
 
 The machine is the stand-in of tests/standin/standin_plant.py (the split-A twin with friction +20 %, masses
 +10 %, valve flow -15 %, spool lag +50 %, bulk modulus -40 %, and a laminar seal leak A <-> B that the candidate
@@ -28,7 +29,7 @@ under OUT/stages/ with its `complete` flag, reused on a rerun; --fresh redoes th
                clamp force +- 2 %, peak <= 102 %).
 7. report      OUT/report.md, OUT/report.json, OUT/velocity_vs_position.png.
 
---quick: molds 0 t only (recordings 0 t 100 % and 10 t 60 %), tune 1 cycle, 1 online cycle, no directions.
+--quick: molds 0 t only (recordings 0 t 100 % and 10 t 60 %), tune 4 cycles, 1 online cycle, no directions.
 Ctrl-C: the finished stages stay; the report is written from what exists (complete: false).
 """
 from __future__ import annotations
@@ -133,8 +134,10 @@ def stage_directions(machine_folder: Path) -> dict:
     cases['leak only'] = dataclasses.replace(base, leak_m3_per_s_pa=sp.NOMINAL.leak_m3_per_s_pa)
     cases['all (the stand-in)'] = sp.NOMINAL
     rows = {}
+    import tempfile
+    scratch = Path(tempfile.mkdtemp(prefix='standin-directions-'))     # the one-deviation model files: scratch
     for name, dev in cases.items():
-        m = sp.StandinMachine(machine_folder / 'directions', dev)
+        m = sp.StandinMachine(scratch, dev)
         opts = RunOptions(actuator='hydraulic', mold_mass_kg=10000.0,
                           overrides={'controller': {'ff_model_file': str(sp.BASE_MODEL)}})
         t0 = time.perf_counter()
@@ -173,6 +176,8 @@ def write_recording(folder: Path, rid: str, mold_kg: float, clamp_percent: float
     vref = by_tick(s, si['v_ref_mps'])
     phase = by_tick(s, si['phase_code'])
     ok = np.isfinite(q) & np.isfinite(pa) & np.isfinite(pb) & np.isfinite(u) & np.isfinite(vref) & np.isfinite(phase)
+    names = np.array([topics.PHASE_NAMES[int(x)] if np.isfinite(x) else '' for x in phase])
+    ok &= np.isin(names, ('closing', 'clamping', 'hold', 'easing', 'opening'))   # the recordings' phases (no 'done')
     n_ok = int(np.argmin(ok)) if not ok.all() else n          # the leading rows where every column is known
     lines = ['t_s,crosshead_position_m,p_a_bar,p_b_bar,valve_command_v,reference_velocity_mps,differential_on,phase']
     for k in range(n_ok):
@@ -194,22 +199,26 @@ def write_recording(folder: Path, rid: str, mold_kg: float, clamp_percent: float
     return {'csv': str(folder / f'{rid}.csv'), 'rows': n_ok}
 
 
-def stage_record(out: Path, conditions) -> dict:
+def stage_record(out: Path, conditions, scenario: str = 'cycle', dev=None, folder: str = 'recordings',
+                 reference: dict | None = None) -> dict:
+    """The stock controller's runs on the stand-in as recordings (``reference``: profile values on top of the
+    sidecar's, e.g. a shorter hold for a short test)."""
     from clamp_harness.loop import run_in_process
     from clamp_harness.scenarios import RunOptions
     from clamp_harness.tune import measure
-    machine = sp.StandinMachine(out / 'machine')
+    machine = sp.StandinMachine(out / 'machine', dev or sp.NOMINAL)
     rows = {}
     for i, (rid, mold, clamp) in enumerate(conditions):
         ov = stock_overrides()
+        ov['reference'].update(reference or {})
         ov['io_rack'] = {'position_noise_m': POSITION_NOISE_M, 'fault_seed': 100 + i}
         opts = RunOptions(actuator='hydraulic', mold_mass_kg=mold, clamp_percent=clamp, overrides=ov,
                           max_duration_s=12.0)
         t0 = time.perf_counter()
         plant = machine.plant(mold, clamp)
-        result = run_in_process('cycle', opts, plant=plant)
+        result = run_in_process(scenario, opts, plant=plant)
         s = measure(result, None)
-        rec = write_recording(out / 'recordings', rid, mold, clamp, result)
+        rec = write_recording(out / folder, rid, mold, clamp, result)
         rows[rid] = {'mold_mass_kg': mold, 'clamp_percent': clamp, 'stock_duration_s': s['duration_s'],
                      'stock_closing_s': s.get('closing_duration_s'), 'failure': result.failure,
                      'stock_violations': s['limit_violations'], 'stock_margins_m': s['margins_m'],
@@ -217,7 +226,7 @@ def stage_record(out: Path, conditions) -> dict:
                      'trace': _trace(result), 'wall_s': time.perf_counter() - t0, **rec}
         log(f'  record {rid} ({mold / 1000:g} t, {clamp:g} %): stock cycle {s["duration_s"]:.4f} s, violations '
             f'{len(s["limit_violations"])}, leak {1e3 * plant.leak_volume_m3:.2f} l, {rows[rid]["wall_s"]:.0f} s wall')
-    return {'recordings': rows, 'machine_model_file': str(machine.model_file), 'deviations': sp.NOMINAL.__dict__}
+    return {'recordings': rows, 'machine_model_file': str(machine.model_file), 'deviations': machine.dev.__dict__}
 
 
 def _cli(args: list[str], what: str) -> dict:
@@ -241,16 +250,16 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
-def stage_validate(out: Path, conditions, quick: bool) -> dict:
-    rec = out / 'recordings'
+def stage_validate(out: Path, conditions, quick: bool, folder: str = 'recordings', report_name: str = 'val') -> dict:
+    rec = out / folder
     ids = [c[0] for c in conditions]
     hold = [] if quick else ['S02']
     fit = [r for r in ids if r not in hold]
-    report = out / 'val'
+    report = out / report_name
     args = ['validate', *[_rel(rec / f'{r}.csv') for r in fit]]
     if hold:
         args += ['--holdout', *[_rel(rec / f'{r}.csv') for r in hold]]
-    args += ['--report', _rel(report), '--force', '--result', _rel(out / 'stages' / 'validate_result.json')]
+    args += ['--report', _rel(report), '--force', '--result', _rel(out / 'stages' / f'{report_name}_result.json')]
     run = _cli(args, 'validate')
     summary = json.loads((report / 'summary.json').read_text())
     model = json.loads((report / 'fitted_model.json').read_text())
@@ -344,7 +353,7 @@ def main(argv=None) -> int:
     ap.add_argument('--quick', action='store_true', help='one mold (0 t), 2 recordings, 1 tuning and 1 online cycle')
     ap.add_argument('--out', type=Path, default=None, help='default reports/standin (reports/standin/quick with --quick)')
     ap.add_argument('--fresh', action='store_true', help='redo every stage')
-    ap.add_argument('--tune-cycles', type=int, default=None, help='C2C cycles of clamp tune (default 4; quick 1)')
+    ap.add_argument('--tune-cycles', type=int, default=None, help='C2C cycles of clamp tune (default 6; quick 4)')
     ap.add_argument('--online-cycles', type=int, default=None, help='online C2C cycles on the stand-in (3; quick 1)')
     ap.add_argument('--molds', type=float, nargs='+', default=None, help='molds to tune and deploy [kg]')
     ap.add_argument('--stages', nargs='+', default=None, help='run only these stages (the others must exist)')
@@ -352,7 +361,7 @@ def main(argv=None) -> int:
     out = (a.out or (ROOT / 'reports' / 'standin' / ('quick' if a.quick else ''))).resolve()
     conditions = QUICK_CONDITIONS if a.quick else FULL_CONDITIONS
     molds = tuple(a.molds) if a.molds else ((0.0,) if a.quick else FULL_MOLDS)
-    tune_cycles = a.tune_cycles or (1 if a.quick else 4)
+    tune_cycles = a.tune_cycles or (4 if a.quick else 6)
     online_cycles = a.online_cycles or (1 if a.quick else 3)
     st = out / 'stages'
     st.mkdir(parents=True, exist_ok=True)
@@ -377,20 +386,26 @@ def main(argv=None) -> int:
         return done
     complete = True
     try:
-        if not a.quick:
-            stage('directions', lambda: stage_directions(out / 'machine'))
         stage('record', lambda: stage_record(out, conditions))
         val = stage('validate', lambda: stage_validate(out, conditions, a.quick))
         model = val['fitted_model']
-        stage('twin_stock', lambda: stage_twin_stock(out, molds, model))
         for mold in molds:
             tag = f'{mold / 1000:.0f}t'
+            stage(f'twin_stock_{tag}', lambda: stage_twin_stock(out, (mold,), model))
             tuned = stage(f'tune_{tag}', lambda: _tune_one(out, mold, tune_cycles, model))
             if not tuned or not tuned.get('params_file'):
                 log(f'  no params file written at {tag}: nothing to deploy')
                 continue
             stage(f'twin_trace_{tag}', lambda: twin_trace(tuned['params_file']))
             stage(f'deploy_{tag}', lambda: stage_deploy(out, mold, tuned['params_file'], online_cycles))
+        if not a.quick:
+            # control: the same stand-in without the seal leak, recorded and fitted the same way (what the leak
+            # does to the fit: the fitted parameters with and without it)
+            no_leak = dataclasses.replace(sp.NOMINAL, leak_m3_per_s_pa=0.0)
+            stage('record_no_leak', lambda: stage_record(out, conditions, dev=no_leak, folder='recordings_no_leak'))
+            stage('validate_no_leak', lambda: stage_validate(out, conditions, False, 'recordings_no_leak',
+                                                             'val_no_leak'))
+            stage('directions', lambda: stage_directions(out / 'machine'))
     except KeyboardInterrupt:
         log('interrupted: the finished stages are kept; the report holds what exists')
         complete = False

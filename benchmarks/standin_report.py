@@ -46,7 +46,10 @@ def _truth_and_fit(machine_model: str | None, fitted: list | None) -> list[dict]
 def write_report(out: Path, res: dict, molds, conditions, meta: dict, complete: bool) -> bool:
     rec = (res.get('record') or {}).get('recordings', {})
     val = res.get('validate') or {}
-    twin_stock = (res.get('twin_stock') or {}).get('rows', {})
+    twin_stock = {}
+    for key, stage in res.items():
+        if key.startswith('twin_stock_') and stage:
+            twin_stock.update(stage.get('rows', {}))
     rows, all_ok, missing = [], True, []
     for mold in molds:
         tag = f'{mold / 1000:.0f}t'

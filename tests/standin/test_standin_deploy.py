@@ -1,0 +1,120 @@
+"""Issue 13 must-show 5, small: the chain records -> fits -> tunes -> deploys on the stand-in machine of
+standin_plant.py (not the twin; attached through the plant interface only).
+
+The full run is benchmarks/standin_deploy.py (every mold, the project margins, online C2C; reports/standin/).
+Here, to stay well under 90 s: closing-only recordings at 0 t / 100 % and 10 t / 60 %, `clamp validate` on them,
+`clamp tune closing --margins thesis` (the margins of the cycle itself: no band-corner runs) at 0 t, then the
+written params file loaded on the stand-in (closing, 0 t)."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import standin_plant as sp
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / 'benchmarks'))
+import standin_deploy as sd        # noqa: E402  the benchmark's stages (one copy of the recording writer, judge)
+
+CLAMP = str(Path(sys.executable).parent / 'clamp')
+
+
+def test_the_standin_meets_the_interface_and_lies_beyond_the_monte_carlo_band(tmp_path):
+    from clamp_analysis import candidates as cm
+    from clamp_analysis.hydraulic_channel import HYDRAULIC_CANDIDATES
+    from clamp_harness.tune import HydraulicVariation, RobustBand
+    from clamp_plant.interface import SteppedPlant, check_plant
+    from clamp_plant.plant import Plant
+    from clamp_plant.spec import MachineSpec
+    plant = sp.StandinMachine(tmp_path).plant(5000.0)
+    check_plant(plant, 1e-3)
+    assert isinstance(plant, SteppedPlant) and not isinstance(plant, Plant)
+    d, hv, band = sp.NOMINAL, HydraulicVariation(), RobustBand()
+    assert d.friction - 1.0 > band.friction_fraction
+    assert d.mass - 1.0 > band.mass_fraction
+    assert 1.0 - d.valve_flow > hv.valve_flow_fraction
+    assert d.spool_lag - 1.0 > hv.spool_lag_fraction
+    assert d.bulk_modulus - 1.0 < hv.bulk_modulus_range[0]
+    names = [c.name for c in cm.library(MachineSpec.load())] + [c[0] for c in HYDRAULIC_CANDIDATES]
+    assert not [n for n in names if 'leak' in n]           # the seal leak is not a candidate of either channel
+    # the leak acts: with the valve centred (every edge closed) oil passes B -> A through the seal and the crosshead
+    # creeps towards closing; the same machine without the leak stays where it is
+    q0 = plant.output.crosshead_position_m
+    for _ in range(1000):
+        plant.step(0.0, False)
+    assert plant.leak_volume_m3 < 0.0
+    assert q0 - plant.output.crosshead_position_m > 2e-4
+    leak_free = sp.StandinMachine(tmp_path, sp.NONE).plant(5000.0)
+    for _ in range(1000):
+        leak_free.step(0.0, False)
+    assert leak_free.leak_volume_m3 == 0.0
+    assert abs(q0 - leak_free.output.crosshead_position_m) < 1e-6
+
+
+def _clamp(*args, cwd):
+    return subprocess.run([CLAMP, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
+    from clamp_analysis.measurement import load_measurement
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions, node_values
+    from clamp_harness.tune import measure
+    # 1. record with the sidecar stock controller (closing: close, clamp, hold), measurement format
+    conditions = (('S01', 0.0, 100.0), ('S05', 10000.0, 60.0))
+    rec = sd.stage_record(tmp_path, conditions, scenario='closing', reference={'t_hold': 0.3})   # short hold
+    for rid, mold, clamp in conditions:
+        meas = load_measurement(tmp_path / 'recordings' / f'{rid}.csv')        # the project's loader accepts it
+        assert meas.mold_mass_kg == mold and meas.clamp_percent == clamp
+        assert meas.n_samples == rec['recordings'][rid]['rows'] > 2000
+        assert meas.sidecar['machine_id'] == sp.MACHINE_ID
+    # 2. fit a twin with clamp validate, as a user would
+    val = tmp_path / 'val'
+    p = _clamp('validate', *[str(tmp_path / 'recordings' / f'{r}.csv') for r, _, _ in conditions],
+               '--report', str(val), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-1500:]
+    summary = json.loads((val / 'summary.json').read_text())
+    model = json.loads((val / 'fitted_model.json').read_text())
+    hyd = {}
+    for e in model['effects']:
+        hyd.update(e.get('hydraulic_parameters') or {})
+        hyd.update(e.get('spec_changes') or {})
+    # what happens to the leak (not in the library): no entry names it, the hydraulic channel reports no
+    # 'unexplained' entry for it (it has none: validate.py reports unexplained residual for the equation-error
+    # channels only), and the fit does not put it into the valve flow: the valve flow found is the stand-in's
+    # (0.85 x split A's 0.998) within 5 %. Where it goes instead is measured by the benchmark (leak-free control fit).
+    assert not [e for e in summary['effects_added'] if 'leak' in e['name']]
+    assert not [e for e in summary['effects_added'] if e['category'] == 'unexplained'
+                and e.get('actuator_model') == 'hydraulic']
+    truth = json.loads(sp.StandinMachine(tmp_path / 'machine').model_file.read_text())['effects'][-1]
+    true_flow = truth['spec_changes']['hydraulics.valve_flow_scale']
+    assert abs(hyd['hydraulics.valve_flow_scale'] / true_flow - 1.0) < 0.05
+    # 3. tune on the twin and write the params file
+    out = tmp_path / 'closing.yaml'
+    p = _clamp('tune', 'closing', '--actuator', 'hydraulic', '--fitted-model', str(val / 'fitted_model.json'),
+               '--mold-mass', '0', '--cycles', '3', '--margins', 'thesis', '--write-params', str(out), cwd=tmp_path)
+    assert p.returncode in (0, 1) and out.exists(), p.stderr[-1500:] + p.stdout[-500:]
+    prov = yaml.safe_load(out.read_text())['tuning_provenance']['ros__parameters']
+    assert prov['margin_definition'] == 'thesis' and prov['deployed_cycle'] >= 1
+    # 4. load the written file on the stand-in: the loader's checks pass, its points are the ones run
+    opts = RunOptions(params_file=str(out))
+    values = node_values('closing', opts)
+    assert values['controller']['actuator'] == values['plant']['actuator'] == 'hydraulic'
+    for k, v in prov['decel_points_m'].items():
+        assert values['reference'][k] == pytest.approx(v, abs=1e-12)
+    machine = sp.StandinMachine(tmp_path / 'machine')
+    result = run_in_process('closing', opts, plant=machine.plant(0.0, 100.0))
+    s = measure(result, None)
+    j = sd.judge(s, 100.0)
+    assert result.failure is None
+    assert s['limit_violations'] == []
+    assert j['checks'] == {'no_violation': True, 'zones': True, 'lock': True, 'force': True, 'peak': True}, j
+    assert math.isfinite(s['duration_s'])
+    assert np.isfinite(j['lock_mm'])
