@@ -69,11 +69,11 @@ def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
     from clamp_harness.tune import measure
     # 1. record with the sidecar stock controller (closing: close, clamp, hold), measurement format
     conditions = (('S01', 0.0, 100.0), ('S05', 10000.0, 60.0))
-    rec = sd.stage_record(tmp_path, conditions, scenario='closing', reference={'t_hold': 0.3})   # short hold
+    rec = sd.stage_record(tmp_path, conditions, scenario='closing')
     for rid, mold, clamp in conditions:
         meas = load_measurement(tmp_path / 'recordings' / f'{rid}.csv')        # the project's loader accepts it
         assert meas.mold_mass_kg == mold and meas.clamp_percent == clamp
-        assert meas.n_samples == rec['recordings'][rid]['rows'] > 2000
+        assert meas.n_samples == rec['recordings'][rid]['rows'] > 2500
         assert meas.sidecar['machine_id'] == sp.MACHINE_ID
     # 2. fit a twin with clamp validate, as a user would
     val = tmp_path / 'val'
