@@ -8,26 +8,32 @@
 The machine is the stand-in of tests/standin/standin_plant.py (the split-A twin with friction +20 %, masses
 +10 %, valve flow -15 %, spool lag +50 %, bulk modulus -40 %, and a laminar seal leak A <-> B that the candidate
 library does not have), attached through the plant interface only. Stages (each one's output written atomically
-under OUT/stages/ with its `complete` flag, reused on a rerun; --fresh redoes them):
+under OUT/stages/ with its `complete` flag, reused on a rerun; --fresh redoes them; --stages runs only the named
+ones, using what the others left):
 
-1. directions  (full run only) each deviation alone and its opposite on the split-A twin, closing at 10 t, the
-               flow-valve controller with the hydraulic profile: do they erode the margins as the table claims?
-2. record      the sidecar stock controller replica (clamp_controller.stock, M01's sidecar gains and profile) on the
-               stand-in: cycles at 0 / 5 / 10 / 15 t, 100 %, and 10 t at 60 % -> OUT/recordings/S0*.csv + .json
-               (the measurement format of data/measurements: ADC position and pressures, the DAC command, the
-               reference, differential and phase per 1 ms row). These runs are also the stand-in's STOCK cycles.
-3. validate    `clamp validate` (the CLI, as a user) on them -> OUT/val/fitted_model.json (fit S01 S03 S04 S05,
-               hold out S02; --quick: fit both recordings).
-4. twin_stock  the stock controller and profile on the fitted twin (the twin's own stock cycle per mold).
-5. tune        `clamp tune cycle --actuator hydraulic --fitted-model OUT/val/fitted_model.json --mold-mass M
-               --cycles N --write-params OUT/params/cycle_<M>t.yaml` per mold (project margins): one params file
-               per mold (the file carries the mold's tuned points and its mold mass).
-6. deploy      per mold: the written params file loaded (scenarios.node_values with params_file: the provenance
-               checks of `clamp simulate --params`) on the stand-in, online C2C running
-               (clamp_harness.tune.tune with plant_factory = the stand-in; the band corners on the twin, as deployed),
-               --online-cycles cycles; every cycle judged (zone limits on the true speed, lock 1.0 +- 0.25 mm,
-               clamp force +- 2 %, peak <= 102 %).
-7. report      OUT/report.md, OUT/report.json, OUT/velocity_vs_position.png.
+record       the sidecar stock controller replica (clamp_controller.stock, M01's sidecar gains and profile) on the
+             stand-in: cycles at 0 / 5 / 10 / 15 t, 100 %, and 10 t at 60 % -> OUT/recordings/S0*.csv + .json (the
+             measurement format of data/measurements: ADC position and pressures, the DAC command, the reference,
+             differential and phase per 1 ms row). These runs are also the stand-in's STOCK cycles.
+validate     `clamp validate` (the CLI, as a user) on them -> OUT/val/fitted_model.json (fit S01 S03 S04 S05,
+             hold out S02; --quick: fit both recordings).
+per mold M:
+  twin_stock_M  the stock controller and profile on the fitted twin (the twin's own stock cycle).
+  tune_M        `clamp tune cycle --actuator hydraulic --fitted-model OUT/val/fitted_model.json --mold-mass M
+                --cycles N --write-params OUT/params/cycle_<M>t.yaml` (project margins): one params file per mold
+                (it carries the mold's tuned points and mold mass).
+  twin_trace_M  the written file on the twin (`clamp simulate cycle --params FILE` in process), for the figure.
+  deploy_M      the written params file loaded (scenarios.node_values with params_file: the provenance checks of
+                `clamp simulate --params`) on the stand-in: one run at the deployed points (the figure's), then
+                online C2C (clamp_harness.tune.tune with plant_factory = the stand-in, no injected variation;
+                the band corners and step checks on the twin, as deployed) for --online-cycles cycles; every
+                cycle judged (no violation, zone maxima of the true speed, lock 1.0 +- 0.25 mm, clamp force
+                +- 2 %, peak <= 102 %).
+record_no_leak, validate_no_leak  (full run) the same stand-in without the seal leak, recorded and fitted the same
+             way: what the leak does to the fit.
+directions   (full run) each deviation alone and its opposite on the split-A twin, closing at 10 t, the
+             flow-valve controller with the hydraulic profile: do they erode the margins as the table claims?
+report       OUT/report.md, OUT/report.json, OUT/velocity_vs_position.png from the stage files that exist.
 
 --quick: molds 0 t only (recordings 0 t 100 % and 10 t 60 %), tune 4 cycles, 1 online cycle, no directions.
 Ctrl-C: the finished stages stay; the report is written from what exists (complete: false).
@@ -81,6 +87,21 @@ def _done(path: Path, fresh: bool) -> dict | None:
     except (OSError, ValueError):
         return None
     return data if data.get('complete') else None
+
+
+def _running_elsewhere(marker: Path) -> bool:
+    """A stage another invocation of this benchmark is running (its marker names a live process)."""
+    try:
+        pid = int(marker.read_text().strip())
+    except (OSError, ValueError):
+        return False
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except OSError:
+        return False
+    return True
 
 
 def _sidecar() -> dict:
@@ -230,17 +251,23 @@ def stage_record(out: Path, conditions, scenario: str = 'cycle', dev=None, folde
 
 
 def _cli(args: list[str], what: str) -> dict:
+    """Run `clamp ARGS` as a user would; its progress (stderr) is passed on line by line."""
     log(f'  $ clamp {" ".join(args)}')
     t0 = time.perf_counter()
-    env = dict(os.environ)
-    proc = subprocess.run([CLAMP, *args], capture_output=True, text=True, cwd=ROOT, env=env)
+    proc = subprocess.Popen([CLAMP, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    err = []
+    for line in proc.stderr:                  # stdout is small (the summary): read after stderr closes
+        err.append(line)
+        log(f'    | {line.rstrip()[:220]}')
+    stdout = proc.stdout.read()
+    proc.wait()
     wall = time.perf_counter() - t0
-    tail = (proc.stdout.strip().splitlines() or [''])[-1]
+    tail = (stdout.strip().splitlines() or [''])[-1]
     log(f'    exit {proc.returncode} in {wall:.0f} s: {tail[:200]}')
     if proc.returncode not in (0, 1):
-        raise RuntimeError(f'{what}: clamp exited {proc.returncode}: {proc.stderr.strip()[-500:]}')
+        raise RuntimeError(f'{what}: clamp exited {proc.returncode}: {"".join(err).strip()[-500:]}')
     return {'command': 'clamp ' + ' '.join(args), 'exit': proc.returncode, 'wall_s': wall, 'last_line': tail,
-            'stderr_tail': proc.stderr[-3000:]}
+            'stderr_tail': ''.join(err)[-3000:]}
 
 
 def _rel(p: Path) -> str:
@@ -373,10 +400,17 @@ def main(argv=None) -> int:
     def stage(name, fn):
         path = st / f'{name}.json'
         done = None if (a.fresh and want(name)) else _done(path, False)
-        if done is None and want(name):
+        marker = st / f'{name}.running'
+        if done is None and want(name) and _running_elsewhere(marker):
+            log(f'stage {name}: running in another process ({marker.read_text().strip()}); skipped here')
+        elif done is None and want(name):
             log(f'stage {name} ...')
+            marker.write_text(str(os.getpid()))
             t0 = time.perf_counter()
-            done = fn()
+            try:
+                done = fn()
+            finally:
+                marker.unlink(missing_ok=True)
             done['stage_wall_s'] = time.perf_counter() - t0
             _write(path, done, True)
             log(f'stage {name}: done in {done["stage_wall_s"]:.0f} s -> {_rel(path)}')

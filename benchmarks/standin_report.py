@@ -97,7 +97,9 @@ def write_report(out: Path, res: dict, molds, conditions, meta: dict, complete: 
               'all_criteria_met': bool(all_ok and not missing), 'deviations': sp.NOMINAL.__dict__,
               'directions': (res.get('directions') or {}).get('rows'),
               'recordings': {k: {kk: vv for kk, vv in v.items() if kk != 'trace'} for k, v in rec.items()},
-              'validate': val,
+              'validate': val, 'validate_no_leak': res.get('validate_no_leak'),
+              'recordings_no_leak': {k: {kk: vv for kk, vv in v.items() if kk != 'trace'}
+                                     for k, v in ((res.get('record_no_leak') or {}).get('recordings') or {}).items()},
               'truth_vs_fit': _truth_and_fit((res.get('record') or {}).get('machine_model_file'), val.get('effects'))}
     from clamp_harness.outputs import write_json
     write_json(out / 'report.json', report, report['complete'], force=True, what='report')
@@ -154,6 +156,30 @@ def _markdown(out: Path, rep: dict) -> None:
                    '|---|---|---|']
             md += [f'| {r["quantity"]} | {_f(r["stand-in"], ".4g")} | {_f(r["fitted"], ".4g")} |'
                    for r in rep['truth_vs_fit']]
+    v0 = rep.get('validate_no_leak')
+    if v and v0:
+        md += ['', '### What the seal leak does to the fit (the same stand-in without the leak, recorded and fitted the '
+               'same way: `' + v0['run']['command'] + '`)', '',
+               '| effect | parameter | fitted with the leak | fitted without the leak |', '|---|---|---|---|']
+        with_leak = {e['name']: e.get('parameters') or {} for e in v['effects_added']}
+        without = {e['name']: e.get('parameters') or {} for e in v0['effects_added']}
+        for name in list(with_leak) + [n for n in without if n not in with_leak]:
+            a, b = with_leak.get(name, {}), without.get(name, {})
+            for k in list(a) + [k for k in b if k not in a]:
+                fa, fb = a.get(k), b.get(k)
+                if isinstance(fa, (list, str)) or isinstance(fb, (list, str)):
+                    continue
+                md.append(f'| {name} | {k} | {_f(fa, ".4g") if name in with_leak else "not found"} | '
+                          f'{_f(fb, ".4g") if name in without else "not found"} |')
+        ho, ho0 = v.get('holdout') or {}, v0.get('holdout') or {}
+        hp = ((v.get('hydraulic_pressures') or {}).get('fitted') or {})
+        hp0 = ((v0.get('hydraulic_pressures') or {}).get('fitted') or {})
+        md += ['', f'Held-out force residual (S02): with the leak {_f(ho.get("rms_force_residual_after_n"), ".0f")} N, '
+               f'without {_f(ho0.get("rms_force_residual_after_n"), ".0f")} N. Held-out chamber pressures, fitted twin '
+               'replayed on S02 (RMS p_A / p_B): with the leak '
+               + ', '.join(f'{_f(x["p_a_rms_pa"] / 1e5, ".2f")} / {_f(x["p_b_rms_pa"] / 1e5, ".2f")} bar' for x in hp.values())
+               + ', without ' + ', '.join(f'{_f(x["p_a_rms_pa"] / 1e5, ".2f")} / {_f(x["p_b_rms_pa"] / 1e5, ".2f")} bar'
+                                          for x in hp0.values()) + '.']
     md += ['', '## Deploy: the written params file on the stand-in, online C2C running', '',
            '| mold t | stand-in stock s | twin stock s | twin tuned s | cut predicted | stand-in 1st cycle s | '
            'cut delivered | gap pp | >= 5 % | cycles | violations | v max MP / DK m/s | lock mm | F / F_set | peak | '
