@@ -293,8 +293,8 @@ def stage_validate(out: Path, conditions, quick: bool, folder: str = 'recordings
     return {'run': run, 'fit': fit, 'holdout': hold, 'fitted_model': str((report / 'fitted_model.json').resolve()),
             'effects': [{k: e.get(k) for k in ('name', 'channel', 'category', 'actuator', 'parameters',
                                                'spec_changes', 'hydraulic_parameters')} for e in model['effects']],
-            'effects_added': [{k: e.get(k) for k in ('name', 'category', 'channel', 'parameters', 'cv_gain',
-                                                     'alternatives')} for e in summary.get('effects_added', [])],
+            'effects_added': [{k: e.get(k) for k in ('name', 'category', 'channel', 'actuator_model', 'parameters',
+                                                     'cv_gain', 'alternatives')} for e in summary.get('effects_added', [])],
             'holdout': summary.get('holdout'), 'hydraulic_pressures': summary.get('hydraulic_pressures'),
             'summary_keys': sorted(summary)}
 

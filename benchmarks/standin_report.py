@@ -125,6 +125,16 @@ def _markdown(out: Path, rep: dict) -> None:
           'through the plant interface only (the project plant is composed, not edited).', '',
           '| quantity | factor | Monte-Carlo band |', '|---|---|---|']
     md += [f'| {r["quantity"]} | {r["factor"]:g} | {r["band"]} |' for r in sp.NOMINAL.table()]
+    for key in ('validate', 'validate_no_leak'):        # the actuator model of each entry, from the fit's summary
+        v = rep.get(key)
+        if v:
+            try:
+                full = json.loads((Path(v['fitted_model']).parent / 'summary.json').read_text())['effects_added']
+                model_of = {e['name']: e.get('actuator_model') for e in full}
+                for e in v['effects_added']:
+                    e.setdefault('actuator_model', model_of.get(e['name']))
+            except (OSError, ValueError, KeyError):
+                pass
     if rep['directions']:
         md += ['', '### Do the deviations erode the margin? (stage directions: closing, 10 t, flow-valve controller '
                'with the hydraulic profile, controller on the split-A model; each deviation alone and its opposite)', '',
@@ -136,7 +146,7 @@ def _markdown(out: Path, rep: dict) -> None:
                       f'{_f(r["v_dk_max_mps"], ".3f")} | {r["violations"]} | {_f(r["duration_s"])} |')
     md += ['', '## Recordings (sidecar stock controller, M01\'s gains and profile, on the stand-in) = the stand-in\'s '
            'stock cycles', '', '| id | mold t | clamp % | rows | stock cycle s | stock closing s | violations | '
-           'margins MP / DK mm | leak A->B l |', '|---|---|---|---|---|---|---|---|---|']
+           'margins MP / DK / opening mm | leak A->B l |', '|---|---|---|---|---|---|---|---|---|']
     for rid, r in rep['recordings'].items():
         md.append(f'| {rid} | {r["mold_mass_kg"] / 1000:g} | {r["clamp_percent"]:g} | {r["rows"]} | '
                   f'{_f(r["stock_duration_s"])} | {_f(r["stock_closing_s"])} | {len(r["stock_violations"])} | '
@@ -145,17 +155,20 @@ def _markdown(out: Path, rep: dict) -> None:
     if v:
         md += ['', '## The fit (`' + v['run']['command'] + '`)', '',
                f'exit {v["run"]["exit"]}, {v["run"]["wall_s"]:.0f} s; last line: `{v["run"]["last_line"]}`', '',
-               'Effects added (summary.json `effects_added`):', '', '| name | channel | category | parameters |',
-               '|---|---|---|---|']
+               'Effects added (summary.json `effects_added`; model: the actuator model of the channel, thesis = the '
+               'force-gain equation-error channel, hydraulic = the HydraulicActuator replay):', '',
+               '| name | channel | model | category | parameters |', '|---|---|---|---|---|']
         for e in v['effects_added']:
             par = ', '.join(f'{k} {x:.4g}' if isinstance(x, (int, float)) else f'{k} {x}'
                             for k, x in (e.get('parameters') or {}).items())
-            md.append(f'| {e["name"]} | {e.get("channel")} | {e.get("category")} | {par} |')
+            md.append(f'| {e["name"]} | {e.get("channel")} | {e.get("actuator_model") or "-"} | {e.get("category")} '
+                      f'| {par} |')
         if rep['truth_vs_fit']:
-            md += ['', 'Hydraulic quantities, stand-in truth vs fitted:', '', '| quantity | stand-in | fitted |',
+            md += ['', 'Hydraulic quantities, stand-in truth vs fitted (not found: the twin keeps the spec / '
+                   'HydraulicParams default, spool 0.010 s, pump 0.015 m^3/s):', '', '| quantity | stand-in | fitted |',
                    '|---|---|---|']
-            md += [f'| {r["quantity"]} | {_f(r["stand-in"], ".4g")} | {_f(r["fitted"], ".4g")} |'
-                   for r in rep['truth_vs_fit']]
+            md += [f'| {r["quantity"]} | {_f(r["stand-in"], ".4g")} | '
+                   f'{"not found" if r["fitted"] is None else _f(r["fitted"], ".4g")} |' for r in rep['truth_vs_fit']]
     v0 = rep.get('validate_no_leak')
     if v and v0:
         md += ['', '### What the seal leak does to the fit (the same stand-in without the leak, recorded and fitted the '
