@@ -160,7 +160,8 @@ def stage_directions(machine_folder: Path) -> dict:
     for name, dev in cases.items():
         m = sp.StandinMachine(scratch, dev)
         opts = RunOptions(actuator='hydraulic', mold_mass_kg=10000.0,
-                          overrides={'controller': {'ff_model_file': str(sp.BASE_MODEL)}})
+                          overrides={'controller': {'ff_model_file': str(sp.BASE_MODEL)},
+                                     'reference': {'q_contact': m.contact_position_m(10000.0, 100.0)}})
         t0 = time.perf_counter()
         s = measure(run_in_process('closing', opts, plant=m.plant(10000.0, 100.0)), None)
         rows[name] = {'margins_m': s['margins_m'], 'violations': len(s['limit_violations']),
@@ -248,6 +249,25 @@ def stage_record(out: Path, conditions, scenario: str = 'cycle', dev=None, folde
         log(f'  record {rid} ({mold / 1000:g} t, {clamp:g} %): stock cycle {s["duration_s"]:.4f} s, violations '
             f'{len(s["limit_violations"])}, leak {1e3 * plant.leak_volume_m3:.2f} l, {rows[rid]["wall_s"]:.0f} s wall')
     return {'recordings': rows, 'machine_model_file': str(machine.model_file), 'deviations': machine.dev.__dict__}
+
+
+def stage_stock_standin(out: Path, mold: float) -> dict:
+    """The stand-in's stock cycle (the sidecar stock controller and profile) with the reference's contact position
+    set to the stand-in's own (the recordings ran with the nominal spec's, ~10 mm early: see the report)."""
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.tune import measure
+    machine = sp.StandinMachine(out / 'machine')
+    ov = stock_overrides()
+    ov['reference']['q_contact'] = machine.contact_position_m(mold, 100.0)
+    result = run_in_process('cycle', RunOptions(actuator='hydraulic', mold_mass_kg=mold, overrides=ov,
+                                                max_duration_s=12.0), plant=machine.plant(mold, 100.0))
+    s = measure(result, None)
+    log(f'  stand-in stock {mold / 1000:g} t (own contact {ov["reference"]["q_contact"]:.4f} m): {s["duration_s"]:.4f} s, '
+        f'violations {len(s["limit_violations"])}')
+    return {'mold_mass_kg': mold, 'q_contact_m': ov['reference']['q_contact'], 'duration_s': s['duration_s'],
+            'violations': s['limit_violations'], 'margins_m': s['margins_m'], 'judged': judge(s, 100.0),
+            'trace': _trace(result), 'failure': result.failure}
 
 
 def _cli(args: list[str], what: str) -> dict:
@@ -426,6 +446,7 @@ def main(argv=None) -> int:
         for mold in molds:
             tag = f'{mold / 1000:.0f}t'
             stage(f'twin_stock_{tag}', lambda: stage_twin_stock(out, (mold,), model))
+            stage(f'stock_standin_{tag}', lambda: stage_stock_standin(out, mold))
             tuned = stage(f'tune_{tag}', lambda: _tune_one(out, mold, tune_cycles, model))
             if not tuned or not tuned.get('params_file'):
                 log(f'  no params file written at {tag}: nothing to deploy')

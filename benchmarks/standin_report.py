@@ -63,15 +63,18 @@ def write_report(out: Path, res: dict, molds, conditions, meta: dict, complete: 
                          'tune_last_line': None if tuned is None else tuned['run']['last_line']})
             continue
         prov = tuned.get('provenance') or {}
+        own = res.get(f'stock_standin_{tag}')          # the stock cycle with the stand-in's own contact position
+        stock_s = own['duration_s'] if own else stock['stock_duration_s']
         twin_tuned = prov.get('nominal_duration_s', math.nan)
         pred_cut = (ts['duration_s'] - twin_tuned) / ts['duration_s']
         online = dep['online']
         first = online[0] if online else None
         first_s = first['duration_s'] if first else math.nan
-        deliv_cut = (stock['stock_duration_s'] - first_s) / stock['stock_duration_s']
+        deliv_cut = (stock_s - first_s) / stock_s
         cyc_ok = [c['ok'] for c in online] + [dep['first_run']['ok']]
-        r = {'mold_t': mold / 1000, 'stock_standin_s': stock['stock_duration_s'],
-             'stock_standin_violations': len(stock['stock_violations']),
+        r = {'mold_t': mold / 1000, 'stock_standin_s': stock_s, 'stock_recording_s': stock['stock_duration_s'],
+             'stock_own_contact': own is not None,
+             'stock_standin_violations': len(own['violations']) if own else len(stock['stock_violations']),
              'twin_stock_s': ts['duration_s'], 'twin_tuned_s': twin_tuned, 'predicted_cut': pred_cut,
              'first_cycle_s': first_s, 'delivered_cut': deliv_cut, 'gap_pp': 100 * (pred_cut - deliv_cut),
              'first_faster_5pct': bool(deliv_cut >= FIRST_CUT_MIN), 'online_cycles': len(online),
@@ -194,15 +197,16 @@ def _markdown(out: Path, rep: dict) -> None:
                + ', without ' + ', '.join(f'{_f(x["p_a_rms_pa"] / 1e5, ".2f")} / {_f(x["p_b_rms_pa"] / 1e5, ".2f")} bar'
                                           for x in hp0.values()) + '.']
     md += ['', '## Deploy: the written params file on the stand-in, online C2C running', '',
-           '| mold t | stand-in stock s | twin stock s | twin tuned s | cut predicted | stand-in 1st cycle s | '
-           'cut delivered | gap pp | >= 5 % | cycles | violations | v max MP / DK m/s | lock mm | F / F_set | peak | '
-           'all ok |', '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+           '| mold t | stand-in stock s (recording run) | stock violations | twin stock s | twin tuned s | cut predicted | '
+           'stand-in 1st cycle s | cut delivered | gap pp | >= 5 % | cycles | violations | v max MP / DK m/s | lock mm '
+           '| F / F_set | peak | all ok |', '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rep['rows']:
         if r.get('missing'):
             md.append(f'| {r["mold_t"]:g} | missing (tune exit {r["tune_exit"]}: {r["tune_last_line"]}) |'
-                      + ' |' * 14)
+                      + ' |' * 15)
             continue
-        md.append(f'| {r["mold_t"]:g} | {_f(r["stock_standin_s"])} | {_f(r["twin_stock_s"])} | '
+        md.append(f'| {r["mold_t"]:g} | {_f(r["stock_standin_s"])} ({_f(r["stock_recording_s"])}) | '
+                  f'{r["stock_standin_violations"]} | {_f(r["twin_stock_s"])} | '
                   f'{_f(r["twin_tuned_s"])} | {100 * r["predicted_cut"]:.2f} % | {_f(r["first_cycle_s"])} | '
                   f'{100 * r["delivered_cut"]:.2f} % | {r["gap_pp"]:+.2f} | {"yes" if r["first_faster_5pct"] else "NO"} '
                   f'| {r["online_cycles"]} + 1 | {r["violations_online"] + r["violations_first_run"]} | '
@@ -213,7 +217,9 @@ def _markdown(out: Path, rep: dict) -> None:
     md += ['', 'Cut = (stock - tuned) / stock of the cycle duration (run summary `duration_s`: closing command to '
            'the end of the opening). Predicted: on the fitted twin, its stock cycle (the sidecar stock controller and '
            'profile) against the tuned file\'s nominal run (provenance `nominal_duration_s`). Delivered: on the '
-           'stand-in, its stock cycle (the recording run) against the first online C2C cycle at the deployed points. '
+           'stand-in, its stock cycle (stage stock_standin: the sidecar stock controller and profile with the reference\'s '
+           'contact position at the stand-in\'s own; in brackets the recording run, whose reference had the nominal '
+           'spec\'s contact, ~10 mm early) against the first online C2C cycle at the deployed points. '
            'Cycles = online C2C cycles + the first deployed run recorded for the figure; every one judged: no limit '
            'violation of any kind, zone maxima of the TRUE speed <= 0.68 / 0.24 m/s, lock 0.75-1.25 mm, settled '
            'clamp force within 2 %, peak <= 102 %.', '']

@@ -144,6 +144,12 @@ class StandinMachine:
             tmp.replace(path)
         return path
 
+    def contact_position_m(self, mold_mass_kg: float, clamp_percent: float = 100.0) -> float:
+        """Where the mold halves touch on this machine (the set-up an operator knows: the reference's q_contact)."""
+        from clamp_plant.build import die_kiss_position
+        return die_kiss_position(plant_values({'actuator': 'hydraulic', 'clamp_percent': clamp_percent,
+                                               'fitted_model': str(self.truth_file(mold_mass_kg))}))
+
     def plant(self, mold_mass_kg: float, clamp_percent: float = 100.0, q0_m: float = 1.62) -> 'StandinPlant':
         values = plant_values({'actuator': 'hydraulic', 'fitted_model': str(self.truth_file(mold_mass_kg)),
                                'mold_mass_kg': mold_mass_kg, 'clamp_percent': clamp_percent,
