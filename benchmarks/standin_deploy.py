@@ -159,9 +159,9 @@ def stage_directions(machine_folder: Path) -> dict:
     scratch = Path(tempfile.mkdtemp(prefix='standin-directions-'))     # the one-deviation model files: scratch
     for name, dev in cases.items():
         m = sp.StandinMachine(scratch, dev)
-        opts = RunOptions(actuator='hydraulic', mold_mass_kg=10000.0,
-                          overrides={'controller': {'ff_model_file': str(sp.BASE_MODEL)},
-                                     'reference': {'q_contact': m.contact_position_m(10000.0, 100.0)}})
+        # the run's parameters describe the base twin (split A: the controller's feed-forward model, the contact
+        # position of the reference and the controller); the plant stepped is the stand-in
+        opts = RunOptions(actuator='hydraulic', mold_mass_kg=10000.0, fitted_model=str(sp.BASE_MODEL))
         t0 = time.perf_counter()
         s = measure(run_in_process('closing', opts, plant=m.plant(10000.0, 100.0)), None)
         rows[name] = {'margins_m': s['margins_m'], 'violations': len(s['limit_violations']),

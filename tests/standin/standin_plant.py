@@ -16,22 +16,23 @@ fitted-model file, the twin of the measured machine A) and adds what the project
   judge zone speeds on them).
 
 Deviations of the stand-in from the split-A twin, set before any fit (the Monte-Carlo band of must-show 4 for
-comparison; "eroding" = the direction that costs safety margin against the zones, checked one at a time on the
-split-A twin with the flow-valve controller, `benchmarks/standin_deploy.py` stage `directions`,
-reports/standin/report.md):
+comparison; "eroding" = the direction that costs safety margin against the zones):
 
-| quantity | stand-in | Monte-Carlo band | why that direction erodes the margin |
-|---|---|---|---|
-| viscous friction (spec mu, both bodies) and the fitted Coulomb / viscous effects | +20 % | +-10 % | a larger load takes pressure drop from the meter-in edge: the feed-forward (nominal drop) opens too little, the PI winds up on the fast stroke and the deceleration starts from a wound-up integrator (measured: stage directions) |
-| LSP + mold mass and crosshead mass | +10 % | +-5 % | more inertia to brake before the mold-protection and die-kiss zones with the same valve and oil column |
-| valve flow (all four edges) | -15 % | +-10 % | less braking authority of the meter-out edge; must-show 4's Monte-Carlo lost its die-kiss margin at valve flow ~ -9 % |
-| spool time constant | +50 % | +-30 % | the valve follows the deceleration command later |
-| bulk modulus | -40 % | -30 / +20 % | a softer oil column: lower frequency, less damping, a larger surge at the differential switch |
-| pump flow | 0 % | +-5 % | not changed (a smaller pump flow slows the pump-limited stroke: it would add margin) |
-| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library: the effect the fit cannot name |
+| quantity | stand-in | Monte-Carlo band | why that direction should erode the margin (the claim, set before any fit) | measured alone (closing 10 t, margins MP / DK; base 164.1 / 53.7 mm) |
+|---|---|---|---|---|
+| viscous friction (spec mu, both bodies) and the fitted Coulomb / viscous effects | +20 % | +-10 % | a larger load takes pressure drop from the meter-in edge: the feed-forward (nominal drop) opens too little, the PI winds up on the fast stroke and the deceleration starts from a wound-up integrator | 142.0 / 18.6 mm: erodes both (opposite -20 %: 182.5 / 83.4) |
+| LSP + mold mass and crosshead mass | +10 % | +-5 % | more inertia to brake before the mold-protection and die-kiss zones with the same valve and oil column | 151.2 / 56.3 mm: erodes MP, not DK (opposite: 177.0 / 59.3) |
+| valve flow (all four edges) | -15 % | +-10 % | less braking authority of the meter-out edge; must-show 4's Monte-Carlo lost its die-kiss margin at valve flow ~ -9 % | 160.5 / -35.0 mm, a die-kiss violation: erodes (opposite +15 %: 165.1 / 94.3) |
+| spool time constant | +50 % | +-30 % | the valve follows the deceleration command later | 163.1 / 73.7 mm: does NOT erode (adds DK margin; the opposite x0.5 gives 165.1 / 45.8) |
+| bulk modulus | -40 % | -30 / +20 % | a softer oil column: lower frequency, less damping, a larger surge at the differential switch | 166.1 / 70.6 mm: does NOT erode (opposite x1.4: 162.5 / 57.7) |
+| pump flow | 0 % | +-5 % | not changed (a smaller pump flow slows the pump-limited stroke: it would add margin) | - |
+| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library: the effect the fit cannot name | 162.0 / 59.0 mm (about neutral); it lets the stock controller's hold (no position loop) drift through the lock |
+| all together | | | | 1.0 / -44.2 mm, 2 violations (the split-A-tuned flow-valve controller, no refit) |
 
-The direction column is the claim; the stage `directions` of the benchmark measures it (margins of each
-deviation alone and of its opposite) and the report says where the claim held and where it did not.
+The last column: `benchmarks/standin_deploy.py` stage `directions` (reports/standin/report.md), the flow-valve
+controller with the hydraulic profile and the split-A feed-forward, each deviation alone on the split-A twin through
+this wrapper. Two of the five claimed directions (spool lag, bulk modulus) did not hold there; the deviations were
+not changed after the measurement (they are the ones the recordings, the fit and the tuning were made with).
 """
 from __future__ import annotations
 
