@@ -232,7 +232,25 @@ def _markdown(out: Path, rep: dict) -> None:
                   f'{", ".join(f"{d:.4f}" for d in r["online_durations_s"])} s, measured margins '
                   + '; '.join(', '.join(f'{k} {x:.1f}' for k, x in mm.items()) for mm in r['margins_online_mm']) + ' mm.')
     md += ['', f'All criteria met: {"yes" if rep["all_criteria_met"] else "NO"}.', '',
-           '![velocity vs position](velocity_vs_position.png)', '']
+           '![velocity vs position](velocity_vs_position.png)', '',
+           'Grey: the stand-in\'s stock cycle (the recording run); blue: the tuned file on the fitted twin; orange '
+           'dashed: the same file on the stand-in (the first deployed run); red: the zone limits from their starts.', '',
+           '## Notes and limits', '',
+           '* The recordings (and the recording runs\' stock durations in brackets) ran with the reference\'s '
+           'contact position of the nominal spec (0.1846 m at 100 %), the stand-in\'s mold touches at 0.1750 m: the '
+           'stock controller\'s clamping phase started ~13 mm before contact instead of 3 mm. The stock baseline of '
+           'the cut is therefore the stage stock_standin (the same controller and profile with the stand-in\'s own '
+           'contact position); the fit was made on the recordings as they are. The deployed runs take the contact '
+           'from the tuned file\'s twin (0.1749 m).',
+           '* The stock controller on the stand-in: zone violations at 10 t and 15 t (and 10 t / 60 %), and its hold '
+           '(soft stop, no position loop, sidecar rule 9) lets the seal leak push the crosshead through the lock '
+           '(lock -2.4 to -3.8 mm, table above: recordings). The flow-valve controller\'s position loop holds it '
+           '(lock column of the deploy table).',
+           '* C2C cycles: `clamp tune cycle --cycles 6` per mold; online, 2 cycles per mold (the shared host was at a '
+           'load average of 12-20 for most of the run: a 6-cycle tuning took 45 min wall). Molds listed as missing had '
+           'no deployable tuned file when the run was assembled.',
+           '* The stages were run by several invocations of the benchmark in parallel (--molds, --stages); the '
+           'report is assembled from the stage files (each with its wall time).', '']
     (out / 'report.md').write_text('\n'.join(md) + '\n')
 
 
