@@ -244,13 +244,25 @@ def _markdown(out: Path, rep: dict) -> None:
            'from the tuned file\'s twin (0.1749 m).',
            '* The stock controller on the stand-in: zone violations at 10 t and 15 t (and 10 t / 60 %), and its hold '
            '(soft stop, no position loop, sidecar rule 9) lets the seal leak push the crosshead through the lock '
-           '(lock -2.4 to -3.8 mm, table above: recordings). The flow-valve controller\'s position loop holds it '
-           '(lock column of the deploy table).',
+           '(lock -3.7 to -3.8 mm at 100 % with the leak, stage stock_standin and the recordings; -0.35 to -0.46 mm '
+           'in the leak-free control recordings). The flow-valve controller\'s position loop holds it (lock column '
+           'of the deploy table).',
            '* C2C cycles: `clamp tune cycle --cycles 6` per mold; online, 2 cycles per mold (the shared host was at a '
            'load average of 12-20 for most of the run: a 6-cycle tuning took 45 min wall). Molds listed as missing had '
            'no deployable tuned file when the run was assembled.',
            '* The stages were run by several invocations of the benchmark in parallel (--molds, --stages); the '
-           'report is assembled from the stage files (each with its wall time).', '']
+           'report is assembled from the stage files (each with its wall time). In one process the same is '
+           '`nice .venv/bin/python benchmarks/standin_deploy.py --online-cycles 2`. This run (2026-12-22): '
+           '`--molds 0 5000` (record, validate, twin_stock_0t, tune_0t) and `--molds 10000 15000` (twin_stock_10t, '
+           'tune_10t), each stopped after its tuning; `--stages record_no_leak validate_no_leak directions`; '
+           '`--molds M --online-cycles 2 --stages twin_trace_Mt deploy_Mt` for 0 and 10 t; `--stages stock_standin_* '
+           'directions --fresh` and `--molds 0 --stages directions --fresh` (directions with the split-A twin\'s '
+           'contact and feed-forward: the first directions run had the nominal contact); `--molds M --online-cycles 2 '
+           '--stages tune_Mt twin_trace_Mt deploy_Mt --fresh` for 5 and 15 t (their first tunings were interrupted '
+           'after 2 cycles at a load average of 16-20 and had no deployable cycle); then `--stages report`.',
+           '* The small version of the chain is the test tests/standin/test_standin_deploy.py (closing recordings at '
+           '0 t / 100 % and 10 t / 60 %, `clamp validate`, `clamp tune closing --margins thesis --cycles 3`, the '
+           'written file on the stand-in).', '']
     (out / 'report.md').write_text('\n'.join(md) + '\n')
 
 
