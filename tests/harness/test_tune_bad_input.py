@@ -134,9 +134,11 @@ def test_tuned_file_with_another_fitted_model(tmp_path, capsys, tuned_file):
     assert 'tuned on the fitted model' in _refused(capsys, argv, out)
     changed = tmp_path / 'changed.json'            # the file the plant section names was changed after the tuning
     changed.write_text(MODEL_A.read_text() + '\n')
-    text = path.read_text().replace(str(MODEL_A.resolve()), str(changed))
+    tree = yaml.safe_load(path.read_text())
+    tree['plant']['ros__parameters']['fitted_model'] = str(changed)
+    tree['controller']['ros__parameters']['ff_model_file'] = str(changed)
     moved = tmp_path / 'moved.yaml'
-    moved.write_text(text)
+    moved.write_text(yaml.safe_dump(tree, sort_keys=False))
     bag = tmp_path / 'bag'
     assert 'tuned on the fitted model' in _refused(capsys, ['simulate', 'closing', '--params', str(moved), '--bag',
                                                             str(bag)], bag)

@@ -62,7 +62,10 @@ def test_tune_writes_every_node_and_the_provenance(tuned):
         assert doc['reference']['ros__parameters'][name] == pytest.approx(q)
     assert prov['margins_reached_m'] == pytest.approx(last['robust_margins_m'])
     assert prov['complete'] is True and prov['date'] and prov['clamp_commit']
-    assert doc['plant']['ros__parameters']['fitted_model'] == str(MODEL_A.resolve())
+    for node, key in (('plant', 'fitted_model'), ('controller', 'ff_model_file')):   # relative to the file's folder
+        named = doc[node]['ros__parameters'][key]
+        assert not Path(named).is_absolute() and (out.parent / named).resolve() == MODEL_A.resolve()
+    assert not Path(prov['fitted_model']['path']).is_absolute()
     assert 'initial_position_m' not in doc['plant']['ros__parameters']      # follows the scenario
 
 
@@ -76,6 +79,29 @@ def test_simulate_with_the_written_file_reproduces_the_tuned_cycle(tuned, tmp_pa
     assert run['limit_violations'] == []
     assert run['duration_s'] == pytest.approx(prov['nominal_duration_s'], abs=1e-6)
     assert run['duration_s'] == pytest.approx(prov['tuned_cycle_duration_s'], rel=REPRODUCE_TOL)
+
+
+def test_the_written_file_loads_from_another_clone(tuned, tmp_path, capsys):
+    """A clean clone elsewhere: the file and the model it names copied together into another folder tree (none of
+    the paths of the worktree it was written in exists there for the loader) reproduce the nominal duration."""
+    import shutil
+    code, summary, out = tuned
+    assert code == 0
+    doc = yaml.safe_load(out.read_text())
+    named = doc['plant']['ros__parameters']['fitted_model']
+    clone = tmp_path / 'clone' / 'a' / 'b'
+    clone.mkdir(parents=True)
+    copy = clone / 'tuned.yaml'
+    shutil.copy(out, copy)
+    model_copy = (clone / named).resolve()
+    model_copy.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(MODEL_A, model_copy)
+    assert model_copy != MODEL_A.resolve()
+    prov = doc[PROVENANCE_SECTION]['ros__parameters']
+    capsys.readouterr()
+    assert main(['simulate', 'closing', '--params', str(copy), '--bag', str(tmp_path / 'bag'), '--json']) == 0
+    run = _json(capsys)
+    assert run['duration_s'] == pytest.approx(prov['nominal_duration_s'], abs=1e-6)
 
 
 def test_tune_continues_online_from_the_deployed_points(tuned, capsys):

@@ -46,6 +46,7 @@ from clamp_controller.estimators import LowPass1, make_estimator
 from clamp_controller.pid import Pid, PidGains
 from clamp_controller.supervisor import Supervisor
 
+_LEAD_FILTER_S = 0.003       # the dynamic plan's opening rate, low-passed: the 0.49 mm position steps in the clamp load
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
 
@@ -90,11 +91,16 @@ class FlowFeedforward:
         self._comp_gain = min(1.0, self.sample_time_s / a.params.spool_time_constant_s)
         self.correction = [LowPass1(correction_hz, sample_time_s), LowPass1(correction_hz, sample_time_s)]
         self._corrected = False     # the correction filters hold a value
+        self.plan_lead_s = 0.0      # the dynamic plan's opening leads by this (flowvalve controller: fv_plan_lead_s)
+        self.dynamic_plan = False   # opening: the chamber pressures planned by their own dynamics (:meth:`_opening_dynamic`)
+        self._dyn = None            # its state (:meth:`_opening_dynamic`)
+        self._dyn_gain = min(1.0, 2.0 * math.pi * correction_hz * self.sample_time_s)
 
     def reset(self):
         self._planned = None
         self._comp = [0.0, 0.0]
         self._corrected = False
+        self._dyn = None
 
     def _g(self, k: float, dp: float) -> float:
         return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
@@ -151,6 +157,10 @@ class FlowFeedforward:
         a = self.actuator
         aa, ab = self.area_a_m2, self.area_b_m2
         closing = v_mps < 0.0
+        if self.dynamic_plan and v_mps > 0.0 and math.isfinite(force_n):
+            self._planned = None
+            return self._opening_dynamic(q_m, v_mps, p_a_pa, force_n)
+        self._dyn = None
         ca = cb = 0.0                                 # compressibility flows V/beta dp/dt [m^3/s]
         if self.compressibility and math.isfinite(force_n):
             key = (closing or v_mps == 0.0, differential_on)
@@ -204,6 +214,59 @@ class FlowFeedforward:
                 x = -(q_in + q_out) / (g_in + g_out)
                 du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
         return FlowCommand(max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
+
+    def _opening_dynamic(self, q_m: float, v_mps: float, p_a_meas_pa: float, force_n: float) -> FlowCommand:
+        """Opening (v > 0: meter-in P->B, meter-out A->T, one spool opening x for both edges) with the chamber
+        pressures planned by their own dynamics, not as the steady split: the cylinder force F(t) the motion needs
+        fixes p_B = (p_A A_A - F) / A_B, and the two mass balances of the plant's model (clamp_plant.hydraulics)
+
+            x G_AT(p_A) + C_A dp_A/dt = A_A v                       (C = V / beta; A compressed by the motion)
+            x G_PB(p_B) - C_B dp_B/dt = A_B v,   dp_B/dt = (A_A dp_A/dt - dF/dt) / A_B
+
+        are solved each tick for (x, dp_A/dt) and p_A integrated: the valve that gives v_set while the pressures
+        move the way the load lets them. Where it matters, the easing: the clamp load handed from A to B in ~0.1 s
+        (p_A 93 -> 37 bar) decompresses chamber A's ~37 l at the closed position by more oil than the motion moves
+        (C_A dp_A/dt ~ -17 l/s against A_A v = 11 l/s); the steady split's rate, low-passed, met it late and one
+        opening for the sum of both edges' flows split it wrongly: the crosshead sagged 0.5 -> 0.4 m/s and
+        overshot after the release (docs/hydraulic_control.md). The planned p_A is pulled towards the measured one at
+        ``correction_hz`` (what the model lacks, slowly); dF/dt is low-passed with the spool's time constant (the
+        clamp load follows the 0.49 mm steps of the measured position). The opening commanded leads the planned one
+        by ``plan_lead_s`` (x + lead dx/dt, the rate low-passed over 3 ms): the spool lag, the I/O delay and that low
+        pass (easing stretch, 0 t: 17.8 mm/s of 5-30 Hz ripple without the lead, 6.8 with 20 ms)."""
+        a = self.actuator
+        aa, ab = self.area_a_m2, self.area_b_m2
+        dt = self.sample_time_s
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        if self._dyn is None:
+            self._dyn = [float(p_a_meas_pa), float(force_n), 0.0, math.nan, 0.0]   # p_A, F, dF/dt, x, dx/dt
+        d = self._dyn
+        d[2] += self._comp_gain * ((force_n - d[1]) / dt - d[2])
+        d[1] = force_n
+        f_dot = d[2]
+        v_a, v_b = a.chamber_volumes_m3(q_m)
+        c_a, c_b = v_a / a.beta, v_b / a.beta
+        p_a = d[0]
+        p_b = (p_a * aa - force_n) / ab
+        q_pump = ab * v_mps
+        limited = q_pump > a.pump_max_flow_m3s
+        p_p = ps - a.params.compensator_band_pa * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
+        g_a = self._g(a.k_at, p_a - pt)
+        g_b = self._g(a.k_pb, p_p - p_b)
+        k = c_b * aa / ab
+        det = g_a * k + c_a * g_b
+        rhs_b = ab * v_mps - c_b * f_dot / ab
+        x = (aa * v_mps * k + c_a * rhs_b) / det
+        pa_dot = (g_b * aa * v_mps - g_a * rhs_b) / det
+        p_a += pa_dot * dt
+        p_a += self._dyn_gain * (p_a_meas_pa - p_a)
+        d[0] = min(max(p_a, a.floor), a.params.relief_pressure_pa)
+        du_dv = self.u_full_v * (aa * k + c_a * ab) / det
+        if not math.isfinite(d[3]):
+            d[3] = x
+        d[4] += min(1.0, dt / _LEAD_FILTER_S) * ((x - d[3]) / dt - d[4])
+        d[3] = x
+        x = x + self.plan_lead_s * d[4]
+        return FlowCommand(-max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
 
     def _slope(self, q_m, p_a_pa, p_b_pa, differential_on, closing) -> float:
         a = self.actuator
@@ -299,6 +362,8 @@ class FlowValveController:
         self.params = params
         p = params
         self.flow_ff = flow_ff
+        flow_ff.dynamic_plan = bool(p.fv_dynamic_pressure_plan)
+        flow_ff.plan_lead_s = float(p.fv_plan_lead_s)
         self.force_model = force_model
         self.spec = spec                 # machine spec of the clamp-load model (None: no clamp load in the FF)
         self.clamp_model = None

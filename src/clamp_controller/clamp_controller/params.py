@@ -189,6 +189,12 @@ PARAMS: tuple[Param, ...] = tuple([
           'the planned chamber pressures of the load model plus the measured-minus-planned difference low-passed at '
           'this corner (the measurement corrects the model slowly and closes no fast loop through the valve)',
           0.01, 400.0),
+    Param('fv_dynamic_pressure_plan', bool, True, '-', 'flow feed-forward, opening: the chamber pressures planned '
+          'by their own dynamics (both mass balances, one spool opening, the force the motion needs) instead of the '
+          'steady split (flowvalve.FlowFeedforward._opening_dynamic)'),
+    Param('fv_plan_lead_s', float, 0.02, 's', 'flow feed-forward, dynamic pressure plan: its valve opening leads by '
+          'this (x + lead dx/dt): the spool lag (10 ms), the 2 ms I/O delay and the low pass of the force rate it '
+          'plans from', 0.0, 0.2),
     Param('fv_zone_margin_mps', float, 0.02, 'm/s', 'closing: velocity set point at most the zone limit less this',
           0.0, 1.0),
     Param('fv_zone_lead_m', float, 0.0, 'm', 'the zone clip starts this far before each zone', 0.0, 0.5),

@@ -33,6 +33,10 @@ class ScenarioError(HarnessError):
 
 # run option -> the node parameter it sets (None in RunOptions: not given, the params file's value or the table's
 # default stands)
+#: parameters that name a file: in a params file a relative path is relative to the file's folder (a tuned file
+#: written by `clamp tune --write-params` names its fitted model so, and loads from a clean clone anywhere)
+FILE_PATH_PARAMS = ('fitted_model', 'ff_model_file', 'machine_spec')
+
 OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('plant', 'clamp_percent'),
                  'actuator': ('plant', 'actuator'), 'adc_bits': ('io_rack', 'adc_bits'),
                  'use_ff': ('controller', 'use_ff'), 'velocity_estimator': ('controller', 'estimator'),
@@ -77,6 +81,10 @@ def _file_values(opts: RunOptions) -> dict:
         path = Path(opts.params_file)
         for n in NODES:
             values[n].update(load_yaml_params(path, n))
+            for key in FILE_PATH_PARAMS:       # relative to the params file's folder
+                given = values[n].get(key)
+                if isinstance(given, str) and given and not Path(given).is_absolute():
+                    values[n][key] = str((path.parent / given).resolve())
         known = set(NODES) | {'/**', PROVENANCE_SECTION} | {'/' + n for n in NODES}
         tree = yaml.safe_load(path.read_text()) or {}
         for key in tree:

@@ -684,12 +684,37 @@ def tuned_params(scenario: str, opts: RunOptions, summary: dict, definition: Mar
     return out
 
 
+def relative_file_paths(doc: dict, folder: Path) -> dict:
+    """``doc`` (tuned_params) with every file it names (scenarios.FILE_PATH_PARAMS, the provenance's fitted-model
+    path) relative to ``folder``, the written file's: the loader (scenarios._file_values) resolves them against the
+    file's folder, so a file and the model it names load from any clone or copy of both; the model's identity is its
+    digest (provenance ``fitted_model.sha256``), not its path."""
+    import os
+    from .scenarios import FILE_PATH_PARAMS, PROVENANCE_SECTION
+
+    def rel(p):
+        return os.path.relpath(Path(p).resolve(), folder) if isinstance(p, str) and p else p
+    out = {}
+    for node, section in doc.items():
+        params = dict(section.get('ros__parameters', {}))
+        if node == PROVENANCE_SECTION:
+            if isinstance(params.get('fitted_model'), dict):
+                params['fitted_model'] = {**params['fitted_model'], 'path': rel(params['fitted_model'].get('path'))}
+        else:
+            for key in FILE_PATH_PARAMS:
+                if key in params:
+                    params[key] = rel(params[key])
+        out[node] = {**section, 'ros__parameters': params}
+    return out
+
+
 def write_tuned_params(path, doc: dict, force: bool = False, what: str = '--write-params') -> Path:
     """Write ``doc`` (tuned_params) as YAML, staged (temporary name, then one rename; clamp_harness.outputs); its
     provenance's ``complete`` says whether the tuning ran to its end."""
     import yaml
     from .jsonout import plain
     from .outputs import staged
+    doc = relative_file_paths(doc, Path(path).resolve().parent)
     with staged(path, force, what) as tmp:
         tmp.write_text('# clamp tune: tuned parameters of every node; provenance in tuning_provenance '
                        '(docs/tuning.md)\n' + yaml.safe_dump(plain(doc), sort_keys=False))
