@@ -92,6 +92,9 @@ class FlowFeedforward:
         self.correction = [LowPass1(correction_hz, sample_time_s), LowPass1(correction_hz, sample_time_s)]
         self._corrected = False     # the correction filters hold a value
         self.plan_lead_s = 0.0      # the dynamic plan's opening leads by this (flowvalve controller: fv_plan_lead_s)
+        tc = a.params.differential_changeover_time_constant_s
+        self._changeover_gain = min(1.0, self.sample_time_s / tc) if tc > 0.0 else 1.0
+        self._switch = None         # the model of the plant's changeover state s (1: B into the pump line)
         self.dynamic_plan = False   # opening: the chamber pressures planned by their own dynamics (:meth:`_opening_dynamic`)
         self._dyn = None            # its state (:meth:`_opening_dynamic`)
         self._dyn_gain = min(1.0, 2.0 * math.pi * correction_hz * self.sample_time_s)
@@ -101,6 +104,7 @@ class FlowFeedforward:
         self._comp = [0.0, 0.0]
         self._corrected = False
         self._dyn = None
+        self._switch = None
 
     def _g(self, k: float, dp: float) -> float:
         return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
@@ -124,8 +128,29 @@ class FlowFeedforward:
         dp_out = max((force_n - pt * aa + ps * ab) / (aa + rho2 * ab), 0.0)
         return pt + dp_out, ps - rho2 * dp_out
 
+    def changeover(self, differential_on: bool) -> float:
+        """One tick of the model of the plant's differential changeover s (clamp_plant.hydraulics: ds/dt =
+        (differential_on - s) / tau_c, the actuator's ``differential_changeover_time_constant_s``; tau_c = 0: at once):
+        1 = B discharges into the pump line, 0 = into the tank. The first call starts at the command."""
+        target = 1.0 if differential_on else 0.0
+        if self._switch is None:
+            self._switch = target
+        self._switch += self._changeover_gain * (target - self._switch)
+        if abs(self._switch - target) < 1e-6:
+            self._switch = target
+        return self._switch
+
+    def planned_at(self, force_n: float, closing: bool, switch: float):
+        """:meth:`planned_pressures` with the changeover s between the two circuits: s-weighted (closing)."""
+        if not closing or switch <= 0.0:
+            return self.planned_pressures(force_n, closing, False)
+        if switch >= 1.0:
+            return self.planned_pressures(force_n, closing, True)
+        on, off = self.planned_pressures(force_n, closing, True), self.planned_pressures(force_n, closing, False)
+        return (switch * on[0] + (1.0 - switch) * off[0], switch * on[1] + (1.0 - switch) * off[1])
+
     def drop_pressures(self, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
-                       force_n: float = math.nan):
+                       force_n: float = math.nan, switch: float | None = None):
         """The chamber pressures the metering drops are computed from (one call per tick: it keeps the history).
 
         Without a load force: the measured ones. With one: the planned ones (:meth:`planned_pressures` of the force)
@@ -139,8 +164,10 @@ class FlowFeedforward:
         (an oscillation of about 2.5 Hz in the simulation); the planned ones close none."""
         if not math.isfinite(force_n):
             return p_a_pa, p_b_pa
-        planned = self.planned_pressures(force_n, v_mps <= 0.0, differential_on)
-        if differential_on:
+        if switch is None:
+            switch = 1.0 if differential_on else 0.0
+        planned = self.planned_at(force_n, v_mps <= 0.0, switch)
+        if switch >= 1.0 and v_mps <= 0.0:
             return planned
         da, db = p_a_pa - planned[0], p_b_pa - planned[1]
         lp_a, lp_b = self.correction
@@ -161,10 +188,13 @@ class FlowFeedforward:
             self._planned = None
             return self._opening_dynamic(q_m, v_mps, p_a_pa, force_n)
         self._dyn = None
+        sw = self.changeover(differential_on) if (closing or v_mps == 0.0) else 0.0
         ca = cb = 0.0                                 # compressibility flows V/beta dp/dt [m^3/s]
         if self.compressibility and math.isfinite(force_n):
-            key = (closing or v_mps == 0.0, differential_on)
-            planned = (key,) + self.planned_pressures(force_n, key[0], differential_on)
+            # with a changeover time the planned pressures move continuously between the circuits (the rate across
+            # the switch is B's and A's decompression flow); without one a switch is a step: no rate across it
+            key = (closing or v_mps == 0.0, differential_on if self._changeover_gain >= 1.0 else None)
+            planned = (key,) + self.planned_at(force_n, key[0], sw)
             if self._planned is not None and self._planned[0] == key:   # a circuit switch: no rate across it
                 v_a, v_b = a.chamber_volumes_m3(q_m)
                 ca = v_a / a.beta * (planned[1] - self._planned[1]) / self.sample_time_s
@@ -178,7 +208,7 @@ class FlowFeedforward:
             ca, cb = c
         else:
             self._planned = None
-        p_a_pa, p_b_pa = self.drop_pressures(v_mps, p_a_pa, p_b_pa, differential_on, force_n)
+        p_a_pa, p_b_pa = self.drop_pressures(v_mps, p_a_pa, p_b_pa, differential_on, force_n, sw)
         ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
         band = a.params.compensator_band_pa
         if v_mps == 0.0 and ca == 0.0 and cb == 0.0:
@@ -186,13 +216,19 @@ class FlowFeedforward:
         if closing or (v_mps == 0.0 and ca > 0.0):
             q_in = -aa * v_mps + ca
             q_out = -ab * v_mps - cb
-            q_pump = q_in - (q_out if differential_on else 0.0)
+            # the B->T edge: a fraction s of its opening into the pump line (the check valve), 1 - s to the tank
+            g_diff = self._g(a.k_bt, p_b_pa - (ps - band) - a.params.check_valve_cracking_pa) if sw > 0.0 else 0.0
+            g_tank = self._g(a.k_bt, p_b_pa - pt) if sw < 1.0 else 0.0
+            diff_share = sw * g_diff / (sw * g_diff + (1.0 - sw) * g_tank) if sw > 0.0 else 0.0
+            q_pump = q_in - diff_share * q_out
             limited = q_pump > a.pump_max_flow_m3s
             p_p = ps - band * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
-            if differential_on:
+            if sw >= 1.0:
                 g_out = self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa)
+            elif sw <= 0.0:
+                g_out = g_tank
             else:
-                g_out = self._g(a.k_bt, p_b_pa - pt)
+                g_out = sw * self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa) + (1.0 - sw) * g_tank
             if limited:                               # the pump cannot fill A: the meter-out edge sets the speed
                 x = q_out / g_out
                 du_dv = self.u_full_v * ab / g_out
@@ -390,6 +426,11 @@ class FlowValveController:
         self._last_damp_v = 0.0      # the force high pass's part of the last command
         self.pump_limited_ticks = 0
         self._hold = False           # the lock hold (its own velocity-loop gain)
+        self._last_switch = None     # the feed-forward's changeover state and du/dv of the last tick
+        self._last_du_dv = 0.0
+        self._diff_held = False      # the differential kept on after the reference dropped it (:meth:`_differential`)
+        act = flow_ff.actuator
+        self._pump_cap_mps = act.pump_max_flow_m3s / act.area_a_m2    # closing without the differential
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -464,8 +505,31 @@ class FlowValveController:
         else:
             self._position_i = 0.0
         v_set = self._zone_clip(q, v_set, phase)
+        differential_on = self._differential(phase, differential_on, v_set + p.fv_ff_lead_s * a_ref)
         return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
                                False, self._clamp_load_n(phase, q))
+
+    def _differential(self, phase: str, asked: bool, v_mps: float) -> bool:
+        """The differential circuit the controller switches: the reference's, except that in the closing phase it
+        stays on after the reference drops it while the speed commanded is above what the pump delivers without it
+        (``fv_diff_off_pump_fraction`` x Q_max / A_A; the pump's cap is 0.66 m/s on the nominal machine). Off above
+        the cap, the pump cannot fill chamber A: A's pressure collapses, B's oil at the pump-line pressure pushes, and
+        the crosshead surges into the mold-protection zone (q_dec1 0.85 -> 0.75 m on the split-A twin: its margin
+        172 -> 2 mm, the stock switch at q_dec2 interrupting a deceleration at 0.7 m/s). At the cap itself (fraction
+        1) the changeover still left a 0.03-0.05 m/s surge over the 0.64 m/s plateau, above the 0.68 m/s limit before
+        the zone (stock margin 172 -> 43 mm, 15 t 21 mm); at 0.75 (off at 0.5 m/s, already in the deceleration to
+        v_dk, B braking against the pump line meanwhile: ~110 bar to the relief, enough for its ~90 kN) the stock
+        margins are 172 / 143 mm (0 / 15 t). Once off it stays off (one changeover)."""
+        if phase != 'closing':
+            self._diff_held = False
+            return asked
+        if asked:
+            self._diff_held = True
+            return True
+        if self._diff_held and -v_mps > self.params.fv_diff_off_pump_fraction * self._pump_cap_mps:
+            return True
+        self._diff_held = False
+        return False
 
     def _clamp_load_n(self, phase: str, q: float) -> float:
         """The clamp load G(q) [N] on the cylinder from the clamping phase on (feedforward.ClampLoadModel, the
@@ -514,6 +578,15 @@ class FlowValveController:
             kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
         pid = self.velocity_pid
         pid.set_gains(self.velocity_gains.with_kp(kp))
+        # the differential changeover changes the valve's flow gain (dv/du) within a few ticks: the PI's integral, a
+        # speed correction in volts, is rescaled with du/dv so that it stays the same speed correction (kept in volts
+        # it became a 0.05 m/s surge after the switch on the split-A twin, above the mold-protection limit)
+        switch = self.flow_ff._switch
+        if (pid.enabled and switch is not None and self._last_switch is not None and switch != self._last_switch
+                and self._last_du_dv > 0.0):
+            pid._integral *= min(5.0, max(0.2, ff.du_dv / self._last_du_dv))
+        self._last_switch = switch
+        self._last_du_dv = ff.du_dv
         u_off = ff.valve_v + u_damp
         error = v_est - v_set
         if not pid.enabled:
