@@ -268,7 +268,7 @@ class FlowFeedforward:
         ``correction_hz`` (what the model lacks, slowly); dF/dt is low-passed with the spool's time constant (the
         clamp load follows the 0.49 mm steps of the measured position). The opening commanded leads the planned one
         by ``plan_lead_s`` (x + lead dx/dt, the rate low-passed over 3 ms): the spool lag, the I/O delay and that low
-        pass (easing stretch, 0 t: 17.8 mm/s of 5-30 Hz ripple without the lead, 6.8 with 20 ms)."""
+        pass (easing stretch, 0 t, 100 / 60 %, nominal and fitted: 17.8-20.2 mm/s of 5-30 Hz ripple without the lead; 3.8-7.8 with 15 ms, 5.5-8.6 with 20 ms, 13-22 with 25-40 ms)."""
         a = self.actuator
         aa, ab = self.area_a_m2, self.area_b_m2
         dt = self.sample_time_s

@@ -192,7 +192,7 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('fv_dynamic_pressure_plan', bool, True, '-', 'flow feed-forward, opening: the chamber pressures planned '
           'by their own dynamics (both mass balances, one spool opening, the force the motion needs) instead of the '
           'steady split (flowvalve.FlowFeedforward._opening_dynamic)'),
-    Param('fv_plan_lead_s', float, 0.02, 's', 'flow feed-forward, dynamic pressure plan: its valve opening leads by '
+    Param('fv_plan_lead_s', float, 0.015, 's', 'flow feed-forward, dynamic pressure plan: its valve opening leads by '
           'this (x + lead dx/dt): the spool lag (10 ms), the 2 ms I/O delay and the low pass of the force rate it '
           'plans from', 0.0, 0.2),
     Param('fv_diff_off_pump_fraction', float, 0.75, '1', 'closing: the differential stays on after the reference '
