@@ -3,6 +3,7 @@ right-hand side, the loop analysis against the targets, the actuator selection, 
 Thresholds are the issue's targets (zones 0.68 / 0.24 m/s, lock 1.0 +- 0.25 mm, clamp force +- 2 %, peak <= 102 %,
 rest after a stop within 0.2 s; damping >= 0.3, PM >= 45 deg, GM >= 6 dB)."""
 import math
+from pathlib import Path
 import subprocess
 import sys
 
@@ -254,3 +255,90 @@ def test_the_holds_loop_gain_is_what_quiets_the_hold():
         return [st.band_rms_mps for st in constant_reference_stretches(run_trace(r)) if st.phase == 'hold'][0]
     quiet, full = hold_rms(), hold_rms(fv_hold_loop_gain=0.5)
     assert quiet < 5e-3 < full
+
+
+# ---- fvc2: the easing (dynamic pressure plan), the differential changeover, the switch below the pump's cap -------
+MODEL_A = Path(__file__).resolve().parents[2] / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'
+
+
+def _easing_rms(**controller):
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    r = run_in_process('opening', RunOptions(clamp_percent=60.0, actuator='hydraulic', fitted_model=str(MODEL_A),
+                                             max_duration_s=4.0, overrides={'controller': controller}))
+    easing = [st for st in constant_reference_stretches(run_trace(r)) if st.phase == 'easing']
+    assert len(easing) == 1
+    return easing[0].band_rms_mps
+
+
+def test_the_dynamic_pressure_plan_quiets_the_easing_plateau():
+    # the clamp load handed from A to B decompresses chamber A's ~37 l faster than the motion moves oil: planned as
+    # the steady split the crosshead sagged and overshot at the release (17-20 mm/s of 5-30 Hz ripple); planned by
+    # both mass balances with the 15 ms lead the easing plateau meets the issue's 5 mm/s (split-A twin, 60 %; the
+    # nominal plant at 100 % does not: reports/hydraulic_control/runs.md)
+    assert _easing_rms() < 5e-3
+    assert _easing_rms(fv_dynamic_pressure_plan=False) > 10e-3
+
+
+def _fitted_actuator():
+    from clamp_plant.build import load_machine, make_actuator
+    machine = {'fitted_model': str(MODEL_A), 'machine_spec': '', 'mold_mass_kg': 0.0, 'lsp_mass_scale': 1.0,
+               'actuator': 'hydraulic'}
+    spec, _, meta = load_machine(machine, None)
+    return make_actuator('hydraulic', spec, 1.0, meta)
+
+
+def test_the_feed_forward_follows_the_changeover_time_constant_of_its_model():
+    act = _fitted_actuator()
+    tau = act.params.differential_changeover_time_constant_s
+    assert 0.03 < tau < 0.1                                   # the split-A fit: ~0.06 s
+    ff = FlowFeedforward(act, 1e-3)
+    assert ff.changeover(True) == 1.0                         # the first call starts at the command
+    n = int(round(tau / 1e-3))
+    s = [ff.changeover(False) for _ in range(n)]
+    assert s[-1] == pytest.approx(math.exp(-1.0), abs=0.01)   # first-order lag, as the plant's changeover state
+    # the command passes through the changeover without the step a switch at once makes
+    def largest_step(at_once):
+        f = FlowFeedforward(act, 1e-3)
+        if at_once:
+            f._changeover_gain = 1.0                          # the model of a changeover without a time constant
+        out = [f.command(0.5, -0.6, 90e5, 170e5, k < 50, 20e3).valve_v for k in range(200)]
+        return float(np.max(np.abs(np.diff(out))))
+    assert largest_step(False) < 0.3 * largest_step(True)
+
+
+def test_the_differential_goes_off_below_the_pumps_cap():
+    # the reference drops the differential at q_dec2 (0.64 m/s); the controller keeps it on while the speed it
+    # commands is above 0.75 x Q_max / A_A (0.495 m/s): off above the cap the pump cannot fill A and the crosshead
+    # surged past the 0.68 m/s limit before the mold-protection zone
+    from clamp_io import topics
+    r, s, t = _run('closing', 0.0, 100.0)
+    assert s['limit_violations'] == []
+    cm = r.recording.rows[topics.CONTROLLER_COMMAND.name]
+    rf = r.recording.rows[topics.REFERENCE_SETPOINT.name]
+    i_diff = topics.COMMAND_FIELDS.index('differential_on')
+    i_set = len(topics.COMMAND_FIELDS) + topics.COMMAND_DIAGNOSTIC_FIELDS.index('v_set_mps')
+    diff = np.array([p[i_diff] for _, p in cm]) > 0.5
+    v_set = np.array([p[i_set] for _, p in cm])
+    ref_diff = np.array([p[topics.REFERENCE_FIELDS.index('differential_on')] for _, p in rf]) > 0.5
+    on = np.nonzero(diff)[0]
+    k_off = int(on[-1]) + 1                                   # the controller's switch
+    k_ref_off = int(np.nonzero(ref_diff)[0][-1]) + 1         # the reference's
+    assert k_off > k_ref_off + 5                              # held on after the reference dropped it
+    act = HydraulicLoop(MachineSpec.load()).actuator
+    cap = act.pump_max_flow_m3s / act.area_a_m2              # 0.66 m/s
+    # the rule judges v_set + 12 ms a_ref (the feed-forward's lead), a_ref <= 2.5 m/s^2 here: within 0.03 m/s of v_set
+    assert 0.75 * cap - 0.005 <= -v_set[k_off] <= 0.75 * cap + 0.035
+    assert -v_set[k_off - 2] > 0.75 * cap - 0.005
+    assert not diff[k_off:].any()                             # one changeover
+
+
+def test_stock_points_keep_their_mold_protection_margin_on_the_twin():
+    # the C2C precondition: with the differential switched at the pump's cap the changeover surge took the stock
+    # mold-protection margin on the split-A twin from 172 to 43 mm (15 t: 21 mm, below the 30 mm target)
+    from clamp_harness.tune import measure
+    r = run_in_process('closing', RunOptions(actuator='hydraulic', fitted_model=str(MODEL_A),
+                                             overrides={'reference': {'dec1_overlap': 1.0}}))
+    m = measure(r, None)
+    assert m['limit_violations'] == []
+    assert m['margins_m']['mold_protection'] > 0.1 and m['margins_m']['die_kiss'] > 0.05
