@@ -47,6 +47,7 @@ from clamp_controller.pid import Pid, PidGains
 from clamp_controller.supervisor import Supervisor
 
 _LEAD_FILTER_S = 0.003       # the dynamic plan's opening rate, low-passed: the 0.49 mm position steps in the clamp load
+_FOLLOW_MIN_V = 0.3           # fv_integral_follows_ff: only while the feed-forward's opening is at least this
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
 
@@ -428,6 +429,7 @@ class FlowValveController:
         self._hold = False           # the lock hold (its own velocity-loop gain)
         self._last_switch = None     # the feed-forward's changeover state and du/dv of the last tick
         self._last_du_dv = 0.0
+        self._last_u_ff = 0.0
         self._diff_held = False      # the differential kept on after the reference dropped it (:meth:`_differential`)
         act = flow_ff.actuator
         self._pump_cap_mps = act.pump_max_flow_m3s / act.area_a_m2    # closing without the differential
@@ -585,8 +587,15 @@ class FlowValveController:
         if (pid.enabled and switch is not None and self._last_switch is not None and switch != self._last_switch
                 and self._last_du_dv > 0.0):
             pid._integral *= min(5.0, max(0.2, ff.du_dv / self._last_du_dv))
+        elif (p.fv_integral_follows_ff and pid.enabled and self._last_u_ff * ff.valve_v > 0.0
+              and abs(ff.valve_v) > _FOLLOW_MIN_V and abs(self._last_u_ff) > _FOLLOW_MIN_V):
+            # a flow-gain error (valve flow +-10 % of the model) is a relative error of the opening: the integral
+            # built at one opening is that fraction of it, and follows the feed-forward's opening (off by default:
+            # docs/hydraulic_control.md, what is not met / must-show 4)
+            pid._integral *= min(1.05, max(0.95, ff.valve_v / self._last_u_ff))
         self._last_switch = switch
         self._last_du_dv = ff.du_dv
+        self._last_u_ff = ff.valve_v
         u_off = ff.valve_v + u_damp
         error = v_est - v_set
         if not pid.enabled:
