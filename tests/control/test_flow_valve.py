@@ -342,3 +342,23 @@ def test_stock_points_keep_their_mold_protection_margin_on_the_twin():
     m = measure(r, None)
     assert m['limit_violations'] == []
     assert m['margins_m']['mold_protection'] > 0.1 and m['margins_m']['die_kiss'] > 0.05
+
+
+def test_the_integral_follows_the_opening_for_a_valve_flow_error(tmp_path):
+    # the twin's valve passing 10 % less than the controller's model (a corner of the tuner's band): the integral
+    # built on the fast stroke, kept in volts, held the valve open in the deceleration to v_dk and the crosshead ran
+    # 0.245 m/s into the die-kiss plateau (margin 12.7 mm at the stock points); as a fraction of the opening it
+    # follows the feed-forward down (81 mm, the nominal twin's 92)
+    from clamp_harness.tune import measure, varied_model_file
+    weak = varied_model_file(MODEL_A, {'valve_flow': 0.9, 'spool_lag': 1.0, 'pump_flow': 1.0, 'bulk_modulus': 1.0},
+                             tmp_path / 'weak_valve.json')
+
+    def die_kiss_margin(**controller):
+        r = run_in_process('closing', RunOptions(actuator='hydraulic', overrides={
+            'plant': {'fitted_model': str(weak)}, 'controller': {'ff_model_file': str(MODEL_A), **controller},
+            'reference': {'dec1_overlap': 1.0}}))
+        s = measure(r, None)
+        assert s['limit_violations'] == []
+        return s['margins_m']['die_kiss']
+    assert die_kiss_margin() > 0.05
+    assert die_kiss_margin(fv_integral_follows_ff=False) < 0.025

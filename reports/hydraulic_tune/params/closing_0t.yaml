@@ -2,7 +2,7 @@
 plant:
   ros__parameters:
     machine_spec: ''
-    fitted_model: /work/wt/tune/reports/validation/split_A/fitted_model.json
+    fitted_model: ../../validation/split_A/fitted_model.json
     actuator: hydraulic
     mold_mass_kg: 0.0
     clamp_percent: 100.0
@@ -45,19 +45,19 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.9726550211643612
+    q_dec1: 0.8598611163790179
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5560164496521477
+    q_dec2: 0.5197222327580356
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
-    v_clamp: 0.6
+    v_clamp: 0.4
     t_clamp_acc: 0.1
     k_lock: 20.0
     q_lock: 0.001
-    d_pos_lock: 0.003
+    d_pos_lock: 0.0005
     t_hold: 1.0
     v_ease0: 0.02
     v_ease1: 0.5
@@ -161,6 +161,7 @@ controller:
     stock_dac_bits: 12
     actuator: hydraulic
     fv_loop_gain: 0.5
+    fv_hold_loop_gain: 0.15
     fv_tau_i_s: 0.1
     fv_kp_min_v_per_mps: 1.0
     fv_kp_max_v_per_mps: 20.0
@@ -169,12 +170,16 @@ controller:
     fv_compressibility_ff: true
     fv_ff_lead_s: 0.012
     fv_pressure_correction_hz: 1.0
+    fv_dynamic_pressure_plan: true
+    fv_plan_lead_s: 0.015
+    fv_diff_off_pump_fraction: 0.75
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
+    fv_fault_force_gain_v_per_n: 1.0e-05
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
-    ff_model_file: /work/wt/tune/reports/validation/split_A/fitted_model.json
+    ff_model_file: ../../validation/split_A/fitted_model.json
     ff_mold_mass_kg: 0.0
     watchdog_periods: 5
     fault_bad_command_tick: -1
@@ -187,35 +192,35 @@ tuning_provenance:
     actuator: hydraulic
     machine:
       spec_sha256: d137322273366f15d7bac7414aea937d350f2bb7f91b09b3fc88efe651200b9c
-      machine_id: ''
+      machine_id: A
     fitted_model:
-      path: /work/wt/tune/reports/validation/split_A/fitted_model.json
-      sha256: 7b98092cce2895c195f66989ef1b7670a1386110502af4f9426b871ef10cc92a
+      path: ../../validation/split_A/fitted_model.json
+      sha256: 80857317048df6e0b9d7070baab331f8d33c0a8a57b41233973029cdbe567877
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.07606714431004047
-      die_kiss: 0.031238400365726227
+      mold_protection: 0.06138428311454297
+      die_kiss: 0.020014100336414542
     margins_measured_m:
-      mold_protection: 0.08555244517207317
-      die_kiss: 0.14190968717562735
+      mold_protection: 0.17839042773510477
+      die_kiss: 0.10305246588830375
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.9726550211643612
-      q_dec2: 0.5560164496521477
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 3.006925238252979
-    cycles_run: 6
+      q_dec1: 0.8598611163790179
+      q_dec2: 0.5197222327580356
+    deployed_cycle: 3
+    tuned_cycle_duration_s: 3.0437472485136055
+    cycles_run: 4
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:46:25+00:00'
+    date: '2026-12-22T09:45:02+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 5c13632d168785c973ad58f6d090e3291e3dda6a
+    clamp_commit: 559b807ef1a1fa8d572e1589c56b279d3da0db6a
     complete: true
-    nominal_duration_s: 3.0093723677722966
+    nominal_duration_s: 3.015062947830068
     nominal_violations: 0

@@ -2,7 +2,7 @@
 plant:
   ros__parameters:
     machine_spec: ''
-    fitted_model: /work/wt/tune/reports/validation/split_A/fitted_model.json
+    fitted_model: ../../validation/split_A/fitted_model.json
     actuator: hydraulic
     mold_mass_kg: 0.0
     clamp_percent: 100.0
@@ -53,11 +53,11 @@ reference:
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
-    v_clamp: 0.6
+    v_clamp: 0.4
     t_clamp_acc: 0.1
     k_lock: 20.0
     q_lock: 0.001
-    d_pos_lock: 0.003
+    d_pos_lock: 0.0005
     t_hold: 1.0
     v_ease0: 0.02
     v_ease1: 0.5
@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.5121309355167825
+    q_open_dec: 1.4899076959692188
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -161,6 +161,7 @@ controller:
     stock_dac_bits: 12
     actuator: hydraulic
     fv_loop_gain: 0.5
+    fv_hold_loop_gain: 0.15
     fv_tau_i_s: 0.1
     fv_kp_min_v_per_mps: 1.0
     fv_kp_max_v_per_mps: 20.0
@@ -169,12 +170,16 @@ controller:
     fv_compressibility_ff: true
     fv_ff_lead_s: 0.012
     fv_pressure_correction_hz: 1.0
+    fv_dynamic_pressure_plan: true
+    fv_plan_lead_s: 0.015
+    fv_diff_off_pump_fraction: 0.75
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
+    fv_fault_force_gain_v_per_n: 1.0e-05
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
-    ff_model_file: /work/wt/tune/reports/validation/split_A/fitted_model.json
+    ff_model_file: ../../validation/split_A/fitted_model.json
     ff_mold_mass_kg: 0.0
     watchdog_periods: 5
     fault_bad_command_tick: -1
@@ -187,31 +192,31 @@ tuning_provenance:
     actuator: hydraulic
     machine:
       spec_sha256: d137322273366f15d7bac7414aea937d350f2bb7f91b09b3fc88efe651200b9c
-      machine_id: ''
+      machine_id: A
     fitted_model:
-      path: /work/wt/tune/reports/validation/split_A/fitted_model.json
-      sha256: 7b98092cce2895c195f66989ef1b7670a1386110502af4f9426b871ef10cc92a
+      path: ../../validation/split_A/fitted_model.json
+      sha256: 80857317048df6e0b9d7070baab331f8d33c0a8a57b41233973029cdbe567877
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.02446979356181167
+      opening: 0.03097473340854462
     margins_measured_m:
-      opening: 0.029518371413552957
+      opening: 0.045965841542503494
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.5121309355167825
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 2.2969017746791534
-    cycles_run: 6
+      q_open_dec: 1.4899076959692188
+    deployed_cycle: 4
+    tuned_cycle_duration_s: 2.3006114323693914
+    cycles_run: 4
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T07:51:20+00:00'
+    date: '2026-12-22T09:54:37+00:00'
     clamp_version: 0.1.0
-    clamp_commit: a08665b01e805405cdfd01ccbfe7768194580046
+    clamp_commit: 9b54d0ffaadd436321d48233c2058a7efc7822ef
     complete: true
-    nominal_duration_s: 2.297182017138509
+    nominal_duration_s: 2.289032403484725
     nominal_violations: 0

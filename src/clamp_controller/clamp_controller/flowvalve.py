@@ -17,10 +17,16 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
   (clamp_reference.profile, the pump-flow speed limits); for this actuator the harness plans it with them
   (clamp_harness.scenarios: the stock v_fast 1.1 m/s, differential off where the first deceleration starts, so
   that B brakes against the tank and not against the 140 bar pump line).
+  Opening (v > 0): the chamber pressures planned by their own dynamics, both mass balances through one spool
+  opening (:meth:`FlowFeedforward._opening_dynamic`; the easing's clamp-load hand-over decompresses chamber A
+  faster than the motion moves oil). Closing: the plant's differential changeover modelled with its time constant
+  (:meth:`FlowFeedforward.changeover`), and the differential kept on until the speed is below the pump's cap
+  without it (:meth:`FlowValveController._differential`).
 * Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
   a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
   (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
-  circuit; in the lock hold ``fv_hold_loop_gain``), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
+  circuit; in the lock hold ``fv_hold_loop_gain``; its integral follows the feed-forward's opening, a relative
+  correction for a valve-flow error), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
   (it acts as a leakage across the piston for the mode and not at all for the static load).
 * Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; an obstacle
   stop brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
@@ -96,7 +102,7 @@ class FlowFeedforward:
         tc = a.params.differential_changeover_time_constant_s
         self._changeover_gain = min(1.0, self.sample_time_s / tc) if tc > 0.0 else 1.0
         self._switch = None         # the model of the plant's changeover state s (1: B into the pump line)
-        self.dynamic_plan = False   # opening: the chamber pressures planned by their own dynamics (:meth:`_opening_dynamic`)
+        self.dynamic_plan = False   # opening: the pressures planned by their own dynamics (:meth:`_opening_dynamic`)
         self._dyn = None            # its state (:meth:`_opening_dynamic`)
         self._dyn_gain = min(1.0, 2.0 * math.pi * correction_hz * self.sample_time_s)
 
@@ -269,7 +275,8 @@ class FlowFeedforward:
         ``correction_hz`` (what the model lacks, slowly); dF/dt is low-passed with the spool's time constant (the
         clamp load follows the 0.49 mm steps of the measured position). The opening commanded leads the planned one
         by ``plan_lead_s`` (x + lead dx/dt, the rate low-passed over 3 ms): the spool lag, the I/O delay and that low
-        pass (easing stretch, 0 t, 100 / 60 %, nominal and fitted: 17.8-20.2 mm/s of 5-30 Hz ripple without the lead; 3.8-7.8 with 15 ms, 5.5-8.6 with 20 ms, 13-22 with 25-40 ms)."""
+        pass (easing, 0 t, 100 / 60 %, nominal and the split-A twin, 5-30 Hz ripple: 17.8-20.2 mm/s without the
+        lead; 3.8-7.8 with 15 ms, 5.5-8.6 with 20 ms; 13-22 with 25-40 ms)."""
         a = self.actuator
         aa, ab = self.area_a_m2, self.area_b_m2
         dt = self.sample_time_s
