@@ -574,6 +574,10 @@ class FlowValveController:
         force_needed = math.nan
         if self.force_model is not None and p.fv_compressibility_ff:     # F_cyl = -F_q (eq. 4.3) + G(q)
             force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n + clamp_load_n
+        # the dynamic plan is for the motion's opening (easing, opening); not after a stop, where the braking set point
+        # starts from the estimated speed, positive where the crosshead rebounds off an obstacle (0 t: rest 0.154 ->
+        # 0.205 s with it)
+        self.flow_ff.dynamic_plan = bool(p.fv_dynamic_pressure_plan) and not stopped
         ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1
