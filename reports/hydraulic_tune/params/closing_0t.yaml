@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8598611163790179
+    q_dec1: 0.73
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5197222327580356
+    q_dec2: 0.4933951805352826
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -173,6 +173,7 @@ controller:
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
     fv_diff_off_pump_fraction: 0.75
+    fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
@@ -199,28 +200,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.06138428311454297
-      die_kiss: 0.020014100336414542
+      mold_protection: 0.06938424131651977
+      die_kiss: 0.04056625936321012
     margins_measured_m:
-      mold_protection: 0.17839042773510477
-      die_kiss: 0.10305246588830375
+      mold_protection: 0.07954104836372544
+      die_kiss: 0.07784613785920891
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8598611163790179
-      q_dec2: 0.5197222327580356
-    deployed_cycle: 3
-    tuned_cycle_duration_s: 3.0437472485136055
+      q_dec1: 0.73
+      q_dec2: 0.4933951805352826
+    deployed_cycle: 4
+    tuned_cycle_duration_s: 2.828036620203945
     cycles_run: 4
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T09:45:02+00:00'
+    date: '2026-12-22T10:07:27+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 559b807ef1a1fa8d572e1589c56b279d3da0db6a
+    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
     complete: true
-    nominal_duration_s: 3.015062947830068
+    nominal_duration_s: 2.8163106940056664
     nominal_violations: 0

@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8364228417446177
+    q_dec1: 0.760080699277258
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5458304274722695
+    q_dec2: 0.5297743311062666
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -173,6 +173,7 @@ controller:
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
     fv_diff_off_pump_fraction: 0.75
+    fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
@@ -199,28 +200,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.11119661441692225
-      die_kiss: 0.023586431652293738
+      mold_protection: 0.0832525444483111
+      die_kiss: 0.03163707250930642
     margins_measured_m:
-      mold_protection: 0.14532422270607775
-      die_kiss: 0.10891808509649525
+      mold_protection: 0.10190933665940288
+      die_kiss: 0.10496900194534942
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8364228417446177
-      q_dec2: 0.5458304274722695
+      q_dec1: 0.760080699277258
+      q_dec2: 0.5297743311062666
     deployed_cycle: 4
-    tuned_cycle_duration_s: 3.1412633893864785
+    tuned_cycle_duration_s: 2.9685633625023047
     cycles_run: 4
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T09:45:03+00:00'
+    date: '2026-12-22T10:07:32+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 559b807ef1a1fa8d572e1589c56b279d3da0db6a
+    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
     complete: true
-    nominal_duration_s: 3.0897418321178485
+    nominal_duration_s: 2.961438955180504
     nominal_violations: 0

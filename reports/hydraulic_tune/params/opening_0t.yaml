@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4899076959692188
+    q_open_dec: 1.4985059875037858
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -173,6 +173,7 @@ controller:
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
     fv_diff_off_pump_fraction: 0.75
+    fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
@@ -199,24 +200,24 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.03097473340854462
+      opening: 0.04285571609762018
     margins_measured_m:
-      opening: 0.045965841542503494
+      opening: 0.04423529255835912
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.4899076959692188
+      q_open_dec: 1.4985059875037858
     deployed_cycle: 4
-    tuned_cycle_duration_s: 2.3006114323693914
+    tuned_cycle_duration_s: 2.3152027005306857
     cycles_run: 4
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T09:54:37+00:00'
+    date: '2026-12-22T10:11:13+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 9b54d0ffaadd436321d48233c2058a7efc7822ef
+    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
     complete: true
-    nominal_duration_s: 2.289032403484725
+    nominal_duration_s: 2.3156545640168766
     nominal_violations: 0
