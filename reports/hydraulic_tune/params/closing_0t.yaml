@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.73
+    q_dec1: 0.7044099929126242
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.4933951805352826
+    q_dec2: 0.4936884542956221
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -200,28 +200,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.06938424131651977
-      die_kiss: 0.04056625936321012
+      mold_protection: 0.03938293310283819
+      die_kiss: 0.02765561627839136
     margins_measured_m:
-      mold_protection: 0.07954104836372544
-      die_kiss: 0.07784613785920891
+      mold_protection: 0.04917630779997112
+      die_kiss: 0.06748105096658619
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.73
-      q_dec2: 0.4933951805352826
-    deployed_cycle: 4
-    tuned_cycle_duration_s: 2.828036620203945
-    cycles_run: 4
+      q_dec1: 0.7044099929126242
+      q_dec2: 0.4936884542956221
+    deployed_cycle: 8
+    tuned_cycle_duration_s: 2.7805153130533133
+    cycles_run: 8
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:07:27+00:00'
+    date: '2026-12-22T10:27:09+00:00'
     clamp_version: 0.1.0
-    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
+    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
     complete: true
-    nominal_duration_s: 2.8163106940056664
+    nominal_duration_s: 2.7695932609793337
     nominal_violations: 0

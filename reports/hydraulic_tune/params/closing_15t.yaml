@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.760080699277258
+    q_dec1: 0.745080699277258
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5297743311062666
+    q_dec2: 0.5447743311062666
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -200,28 +200,28 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.0832525444483111
-      die_kiss: 0.03163707250930642
+      mold_protection: 0.07096249426660856
+      die_kiss: 0.02643239127016489
     margins_measured_m:
-      mold_protection: 0.10190933665940288
-      die_kiss: 0.10496900194534942
+      mold_protection: 0.08729924711997183
+      die_kiss: 0.10734248073818609
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.760080699277258
-      q_dec2: 0.5297743311062666
-    deployed_cycle: 4
-    tuned_cycle_duration_s: 2.9685633625023047
-    cycles_run: 4
+      q_dec1: 0.745080699277258
+      q_dec2: 0.5447743311062666
+    deployed_cycle: 8
+    tuned_cycle_duration_s: 2.953240233358668
+    cycles_run: 8
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:07:32+00:00'
+    date: '2026-12-22T10:27:10+00:00'
     clamp_version: 0.1.0
-    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
+    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
     complete: true
-    nominal_duration_s: 2.961438955180504
+    nominal_duration_s: 2.943471810889831
     nominal_violations: 0

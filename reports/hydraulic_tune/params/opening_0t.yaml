@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4985059875037858
+    q_open_dec: 1.5460537302402826
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -200,24 +200,24 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.04285571609762018
+      opening: 0.019619322117394145
     margins_measured_m:
-      opening: 0.04423529255835912
+      opening: 0.025021382675632475
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.4985059875037858
-    deployed_cycle: 4
-    tuned_cycle_duration_s: 2.3152027005306857
-    cycles_run: 4
-    converged: false
+      q_open_dec: 1.5460537302402826
+    deployed_cycle: 8
+    tuned_cycle_duration_s: 2.267557875449138
+    cycles_run: 8
+    converged: true
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:11:13+00:00'
+    date: '2026-12-22T10:29:35+00:00'
     clamp_version: 0.1.0
-    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
+    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
     complete: true
-    nominal_duration_s: 2.3156545640168766
+    nominal_duration_s: 2.2620737015228216
     nominal_violations: 0

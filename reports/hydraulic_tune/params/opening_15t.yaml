@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4350184418332512
+    q_open_dec: 1.5190939548348017
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -200,24 +200,24 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.06316990425348834
+      opening: 0.02066880147040351
     margins_measured_m:
-      opening: 0.06579210577646455
+      opening: 0.02958131332638292
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.4350184418332512
-    deployed_cycle: 4
-    tuned_cycle_duration_s: 2.4308225394617025
-    cycles_run: 4
-    converged: false
+      q_open_dec: 1.5190939548348017
+    deployed_cycle: 8
+    tuned_cycle_duration_s: 2.312894123884884
+    cycles_run: 8
+    converged: true
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:11:15+00:00'
+    date: '2026-12-22T10:29:15+00:00'
     clamp_version: 0.1.0
-    clamp_commit: c517017875c300b06e35e2be46f6a92d212a7186
+    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
     complete: true
-    nominal_duration_s: 2.435658362240153
+    nominal_duration_s: 2.3144792664189136
     nominal_violations: 0
