@@ -601,8 +601,8 @@ class FlowValveController:
         elif (p.fv_integral_follows_ff and pid.enabled and self._last_u_ff * ff.valve_v > 0.0
               and abs(ff.valve_v) > _FOLLOW_MIN_V and abs(self._last_u_ff) > _FOLLOW_MIN_V):
             # a flow-gain error (valve flow +-10 % of the model) is a relative error of the opening: the integral
-            # built at one opening is that fraction of it, and follows the feed-forward's opening (off by default:
-            # docs/hydraulic_control.md, what is not met / must-show 4)
+            # built at one opening is that fraction of it, and follows the feed-forward's opening
+            # (docs/hydraulic_control.md: the -10 % valve's die-kiss margin 12.7 -> 81 mm at the stock points)
             pid._integral *= min(1.05, max(0.95, ff.valve_v / self._last_u_ff))
         self._last_switch = switch
         self._last_du_dv = ff.du_dv

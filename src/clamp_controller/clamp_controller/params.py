@@ -199,7 +199,7 @@ PARAMS: tuple[Param, ...] = tuple([
           'drops it while the speed commanded exceeds this fraction of the pump\'s cap without it, Q_max / A_A (0: '
           'the reference\'s switch as it is)', 0.0, 2.0),
     Param('fv_integral_follows_ff', bool, True, '-', 'velocity PI: its integral scaled with the feed-forward\'s '
-          'opening from tick to tick (a relative correction, for a valve-flow error of the model; experimental, off)'),
+          'opening from tick to tick (a relative correction, for a valve-flow error of the model)'),
     Param('fv_zone_margin_mps', float, 0.02, 'm/s', 'closing: velocity set point at most the zone limit less this',
           0.0, 1.0),
     Param('fv_zone_lead_m', float, 0.0, 'm', 'the zone clip starts this far before each zone', 0.0, 0.5),
