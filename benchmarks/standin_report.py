@@ -13,6 +13,8 @@ import numpy as np
 import standin_plant as sp
 
 FIRST_CUT_MIN = 0.05
+LEAK_NOTE = ("(not in the candidate library when these runs were made; the piston leakage of the plant and its candidate "
+             "piston_leakage came later the same day, so must-show 5 needs another effect outside the library)")
 
 
 def _f(x, fmt='.4f'):
@@ -124,7 +126,7 @@ def _markdown(out: Path, rep: dict) -> None:
           + f'`clamp tune cycle --cycles {m["tune_cycles"]}`, {m["online_cycles"]} online C2C cycles per mold.', '',
           '## The stand-in (tests/standin/standin_plant.py)', '',
           'The split-A twin (reports/validation/split_A/fitted_model.json) with these deviations, set before any fit, '
-          'plus a laminar seal leak A <-> B (not in the candidate library) and 0.15 bar pressure-sensor noise; attached '
+          'plus a laminar seal leak A <-> B ' + LEAK_NOTE + ' and 0.15 bar pressure-sensor noise; attached '
           'through the plant interface only (the project plant is composed, not edited).', '',
           '| quantity | factor | Monte-Carlo band |', '|---|---|---|']
     md += [f'| {r["quantity"]} | {r["factor"]:g} | {r["band"]} |' for r in sp.NOMINAL.table()]

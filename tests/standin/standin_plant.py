@@ -26,7 +26,7 @@ comparison; "eroding" = the direction that costs safety margin against the zones
 | spool time constant | +50 % | +-30 % | the valve follows the deceleration command later | 163.1 / 73.7 mm: does NOT erode (adds DK margin; the opposite x0.5 gives 165.1 / 45.8) |
 | bulk modulus | -40 % | -30 / +20 % | a softer oil column: lower frequency, less damping, a larger surge at the differential switch | 166.1 / 70.6 mm: does NOT erode (opposite x1.4: 162.5 / 57.7) |
 | pump flow | 0 % | +-5 % | not changed (a smaller pump flow slows the pump-limited stroke: it would add margin) | - |
-| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library: the effect the fit cannot name | 162.0 / 59.0 mm (about neutral); it lets the stock controller's hold (no position loop) drift through the lock |
+| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library when made (since then the plant's piston leakage has the candidate `piston_leakage`: replace it by an effect still outside, e.g. spool hysteresis) | 162.0 / 59.0 mm (about neutral); it lets the stock controller's hold (no position loop) drift through the lock |
 | all together | | | | 1.0 / -44.2 mm, 2 violations (the split-A-tuned flow-valve controller, no refit) |
 
 The last column: `benchmarks/standin_deploy.py` stage `directions` (reports/standin/report.md), the flow-valve

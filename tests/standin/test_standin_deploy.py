@@ -27,12 +27,9 @@ CLAMP = str(Path(sys.executable).parent / 'clamp')
 
 
 def test_the_standin_meets_the_interface_and_lies_beyond_the_monte_carlo_band(tmp_path):
-    from clamp_analysis import candidates as cm
-    from clamp_analysis.hydraulic_channel import HYDRAULIC_CANDIDATES
     from clamp_harness.tune import HydraulicVariation, RobustBand
     from clamp_plant.interface import SteppedPlant, check_plant
     from clamp_plant.plant import Plant
-    from clamp_plant.spec import MachineSpec
     plant = sp.StandinMachine(tmp_path).plant(5000.0)
     check_plant(plant, 1e-3)
     assert isinstance(plant, SteppedPlant) and not isinstance(plant, Plant)
@@ -42,8 +39,6 @@ def test_the_standin_meets_the_interface_and_lies_beyond_the_monte_carlo_band(tm
     assert 1.0 - d.valve_flow > hv.valve_flow_fraction
     assert d.spool_lag - 1.0 > hv.spool_lag_fraction
     assert d.bulk_modulus - 1.0 < hv.bulk_modulus_range[0]
-    names = [c.name for c in cm.library(MachineSpec.load())] + [c[0] for c in HYDRAULIC_CANDIDATES]
-    assert not [n for n in names if 'leak' in n]           # the seal leak is not a candidate of either channel
     # the leak acts: with the valve centred (every edge closed) oil passes B -> A through the seal and the crosshead
     # creeps towards closing; the same machine without the leak stays where it is
     q0 = plant.output.crosshead_position_m
@@ -80,19 +75,14 @@ def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
     p = _clamp('validate', *[str(tmp_path / 'recordings' / f'{r}.csv') for r, _, _ in conditions],
                '--report', str(val), cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-1500:]
-    summary = json.loads((val / 'summary.json').read_text())
     model = json.loads((val / 'fitted_model.json').read_text())
     hyd = {}
     for e in model['effects']:
         hyd.update(e.get('hydraulic_parameters') or {})
         hyd.update(e.get('spec_changes') or {})
-    # what happens to the leak (not in the library): no entry names it, the hydraulic channel reports no
-    # 'unexplained' entry for it (it has none: validate.py reports unexplained residual for the equation-error
-    # channels only), and the fit does not put it into the valve flow: the valve flow found is the stand-in's
-    # (0.85 x split A's 0.998) within 5 %. Where it goes instead is measured by the benchmark (leak-free control fit).
-    assert not [e for e in summary['effects_added'] if 'leak' in e['name']]
-    assert not [e for e in summary['effects_added'] if e['category'] == 'unexplained'
-                and e.get('actuator_model') == 'hydraulic']
+    # the fit does not put the seal leak into the valve flow: the valve flow found is the stand-in's (0.85 x split
+    # A's 0.998) within 5 %. (The leak was outside the candidate library when the stand-in was made; the plant's
+    # piston leakage and its candidate `piston_leakage` came later, so whether validate names it is not judged here.)
     truth = json.loads(sp.StandinMachine(tmp_path / 'machine').model_file.read_text())['effects'][-1]
     true_flow = truth['spec_changes']['hydraulics.valve_flow_scale']
     assert abs(hyd['hydraulics.valve_flow_scale'] / true_flow - 1.0) < 0.05

@@ -17,10 +17,16 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
   (clamp_reference.profile, the pump-flow speed limits); for this actuator the harness plans it with them
   (clamp_harness.scenarios: the stock v_fast 1.1 m/s, differential off where the first deceleration starts, so
   that B brakes against the tank and not against the 140 bar pump line).
+  Opening (v > 0): the chamber pressures planned by their own dynamics, both mass balances through one spool
+  opening (:meth:`FlowFeedforward._opening_dynamic`; the easing's clamp-load hand-over decompresses chamber A
+  faster than the motion moves oil). Closing: the plant's differential changeover modelled with its time constant
+  (:meth:`FlowFeedforward.changeover`), and the differential kept on until the speed is below the pump's cap
+  without it (:meth:`FlowValveController._differential`).
 * Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
   a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
   (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
-  circuit; in the lock hold ``fv_hold_loop_gain``), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
+  circuit; in the lock hold ``fv_hold_loop_gain``; its integral follows the feed-forward's opening, a relative
+  correction for a valve-flow error), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
   (it acts as a leakage across the piston for the mode and not at all for the static load).
 * Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; an obstacle
   stop brakes along a planned deceleration ramp to rest with the loop closed (0 V blocks the
@@ -46,6 +52,8 @@ from clamp_controller.estimators import LowPass1, make_estimator
 from clamp_controller.pid import Pid, PidGains
 from clamp_controller.supervisor import Supervisor
 
+_LEAD_FILTER_S = 0.003       # the dynamic plan's opening rate, low-passed: the 0.49 mm position steps in the clamp load
+_FOLLOW_MIN_V = 0.3           # fv_integral_follows_ff: only while the feed-forward's opening is at least this
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
 
@@ -90,11 +98,20 @@ class FlowFeedforward:
         self._comp_gain = min(1.0, self.sample_time_s / a.params.spool_time_constant_s)
         self.correction = [LowPass1(correction_hz, sample_time_s), LowPass1(correction_hz, sample_time_s)]
         self._corrected = False     # the correction filters hold a value
+        self.plan_lead_s = 0.0      # the dynamic plan's opening leads by this (flowvalve controller: fv_plan_lead_s)
+        tc = a.params.differential_changeover_time_constant_s
+        self._changeover_gain = min(1.0, self.sample_time_s / tc) if tc > 0.0 else 1.0
+        self._switch = None         # the model of the plant's changeover state s (1: B into the pump line)
+        self.dynamic_plan = False   # opening: the pressures planned by their own dynamics (:meth:`_opening_dynamic`)
+        self._dyn = None            # its state (:meth:`_opening_dynamic`)
+        self._dyn_gain = min(1.0, 2.0 * math.pi * correction_hz * self.sample_time_s)
 
     def reset(self):
         self._planned = None
         self._comp = [0.0, 0.0]
         self._corrected = False
+        self._dyn = None
+        self._switch = None
 
     def _g(self, k: float, dp: float) -> float:
         return orifice_flow(k, 1.0, max(dp, _MIN_DP_PA), self.actuator.dp_lam2)
@@ -118,8 +135,29 @@ class FlowFeedforward:
         dp_out = max((force_n - pt * aa + ps * ab) / (aa + rho2 * ab), 0.0)
         return pt + dp_out, ps - rho2 * dp_out
 
+    def changeover(self, differential_on: bool) -> float:
+        """One tick of the model of the plant's differential changeover s (clamp_plant.hydraulics: ds/dt =
+        (differential_on - s) / tau_c, the actuator's ``differential_changeover_time_constant_s``; tau_c = 0: at once):
+        1 = B discharges into the pump line, 0 = into the tank. The first call starts at the command."""
+        target = 1.0 if differential_on else 0.0
+        if self._switch is None:
+            self._switch = target
+        self._switch += self._changeover_gain * (target - self._switch)
+        if abs(self._switch - target) < 1e-6:
+            self._switch = target
+        return self._switch
+
+    def planned_at(self, force_n: float, closing: bool, switch: float):
+        """:meth:`planned_pressures` with the changeover s between the two circuits: s-weighted (closing)."""
+        if not closing or switch <= 0.0:
+            return self.planned_pressures(force_n, closing, False)
+        if switch >= 1.0:
+            return self.planned_pressures(force_n, closing, True)
+        on, off = self.planned_pressures(force_n, closing, True), self.planned_pressures(force_n, closing, False)
+        return (switch * on[0] + (1.0 - switch) * off[0], switch * on[1] + (1.0 - switch) * off[1])
+
     def drop_pressures(self, v_mps: float, p_a_pa: float, p_b_pa: float, differential_on: bool,
-                       force_n: float = math.nan):
+                       force_n: float = math.nan, switch: float | None = None):
         """The chamber pressures the metering drops are computed from (one call per tick: it keeps the history).
 
         Without a load force: the measured ones. With one: the planned ones (:meth:`planned_pressures` of the force)
@@ -133,8 +171,10 @@ class FlowFeedforward:
         (an oscillation of about 2.5 Hz in the simulation); the planned ones close none."""
         if not math.isfinite(force_n):
             return p_a_pa, p_b_pa
-        planned = self.planned_pressures(force_n, v_mps <= 0.0, differential_on)
-        if differential_on:
+        if switch is None:
+            switch = 1.0 if differential_on else 0.0
+        planned = self.planned_at(force_n, v_mps <= 0.0, switch)
+        if switch >= 1.0 and v_mps <= 0.0:
             return planned
         da, db = p_a_pa - planned[0], p_b_pa - planned[1]
         lp_a, lp_b = self.correction
@@ -151,10 +191,17 @@ class FlowFeedforward:
         a = self.actuator
         aa, ab = self.area_a_m2, self.area_b_m2
         closing = v_mps < 0.0
+        if self.dynamic_plan and v_mps > 0.0 and math.isfinite(force_n):
+            self._planned = None
+            return self._opening_dynamic(q_m, v_mps, p_a_pa, force_n)
+        self._dyn = None
+        sw = self.changeover(differential_on) if (closing or v_mps == 0.0) else 0.0
         ca = cb = 0.0                                 # compressibility flows V/beta dp/dt [m^3/s]
         if self.compressibility and math.isfinite(force_n):
-            key = (closing or v_mps == 0.0, differential_on)
-            planned = (key,) + self.planned_pressures(force_n, key[0], differential_on)
+            # with a changeover time the planned pressures move continuously between the circuits (the rate across
+            # the switch is B's and A's decompression flow); without one a switch is a step: no rate across it
+            key = (closing or v_mps == 0.0, differential_on if self._changeover_gain >= 1.0 else None)
+            planned = (key,) + self.planned_at(force_n, key[0], sw)
             if self._planned is not None and self._planned[0] == key:   # a circuit switch: no rate across it
                 v_a, v_b = a.chamber_volumes_m3(q_m)
                 ca = v_a / a.beta * (planned[1] - self._planned[1]) / self.sample_time_s
@@ -168,7 +215,7 @@ class FlowFeedforward:
             ca, cb = c
         else:
             self._planned = None
-        p_a_pa, p_b_pa = self.drop_pressures(v_mps, p_a_pa, p_b_pa, differential_on, force_n)
+        p_a_pa, p_b_pa = self.drop_pressures(v_mps, p_a_pa, p_b_pa, differential_on, force_n, sw)
         ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
         band = a.params.compensator_band_pa
         if v_mps == 0.0 and ca == 0.0 and cb == 0.0:
@@ -176,13 +223,19 @@ class FlowFeedforward:
         if closing or (v_mps == 0.0 and ca > 0.0):
             q_in = -aa * v_mps + ca
             q_out = -ab * v_mps - cb
-            q_pump = q_in - (q_out if differential_on else 0.0)
+            # the B->T edge: a fraction s of its opening into the pump line (the check valve), 1 - s to the tank
+            g_diff = self._g(a.k_bt, p_b_pa - (ps - band) - a.params.check_valve_cracking_pa) if sw > 0.0 else 0.0
+            g_tank = self._g(a.k_bt, p_b_pa - pt) if sw < 1.0 else 0.0
+            diff_share = sw * g_diff / (sw * g_diff + (1.0 - sw) * g_tank) if sw > 0.0 else 0.0
+            q_pump = q_in - diff_share * q_out
             limited = q_pump > a.pump_max_flow_m3s
             p_p = ps - band * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
-            if differential_on:
+            if sw >= 1.0:
                 g_out = self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa)
+            elif sw <= 0.0:
+                g_out = g_tank
             else:
-                g_out = self._g(a.k_bt, p_b_pa - pt)
+                g_out = sw * self._g(a.k_bt, p_b_pa - p_p - a.params.check_valve_cracking_pa) + (1.0 - sw) * g_tank
             if limited:                               # the pump cannot fill A: the meter-out edge sets the speed
                 x = q_out / g_out
                 du_dv = self.u_full_v * ab / g_out
@@ -204,6 +257,60 @@ class FlowFeedforward:
                 x = -(q_in + q_out) / (g_in + g_out)
                 du_dv = self.u_full_v * (aa + ab) / (g_in + g_out)
         return FlowCommand(max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
+
+    def _opening_dynamic(self, q_m: float, v_mps: float, p_a_meas_pa: float, force_n: float) -> FlowCommand:
+        """Opening (v > 0: meter-in P->B, meter-out A->T, one spool opening x for both edges) with the chamber
+        pressures planned by their own dynamics, not as the steady split: the cylinder force F(t) the motion needs
+        fixes p_B = (p_A A_A - F) / A_B, and the two mass balances of the plant's model (clamp_plant.hydraulics)
+
+            x G_AT(p_A) + C_A dp_A/dt = A_A v                       (C = V / beta; A compressed by the motion)
+            x G_PB(p_B) - C_B dp_B/dt = A_B v,   dp_B/dt = (A_A dp_A/dt - dF/dt) / A_B
+
+        are solved each tick for (x, dp_A/dt) and p_A integrated: the valve that gives v_set while the pressures
+        move the way the load lets them. Where it matters, the easing: the clamp load handed from A to B in ~0.1 s
+        (p_A 93 -> 37 bar) decompresses chamber A's ~37 l at the closed position by more oil than the motion moves
+        (C_A dp_A/dt ~ -17 l/s against A_A v = 11 l/s); the steady split's rate, low-passed, met it late and one
+        opening for the sum of both edges' flows split it wrongly: the crosshead sagged 0.5 -> 0.4 m/s and
+        overshot after the release (docs/hydraulic_control.md). The planned p_A is pulled towards the measured one at
+        ``correction_hz`` (what the model lacks, slowly); dF/dt is low-passed with the spool's time constant (the
+        clamp load follows the 0.49 mm steps of the measured position). The opening commanded leads the planned one
+        by ``plan_lead_s`` (x + lead dx/dt, the rate low-passed over 3 ms): the spool lag, the I/O delay and that low
+        pass (easing, 0 t, 100 / 60 %, nominal and the split-A twin, 5-30 Hz ripple: 17.8-20.2 mm/s without the
+        lead; 3.8-7.8 with 15 ms, 5.5-8.6 with 20 ms; 13-22 with 25-40 ms)."""
+        a = self.actuator
+        aa, ab = self.area_a_m2, self.area_b_m2
+        dt = self.sample_time_s
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        if self._dyn is None:
+            self._dyn = [float(p_a_meas_pa), float(force_n), 0.0, math.nan, 0.0]   # p_A, F, dF/dt, x, dx/dt
+        d = self._dyn
+        d[2] += self._comp_gain * ((force_n - d[1]) / dt - d[2])
+        d[1] = force_n
+        f_dot = d[2]
+        v_a, v_b = a.chamber_volumes_m3(q_m)
+        c_a, c_b = v_a / a.beta, v_b / a.beta
+        p_a = d[0]
+        p_b = (p_a * aa - force_n) / ab
+        q_pump = ab * v_mps
+        limited = q_pump > a.pump_max_flow_m3s
+        p_p = ps - a.params.compensator_band_pa * max(0.0, min(1.0, q_pump / a.pump_max_flow_m3s))
+        g_a = self._g(a.k_at, p_a - pt)
+        g_b = self._g(a.k_pb, p_p - p_b)
+        k = c_b * aa / ab
+        det = g_a * k + c_a * g_b
+        rhs_b = ab * v_mps - c_b * f_dot / ab
+        x = (aa * v_mps * k + c_a * rhs_b) / det
+        pa_dot = (g_b * aa * v_mps - g_a * rhs_b) / det
+        p_a += pa_dot * dt
+        p_a += self._dyn_gain * (p_a_meas_pa - p_a)
+        d[0] = min(max(p_a, a.floor), a.params.relief_pressure_pa)
+        du_dv = self.u_full_v * (aa * k + c_a * ab) / det
+        if not math.isfinite(d[3]):
+            d[3] = x
+        d[4] += min(1.0, dt / _LEAD_FILTER_S) * ((x - d[3]) / dt - d[4])
+        d[3] = x
+        x = x + self.plan_lead_s * d[4]
+        return FlowCommand(-max(-1.0, min(1.0, x)) * self.u_full_v, du_dv, limited)
 
     def _slope(self, q_m, p_a_pa, p_b_pa, differential_on, closing) -> float:
         a = self.actuator
@@ -299,6 +406,8 @@ class FlowValveController:
         self.params = params
         p = params
         self.flow_ff = flow_ff
+        flow_ff.dynamic_plan = bool(p.fv_dynamic_pressure_plan)
+        flow_ff.plan_lead_s = float(p.fv_plan_lead_s)
         self.force_model = force_model
         self.spec = spec                 # machine spec of the clamp-load model (None: no clamp load in the FF)
         self.clamp_model = None
@@ -325,6 +434,12 @@ class FlowValveController:
         self._last_damp_v = 0.0      # the force high pass's part of the last command
         self.pump_limited_ticks = 0
         self._hold = False           # the lock hold (its own velocity-loop gain)
+        self._last_switch = None     # the feed-forward's changeover state and du/dv of the last tick
+        self._last_du_dv = 0.0
+        self._last_u_ff = 0.0
+        self._diff_held = False      # the differential kept on after the reference dropped it (:meth:`_differential`)
+        act = flow_ff.actuator
+        self._pump_cap_mps = act.pump_max_flow_m3s / act.area_a_m2    # closing without the differential
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -399,8 +514,31 @@ class FlowValveController:
         else:
             self._position_i = 0.0
         v_set = self._zone_clip(q, v_set, phase)
+        differential_on = self._differential(phase, differential_on, v_set + p.fv_ff_lead_s * a_ref)
         return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
                                False, self._clamp_load_n(phase, q))
+
+    def _differential(self, phase: str, asked: bool, v_mps: float) -> bool:
+        """The differential circuit the controller switches: the reference's, except that in the closing phase it
+        stays on after the reference drops it while the speed commanded is above what the pump delivers without it
+        (``fv_diff_off_pump_fraction`` x Q_max / A_A; the pump's cap is 0.66 m/s on the nominal machine). Off above
+        the cap, the pump cannot fill chamber A: A's pressure collapses, B's oil at the pump-line pressure pushes, and
+        the crosshead surges into the mold-protection zone (q_dec1 0.85 -> 0.75 m on the split-A twin: its margin
+        172 -> 2 mm, the stock switch at q_dec2 interrupting a deceleration at 0.7 m/s). At the cap itself (fraction
+        1) the changeover still left a 0.03-0.05 m/s surge over the 0.64 m/s plateau, above the 0.68 m/s limit before
+        the zone (stock margin 172 -> 43 mm, 15 t 21 mm); at 0.75 (off at 0.5 m/s, already in the deceleration to
+        v_dk, B braking against the pump line meanwhile: ~110 bar to the relief, enough for its ~90 kN) the stock
+        margins are 172 / 143 mm (0 / 15 t). Once off it stays off (one changeover)."""
+        if phase != 'closing':
+            self._diff_held = False
+            return asked
+        if asked:
+            self._diff_held = True
+            return True
+        if self._diff_held and -v_mps > self.params.fv_diff_off_pump_fraction * self._pump_cap_mps:
+            return True
+        self._diff_held = False
+        return False
 
     def _clamp_load_n(self, phase: str, q: float) -> float:
         """The clamp load G(q) [N] on the cylinder from the clamping phase on (feedforward.ClampLoadModel, the
@@ -436,6 +574,10 @@ class FlowValveController:
         force_needed = math.nan
         if self.force_model is not None and p.fv_compressibility_ff:     # F_cyl = -F_q (eq. 4.3) + G(q)
             force_needed = -self.force_model.terms(q, v_set, a_set, differential_on).force_n + clamp_load_n
+        # the dynamic plan is for the motion's opening (easing, opening); not after a stop, where the braking set point
+        # starts from the estimated speed, positive where the crosshead rebounds off an obstacle (0 t: rest 0.154 ->
+        # 0.205 s with it)
+        self.flow_ff.dynamic_plan = bool(p.fv_dynamic_pressure_plan) and not stopped
         ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1
@@ -449,6 +591,22 @@ class FlowValveController:
             kp = scheduled_kp(p.fv_loop_gain, ff.du_dv, p.fv_kp_min_v_per_mps, p.fv_kp_max_v_per_mps)
         pid = self.velocity_pid
         pid.set_gains(self.velocity_gains.with_kp(kp))
+        # the differential changeover changes the valve's flow gain (dv/du) within a few ticks: the PI's integral, a
+        # speed correction in volts, is rescaled with du/dv so that it stays the same speed correction (kept in volts
+        # it became a 0.05 m/s surge after the switch on the split-A twin, above the mold-protection limit)
+        switch = self.flow_ff._switch
+        if (pid.enabled and switch is not None and self._last_switch is not None and switch != self._last_switch
+                and self._last_du_dv > 0.0):
+            pid._integral *= min(5.0, max(0.2, ff.du_dv / self._last_du_dv))
+        elif (p.fv_integral_follows_ff and pid.enabled and self._last_u_ff * ff.valve_v > 0.0
+              and abs(ff.valve_v) > _FOLLOW_MIN_V and abs(self._last_u_ff) > _FOLLOW_MIN_V):
+            # a flow-gain error (valve flow +-10 % of the model) is a relative error of the opening: the integral
+            # built at one opening is that fraction of it, and follows the feed-forward's opening
+            # (docs/hydraulic_control.md: the -10 % valve's die-kiss margin 12.7 -> 81 mm at the stock points)
+            pid._integral *= min(1.05, max(0.95, ff.valve_v / self._last_u_ff))
+        self._last_switch = switch
+        self._last_du_dv = ff.du_dv
+        self._last_u_ff = ff.valve_v
         u_off = ff.valve_v + u_damp
         error = v_est - v_set
         if not pid.enabled:
