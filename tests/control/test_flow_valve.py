@@ -317,7 +317,7 @@ def test_the_differential_goes_off_below_the_pumps_cap():
     cm = r.recording.rows[topics.CONTROLLER_COMMAND.name]
     rf = r.recording.rows[topics.REFERENCE_SETPOINT.name]
     i_diff = topics.COMMAND_FIELDS.index('differential_on')
-    i_set = len(topics.COMMAND_FIELDS) + topics.COMMAND_DIAGNOSTIC_FIELDS.index('v_set_mps')
+    i_set = len(topics.COMMAND_FIELDS) + topics.COMMAND_DIAGNOSTIC_FIELDS.index('setpoint_mps')
     diff = np.array([p[i_diff] for _, p in cm]) > 0.5
     v_set = np.array([p[i_set] for _, p in cm])
     ref_diff = np.array([p[topics.REFERENCE_FIELDS.index('differential_on')] for _, p in rf]) > 0.5
