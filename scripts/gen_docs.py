@@ -4,6 +4,7 @@ from pathlib import Path
 
 from clamp_controller.params import PARAMS as CONTROLLER
 from clamp_io import topics
+from clamp_io.lifecycle import LIFECYCLE_PARAMS
 from clamp_io.params import RACK_PARAMS
 from clamp_plant.params import PLANT_PARAMS
 from clamp_reference.params import PARAM_TABLE as REFERENCE
@@ -30,8 +31,9 @@ def topics_md() -> str:
 def params_md() -> str:
     lines = ['# Parameters (generated from the packages\' parameter tables by scripts/gen_docs.py)', '']
     for node, table in (('plant', PLANT_PARAMS), ('io_rack', RACK_PARAMS), ('reference', REFERENCE),
-                        ('controller', CONTROLLER)):
-        lines += [f'## `{node}`', '', '| name | type | default | unit | range | description |',
+                        ('controller', CONTROLLER), ('every node (clamp_io.lifecycle: after the scenario, real-time set-up)',
+                                                     LIFECYCLE_PARAMS)):
+        lines += [f'## `{node}`' if ' ' not in node else f'## {node}', '', '| name | type | default | unit | range | description |',
                   '|---|---|---|---|---|---|']
         for p in table:
             lines.append(f'| `{p.name}` | {p.type.__name__} | `{p.default!r}` | {p.unit} | {p.range_text} | '

@@ -30,14 +30,14 @@ from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagExistsError, BagFormatError, TopicError
 from .fields import flatten, tick_of
-from .topic_table import (GRAPH_READY_TOPIC, RUN_CONFIG_TOPIC, STRING, TIMING_TOPIC, TopicSpec, project_topics,
+from .topic_table import (GRAPH_DONE_TOPIC, GRAPH_READY_TOPIC, RUN_CONFIG_TOPIC, STRING, TIMING_TOPIC, TopicSpec, project_topics,
                           with_run_config)
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 DEFAULT_CHUNK_SPAN_NS = 100_000_000   # 0.1 s of data per chunk
 DEFAULT_CHUNK_BYTES = 256 * 1024
 # topics whose content is wall-clock dependent: not part of a determinism comparison by default
-COMPARE_IGNORED_TOPICS = (RUN_CONFIG_TOPIC, TIMING_TOPIC, GRAPH_READY_TOPIC)   # of the graph, not of the run
+COMPARE_IGNORED_TOPICS = (RUN_CONFIG_TOPIC, TIMING_TOPIC, GRAPH_READY_TOPIC, GRAPH_DONE_TOPIC)   # of the graph, not of the run
 _NO_TIME = 2**63 - 1
 # an MCAP Message record: opcode 0x05, record length, channel id, sequence (0), log time, publish time
 _MESSAGE_RECORD = struct.Struct('<BQHIQQ')

@@ -19,9 +19,9 @@ import gc
 import signal
 import sys
 import threading
-import time
 
-POLL_S = 0.1          # the executor's wait when no tick is due yet (before the epoch is known)
+from clamp_io import runtime
+from clamp_io.lifecycle import CONTAINER_NODE
 
 # real time: one OS process per node ('processes'), or the four loop nodes in this one process ('composed').
 # Lockstep and runs with injected faults (a fault kills a node's own process) are 'processes'.
@@ -43,18 +43,8 @@ def build_nodes():
 
 def spin_composed(executor, rack, keep_going) -> None:
     """The composed loop: the rack's tick when due, else the executor's next callback (waiting at most until the
-    tick)."""
-    while keep_going():
-        next_ns = rack.next_tick_ns
-        if next_ns is None:
-            executor.spin_once(timeout_sec=POLL_S)
-            continue
-        wait_ns = next_ns - time.time_ns()
-        if wait_ns <= 0:
-            if not rack.run_due_tick(time.time_ns()):
-                return
-            continue
-        executor.spin_once(timeout_sec=min(POLL_S, wait_ns * 1e-9))
+    tick): clamp_io.runtime.spin, the loop every node process runs."""
+    runtime.spin(executor, keep_going, rack)
 
 
 def main(args=None) -> int:
@@ -81,7 +71,12 @@ def main(args=None) -> int:
         executor = EventsExecutor()
         for node in nodes:
             executor.add_node(node)
-        spin_composed(executor, rack, lambda: rclpy.ok() and not stop.is_set())
+        # started by hand (`ros2 run clamp_harness container`): its priority and CPU where the host allows; after
+        # the scenario, on_done 'exit' ends it once every node may leave (clamp_io.lifecycle)
+        runtime.realtime_setup(CONTAINER_NODE, rack.done_watch.values, False, rack.get_logger())
+        watches = [n.done_watch for n in nodes]
+        spin_composed(executor, rack, lambda: rclpy.ok() and not stop.is_set()
+                      and not all(w.finished for w in watches))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

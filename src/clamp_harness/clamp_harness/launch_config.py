@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from clamp_io.lifecycle import CONTAINER_NODE
 from clamp_io.topics import LOOP_NODES
 
 from .container import DESIGNS, REALTIME_DESIGN
@@ -14,7 +15,7 @@ from .errors import ConfigError
 from .topic_table import CLOCK_TOPIC, TopicSpec
 
 MODES = ('lockstep', 'realtime')
-CONTAINER = 'loop'                   # the composed process's name in the run (logs, failures, CPU plan)
+CONTAINER = CONTAINER_NODE           # the composed process's name in the run (logs, failures, CPU plan)
 
 
 @dataclass(frozen=True)

@@ -272,6 +272,7 @@ class GraphRun:
         common: dict[str, Any] = {}
         if cfg.mode == 'realtime':
             common['start_time_ns'] = epoch_ns
+            common['realtime_priority'] = cfg.rt_priority      # the nodes' own set-up follows the launcher's choice
         if {n.name for n in cfg.nodes} != set(LOOP_NODES):   # not the whole loop (play): no peers to wait for
             common[WAIT_FOR_PEERS_PARAM] = False
         write_params_file(params_file, cfg.nodes, common)

@@ -12,6 +12,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import yaml
 
+from clamp_io.lifecycle import LOOP_CPU, planned_cpu  # noqa: F401  (LOOP_CPU re-exported: the launcher's)
 from .launch_config import CONTAINER, NodeSpec
 
 _PR_SET_PDEATHSIG = 1
@@ -27,21 +28,14 @@ def _die_with_parent() -> None:
 
 
 def realtime_cpus(node_name: str) -> set | None:
-    """CPU of a node in a real-time run; None on a single-CPU machine. The rack and both partners its
-    watchdogs watch (plant: analog, controller: commands) share LOOP_CPU, which polls when idle
-    (cpu_latency_request); the reference and the recorder the last CPU. Measured here (2 cores): a CPU the
-    hypervisor withdraws for 5 ms or more freezes a co-located pair together (the watchdogs count executed
-    periods), while a pair split over two CPUs trips (closings completed: 5 of 10 co-located, 1 of 5 with the
-    controller on the other CPU)."""
-    n = os.cpu_count() or 1
-    if n < 2:
-        return None
-    plan = {'io_rack': LOOP_CPU, 'plant': LOOP_CPU, 'controller': LOOP_CPU, 'reference': 1, 'harness': n - 1,
-            CONTAINER: LOOP_CPU}
-    return {plan[node_name] % n} if node_name in plan else None
-
-
-LOOP_CPU = 0   # real time: the CPU of the loop's watchdog pairs (rack + plant + controller), kept polling
+    """CPU of a node in a real-time run; None on a single-CPU machine. The plan is clamp_io.lifecycle.planned_cpu
+    (a node started on its own pins itself by it): the rack and both partners its watchdogs watch (plant: analog,
+    controller: commands) share LOOP_CPU, which polls when idle (cpu_latency_request); the reference and the
+    recorder the last CPU. Measured here (2 cores): a CPU the hypervisor withdraws for 5 ms or more freezes a
+    co-located pair together (the watchdogs count executed periods), while a pair split over two CPUs trips
+    (closings completed: 5 of 10 co-located, 1 of 5 with the controller on the other CPU)."""
+    cpu = planned_cpu(node_name, os.cpu_count() or 1)
+    return None if cpu is None else {cpu}
 
 
 @contextmanager

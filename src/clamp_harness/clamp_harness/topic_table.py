@@ -28,6 +28,7 @@ RUN_CONFIG_TOPIC = io_topics.RUN_CONFIG.name
 CLOCK_TOPIC = io_topics.CLOCK_TOPIC.name
 TIMING_TOPIC = io_topics.DIAGNOSTICS_TIMING.name
 GRAPH_READY_TOPIC = io_topics.GRAPH_READY.name
+GRAPH_DONE_TOPIC = io_topics.GRAPH_DONE.name
 TICK_FIELD = 'tick'
 
 

@@ -18,13 +18,20 @@ from clamp_io.schedule import WAIT_FOR_PEERS_PARAM, links_waiting
 from clamp_io.topics import CLOCK_TOPIC, GRAPH_READY, HARNESS_NODE, loop_links
 
 
+def node_topic_name(name: str) -> str:
+    """The name a node creates its endpoint with: the table's names (absolute, '/io/valve') relative to the node's
+    namespace ('io/valve'), so that `--ros-args -r __ns:=/m1` puts a machine's graph under /m1 and a remapping rule
+    (`-r io/valve:=valve`) applies as ROS users expect; /clock stays global (as rclpy's own TimeSource has it)."""
+    return name if name == CLOCK_TOPIC.name else name.lstrip('/')
+
+
 def create_publisher(node, msg_type, name: str, qos):
-    return node.create_publisher(msg_type, name, qos,
+    return node.create_publisher(msg_type, node_topic_name(name), qos,
                                  event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
 
 
 def create_subscription(node, msg_type, name: str, callback, qos, raw: bool = False):
-    return node.create_subscription(msg_type, name, callback, qos, raw=raw,
+    return node.create_subscription(msg_type, node_topic_name(name), callback, qos, raw=raw,
                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
 
@@ -122,10 +129,11 @@ class StartGate:
                 ('out', self._outputs, pubs, node.get_subscriptions_info_by_topic, 'get_subscription_count'),
                 ('in', self._inputs, subs, node.get_publishers_info_by_topic, 'get_publisher_count')):
             for topic, expected in links:
-                endpoint = mine.get(topic.name)
-                if endpoint is None:              # remapped or not made: nothing to wait for on this name
+                name = node.resolve_topic_name(node_topic_name(topic.name))    # namespace and remapping applied
+                endpoint = mine.get(name)
+                if endpoint is None:              # not made: nothing to wait for on this name
                     continue
-                infos = [i for i in infos_of(topic.name) if i.node_name != own]
+                infos = [i for i in infos_of(name) if i.node_name != own]
                 others = {i.node_name for i in infos if i.node_name != HARNESS_NODE}
                 rows[kind].append((topic.name, expected, len(others), getattr(endpoint, matched_of)(), len(infos)))
         return links_waiting(rows['out'], rows['in'])
@@ -231,6 +239,8 @@ def run_node(node_factory, name: str, args=None) -> int:
     import signal
     import threading
 
+    from clamp_io import runtime
+
     from rclpy.signals import SignalHandlerOptions
     stop = threading.Event()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -250,8 +260,15 @@ def run_node(node_factory, name: str, args=None) -> int:
             from rclpy.executors import SingleThreadedExecutor
             executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():     # the signal handler runs when spin_once returns
-            executor.spin_once(timeout_sec=0.1)
+        # the node's life (clamp_io.lifecycle): real time on its own -> its priority and CPU where the host allows;
+        # after the scenario on_done 'exit' ends the loop; the rack's ticks run in this thread (runtime.spin)
+        watch = getattr(node, 'done_watch', None)
+        if watch is not None:
+            runtime.realtime_setup(name, watch.values, bool(node.get_parameter('use_sim_time').value),
+                                   node.get_logger())
+        ticker = node if getattr(node, 'ticks_in_spin', False) else None
+        runtime.spin(executor, lambda: rclpy.ok() and not stop.is_set() and not (watch is not None and watch.finished),
+                     ticker)     # the signal handler runs when spin_once returns
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

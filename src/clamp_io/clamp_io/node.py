@@ -32,6 +32,7 @@ from clamp_io import endpoints, ticktrace, topics
 from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
+from clamp_io.runtime import DoneWatch
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
 from clamp_io.schedule import GraphFormation, RackSchedule, WallClockTicks, clock_tick
 from clamp_io.telegram import pack
@@ -46,9 +47,11 @@ _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 
 class IoRackNode(Node):
 
-    def __init__(self, own_clock: bool = True, **kwargs):
-        """``own_clock`` False (real time, composed): no clock thread; the process's loop runs the ticks
-        (run_due_tick)."""
+    def __init__(self, own_clock: bool = False, **kwargs):
+        """Real time: the process's one spin loop runs the ticks (clamp_io.runtime.spin through run_due_tick, between
+        the executor's callbacks: the tick never waits for the GIL behind a callback, and the callbacks need no lock
+        against it), on its own (endpoints.run_node) as composed (clamp_harness.container). ``own_clock`` True: a
+        clock thread of its own runs them instead (the earlier design, kept for comparison)."""
         super().__init__(NODE_NAME, **kwargs)
         self._own_clock = bool(own_clock)
         self._ticks = None
@@ -73,6 +76,7 @@ class IoRackNode(Node):
         endpoints.array_subscription(self, topics.PLANT_ANALOG, self._on_analog)
         endpoints.array_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log)
+        self.done_watch = DoneWatch(self, self._log, on_hold=self._hold)     # after the scenario: 0 V (lifecycle)
         self._t0_ns = None
         self._clock_thread = None
         self._stopping = threading.Event()
@@ -127,6 +131,15 @@ class IoRackNode(Node):
         elif self._formation.complete:
             self._start_clock(time.time_ns() + round(EPOCH_LEAD_S * 1e9))
             self._log.info(f'io_rack: every node ready; tick 0 in {EPOCH_LEAD_S * 1e3:g} ms')
+
+    def _hold(self, from_k: int):
+        with self._lock:
+            self._rack.hold(from_k)
+
+    @property
+    def ticks_in_spin(self) -> bool:
+        """Whether the process's spin loop runs this node's real-time ticks (no clock thread of its own)."""
+        return not self._lockstep and not self._own_clock
 
     def _start_clock(self, epoch_ns: int):
         self._t0_ns = epoch_ns

@@ -9,7 +9,8 @@ cdef class IoRack:
     cdef public bint _position_faults
     cdef public dict _count
     cdef public double _valve_v
-    cdef public bint _differential_on, _faulted, _analog_armed
+    cdef public bint _differential_on, _faulted, _analog_armed, _held
+    cdef public object _hold_from_k
     cdef public object _last_valid_k, _prev_valid_k, _last_position_m, _frozen_position_m, _last_k, _last_analog_k
     cdef public long _periods_without_command, _valid_run, _periods_without_analog, _analog_fresh_run
 

@@ -180,6 +180,8 @@ class IoRack:
         self._periods_without_analog = 0
         self._analog_fresh_run = 0
         self._analog_armed = False
+        self._hold_from_k: int | None = None     # after the scenario: the first tick held at 0 V (hold())
+        self._held = False
 
     # ---- public state ----
     @property
@@ -207,6 +209,17 @@ class IoRack:
         self._valve_v = 0.0
         self._differential_on = False
 
+    def hold(self, from_k: int) -> None:
+        """The scenario is over (clamp_io.lifecycle): from tick ``from_k`` on the valve is 0 V, differential off,
+        and neither watchdog counts (nothing more is expected); telegrams are still received, counted and measured.
+        Not a fault: no event, no trip counted."""
+        self._hold_from_k = int(from_k)
+
+    @property
+    def holding(self) -> bool:
+        """Whether the last tick was held at 0 V after the scenario (hold())."""
+        return self._held
+
     # ---- the tick ----
     @property
     def last_command_tick(self) -> int | None:
@@ -227,12 +240,15 @@ class IoRack:
         if self._last_k is not None and k <= self._last_k:
             raise RackConfigError(f'tick k must increase: got {k} after {self._last_k}')
         self._last_k = k
+        self._held = self._hold_from_k is not None and k >= self._hold_from_k
         events: list[str] = []
         self._command_path(k, command, events)
         if not self._analog_watchdog(k, analog, analog_tick, events):
             analog = None    # no sample young enough to measure with: no telegram (counted analog_missing)
         delivered = self._measurement_path(k, analog)
         valve_v, differential_on = self._valve_v, self._differential_on
+        if self._held:
+            valve_v, differential_on = 0.0, False
         stuck = self.config.fault_valve_stuck_start_tick
         if 0 <= stuck <= k:                      # jammed spool: the plant sees the stuck voltage
             if k == stuck:
@@ -261,7 +277,7 @@ class IoRack:
         if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
             self._analog_armed = True
         measurable = analog is not None and self._periods_without_analog <= self.config.analog_max_age_periods
-        if not self._analog_armed or self._faulted or self.config.analog_watchdog_periods == 0:
+        if not self._analog_armed or self._faulted or self._held or self.config.analog_watchdog_periods == 0:
             return measurable
         if self._periods_without_analog >= self.config.analog_watchdog_periods:   # rack periods, as above
             self._faulted = True
@@ -301,7 +317,7 @@ class IoRack:
             self._valve_v, self._differential_on = 0.0, False
         # periods are the rack's executed periods: the partner's silence, not the rack's own overrun (its
         # missed ticks are reported as timing); a lockstep run executes every tick, so both counts agree there
-        if self._last_valid_k is not None and not self._faulted:
+        if self._last_valid_k is not None and not self._faulted and not self._held:
             self._periods_without_command += 1
             if self._periods_without_command >= self.config.watchdog_periods:
                 self._faulted = True

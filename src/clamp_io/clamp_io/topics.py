@@ -154,7 +154,12 @@ GRAPH_READY = Topic('/graph/ready', STRING, 'config', 0.0, ('node', 'spec_digest
                     '(once, latched); spec_digest: MachineSpec.digest of the machine it runs (empty for the I/O rack, '
                     'which runs none)', 'every node', ('io_rack', 'harness'))
 
-TOPICS = (CLOCK_TOPIC, RUN_CONFIG, GRAPH_READY, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
+GRAPH_DONE = Topic('/graph/done', STRING, 'config', 0.0, ('node', 'tick'),
+                   'JSON object {node, tick}: the scenario is over (clamp_io.lifecycle): the reference when its R_tick '
+                   'says done, the I/O rack once it holds the valve at 0 V (from tick + 1), then the plant and the '
+                   'controller (once, latched)', 'every node', ('io_rack', 'plant', 'reference', 'controller'))
+
+TOPICS = (CLOCK_TOPIC, RUN_CONFIG, GRAPH_READY, GRAPH_DONE, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
           CONTROLLER_COMMAND, REFERENCE_SETPOINT, DIAGNOSTICS_TIMING, SUPERVISOR_EVENTS)
 _BY_NAME = {t.name: t for t in TOPICS}
 

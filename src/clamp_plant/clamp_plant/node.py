@@ -17,6 +17,7 @@ from std_msgs.msg import String
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.cdr import JointStateEncoder
 from clamp_io.paramtable import declare_on_node
+from clamp_io.runtime import DoneWatch
 from clamp_io.schedule import clock_tick
 from clamp_io.timing import StepTimer
 
@@ -60,6 +61,7 @@ class PlantNode(Node):
         endpoints.array_subscription(self, topics.IO_VALVE, self._on_valve)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(self._values['machine_spec']))
+        self.done_watch = DoneWatch(self, self._log)     # after the scenario (clamp_io.lifecycle)
         if self._lockstep:
             self._first_timer = None
         else:

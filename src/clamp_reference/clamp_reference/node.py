@@ -13,6 +13,7 @@ from rosgraph_msgs.msg import Clock
 
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.paramtable import declare_on_node
+from clamp_io.runtime import DoneWatch
 from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_plant.spec import spec_digest
 
@@ -21,6 +22,8 @@ from .params import PARAM_TABLE, ParamTableError
 from .setpoint import build_stepper
 
 _SEQ = topics.MEASUREMENT_FIELDS.index('seq')
+_TICK = topics.REFERENCE_FIELDS.index('tick')
+_DONE = topics.REFERENCE_FIELDS.index('done')
 
 
 class ReferenceNode(Node):
@@ -41,6 +44,7 @@ class ReferenceNode(Node):
         self._trace = None if self._lockstep else ticktrace.from_environment('reference')   # CLAMP_TICK_TRACE
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(values['machine_spec']))
+        self.done_watch = DoneWatch(self, self._log)     # after the scenario (clamp_io.lifecycle): it reports first
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
@@ -67,6 +71,8 @@ class ReferenceNode(Node):
             self._pub.publish(data)
             if self._trace is not None:
                 self._trace.mark('reference_tx', int(data[1]))
+            if data[_DONE] >= 0.5:
+                self.done_watch.own_done(int(data[_TICK]))
         ref = self._stepper.last_reference
         if ref is not None and ref.phase != self._last_phase:
             self._last_phase = ref.phase

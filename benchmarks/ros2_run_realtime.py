@@ -1,0 +1,277 @@
+#!/usr/bin/env python3
+"""Benchmark (issue 18, must-show 3): the four nodes started as separate processes the way `ros2 run` starts them,
+on wall clock, complete a closing -- N tries, one line per try and the count.
+
+    nice .venv/bin/python benchmarks/ros2_run_realtime.py [--tries 5] [--route install|venv] [--out FILE]
+
+Each try: the executables of a colcon install (install/<pkg>/lib/<pkg>/<exe>, the sourced environment of
+tests/packaging/test_ros2_run.py; --route venv: the venv's console scripts), one after the other in a rotating
+start order, each with `--ros-args --params-file config/closing.yaml -p on_done:=exit`: wall clock (no use_sim_time),
+no start time (the rack starts the epoch once the graph has formed), no launcher (no priorities or CPUs given from
+outside: each node takes what the host allows itself and logs it). A monitor node in this process (normal priority)
+listens to the low-rate topics only -- /supervisor/events, /diagnostics/timing, /graph/done -- and to /plant/state
+(raw bytes, decoded after the try) for the closing's speed limits. A try is clean when all four nodes exit 0 by
+themselves after the scenario (on_done exit), the reference reported done, no watchdog tripped (events and the
+nodes' logs), no traceback, and the closing kept the mold-protection and die-kiss speed limits.
+
+Printed per try: clean, exit codes, trips, late ticks (the rack's timing rows: woke > 0.5 ms after t_k, skipped, or
+U_{k-1} not in), the rack's tick rate (ticks / wall time between its first and last row), each node's real-time
+set-up (its own log line), the speeds. The file (--out) gets the same lines, the load average before and after and
+the host probe (benchmarks/realtime_runs.host_stalls), `# complete` at the end.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'tests' / 'packaging'))
+sys.path.insert(0, str(ROOT / 'benchmarks'))
+
+from realtime_runs import host_stalls  # noqa: E402
+from test_ros2_run import NODES, sourced_environment  # noqa: E402
+
+from clamp_harness.launcher import graph_environment, reserved_domain_id  # noqa: E402
+
+PARAMS = ROOT / 'config' / 'closing.yaml'
+TRY_TIMEOUT_S = 60.0
+LATE_S = 0.5e-3
+
+
+def _limits():
+    """The closing's speed limits: the defaults of clamp_harness.summary.run_summary (one place)."""
+    import inspect
+
+    from clamp_harness.summary import run_summary
+    p = inspect.signature(run_summary).parameters
+    return {k: p[k].default for k in ('x_mp_m', 'v_mp_limit_mps', 'x_dk_m', 'v_dk_limit_mps')}
+
+
+class Monitor:
+    """An rclpy node in its own context and thread: events, timing rows, done reports, raw /plant/state."""
+
+    def __init__(self, domain_id: int, env: dict):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock  # noqa: F401  (rclpy message support loaded before the thread)
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray, String
+
+        from clamp_io import topics
+        for key in ('RMW_IMPLEMENTATION', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+            if key in env:
+                os.environ[key] = env[key]
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('rt_monitor', context=self.context)
+        self.events, self.timing, self.done, self.states = [], [], [], []
+        q = topics.qos_profile
+        done_qos = q(topics.GRAPH_DONE.qos)
+        done_qos.depth = len(topics.LOOP_NODES)
+        self.node.create_subscription(String, topics.SUPERVISOR_EVENTS.name,
+                                      lambda m: self.events.append(json.loads(m.data)), q('events'))
+        self.node.create_subscription(Float64MultiArray, topics.DIAGNOSTICS_TIMING.name,
+                                      lambda m: self.timing.append(list(m.data)), q('loop'))
+        self.node.create_subscription(String, topics.GRAPH_DONE.name,
+                                      lambda m: self.done.append(json.loads(m.data)), done_qos)
+        self.node.create_subscription(JointState, topics.PLANT_STATE.name, self.states.append, q('loop'),
+                                      raw=True)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self._stop.set()
+        self.thread.join(2.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def _closing_speeds(states: list) -> dict:
+    """Max closing speed in the mold-protection and die-kiss zones before die-kiss contact (run_summary's rule)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    lim = _limits()
+    rows = []
+    for raw in states:
+        m = deserialize_message(raw, JointState)
+        rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.position[0], m.velocity[0],
+                     m.effort[1]))
+    if not rows:
+        return {'samples': 0}
+    a = np.array(sorted(rows))
+    t, q, v, f_clamp = a.T
+    contact = np.nonzero(f_clamp > 0.0)[0]
+    end = int(contact[0]) if contact.size else len(t)
+    stroke = np.zeros(len(t), bool)
+    stroke[:end] = True
+    stroke &= v < 0.0
+    in_mp = stroke & (q <= lim['x_mp_m']) & (q >= lim['x_dk_m'])
+    in_dk = stroke & (q < lim['x_dk_m'])
+    v_mp = float(np.abs(v[in_mp]).max()) if in_mp.any() else float('nan')
+    v_dk = float(np.abs(v[in_dk]).max()) if in_dk.any() else float('nan')
+    return {'samples': len(t), 'contact': bool(contact.size), 'speed_at_mold_protection_mps': round(v_mp, 4),
+            'speed_at_die_kiss_mps': round(v_dk, 4),
+            'violations': [k for k, vv, lim_v in (('mold_protection', v_mp, lim['v_mp_limit_mps']),
+                                                  ('die_kiss', v_dk, lim['v_dk_limit_mps'])) if vv > lim_v]}
+
+
+def _rack_timing(rows: list) -> dict:
+    from clamp_io import topics
+    i = topics.TIMING_FIELDS.index
+    n_fixed = len(topics.TIMING_FIELDS)
+    rack = [r for r in rows if int(r[i('node_code')]) == topics.NODE_NAMES.index('io_rack')]
+    if not rack:
+        return {'rack_rows': 0}
+    lateness = np.array([x for r in rack for x in r[n_fixed:]])
+    done = int(sum(r[i('window_ticks')] for r in rack))
+    missed = int(sum(r[i('window_missed')] for r in rack))
+    cmd_late = int(sum(r[i('window_command_late')] for r in rack))
+    late = int(np.sum(lateness > LATE_S)) + missed + cmd_late
+    stamps = [r[i('wall_stamp_s')] for r in rack]
+    ticks = [r[i('tick')] for r in rack]
+    rate = (ticks[-1] - ticks[0]) / (stamps[-1] - stamps[0]) if len(rack) > 1 and stamps[-1] > stamps[0] else None
+    return {'ticks': done + missed, 'late_ticks': late, 'late_pct': round(100.0 * late / max(1, done + missed), 3),
+            'missed': missed, 'command_late': cmd_late,
+            'p99_lateness_ms': round(float(np.percentile(lateness, 99)) * 1e3, 3) if lateness.size else None,
+            'rack_rate_hz': round(rate, 1) if rate else None}
+
+
+def one_try(route: str, install: Path | None, order, tmp: Path) -> dict:
+    with reserved_domain_id() as domain_id:
+        if route == 'install':
+            env = sourced_environment(install, domain_id)
+        else:
+            env = graph_environment(domain_id)
+            env['PATH'] = f'{Path(sys.executable).parent}{os.pathsep}{env.get("PATH", "")}'
+        monitor = Monitor(domain_id, env)
+        procs = []
+        t0 = time.monotonic()
+        try:
+            time.sleep(0.5)
+            for idx in order:
+                pkg, exe = NODES[idx]
+                path = install / pkg / 'lib' / pkg / exe if route == 'install' else Path(sys.executable).parent / exe
+                log = (tmp / f'{exe}.log').open('w')
+                procs.append((exe, subprocess.Popen(
+                    [str(path), '--ros-args', '--params-file', str(PARAMS), '-p', 'on_done:=exit'],
+                    env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True)))
+                time.sleep(0.2)
+            deadline = time.monotonic() + TRY_TIMEOUT_S
+            while time.monotonic() < deadline and any(p.poll() is None for _, p in procs):
+                time.sleep(0.1)
+            wall_s = time.monotonic() - t0
+        finally:
+            codes = {}
+            for exe, p in procs:
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGINT)
+            for exe, p in procs:
+                try:
+                    codes[exe] = p.wait(10)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    codes[exe] = 'hung'
+            time.sleep(0.2)
+            monitor.close()
+    logs = {exe: (tmp / f'{exe}.log').read_text(errors='replace') for _, exe in NODES}
+    exited_alone = all(c == 0 for c in codes.values()) and wall_s < TRY_TIMEOUT_S
+    trips = sorted({f"{e['source']}/{e['event']}@{e['tick']}" for e in monitor.events
+                    if 'watchdog_trip' in e['event'] or e['event'] in ('sensor_fault', 'obstacle')})
+    for exe, text in logs.items():
+        for m in re.finditer(r'tick (\d+): (\w*watchdog_trip|sensor_fault|obstacle)', text):
+            trips.append(f'{exe}/{m[2]}@{m[1]}')
+    trips = sorted(set(trips), key=lambda s: int(s.rsplit('@', 1)[1]))
+    done_by = sorted({d['node'] for d in monitor.done})
+    tracebacks = {exe: text[text.find('Traceback'):][-400:] if 'Traceback' in text else text[-400:]
+                  for exe, text in logs.items() if 'Traceback' in text or 'FATAL' in text}
+    rt_setup = {exe: (re.findall(r'real-time set-up: (.*)', text) or ['?'])[-1] for exe, text in logs.items()}
+    speeds = _closing_speeds(monitor.states)
+    timing = _rack_timing(monitor.timing)
+    clean = (exited_alone and 'reference' in done_by and not trips and not tracebacks
+             and speeds.get('contact', False) and not speeds.get('violations'))
+    return {'clean': bool(clean), 'order': [NODES[i][1] for i in order], 'exit_codes': codes,
+            'wall_s': round(wall_s, 1), 'done_reported_by': done_by, 'trips': trips, 'tracebacks': tracebacks,
+            **timing, **{k: v for k, v in speeds.items() if k != 'samples'}, 'state_samples': speeds.get('samples'),
+            'rt_setup': rt_setup}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--tries', type=int, default=5)
+    ap.add_argument('--route', choices=('install', 'venv'), default='install')
+    ap.add_argument('--probe-s', type=float, default=5.0, help='host probe before and after [s] (0: none)')
+    ap.add_argument('--keep', type=Path, help='keep the nodes\' logs of each try under this folder')
+    ap.add_argument('--out', type=Path, help='write the lines here as well (a .partial file until complete)')
+    a = ap.parse_args()
+    lines = []
+    out_partial = a.out.with_name(a.out.name + '.partial') if a.out else None
+
+    def emit(text: str) -> None:
+        print(text, flush=True)
+        lines.append(text)
+        if out_partial is not None:
+            out_partial.write_text('\n'.join(lines) + '\n')
+
+    from clamp_harness.launcher import LOOP_CPU
+    commit = subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'], capture_output=True,
+                            text=True).stdout.strip()
+    emit(f'# nice .venv/bin/python benchmarks/ros2_run_realtime.py --tries {a.tries} --route {a.route}, commit '
+         f'{commit}, {time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}; 2-core host shared with up to six '
+         'helper sessions (load averages below)')
+    emit(subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip())
+    if a.probe_s > 0:
+        emit('host probe before: ' + json.dumps(host_stalls(a.probe_s, LOOP_CPU)))
+    clean = 0
+    with tempfile.TemporaryDirectory() as tmpdir:
+        base = Path(tmpdir)
+        install = None
+        if a.route == 'install':
+            colcon = Path(sys.executable).parent / 'colcon'
+            t0 = time.monotonic()
+            subprocess.run([str(colcon), 'build', '--base-paths', str(ROOT / 'src'), '--build-base',
+                            str(base / 'build'), '--install-base', str(base / 'install')], cwd=base, check=True,
+                           capture_output=True)
+            install = base / 'install'
+            emit(f'# colcon build: {time.monotonic() - t0:.1f} s')
+        try:
+            for n in range(a.tries):
+                order = tuple((i + n) % len(NODES) for i in range(len(NODES)))
+                tmp = (a.keep or base) / f'try{n}'
+                tmp.mkdir(parents=True)
+                r = one_try(a.route, install, order, tmp)
+                clean += r['clean']
+                emit(f'try {n + 1}: ' + json.dumps(r))
+                print(f'ros2_run_realtime: {n + 1}/{a.tries} done', file=sys.stderr, flush=True)
+        except KeyboardInterrupt:
+            emit('# interrupted: the tries above are the finished ones')
+    emit(f'{clean} of {len([x for x in lines if x.startswith("try ")])} tries completed the closing cleanly '
+         '(all four nodes exited 0 by themselves after done, no watchdog trip, no traceback, speed limits kept)')
+    if a.probe_s > 0:
+        emit('host probe after: ' + json.dumps(host_stalls(a.probe_s, LOOP_CPU)))
+    emit(subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip())
+    emit('# complete')
+    if a.out:
+        out_partial.replace(a.out)
+    return 0 if clean == a.tries else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,120 @@
+"""The rclpy side of a node's life (imported by the thin nodes, endpoints.run_node and the composed container): the
+done watch after the scenario, the real-time set-up of a process started on its own, and the one spin loop that
+runs the I/O rack's ticks between the executor's callbacks. The decisions are clamp_io.lifecycle's (pure).
+"""
+from __future__ import annotations
+
+import os
+import time
+
+from clamp_io import lifecycle, topics
+from clamp_io.paramtable import declare_on_node
+
+POLL_S = 0.1          # the executor's wait when no tick is due (before the epoch is known, or no rack here)
+
+
+class DoneWatch:
+    """A node's end of the scenario (lifecycle.DoneRule): declares LIFECYCLE_PARAMS, listens to /graph/done (a
+    message kept per loop node: reports that come together must not overwrite each other) and sends the node's own
+    report when it is due. ``on_hold(tick)`` (the rack): called once with the first held tick, before the rack's
+    report goes out. ``finished``: an on_done 'exit' node may leave now. Checked on every report and every 50 ms
+    (steady clock)."""
+
+    def __init__(self, node, log=None, on_hold=None):
+        from rclpy.clock import Clock, ClockType
+        from std_msgs.msg import String
+
+        from clamp_io.endpoints import create_publisher, create_subscription
+        self.values = declare_on_node(node, lifecycle.LIFECYCLE_PARAMS)
+        self._name = node.get_name()
+        self._rule = lifecycle.DoneRule(self._name, self.values['on_done'])
+        self._log = log
+        self._on_hold = on_hold
+        self._held = False
+        self._String = String
+        qos = topics.qos_profile(topics.GRAPH_DONE.qos)
+        qos.depth = max(qos.depth, len(topics.LOOP_NODES))
+        self._pub = create_publisher(node, String, topics.GRAPH_DONE.name, qos)
+        create_subscription(node, String, topics.GRAPH_DONE.name, self._on_report, qos)
+        self._timer = node.create_timer(0.05, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def on_done(self) -> str:
+        return self._rule.on_done
+
+    def own_done(self, tick: int) -> None:
+        """The node itself is done at `tick` (the reference: its R_tick says done)."""
+        if self._rule.done_tick is None:
+            self._rule.on_own_done(tick)
+            self._check()
+
+    def _on_report(self, msg) -> None:
+        self._rule.on_report(msg.data)
+        self._check()
+
+    def _check(self) -> None:
+        rule = self._rule
+        if self._on_hold is not None and not self._held and rule.hold_from is not None:
+            self._held = True
+            self._on_hold(rule.hold_from)
+        report = rule.report(time.monotonic())
+        if report is not None:
+            self._pub.publish(self._String(data=report))
+            if self._log is not None:
+                what = ('stays up, the valve held at 0 V, until SIGINT' if rule.on_done == 'hold'
+                        else f'exits in {lifecycle.DONE_LINGER_S:g} s once the rack holds the valve at 0 V')
+                self._log.info(f'{self._name}: done (scenario done at tick {rule.done_tick}); on_done '
+                               f'{rule.on_done}: {what}')
+
+    @property
+    def finished(self) -> bool:
+        return self._rule.exit_due(time.monotonic())
+
+
+def realtime_setup(name: str, values: dict, lockstep: bool, log) -> str | None:
+    """A process started on its own, in real time: SCHED_FIFO at ``realtime_priority`` for every thread of it and its
+    CPU of lifecycle.planned_cpu, where the host allows; logs and returns the line (None in lockstep: nothing
+    done)."""
+    if lockstep:
+        return None
+    asked = int(values['realtime_priority'])
+    cpu = lifecycle.planned_cpu(name, os.cpu_count() or 1) if values['realtime_pinning'] else None
+    priority_set, cpu_set = (asked if asked > 0 else 0), cpu is not None
+    for tid in _threads():
+        if asked > 0 and priority_set:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(asked))
+            except OSError:
+                priority_set = 0
+        if cpu is not None:
+            try:
+                os.sched_setaffinity(tid, {cpu})
+            except OSError:
+                cpu_set = False
+    line = f'{name}: real-time set-up: ' + lifecycle.describe_setup(asked, priority_set, cpu, cpu_set)
+    log.info(line)
+    return line
+
+
+def _threads() -> list[int]:
+    try:
+        return [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        return [0]
+
+
+def spin(executor, keep_going, ticker=None) -> None:
+    """THE spin loop of a node process: the rack's tick when it is due (``ticker``: an IoRackNode whose ticks this
+    thread runs -- schedule.WallClockTicks through run_due_tick), else the executor's next callback, waiting at most
+    until the tick. Without a ticker (or before its epoch), spin_once with POLL_S."""
+    while keep_going():
+        next_ns = None if ticker is None else ticker.next_tick_ns
+        if next_ns is None:
+            executor.spin_once(timeout_sec=POLL_S)
+            continue
+        wait_ns = next_ns - time.time_ns()
+        if wait_ns <= 0:
+            if not ticker.run_due_tick(time.time_ns()):
+                return
+            continue
+        executor.spin_once(timeout_sec=min(POLL_S, wait_ns * 1e-9))
