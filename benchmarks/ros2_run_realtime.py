@@ -40,6 +40,7 @@ sys.path.insert(0, str(ROOT / 'tests' / 'packaging'))
 sys.path.insert(0, str(ROOT / 'benchmarks'))
 
 from realtime_runs import host_stalls  # noqa: E402
+from clamp_io.ticktrace import TRACE_ENV, load  # noqa: E402
 from test_ros2_run import NODES, sourced_environment  # noqa: E402
 
 from clamp_harness.launcher import graph_environment, reserved_domain_id  # noqa: E402
@@ -47,6 +48,7 @@ from clamp_harness.launcher import graph_environment, reserved_domain_id  # noqa
 PARAMS = ROOT / 'config' / 'closing.yaml'
 TRY_TIMEOUT_S = 60.0
 LATE_S = 0.5e-3
+MONITOR_PRIORITY = 10
 
 
 def _limits():
@@ -92,6 +94,15 @@ class Monitor:
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+        # the monitor below the nodes (SCHED_FIFO MONITOR_PRIORITY) on the reference's CPU, so that it keeps up with
+        # /plant/state on a loaded host without taking the loop CPU; restored in close()
+        self._saved = os.sched_getaffinity(0)
+        for tid in _threads():
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(MONITOR_PRIORITY))
+                os.sched_setaffinity(tid, {(os.cpu_count() or 1) - 1})
+            except OSError:
+                pass
 
     def _spin(self):
         while not self._stop.is_set() and self.context.ok():
@@ -102,6 +113,25 @@ class Monitor:
         self.thread.join(2.0)
         self.node.destroy_node()
         self.context.try_shutdown()
+        for tid in _threads():
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                os.sched_setaffinity(tid, self._saved)
+            except OSError:
+                pass
+
+
+def _cpu_s(pid: int) -> float | None:
+    """User + system CPU time of a process [s] (/proc; None once it is gone)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _threads() -> list[int]:
+    return [int(t) for t in os.listdir('/proc/self/task')]
 
 
 def _closing_speeds(states: list) -> dict:
@@ -154,13 +184,15 @@ def _rack_timing(rows: list) -> dict:
             'rack_rate_hz': round(rate, 1) if rate else None}
 
 
-def one_try(route: str, install: Path | None, order, tmp: Path) -> dict:
+def one_try(route: str, install: Path | None, order, tmp: Path, trace: bool = False, cpus=None) -> dict:
     with reserved_domain_id() as domain_id:
         if route == 'install':
             env = sourced_environment(install, domain_id)
         else:
             env = graph_environment(domain_id)
             env['PATH'] = f'{Path(sys.executable).parent}{os.pathsep}{env.get("PATH", "")}'
+        if trace:                       # the nodes' tick trace (clamp_io.ticktrace), analysed after the try
+            env[TRACE_ENV] = str(tmp / 'trace')
         monitor = Monitor(domain_id, env)
         procs = []
         t0 = time.monotonic()
@@ -171,12 +203,23 @@ def one_try(route: str, install: Path | None, order, tmp: Path) -> dict:
                 path = install / pkg / 'lib' / pkg / exe if route == 'install' else Path(sys.executable).parent / exe
                 log = (tmp / f'{exe}.log').open('w')
                 procs.append((exe, subprocess.Popen(
-                    [str(path), '--ros-args', '--params-file', str(PARAMS), '-p', 'on_done:=exit'],
+                    [str(path), '--ros-args', '--params-file', str(PARAMS), '-p', 'on_done:=exit',
+                     *(['-p', f'realtime_cpu:={cpus[exe]}'] if exe in (cpus or {}) else [])],
                     env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True)))
                 time.sleep(0.2)
             deadline = time.monotonic() + TRY_TIMEOUT_S
+            cpu = {}                       # node -> [(monotonic s, CPU s of the process)] while it runs
+            tripped_at = None
             while time.monotonic() < deadline and any(p.poll() is None for _, p in procs):
+                for exe, p in procs:
+                    used = _cpu_s(p.pid)
+                    if used is not None:
+                        cpu.setdefault(exe, []).append((time.monotonic(), used))
                 time.sleep(0.1)
+                if tripped_at is None and any('watchdog_trip' in e['event'] for e in monitor.events):
+                    tripped_at = time.monotonic()        # a trip: the closing cannot complete; 1 s more, then stop
+                if tripped_at is not None and time.monotonic() - tripped_at > 1.0:
+                    break
             wall_s = time.monotonic() - t0
         finally:
             codes = {}
@@ -192,7 +235,13 @@ def one_try(route: str, install: Path | None, order, tmp: Path) -> dict:
             time.sleep(0.2)
             monitor.close()
     logs = {exe: (tmp / f'{exe}.log').read_text(errors='replace') for _, exe in NODES}
-    exited_alone = all(c == 0 for c in codes.values()) and wall_s < TRY_TIMEOUT_S
+    # each process's CPU use over its last 3 s (the run; its start-up before excluded) [% of one CPU]
+    cpu_pct = {}
+    for exe, samples in cpu.items():
+        end_t, end_c = samples[-1]
+        t0, c0 = next(((t, c) for t, c in samples if t >= end_t - 3.0), samples[0])
+        cpu_pct[exe] = round(100.0 * (end_c - c0) / (end_t - t0), 1) if end_t > t0 else None
+    exited_alone = all(c == 0 for c in codes.values()) and wall_s < TRY_TIMEOUT_S and tripped_at is None
     trips = sorted({f"{e['source']}/{e['event']}@{e['tick']}" for e in monitor.events
                     if 'watchdog_trip' in e['event'] or e['event'] in ('sensor_fault', 'obstacle')})
     for exe, text in logs.items():
@@ -207,10 +256,34 @@ def one_try(route: str, install: Path | None, order, tmp: Path) -> dict:
     timing = _rack_timing(monitor.timing)
     clean = (exited_alone and 'reference' in done_by and not trips and not tracebacks
              and speeds.get('contact', False) and not speeds.get('violations'))
-    return {'clean': bool(clean), 'order': [NODES[i][1] for i in order], 'exit_codes': codes,
+    result = {'clean': bool(clean), 'order': [NODES[i][1] for i in order], 'exit_codes': codes,
             'wall_s': round(wall_s, 1), 'done_reported_by': done_by, 'trips': trips, 'tracebacks': tracebacks,
             **timing, **{k: v for k, v in speeds.items() if k != 'samples'}, 'state_samples': speeds.get('samples'),
-            'rt_setup': rt_setup}
+            'rt_setup': rt_setup, 'cpu_pct_last_3s': cpu_pct}
+    if trace:
+        result['trace'] = _trace_causes(tmp / 'trace', trips)
+    return result
+
+
+def _trace_causes(trace_dir: Path, trips: list) -> dict:
+    """Late ticks of the try by cause, from the nodes' tick traces (benchmarks/late_tick_trace.py's analysis), up to
+    the first watchdog trip; the full report in trace_dir/report.md."""
+    from late_tick_trace import analyse, causes, report
+    traces = load(trace_dir)
+    if 'io_rack' not in traces:
+        return {'error': f'no rack trace (traced: {sorted(traces)})'}
+    until = min((int(t.rsplit('@', 1)[1]) for t in trips), default=None)
+    an = analyse(traces, until)
+    c = causes(an)
+    meta = {'design': 'four hand-started processes (ros2 run, on_done exit)',
+            'when': time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
+            'command': 'benchmarks/ros2_run_realtime.py ' + ' '.join(sys.argv[1:]), 'launch': '(none: ros2 run x4)',
+            'outcome': f'trips {trips}', 'probe_before': '-', 'probe_after': '-', 'notes': []}
+    (trace_dir / 'report.md').write_text(report(an, c, meta))
+    return {'ticks': c['ticks'], 'late': len(c['late']), 'late_wake': len(c['late_wake']),
+            'late_wake_mostly_runqueue': len(c['late_wake_runqueue']), 'command_late': len(c['command_late']),
+            'analog_late': len(c['analog_late']), 'skipped': len(c['skipped']),
+            'p99_hop_ms': {k: round(float(np.percentile(v, 99)), 3) for k, v in c['hops'].items() if len(v)}}
 
 
 def main() -> int:
@@ -218,6 +291,10 @@ def main() -> int:
     ap.add_argument('--tries', type=int, default=5)
     ap.add_argument('--route', choices=('install', 'venv'), default='install')
     ap.add_argument('--probe-s', type=float, default=5.0, help='host probe before and after [s] (0: none)')
+    ap.add_argument('--cpu', action='append', default=[], metavar='NODE=CPU',
+                    help='pin NODE to CPU instead of the plan (-p realtime_cpu:=CPU); repeatable')
+    ap.add_argument('--alternate', action='store_true', help='every other try with the plan (--cpu off): interleaved')
+    ap.add_argument('--trace', action='store_true', help='the nodes\' tick trace: late ticks by cause per try')
     ap.add_argument('--keep', type=Path, help='keep the nodes\' logs of each try under this folder')
     ap.add_argument('--out', type=Path, help='write the lines here as well (a .partial file until complete)')
     a = ap.parse_args()
@@ -240,6 +317,7 @@ def main() -> int:
     if a.probe_s > 0:
         emit('host probe before: ' + json.dumps(host_stalls(a.probe_s, LOOP_CPU)))
     clean = 0
+    results = []
     with tempfile.TemporaryDirectory() as tmpdir:
         base = Path(tmpdir)
         install = None
@@ -256,12 +334,21 @@ def main() -> int:
                 order = tuple((i + n) % len(NODES) for i in range(len(NODES)))
                 tmp = (a.keep or base) / f'try{n}'
                 tmp.mkdir(parents=True)
-                r = one_try(a.route, install, order, tmp)
+                cpus = dict(x.split('=', 1) for x in a.cpu)
+                if a.alternate and n % 2:
+                    cpus = {}
+                r = one_try(a.route, install, order, tmp, a.trace, cpus)
+                r['cpu_overrides'] = cpus
                 clean += r['clean']
+                results.append(r)
                 emit(f'try {n + 1}: ' + json.dumps(r))
                 print(f'ros2_run_realtime: {n + 1}/{a.tries} done', file=sys.stderr, flush=True)
         except KeyboardInterrupt:
             emit('# interrupted: the tries above are the finished ones')
+    if a.alternate:
+        for label, rows in (('with --cpu', results[0::2]), ('the plan', results[1::2])):
+            emit(f'{label}: {sum(r["clean"] for r in rows)} of {len(rows)} clean, late ticks '
+                 f'{sorted(r.get("late_pct") for r in rows if r.get("late_pct") is not None)} %')
     emit(f'{clean} of {len([x for x in lines if x.startswith("try ")])} tries completed the closing cleanly '
          '(all four nodes exited 0 by themselves after done, no watchdog trip, no traceback, speed limits kept)')
     if a.probe_s > 0:

@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from clamp_harness import bags
 
@@ -37,31 +36,12 @@ def _events(data, bag=None):
     return sorted(out, key=lambda e: e['tick'])
 
 
-def _skip_unless_realtime_capable(data):
-    """Skip when the I/O rack's timer missed more than 2 % of its ticks before the kill (the issue's bound
-    for a real-time run): then the timing assertions below say nothing about the watchdogs."""
-    from clamp_harness.fields import array_labels
-    from clamp_harness.timing import TimingRow
-    from clamp_io import topics
-    rows = []
-    for msg in data.get('/diagnostics/timing', ((), ()))[1]:
-        row = TimingRow.from_data(list(msg.data), array_labels(msg, topics.TIMING_FIELDS))
-        if row.node_code == topics.NODE_NAMES.index('io_rack') and row.tick < KILL_TICK:
-            rows.append(row)
-    done = sum(r.window_ticks for r in rows)
-    missed = sum(r.missed for r in rows)
-    if not rows or missed > 0.02 * (done + missed):
-        pytest.skip(f'machine overloaded: the rack missed {missed} of {done + missed} ticks before the kill')
-
-
-def _skip_if_overloaded(trips, what, events=()):
-    """Skip when the real-time graph could not keep its deadlines before the kill: any rack watchdog or
-    controller stop before the kill tick means the run was not real-time capable (README: real time)."""
-    early = [e for e in list(trips) + list(events) if e['tick'] < KILL_TICK and (
+def _no_trip_before_the_kill(events, kill_tick):
+    """The graph kept its deadlines up to the kill: no watchdog trip, sensor fault or obstacle stop before it. Not a
+    skip: a real-time graph that trips on its own before the fault fails the case (the real-time design's job)."""
+    early = [e for e in events if e['tick'] < kill_tick and (
         'watchdog_trip' in e['event'] or e['event'] in ('sensor_fault', 'obstacle'))]
-    if early:
-        pytest.skip(f'machine overloaded: {early[0]["event"]} at tick {early[0]["tick"]}, before the kill '
-                    f'(the graph missed {what} deadlines; not a real-time capable run)')
+    assert not early, f'the graph tripped before the kill at tick {kill_tick}: {early[:3]}'
 
 
 def test_lockstep_losses_nan_command_and_bad_measurement_identical_to_in_process(tmp_path):
@@ -108,22 +88,22 @@ def test_lockstep_plant_killed_exit_1_names_plant_bag_complete_to_the_kill(tmp_p
 
 def _realtime_kill(tmp_path, node: str, linger_s: float):
     """A real-time closing with `node` SIGKILLed at 1.0 s: (bag data, supervisor events); the harness must exit 1
-    naming the node; skipped when the graph was not real-time capable before the kill."""
+    naming the node; the graph must not have tripped on its own before the kill."""
     bag = tmp_path / 'bag'
     code, out, err = clamp_cli('launch', 'closing', '--mode', 'realtime', '--kill', f'{node}:1.0',
                                '--kill-linger', str(linger_s), '--bag', bag, '--json', timeout=120)
     assert code == 1 and f'node {node} killed by SIGKILL' in err
     data = bags.read_bag(bag)
-    _skip_unless_realtime_capable(data)
     sent = re.search(rf'fault injected: SIGKILL to {node} at tick (\d+)', err)
     assert sent, err[-2000:]
-    return data, _events(data, bag), int(sent.group(1))
+    events, kill_tick = _events(data, bag), int(sent.group(1))
+    _no_trip_before_the_kill(events, kill_tick)
+    return data, events, kill_tick
 
 
 def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
     data, events, kill_tick = _realtime_kill(tmp_path, 'plant', 0.1)
     trips = [e for e in events if e['event'] == 'analog_watchdog_trip']
-    _skip_if_overloaded(trips, 'the analog watchdog', events)
     assert len(trips) == 1 and trips[0]['source'] == 'io_rack'
     # the rack trips when the newest analog sample is 5 periods old: within 10 ms of the kill (the tick the
     # harness sent SIGKILL in; its timer thread may send it a few ticks after the 1.0 s asked for)
@@ -143,7 +123,6 @@ def test_realtime_plant_killed_rack_detects_within_10_ms_valve_zero(tmp_path):
 def test_realtime_controller_killed_rack_holds_zero_within_5_periods_plant_coasts_to_rest(tmp_path):
     data, events, kill_tick = _realtime_kill(tmp_path, 'controller', 2.0)
     trips = [e for e in events if 'watchdog_trip' in e['event'] and e['source'] == 'io_rack']
-    _skip_if_overloaded(trips, 'a rack watchdog', events)
     # one latch: the command watchdog, or the analog one (seen twice before launcher.leave_loop_cpu: the dying
     # controller's kernel teardown at FIFO on the loop CPU held the plant off too); either holds the valve at 0 V
     assert len(trips) == 1 and trips[0]['event'] in ('watchdog_trip', 'analog_watchdog_trip')

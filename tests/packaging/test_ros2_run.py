@@ -38,15 +38,16 @@ def sourced_environment(install: Path, domain_id: int) -> dict:
     return env
 
 
-def start_node(install: Path, pkg: str, exe: str, env: dict, log: Path) -> subprocess.Popen:
+def start_node(install: Path, pkg: str, exe: str, env: dict, log: Path, extra=()) -> subprocess.Popen:
     path = install / pkg / 'lib' / pkg / exe
     assert path.exists(), f'{pkg}/{exe} is not where ros2 run finds it'
-    return subprocess.Popen([str(path), '--ros-args', '-p', 'use_sim_time:=true', '--params-file', str(PARAMS)],
-                            env=env, stdout=log.open('w'), stderr=subprocess.STDOUT, cwd=ROOT)
+    return subprocess.Popen([str(path), '--ros-args', '-p', 'use_sim_time:=true', '--params-file', str(PARAMS),
+                             *extra], env=env, stdout=log.open('w'), stderr=subprocess.STDOUT, cwd=ROOT)
 
 
-def run_attached(install: Path, order, bag: Path, tmp: Path, max_ticks: int) -> dict:
-    """The clock master first, then the nodes in `order`; its JSON result and the nodes' exit codes on SIGINT."""
+def run_attached(install: Path, order, bag: Path, tmp: Path, max_ticks: int, extra=(), linger_s: float = 0.0) -> dict:
+    """The clock master first, then the nodes in `order` (``extra``: more --ros-args); its JSON result, which nodes
+    were still running ``linger_s`` after it ended (`alive`), and the nodes' exit codes (SIGINT to those running)."""
     with reserved_domain_id() as domain_id:
         env = sourced_environment(install, domain_id)
         clock = subprocess.Popen([str(install / 'clamp_harness' / 'lib' / 'clamp_harness' / 'clock'), '--bag',
@@ -57,10 +58,14 @@ def run_attached(install: Path, order, bag: Path, tmp: Path, max_ticks: int) -> 
         try:
             for i in order:
                 pkg, exe = NODES[i]
-                nodes.append((exe, start_node(install, pkg, exe, env, tmp / f'{exe}.log')))
+                nodes.append((exe, start_node(install, pkg, exe, env, tmp / f'{exe}.log', extra)))
                 time.sleep(0.2)
             out, _ = clock.communicate(timeout=300)
+            deadline = time.monotonic() + linger_s
+            while time.monotonic() < deadline and any(proc.poll() is None for _, proc in nodes):
+                time.sleep(0.1)
         finally:
+            alive = {exe: proc.poll() is None for exe, proc in nodes}
             for _, proc in nodes:
                 proc.send_signal(signal.SIGINT)
             codes = {}
@@ -75,7 +80,7 @@ def run_attached(install: Path, order, bag: Path, tmp: Path, max_ticks: int) -> 
     logs = {exe: (tmp / f'{exe}.log').read_text() for _, exe in NODES}
     assert clock.returncode == 0, (clock.returncode, order, (tmp / 'clock.err').read_text()[-1500:],
                                    {exe: text[-800:] for exe, text in logs.items()})
-    return {'result': json.loads(out), 'codes': codes, 'logs': logs}
+    return {'result': json.loads(out), 'codes': codes, 'logs': logs, 'alive': alive}
 
 
 def check_start_order(install: Path, order, tmp: Path) -> None:
@@ -97,11 +102,19 @@ def test_each_node_started_first_and_last_forms_the_graph_and_sigint_ends_every_
         check_start_order(colcon_install, order, tmp)
 
 
-@pytest.mark.parametrize('order', [ORDERS[0], ORDERS[11], ORDERS[23]])
+@pytest.mark.parametrize('order,on_done', [(ORDERS[0], 'hold'), (ORDERS[11], 'exit'), (ORDERS[23], 'hold')])
 def test_a_closing_of_user_started_nodes_is_the_simulated_closing_sample_for_sample(colcon_install, tmp_path,
-                                                                                     order):
-    run = run_attached(colcon_install, order, tmp_path / 'attached', tmp_path, max_ticks=15_000)
+                                                                                     order, on_done):
+    extra = () if on_done == 'hold' else ('-p', 'on_done:=exit')       # hold: the default
+    run = run_attached(colcon_install, order, tmp_path / 'attached', tmp_path, max_ticks=15_000, extra=extra,
+                       linger_s=5.0)
     assert run['result']['stopped_by'] == '/reference/setpoint:done'
+    # after the scenario every node reported done; on_done hold: all still up 5 s later (SIGINT ended them, exit 0);
+    # exit: all ended by themselves within those 5 s, exit 0
+    for exe, text in run['logs'].items():
+        assert f'on_done {on_done}' in text and 'Traceback' not in text, (exe, text[-1200:])
+    assert run['alive'] == {exe: on_done == 'hold' for _, exe in NODES}, run['alive']
+    assert run['codes'] == {exe: 0 for _, exe in NODES}, run['codes']
     clamp = [sys.executable, '-m', 'clamp_harness.cli']
     sim = subprocess.run(clamp + ['simulate', 'closing', '--params', str(PARAMS), '--bag', str(tmp_path / 'sim'),
                                   '--json'], capture_output=True, text=True, cwd=ROOT, timeout=300)

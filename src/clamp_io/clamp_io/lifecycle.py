@@ -33,7 +33,9 @@ LIFECYCLE_PARAMS = (
     Param('realtime_priority', int, 50, '-', 'real time, the node started on its own: SCHED_FIFO priority it asks '
           'for every thread of its process (0 = normal priority); refused by the host: logged, runs on', 0, 99),
     Param('realtime_pinning', bool, True, '-', 'real time, the node started on its own: pin its process to its CPU '
-          'of the plan (rack, plant, controller on CPU 0; reference on CPU 1)'),
+          '(realtime_cpu, or the plan: lifecycle.planned_cpu)'),
+    Param('realtime_cpu', int, -1, '-', 'real time, the node started on its own: the CPU to pin it to (-1 = the '
+          'plan\'s)', -1, 1023),
 )
 
 

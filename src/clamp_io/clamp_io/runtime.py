@@ -78,7 +78,10 @@ def realtime_setup(name: str, values: dict, lockstep: bool, log) -> str | None:
     if lockstep:
         return None
     asked = int(values['realtime_priority'])
-    cpu = lifecycle.planned_cpu(name, os.cpu_count() or 1) if values['realtime_pinning'] else None
+    n_cpus = os.cpu_count() or 1
+    cpu = None
+    if values['realtime_pinning']:
+        cpu = int(values['realtime_cpu']) % n_cpus if values['realtime_cpu'] >= 0 else lifecycle.planned_cpu(name, n_cpus)
     priority_set, cpu_set = (asked if asked > 0 else 0), cpu is not None
     for tid in _threads():
         if asked > 0 and priority_set:
