@@ -79,9 +79,9 @@ def test_without_hold_the_same_silence_trips_the_watchdog():
     assert 'watchdog_trip' in events
 
 
-def test_cpu_plan_rack_plant_controller_share_the_loop_cpu_reference_the_other():
+def test_cpu_plan_the_watched_pairs_share_the_loop_cpu_reference_the_other():
     assert {planned_cpu(n, 2) for n in ('io_rack', 'plant', 'controller', lifecycle.CONTAINER_NODE)} == {0}
-    assert planned_cpu('reference', 2) == 1 and planned_cpu('harness', 2) == 1
+    assert {planned_cpu(n, 2) for n in ('reference', 'harness')} == {1}
     assert planned_cpu('io_rack', 1) is None and planned_cpu('someone', 4) is None
 
 

@@ -117,7 +117,8 @@ class LaunchConfig:
     tick_timeout_s: float = 1.0
     discovery_timeout_s: float = 30.0
     settle_s: float = 0.3
-    startup_s: float = 5.0                             # real time: epoch = launch + startup_s
+    startup_s: float = 10.0                            # real time: epoch = launch + startup_s (5 s: discovery
+    #                                                    missed it on this 2-core host under load 16, 2026-12-22)
     clock_driver: Callable[[int], Sequence[tuple[str, Any]]] | None = None  # play: extra msgs per tick
     publish_topics: Sequence[str] = ()                 # topics the clock_driver publishes
     domain_id: int | None = None                       # None: reserve a free one (1..100) for the run

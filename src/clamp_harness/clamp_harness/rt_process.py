@@ -33,7 +33,7 @@ def realtime_cpus(node_name: str) -> set | None:
     controller: commands) share LOOP_CPU, which polls when idle (cpu_latency_request); the reference and the
     recorder the last CPU. Measured here (2 cores): a CPU the hypervisor withdraws for 5 ms or more freezes a
     co-located pair together (the watchdogs count executed periods), while a pair split over two CPUs trips
-    (closings completed: 5 of 10 co-located, 1 of 5 with the controller on the other CPU)."""
+    (closings completed: 5 of 10 co-located, 1 of 5 with the controller on the other CPU; see planned_cpu)."""
     cpu = planned_cpu(node_name, os.cpu_count() or 1)
     return None if cpu is None else {cpu}
 

@@ -10,9 +10,9 @@ loop DONE_LINGER_S after it has reported and the rack holds (so the valve is saf
 its report is delivered before its writer goes), exit code 0.
 
 Real-time set-up (started on its own, wall clock): the node asks the host for SCHED_FIFO at ``realtime_priority``
-for every thread of its process and pins them to its CPU of CPU_PLAN -- the layout `clamp launch --mode realtime`
-gives the processes (clamp_harness.rt_process uses this plan): the rack and both partners its watchdogs watch (plant,
-controller) on LOOP_CPU, the reference on the other. Where the host refuses (no CAP_SYS_NICE, one CPU) the node
+for every thread of its process and pins them to its CPU of planned_cpu -- the layout `clamp launch --mode realtime
+--design processes` gives the processes (clamp_harness.rt_process uses this plan): the rack, the plant and the
+controller on LOOP_CPU, the reference on the other. Where the host refuses (no CAP_SYS_NICE, one CPU) the node
 says so in its log line ``real-time set-up: ...`` and runs on at normal priority.
 """
 from __future__ import annotations
@@ -33,14 +33,22 @@ LIFECYCLE_PARAMS = (
     Param('realtime_priority', int, 50, '-', 'real time, the node started on its own: SCHED_FIFO priority it asks '
           'for every thread of its process (0 = normal priority); refused by the host: logged, runs on', 0, 99),
     Param('realtime_pinning', bool, True, '-', 'real time, the node started on its own: pin its process to its CPU '
-          '(realtime_cpu, or the plan: lifecycle.planned_cpu)'),
+          '(realtime_cpu, or the plan: rack, plant and controller on CPU 0, reference on CPU 1)'),
     Param('realtime_cpu', int, -1, '-', 'real time, the node started on its own: the CPU to pin it to (-1 = the '
           'plan\'s)', -1, 1023),
 )
 
 
 def planned_cpu(node: str, n_cpus: int) -> int | None:
-    """The node's CPU in a real-time run (None: no plan for it, or one CPU only: nothing to choose)."""
+    """The node's CPU in a real-time run of separate processes (None: no plan for it, or one CPU only: nothing to
+    choose): the rack and both partners its watchdogs watch (plant: analog, controller: commands) on LOOP_CPU, so that
+    a CPU the host withdraws freezes a watched pair together; the reference (and the harness's recorder) on the next.
+    Measured against it (hand-started, interleaved, 2026-12-22, reports/realtime/hand_started_cpu_plan-2026-12-22.txt):
+    LOOP_CPU then runs 86-95 % of its time at SCHED_FIFO (rack 31 %, plant 26 %, controller 29 %) and the kernel's
+    RT throttling (95 % of a second) was seen to stop its FIFO threads; the controller moved to the other CPU
+    (`realtime_cpu:=1`) cut the late ticks from 39-100 % to 2.7-8 % but every such try tripped the rack's command
+    watchdog (the split pair), as under the launcher with the recorder there: not adopted, 0 of 4 clean either way.
+    The composed process (CONTAINER_NODE) runs on LOOP_CPU."""
     if n_cpus < 2:
         return None
     plan = {'io_rack': LOOP_CPU, 'plant': LOOP_CPU, 'controller': LOOP_CPU, 'reference': LOOP_CPU + 1,
