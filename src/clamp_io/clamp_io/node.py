@@ -41,9 +41,8 @@ from clamp_io.timing import StepTimer
 NODE_NAME = 'io_rack'
 TIMER_PHASE_S = 50e-6   # real time: the rack samples this long after t_k
 GIL_SWITCH_S = 50e-6    # real time: how soon the executor thread hands the GIL to the waiting clock thread
-EPOCH_LEAD_S = 1.0      # real time, started by hand: tick 0 this long after the last node reported ready: a warm-up
-#                         in which the graph's discovery traffic (every participant at SCHED_FIFO) settles before the
-#                         first tick (0.1 s: deliveries of 2-4 ms in the first ticks, the controller tripped at tick 13)
+EPOCH_LEAD_S = 0.1      # real time, started by hand: tick 0 this long after the last node reported ready (1 s tried
+#                         as a warm-up: 0 of 5, every try tripped at tick 9-11, reports/realtime/hand_started_lead1s-*)
 _NODE_CODE = float(topics.NODE_NAMES.index(NODE_NAME))
 
 
