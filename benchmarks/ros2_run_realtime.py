@@ -68,9 +68,11 @@ class Monitor:
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock  # noqa: F401  (rclpy message support loaded before the thread)
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray, String
+        from std_msgs.msg import String
 
-        from clamp_io import topics
+        from clamp_harness.fields import event_payload
+        from clamp_io import cdr, topics
+        from clamp_io.endpoints import message_class
         for key in ('RMW_IMPLEMENTATION', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
             if key in env:
                 os.environ[key] = env[key]
@@ -81,10 +83,12 @@ class Monitor:
         q = topics.qos_profile
         done_qos = q(topics.GRAPH_DONE.qos)
         done_qos.depth = len(topics.LOOP_NODES)
-        self.node.create_subscription(String, topics.SUPERVISOR_EVENTS.name,
-                                      lambda m: self.events.append(json.loads(m.data)), q('events'))
-        self.node.create_subscription(Float64MultiArray, topics.DIAGNOSTICS_TIMING.name,
-                                      lambda m: self.timing.append(list(m.data)), q('loop'))
+        events, timing = topics.SUPERVISOR_EVENTS, topics.DIAGNOSTICS_TIMING
+        self.node.create_subscription(message_class(events.msg_type), events.name,
+                                      lambda m: self.events.append(event_payload(m)), q('events'))
+        timing_row = cdr.row_codec(timing).decode     # the row as the nodes send it
+        self.node.create_subscription(message_class(timing.msg_type), timing.name,
+                                      lambda b: self.timing.append(timing_row(b)), q('loop'), raw=True)
         self.node.create_subscription(String, topics.GRAPH_DONE.name,
                                       lambda m: self.done.append(json.loads(m.data)), done_qos)
         self.node.create_subscription(JointState, topics.PLANT_STATE.name, self.states.append, q('loop'),

@@ -27,7 +27,9 @@ class Probe:
     def __init__(self, domain_id: int, env: dict):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from std_msgs.msg import Float64MultiArray, String
+        from std_msgs.msg import String
+
+        from clamp_io.endpoints import message_class
         for key in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION'):
             if key in env:
                 os.environ[key] = env[key]
@@ -39,8 +41,9 @@ class Probe:
         done_qos.depth = len(topics.LOOP_NODES)
         self.node.create_subscription(String, NAMESPACE + topics.GRAPH_DONE.name,
                                       lambda m: self.done.append(json.loads(m.data)), done_qos)
-        self.node.create_subscription(Float64MultiArray, NAMESPACE + topics.IO_VALVE.name,
-                                      lambda b: self.valve.append(cdr.float64_values(b)),
+        decode = cdr.row_codec(topics.IO_VALVE).decode       # the rows as the nodes send them (clamp_interfaces)
+        self.node.create_subscription(message_class(topics.IO_VALVE.msg_type), NAMESPACE + topics.IO_VALVE.name,
+                                      lambda b: self.valve.append(decode(b)),
                                       topics.qos_profile(topics.IO_VALVE.qos), raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
