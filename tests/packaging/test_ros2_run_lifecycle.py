@@ -16,6 +16,8 @@ from clamp_io import cdr, topics
 from test_ros2_run import NODES, PARAMS, ROOT, sourced_environment
 
 NAMESPACE = '/m1'
+NAMESPACED_TOPICS = (topics.IO_VALVE, topics.IO_MEASUREMENT, topics.PLANT_ANALOG, topics.REFERENCE_SETPOINT,
+                     topics.GRAPH_READY, topics.GRAPH_DONE)
 REMAP = ('controller/command', 'cmd')      # the controller's command topic, renamed on both ends
 VALVE = topics.VALVE_FIELDS.index('valve_v')
 TICK = topics.VALVE_FIELDS.index('tick')
@@ -126,6 +128,10 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
             procs = _start(colcon_install, env, tmp_path, ())
             formed = _wait_for(lambda: 'every node ready; tick 0 in' in (tmp_path / 'io_rack.log').read_text(), 60)
             ticking = _wait_for(lambda: len(probe.valve) > 200, 20)
+            # discovery is asynchronous: the probe's graph may learn of a publisher after the first messages of
+            # another (seen in CI: /m1/reference/setpoint not yet known while /m1/io/valve flowed); wait for the names
+            expected = {NAMESPACE + t.name for t in NAMESPACED_TOPICS} | {f'{NAMESPACE}/{REMAP[1]}'}
+            _wait_for(lambda: expected <= probe.topic_names(), 10)
             names = probe.topic_names()
             alive = {exe: p.poll() is None for exe, p in procs}
         finally:
@@ -135,8 +141,7 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
     tail = {exe: text[-1200:] for exe, text in logs.items()}
     assert formed and ticking, (len(probe.valve), tail)
     # the graph is under the namespace, the command topic under its new name, nothing in the root namespace
-    for t in (topics.IO_VALVE, topics.IO_MEASUREMENT, topics.PLANT_ANALOG, topics.REFERENCE_SETPOINT,
-              topics.GRAPH_READY, topics.GRAPH_DONE):
+    for t in NAMESPACED_TOPICS:
         assert NAMESPACE + t.name in names and t.name not in names, (t.name, sorted(names))
     assert f'{NAMESPACE}/{REMAP[1]}' in names and NAMESPACE + topics.CONTROLLER_COMMAND.name not in names
     assert 'scenario closing' in logs['reference']                     # the params file's section applied
