@@ -175,28 +175,13 @@ def stage_directions(machine_folder: Path) -> dict:
 def write_recording(folder: Path, rid: str, mold_kg: float, clamp_percent: float, result) -> dict:
     """The run as a measurement (CSV + JSON sidecar of data/measurements' format), written atomically."""
     from clamp_io import topics
-    from clamp_reference.setpoint import SETPOINT_FIELDS
-    rows = result.recording.rows
-    m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
-    c = np.array([p for _, p in rows[topics.CONTROLLER_COMMAND.name]])
-    s = np.array([p for _, p in rows[topics.REFERENCE_SETPOINT.name]])
-    mi = {n: i for i, n in enumerate(topics.MEASUREMENT_FIELDS)}
-    ci = {n: i for i, n in enumerate(topics.COMMAND_FIELDS)}
-    si = {n: i for i, n in enumerate(SETPOINT_FIELDS)}
-    n = min(len(m), len(c), len(s))
-
-    def by_tick(arr, col):
-        out = np.full(n, np.nan)
-        ticks = arr[:, 1].astype(int)
-        keep = (ticks >= 0) & (ticks < n)
-        out[ticks[keep]] = arr[keep, col]
-        return out
-    q = by_tick(m, mi['crosshead_position_m'])
-    pa, pb = by_tick(m, mi['p_a_pa']) / 1e5, by_tick(m, mi['p_b_pa']) / 1e5
-    u = by_tick(c, ci['valve_v'])
-    diff = by_tick(c, ci['differential_on'])
-    vref = by_tick(s, si['v_ref_mps'])
-    phase = by_tick(s, si['phase_code'])
+    from stock_closed_loop import loop_columns
+    cols = loop_columns(result.recording)
+    n = len(cols['valve_v'])
+    q = cols['crosshead_position_m']
+    pa, pb = cols['p_a_pa'] / 1e5, cols['p_b_pa'] / 1e5
+    u, diff = cols['valve_v'], cols['differential_on']
+    vref, phase = cols['v_ref_mps'], cols['phase_code']
     ok = np.isfinite(q) & np.isfinite(pa) & np.isfinite(pb) & np.isfinite(u) & np.isfinite(vref) & np.isfinite(phase)
     names = np.array([topics.PHASE_NAMES[int(x)] if np.isfinite(x) else '' for x in phase])
     ok &= np.isin(names, ('closing', 'clamping', 'hold', 'easing', 'opening'))   # the recordings' phases (no 'done')

@@ -106,27 +106,34 @@ def run_twin(meas, model: Path, overrides: dict | None = None, controller: dict 
     t0 = time.monotonic()
     res = run_in_process('cycle', opts)
     wall = time.monotonic() - t0
-    rows = res.recording.rows
-    m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
-    c = np.array([p for _, p in rows[topics.CONTROLLER_COMMAND.name]])
-    s = np.array([p for _, p in rows[topics.REFERENCE_SETPOINT.name]])
-    mi = {n: i for i, n in enumerate(topics.MEASUREMENT_FIELDS)}
-    ci = {n: i for i, n in enumerate(topics.COMMAND_FIELDS)}
-    si = {n: i for i, n in enumerate(SETPOINT_FIELDS)}
-    n = min(len(m), len(c), len(s))
-    by_tick = lambda arr, col: _by_tick(arr[:, 1].astype(int), arr[:, col], n)   # noqa: E731
-    out = {'position_m': by_tick(m, mi['crosshead_position_m']), 'p_a_bar': by_tick(m, mi['p_a_pa']) / 1e5,
-           'p_b_bar': by_tick(m, mi['p_b_pa']) / 1e5, 'valve_v': by_tick(c, ci['valve_v']),
-           'differential_on': by_tick(c, ci['differential_on']) > 0.5, 'v_ref_mps': by_tick(s, si['v_ref_mps']),
-           'phase': np.array([topics.PHASE_NAMES[int(x)] for x in by_tick(s, si['phase_code'])])}
+    cols = loop_columns(res.recording)
+    out = {'position_m': cols['crosshead_position_m'], 'p_a_bar': cols['p_a_pa'] / 1e5,
+           'p_b_bar': cols['p_b_pa'] / 1e5, 'valve_v': cols['valve_v'],
+           'differential_on': cols['differential_on'] > 0.5, 'v_ref_mps': cols['v_ref_mps'],
+           'phase': np.array([topics.PHASE_NAMES[int(x)] for x in cols['phase_code']])}
     return out, res.failure, wall
 
 
-def _by_tick(ticks, values, n):
-    out = np.full(n, np.nan)
-    keep = (ticks >= 0) & (ticks < n)
-    out[ticks[keep]] = values[keep]
-    return out
+def loop_columns(recording) -> dict[str, np.ndarray]:
+    """The loop's signals of an in-process recording, one row per tick (NaN where a tick's message is missing):
+    position and pressures of the measurement M_k, valve command and differential of the command U_k, reference
+    velocity and phase code of the setpoint R_k, over the ticks all three topics cover."""
+    rows = recording.rows
+    m = np.array([p for _, p in rows[topics.IO_MEASUREMENT.name]])
+    c = np.array([p for _, p in rows[topics.CONTROLLER_COMMAND.name]])
+    s = np.array([p for _, p in rows[topics.REFERENCE_SETPOINT.name]])
+    n = min(len(m), len(c), len(s))
+
+    def by_tick(arr, fields, name):
+        out = np.full(n, np.nan)
+        ticks = arr[:, 1].astype(int)
+        keep = (ticks >= 0) & (ticks < n)
+        out[ticks[keep]] = arr[keep, fields.index(name)]
+        return out
+    return {name: by_tick(arr, fields, name) for arr, fields, names in (
+        (m, topics.MEASUREMENT_FIELDS, ('crosshead_position_m', 'p_a_pa', 'p_b_pa')),
+        (c, topics.COMMAND_FIELDS, ('valve_v', 'differential_on')),
+        (s, SETPOINT_FIELDS, ('v_ref_mps', 'phase_code'))) for name in names}
 
 
 def features(t_s, q, phase, diff):

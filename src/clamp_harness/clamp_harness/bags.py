@@ -139,13 +139,8 @@ class _ChunkedMcapWriter(McapWriter):
         try:
             for connection, timestamp, data in items:
                 if msgs and abs(timestamp - c_lo) >= span:
-                    bio.write(b''.join(parts))
+                    chunk, bio, msgs, c_lo, c_hi, pos = self._roll_chunk(parts, c_lo, c_hi)
                     parts = []
-                    chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
-                    self.close_chunk()
-                    chunk = self.chunk
-                    bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
-                    pos = bio.tell()
                 cid = connection.id
                 if timestamp < lo:
                     lo = timestamp
@@ -162,17 +157,22 @@ class _ChunkedMcapWriter(McapWriter):
                 parts.append(data)
                 pos += head + n
                 if pos > 2**20 or pos >= limit:         # (msgs holds this message)
-                    bio.write(b''.join(parts))
+                    chunk, bio, msgs, c_lo, c_hi, pos = self._roll_chunk(parts, c_lo, c_hi)
                     parts = []
-                    chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
-                    self.close_chunk()
-                    chunk = self.chunk
-                    bio, msgs, c_lo, c_hi = chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time
-                    pos = bio.tell()
         finally:
             bio.write(b''.join(parts))
             chunk.message_start_time, chunk.message_end_time = c_lo, c_hi
             self.message_start_time, self.message_end_time = lo, hi
+
+    def _roll_chunk(self, parts: list, start_ns: int, end_ns: int) -> tuple:
+        """write_many's chunk boundary: the pending records written, the chunk's times set and the chunk closed; the
+        new chunk's (chunk, buffer, msgs, start, end, offset) for the loop's locals."""
+        chunk = self.chunk
+        chunk.bio.write(b''.join(parts))
+        chunk.message_start_time, chunk.message_end_time = start_ns, end_ns
+        self.close_chunk()
+        chunk = self.chunk
+        return (chunk, chunk.bio, chunk.msgs, chunk.message_start_time, chunk.message_end_time, chunk.bio.tell())
 
     def close_chunk(self) -> None:
         """McapWriter.close_chunk (rosbags 0.11) with each record packed at once (the same bytes: the chunk, a
