@@ -39,8 +39,12 @@ from clamp_reference.setpoint import SETPOINT_FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
 MEASUREMENTS = ROOT / 'data' / 'measurements'      # the shipped development recordings
-MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'    # fitted on M01, M03, M05
-MODEL_B = ROOT / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'    # fitted on M02, M04
+VALIDATE_MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'    # fitted on M01, M03, M05
+VALIDATE_MODEL_B = ROOT / 'reports' / 'validation' / 'split_B' / 'fitted_model.json'    # fitted on M02, M04
+# the twins judged on: validate's files with the differential changeover and the supply droop refitted on the
+# chamber pressures of the same split (benchmarks/twin_pressure_refit.py writes them)
+MODEL_A = ROOT / 'reports' / 'stock_replica' / 'pressure_twin' / 'split_A' / 'fitted_model.json'
+MODEL_B = ROOT / 'reports' / 'stock_replica' / 'pressure_twin' / 'split_B' / 'fitted_model.json'
 FITTED_ON_A = ('M01', 'M03', 'M05')
 FITTED_ON_B = ('M02', 'M04')
 TARGETS = {'duration_rel': 0.03, 'position_m': 0.010, 'valve_v': 0.5, 'pressure_bar': 5.0, 'speed_mps': 0.02,

@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stock_closed_loop import MEASUREMENTS, MODEL_A, MODEL_B  # noqa: E402
+from stock_closed_loop import MEASUREMENTS  # noqa: E402
+from stock_closed_loop import VALIDATE_MODEL_A as MODEL_A, VALIDATE_MODEL_B as MODEL_B  # noqa: E402
 from stock_closed_loop_diagnosis import open_loop, plant_values, speed  # noqa: E402
 
 from clamp_analysis import hydraulic_channel as hc  # noqa: E402
