@@ -23,7 +23,8 @@ file has it. The recordings of the other split are not used in the fit; they are
 
 1. the chamber pressure RMS of every recording, fitted and held out, before / after;
 2. the mean pressure residual over the 200 ms after the differential switch, and the force-channel RMS there
-   (the force is what validate fitted: it is expected to get no better);
+   (the force is what validate fitted: it is expected to get no better); and the mean pressure residual against
+   the pump flow over all rows of every recording (twin_high_flow_evidence.pressure_residual_bins);
 3. the same fit with a third parameter (spool lag, bulk modulus, valve flow scale, pump flow): the gain on the
    held-out pressures, to show the two are the ones the data ask for (not used to choose anything);
 4. the closed-loop speed residual by position (twin - recorded when passing 0.50 ... 0.25 m while closing) on
@@ -50,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stock_closed_loop import (FITTED_ON_A, FITTED_ON_B, MEASUREMENTS, ROOT, VALIDATE_MODEL_A,  # noqa: E402
                                VALIDATE_MODEL_B, lock_lead_fits, run_twin)
 from stock_closed_loop_diagnosis import speed  # noqa: E402
-from twin_high_flow_evidence import theta_of  # noqa: E402
+from twin_high_flow_evidence import pressure_residual_bins, theta_of  # noqa: E402
 
 from clamp_analysis import hydraulic_channel as hc  # noqa: E402
 from clamp_analysis.measurement import load_measurement  # noqa: E402
@@ -232,6 +233,11 @@ def main(argv=None):
             entry['extra'] = extra
         result['splits'][s] = entry
         print(f'  {", ".join(f"{k} {theta0.get(k)} -> {theta1[k]:.4g}" for k in FIT_KEYS)}', file=sys.stderr)
+    held_out = {'A': VALIDATE_MODEL_A, 'B': VALIDATE_MODEL_B}
+    refit_models = {s: args.out / f'split_{s}' / 'fitted_model.json' for s in SPLITS}
+    all_preps = [preps[r] for r in ids]
+    result['flow_bins'] = {'before': pressure_residual_bins(spec, all_preps, held_out),
+                           'after': pressure_residual_bins(spec, all_preps, refit_models)}
     print(f'closed loop, before / after ({time.monotonic() - t_start:.0f} s)', file=sys.stderr, flush=True)
     lead = lock_lead_fits(meas)
     cl = {}
@@ -319,6 +325,16 @@ def write(out, result, cl, sens):
         b, a = sw['before'][rid], sw['after'][rid]
         L.append(f'| {rid} | {s} (held out) | {b["pump_flow_lpm"]:.0f} | {b["p_a_bar"]:+.2f} / {a["p_a_bar"]:+.2f} | '
                  f'{b["p_b_bar"]:+.2f} / {a["p_b_bar"]:+.2f} | {b["force_rms_kn"]:.2f} / {a["force_rms_kn"]:.2f} |')
+    L += ['', 'Mean measured - replayed pressure [bar] against the pump flow the measured motion needs, over all rows '
+          'of every recording on the twin it is judged on (the bins of reports/validation/twin_high_flow/'
+          'twin_high_flow.md section 1), before / after:', '']
+    for kind in ('closing', 'opening'):
+        L += [f'{kind}:', '', '| pump flow [l/min] | rows | p_A | p_B |', '|---|---|---|---|']
+        after = {b[0]: b for b in result['flow_bins']['after'][kind]}
+        for b in result['flow_bins']['before'][kind]:
+            a = after[b[0]]
+            L.append(f'| {b[0]} | {b[1]} | {b[2]:+.2f} / {a[2]:+.2f} | {b[3]:+.2f} / {a[3]:+.2f} |')
+        L.append('')
     if all('extra' in e for e in result['splits'].values()):
         L += ['', '## 3. A third parameter fitted with the two (not used: the held-out pressure gain it would '
               'bring)', '', '| split | parameter | value | held-out pressure SSE gain |', '|---|---|---|---|']
