@@ -6,8 +6,10 @@
 
 For each recording, the in-process loop (clamp_harness.loop.run_in_process, scenario cycle) runs the replica
 (controller `control_law: sidecar_stock`, parameters from the recording's sidecar) on the hydraulic plant with a
-fitted model of `clamp validate` (reports/validation/split_A/fitted_model.json, fitted on M01, M03, M05, for M02
-and M04; split_B, fitted on M02 and M04, for M01, M03, M05: each recording against a twin it was not fitted on),
+fitted model of `clamp validate` with its differential changeover time and supply droop refitted on the chamber
+pressures of the same split (reports/stock_replica/pressure_twin/split_A/fitted_model.json, fitted on M01, M03,
+M05, for M02 and M04; split_B, fitted on M02 and M04, for M01, M03, M05: each recording against a twin it was not
+fitted on; benchmarks/twin_pressure_refit.py writes them; --model-a/--model-b for others, e.g. validate's own),
 driven by clamp_reference set to the recording's sidecar profile, with the recording's mold mass and clamp setting.
 The hold is the replica's (its lock lead trigger, docs/stock_controller.md rule 14; the reference follows its
 hold_request), with the trigger's margin fitted (stock.fit_lock_lead) on the recordings the twin was fitted on.
