@@ -106,18 +106,65 @@ def lock_lead_fits(measurements: dict) -> dict:
     return out
 
 
-def run_twin(meas, model: Path, overrides: dict | None = None, controller: dict | None = None):
-    """The replica in closed loop on the twin; ``overrides``: diagnostics only."""
+class SameTickReference:
+    """DIAGNOSTIC: the controller's reference input one tick earlier, the machine's timing (rule 1: the command of
+    row k from the ADC position of row k-1 and the reference of row k). The project's tick schedule computes
+    U_k = ctrl(M_{k-1}, R_{k-1}) with R_{k-1} = ref(M_{k-2}); relabelling each setpoint R_j (= ref(M_{j-1})) as
+    tick j - 1 for the controller gives U_k = ctrl(M_{k-1}, ref(M_{k-1})). The recorded setpoints (phase, v_ref)
+    keep their ticks. Wraps a ControllerStepper; the loop itself is not changed."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def on_reference(self, data):
+        shifted = list(data)
+        shifted[1] = shifted[1] - 1
+        return self.inner.on_reference(shifted)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def run_same_tick_reference(opts: RunOptions):
+    """DIAGNOSTIC: the in-process cycle with the controller's reference one tick earlier (SameTickReference):
+    (recording, failure), ending as run_in_process ends (the tick the reference reports done, a plant failure,
+    max_duration_s)."""
+    from clamp_harness.loop import InProcessGraph, Recording, shared_spec
+    from clamp_harness.scenarios import node_values
+    from clamp_plant.build import die_kiss_position
+    first = node_values('cycle', opts)
+    spec = shared_spec(first)
+    graph = InProcessGraph(node_values('cycle', opts, die_kiss_position(first['plant'], spec)), spec=spec)
+    graph.controller = SameTickReference(graph.controller)
+    rec = Recording()
+    done = topics.REFERENCE_FIELDS.index('done')
+    for _ in range(int(round(opts.max_duration_s / graph.period_s))):
+        try:
+            _, setpoints, _ = graph.tick(rec)
+        except ValueError as exc:
+            return rec, f'plant: {exc}'
+        if any(sp[done] > 0.5 for sp in setpoints):
+            return rec, None
+    return rec, f'scenario did not finish within {opts.max_duration_s:g} s'
+
+
+def run_twin(meas, model: Path, overrides: dict | None = None, controller: dict | None = None,
+             same_tick_reference: bool = False):
+    """The replica in closed loop on the twin; ``overrides``, ``same_tick_reference``: diagnostics only."""
     opts = run_options(meas, model, overrides, controller)
     t0 = time.monotonic()
-    res = run_in_process('cycle', opts)
+    if same_tick_reference:
+        recording, failure = run_same_tick_reference(opts)
+    else:
+        res = run_in_process('cycle', opts)
+        recording, failure = res.recording, res.failure
     wall = time.monotonic() - t0
-    cols = loop_columns(res.recording)
+    cols = loop_columns(recording)
     out = {'position_m': cols['crosshead_position_m'], 'p_a_bar': cols['p_a_pa'] / 1e5,
            'p_b_bar': cols['p_b_pa'] / 1e5, 'valve_v': cols['valve_v'],
            'differential_on': cols['differential_on'] > 0.5, 'v_ref_mps': cols['v_ref_mps'],
            'phase': np.array([topics.PHASE_NAMES[int(x)] for x in cols['phase_code']])}
-    return out, res.failure, wall
+    return out, failure, wall
 
 
 def loop_columns(recording) -> dict[str, np.ndarray]:
@@ -220,6 +267,9 @@ def main(argv=None):
                          'writes to OUT/diagnostic_* and labels the report as a diagnostic')
     ap.add_argument('--diagnostic-reference', action='append', default=[], metavar='KEY=VALUE',
                     help='DIAGNOSTIC: a reference parameter on top of the sidecar profile (repeatable)')
+    ap.add_argument('--diagnostic-same-tick-reference', action='store_true',
+                    help="DIAGNOSTIC: the controller gets the reference one tick earlier (the machine's timing, "
+                         'SameTickReference) instead of the project\'s tick schedule')
     args = ap.parse_args(argv)
     diag_overrides = {}
     label = []
@@ -231,10 +281,13 @@ def main(argv=None):
         label.append(f'reference {key} = {value}')
     if args.diagnostic_changeover_tau is not None:
         label.insert(0, f'differential changeover tau {args.diagnostic_changeover_tau:g} s')
+    if args.diagnostic_same_tick_reference:
+        label.append("the controller's reference one tick earlier (the machine's timing)")
     diagnostic = '; '.join(label)
     if diagnostic and args.out == DEFAULT_OUT:
         parts = ([f'changeover_{args.diagnostic_changeover_tau:g}s'] if args.diagnostic_changeover_tau is not None
-                 else []) + [item.replace('=', '_') for item in args.diagnostic_reference]
+                 else []) + [item.replace('=', '_') for item in args.diagnostic_reference] + (
+                 ['same_tick_reference'] if args.diagnostic_same_tick_reference else [])
         args.out = DEFAULT_OUT / ('diagnostic_' + '_'.join(parts))
     results, traces = {}, {}
     measurements = {rid: load_measurement(args.measurements / f'{rid}.csv') for rid in args.recordings}
@@ -245,7 +298,7 @@ def main(argv=None):
             model = with_changeover(model, args.diagnostic_changeover_tau, args.out / 'models')
         fit, train = lead[rid]
         controller = {'stock_d_lock_lead_m': fit['stock_d_lock_lead_m']}
-        twin, failure, wall = run_twin(meas, model, diag_overrides, controller)
+        twin, failure, wall = run_twin(meas, model, diag_overrides, controller, args.diagnostic_same_tick_reference)
         checks, _ = compare(meas, twin)
         results[rid] = {'model': str(model.relative_to(ROOT) if model.is_relative_to(ROOT) else model),
                         'lock_lead_margin_m': fit['stock_d_lock_lead_m'], 'lock_lead_fitted_on': train,

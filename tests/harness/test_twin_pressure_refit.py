@@ -117,3 +117,24 @@ def test_closed_loop_speeds_at_the_zone_starts_on_the_refit_twin(rid):
         c = checks[f'speed_at_{x}_mps']
         assert abs(c['diff']) <= SPEED_TOLERANCE_MPS, (x, c)
     assert np.isfinite(checks['rms_position_m']['rms']) and checks['rms_position_m']['met']
+
+
+def test_same_tick_reference_diagnostic_moves_the_controllers_reference_one_tick_earlier():
+    """stock_closed_loop --diagnostic-same-tick-reference (the machine's timing, rule 1): the replica's first
+    non-zero command of the closing comes one tick earlier than on the project's tick schedule (U_k from R_k
+    instead of R_{k-1}), the recorded setpoints keep their ticks."""
+    from dataclasses import replace
+    from clamp_analysis.measurement import load_measurement
+    from clamp_harness.loop import run_in_process
+    cl = _benchmark('stock_closed_loop')
+    meas = load_measurement(MEASUREMENTS / 'M01.csv')
+    opts = replace(cl.run_options(meas, cl.MODEL_B), max_duration_s=0.03)
+    proj = cl.loop_columns(run_in_process('cycle', opts).recording)
+    rec, failure = cl.run_same_tick_reference(opts)
+    same = cl.loop_columns(rec)
+    assert failure is not None and 'did not finish' in failure          # 30 ms of a cycle
+    first = [int(np.flatnonzero(np.abs(np.nan_to_num(c['valve_v'])) > 0.0)[0]) for c in (proj, same)]
+    assert first[1] == first[0] - 1, first
+    n = min(proj['v_ref_mps'].size, same['v_ref_mps'].size)
+    k = np.flatnonzero(np.isfinite(proj['v_ref_mps'][:n]))
+    assert np.array_equal(proj['v_ref_mps'][k[:first[1]]], same['v_ref_mps'][k[:first[1]]])
