@@ -17,7 +17,7 @@ from rosgraph_msgs.msg import Clock
 
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.paramtable import declare_on_node
-from clamp_io.runtime import DoneWatch
+from clamp_io.runtime import Diagnostics, DoneWatch
 from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_io.timing import StepTimer
 from clamp_plant.spec import spec_digest
@@ -53,6 +53,11 @@ class ControllerNode(Node):
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(values['machine_spec']))
         self.done_watch = DoneWatch(self, self._log)     # after the scenario (clamp_io.lifecycle)
+        stepper = self._stepper
+        self.diagnostics = Diagnostics(
+            self, self._gate, self.done_watch, self._timer,
+            extra=lambda: {'rejected_nonfinite': stepper.rejected_nonfinite, 'stale_ticks': stepper.stale_ticks},
+            fault=lambda: 'measurement watchdog tripped' if stepper.faulted else None)
         # real time: driven by /io/measurement (the I/O rack's timer is the loop's clock): M_j arriving
         # during period j makes tick j+1 due, computed as soon as R_j is in as well (DESIGN graph protocol)
         self.get_logger().info(f'controller: {"lockstep" if self._lockstep else "real-time"}, control law '

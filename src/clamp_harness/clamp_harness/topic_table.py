@@ -60,8 +60,8 @@ def _spec(topic) -> TopicSpec:
 
 
 def project_topics() -> tuple[TopicSpec, ...]:
-    """The project's recorded topics: every row of clamp_io.topics."""
-    return tuple(_spec(t) for t in io_topics.TOPICS)
+    """The project's recorded topics: every row of clamp_io.topics that is recorded (not /diagnostics)."""
+    return tuple(_spec(t) for t in io_topics.TOPICS if t.recorded)
 
 
 def with_run_config(topics: Sequence[TopicSpec]) -> tuple[TopicSpec, ...]:

@@ -152,6 +152,11 @@ class StartGate:
                 rows[kind].append((topic.name, expected, len(others), getattr(endpoint, matched_of)(), len(infos)))
         return links_waiting(rows['out'], rows['in'])
 
+    @property
+    def is_open(self) -> bool:
+        """Every loop link of the node is matched (it has reported ready)."""
+        return self._open
+
     def on_clock(self, msg) -> None:
         if self._open:
             self._handler(msg)

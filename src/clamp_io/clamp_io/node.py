@@ -32,7 +32,7 @@ from clamp_io import endpoints, ticktrace, topics
 from clamp_io.errors import IoError
 from clamp_io.paramtable import declare_on_node
 from clamp_io.params import RACK_PARAMS
-from clamp_io.runtime import DoneWatch
+from clamp_io.runtime import Diagnostics, DoneWatch
 from clamp_io.rack import IoRack, RackConfig, counter_row, counters_due, event_detail, measurement_rows
 from clamp_io.schedule import GraphFormation, RackSchedule, WallClockTicks, clock_tick
 from clamp_io.telegram import pack
@@ -78,6 +78,8 @@ class IoRackNode(Node):
         endpoints.row_subscription(self, topics.CONTROLLER_COMMAND, self._on_command)
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log)
         self.done_watch = DoneWatch(self, self._log, on_hold=self._hold)     # after the scenario: 0 V (lifecycle)
+        self.diagnostics = Diagnostics(self, self._gate, self.done_watch, self._timer, extra=self._counter_values,
+                                       fault=lambda: 'watchdog latched' if self._rack.faulted else None)
         self._t0_ns = None
         self._clock_thread = None
         self._stopping = threading.Event()
@@ -228,6 +230,11 @@ class IoRackNode(Node):
                                  time.thread_time() - cpu0)
         if row is not None:
             self._pub_timing.publish(row)
+
+    def _counter_values(self) -> dict:
+        """The /io/counters counts now (for /diagnostics)."""
+        row = counter_row(self._rack, -1, self._schedule.malformed)
+        return {n: v for n, v in zip(topics.RACK_COUNTER_FIELDS, row) if n not in ('tick', 'faulted')}
 
     def _publish_event(self, k: int, event: str, detail: dict):
         self._pub_events.publish(endpoints.event_message(k, NODE_NAME, event, detail))

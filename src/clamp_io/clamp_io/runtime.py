@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import time
 
-from clamp_io import lifecycle, topics
+from clamp_io import diagnostics, lifecycle, topics
 from clamp_io.paramtable import declare_on_node
 
 POLL_S = 0.1          # the executor's wait when no tick is due (before the epoch is known, or no rack here)
@@ -69,6 +69,49 @@ class DoneWatch:
     @property
     def finished(self) -> bool:
         return self._rule.exit_due(time.monotonic())
+
+    @property
+    def reported(self) -> bool:
+        """The node has reported done (the scenario is over for it)."""
+        return self._rule.reported
+
+
+class Diagnostics:
+    """A node's /diagnostics publisher (topics.DIAGNOSTICS): once per diagnostics.PERIOD_S (steady clock) the
+    status of clamp_io.diagnostics.Aggregate as a diagnostic_msgs/DiagnosticArray. ``gate``: the node's StartGate
+    (forming until it opens), ``done_watch``: its DoneWatch (done once it reported), ``timer``: its StepTimer (None:
+    not timed); ``last_tick``, ``extra``, ``fault``: callables giving the node's newest tick, its counters (name ->
+    count) and other values, and why it is faulted (None when it is not)."""
+
+    def __init__(self, node, gate, done_watch, timer=None, last_tick=None, extra=None, fault=None):
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from rclpy.clock import Clock, ClockType
+
+        from clamp_io.endpoints import publisher
+        self._node = node
+        self._gate, self._watch, self._timer = gate, done_watch, timer
+        self._last_tick, self._extra, self._fault = last_tick, extra, fault
+        self._aggregate = diagnostics.Aggregate(node.get_fully_qualified_name())
+        self._msg_types = DiagnosticArray, DiagnosticStatus, KeyValue
+        self._pub = publisher(node, DiagnosticArray, topics.DIAGNOSTICS)
+        self.last_status: diagnostics.Status | None = None
+        self._timer_handle = node.create_timer(diagnostics.PERIOD_S, self.publish,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish(self) -> None:
+        fault = self._fault() if self._fault is not None else None
+        state = diagnostics.life_state(self._gate.is_open, self._watch.reported, fault)
+        status = self._aggregate.status(
+            time.monotonic(), state, self._timer, self._last_tick() if self._last_tick is not None else None,
+            self._extra() if self._extra is not None else None, fault)
+        self.last_status = status
+        array_cls, status_cls, kv_cls = self._msg_types
+        msg = array_cls()
+        msg.header.stamp = self._node.get_clock().now().to_msg()     # the node's time (sim time in lockstep)
+        msg.status = [status_cls(level=bytes([status.level]), name=status.name, message=status.message,
+                                 hardware_id=status.hardware_id,
+                                 values=[kv_cls(key=k, value=v) for k, v in status.values])]
+        self._pub.publish(msg)
 
 
 def realtime_setup(name: str, values: dict, lockstep: bool, log) -> str | None:

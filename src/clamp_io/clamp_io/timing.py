@@ -24,6 +24,13 @@ class StepTimer:
         self.steps = 0
         self.over_budget = 0
         self.missed = 0
+        # the last complete window, by the names of clamp_io.diagnostics (the ~1 Hz aggregate reads it); None before
+        self.last_window: dict | None = None
+
+    @property
+    def last_tick(self) -> int | None:
+        """The newest tick recorded (None: none yet)."""
+        return self._last_k
 
     def _reset(self):
         self._worst_step_s = 0.0
@@ -61,5 +68,7 @@ class StepTimer:
         row = [self.node_code, float(k), wall_s, self._worst_step_s, self._worst_late_s, float(self._n),
                float(self._n_over), float(self._n_missed), float(self._n_command_late),
                self._worst_cpu_s, *self._lateness]
+        self.last_window = {'window_ticks': self._n, 'window_worst_step_s': self._worst_step_s,
+                            'window_worst_lateness_s': self._worst_late_s, 'window_worst_cpu_step_s': self._worst_cpu_s}
         self._reset()
         return row

@@ -28,12 +28,14 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass
 
+from clamp_io import diagnostics
 from clamp_io.errors import TopicError
 
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'   # the loop topics' type before clamp_interfaces (old bags)
 STRING = 'std_msgs/msg/String'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
 # the project's own messages (src/clamp_interfaces, generated from this table by scripts/gen_interfaces.py):
 # one per loop topic, a std_msgs/Header then the topic's fields, named as below, in this order
 INTERFACES_PACKAGE = 'clamp_interfaces'
@@ -110,6 +112,7 @@ QOS_PROFILES = {
     'clock': QosSpec('reliable', 'volatile', 10),   # harness clock master; rclpy's TimeSource (best effort) is compatible
     'events': QosSpec('reliable', 'transient_local', 100),
     'config': QosSpec('reliable', 'transient_local', 1),   # latched, one message per run
+    'diagnostics': QosSpec('reliable', 'volatile', 10),   # 1 Hz status (diagnostic_updater's depth)
 }
 
 
@@ -130,6 +133,8 @@ class Topic:
     tail: str = ''
     # the ROS types of `fields` in a clamp_interfaces message that is not a row (empty: a row, every field float64)
     field_types: tuple[str, ...] = ()
+    # in the bags of the harness (project_topics); False: a wall-clock summary of what the bag has already
+    recorded: bool = True
 
     @property
     def is_row(self) -> bool:
@@ -184,6 +189,16 @@ DIAGNOSTICS_TIMING = Topic('/diagnostics/timing', TIMING_MSG, 'loop', LOOP_RATE_
 SUPERVISOR_EVENTS = Topic('/supervisor/events', EVENT_MSG, 'events', 0.0, EVENT_KEYS,
                           'tick k, source (node name), event (snake_case name), detail (a JSON object as text)',
                           'controller, io_rack', ('harness',), field_types=EVENT_TYPES)
+DIAGNOSTICS = Topic('/diagnostics', DIAGNOSTIC_ARRAY, 'diagnostics', 1.0 / diagnostics.PERIOD_S, diagnostics.KEYS,
+                    'per node, once a wall-clock second (clamp_io.diagnostics): one DiagnosticStatus, name = the '
+                    'node\'s full name (namespace included), level OK / WARN (since the last status: a step over the '
+                    '500 us budget, a missed tick, lost / late / rejected telegrams) / ERROR (faulted), message; '
+                    'values (text): state (forming, running, done, faulted), last tick, ticks per wall second, the '
+                    'timing totals (steps, over budget, missed) and the last /diagnostics/timing window (ticks, worst '
+                    'step [s], lateness [s], CPU step [s]), then the node\'s counters (the I/O rack: those of '
+                    '/io/counters; the controller: rejected_nonfinite, stale_ticks; the reference: phase, no timing). '
+                    'Not recorded (a summary of /diagnostics/timing and /io/counters)',
+                    'every node', (), recorded=False)
 RUN_CONFIG = Topic('/run/config', STRING, 'config', 0.0, ('run', 'machine'),
                    'JSON object of the run configuration, published once at t = 0', 'harness', ())
 
@@ -198,7 +213,7 @@ GRAPH_DONE = Topic('/graph/done', STRING, 'config', 0.0, ('node', 'tick'),
                    'controller (once, latched)', 'every node', ('io_rack', 'plant', 'reference', 'controller'))
 
 TOPICS = (CLOCK_TOPIC, RUN_CONFIG, GRAPH_READY, GRAPH_DONE, PLANT_ANALOG, PLANT_STATE, PLANT_FORCES, IO_MEASUREMENT, IO_VALVE, IO_COUNTERS,
-          CONTROLLER_COMMAND, REFERENCE_SETPOINT, DIAGNOSTICS_TIMING, SUPERVISOR_EVENTS)
+          CONTROLLER_COMMAND, REFERENCE_SETPOINT, DIAGNOSTICS_TIMING, DIAGNOSTICS, SUPERVISOR_EVENTS)
 _BY_NAME = {t.name: t for t in TOPICS}
 INTERFACE_TOPICS = tuple(t for t in TOPICS if t.msg_type.startswith(INTERFACES_PACKAGE + '/'))   # one message each
 _BY_TYPE = {t.msg_type: t for t in INTERFACE_TOPICS}

@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.cdr import JointStateEncoder
 from clamp_io.paramtable import declare_on_node
-from clamp_io.runtime import DoneWatch
+from clamp_io.runtime import Diagnostics, DoneWatch
 from clamp_io.schedule import clock_tick
 from clamp_io.timing import StepTimer
 
@@ -61,6 +61,8 @@ class PlantNode(Node):
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(self._values['machine_spec']))
         self.done_watch = DoneWatch(self, self._log)     # after the scenario (clamp_io.lifecycle)
+        self.diagnostics = Diagnostics(self, self._gate, self.done_watch, self._timer,
+                                       fault=lambda: 'plant error' if self._failed else None)
         if self._lockstep:
             self._first_timer = None
         else:

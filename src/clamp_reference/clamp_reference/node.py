@@ -14,7 +14,7 @@ from rosgraph_msgs.msg import Clock
 
 from clamp_io import endpoints, ticktrace, topics
 from clamp_io.paramtable import declare_on_node
-from clamp_io.runtime import DoneWatch
+from clamp_io.runtime import Diagnostics, DoneWatch
 from clamp_io.schedule import MeasurementTicks, clock_tick
 from clamp_plant.spec import spec_digest
 
@@ -48,6 +48,9 @@ class ReferenceNode(Node):
         self._gate = endpoints.start_gate(self, self._lockstep, self._on_clock, self._log,
                                           spec_digest(values['machine_spec']))
         self.done_watch = DoneWatch(self, self._log)     # after the scenario (clamp_io.lifecycle): it reports first
+        self._last_tick = -1
+        self.diagnostics = Diagnostics(self, self._gate, self.done_watch, last_tick=lambda: self._last_tick,
+                                       extra=self._phase)     # not timed: event-driven, no StepTimer
         self.get_logger().info(f'reference: scenario {scenario}, decel points {params.decel_points_m}, '
                                f'{"lockstep" if self._lockstep else "real time (driven by /io/measurement)"}')
 
@@ -72,6 +75,7 @@ class ReferenceNode(Node):
     def _publish(self, setpoints) -> None:
         for data in setpoints:
             self._pub.publish(data)
+            self._last_tick = data[_TICK]
             if self._trace is not None:
                 self._trace.mark('reference_tx', int(data[1]))
             if data[_DONE] >= 0.5:
@@ -81,6 +85,10 @@ class ReferenceNode(Node):
             self._last_phase = ref.phase
             self._log.info(f'phase {ref.phase}')
 
+
+    def _phase(self) -> dict:
+        ref = self._stepper.last_reference
+        return {'phase': topics.PHASE_NAMES[0] if ref is None else ref.phase}
 
     def stop(self) -> None:
         """At the node's end (endpoints.run_node): the tick trace, when one was asked for."""
