@@ -67,6 +67,20 @@ def _positive(kind: type, name: str, allow_zero: bool = False) -> Callable[[str]
     return parse
 
 
+def _namespace(text: str) -> str:
+    from .launch_config import namespace_error  # noqa: PLC0415
+    error = namespace_error(text)
+    if error is not None:
+        raise argparse.ArgumentTypeError(error)
+    return text
+
+
+def _domain_id(text: str) -> int:
+    if not text.isdigit() or not 0 <= int(text) <= 232:
+        raise argparse.ArgumentTypeError(f'--domain-id must be a whole number in 0..232, got {text!r}')
+    return int(text)
+
+
 def _table_note(option: str) -> str:
     """' [unit], low .. high (default D)' of a run option, read from its node's parameter table
     (scenarios.OPTION_PARAMS), so the help cannot drift from the tables."""
@@ -180,6 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
                         'executor (default: ' + _realtime_design() + '; runs with --kill: processes)')
     p.add_argument('--kill-linger', type=_positive(float, '--kill-linger', True), default=0.0, metavar='S',
                    help='keep recording this long [s] after an injected kill before the run fails (default 0)')
+    p.add_argument('--namespace', type=_namespace, default='', metavar='NS',
+                   help='run the graph under this ROS namespace (every topic under NS, lockstep\'s clock NS/clock; '
+                        'the bag keeps the table\'s names), e.g. --namespace /m1 (default: the root namespace)')
+    p.add_argument('--domain-id', type=_domain_id, default=None, metavar='N',
+                   help='ROS_DOMAIN_ID of the graph, 0..232: two launches with one --domain-id and different '
+                        '--namespace run side by side in one domain (default: a free id in 1..100, reserved)')
     _json_flag(p)
 
     p = _sub(sub, 'play', 'republish a bag on its recorded timeline, recording the result')
@@ -353,6 +373,7 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
                         max_ticks=int(round(args.max_duration * 1000)), run_config=run_config,
                         tick_timeout_s=args.tick_timeout, log=jsonout.progress,
                         cpu_latency=getattr(args, 'cpu_latency', True), design=getattr(args, 'design', None),
+                        namespace=getattr(args, 'namespace', ''), domain_id=getattr(args, 'domain_id', None),
                         faults=[NodeFault.parse(text, getattr(args, 'kill_linger', 0.0))
                                 for text in getattr(args, 'kill', [])])
 

@@ -10,7 +10,7 @@ from clamp_io.topics import HARNESS_NODE, LOOP_NODES, interface_topic
 
 from .bags import BagRecorder
 from .fields import NS_PER_TICK, array_labels, parse_raw, row_labels, row_values, tick_of
-from .launch_config import NodeSpec
+from .launch_config import NodeSpec, graph_clock_topic
 from .timing import TimingRow
 from .topic_table import CLOCK_TOPIC, FLOAT64_ARRAY, GRAPH_READY_TOPIC, TIMING_TOPIC, TopicSpec, project_topics
 
@@ -54,7 +54,10 @@ class ClockMaster:
 
     def __init__(self, context, topics: Sequence[TopicSpec], recorder: BagRecorder, nodes: Sequence[NodeSpec],
                  mode: str, stop_topic: str | None, stop_field: str | None,
-                 publish_topics: Sequence[str] = ()) -> None:
+                 publish_topics: Sequence[str] = (), namespace: str = '') -> None:
+        """``namespace``: the graph's ROS namespace ('' = root): the harness node is created there, so its endpoints
+        (relative names, clamp_io.endpoints.node_topic_name) are the graph's, and its clock is graph_clock_topic's;
+        the bag keeps the table's names."""
         import rclpy  # noqa: PLC0415
         from clamp_io import endpoints  # noqa: PLC0415  (rclpy-dependent)
         from rclpy.serialization import deserialize_message, serialize_message  # noqa: PLC0415
@@ -63,8 +66,9 @@ class ClockMaster:
         self._serialize = serialize_message
         self._deserialize = deserialize_message
         self._clock_cls = Clock
-        self.node = rclpy.create_node(HARNESS_NODE, context=context,
+        self.node = rclpy.create_node(HARNESS_NODE, context=context, namespace=namespace or None,
                                       start_parameter_services=False, enable_rosout=False)
+        self.clock_topic = graph_clock_topic(namespace)
         self.executor = make_executor(context)
         self.executor.add_node(self.node)
         self.recorder = recorder
@@ -86,7 +90,9 @@ class ClockMaster:
         self.formation = GraphFormation(tuple(n.name for n in nodes if n.name in LOOP_NODES))
         self.publishers: dict[str, Any] = {}
         clock_spec = self.specs.get(CLOCK_TOPIC, TopicSpec(CLOCK_TOPIC, 'rosgraph_msgs/msg/Clock'))
-        self.clock_pub = endpoints.create_publisher(self.node, Clock, CLOCK_TOPIC, _rclpy_qos(clock_spec))
+        # namespaced: the relative name 'clock' is <namespace>/clock (the table's /clock would stay global)
+        self.clock_pub = endpoints.create_publisher(self.node, Clock, CLOCK_TOPIC.lstrip('/') if namespace
+                                                    else CLOCK_TOPIC, _rclpy_qos(clock_spec))
         for name in publish_topics:
             self.publisher(self.specs[name])
         self.subscriptions = {}
@@ -163,32 +169,36 @@ class ClockMaster:
             out.setdefault(self._owner[topic], []).append(topic)
         return out
 
+    def graph_name(self, topic: str) -> str:
+        """The name in the graph of a table topic (the graph's namespace applied; /clock: the graph's clock)."""
+        if topic == CLOCK_TOPIC:
+            return self.clock_topic
+        return self.node.resolve_topic_name(self._endpoints.node_topic_name(topic))
+
     def graph_missing(self, nodes: Sequence[NodeSpec]) -> list[str]:
         """Nodes whose publishers/subscriptions are not yet in the harness's view of the graph."""
         missing = []
+        pubs_of, subs_of = self.node.get_publishers_info_by_topic, self.node.get_subscriptions_info_by_topic
         for spec in nodes:
-            ok = all(any(i.node_name == spec.name for i in self.node.get_publishers_info_by_topic(t))
-                     for t in spec.answers)
-            ok = ok and all(any(i.node_name == spec.name
-                                for i in self.node.get_subscriptions_info_by_topic(t))
-                            for t in spec.listens)
+            ok = all(any(i.node_name == spec.name for i in pubs_of(self.graph_name(t))) for t in spec.answers)
+            ok = ok and all(any(i.node_name == spec.name for i in subs_of(self.graph_name(t))) for t in spec.listens)
             if not ok:
                 missing.append(spec.name)
         if not missing:
             # every endpoint in the graph is matched with the harness's own endpoints
             for topic in {t for n in nodes for t in n.answers}:
-                in_graph = len(self.node.get_publishers_info_by_topic(topic))
+                in_graph = len(pubs_of(self.graph_name(topic)))
                 if self.subscriptions[topic].get_publisher_count() < in_graph:
                     missing.append(self._owner[topic])
             pubs = {CLOCK_TOPIC: self.clock_pub, **self.publishers}
             for topic, pub in pubs.items():
-                if pub.get_subscription_count() < len(self.node.get_subscriptions_info_by_topic(topic)):
+                if pub.get_subscription_count() < len(subs_of(self.graph_name(topic))):
                     missing.append(f'subscribers of {topic}')
         return missing
 
     def not_ready(self) -> list[str]:
         """The loop nodes that have a /graph/ready publisher in the graph but have not reported on it."""
-        reporting = {i.node_name for i in self.node.get_publishers_info_by_topic(GRAPH_READY_TOPIC)}
+        reporting = {i.node_name for i in self.node.get_publishers_info_by_topic(self.graph_name(GRAPH_READY_TOPIC))}
         return [n for n in self.formation.waiting() if n in reporting]
 
     def destroy(self) -> None:

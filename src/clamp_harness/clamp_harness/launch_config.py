@@ -2,6 +2,7 @@
 configuration (LaunchConfig, with the real-time design) and its result (LaunchResult). Moved out of launcher.py."""
 from __future__ import annotations
 
+import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -15,6 +16,27 @@ from .errors import ConfigError
 from .topic_table import CLOCK_TOPIC, TopicSpec
 
 MODES = ('lockstep', 'realtime')
+_NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+def namespace_error(namespace: str) -> str | None:
+    """Why `namespace` is not a ROS namespace for a graph ('' = the root one; else '/m1', '/plant_a/line2'), or None."""
+    if namespace == '':
+        return None
+    if not namespace.startswith('/') or namespace.endswith('/'):
+        return f'namespace {namespace!r} must start with / and not end with one (e.g. /m1)'
+    for token in namespace[1:].split('/'):
+        if not _NAME_TOKEN.fullmatch(token):
+            return (f'namespace {namespace!r}: {token!r} is not a name (letters, digits, _; not starting with a '
+                    'digit)')
+    return None
+
+
+def graph_clock_topic(namespace: str) -> str:
+    """The /clock of a graph under `namespace`: the global /clock in the root namespace; <namespace>/clock under one
+    (a lockstep graph beside another in one domain needs a clock of its own: the launcher remaps the nodes' /clock
+    there, `-r /clock:=<namespace>/clock`)."""
+    return f'{namespace}{CLOCK_TOPIC}' if namespace else CLOCK_TOPIC
 CONTAINER = CONTAINER_NODE           # the composed process's name in the run (logs, failures, CPU plan)
 
 
@@ -130,6 +152,8 @@ class LaunchConfig:
     attach: bool = False                               # clock and record a graph the user started (`clock`):
     #                                                    no node processes, the environment's domain and DDS set-up
     design: str | None = None                          # DESIGNS; None: REALTIME_DESIGN in real time without faults
+    namespace: str = ''                                # the graph's ROS namespace ('' = root; '/m1': every topic
+    #                                                    under /m1, lockstep's clock too: graph_clock_topic)
 
     def __post_init__(self) -> None:
         self.bag = Path(self.bag)
@@ -146,6 +170,9 @@ class LaunchConfig:
         if self.attach and (self.mode != 'lockstep' or self.faults):
             raise ConfigError('an attached graph (nodes started by the user) is clocked in lockstep, without '
                               'injected faults')
+        error = namespace_error(self.namespace)
+        if error is not None:
+            raise ConfigError(f'--namespace: {error}')
         if self.design is not None and self.design not in DESIGNS:
             raise ConfigError(f'--design must be one of {", ".join(DESIGNS)}, not {self.design!r}')
         if self.design == 'composed':
@@ -156,6 +183,10 @@ class LaunchConfig:
                                   'kill one node: use --design processes with --kill')
             if sorted(names) != sorted(LOOP_NODES):
                 raise ConfigError(f'--design composed runs the loop\'s nodes {", ".join(LOOP_NODES)}, not {names}')
+
+    @property
+    def clock_topic(self) -> str:
+        return graph_clock_topic(self.namespace)
 
     @property
     def resolved_design(self) -> str:

@@ -46,7 +46,7 @@ from .dds_env import (DOMAIN_LOCK_DIR, GRAPH_DDS_PROFILE, _environment_domain, _
 from .launch_config import (CONTAINER, DESIGNS, KILL_SIGNALS, MODES, NODE_TABLE, REALTIME_DESIGN,  # noqa: F401
                             LaunchConfig, LaunchResult, NodeFault, NodeSpec, module_node, with_parameters)
 from .rt_process import (LOOP_CPU, NodeProcess, _die_with_parent, _set_affinity, cpu_latency_request,  # noqa: F401
-                         leave_loop_cpu, node_argv, process_threads, realtime_cpus, set_realtime_priority,
+                         leave_loop_cpu, namespace_args, node_argv, process_threads, realtime_cpus, set_realtime_priority,
                          write_params_file)
 from .signal_guard import SignalGuard, _SignalGuard  # noqa: F401
 
@@ -275,15 +275,16 @@ class GraphRun:
             common['realtime_priority'] = cfg.rt_priority      # the nodes' own set-up follows the launcher's choice
         if {n.name for n in cfg.nodes} != set(LOOP_NODES):   # not the whole loop (play): no peers to wait for
             common[WAIT_FOR_PEERS_PARAM] = False
-        write_params_file(params_file, cfg.nodes, common)
+        write_params_file(params_file, cfg.nodes, common, cfg.namespace)
         if cfg.resolved_design == 'composed':    # the four nodes in one process (clamp_harness.container)
             spec = NodeSpec(CONTAINER, (sys.executable, '-m', 'clamp_harness.container'), ())
-            argv = [*spec.command, '--ros-args', '-p', 'use_sim_time:=false', '--params-file', str(params_file)]
+            argv = [*spec.command, '--ros-args', '-p', 'use_sim_time:=false', '--params-file', str(params_file),
+                    *namespace_args(cfg.namespace, False)]
             self.processes.append(NodeProcess(spec, argv, env, launch_dir / f'{CONTAINER}.log',
                                               rt_priority=cfg.rt_priority, cpus=realtime_cpus(CONTAINER)))
             return
         for spec in cfg.nodes:
-            self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time), env,
+            self.processes.append(NodeProcess(spec, node_argv(spec, params_file, sim_time, cfg.namespace), env,
                                               launch_dir / f'{spec.name}.log',
                                               rt_priority=0 if sim_time else cfg.rt_priority,
                                               cpus=None if sim_time else realtime_cpus(spec.name)))
@@ -301,7 +302,7 @@ class GraphRun:
             run_config = {**dict(cfg.run_config), 'mode': cfg.mode, 'domain_id': domain_id,
                           'nodes': [n.name for n in cfg.nodes],
                           'faults': [vars(f) for f in cfg.faults], 'attached': cfg.attach,
-                          'design': cfg.resolved_design,
+                          'design': cfg.resolved_design, 'namespace': cfg.namespace,
                           'start_time_ns': epoch_ns if cfg.mode == 'realtime' else None}
             recorder = BagRecorder(cfg.bag, topics=topics, run_config=run_config, machine=cfg.machine)
             recorder.open()
@@ -315,9 +316,9 @@ class GraphRun:
                     rclpy.init(context=context, domain_id=domain_id,
                                signal_handler_options=SignalHandlerOptions.NO)
                     master = ClockMaster(context, topics, recorder, cfg.nodes, cfg.mode,
-                                         cfg.stop_topic, cfg.stop_field, cfg.publish_topics)
+                                         cfg.stop_topic, cfg.stop_field, cfg.publish_topics, cfg.namespace)
                 master.epoch_ns = epoch_ns if cfg.mode == 'realtime' else 0
-                self.log(f'clamp launch: domain {domain_id}, waiting for {len(cfg.nodes)} nodes'
+                self.log(f'clamp launch: domain {domain_id}{", namespace " + cfg.namespace if cfg.namespace else ""}, waiting for {len(cfg.nodes)} nodes'
                          + (f' ({", ".join(n.name for n in cfg.nodes)}, started by the user)' if cfg.attach else ''))
                 self._wait_discovery(master, guard)
                 self.log(f'clamp launch: graph matched, running {cfg.mode}'

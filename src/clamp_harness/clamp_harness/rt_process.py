@@ -13,7 +13,8 @@ from typing import Any, Iterator, Mapping, Sequence
 import yaml
 
 from clamp_io.lifecycle import LOOP_CPU, planned_cpu  # noqa: F401  (LOOP_CPU re-exported: the launcher's)
-from .launch_config import CONTAINER, NodeSpec
+from .launch_config import CONTAINER, NodeSpec, graph_clock_topic
+from .topic_table import CLOCK_TOPIC
 
 _PR_SET_PDEATHSIG = 1
 
@@ -193,13 +194,24 @@ class NodeProcess:
         self._log.close()
 
 
-def node_argv(spec: NodeSpec, params_file: Path, sim_time: bool) -> list[str]:
+def namespace_args(namespace: str, sim_time: bool) -> list[str]:
+    """The remapping arguments that put a node under the graph's namespace ('' = none): `__ns`, and in lockstep its
+    /clock to the graph's own (launch_config.graph_clock_topic)."""
+    if not namespace:
+        return []
+    out = ['-r', f'__ns:={namespace}']
+    if sim_time:
+        out += ['-r', f'{CLOCK_TOPIC}:={graph_clock_topic(namespace)}']
+    return out
+
+
+def node_argv(spec: NodeSpec, params_file: Path, sim_time: bool, namespace: str = '') -> list[str]:
     return [*spec.command, '--ros-args', '-p', f'use_sim_time:={"true" if sim_time else "false"}',
-            '--params-file', str(params_file), '-r', f'__node:={spec.name}']
+            '--params-file', str(params_file), '-r', f'__node:={spec.name}', *namespace_args(namespace, sim_time)]
 
 
-def write_params_file(path: Path, nodes: Sequence[NodeSpec], common: Mapping[str, Any]) -> None:
-    """One ROS 2 parameter file with a section per node (node parameters; the run's common ones, such as
-    the real-time epoch, override a node's default)."""
-    doc = {f'/{n.name}': {'ros__parameters': {**dict(n.parameters), **common}} for n in nodes}
+def write_params_file(path: Path, nodes: Sequence[NodeSpec], common: Mapping[str, Any], namespace: str = '') -> None:
+    """One ROS 2 parameter file with a section per node, keyed by its full name (node parameters; the run's common
+    ones, such as the real-time epoch, override a node's default)."""
+    doc = {f'{namespace}/{n.name}': {'ros__parameters': {**dict(n.parameters), **common}} for n in nodes}
     path.write_text(yaml.safe_dump(doc, sort_keys=True))
