@@ -38,7 +38,7 @@ class Probe:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('probe', context=self.context)
-        self.done, self.valve = [], []
+        self.done, self.valve, self.diagnostics = [], [], []
         done_qos = topics.qos_profile(topics.GRAPH_DONE.qos)
         done_qos.depth = len(topics.LOOP_NODES)
         self.node.create_subscription(String, NAMESPACE + topics.GRAPH_DONE.name,
@@ -47,6 +47,11 @@ class Probe:
         self.node.create_subscription(message_class(topics.IO_VALVE.msg_type), NAMESPACE + topics.IO_VALVE.name,
                                       lambda b: self.valve.append(decode(b)),
                                       topics.qos_profile(topics.IO_VALVE.qos), raw=True)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node.create_subscription(DiagnosticArray, NAMESPACE + topics.DIAGNOSTICS.name,
+                                      lambda m: self.diagnostics.extend(
+                                          (s.name, s.level, {kv.key: kv.value for kv in s.values}) for s in m.status),
+                                      topics.qos_profile(topics.DIAGNOSTICS.qos))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -132,6 +137,10 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
             # another (seen in CI: /m1/reference/setpoint not yet known while /m1/io/valve flowed); wait for the names
             expected = {NAMESPACE + t.name for t in NAMESPACED_TOPICS} | {f'{NAMESPACE}/{REMAP[1]}'}
             _wait_for(lambda: expected <= probe.topic_names(), 10)
+            full_names = {f'{NAMESPACE}/{exe}' for _, exe in NODES}
+            _wait_for(lambda: full_names <= {n for n, _, v in probe.diagnostics if v['state'] == 'running'}
+                      and any(n == f'{NAMESPACE}/io_rack' and int(v['last_tick']) > 0 for n, _, v in probe.diagnostics),
+                      10)
             names = probe.topic_names()
             alive = {exe: p.poll() is None for exe, p in procs}
         finally:
@@ -145,6 +154,14 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
         assert NAMESPACE + t.name in names and t.name not in names, (t.name, sorted(names))
     assert f'{NAMESPACE}/{REMAP[1]}' in names and NAMESPACE + topics.CONTROLLER_COMMAND.name not in names
     assert 'scenario closing' in logs['reference']                     # the params file's section applied
+    # /m1/diagnostics: once a second a status of every node, named by its full name, running; the rack's ticks go on
+    running = {}
+    for name, _, values in probe.diagnostics:
+        if values['state'] == 'running':
+            running.setdefault(name, []).append(values)
+    assert set(running) == full_names, sorted({n for n, _, _ in probe.diagnostics})
+    rack = running[f'{NAMESPACE}/io_rack']
+    assert max(int(v['last_tick']) for v in rack) > 0 and 'commands_received' in rack[-1], rack[-1]
     ticks = [int(row[TICK]) for row in probe.valve]
     assert ticks[-1] - ticks[0] > 150                                  # the loop ran
     assert alive == {exe: True for _, exe in NODES}, (alive, tail)
