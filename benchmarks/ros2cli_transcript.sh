@@ -106,8 +106,11 @@ done
 for i in $(seq 1 60); do grep -q 'every node ready' "$WS/rt_io_rack.log" && break; sleep 1; done
 sleep 4
 log "# load average before hz: $(cut -d' ' -f1-3 /proc/loadavg)"
-log "\$ timeout -s INT 12 ros2 topic hz /io/valve --window 2000 --wall-time"
-timeout -s INT 12 ros2 topic hz /io/valve --window 2000 --wall-time 2>&1 | tail -8 | tee -a "$TMP_OUT"
+# 30 s: the first reports of `ros2 topic hz` include its own start (a Python subscriber of a 1 kHz topic); the last
+# ones are over the last 2000 messages only (about 2 s at 1 kHz)
+log "\$ timeout -s INT 30 ros2 topic hz /io/valve --window 2000 --wall-time   (first and last reports)"
+timeout -s INT 30 ros2 topic hz /io/valve --window 2000 --wall-time > "$WS/hz.txt" 2>&1
+{ head -4 "$WS/hz.txt"; echo "..."; tail -6 "$WS/hz.txt"; } | tee -a "$TMP_OUT"
 log "# load average after hz: $(cut -d' ' -f1-3 /proc/loadavg)"
 log ""
 FILTER='m.status[0].name == "/io_rack"'
