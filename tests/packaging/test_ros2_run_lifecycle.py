@@ -168,3 +168,46 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
     assert codes == {exe: 0 for _, exe in NODES}, (codes, tail)
     for exe, text in logs.items():
         assert 'Traceback' not in text and 'FATAL' not in text, (exe, text[-1500:])
+
+
+def test_namespaced_lockstep_graph_clocked_by_the_clock_master_there_is_the_simulated_closing(colcon_install, tmp_path):
+    """Lockstep under /m1: the nodes started with `-r __ns:=/m1 -r /clock:=/m1/clock -p use_sim_time:=true` and
+    `ros2 run clamp_harness clock --namespace /m1`: the clock master finds them there, clocks them on /m1/clock and
+    records a full closing that `clamp compare` finds identical to `clamp simulate closing` (the bag keeps the
+    table's names); nothing of the graph is in the root namespace."""
+    import sys
+    with reserved_domain_id() as domain_id:
+        env = sourced_environment(colcon_install, domain_id)
+        probe = Probe(domain_id, env)
+        clock = subprocess.Popen([str(colcon_install / 'clamp_harness' / 'lib' / 'clamp_harness' / 'clock'),
+                                  '--namespace', NAMESPACE, '--bag', str(tmp_path / 'attached'), '--wait', '90',
+                                  '--json'], env=env, stdout=subprocess.PIPE, stderr=(tmp_path / 'clock.err').open('w'),
+                                 cwd=ROOT, text=True)
+        procs = []
+        try:
+            procs = _start(colcon_install, env, tmp_path, ('-p', 'use_sim_time:=true',
+                                                           '-r', f'/clock:={NAMESPACE}/clock'))
+            out, _ = clock.communicate(timeout=300)
+            names = probe.topic_names()
+        finally:
+            if clock.poll() is None:
+                clock.kill()
+            codes = _sigint_all(procs)
+            probe.close()
+    logs = _logs(tmp_path)
+    assert clock.returncode == 0, ((tmp_path / 'clock.err').read_text()[-1500:],
+                                   {exe: text[-600:] for exe, text in logs.items()})
+    result = json.loads(out)
+    assert result['stopped_by'] == '/reference/setpoint:done' and result['ticks'] > 2000, result
+    assert f'{NAMESPACE}/clock' in names and topics.IO_VALVE.name not in names, sorted(names)
+    assert codes == {exe: 0 for _, exe in NODES}, codes
+    clamp = [sys.executable, '-m', 'clamp_harness.cli']
+    sim = subprocess.run(clamp + ['simulate', 'closing', '--params', str(PARAMS), '--bag', str(tmp_path / 'sim'),
+                                  '--json'], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert sim.returncode == 0, sim.stderr[-1500:]
+    cmp = subprocess.run(clamp + ['compare', str(tmp_path / 'sim'), str(tmp_path / 'attached'), '--json'],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert cmp.returncode == 0, cmp.stderr[-1500:]
+    compared = json.loads(cmp.stdout)
+    assert compared['identical'], {k: v for k, v in compared['signals'].items() if v.get('max_abs')}
+    assert compared['signals']['/io/valve/valve_v']['samples'] == result['ticks']

@@ -5,7 +5,9 @@ until every node's endpoints are in the graph and matched (`launcher.ClockMaster
 them on the tick schedule of docs/DESIGN.md (/clock k, wait for every node's tick-k answer, k+1) and records
 every topic of the project's table into a bag, until the reference reports done or ``--max-ticks``. It is the
 `clamp launch --mode lockstep` loop (`launcher.GraphRun`) with ``attach``: no processes started, the
-environment's ROS_DOMAIN_ID and DDS set-up. Exit 0 when the run ended as asked, 1 when a node did not answer
+environment's ROS_DOMAIN_ID and DDS set-up. ``--namespace /m1``: a graph started under /m1 (each node with
+`-r __ns:=/m1 -r /clock:=/m1/clock`): the clock master listens there and clocks it on /m1/clock
+(launch_config.graph_clock_topic). Exit 0 when the run ended as asked, 1 when a node did not answer
 or the run was interrupted, 2 on bad input.
 """
 from __future__ import annotations
@@ -41,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='at most this many ticks per second of wall time, to watch a run (e.g. 1000 for a sim time '
                    'that keeps pace with the wall clock when the graph is fast enough; default 0: as fast as the '
                    'nodes answer)')
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help='the ROS namespace the nodes were started in (-r __ns:=NS); they take their clock from NS/clock '
+                   '(-r /clock:=NS/clock) (default: the root namespace, /clock)')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     return p
 
@@ -55,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = LaunchConfig(bag=bag, mode='lockstep', attach=True, max_ticks=args.max_ticks,
                               discovery_timeout_s=args.wait, tick_timeout_s=args.tick_timeout,
                               settle_s=args.settle, pace_s=1.0 / args.max_rate if args.max_rate > 0 else 0.0,
-                              run_config={'clock': 'attached'}, log=jsonout.progress)
+                              run_config={'clock': 'attached'}, log=jsonout.progress, namespace=args.namespace)
         result = run_graph(config)
     except (RunFailed, Interrupted) as exc:
         jsonout.error(PROG, str(exc))
