@@ -82,14 +82,15 @@ def namespaced_params(tmp) -> 'Path':
     return path
 
 
-def _start(install, env, tmp, extra):
+def _start(install, env, tmp, extra, remap=True):
+    """The four nodes under NAMESPACE (``remap``: with the REMAP rule on both ends of the command link)."""
     params = namespaced_params(tmp)
     procs = []
     for pkg, exe in NODES:
         log = (tmp / f'{exe}.log').open('w')
         procs.append((exe, subprocess.Popen(
             [str(install / pkg / 'lib' / pkg / exe), '--ros-args', '--params-file', str(params),
-             '-r', f'__ns:={NAMESPACE}', '-r', f'{REMAP[0]}:={REMAP[1]}', *extra],
+             '-r', f'__ns:={NAMESPACE}', *(('-r', f'{REMAP[0]}:={REMAP[1]}') if remap else ()), *extra],
             env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)))
         time.sleep(0.2)
     return procs
@@ -185,8 +186,9 @@ def test_namespaced_lockstep_graph_clocked_by_the_clock_master_there_is_the_simu
                                  cwd=ROOT, text=True)
         procs = []
         try:
+            # no remapped link: the clock master waits for the table's names (under the namespace)
             procs = _start(colcon_install, env, tmp_path, ('-p', 'use_sim_time:=true',
-                                                           '-r', f'/clock:={NAMESPACE}/clock'))
+                                                           '-r', f'/clock:={NAMESPACE}/clock'), remap=False)
             out, _ = clock.communicate(timeout=300)
             names = probe.topic_names()
         finally:
