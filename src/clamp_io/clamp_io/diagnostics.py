@@ -88,6 +88,7 @@ class Aggregate:
         values: list[tuple[str, object]] = [('state', state)]
         warnings: list[str] = []
         dt_s = None if self._prev_s is None else now_s - self._prev_s
+        rate = math.nan
         if timer is not None:
             steps, over, missed = timer.steps, timer.over_budget, timer.missed
             row = timer.last_window
@@ -102,7 +103,7 @@ class Aggregate:
                        ('steps_over_500us', over), ('missed_ticks', missed)]
             values += [(key, math.nan if row is None else row[key]) for key in TIMING_KEYS[3:]]
         else:
-            values += [('last_tick', -1 if last_tick is None else last_tick), ('tick_rate_hz', math.nan)]
+            values += [('last_tick', -1 if last_tick is None else last_tick), ('tick_rate_hz', rate)]
         for key in WARN_COUNTERS:
             if key in counters and counters[key] > self._prev_counters.get(key, 0):
                 warnings.append(f'{key} +{_text(counters[key] - self._prev_counters.get(key, 0))}')
@@ -118,6 +119,6 @@ class Aggregate:
             message = {'forming': 'forming the graph (waiting for its loop links)',
                        'running': 'running', 'done': 'done (the scenario is over, the valve held at 0 V)',
                        'faulted': 'faulted'}[state]
-            if state == 'running' and timer is not None and dt_s:
-                message += f' at {_text(values[2][1])} ticks/s'
+            if state == 'running' and math.isfinite(rate):
+                message += f' at {_text(rate)} ticks/s'
         return Status(level, self.name, message, self.hardware_id, tuple((k, _text(v)) for k, v in values))
