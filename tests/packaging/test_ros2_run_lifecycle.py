@@ -38,7 +38,7 @@ class Probe:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('probe', context=self.context)
-        self.done, self.valve = [], []
+        self.done, self.valve, self.diagnostics = [], [], []
         done_qos = topics.qos_profile(topics.GRAPH_DONE.qos)
         done_qos.depth = len(topics.LOOP_NODES)
         self.node.create_subscription(String, NAMESPACE + topics.GRAPH_DONE.name,
@@ -47,6 +47,11 @@ class Probe:
         self.node.create_subscription(message_class(topics.IO_VALVE.msg_type), NAMESPACE + topics.IO_VALVE.name,
                                       lambda b: self.valve.append(decode(b)),
                                       topics.qos_profile(topics.IO_VALVE.qos), raw=True)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node.create_subscription(DiagnosticArray, NAMESPACE + topics.DIAGNOSTICS.name,
+                                      lambda m: self.diagnostics.extend(
+                                          (s.name, s.level, {kv.key: kv.value for kv in s.values}) for s in m.status),
+                                      topics.qos_profile(topics.DIAGNOSTICS.qos))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -77,14 +82,15 @@ def namespaced_params(tmp) -> 'Path':
     return path
 
 
-def _start(install, env, tmp, extra):
+def _start(install, env, tmp, extra, remap=True):
+    """The four nodes under NAMESPACE (``remap``: with the REMAP rule on both ends of the command link)."""
     params = namespaced_params(tmp)
     procs = []
     for pkg, exe in NODES:
         log = (tmp / f'{exe}.log').open('w')
         procs.append((exe, subprocess.Popen(
             [str(install / pkg / 'lib' / pkg / exe), '--ros-args', '--params-file', str(params),
-             '-r', f'__ns:={NAMESPACE}', '-r', f'{REMAP[0]}:={REMAP[1]}', *extra],
+             '-r', f'__ns:={NAMESPACE}', *(('-r', f'{REMAP[0]}:={REMAP[1]}') if remap else ()), *extra],
             env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)))
         time.sleep(0.2)
     return procs
@@ -132,6 +138,10 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
             # another (seen in CI: /m1/reference/setpoint not yet known while /m1/io/valve flowed); wait for the names
             expected = {NAMESPACE + t.name for t in NAMESPACED_TOPICS} | {f'{NAMESPACE}/{REMAP[1]}'}
             _wait_for(lambda: expected <= probe.topic_names(), 10)
+            full_names = {f'{NAMESPACE}/{exe}' for _, exe in NODES}
+            _wait_for(lambda: full_names <= {n for n, _, v in probe.diagnostics if v['state'] == 'running'}
+                      and any(n == f'{NAMESPACE}/io_rack' and int(v['last_tick']) > 0 for n, _, v in probe.diagnostics),
+                      10)
             names = probe.topic_names()
             alive = {exe: p.poll() is None for exe, p in procs}
         finally:
@@ -145,9 +155,61 @@ def test_namespaced_remapped_graph_forms_there_only_runs_and_sigint_ends_every_n
         assert NAMESPACE + t.name in names and t.name not in names, (t.name, sorted(names))
     assert f'{NAMESPACE}/{REMAP[1]}' in names and NAMESPACE + topics.CONTROLLER_COMMAND.name not in names
     assert 'scenario closing' in logs['reference']                     # the params file's section applied
+    # /m1/diagnostics: once a second a status of every node, named by its full name, running; the rack's ticks go on
+    running = {}
+    for name, _, values in probe.diagnostics:
+        if values['state'] == 'running':
+            running.setdefault(name, []).append(values)
+    assert set(running) == full_names, sorted({n for n, _, _ in probe.diagnostics})
+    rack = running[f'{NAMESPACE}/io_rack']
+    assert max(int(v['last_tick']) for v in rack) > 0 and 'commands_received' in rack[-1], rack[-1]
     ticks = [int(row[TICK]) for row in probe.valve]
     assert ticks[-1] - ticks[0] > 150                                  # the loop ran
     assert alive == {exe: True for _, exe in NODES}, (alive, tail)
     assert codes == {exe: 0 for _, exe in NODES}, (codes, tail)
     for exe, text in logs.items():
         assert 'Traceback' not in text and 'FATAL' not in text, (exe, text[-1500:])
+
+
+def test_namespaced_lockstep_graph_clocked_by_the_clock_master_there_is_the_simulated_closing(colcon_install, tmp_path):
+    """Lockstep under /m1: the nodes started with `-r __ns:=/m1 -r /clock:=/m1/clock -p use_sim_time:=true` and
+    `ros2 run clamp_harness clock --namespace /m1`: the clock master finds them there, clocks them on /m1/clock and
+    records a full closing that `clamp compare` finds identical to `clamp simulate closing` (the bag keeps the
+    table's names); nothing of the graph is in the root namespace."""
+    import sys
+    with reserved_domain_id() as domain_id:
+        env = sourced_environment(colcon_install, domain_id)
+        probe = Probe(domain_id, env)
+        clock = subprocess.Popen([str(colcon_install / 'clamp_harness' / 'lib' / 'clamp_harness' / 'clock'),
+                                  '--namespace', NAMESPACE, '--bag', str(tmp_path / 'attached'), '--wait', '90',
+                                  '--json'], env=env, stdout=subprocess.PIPE, stderr=(tmp_path / 'clock.err').open('w'),
+                                 cwd=ROOT, text=True)
+        procs = []
+        try:
+            # no remapped link: the clock master waits for the table's names (under the namespace)
+            procs = _start(colcon_install, env, tmp_path, ('-p', 'use_sim_time:=true',
+                                                           '-r', f'/clock:={NAMESPACE}/clock'), remap=False)
+            out, _ = clock.communicate(timeout=300)
+            names = probe.topic_names()
+        finally:
+            if clock.poll() is None:
+                clock.kill()
+            codes = _sigint_all(procs)
+            probe.close()
+    logs = _logs(tmp_path)
+    assert clock.returncode == 0, ((tmp_path / 'clock.err').read_text()[-1500:],
+                                   {exe: text[-600:] for exe, text in logs.items()})
+    result = json.loads(out)
+    assert result['stopped_by'] == '/reference/setpoint:done' and result['ticks'] > 2000, result
+    assert f'{NAMESPACE}/clock' in names and topics.IO_VALVE.name not in names, sorted(names)
+    assert codes == {exe: 0 for _, exe in NODES}, codes
+    clamp = [sys.executable, '-m', 'clamp_harness.cli']
+    sim = subprocess.run(clamp + ['simulate', 'closing', '--params', str(PARAMS), '--bag', str(tmp_path / 'sim'),
+                                  '--json'], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert sim.returncode == 0, sim.stderr[-1500:]
+    cmp = subprocess.run(clamp + ['compare', str(tmp_path / 'sim'), str(tmp_path / 'attached'), '--json'],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert cmp.returncode == 0, cmp.stderr[-1500:]
+    compared = json.loads(cmp.stdout)
+    assert compared['identical'], {k: v for k, v in compared['signals'].items() if v.get('max_abs')}
+    assert compared['signals']['/io/valve/valve_v']['samples'] == result['ticks']
