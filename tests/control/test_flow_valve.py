@@ -277,7 +277,9 @@ def test_the_dynamic_pressure_plan_quiets_the_easing_plateau():
     # both mass balances with the 15 ms lead the easing plateau meets the issue's 5 mm/s (split-A twin, 60 %; the
     # nominal plant at 100 % does not: reports/hydraulic_control/runs.md)
     assert _easing_rms() < 5e-3
-    assert _easing_rms(fv_dynamic_pressure_plan=False) > 10e-3
+    # against the steady split at fvc2's setting (the release planned from the measured position, fvc3: the steady
+    # split with the release planned ahead is 9.5 mm/s)
+    assert _easing_rms(fv_dynamic_pressure_plan=False, fv_clamp_load_lead_s=0.0, fv_easing_plan_lead_s=0.015) > 10e-3
 
 
 def _fitted_actuator():
@@ -362,3 +364,31 @@ def test_the_integral_follows_the_opening_for_a_valve_flow_error(tmp_path):
         return s['margins_m']['die_kiss']
     assert die_kiss_margin() > 0.05
     assert die_kiss_margin(fv_integral_follows_ff=False) < 0.025
+
+
+# ---- fvc3: the release planned in time, the settled opening at the hold's gain ---------------------------------------
+def _stretch_rms(scenario, mold, cp, phase, last=False, **controller):
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    r, s, t = _run(scenario, mold, cp, controller=controller)
+    assert s['limit_violations'] == []
+    st = [x for x in constant_reference_stretches(run_trace(r)) if x.phase == phase]
+    assert st
+    return (st[-1] if last else st[0]).band_rms_mps
+
+
+def test_the_release_planned_in_time_quiets_the_easing_on_the_nominal_plant():
+    # nominal plant, 0 t, 100 %: the easing plateau's 5-30 Hz RMS of v - v_ref was 6.5-7.2 mm/s (runs.md before fvc3)
+    # with the clamp load taken at the measured (ADC-stepped) position and the 15 ms lead on the planned opening; with
+    # the load taken 6 ms ahead of the set point (the contact's release planned in time) and 8 ms lead in the easing
+    # it is below the issue's 5 mm/s
+    assert _stretch_rms('opening', 0.0, 100.0, 'easing') < 5e-3
+    assert _stretch_rms('opening', 0.0, 100.0, 'easing', fv_clamp_load_lead_s=0.0, fv_easing_plan_lead_s=0.015) > 5e-3
+
+
+def test_the_settled_opening_runs_at_the_hold_gain():
+    # nominal plant, 15 t, 60 %: where the opening's reference stands at the open position, the 0.49 mm ADC steps
+    # (+-40 mm/s pulses of the velocity estimate) through the PI at loop gain 0.5 rang the nearly closed valve's oil
+    # column (5.3 mm/s); at the lock hold's gain 0.15 the stretch meets the 5 mm/s
+    assert _stretch_rms('opening', 15000.0, 60.0, 'opening', last=True) < 5e-3
+    assert _stretch_rms('opening', 15000.0, 60.0, 'opening', last=True, fv_settle_uses_hold_gain=False) > 5e-3

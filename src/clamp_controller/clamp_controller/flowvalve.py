@@ -433,6 +433,7 @@ class FlowValveController:
         self._static_v = 0.0         # a stop's command without the force high pass
         self._last_damp_v = 0.0      # the force high pass's part of the last command
         self.pump_limited_ticks = 0
+        self._phase = ''
         self._hold = False           # the lock hold (its own velocity-loop gain)
         self._last_switch = None     # the feed-forward's changeover state and du/dv of the last tick
         self._last_du_dv = 0.0
@@ -486,7 +487,9 @@ class FlowValveController:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
-        self._hold = phase == 'hold'
+        # the lock hold, and any reference that stands at its position target (the settled opening): the hold's gain
+        self._hold = phase == 'hold' or (p.fv_settle_uses_hold_gain and has_target and v_ref == 0.0)
+        self._phase = phase
         q_fine = self.step_position.step(q, self._last_v_set)
         force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
         u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
@@ -516,7 +519,7 @@ class FlowValveController:
         v_set = self._zone_clip(q, v_set, phase)
         differential_on = self._differential(phase, differential_on, v_set + p.fv_ff_lead_s * a_ref)
         return self._loop_step(q, v_est, v_set, a_ref, p_a_pa, p_b_pa, u_damp, differential_on, segment, events,
-                               False, self._clamp_load_n(phase, q))
+                               False, self._clamp_load_n(phase, q, q_fine + p.fv_clamp_load_lead_s * v_set))
 
     def _differential(self, phase: str, asked: bool, v_mps: float) -> bool:
         """The differential circuit the controller switches: the reference's, except that in the closing phase it
@@ -540,7 +543,7 @@ class FlowValveController:
         self._diff_held = False
         return False
 
-    def _clamp_load_n(self, phase: str, q: float) -> float:
+    def _clamp_load_n(self, phase: str, q: float, q_load: float | None = None) -> float:
         """The clamp load G(q) [N] on the cylinder from the clamping phase on (feedforward.ClampLoadModel, the
         contact at clamp_contact_position_m, else where the clamping phase starts, as in the thesis controller; an
         opening that starts clamped knows it from the parameter): its pressure change is compressibility flow the
@@ -553,7 +556,7 @@ class FlowValveController:
                 from clamp_controller.feedforward import ClampLoadModel
                 q_c = p.clamp_contact_position_m if p.clamp_contact_position_m > 0.0 else q - p.clamp_contact_margin_m
                 self.clamp_model = ClampLoadModel(self.spec, q_c)
-            return 0.0 if self.clamp_model is None else self.clamp_model.load_n(q)
+            return 0.0 if self.clamp_model is None else self.clamp_model.load_n(q if q_load is None else q_load)
         self.clamp_model = None
         return 0.0
 
@@ -578,6 +581,7 @@ class FlowValveController:
         # starts from the estimated speed, positive where the crosshead rebounds off an obstacle (0 t: rest 0.154 ->
         # 0.205 s with it)
         self.flow_ff.dynamic_plan = bool(p.fv_dynamic_pressure_plan) and not stopped
+        self.flow_ff.plan_lead_s = p.fv_easing_plan_lead_s if self._phase == 'easing' else p.fv_plan_lead_s
         ff = self.flow_ff.command(q, v_set + p.fv_ff_lead_s * a_set, p_a, p_b, differential_on, force_needed)
         if ff.pump_limited:
             self.pump_limited_ticks += 1

@@ -182,6 +182,9 @@ PARAMS: tuple[Param, ...] = tuple([
           'the valve flow gain at the operating point; loop_analysis.HydraulicLoop)', 0.0, 100.0),
     Param('fv_hold_loop_gain', float, 0.15, '1', 'flow-valve velocity PI in the lock hold (phase hold): its DC loop '
           'gain (the position ADC steps reach the valve through it)', 0.0, 10.0),
+    Param('fv_settle_uses_hold_gain', bool, True, '-', 'the velocity PI runs at fv_hold_loop_gain wherever the '
+          'reference stands at its position target (the settled opening, as the lock hold): the 0.49 mm ADC steps '
+          'of the position reach the nearly closed valve through it'),
     Param('fv_tau_i_s', float, 0.1, 's', 'flow-valve velocity PI integral time', 1e-4, 100.0),
     Param('fv_kp_min_v_per_mps', float, 1.0, 'V/(m/s)', 'flow-valve Kp schedule: lower bound', 0.0, 1000.0),
     Param('fv_kp_max_v_per_mps', float, 20.0, 'V/(m/s)', 'flow-valve Kp schedule: upper bound', 0.0, 1000.0),
@@ -203,6 +206,11 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('fv_plan_lead_s', float, 0.015, 's', 'flow feed-forward, dynamic pressure plan: its valve opening leads by '
           'this (x + lead dx/dt): the spool lag (10 ms), the 2 ms I/O delay and the low pass of the force rate it '
           'plans from', 0.0, 0.2),
+    Param('fv_clamp_load_lead_s', float, 0.006, 's', 'flow feed-forward: the clamp load G(q) the motion needs is '
+          'taken at the position the set point reaches this much later (q + lead v_set: the release at the contact '
+          'planned in time, not from the ADC-stepped measured position)', 0.0, 0.2),
+    Param('fv_easing_plan_lead_s', float, 0.008, 's', 'fv_plan_lead_s in the easing phase (with the clamp load '
+          'planned fv_clamp_load_lead_s ahead, the rest of the spool lag and I/O delay)', 0.0, 0.2),
     Param('fv_diff_off_pump_fraction', float, 0.75, '1', 'closing: the differential stays on after the reference '
           'drops it while the speed commanded exceeds this fraction of the pump\'s cap without it, Q_max / A_A (0: '
           'the reference\'s switch as it is)', 0.0, 2.0),
