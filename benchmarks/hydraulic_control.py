@@ -14,6 +14,7 @@ ramps around it), the spectral peak, the mean error, and which command term carr
 ripple_diagnosis.md, ripple_diagnosis.png.
 
 Usage: .venv/bin/python benchmarks/hydraulic_control.py [--part loop|runs|diagnose|all] [--fitted-model FILE]
+       [--part stopbound]: the sensor-fault stop against the fastest stop the circuit allows -> stop_bound.md/.png
        [--molds 0 5000 10000 15000] [--clamp 100 60] [--out reports/hydraulic_control]
 """
 from __future__ import annotations
@@ -29,6 +30,7 @@ from control_loop_analysis import bode_figure   # benchmarks/ (the script's dire
 LIMITS = {'mold_protection_mps': 0.68, 'die_kiss_mps': 0.24, 'lock_m': (0.75e-3, 1.25e-3), 'force_tol': 0.02,
           'peak_max': 1.02, 'band_rms_mps': 5e-3, 'rest_s': 0.2, 'damping': 0.3, 'pm_deg': 45.0, 'gm_db': 6.0}
 NOMINAL_CLAMP_N = 12.0e6
+SENSOR_FAULT = {'io_rack': {'fault_position_freeze_start_tick': 700, 'fault_position_freeze_ticks': 200}}
 
 
 def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[dict]:
@@ -238,8 +240,7 @@ def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
                       flush=True)
     for name, mold, ov in (('obstacle', 0.0, {'plant': {'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02}}),
                            ('obstacle', 15000.0, {'plant': {'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02}}),
-                           ('sensor_fault', 0.0, {'io_rack': {'fault_position_freeze_start_tick': 700,
-                                                              'fault_position_freeze_ticks': 200}})):
+                           ('sensor_fault', 0.0, SENSOR_FAULT)):
         _, s, t, wall = run_one('closing', mold, 100.0, fitted_model, ov, max_duration_s=3.0)
         ok = math.isfinite(t['rest_after_stop_s']) and t['rest_after_stop_s'] <= LIMITS['rest_s']
         rows.append({'model': label, 'scenario': f'stop:{name}', 'mold_mass_kg': mold, 'clamp_percent': 100.0,
@@ -273,9 +274,96 @@ def write_runs(out: Path, rows: list[dict]) -> None:
     (out / 'runs.md').write_text('\n'.join(lines) + '\n')
 
 
+def stop_bound_part(out: Path, fitted_model=None) -> dict:
+    """The sensor-fault stop (position frozen at the fast stroke, closing 0 t 100 %) against the fastest stop the
+    circuit allows: B at its relief, A at its cavitation floor, F_max = p_relief A_B - p_floor A_A on the effective
+    mass the run shows (least squares F_cyl = M a + c over the braking), after the spool's lag, the I/O delay and
+    B's compression to the relief: t_min = tau_spool + t_io + C_B (p_relief - p_B0) / (A_B v_0) + v_0 M / F_max.
+    -> stop_bound.md/.json/.png (nominal and, with --fitted-model, the twin)."""
+    import numpy as np
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from clamp_harness.summary import run_trace
+    from clamp_io import topics
+    from clamp_plant.build import load_machine, make_actuator
+    models = [('nominal', None)] + ([('fitted', fitted_model)] if fitted_model else [])
+    rows, fig = [], None
+    fig, ax = plt.subplots(3, len(models), figsize=(6.5 * len(models), 9), squeeze=False, sharex='col')
+    for c, (label, fm) in enumerate(models):
+        r, s, t, _ = run_one('closing', 0.0, 100.0, fm, SENSOR_FAULT, max_duration_s=2.0)
+        machine = {'fitted_model': str(fm or ''), 'machine_spec': '', 'mold_mass_kg': 0.0, 'lsp_mass_scale': 1.0,
+                   'actuator': 'hydraulic'}
+        spec, _, meta = load_machine(machine, None)
+        act = make_actuator('hydraulic', spec, 1.0, meta)
+        tr = run_trace(r)
+        an = np.array([p for _, p in r.recording.rows[topics.PLANT_ANALOG.name][:tr.n]])
+        p_a = an[:, topics.ANALOG_FIELDS.index('p_a_pa')]
+        p_b = an[:, topics.ANALOG_FIELDS.index('p_b_pa')]
+        k0 = int(round(t['stop_t_s'] * 1000))
+        v = tr.v_mps
+        v0 = float(v[k0])
+        # the braking: from the stop until the speed has fallen to 10 % of v0
+        k1 = k0 + int(np.argmax(np.abs(v[k0:]) < 0.1 * abs(v0)))
+        a = np.gradient(v, 1e-3)
+        sel = slice(k0 + 20, k1)
+        A = np.vstack([-a[sel], np.ones(k1 - k0 - 20)]).T      # F_cyl > 0 pushes closing, v < 0 (DESIGN.md)
+        mass, offset = np.linalg.lstsq(A, tr.cylinder_force_n[sel], rcond=None)[0]
+        f_max = act.params.relief_pressure_pa * act.area_b_m2 - act.floor * act.area_a_m2
+        c_b = act.chamber_volumes_m3(float(tr.q_m[k0]))[1] / act.beta
+        t_compress = c_b * max(0.0, act.params.relief_pressure_pa - float(p_b[k0])) / (act.area_b_m2 * abs(v0))
+        t_onset = act.params.spool_time_constant_s + spec.io.io_delay_s + t_compress
+        t_brake = abs(v0) * mass / f_max
+        row = {'model': label, 'stop_t_s': t['stop_t_s'], 'speed_at_stop_mps': v0, 'effective_mass_kg': float(mass),
+               'force_offset_n': float(offset), 'max_braking_force_n': float(f_max), 'onset_s': t_onset,
+               'braking_s': t_brake, 'bound_s': t_onset + t_brake, 'rest_after_stop_s': t['rest_after_stop_s'],
+               'peak_p_b_pa': float(p_b[k0:].max()), 'min_p_a_pa': float(p_a[k0:].min()),
+               'target_s': LIMITS['rest_s']}
+        rows.append(row)
+        print(f"{label}: v0 {v0:+.3f} m/s, M_eff {mass / 1e3:.1f} t, F_max {f_max / 1e3:.0f} kN: bound "
+              f"{t_onset * 1e3:.0f} ms onset + {t_brake * 1e3:.0f} ms braking = {row['bound_s']:.3f} s; "
+              f"the stop: rest after {t['rest_after_stop_s']:.3f} s (target {LIMITS['rest_s']} s)", flush=True)
+        tt = (np.arange(tr.n) - k0) * 1e-3
+        w = (tt >= -0.05) & (tt <= 0.8)
+        ideal = np.where(tt < t_onset, abs(v0), np.maximum(0.0, abs(v0) - (tt - t_onset) * f_max / mass))
+        ax[0, c].plot(tt[w], -v[w], label='|v| (true), the stop')
+        ax[0, c].plot(tt[w], ideal[w], '--', label=f'bound: B at relief, A cavitated ({row["bound_s"]:.3f} s)')
+        ax[0, c].axvline(LIMITS['rest_s'], color='r', lw=0.8, label='0.2 s target')
+        ax[0, c].axvline(t['rest_after_stop_s'], color='k', lw=0.8, ls=':',
+                         label=f"|v| < 1 mm/s from {t['rest_after_stop_s']:.3f} s")
+        ax[0, c].set_ylabel('closing speed [m/s]')
+        ax[0, c].set_title(f'sensor-fault stop, {label} plant, 0 t')
+        ax[1, c].plot(tt[w], p_a[w] / 1e5, label='p_A')
+        ax[1, c].plot(tt[w], p_b[w] / 1e5, label='p_B')
+        ax[1, c].axhline(act.params.relief_pressure_pa / 1e5, color='r', lw=0.8, label='relief')
+        ax[1, c].set_ylabel('bar')
+        ax[2, c].plot(tt[w], tr.valve_v[w], label='valve [V]')
+        ax[2, c].plot(tt[w], tr.cylinder_force_n[w] / 1e5, label='F_cyl [100 kN]')
+        ax[2, c].set_xlabel('time after the stop [s]')
+        for x in ax[:, c]:
+            x.legend(fontsize=7)
+            x.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / 'stop_bound.png', dpi=80)
+    (out / 'stop_bound.json').write_text(json.dumps(rows, indent=1) + '\n')
+    lines = ['Sensor-fault stop (position frozen at the fast stroke, 0 t, 100 %) against the fastest stop the circuit '
+             'allows (B at the relief, A at its cavitation floor); `benchmarks/hydraulic_control.py --part stopbound`',
+             '', '| model | v at stop [m/s] | M_eff [t] | F_max [kN] | onset [ms] | braking [ms] | bound [s] | '
+             'the stop: rest after [s] | peak p_B [bar] | min p_A [bar] |', '|' + '---|' * 10]
+    for r in rows:
+        lines.append(f"| {r['model']} | {r['speed_at_stop_mps']:+.3f} | {r['effective_mass_kg'] / 1e3:.1f} | "
+                     f"{r['max_braking_force_n'] / 1e3:.0f} | {r['onset_s'] * 1e3:.0f} | {r['braking_s'] * 1e3:.0f} | "
+                     f"{r['bound_s']:.3f} | {r['rest_after_stop_s']:.3f} | {r['peak_p_b_pa'] / 1e5:.0f} | "
+                     f"{r['min_p_a_pa'] / 1e5:.1f} |")
+    lines.append('')
+    lines.append('complete')
+    (out / 'stop_bound.md').write_text('\n'.join(lines) + '\n')
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--part', choices=('loop', 'runs', 'diagnose', 'all'), default='all')
+    ap.add_argument('--part', choices=('loop', 'runs', 'diagnose', 'stopbound', 'all'), default='all')
     ap.add_argument('--fitted-model', default=None, help='also run on the twin this fitted-model file describes')
     ap.add_argument('--molds', type=float, nargs='+', default=[0.0, 5000.0, 10000.0, 15000.0])
     ap.add_argument('--clamp', type=float, nargs='+', default=[100.0, 60.0])
@@ -288,6 +376,8 @@ def main():
         loop_part(out)
     if a.part in ('diagnose', 'all'):
         diagnose_part(out)
+    if a.part in ('stopbound', 'all'):
+        stop_bound_part(out, a.fitted_model)
     if a.part in ('runs', 'all'):
         rows = runs_part(out, a.molds, a.clamp)
         if a.fitted_model:
