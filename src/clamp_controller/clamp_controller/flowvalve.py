@@ -19,13 +19,14 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
   that B brakes against the tank and not against the 140 bar pump line).
   Opening (v > 0): the chamber pressures planned by their own dynamics, both mass balances through one spool
   opening (:meth:`FlowFeedforward._opening_dynamic`; the easing's clamp-load hand-over decompresses chamber A
-  faster than the motion moves oil). Closing: the plant's differential changeover modelled with its time constant
+  faster than the motion moves oil), the clamp load taken where the set point is ``fv_clamp_load_lead_s`` later
+  (the release at the contact planned, not extrapolated by the opening's lead). Closing: the plant's differential changeover modelled with its time constant
   (:meth:`FlowFeedforward.changeover`), and the differential kept on until the speed is below the pump's cap
   without it (:meth:`FlowValveController._differential`).
 * Feedback designed on the linearised hydraulic plant (loop_analysis.HydraulicLoop, docs/hydraulic_control.md):
   a PI on the velocity error whose Kp is scheduled with the valve's flow gain at the operating point
   (Kp = fv_loop_gain x du/dv of the feed-forward: the loop gain stays fv_loop_gain over the stroke, mass and
-  circuit; in the lock hold ``fv_hold_loop_gain``; its integral follows the feed-forward's opening, a relative
+  circuit; in the lock hold and wherever the reference stands at its position target ``fv_hold_loop_gain``; its integral follows the feed-forward's opening, a relative
   correction for a valve-flow error), and a high-passed force feedback -k_F s/(s + w_hp) F_meas that damps the oil-column mode actively
   (it acts as a leakage across the piston for the mode and not at all for the static load).
 * Safety for this actuator: the velocity set point is clipped below the zone limits inside the zones; an obstacle
