@@ -34,7 +34,7 @@ SPEC = h.SPEC
 G = SPEC.friction.g_mps2
 M_LSP = SPEC.bodies.lsp.mass_kg
 KIN = Kinematics(SPEC.geometry)
-SETTINGS = ValidationSettings(savgol_window_s=0.101, hydraulic_channel=False)
+SETTINGS = ValidationSettings(savgol_window_s=0.065, hydraulic_channel=False)
 
 
 def draw_effect(kind, rng):

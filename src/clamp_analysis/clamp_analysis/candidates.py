@@ -598,6 +598,9 @@ class FitResult:
     n_samples: int
     n_eff: float
     cov: np.ndarray = None    # joint covariance of all parameters (concatenated in effect order), SI units
+    jac: np.ndarray = None    # Jacobian of the residual [kN per unit] at the optimum (fit order)
+    resid: np.ndarray = None  # residual [kN] at the optimum, the recordings' rows one after another
+    segments: tuple = ()      # rows per recording in `resid`
 
 
 def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) -> FitResult:
@@ -657,7 +660,7 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
         scale = np.maximum(np.abs(x0), 1e-3 * span)
     res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, method='trf',
                                  max_nfev=max_nfev * x0.size, diff_step=1e-4)
-    cov, se = covariance(res.jac, res.fun)
+    cov, se = covariance(res.jac, res.fun, segments=[x.size for x in sel])
     xs, ses, k = [], [], 0
     perm = []
     for c, n in zip(cands, sizes):
@@ -673,27 +676,86 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     cov = cov[np.ix_(perm, perm)]
     r = res.fun
     n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
-    return FitResult(xs, ses, float(r @ r) * 1e6, int(r.size), float(n_eff), cov)
+    return FitResult(xs, ses, float(r @ r) * 1e6, int(r.size), float(n_eff), cov, res.jac, r,
+                     tuple(x.size for x in sel))
 
 
-def covariance(jac, resid, scale=None):
+def hac_bandwidth(scores, segments) -> int:
+    """Andrews' (1991) AR(1) plug-in bandwidth of the Bartlett kernel for the score series `scores` (rows:
+    samples, columns: parameters), its AR(1) coefficients estimated within the segments (no lag across two
+    recordings): L = 1.1447 (alpha n)^(1/3), alpha = sum 4 rho^2 s^4 / ((1-rho)^6 (1+rho)^2) /
+    sum s^4 / (1-rho)^4; capped at the longest segment."""
+    g = np.asarray(scores, dtype=float)
+    n, k = g.shape
+    num = den = 0.0
+    for a in range(k):
+        x0, x1 = [], []
+        i = 0
+        for m in segments:
+            x = g[i:i + m, a]
+            i += m
+            if m > 2:
+                x0.append(x[:-1])
+                x1.append(x[1:])
+        if not x0:
+            continue
+        x0, x1 = np.concatenate(x0), np.concatenate(x1)
+        xx = float(x0 @ x0)
+        if xx <= 0.0:
+            continue
+        rho = min(max(float(x0 @ x1) / xx, -0.99), 0.99)
+        s2 = float(np.mean((x1 - rho * x0) ** 2))
+        num += 4.0 * rho * rho * s2 * s2 / ((1.0 - rho) ** 6 * (1.0 + rho) ** 2)
+        den += s2 * s2 / (1.0 - rho) ** 4
+    alpha = num / den if den > 0.0 else 0.0
+    return int(min(max(segments) - 1, math.ceil(1.1447 * (alpha * n) ** (1.0 / 3.0))))
+
+
+def hac_meat(scores, segments, bandwidth: int) -> np.ndarray:
+    """Newey-West long-run covariance of the scores: sum over segments of sum_{|l| <= L} (1 - |l|/(L+1)) Gamma_l,
+    Gamma_l = sum_t g_t g_{t+l}^T within the segment (lags never cross from one recording into the next)."""
+    g = np.asarray(scores, dtype=float)
+    k = g.shape[1]
+    S = np.zeros((k, k))
+    i = 0
+    for m in segments:
+        x = g[i:i + m]
+        i += m
+        S += x.T @ x
+        for lag in range(1, min(bandwidth, m - 1) + 1):
+            w = 1.0 - lag / (bandwidth + 1.0)
+            G = x[:-lag].T @ x[lag:]
+            S += w * (G + G.T)
+    return S
+
+
+def covariance(jac, resid, scale=None, segments=None):
     """(cov, se) of a least-squares fit from its Jacobian and residual (the residual's unit squared times the
-    parameters' per unit): s^2 (J^T J)^-1, inflated by N / N_eff (residual autocorrelation, Bartlett); a
-    parameter the data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf. ``scale``: the
-    parameters' typical sizes (e.g. their bound widths); the inverse and the zero-column test are taken in the
-    parameters divided by them, so that parameters in units of very different size (s beside Pa) are neither
-    taken for undetermined nor cut by the pseudo-inverse's cut-off."""
+    parameters' per unit). The residual of an equation-error fit is correlated in time (the smoothing window,
+    the slow structure a misspecified model leaves) and it is not independent of the regressors, so the naive
+    s^2 (J^T J)^-1 is far too narrow (a recovery study covered the truth 32 % of the time with it): the
+    covariance is the HAC (Newey-West) sandwich (J^T J)^-1 S (J^T J)^-1, S the Bartlett-weighted long-run
+    covariance of the scores g_t = J_t r_t within each segment (`segments`: the rows per recording, in order;
+    default one), bandwidth by Andrews' AR(1) plug-in (`hac_bandwidth`), times n / (n - k). A parameter the
+    data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf. ``scale``: the parameters'
+    typical sizes (e.g. their bound widths); the inverse and the zero-column test are taken in the parameters
+    divided by them, so that parameters in units of very different size (s beside Pa) are neither taken for
+    undetermined nor cut by the pseudo-inverse's cut-off."""
     r = np.asarray(resid, dtype=float)
     J = np.asarray(jac, dtype=float)
     k = J.shape[1]
-    dof = max(1, r.size - k)
-    s2 = float(r @ r) / dof
-    n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
-    infl = r.size / max(n_eff, 1.0)
+    n = r.size
+    segments = [n] if segments is None else [int(m) for m in segments]
+    if sum(segments) != n:
+        raise FitError(f'segments {segments} do not add up to the {n} residual rows')
     sc = np.ones(k) if scale is None else np.asarray(scale, dtype=float)
     try:
-        jtj = (J * sc).T @ (J * sc)                       # in the scaled parameters theta / scale
-        cov = np.linalg.pinv(jtj) * s2 * infl * np.outer(sc, sc)
+        Js = J * sc                                       # in the scaled parameters theta / scale
+        jtj = Js.T @ Js
+        bread = np.linalg.pinv(jtj)
+        g = Js * r[:, None]
+        S = hac_meat(g, segments, hac_bandwidth(g, segments)) * n / max(1, n - k)
+        cov = bread @ S @ bread * np.outer(sc, sc)
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
         d = np.diag(jtj)
         weak = d <= 1e-12 * max(float(np.max(d)), 1e-300)

@@ -2,6 +2,10 @@
 
 - `lowpass_zero_phase`: Butterworth low-pass applied forwards and backwards (sosfiltfilt): no delay.
 - `savgol_derivatives`: velocity and acceleration of a sampled position by Savitzky-Golay (zero-phase).
+- `consistent_derivatives`: the low-passed signal S x and the central differences of S x, S one zero-phase
+  Butterworth low-pass: the derivatives of the filtered signal are the filtered derivatives (S commutes with
+  d/dt), so a force smoothed by the same S and the inverse dynamics of the filtered motion see one filter
+  (the residual's equation-error analysis; Savitzky-Golay's smoothing and 2nd-derivative filters differ).
 - `svf_derivatives`: the state-variable filter (2nd-order, critically damped, eq. F.6 structure) run
   forwards and backwards so that the phase lag cancels.
 - `estimate_delay`: the delay of y behind x by cross-correlation, with parabolic sub-sample refinement.
@@ -49,6 +53,41 @@ def savgol_smooth(x, fs_hz: float, window_s: float = 0.031, order: int = 3, mode
 @functools.lru_cache(maxsize=16)
 def _savgol_coeffs(window: int, order: int):
     return signal.savgol_coeffs(window, order)
+
+
+def savgol_equivalent_cutoff_hz(window_s: float, fs_hz: float, order: int = 3) -> float:
+    """-3 dB frequency of the Savitzky-Golay smoothing filter of `window_s` (Schafer 2011, eq. 11:
+    f_c ~ (order + 1) / (3.2 N - 4.6) fs / 2, N the window in samples): a low-pass of comparable bandwidth."""
+    n = _odd_window(window_s, fs_hz, order)
+    return (order + 1.0) / (3.2 * n - 4.6) * 0.5 * fs_hz
+
+
+@functools.lru_cache(maxsize=16)
+def _butter_sos(cutoff_hz: float, fs_hz: float, order: int):
+    return signal.butter(order, cutoff_hz, fs=fs_hz, output='sos')
+
+
+def consistent_lowpass(x, fs_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
+    """S x: the zero-phase Butterworth low-pass of `consistent_derivatives` (odd extension at the ends: a
+    recording that starts and ends at rest continues smoothly; the fit mask leaves the edges out)."""
+    if not 0.0 < cutoff_hz < 0.5 * fs_hz:
+        raise AnalysisError(f'cutoff_hz must be in (0, {0.5 * fs_hz}) Hz, got {cutoff_hz}')
+    x = np.asarray(x, dtype=float)
+    pad = min(x.size - 1, int(3.0 * fs_hz / cutoff_hz))
+    return signal.sosfiltfilt(_butter_sos(float(cutoff_hz), float(fs_hz), order), x, padtype='odd', padlen=pad)
+
+
+def consistent_derivatives(x, fs_hz: float, cutoff_hz: float, order: int = 4):
+    """(S x, d(S x)/dt, d2(S x)/dt2): central differences of the low-passed signal. S commutes with the
+    derivatives, so these are S v and S a up to the central differences' error (relative (w dt)^2 / 12 at the
+    angular frequency w: 3e-4 at 10 Hz, 1 kHz); a force smoothed by the same S matches them sample by sample."""
+    xs = consistent_lowpass(x, fs_hz, cutoff_hz, order)
+    dt = 1.0 / fs_hz
+    v = np.gradient(xs, dt)
+    a = np.empty_like(xs)
+    a[1:-1] = (xs[2:] - 2.0 * xs[1:-1] + xs[:-2]) / (dt * dt)
+    a[0], a[-1] = a[1], a[-2]
+    return xs, v, a
 
 
 def savgol_derivatives(x, fs_hz: float, window_s: float = 0.031, order: int = 3):

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .conditioning import savgol_derivatives, savgol_smooth
+from .conditioning import consistent_derivatives, consistent_lowpass, savgol_equivalent_cutoff_hz
 from .errors import AnalysisError
 
 Z99 = 2.5758
@@ -53,9 +53,10 @@ class Prepared:
     extra: dict = field(default_factory=dict)
 
     def smooth(self, x):
-        """The zero-phase Savitzky-Golay smoothing applied to the measured force (the same over the fit mask,
-        which leaves out more than half a window at either end; the edge samples are not fitted)."""
-        return savgol_smooth(x, self.fs_hz, self.extra['window_s'], self.extra['order'], mode='nearest')
+        """The zero-phase low-pass S applied to the measured force and to the motion whose derivatives the
+        inverse dynamics takes (`conditioning.consistent_derivatives`): a model force compared with the
+        measured one goes through it too (the fit mask leaves the filter's edge transients out)."""
+        return consistent_lowpass(x, self.fs_hz, self.extra['cutoff_hz'])
 
     def subset(self, idx):
         """The recording at the samples `idx` only (all of them used): for effects that act sample by sample
@@ -95,15 +96,23 @@ def thesis_actuator_force(spec, valve_v, differential_on, delay_samples: int):
 
 
 def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float = 0.06) -> Prepared:
-    """Condition one Measurement: derivatives, smoothed force, baseline model forces."""
+    """Condition one Measurement: derivatives, smoothed force, baseline model forces.
+
+    One zero-phase low-pass S (Butterworth, 4th order, run forwards and backwards) at the bandwidth of a
+    Savitzky-Golay filter of `window_s` and `order` (`savgol_equivalent_cutoff_hz`): v and a are the central
+    differences of S q, the measured force is S F. S commutes with d/dt, so for the terms of the equation of
+    motion that are linear in the motion (M a, the force) both sides see the same filter; Savitzky-Golay's
+    smoothing and 2nd-derivative filters have different responses at the force's frequencies, which biased
+    a fitted mass by 10-15 % on the synthetic machines (reports/validation_recovery/recovery.md)."""
     from clamp_plant.reduced import InverseModel
 
     fs = meas.sample_rate_hz
     if meas.n_samples < 4 * int(window_s * fs):
         raise AnalysisError(f'recording {meas.recording_id}: {meas.n_samples} samples is too short')
-    _, v, a = savgol_derivatives(meas.crosshead_position_m, fs, window_s, order)
+    fc = savgol_equivalent_cutoff_hz(window_s, fs, order)
+    _, v, a = consistent_derivatives(meas.crosshead_position_m, fs, fc)
     q = meas.crosshead_position_m.astype(float)
-    f_s, _, _ = savgol_derivatives(meas.cylinder_force_n, fs, window_s, order)
+    f_s = consistent_lowpass(meas.cylinder_force_n, fs, fc)
     inv = InverseModel(spec, meas.mold_mass_kg, meas.clamp_percent)
     comps = inv.components(q, v, a)
     terms = inv.terms(q)
@@ -111,15 +120,14 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     comps['dj_per_m'] = terms['dj_per_m']
     f_model = inv.cylinder_force(q, v, a)
     d = int(meas.output_delay_periods + meas.input_delay_periods)
-    f_act = savgol_derivatives(thesis_actuator_force(spec, meas.valve_command_v, meas.differential_on, d),
-                               fs, window_s, order)[0]
+    f_act = consistent_lowpass(thesis_actuator_force(spec, meas.valve_command_v, meas.differential_on, d), fs, fc)
     mask = np.ones(q.size, dtype=bool)
-    e = max(int(edge_s * fs), int(window_s * fs) // 2 + 1)      # at least half a smoothing window (`smooth`)
+    e = max(int(edge_s * fs), int(1.5 * fs / fc))      # the low-pass's edge transient (~1.5 / f_c) left out
     mask[:e] = False
     mask[-e:] = False
     return Prepared(meas.recording_id, meas.t_s, q, v, a, f_s, meas.valve_command_v, meas.differential_on,
                     meas.phase, meas.p_a_pa, meas.p_b_pa, meas.mold_mass_kg, meas.clamp_percent, d, inv,
-                    comps, f_model, f_act, mask, fs, {'window_s': window_s, 'order': order})
+                    comps, f_model, f_act, mask, fs, {'window_s': window_s, 'order': order, 'cutoff_hz': fc})
 
 
 # ---------------------------------------------------------------------------------------------- statistics

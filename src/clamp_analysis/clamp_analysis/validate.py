@@ -8,7 +8,7 @@ pen = ln(N_eff) / N_eff; the best one is added when that is >= 0 (its gain per a
 clears `min_relative_gain`) and (with --holdout) it does not increase the held-out error.
 After the loop every accepted effect of a channel is refitted jointly; `joint` reports the covariance and
 correlation matrix of all parameters of both channels and names the pairs that trade off. The loop stops
-when both channels are white, nothing gains enough, or `max_effects` (per channel) is reached. A non-white residual
+when both channels' residuals are negligible, nothing gains enough, or `max_effects` (per channel) is reached. A non-white residual
 that no candidate explains is reported as an `unexplained` entry (with where it lives).
 With one fit recording the CV falls back to in-sample SSE with the same penalty.
 """
@@ -225,18 +225,22 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     sw.lap('baseline')
     try:
         while any(len(model[ch]) < settings.max_effects for ch in CHANNELS):    # max_effects per channel
-            white_now = {}
+            # stop early only when both residuals are negligible; a residual that merely passes the whiteness
+            # test is scored on (the gain threshold decides): decimated to 20 Hz, a 2 s stroke leaves ~40
+            # samples, whose 99 % band (+-0.41) passes a 9 kN residual of a missed mass error as 'white'
+            negligible = {}
             for ch in CHANNELS:
                 cs = channel_summary(preps, _channel_residuals(preps, spec, ch, model[ch]), ch, **wkw)
-                white_now[ch] = cs['white'] or cs['nrmse'] < settings.negligible_nrmse
-            if all(white_now.values()):
-                log('residuals of both channels are white: stop')
+                negligible[ch] = cs['nrmse'] < settings.negligible_nrmse
+            if all(negligible.values()):
+                log('residuals of both channels are negligible: stop')
                 break
             used = {c.name for ch in CHANNELS for c, _ in model[ch]} | set(rejected)
             scores = []
             for c in lib:
-                if c.name in used or len(model[c.channel]) >= settings.max_effects:
-                    continue                 # a 'white' channel is still scored: the gain threshold decides
+                if c.name in used or len(model[c.channel]) >= settings.max_effects or negligible[c.channel]:
+                    continue                 # a 'white' channel is still scored (the gain threshold decides); a
+                    # negligible one is not: a relative gain on a residual of nothing would be noise-fitting
                 trial = model[c.channel] + [(c, np.asarray(c.x0, dtype=float))]
                 try:
                     sse = _cv_sse(preps, spec, c.channel, trial, dec)
