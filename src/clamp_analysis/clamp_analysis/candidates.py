@@ -50,6 +50,21 @@ class Candidate:
     def delta(self, prep, theta):
         raise NotImplementedError
 
+    def prime(self, prep):
+        """Store on the full recording what `delta` needs of its whole time series (a low-passed regressor), so
+        that a fit on the fit samples alone (`Prepared.subset`) still sees it. Default: nothing."""
+
+    @staticmethod
+    def smoothed_series(prep, key, make):
+        """prep.comps[key], made (S applied to `make(prep)`, the measured force's low-pass) on the full
+        recording the first time; a subset has it from its full recording (fit primes before subsetting)."""
+        x = prep.comps.get(key)
+        if x is None:
+            if prep.extra.get('subset'):
+                raise FitError(f'{key} was not primed before the recording was subset')
+            x = prep.comps[key] = prep.smooth(make(prep))
+        return x
+
     def params_dict(self, theta):
         return {f'{n}': float(t) for n, t in zip(self.param_names, theta)}
 
@@ -70,8 +85,17 @@ class CoulombCrosshead(Candidate):
     units = ('N',)
     x0, lower, upper = (1.0e3,), (0.0,), (3.0e5,)
 
+    # the friction force is a step in sign(v): the measured force carries S(sign v), not sign(S v) (S the
+    # low-pass of the force and the motion, residuals.prepare); the regressor is therefore S(tanh(v / v_eps))
+    def prime(self, prep):
+        self.smoothed_series(prep, 's_sign_v_crosshead', self._sign)
+
+    @staticmethod
+    def _sign(p):
+        return np.tanh(p.comps['v_sign_mps'] / V_EPS_MPS)
+
     def delta(self, prep, theta):
-        return -theta[0] * np.tanh(prep.v_mps / V_EPS_MPS)
+        return -theta[0] * self.smoothed_series(prep, 's_sign_v_crosshead', self._sign)
 
     def to_effect(self, theta, mold_mass_kg, spec):
         return {'class': 'CoulombFriction', 'parameters': {'body': 'crosshead', 'force_n': float(theta[0]),
@@ -91,10 +115,17 @@ class CoulombLsp(Candidate):
         self.m_lsp = spec.bodies.lsp.mass_kg
         self.g = spec.friction.g_mps2
 
+    @staticmethod
+    def _lever_sign(p):
+        j = p.comps['j']
+        return j * np.tanh(j * p.comps['v_sign_mps'] / V_EPS_MPS)
+
+    def prime(self, prep):
+        self.smoothed_series(prep, 's_sign_v_lsp', self._lever_sign)
+
     def delta(self, prep, theta):
         fc = theta[0] * (self.m_lsp + prep.mold_mass_kg) * self.g
-        j = prep.comps['j']
-        return -fc * j * np.tanh(j * prep.v_mps / V_EPS_MPS)
+        return -fc * self.smoothed_series(prep, 's_sign_v_lsp', self._lever_sign)   # S(j sign(j v)), as above
 
     def to_effect(self, theta, mold_mass_kg, spec):
         fc = float(theta[0]) * (self.m_lsp + mold_mass_kg) * self.g
@@ -137,11 +168,12 @@ class StribeckCrosshead(Candidate):
     param_names = ('coulomb_n', 'static_n', 'stribeck_velocity_mps')
     units = ('N', 'N', 'm/s')
     x0, lower, upper = (1.0e3, 2.0e3, 0.05), (0.0, 0.0, 0.002), (3.0e5, 6.0e5, 0.5)
+    pointwise = False              # S over the whole series (the friction is nonlinear in v: S after it)
 
     def delta(self, prep, theta):
         fc, fs, vs = theta
         v = prep.v_mps
-        return -(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.tanh(v / V_EPS_MPS)
+        return prep.smooth(-(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.tanh(prep.comps['v_sign_mps'] / V_EPS_MPS))
 
     def to_effect(self, theta, mold_mass_kg, spec):
         return {'class': 'StribeckFriction', 'parameters': {
@@ -180,15 +212,17 @@ class StretchFrictionCandidate(Candidate):
     def coord(self, prep):
         """(x, v_body, lever) of the body along the recording."""
         if self.coordinate == 'crosshead':
-            return prep.q_m, prep.v_mps, 1.0
+            return prep.q_m, prep.comps['v_sign_mps'], 1.0
         j = prep.comps['j']
-        return prep.comps['x_lsp_m'], j * prep.v_mps, j
+        return prep.comps['x_lsp_m'], j * prep.comps['v_sign_mps'], j
+
+    pointwise = False              # S over the whole series (window and sign are nonlinear: S after them)
 
     def delta(self, prep, theta):
         from clamp_plant.effects import stretch_window
         x, vb, lever = self.coord(prep)
         w = stretch_window(x, theta[1], theta[2], self.edge_m, tanh=np.tanh)
-        return -theta[0] * w * np.tanh(vb / V_EPS_MPS) * lever
+        return prep.smooth(-theta[0] * w * np.tanh(vb / V_EPS_MPS) * lever)
 
     def params_dict(self, theta):
         lo, hi = sorted((float(theta[1]), float(theta[2])))
@@ -559,6 +593,15 @@ def library(spec):
             HydraulicComplianceCandidate(spec)]
 
 
+# (accepted effects, the simpler model that may replace them): a supermodel -> its special case; look-alikes
+# that share one physical effect between them -> either one alone (validate._simplify)
+REDUCTIONS = (
+    (('stribeck_crosshead',), 'coulomb_crosshead'),
+    (('stretch_friction_lsp', 'stretch_friction_crosshead'), 'stretch_friction_lsp'),
+    (('stretch_friction_lsp', 'stretch_friction_crosshead'), 'stretch_friction_crosshead'),
+)
+
+
 # ---------------------------------------------------------------------------------------- model eval
 def actuator_force(prep, spec, effects):
     """Thesis actuator (Table 2-2) with the actuator-channel effects applied in chain order."""
@@ -621,6 +664,9 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     if n < 10 * x0.size:
         raise FitError(f'only {n} samples for {x0.size} parameters')
     if channel == 'mechanics' and all(c.pointwise for c in cands):     # evaluate on the fit samples only
+        for p in preps:
+            for c in cands:
+                c.prime(p)
         preps = [p.subset(s) for p, s in zip(preps, sel)]
         sel = [np.arange(s.size) for s in sel]
 

@@ -24,6 +24,7 @@ from .conditioning import consistent_derivatives, consistent_lowpass, savgol_equ
 from .errors import AnalysisError
 
 Z99 = 2.5758
+SIGN_BANDWIDTH_FACTOR = 4.0      # the velocity a dry friction takes the sign of: low-passed at 4 f_c (`prepare`)
 
 
 @dataclass
@@ -118,7 +119,17 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     terms = inv.terms(q)
     comps['x_lsp_m'] = terms['x_lsp_m']
     comps['dj_per_m'] = terms['dj_per_m']
-    f_model = inv.cylinder_force(q, v, a)
+    # the velocity whose sign a dry friction takes: S v leads the true breakaway and lags the stop (zero
+    # phase, ~1 / (2 f_c)), so sign(S v) switches too early and S(sign(S v)) misses the measured S(sign v) by
+    # the friction force over ~50 ms at every start and stop; a wider low-pass follows the breakaway closer,
+    # its larger noise at rest averages out in S (candidates: S(tanh(v_sign / v_eps)))
+    comps['v_sign_mps'] = consistent_derivatives(meas.crosshead_position_m, fs,
+                                                 min(SIGN_BANDWIDTH_FACTOR * fc, 0.45 * fs))[1]
+    # the clamp term is a nonlinear function of the (raw) position: the force it adds to the measured one went
+    # through S with it, so the model's goes through S too (the linear inertia and velocity terms take the
+    # filtered motion: S commutes with them up to the slow variation of M(q))
+    f_model = (-(comps['inertia_n'] + comps['velocity_n'] + comps['friction_n'])
+               + consistent_lowpass(comps['clamp_n'] + comps['effects_n'], fs, fc))
     d = int(meas.output_delay_periods + meas.input_delay_periods)
     f_act = consistent_lowpass(thesis_actuator_force(spec, meas.valve_command_v, meas.differential_on, d), fs, fc)
     mask = np.ones(q.size, dtype=bool)

@@ -119,6 +119,56 @@ def _cv_sse(preps, spec, channel, effects, dec):
     return total
 
 
+def _simplify(preps, spec, channel, effects, lib, dec, settings, n_tot, log):
+    """After the greedy loop: an accepted supermodel or a pair of look-alikes is replaced by the simpler model
+    (`candidates.REDUCTIONS`: Stribeck -> Coulomb friction of the crosshead; a stretch of friction on both
+    bodies' coordinates -> the one on either body) when its cross-validated gain over that simpler model
+    (refitted) does not pay for its extra parameters (the acceptance rule: k (min_relative_gain + pen)).
+    A greedy loop adds effects against a model that still lacks the later ones, so a Stribeck peak can stand in
+    for a mass error not yet added, and the second stretch takes half of one patch once the rest is refitted.
+    Returns (effects, [{'replaced', 'by', 'cv_gain_over_simpler', 'cost'}])."""
+    n_eff = max(10.0, n_tot / max(1, settings.whiteness_decimation))
+    pen = settings.bic_weight * math.log(n_eff) / n_eff
+    by_name = {c.name: c for c in lib}
+    done = []
+    changed = True
+    while changed:
+        changed = False
+        names = [c.name for c, _ in effects]
+        full = None
+        best = None
+        for old, new in cand_mod.REDUCTIONS:
+            if not all(o in names for o in old) or new not in by_name or by_name[new].channel != channel:
+                continue
+            keep = [(c, th) for c, th in effects if c.name not in old]
+            if new in old or new in names:   # -> a member of the pair / the simpler model already accepted
+                repl = [(c, th) for c, th in effects if c.name == new and c.name in old]
+            else:
+                repl = [(by_name[new], np.asarray(by_name[new].x0, dtype=float))]
+            simpler = keep + repl
+            k_extra = sum(c.n_params for c, _ in effects) - sum(c.n_params for c, _ in simpler)
+            if full is None:
+                full = _cv_sse(preps, spec, channel, effects, dec)
+            try:
+                sse = _cv_sse(preps, spec, channel, simpler, dec)
+            except (FitError, ValueError, FloatingPointError):
+                continue
+            gain = 1.0 - full / sse if sse > 0 else 0.0
+            net = gain - k_extra * (settings.min_relative_gain + pen)
+            if net < 0.0 and (best is None or net < best[0]):
+                best = (net, old, new, simpler, gain, k_extra)
+        if best is not None:
+            net, old, new, simpler, gain, k_extra = best
+            log(f'simplified ({channel}): {" + ".join(old)} -> {new} (CV gain of the larger model {gain:+.4f} '
+                f'does not pay for its {k_extra} extra parameters)')
+            eff, _ = _refit(preps, spec, channel, simpler, dec)
+            effects = eff
+            done.append({'replaced': list(old), 'by': new, 'cv_gain_over_simpler': float(gain),
+                         'cost': float(k_extra * (settings.min_relative_gain + pen))})
+            changed = True
+    return effects, done
+
+
 def _prune(preps, spec, channel, effects, dec, settings, n_tot, log):
     """Backward elimination after the greedy loop: an accepted effect whose cross-validated gain in the final
     model (against the model without it, refitted) no longer pays for its parameters (the acceptance rule)
@@ -159,8 +209,15 @@ def _where(preps, res_by_rec):
     worst_phase = max(phases, key=lambda k: phases[k]['rms_n'])
     rms_bins = [x if x is not None else -1.0 for x in pos['rms_n']]
     i = int(np.argmax(rms_bins))
+    # when: the time bin (from each recording's start, 12 bins over the longest) with the largest RMS
+    t = np.concatenate([(p.t_s - p.t_s[0])[p.mask] for p in preps])
+    t_edges = np.linspace(0.0, float(np.max(t)) + 1e-9, 13)
+    tb = np.clip(np.digitize(t, t_edges) - 1, 0, 11)
+    t_rms = [rms(r[tb == b]) if np.any(tb == b) else -1.0 for b in range(12)]
+    k = int(np.argmax(t_rms))
     return {'phase': worst_phase, 'phase_rms_n': phases[worst_phase]['rms_n'],
             'position_m': [pos['edges_m'][i], pos['edges_m'][i + 1]], 'position_rms_n': rms_bins[i],
+            'time_s': [float(t_edges[k]), float(t_edges[k + 1])], 'time_rms_n': float(t_rms[k]),
             'by_phase': phases}
 
 
@@ -324,6 +381,19 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         interrupted = True
         log('interrupted: summarising what was finished')
 
+    simplified = []
+    for ch in CHANNELS:          # a supermodel or a look-alike pair the data do not need -> the simpler model
+        if not interrupted and model[ch]:
+            model[ch], done = _simplify(preps, spec, ch, model[ch], lib, dec, settings, n_tot, log)
+            for d in done:
+                simplified.append(d)
+                into = next(c for c, _ in model[ch] if c.name == d['by'])
+                first = next(i for i, a in enumerate(added) if a['name'] in d['replaced'])
+                if all(a['name'] != d['by'] for a in added):   # the supermodel's entry becomes the simpler one's
+                    a = added[first]
+                    a.update(name=into.name, category=into.category, units=dict(zip(into.param_names, into.units)),
+                             simplified_from=d['replaced'])
+                added = [a for a in added if not (a['name'] in d['replaced'] and a['name'] != d['by'])]
     pruned = []
     for ch in CHANNELS:          # backward check: an effect the joint model no longer needs is dropped
         if not interrupted:
@@ -348,7 +418,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             added.append({'name': f'unexplained_{ch}', 'category': 'unexplained', 'channel': ch,
                           'parameters': {'dominant_phase': where['phase'], 'phase_rms_n': where['phase_rms_n'],
                                          'dominant_position_m': where['position_m'],
-                                         'position_rms_n': where['position_rms_n']},
+                                         'position_rms_n': where['position_rms_n'],
+                                         'dominant_time_s': where['time_s'], 'time_rms_n': where['time_rms_n']},
                           'rms_force_residual_n': final['mechanics']['rms_n'],
                           'rms_residual_n': final[ch]['rms_n'], 'explained_fraction': 0.0,
                           'actuator_model': 'thesis' if ch == 'actuator' else None})
@@ -376,6 +447,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         'ranking': ranking_log,
         'rejected': rejected,
         'pruned': pruned,
+        'simplified': simplified,
         'interrupted': interrupted,
         'machine_id': machine_id,
         'excitation': excitations,
