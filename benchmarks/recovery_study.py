@@ -370,7 +370,40 @@ def write_markdown(path, data):
                    f"{100 * pr['force_error']:.1f} %, {'covered' if pr['covered'] else 'not covered'} jointly")
         L.append(f"| {r['seed']} ({r['kind']}) | {tr} | {nm} | {ps or '-'} | "
                  f"{r['holdout_before_n']:.0f} -> {r['holdout_after_n']:.0f} |")
+    L += ['', '![parameter errors](recovery.png)']
     Path(path).write_text('\n'.join(L) + '\n')
+
+
+def plot(path, data):
+    """recovery.png: every recovered parameter's error and 95 % interval relative to its true value (absolute
+    for the small ones, in units of its tolerance), machine by machine; red: the interval misses the truth."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    ps = [(r['seed'], p) for r in data['machines'] for p in r['parameters']]
+    if not ps:
+        return
+    fig, ax = plt.subplots(figsize=(12, 5))
+    for i, (seed, p) in enumerate(ps):
+        tol = ABS_TOL.get(p['parameter'])
+        unit = tol / 0.10 if tol is not None else abs(p['true'])       # 0.1 on the axis = the tolerance
+        e = (p['fitted'] - p['true']) / unit
+        ci = p['ci95']
+        col = 'tab:blue' if p['covered'] else 'tab:red'
+        if ci is not None:
+            ax.plot([i, i], [(ci[0] - p['true']) / unit, (ci[1] - p['true']) / unit], color=col, lw=1.5)
+        ax.plot(i, e, 'o', color=col, ms=3)
+    ax.axhline(0.0, color='k', lw=0.8)
+    for y in (-0.1, 0.1):
+        ax.axhline(y, color='grey', lw=0.8, ls='--')
+    ax.set_ylim(-0.4, 0.4)
+    ax.set_xticks(range(len(ps)))
+    ax.set_xticklabels([f"{seed}:{p['effect'][:10]}.{p['parameter'][:8]}" for seed, p in ps], rotation=90, fontsize=6)
+    ax.set_ylabel('(fitted - true) / true  (small ones: / (10 x abs. tolerance))')
+    ax.set_title('Recovery study: parameter errors with 95 % intervals (dashed: the 10 % tolerance; red: not covered)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main(argv=None):
@@ -398,6 +431,7 @@ def main(argv=None):
                 'complete': complete}
         write_json(out / 'recovery.json', data, complete, force=True)
         write_markdown(out / 'recovery.md', data)
+        plot(out / 'recovery.png', data)
         print(json.dumps(data['summary'], indent=1))
         return 0
     i_sh, n_sh = (int(x) for x in a.shard.split('/'))
@@ -416,6 +450,7 @@ def main(argv=None):
         write_json(out / 'recovery.json', data, done, force=True)
         if n_sh == 1:
             write_markdown(out / 'recovery.md', data)
+            plot(out / 'recovery.png', data)
     jobs = ([(s, 'library') for s in range(a.machines)] + [(100 + s, 'null') for s in range(a.null_machines)]
             + [(200 + s, 'outside') for s in range(a.outside_machines)])
     try:

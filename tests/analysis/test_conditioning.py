@@ -22,3 +22,28 @@ def test_zero_phase_and_derivatives():
         assert np.max(np.abs(a[s] + 0.3 * w * w * np.sin(w * t[s]))) < 0.1 * 0.3 * w * w
     y = lowpass_zero_phase(q, 20.0, 1000.0)
     assert estimate_delay(q, y, 1000.0) == pytest.approx(0.0, abs=5e-4)
+
+
+def test_consistent_derivatives_see_the_filter_of_the_force():
+    """A force F = m q'' low-passed by S and m times the acceleration of S q agree (S commutes with d/dt);
+    Savitzky-Golay's smoothing of F and its 2nd-derivative filter of q do not (the bias of a fitted mass that
+    the recovery study saw). The motion: a cycloidal ramp as the synthetic machines' strokes, in closed form."""
+    from clamp_analysis.conditioning import (consistent_derivatives, consistent_lowpass, savgol_equivalent_cutoff_hz,
+                                             savgol_smooth)
+    fs, m = 1000.0, 10000.0
+    t = np.arange(2000) / fs
+    ta, vf = 0.3, 0.8
+    s = np.clip((t - 0.5) / ta, 0.0, 1.0)
+    q = vf * ta * (s * s / 2 + (np.cos(2 * np.pi * s) - 1) / (4 * np.pi ** 2)) + vf * np.maximum(t - 0.5 - ta, 0.0)
+    acc = np.where((t > 0.5) & (t < 0.5 + ta), vf / ta * (1 - np.cos(2 * np.pi * s)), 0.0)   # q'' in closed form
+    f = m * acc
+    fc = savgol_equivalent_cutoff_hz(0.101, fs)
+    _, _, a = consistent_derivatives(q, fs, fc)
+    inner = slice(300, -300)
+    peak = np.max(np.abs(f))
+    mismatch_consistent = np.max(np.abs(consistent_lowpass(f, fs, fc) - m * a)[inner])
+    _, _, a_sg = savgol_derivatives(q, fs, 0.101)
+    mismatch_sg = np.max(np.abs(savgol_smooth(f, fs, 0.101) - m * a_sg)[inner])
+    assert mismatch_consistent < 0.002 * peak, mismatch_consistent / peak
+    assert mismatch_sg > 10 * mismatch_consistent, (mismatch_sg, mismatch_consistent)
+    assert 6.0 < fc < 6.6                            # a 101 ms cubic window: ~6.3 Hz

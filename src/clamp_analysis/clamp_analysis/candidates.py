@@ -11,8 +11,10 @@ A candidate has named parameters with bounds and an initial value, and belongs t
 
 `fit(preps, channel, [(candidate, theta0), ...])` fits all parameters of the given effects jointly by
 scipy.optimize.least_squares with bounds (a problem linear in the parameters converges in one
-Gauss-Newton step, so linear candidates are solved exactly); the covariance is s^2 (J^T J)^-1 inflated by
-N / N_eff (residual autocorrelation, Bartlett), giving 95 % confidence intervals.
+Gauss-Newton step, so linear candidates are solved exactly); the covariance is the HAC (Newey-West) sandwich
+of `covariance` over the recordings' rows (the residual is correlated in time and the model misspecified),
+giving 95 % confidence intervals. The friction candidates' regressors go through the measured force's
+low-pass (`Candidate.prime`, `residuals.prepare`).
 `to_effect(theta, mold_mass_kg)` turns a fitted candidate into a clamp_plant effect dict for the model file.
 """
 from __future__ import annotations

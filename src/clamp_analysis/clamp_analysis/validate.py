@@ -545,7 +545,9 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
         block = None
         if res['theta']:
             theta, names, J, r = hydraulic_channel.joint_fit(preps, spec, res['theta'])
-            cov, se = covariance(J, r, [np.subtract(*hydraulic_channel.bounds_of(k)[::-1]) for k in names])
+            segs = [len(range(0, int(p.mask.sum()), 5)) for p in preps]      # joint_fit's rows per recording
+            cov, se = covariance(J, r, [np.subtract(*hydraulic_channel.bounds_of(k)[::-1]) for k in names],
+                                 segments=segs if sum(segs) == r.size else None)
             res['theta_greedy'] = dict(res['theta'])
             res['theta'] = theta
             fit_rms = rms(np.concatenate(hydraulic_channel.channel_sse(preps, spec, theta)[2]))
