@@ -1,6 +1,7 @@
 """Issue 14, step 2: the joint refit reports the parameters' covariance and correlation and names the pairs
 that trade off. Synthetic recording with two effects of the LSP at once (dry and viscous friction, true
-values set by construction); the correlation is checked against the linear least squares done by hand."""
+values set by construction); the correlation is checked against the linear least squares and its HAC sandwich
+covariance done by hand."""
 import math
 
 import numpy as np
@@ -38,11 +39,20 @@ def test_joint_fit_recovers_both_and_its_covariance_is_the_linear_one(two_fricti
     assert res.thetas[0][0] == pytest.approx(beta[0], rel=1e-3)
     assert res.thetas[1][0] == pytest.approx(beta[1], rel=1e-3)
     inv = np.linalg.inv(X.T @ X)
-    r_hand = inv[0, 1] / math.sqrt(inv[0, 0] * inv[1, 1])
+    r_naive = inv[0, 1] / math.sqrt(inv[0, 0] * inv[1, 1])
+    # the covariance is the HAC sandwich inv (sum_l w_l Gamma_l) inv of the scores g_t = x_t r_t (Bartlett
+    # weights, the bandwidth the fit used): by hand, lag by lag, on the same samples
+    r = y - X @ beta
+    g = X * r[:, None]
+    L = cm.hac_bandwidth(g, [g.shape[0]])
+    meat = sum((1.0 - abs(l) / (L + 1.0)) * (g[max(0, -l):g.shape[0] - max(0, l)].T @ g[max(0, l):g.shape[0] - max(0, -l)])
+               for l in range(-L, L + 1))
+    sand = inv @ meat @ inv
+    r_hand = sand[0, 1] / math.sqrt(sand[0, 0] * sand[1, 1])
     cov = res.cov
     r_fit = cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])
     assert r_fit == pytest.approx(r_hand, abs=1e-3)
-    assert abs(r_hand) > 0.8          # dry and viscous friction of one body trade off on a cruise
+    assert abs(r_naive) > 0.8 and abs(r_hand) > 0.8   # dry and viscous friction of one body trade off on a cruise
 
 
 def test_the_trade_off_pair_is_named_with_its_joint_interval(two_frictions):

@@ -777,6 +777,17 @@ def hac_meat(scores, segments, bandwidth: int) -> np.ndarray:
     return S
 
 
+def fixed_b_scale(bandwidth: int, segment_rows: float) -> float:
+    """(c(b) / 1.96)^2: the factor that makes +-1.96 se of a Bartlett HAC covariance the 95 % interval of
+    fixed-b inference (Kiefer & Vogelsang 2005, the Bartlett kernel's two-sided 5 % critical value
+    c(b) = 1.96 + 2.9694 b + 0.4160 b^2 - 0.5324 b^3, b = M / T with M = L + 1 the kernel's width and T the rows
+    of a segment). The plain 1.96 takes the HAC estimate as exact, which under-covers when the bandwidth is a
+    sizeable part of the recording (persistent scores: the case of an equation-error residual)."""
+    b = min(1.0, (bandwidth + 1.0) / max(float(segment_rows), 1.0))
+    c = 1.96 + 2.9694 * b + 0.4160 * b * b - 0.5324 * b ** 3
+    return (c / 1.96) ** 2
+
+
 def covariance(jac, resid, scale=None, segments=None):
     """(cov, se) of a least-squares fit from its Jacobian and residual (the residual's unit squared times the
     parameters' per unit). The residual of an equation-error fit is correlated in time (the smoothing window,
@@ -784,7 +795,8 @@ def covariance(jac, resid, scale=None, segments=None):
     s^2 (J^T J)^-1 is far too narrow (a recovery study covered the truth 32 % of the time with it): the
     covariance is the HAC (Newey-West) sandwich (J^T J)^-1 S (J^T J)^-1, S the Bartlett-weighted long-run
     covariance of the scores g_t = J_t r_t within each segment (`segments`: the rows per recording, in order;
-    default one), bandwidth by Andrews' AR(1) plug-in (`hac_bandwidth`), times n / (n - k). A parameter the
+    default one), bandwidth by Andrews' AR(1) plug-in (`hac_bandwidth`), times n / (n - k), scaled so that
+    +-1.96 se is the fixed-b 95 % interval (`fixed_b_scale`; the covariance's correlations are unchanged). A parameter the
     data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf. ``scale``: the parameters'
     typical sizes (e.g. their bound widths); the inverse and the zero-column test are taken in the parameters
     divided by them, so that parameters in units of very different size (s beside Pa) are neither taken for
@@ -802,8 +814,9 @@ def covariance(jac, resid, scale=None, segments=None):
         jtj = Js.T @ Js
         bread = np.linalg.pinv(jtj)
         g = Js * r[:, None]
-        S = hac_meat(g, segments, hac_bandwidth(g, segments)) * n / max(1, n - k)
-        cov = bread @ S @ bread * np.outer(sc, sc)
+        L = hac_bandwidth(g, segments)
+        S = hac_meat(g, segments, L) * n / max(1, n - k)
+        cov = bread @ S @ bread * np.outer(sc, sc) * fixed_b_scale(L, n / len(segments))
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
         d = np.diag(jtj)
         weak = d <= 1e-12 * max(float(np.max(d)), 1e-300)
