@@ -98,85 +98,147 @@ def _kwargs(theta: dict):
     return params, kw
 
 
-def channel_sse(preps, spec, theta: dict, decimation: int = 5):
-    """(SSE, N, residuals) of the hydraulic actuator channel (force, N) over recordings."""
+# What the channel's fits compare. 'pressures' (the default of `clamp validate`): the replayed chamber pressures
+# p_A and p_B against the measured ones, both chambers stacked, in bar (output error on the channel's own outputs).
+# 'force': the modelled force F = p_A A_A - p_B A_B (eq. 2.5) against the measured one, in N. The force is one
+# combination of the two pressures: a p_A error and a p_B error with A_A dp_A = A_B dp_B cancel in it, so two
+# parameters that move p_A and p_B that way (the supply droop, compensator_band_pa, and the differential
+# changeover, differential_changeover_time_constant_s, on the recordings M01-M05: reports/stock_replica/
+# pressure_twin/refit.md) are confounded on the force and separated on the pressures.
+CRITERIA = ('pressures', 'force')
+PRESSURE_UNIT_PA = 1.0e5               # the pressure criterion's residuals in bar
+CRITERION_UNIT = {'pressures': 'bar', 'force': 'N'}
+
+
+def _check_criterion(criterion):
+    if criterion not in CRITERIA:
+        raise ValueError(f'hydraulic channel criterion must be one of {CRITERIA}, got {criterion!r}')
+
+
+def recording_residuals(p, spec, theta: dict):
+    """(force residual [N], p_A residual [bar], p_B residual [bar]) of one Prepared recording over its fit mask,
+    measured - replayed, from one replay."""
     params, kw = _kwargs(theta)
-    sse, n, rs = 0.0, 0, []
+    f, pa, pb = replay(p, spec, params, **kw)
+    m = p.mask
+    return ((p.force_n - p.smooth(f))[m], ((p.p_a_pa - pa) / PRESSURE_UNIT_PA)[m],
+            ((p.p_b_pa - pb) / PRESSURE_UNIT_PA)[m])
+
+
+def channel_residuals(preps, spec, theta: dict, criterion: str = 'force'):
+    """Per recording, the residual the criterion compares: the force [N] over the fit mask, or the p_A rows
+    followed by the p_B rows [bar]; plus the (force, p_A, p_B) residuals of every recording (one replay each)."""
+    _check_criterion(criterion)
+    rs, parts = [], []
     for p in preps:
-        f = p.smooth(replay(p, spec, params, **kw)[0])
-        r = (p.force_n - f)[p.mask]
-        rs.append(r)
-        sse += float(r[::decimation] @ r[::decimation])
-        n += r[::decimation].size
+        rf, ra, rb = recording_residuals(p, spec, theta)
+        parts.append((rf, ra, rb))
+        rs.append(rf if criterion == 'force' else np.concatenate([ra, rb]))
+    return rs, parts
+
+
+def channel_sse(preps, spec, theta: dict, decimation: int = 5, criterion: str = 'force'):
+    """(SSE, N, residuals) of the hydraulic actuator channel over recordings: the force [N] (criterion 'force')
+    or both chamber pressures [bar] (criterion 'pressures'), every `decimation`-th row of each."""
+    rs, parts = channel_residuals(preps, spec, theta, criterion)
+    sse, n = 0.0, 0
+    for rf, ra, rb in parts:
+        for r in ((rf,) if criterion == 'force' else (ra, rb)):
+            d = r[::decimation]
+            sse += float(d @ d)
+            n += d.size
     return sse, n, rs
 
 
-def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: int = 4):
-    """Forward selection of hydraulic parameters: each candidate's parameter is fitted (bounded 1-D
-    minimisation of the fit-recording SSE, the accepted ones held), the best is added when it lowers the
-    held-out SSE (fit SSE without hold-out recordings) by more than `min_gain`; 95 % CIs from the SSE
-    curvature, s^2 inflated by N / N_eff (residual autocorrelation)."""
-    from scipy import optimize
-    from .residuals import effective_sample_size, rms
+def figures(preps, spec, theta: dict) -> dict:
+    """RMS over the recordings' fit masks of the force [N] and of p_A, p_B [bar] residuals (one replay each)."""
+    if not preps:
+        return {'force_rms_n': None, 'p_a_rms_bar': None, 'p_b_rms_bar': None, 'pressure_rms_bar': None}
+    _, parts = channel_residuals(preps, spec, theta)
+    rf, ra, rb = (np.concatenate([x[i] for x in parts]) for i in range(3))
+    return {'force_rms_n': float(np.sqrt(np.mean(rf ** 2))), 'p_a_rms_bar': float(np.sqrt(np.mean(ra ** 2))),
+            'p_b_rms_bar': float(np.sqrt(np.mean(rb ** 2))),
+            'pressure_rms_bar': float(np.sqrt(0.5 * (np.mean(ra ** 2) + np.mean(rb ** 2))))}
 
+
+def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: int = 4,
+           criterion: str = 'pressures', candidates=HYDRAULIC_CANDIDATES):
+    """Forward selection of hydraulic parameters: each candidate's parameter is fitted (bounded 1-D
+    minimisation of the fit-recording SSE of `criterion`, the accepted ones held), the best is added when it
+    lowers the held-out SSE (fit SSE without hold-out recordings) by more than `min_gain`; 95 % CIs from the SSE
+    curvature, s^2 inflated by N / N_eff (residual autocorrelation). The result's `baseline` / `final` and each
+    effect carry the force RMS [N] and the chamber pressure RMS [bar] whatever the criterion. `candidates`: rows
+    of HYDRAULIC_CANDIDATES (default all)."""
+    from scipy import optimize
+    from .residuals import effective_sample_size
+
+    _check_criterion(criterion)
+    unit = CRITERION_UNIT[criterion]
+    sse_of = lambda ps, th: channel_sse(ps, spec, th, criterion=criterion)
     theta = {}
     score_set = hpreps or preps
-    fit0 = channel_sse(preps, spec, theta)
-    hold0 = channel_sse(hpreps, spec, theta) if hpreps else None
-    cur_fit = fit0[0]
-    cur_score = hold0[0] if hpreps else cur_fit
-    base = {'fit_rms_n': float(np.sqrt(np.mean(np.concatenate(fit0[2]) ** 2))),
-            'holdout_rms_n': float(np.sqrt(np.mean(np.concatenate(hold0[2]) ** 2))) if hpreps else None}
-    log(f'hydraulic actuator channel, untuned HydraulicActuator: fit RMS {base["fit_rms_n"]:.4g} N'
-        + (f', held out {base["holdout_rms_n"]:.4g} N' if hpreps else ''))
+    cur_fit = sse_of(preps, theta)[0]
+    cur_score = sse_of(hpreps, theta)[0] if hpreps else cur_fit
+
+    def summary_of(th):
+        f, h = figures(preps, spec, th), (figures(hpreps, spec, th) if hpreps else None)
+        return {'fit_rms_n': f['force_rms_n'], 'holdout_rms_n': h['force_rms_n'] if h else None,
+                'fit_pressure_rms_bar': f['pressure_rms_bar'],
+                'holdout_pressure_rms_bar': h['pressure_rms_bar'] if h else None,
+                'fit_figures': f, 'holdout_figures': h}
+
+    base = summary_of(theta)
+    log(f'hydraulic actuator channel (criterion: {criterion}), untuned HydraulicActuator: fit RMS '
+        f'{base["fit_rms_n"]:.4g} N, p_A/p_B {base["fit_pressure_rms_bar"]:.3g} bar'
+        + (f'; held out {base["holdout_rms_n"]:.4g} N, {base["holdout_pressure_rms_bar"]:.3g} bar' if hpreps else ''))
     added = []
     while len(added) < max_effects:
         trials = []
-        for name, cat, key, unit, (lo, hi) in HYDRAULIC_CANDIDATES:
+        for name, cat, key, u, (lo, hi) in candidates:
             if key in theta:
                 continue
-            fun = lambda x, key=key: channel_sse(preps, spec, {**theta, key: float(x)})[0]
+            fun = lambda x, key=key: sse_of(preps, {**theta, key: float(x)})[0]
             res = optimize.minimize_scalar(fun, bounds=(lo, hi), method='bounded',
                                            options={'xatol': 5e-3 * (hi - lo), 'maxiter': 10})
             gain_fit = 1.0 - res.fun / cur_fit
-            sc = channel_sse(score_set, spec, {**theta, key: float(res.x)})[0] if hpreps else res.fun
+            sc = sse_of(score_set, {**theta, key: float(res.x)})[0] if hpreps else res.fun
             gain = 1.0 - sc / cur_score
-            log(f'  hydraulic candidate {name:15s} {key} = {res.x:.4g} {unit}: fit gain {gain_fit:+.4f}, '
-                f'held-out gain {gain:+.4f}')
-            trials.append((gain, name, cat, key, unit, float(res.x), res.fun, sc, (lo, hi)))
+            log(f'  hydraulic candidate {name:15s} {key} = {res.x:.4g} {u}: fit gain {gain_fit:+.4f}, '
+                f'held-out gain {gain:+.4f} ({criterion})')
+            trials.append((gain, name, cat, key, u, float(res.x), res.fun, sc, (lo, hi)))
         if not trials:
             break
         trials.sort(key=lambda t: -t[0])
-        gain, name, cat, key, unit, x, sse_fit, sc, (lo, hi) = trials[0]
+        gain, name, cat, key, u, x, sse_fit, sc, (lo, hi) = trials[0]
         if gain < min_gain:
             log('  no hydraulic candidate improves the held-out error enough: stop')
             break
         # CI from the curvature of the fit SSE (cov = 2 s^2 / SSE''), inflated for correlated residuals
         step = 0.02 * max(abs(x), 0.01 * (hi - lo))
-        sp = channel_sse(preps, spec, {**theta, key: min(x + step, hi)})[0]
-        sm = channel_sse(preps, spec, {**theta, key: max(x - step, lo)})[0]
+        sp = sse_of(preps, {**theta, key: min(x + step, hi)})[0]
+        sm = sse_of(preps, {**theta, key: max(x - step, lo)})[0]
         h2 = (sp - 2.0 * sse_fit + sm) / step ** 2
-        _, n, rs = channel_sse(preps, spec, {**theta, key: x})
+        _, n, rs = sse_of(preps, {**theta, key: x})
         r = np.concatenate(rs)
         infl = r.size / effective_sample_size(r[::5], 100) / 5.0
         s2 = sse_fit / max(1, n - len(theta) - 1)
         se = float(np.sqrt(2.0 * s2 * max(infl, 1.0) / h2)) if h2 > 0 else float('inf')
         theta[key] = x
         cur_fit, cur_score = sse_fit, sc
-        fit_rms = rms(r)
-        hold_rms = float(np.sqrt(np.mean(np.concatenate(channel_sse(hpreps, spec, theta)[2]) ** 2))) if hpreps else None
+        now = summary_of(theta)
         entry = {'name': name, 'category': cat, 'channel': 'actuator', 'actuator': 'hydraulic',
                  'parameters': {key: x}, 'stderr': {key: se if np.isfinite(se) else None},
                  'ci95': {key: [x - 1.96 * se, x + 1.96 * se] if np.isfinite(se) else None},
-                 'units': {key: unit}, 'rms_residual_n': fit_rms, 'rms_holdout_residual_n': hold_rms,
-                 'heldout_gain': gain}
+                 'units': {key: u}, 'rms_residual_n': now['fit_rms_n'], 'rms_holdout_residual_n': now['holdout_rms_n'],
+                 'rms_pressure_residual_bar': now['fit_pressure_rms_bar'],
+                 'rms_holdout_pressure_residual_bar': now['holdout_pressure_rms_bar'],
+                 'heldout_gain': gain, 'criterion': criterion}
         added.append(entry)
-        log(f'added hydraulic {name} ({cat}): {key} = {x:.4g} +- {1.96 * se:.2g} {unit}; RMS {fit_rms:.4g} N'
-            + (f', held out {hold_rms:.4g} N' if hpreps else ''))
-    final = {'fit_rms_n': float(np.sqrt(np.mean(np.concatenate(channel_sse(preps, spec, theta)[2]) ** 2))),
-             'holdout_rms_n': (float(np.sqrt(np.mean(np.concatenate(channel_sse(hpreps, spec, theta)[2]) ** 2)))
-                               if hpreps else None)}
-    return {'baseline': base, 'final': final, 'effects': added, 'theta': theta}
+        log(f'added hydraulic {name} ({cat}): {key} = {x:.4g} +- {1.96 * se:.2g} {u}; RMS {now["fit_rms_n"]:.4g} N, '
+            f'p_A/p_B {now["fit_pressure_rms_bar"]:.3g} bar'
+            + (f'; held out {now["holdout_rms_n"]:.4g} N, {now["holdout_pressure_rms_bar"]:.3g} bar' if hpreps else ''))
+    return {'baseline': base, 'final': summary_of(theta), 'effects': added, 'theta': theta, 'criterion': criterion,
+            'unit': unit}
 
 
 def model_file_entries(result) -> list:
@@ -210,27 +272,33 @@ def bounds_of(key):
     raise KeyError(key)
 
 
-def joint_fit(preps, spec, theta: dict, decimation: int = 5, max_nfev: int = 40):
+def joint_fit(preps, spec, theta: dict, decimation: int = 5, max_nfev: int = 40, criterion: str = 'pressures'):
     """Joint bounded least squares of every accepted hydraulic parameter (the greedy search held the earlier
-    ones fixed): scipy.optimize.least_squares over the replayed force, started at `theta`.
-    Returns (theta, names, J, residual) with J the Jacobian [kN per unit] and the residual [kN] at the optimum
-    (the covariance is assembled by the caller, `validate._covariance`)."""
+    ones fixed): scipy.optimize.least_squares over the replay's residual of `criterion` (both chamber pressures
+    [bar], or the force [kN]), every `decimation`-th row, started at `theta`.
+    Returns (theta, names, J, residual, segments): the Jacobian [residual unit per parameter unit] and the
+    residual at the optimum, and the rows of each contiguous series in it (per recording; per recording and
+    chamber for the pressures), for the covariance's HAC segments (`validate._hydraulic_stage`)."""
     from scipy import optimize
 
+    _check_criterion(criterion)
     names = list(theta)
     if not names:
-        return {}, [], np.zeros((0, 0)), np.zeros(0)
+        return {}, [], np.zeros((0, 0)), np.zeros(0), []
     lo = np.array([bounds_of(k)[0] for k in names])
     hi = np.array([bounds_of(k)[1] for k in names])
     x0 = np.clip(np.array([theta[k] for k in names], dtype=float), lo, hi)
 
-    def resid(x):
-        _, _, rs = channel_sse(preps, spec, dict(zip(names, x)), decimation)
-        return np.concatenate([r[::decimation] for r in rs]) * 1e-3
+    def pieces(x):
+        _, parts = channel_residuals(preps, spec, dict(zip(names, x)), criterion)
+        if criterion == 'force':
+            return [rf[::decimation] * 1e-3 for rf, _, _ in parts]
+        return [r[::decimation] for _, ra, rb in parts for r in (ra, rb)]
 
-    res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=hi - lo, method='trf', diff_step=1e-3,
-                                 max_nfev=max_nfev)
-    return dict(zip(names, (float(v) for v in res.x))), names, res.jac, res.fun
+    res = optimize.least_squares(lambda x: np.concatenate(pieces(x)), x0, bounds=(lo, hi), x_scale=hi - lo,
+                                 method='trf', diff_step=1e-3, max_nfev=max_nfev)
+    segments = [r.size for r in pieces(res.x)]
+    return dict(zip(names, (float(v) for v in res.x))), names, res.jac, res.fun, segments
 
 
 def pressure_errors(preps, spec, theta: dict) -> dict:

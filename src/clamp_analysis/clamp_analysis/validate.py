@@ -68,6 +68,10 @@ class ValidationSettings:
     fit_decimation: int = 5
     negligible_nrmse: float = 0.02      # a residual below 2 % of the force variation counts as explained
     hydraulic_channel: bool = True      # also fit the HydraulicActuator on the actuator channel
+    # what the hydraulic channel's candidate search and joint refit compare (hydraulic_channel.CRITERIA): the
+    # chamber pressures p_A, p_B (output error; the force confounds the supply droop with the changeover)
+    hydraulic_search_criterion: str = 'pressures'
+    hydraulic_refit_criterion: str = 'pressures'
 
     def __post_init__(self):
         if not 0.0 <= self.min_relative_gain < 1.0:
@@ -76,6 +80,9 @@ class ValidationSettings:
             raise AnalysisError(f'max_effects must be in 1..16, got {self.max_effects}')
         if self.fit_decimation < 1 or self.whiteness_decimation < 1:
             raise AnalysisError('decimations must be >= 1')
+        for c in (self.hydraulic_search_criterion, self.hydraulic_refit_criterion):
+            if c not in ('pressures', 'force'):      # hydraulic_channel.CRITERIA
+                raise AnalysisError(f"hydraulic criterion must be 'pressures' or 'force', got {c!r}")
 
 
 def _load(recs, spec):
@@ -489,7 +496,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             vals = np.concatenate([np.asarray(th, float) for _, th in model[ch]])
             blocks.append((ch, 'thesis' if ch == 'actuator' else None, names, vals, chan_fit[ch].cov))
     if settings.hydraulic_channel and not interrupted and all(p.p_a_pa is not None for p in preps + hpreps):
-        hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw)
+        hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw, settings)
         if hb is not None:
             blocks.append(hb)
     summary['joint'] = joint_report(blocks)
@@ -528,32 +535,39 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     return json.loads(json.dumps(summary, default=_json_default))
 
 
-def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=None):
+def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=None,
+                     settings: ValidationSettings | None = None):
     """Actuator channel with the plant's HydraulicActuator replayed on the measured motion and valve
     command (clamp_analysis.hydraulic_channel; recordings with chamber pressures only): its parameters are
-    selected greedily, then refitted jointly (all accepted parameters together, bounded least squares).
-    The actuator channel's `after` is the better of the two actuator models; the thesis-actuator figures
-    stay under `actuator_thesis`. Every hydraulic effect is listed in `effects_added` (channel 'actuator',
-    actuator_model 'hydraulic'). Returns the joint block for `joint_report` (None when nothing was added)."""
+    selected greedily, then refitted jointly (all accepted parameters together, bounded least squares), both
+    on the criterion of `settings` (default: the chamber pressures p_A and p_B, output error in bar; the force
+    F = p_A A_A - p_B A_B confounds the supply droop with the differential changeover, hydraulic_channel.CRITERIA).
+    The actuator channel's `after` is the better of the two actuator models (force RMS, N, as before); the
+    thesis-actuator figures stay under `actuator_thesis`. Every hydraulic effect is listed in `effects_added`
+    (channel 'actuator', actuator_model 'hydraulic', its criterion). `hydraulic_pressures` holds the chamber
+    pressure RMS per recording and over the held-out recordings, untuned vs fitted. Returns the joint block for
+    `joint_report` (None when nothing was added)."""
     from . import hydraulic_channel
     from .candidates import covariance
-    from .residuals import rms
+    settings = settings or ValidationSettings()
+    crit_s, crit_j = settings.hydraulic_search_criterion, settings.hydraulic_refit_criterion
     try:
-        res = hydraulic_channel.search(preps, hpreps, spec, log=log)
+        res = hydraulic_channel.search(preps, hpreps, spec, log=log, criterion=crit_s)
         if sw is not None:
-            sw.lap('hydraulic channel: greedy search')
+            sw.lap(f'hydraulic channel: greedy search ({crit_s})')
         block = None
         if res['theta']:
-            theta, names, J, r = hydraulic_channel.joint_fit(preps, spec, res['theta'])
-            segs = [len(range(0, int(p.mask.sum()), 5)) for p in preps]      # joint_fit's rows per recording
+            theta, names, J, r, segs = hydraulic_channel.joint_fit(preps, spec, res['theta'], criterion=crit_j)
             cov, se = covariance(J, r, [np.subtract(*hydraulic_channel.bounds_of(k)[::-1]) for k in names],
                                  segments=segs if sum(segs) == r.size else None)
             res['theta_greedy'] = dict(res['theta'])
             res['theta'] = theta
-            fit_rms = rms(np.concatenate(hydraulic_channel.channel_sse(preps, spec, theta)[2]))
-            hold_rms = (rms(np.concatenate(hydraulic_channel.channel_sse(hpreps, spec, theta)[2]))
-                        if hpreps else None)
-            res['final'] = {'fit_rms_n': fit_rms, 'holdout_rms_n': hold_rms}
+            fit_f = hydraulic_channel.figures(preps, spec, theta)
+            hold_f = hydraulic_channel.figures(hpreps, spec, theta) if hpreps else None
+            res['final'] = {'fit_rms_n': fit_f['force_rms_n'], 'holdout_rms_n': hold_f['force_rms_n'] if hpreps else None,
+                            'fit_pressure_rms_bar': fit_f['pressure_rms_bar'],
+                            'holdout_pressure_rms_bar': hold_f['pressure_rms_bar'] if hpreps else None,
+                            'fit_figures': fit_f, 'holdout_figures': hold_f}
             sed = dict(zip(names, se))
             for e in res['effects']:
                 (key, _), = e['parameters'].items()
@@ -562,14 +576,17 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
                 e['parameters'] = {key: x}
                 e['stderr'] = {key: _fin(sx)}
                 e['ci95'] = {key: [x - 1.96 * sx, x + 1.96 * sx] if math.isfinite(sx) else None}
+                e['joint_refit_criterion'] = crit_j
             units = {k: u for _, _, k, u, _ in hydraulic_channel.HYDRAULIC_CANDIDATES}
             ename = {k: n for n, _, k, _, _ in hydraulic_channel.HYDRAULIC_CANDIDATES}
             block = ('actuator', 'hydraulic', [(ename[k], k, units[k]) for k in names],
                      np.array([theta[k] for k in names]), cov)
             if sw is not None:
-                sw.lap('hydraulic channel: joint refit')
-            log(f'hydraulic joint refit: ' + ', '.join(f'{k} = {theta[k]:.4g} +- {1.96 * sed[k]:.2g}' for k in names)
-                + f'; RMS {fit_rms:.4g} N' + (f', held out {hold_rms:.4g} N' if hpreps else ''))
+                sw.lap(f'hydraulic channel: joint refit ({crit_j})')
+            log(f'hydraulic joint refit ({crit_j}): '
+                + ', '.join(f'{k} = {theta[k]:.4g} +- {1.96 * sed[k]:.2g}' for k in names)
+                + f'; RMS {fit_f["force_rms_n"]:.4g} N, p_A/p_B {fit_f["pressure_rms_bar"]:.3g} bar'
+                + (f'; held out {hold_f["force_rms_n"]:.4g} N, {hold_f["pressure_rms_bar"]:.3g} bar' if hpreps else ''))
     except KeyboardInterrupt:
         log('hydraulic channel interrupted; the thesis-actuator channel stands')
         summary['interrupted'] = True
@@ -578,17 +595,24 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
     ch = summary['channels']
     ch['actuator_thesis'] = dict(ch['actuator'])
     hyd = {'unit': 'N', 'model': 'hydraulic', 'before': ch['actuator']['before'],
-           'after': res['final']['fit_rms_n'], 'untuned_hydraulic': res['baseline']['fit_rms_n']}
+           'after': res['final']['fit_rms_n'], 'untuned_hydraulic': res['baseline']['fit_rms_n'],
+           'criterion': {'search': crit_s, 'joint_refit': crit_j},
+           'pressure_rms_bar': {'untuned_hydraulic': res['baseline']['fit_pressure_rms_bar'],
+                                'after': res['final']['fit_pressure_rms_bar']}}
     if hpreps:
         hyd.update(holdout_before=ch['actuator'].get('holdout_before'), holdout_after=res['final']['holdout_rms_n'],
                    holdout_untuned_hydraulic=res['baseline']['holdout_rms_n'])
+        hyd['pressure_rms_bar'].update(holdout_untuned_hydraulic=res['baseline']['holdout_pressure_rms_bar'],
+                                       holdout_after=res['final']['holdout_pressure_rms_bar'])
     if hyd['after'] < ch['actuator']['after']:
         ch['actuator'] = hyd          # the headline actuator figure is the hydraulic model's
     base_rms = summary['final']['rms_force_residual_n']
-    ref = res['baseline']['fit_rms_n']
+    # explained fraction on the search's own criterion (the pressures by default), effect by effect
+    key_rms = 'rms_residual_n' if crit_s == 'force' else 'rms_pressure_residual_bar'
+    ref = res['baseline']['fit_rms_n' if crit_s == 'force' else 'fit_pressure_rms_bar']
     before = ref
     for e in res['effects']:
-        after = e['rms_residual_n']
+        after = e[key_rms]
         summary['effects_added'].append({**e, 'actuator_model': 'hydraulic', 'rms_force_residual_n': base_rms,
                                          'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2)
                                          if ref > 0 else 0.0})
@@ -596,11 +620,20 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
     summary['hydraulic_effects'] = res['effects']
     summary['hydraulic_untuned'] = res['baseline']
     cmp = hpreps or preps          # the replay compared on both chamber pressures, untuned vs fitted
-    summary['hydraulic_pressures'] = {'recordings': [p.recording_id for p in cmp], 'held_out': bool(hpreps),
-                                      'untuned': hydraulic_channel.pressure_errors(cmp, spec, {}),
-                                      'fitted': hydraulic_channel.pressure_errors(cmp, spec, res['theta'])}
+    summary['hydraulic_pressures'] = {
+        'recordings': [p.recording_id for p in cmp], 'held_out': bool(hpreps),
+        'criterion': {'search': crit_s, 'joint_refit': crit_j},
+        'untuned': hydraulic_channel.pressure_errors(cmp, spec, {}),
+        'fitted': hydraulic_channel.pressure_errors(cmp, spec, res['theta']),
+        # over all compared recordings' fit masks, [bar]: p_A, p_B and sqrt(mean of the two mean squares)
+        'rms_bar': {'untuned': res['baseline']['holdout_figures' if hpreps else 'fit_figures'],
+                    'fitted': res['final']['holdout_figures' if hpreps else 'fit_figures']}}
     log(f'actuator (hydraulic) RMS {res["baseline"]["fit_rms_n"]:.4g} -> {res["final"]["fit_rms_n"]:.4g} N'
         + (f'; held out {res["baseline"]["holdout_rms_n"]:.4g} -> {res["final"]["holdout_rms_n"]:.4g} N' if hpreps else ''))
+    rb = summary['hydraulic_pressures']['rms_bar']
+    log(f'hydraulic chamber pressures{" (held out)" if hpreps else ""}: p_A {rb["untuned"]["p_a_rms_bar"]:.3g} -> '
+        f'{rb["fitted"]["p_a_rms_bar"]:.3g} bar, p_B {rb["untuned"]["p_b_rms_bar"]:.3g} -> '
+        f'{rb["fitted"]["p_b_rms_bar"]:.3g} bar RMS')
     return block
 
 
