@@ -44,16 +44,20 @@ class Stopwatch:
     def __init__(self, log):
         self.log = log
         self.t0 = self.t = time.perf_counter()
+        self.c0 = self.c = time.process_time()     # CPU time of this process: the cost on a shared host
         self.stages = {}
+        self.stages_cpu = {}
 
     def lap(self, name):
-        now = time.perf_counter()
+        now, cpu = time.perf_counter(), time.process_time()
         self.stages[name] = self.stages.get(name, 0.0) + now - self.t
-        self.log(f'[stage] {name}: {now - self.t:.2f} s (total {now - self.t0:.1f} s)')
-        self.t = now
+        self.stages_cpu[name] = self.stages_cpu.get(name, 0.0) + cpu - self.c
+        self.log(f'[stage] {name}: {now - self.t:.2f} s, cpu {cpu - self.c:.2f} s (total {now - self.t0:.1f} s)')
+        self.t, self.c = now, cpu
 
     def summary(self):
-        return {'stages_s': dict(self.stages), 'total_s': time.perf_counter() - self.t0}
+        return {'stages_s': dict(self.stages), 'total_s': time.perf_counter() - self.t0,
+                'stages_cpu_s': dict(self.stages_cpu), 'total_cpu_s': time.process_time() - self.c0}
 
 
 @dataclass(frozen=True)
