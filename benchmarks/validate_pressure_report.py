@@ -16,7 +16,8 @@ With --run, each split is run as `nice clamp validate FIT... --holdout HELD... -
 subprocess; its stderr to RUNS/split_S.log), the wall time and the load average (os.getloadavg) before and after
 written to RUNS/split_S.run.json. Without --run the runs in RUNS are read (RUNS/split_S.run.json when present;
 otherwise the wall time is validate's own `timing.total_s` and the load is not known).
-Writes OUT/report.md and OUT/report.json (report.json last: present = complete) and OUT/pressure_rms.png.
+Writes OUT/report.md and OUT/report.json (report.json last: present = complete), OUT/pressure_rms.png and a copy
+of each run's fitted_model.json and summary.json in OUT/split_S/.
 """
 import argparse
 import json
@@ -84,6 +85,35 @@ def time_log(path: Path):
             'load_after': [float(x) for x in m['load'].groups()], 'cpus': os.cpu_count()}
 
 
+def write_hybrid(runs: Path, s: str) -> Path:
+    """RUNS/hybrid_S/fitted_model.json: the committed force-fit file of split S (reports/validation/split_S: its
+    mechanics and thesis-actuator effects) with its hydraulic effects replaced by those of RUNS/split_S (the
+    pressure fit). A DIAGNOSTIC twin: it separates what the hydraulic refit changes in closed loop from what the
+    mechanics of the new run (another branch's candidates) change."""
+    import hashlib
+    base_p = FORCE_FIT / f'split_{s}' / 'fitted_model.json'
+    new_p = runs / f'split_{s}' / 'fitted_model.json'
+    base, new = json.loads(base_p.read_text()), json.loads(new_p.read_text())
+    doc = dict(base)
+    doc['effects'] = ([e for e in base['effects'] if e.get('actuator') != 'hydraulic']
+                      + [e for e in new['effects'] if e.get('actuator') == 'hydraulic'])
+    prov = dict(base['provenance'])
+    prov.update({'command': 'benchmarks/validate_pressure_report.py --hybrid: DIAGNOSTIC, the mechanics of '
+                            f'{base_p.relative_to(ROOT)}, the hydraulic effects of {new_p}',
+                 'derived_from': {'mechanics': {'path': str(base_p.relative_to(ROOT)),
+                                                'sha256': hashlib.sha256(base_p.read_bytes()).hexdigest()},
+                                  'hydraulic': {'path': str(new_p), 'sha256': hashlib.sha256(new_p.read_bytes()).hexdigest()}},
+                 'complete': True, 'interrupted': False})
+    doc['provenance'] = prov
+    out = runs / f'hybrid_{s}' / 'fitted_model.json'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix('.tmp')
+    tmp.write_text(json.dumps(doc, indent=1) + '\n')
+    tmp.replace(out)
+    print(f'wrote {out}', file=sys.stderr)
+    return out
+
+
 def hydraulic_theta(model_file: Path) -> dict:
     """The hydraulic parameters a fitted-model file sets (hydraulic_parameters, spec changes, delay, deadband)."""
     doc = json.loads(model_file.read_text())
@@ -105,8 +135,16 @@ def main(argv=None):
     ap.add_argument('--runs', type=Path, default=Path('/tmp/valpress'))
     ap.add_argument('--run', action='store_true', help='run clamp validate on both splits into RUNS first')
     ap.add_argument('--closed-loop', type=Path, default=None, help='stock_closed_loop.py --out folder to include')
+    ap.add_argument('--closed-loop-hybrid', type=Path, default=None,
+                    help='stock_closed_loop.py --out folder run on the --hybrid twins (DIAGNOSTIC) to include')
+    ap.add_argument('--hybrid', action='store_true', help='write RUNS/hybrid_S/fitted_model.json (DIAGNOSTIC '
+                    'twins: the committed mechanics with the new hydraulic effects) and stop')
     ap.add_argument('--out', type=Path, default=DEFAULT_OUT)
     args = ap.parse_args(argv)
+    if args.hybrid:
+        for s in SPLITS:
+            write_hybrid(args.runs, s)
+        return 0
     if args.runs.resolve() == FORCE_FIT.resolve():
         ap.error('--runs must not be reports/validation (other work reads the committed files)')
     if args.run:
@@ -156,15 +194,22 @@ def main(argv=None):
                            and any(x in t['a'] + t['b'] for x in ('changeover', 'droop', 'spool', 'oil', 'valve_flow'))],
             'timing': summ['timing'], 'hydraulic_stages_s': hyd_stages, 'run': run,
             'complete': summ.get('complete')}
-    if args.closed_loop is not None:
-        cl = json.loads((args.closed_loop / 'closed_loop.json').read_text())
-        res['closed_loop'] = cl
-        dst = args.out / 'closed_loop'
+    for key, src in (('closed_loop', args.closed_loop), ('closed_loop_hybrid', args.closed_loop_hybrid)):
+        if src is None:
+            continue
+        cl = json.loads((src / 'closed_loop.json').read_text())
+        res[key] = cl
+        dst = args.out / key
         dst.mkdir(parents=True, exist_ok=True)
         for f in ('closed_loop.md', 'closed_loop.png'):
-            shutil.copyfile(args.closed_loop / f, dst / f)
+            shutil.copyfile(src / f, dst / f)
         (dst / 'closed_loop.json').write_text(json.dumps(cl, indent=1) + '\n')
     args.out.mkdir(parents=True, exist_ok=True)
+    for s in SPLITS:                 # the twins judged on, beside the report (the scratch folder does not last)
+        dst = args.out / f'split_{s}'
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in ('fitted_model.json', 'summary.json'):
+            shutil.copyfile(args.runs / f'split_{s}' / f, dst / f)
     plot(args.out / 'pressure_rms.png', res)
     write_md(args.out / 'report.md', res, args)
     tmp = args.out / 'report.json.tmp'
@@ -182,7 +227,10 @@ def write_md(path: Path, res: dict, args):
          'reports/validation/split_S (the committed run, search + joint refit on the force F = p_A A_A - p_B A_B); '
          '**validate (pressures)** = this branch (search + joint refit on p_A and p_B); **twin_pressure_refit** = '
          'reports/stock_replica/pressure_twin/split_S (the force-fitted file with only the changeover and the droop '
-         'refitted on the pressures).', '']
+         'refitted on the pressures). The two reference columns were computed with the code of their commits '
+         '(before the merged conditioning change of the `recovery` branch, which changes the prepared velocity the '
+         'replay is driven by); the like-for-like comparison of the criteria on this code is criterion_compare.md.',
+         '']
     for s, r in res['splits'].items():
         L += [f'## Split {s}: fitted on {", ".join(r["fit"])}, held out {", ".join(r["held_out"])}', '']
         run = r['run']
@@ -227,32 +275,39 @@ def write_md(path: Path, res: dict, args):
         L += [f'| {k} | {v:.1f} | ' + (f'{cpu[k]:.1f}' if k in cpu else (f'~{v * frac:.1f}' if frac else '-')) + ' |'
               for k, v in st.items()]
         L.append('')
-    cl = res.get('closed_loop')
-    if cl:
-        L += ['## Closed loop (issue 13 must-show 1) on the new twins', '',
-              'benchmarks/stock_closed_loop.py with `--model-a RUNS/split_A/fitted_model.json --model-b '
-              'RUNS/split_B/fitted_model.json` (each recording on the twin of the split that held it out); its '
-              'report is copied to closed_loop/ (closed_loop.md, .json, .png).', '']
+    for key, title, note in (
+            ('closed_loop', 'Closed loop (issue 13 must-show 1) on the new twins',
+             'benchmarks/stock_closed_loop.py with `--model-a RUNS/split_A/fitted_model.json --model-b '
+             'RUNS/split_B/fitted_model.json` (each recording on the twin of the split that held it out); its '
+             'report is copied to closed_loop/ (closed_loop.md, .json, .png).'),
+            ('closed_loop_hybrid', 'DIAGNOSTIC: closed loop on the hybrid twins (committed mechanics, new hydraulic)',
+             'The same benchmark with `--model-a RUNS/hybrid_A/fitted_model.json --model-b RUNS/hybrid_B/...` '
+             '(`validate_pressure_report.py --hybrid`): reports/validation/split_S\'s mechanics and thesis-actuator '
+             'effects with the hydraulic effects of this run, to separate the hydraulic refit from the mechanics '
+             'the merged branch fits now; copied to closed_loop_hybrid/.')):
+        cl = res.get(key)
+        if not cl:
+            continue
+        L += [f'## {title}', '', note, '']
         recs = cl['recordings']
         keys = sorted({k for rr in recs.values() for k in rr['checks']})
         L += ['| check | ' + ' | '.join(recs) + ' |', '|---' * (len(recs) + 1) + '|']
         n_met = n_all = 0
-        for key in keys:
+        for k in keys:
             cells = []
             for rr in recs.values():
-                c = rr['checks'].get(key)
+                c = rr['checks'].get(k)
+                n_all += 1
                 if c is None:
                     cells.append('not reached')
-                    n_all += 1
                     continue
-                n_all += 1
                 n_met += bool(c['met'])
                 if 'rms' in c:
                     cells.append(f'{c["rms"]:.4g} {"met" if c["met"] else "**MISSED**"}')
                 else:
                     extra = f' ({c["rel"] * 100:+.1f} %)' if 'rel' in c else f' ({c["diff"]:+.4f})'
                     cells.append(f'{c["twin"]:.4g}{extra} {"met" if c["met"] else "**MISSED**"}')
-            L.append(f'| {key} | ' + ' | '.join(cells) + ' |')
+            L.append(f'| {k} | ' + ' | '.join(cells) + ' |')
         fails = {rid: rr['failure'] for rid, rr in recs.items() if rr.get('failure')}
         L += ['', f'{n_met} of {n_all} checks met' + (f'; failures: {fails}' if fails else '') + '.', '']
     path.write_text('\n'.join(L) + '\n')
