@@ -611,16 +611,17 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
     if hyd['after'] < ch['actuator']['after']:
         ch['actuator'] = hyd          # the headline actuator figure is the hydraulic model's
     base_rms = summary['final']['rms_force_residual_n']
-    # explained fraction on the search's own criterion (the pressures by default), effect by effect
-    key_rms = 'rms_residual_n' if crit_s == 'force' else 'rms_pressure_residual_bar'
-    ref = res['baseline']['fit_rms_n' if crit_s == 'force' else 'fit_pressure_rms_bar']
-    before = ref
+    # explained fraction (the contract's, of the force residual, as before) and of the chamber pressures' residual
+    # (what the channel fits by default), effect by effect as the greedy search added them
+    frac = lambda b, a, r: float((b ** 2 - a ** 2) / r ** 2) if r and r > 0 else 0.0
+    ref, ref_p = res['baseline']['fit_rms_n'], res['baseline']['fit_pressure_rms_bar']
+    before, before_p = ref, ref_p
     for e in res['effects']:
-        after = e[key_rms]
+        after, after_p = e['rms_residual_n'], e['rms_pressure_residual_bar']
         summary['effects_added'].append({**e, 'actuator_model': 'hydraulic', 'rms_force_residual_n': base_rms,
-                                         'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2)
-                                         if ref > 0 else 0.0})
-        before = after
+                                         'explained_fraction': frac(before, after, ref),
+                                         'explained_fraction_pressures': frac(before_p, after_p, ref_p)})
+        before, before_p = after, after_p
     summary['hydraulic_effects'] = res['effects']
     summary['hydraulic_untuned'] = res['baseline']
     cmp = hpreps or preps          # the replay compared on both chamber pressures, untuned vs fitted
