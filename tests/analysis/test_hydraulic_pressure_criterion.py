@@ -125,3 +125,35 @@ def test_the_criterion_is_checked():
         ValidationSettings(hydraulic_refit_criterion='forces')
     assert ValidationSettings().hydraulic_search_criterion == 'pressures'
     assert ValidationSettings().hydraulic_refit_criterion == 'pressures'
+
+
+def _cut(dst, rec, n):
+    """The first n rows of a shipped recording with a consistent sidecar (a short validate run)."""
+    import json
+    lines = (MEASUREMENTS / f'{rec}.csv').read_text().splitlines()[:n + 1]
+    (dst / f'{rec}.csv').write_text('\n'.join(lines) + '\n')
+    side = json.loads((MEASUREMENTS / f'{rec}.json').read_text())
+    side['n_samples'] = n
+    (dst / f'{rec}.json').write_text(json.dumps(side))
+    return str(dst / f'{rec}.csv')
+
+
+def test_validate_fits_the_hydraulic_channel_on_the_pressures(tmp_path):
+    """run_validation on 3 s of M01 (held out: 3 s of M02): the hydraulic stage's progress lines name the
+    criterion, every hydraulic effect in effects_added has channel 'actuator' and criterion 'pressures', and the
+    held-out chamber pressures of the fitted replay are closer to the measured ones than the untuned replay's (both
+    chambers: p_B's untuned RMS on the recordings is ~11 bar, the differential changeover's signature)."""
+    from clamp_analysis.validate import run_validation
+    lines = []
+    s = run_validation([_cut(tmp_path, 'M01', 3000)], [_cut(tmp_path, 'M02', 3000)], log=lines.append,
+                       settings=ValidationSettings(max_effects=2))
+    assert any(m.startswith('[stage] hydraulic channel: greedy search (pressures)') for m in lines)
+    assert any(m.startswith('[stage] hydraulic channel: joint refit (pressures)') for m in lines)
+    hyd = [e for e in s['effects_added'] if e.get('actuator_model') == 'hydraulic']
+    assert hyd
+    assert all(e['channel'] == 'actuator' and e['criterion'] == 'pressures' for e in hyd)
+    rb = s['hydraulic_pressures']['rms_bar']
+    assert s['hydraulic_pressures']['held_out'] is True
+    assert rb['fitted']['pressure_rms_bar'] < 0.6 * rb['untuned']['pressure_rms_bar']
+    assert rb['fitted']['p_b_rms_bar'] < rb['untuned']['p_b_rms_bar']
+    assert s['channels']['actuator']['criterion'] == {'search': 'pressures', 'joint_refit': 'pressures'}
