@@ -419,16 +419,19 @@ def main(argv=None):
     ap.add_argument('--out', default='reports/validation_recovery')
     ap.add_argument('--shard', default='0/1', help='i/n: run every n-th machine from the i-th (a process each)')
     ap.add_argument('--merge', nargs='+', default=None, help='shard output directories to merge into --out')
+    ap.add_argument('--seeds', default=None, help='comma-separated seeds to run (library 0.., null 100.., outside 200..)'
+                                                 ' instead of --shard')
     a = ap.parse_args(argv)
     out = Path(a.out)
     argv_s = ' '.join(argv if argv is not None else sys.argv[1:])
     if a.merge:
         parts = [json.loads((Path(d) / 'recovery.json').read_text()) for d in a.merge]
         key = lambda r: r['seed']
-        results = sorted([r for p in parts for r in p['machines']], key=key)
-        nulls = sorted([r for p in parts for r in p['null_machines']], key=key)
-        outsides = sorted([r for p in parts for r in p['outside_machines']], key=key)
-        complete = all(p['complete'] for p in parts)
+        uniq = lambda rs: sorted({r['seed']: r for r in rs}.values(), key=key)     # a seed run twice: once
+        results = uniq([r for p in parts for r in p['machines']])
+        nulls = uniq([r for p in parts for r in p['null_machines']])
+        outsides = uniq([r for p in parts for r in p['outside_machines']])
+        complete = (len(results), len(nulls), len(outsides)) == (a.machines, a.null_machines, a.outside_machines)
         data = {'summary': summarise(results, nulls, outsides), 'machines': results, 'null_machines': nulls,
                 'outside_machines': outsides, 'load_average_start': parts[0]['load_average_start'],
                 'load_average_end': [p['load_average_now'] for p in parts],
@@ -440,7 +443,8 @@ def main(argv=None):
         print(json.dumps(data['summary'], indent=1))
         return 0
     i_sh, n_sh = (int(x) for x in a.shard.split('/'))
-    mine = lambda k: k % n_sh == i_sh
+    wanted = None if a.seeds is None else {int(x) for x in a.seeds.split(',')}
+    mine = lambda k: (k % n_sh == i_sh) if wanted is None else (jobs[k][0] in wanted)
     results, nulls, outsides = [], [], []
     complete = False
     log = lambda m: print(m, flush=True)
