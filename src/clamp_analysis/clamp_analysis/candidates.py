@@ -11,8 +11,10 @@ A candidate has named parameters with bounds and an initial value, and belongs t
 
 `fit(preps, channel, [(candidate, theta0), ...])` fits all parameters of the given effects jointly by
 scipy.optimize.least_squares with bounds (a problem linear in the parameters converges in one
-Gauss-Newton step, so linear candidates are solved exactly); the covariance is s^2 (J^T J)^-1 inflated by
-N / N_eff (residual autocorrelation, Bartlett), giving 95 % confidence intervals.
+Gauss-Newton step, so linear candidates are solved exactly); the covariance is the HAC (Newey-West) sandwich
+of `covariance` over the recordings' rows (the residual is correlated in time and the model misspecified),
+giving 95 % confidence intervals. The friction candidates' regressors go through the measured force's
+low-pass (`Candidate.prime`, `residuals.prepare`).
 `to_effect(theta, mold_mass_kg)` turns a fitted candidate into a clamp_plant effect dict for the model file.
 """
 from __future__ import annotations
@@ -50,6 +52,21 @@ class Candidate:
     def delta(self, prep, theta):
         raise NotImplementedError
 
+    def prime(self, prep):
+        """Store on the full recording what `delta` needs of its whole time series (a low-passed regressor), so
+        that a fit on the fit samples alone (`Prepared.subset`) still sees it. Default: nothing."""
+
+    @staticmethod
+    def smoothed_series(prep, key, make):
+        """prep.comps[key], made (S applied to `make(prep)`, the measured force's low-pass) on the full
+        recording the first time; a subset has it from its full recording (fit primes before subsetting)."""
+        x = prep.comps.get(key)
+        if x is None:
+            if prep.extra.get('subset'):
+                raise FitError(f'{key} was not primed before the recording was subset')
+            x = prep.comps[key] = prep.smooth(make(prep))
+        return x
+
     def params_dict(self, theta):
         return {f'{n}': float(t) for n, t in zip(self.param_names, theta)}
 
@@ -70,8 +87,17 @@ class CoulombCrosshead(Candidate):
     units = ('N',)
     x0, lower, upper = (1.0e3,), (0.0,), (3.0e5,)
 
+    # the friction force is a step in sign(v): the measured force carries S(sign v), not sign(S v) (S the
+    # low-pass of the force and the motion, residuals.prepare); the regressor is therefore S(tanh(v / v_eps))
+    def prime(self, prep):
+        self.smoothed_series(prep, 's_sign_v_crosshead', self._sign)
+
+    @staticmethod
+    def _sign(p):
+        return np.tanh(p.comps['v_sign_mps'] / V_EPS_MPS)
+
     def delta(self, prep, theta):
-        return -theta[0] * np.tanh(prep.v_mps / V_EPS_MPS)
+        return -theta[0] * self.smoothed_series(prep, 's_sign_v_crosshead', self._sign)
 
     def to_effect(self, theta, mold_mass_kg, spec):
         return {'class': 'CoulombFriction', 'parameters': {'body': 'crosshead', 'force_n': float(theta[0]),
@@ -91,10 +117,17 @@ class CoulombLsp(Candidate):
         self.m_lsp = spec.bodies.lsp.mass_kg
         self.g = spec.friction.g_mps2
 
+    @staticmethod
+    def _lever_sign(p):
+        j = p.comps['j']
+        return j * np.tanh(j * p.comps['v_sign_mps'] / V_EPS_MPS)
+
+    def prime(self, prep):
+        self.smoothed_series(prep, 's_sign_v_lsp', self._lever_sign)
+
     def delta(self, prep, theta):
         fc = theta[0] * (self.m_lsp + prep.mold_mass_kg) * self.g
-        j = prep.comps['j']
-        return -fc * j * np.tanh(j * prep.v_mps / V_EPS_MPS)
+        return -fc * self.smoothed_series(prep, 's_sign_v_lsp', self._lever_sign)   # S(j sign(j v)), as above
 
     def to_effect(self, theta, mold_mass_kg, spec):
         fc = float(theta[0]) * (self.m_lsp + mold_mass_kg) * self.g
@@ -137,11 +170,12 @@ class StribeckCrosshead(Candidate):
     param_names = ('coulomb_n', 'static_n', 'stribeck_velocity_mps')
     units = ('N', 'N', 'm/s')
     x0, lower, upper = (1.0e3, 2.0e3, 0.05), (0.0, 0.0, 0.002), (3.0e5, 6.0e5, 0.5)
+    pointwise = False              # S over the whole series (the friction is nonlinear in v: S after it)
 
     def delta(self, prep, theta):
         fc, fs, vs = theta
         v = prep.v_mps
-        return -(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.tanh(v / V_EPS_MPS)
+        return prep.smooth(-(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.tanh(prep.comps['v_sign_mps'] / V_EPS_MPS))
 
     def to_effect(self, theta, mold_mass_kg, spec):
         return {'class': 'StribeckFriction', 'parameters': {
@@ -180,15 +214,17 @@ class StretchFrictionCandidate(Candidate):
     def coord(self, prep):
         """(x, v_body, lever) of the body along the recording."""
         if self.coordinate == 'crosshead':
-            return prep.q_m, prep.v_mps, 1.0
+            return prep.q_m, prep.comps['v_sign_mps'], 1.0
         j = prep.comps['j']
-        return prep.comps['x_lsp_m'], j * prep.v_mps, j
+        return prep.comps['x_lsp_m'], j * prep.comps['v_sign_mps'], j
+
+    pointwise = False              # S over the whole series (window and sign are nonlinear: S after them)
 
     def delta(self, prep, theta):
         from clamp_plant.effects import stretch_window
         x, vb, lever = self.coord(prep)
         w = stretch_window(x, theta[1], theta[2], self.edge_m, tanh=np.tanh)
-        return -theta[0] * w * np.tanh(vb / V_EPS_MPS) * lever
+        return prep.smooth(-theta[0] * w * np.tanh(vb / V_EPS_MPS) * lever)
 
     def params_dict(self, theta):
         lo, hi = sorted((float(theta[1]), float(theta[2])))
@@ -559,6 +595,15 @@ def library(spec):
             HydraulicComplianceCandidate(spec)]
 
 
+# (accepted effects, the simpler model that may replace them): a supermodel -> its special case; look-alikes
+# that share one physical effect between them -> either one alone (validate._simplify)
+REDUCTIONS = (
+    (('stribeck_crosshead',), 'coulomb_crosshead'),
+    (('stretch_friction_lsp', 'stretch_friction_crosshead'), 'stretch_friction_lsp'),
+    (('stretch_friction_lsp', 'stretch_friction_crosshead'), 'stretch_friction_crosshead'),
+)
+
+
 # ---------------------------------------------------------------------------------------- model eval
 def actuator_force(prep, spec, effects):
     """Thesis actuator (Table 2-2) with the actuator-channel effects applied in chain order."""
@@ -598,6 +643,9 @@ class FitResult:
     n_samples: int
     n_eff: float
     cov: np.ndarray = None    # joint covariance of all parameters (concatenated in effect order), SI units
+    jac: np.ndarray = None    # Jacobian of the residual [kN per unit] at the optimum (fit order)
+    resid: np.ndarray = None  # residual [kN] at the optimum, the recordings' rows one after another
+    segments: tuple = ()      # rows per recording in `resid`
 
 
 def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) -> FitResult:
@@ -618,6 +666,9 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     if n < 10 * x0.size:
         raise FitError(f'only {n} samples for {x0.size} parameters')
     if channel == 'mechanics' and all(c.pointwise for c in cands):     # evaluate on the fit samples only
+        for p in preps:
+            for c in cands:
+                c.prime(p)
         preps = [p.subset(s) for p, s in zip(preps, sel)]
         sel = [np.arange(s.size) for s in sel]
 
@@ -657,7 +708,7 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
         scale = np.maximum(np.abs(x0), 1e-3 * span)
     res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, method='trf',
                                  max_nfev=max_nfev * x0.size, diff_step=1e-4)
-    cov, se = covariance(res.jac, res.fun)
+    cov, se = covariance(res.jac, res.fun, segments=[x.size for x in sel])
     xs, ses, k = [], [], 0
     perm = []
     for c, n in zip(cands, sizes):
@@ -673,27 +724,99 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     cov = cov[np.ix_(perm, perm)]
     r = res.fun
     n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
-    return FitResult(xs, ses, float(r @ r) * 1e6, int(r.size), float(n_eff), cov)
+    return FitResult(xs, ses, float(r @ r) * 1e6, int(r.size), float(n_eff), cov, res.jac, r,
+                     tuple(x.size for x in sel))
 
 
-def covariance(jac, resid, scale=None):
+def hac_bandwidth(scores, segments) -> int:
+    """Andrews' (1991) AR(1) plug-in bandwidth of the Bartlett kernel for the score series `scores` (rows:
+    samples, columns: parameters), its AR(1) coefficients estimated within the segments (no lag across two
+    recordings): L = 1.1447 (alpha n)^(1/3), alpha = sum 4 rho^2 s^4 / ((1-rho)^6 (1+rho)^2) /
+    sum s^4 / (1-rho)^4; capped at the longest segment."""
+    g = np.asarray(scores, dtype=float)
+    n, k = g.shape
+    num = den = 0.0
+    for a in range(k):
+        x0, x1 = [], []
+        i = 0
+        for m in segments:
+            x = g[i:i + m, a]
+            i += m
+            if m > 2:
+                x0.append(x[:-1])
+                x1.append(x[1:])
+        if not x0:
+            continue
+        x0, x1 = np.concatenate(x0), np.concatenate(x1)
+        xx = float(x0 @ x0)
+        if xx <= 0.0:
+            continue
+        rho = min(max(float(x0 @ x1) / xx, -0.99), 0.99)
+        s2 = float(np.mean((x1 - rho * x0) ** 2))
+        num += 4.0 * rho * rho * s2 * s2 / ((1.0 - rho) ** 6 * (1.0 + rho) ** 2)
+        den += s2 * s2 / (1.0 - rho) ** 4
+    alpha = num / den if den > 0.0 else 0.0
+    return int(min(max(segments) - 1, math.ceil(1.1447 * (alpha * n) ** (1.0 / 3.0))))
+
+
+def hac_meat(scores, segments, bandwidth: int) -> np.ndarray:
+    """Newey-West long-run covariance of the scores: sum over segments of sum_{|l| <= L} (1 - |l|/(L+1)) Gamma_l,
+    Gamma_l = sum_t g_t g_{t+l}^T within the segment (lags never cross from one recording into the next)."""
+    g = np.asarray(scores, dtype=float)
+    k = g.shape[1]
+    S = np.zeros((k, k))
+    i = 0
+    for m in segments:
+        x = g[i:i + m]
+        i += m
+        S += x.T @ x
+        for lag in range(1, min(bandwidth, m - 1) + 1):
+            w = 1.0 - lag / (bandwidth + 1.0)
+            G = x[:-lag].T @ x[lag:]
+            S += w * (G + G.T)
+    return S
+
+
+def fixed_b_scale(bandwidth: int, segment_rows: float) -> float:
+    """(c(b) / 1.96)^2: the factor that makes +-1.96 se of a Bartlett HAC covariance the 95 % interval of
+    fixed-b inference (Kiefer & Vogelsang 2005, the Bartlett kernel's two-sided 5 % critical value
+    c(b) = 1.96 + 2.9694 b + 0.4160 b^2 - 0.5324 b^3, b = M / T with M = L + 1 the kernel's width and T the rows
+    of a segment). The plain 1.96 takes the HAC estimate as exact, which under-covers when the bandwidth is a
+    sizeable part of the recording (persistent scores: the case of an equation-error residual)."""
+    b = min(1.0, (bandwidth + 1.0) / max(float(segment_rows), 1.0))
+    c = 1.96 + 2.9694 * b + 0.4160 * b * b - 0.5324 * b ** 3
+    return (c / 1.96) ** 2
+
+
+def covariance(jac, resid, scale=None, segments=None):
     """(cov, se) of a least-squares fit from its Jacobian and residual (the residual's unit squared times the
-    parameters' per unit): s^2 (J^T J)^-1, inflated by N / N_eff (residual autocorrelation, Bartlett); a
-    parameter the data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf. ``scale``: the
-    parameters' typical sizes (e.g. their bound widths); the inverse and the zero-column test are taken in the
-    parameters divided by them, so that parameters in units of very different size (s beside Pa) are neither
-    taken for undetermined nor cut by the pseudo-inverse's cut-off."""
+    parameters' per unit). The residual of an equation-error fit is correlated in time (the smoothing window,
+    the slow structure a misspecified model leaves) and it is not independent of the regressors, so the naive
+    s^2 (J^T J)^-1 is far too narrow (a recovery study covered the truth 32 % of the time with it): the
+    covariance is the HAC (Newey-West) sandwich (J^T J)^-1 S (J^T J)^-1, S the Bartlett-weighted long-run
+    covariance of the scores g_t = J_t r_t within each segment (`segments`: the rows per recording, in order;
+    default one), bandwidth by Andrews' AR(1) plug-in (`hac_bandwidth`), times n / (n - k), scaled so that
+    +-1.96 se is the fixed-b 95 % interval (`fixed_b_scale`; the covariance's correlations are unchanged). A parameter the
+    data do not determine (zero Jacobian column, e.g. at a bound) gets se = inf. ``scale``: the parameters'
+    typical sizes (e.g. their bound widths); the inverse and the zero-column test are taken in the parameters
+    divided by them, so that parameters in units of very different size (s beside Pa) are neither taken for
+    undetermined nor cut by the pseudo-inverse's cut-off."""
     r = np.asarray(resid, dtype=float)
     J = np.asarray(jac, dtype=float)
     k = J.shape[1]
-    dof = max(1, r.size - k)
-    s2 = float(r @ r) / dof
-    n_eff = min(effective_sample_size(r, 100), float(r.size)) if r.size > 20 else float(r.size)
-    infl = r.size / max(n_eff, 1.0)
+    n = r.size
+    segments = [n] if segments is None else [int(m) for m in segments]
+    if sum(segments) != n:
+        raise FitError(f'segments {segments} do not add up to the {n} residual rows')
     sc = np.ones(k) if scale is None else np.asarray(scale, dtype=float)
     try:
-        jtj = (J * sc).T @ (J * sc)                       # in the scaled parameters theta / scale
-        cov = np.linalg.pinv(jtj) * s2 * infl * np.outer(sc, sc)
+        Js = J * sc                                       # in the scaled parameters theta / scale
+        jtj = Js.T @ Js
+        bread = np.linalg.pinv(jtj)
+        g = Js * r[:, None]
+        L = hac_bandwidth(g, segments)
+        S = hac_meat(g, segments, L) * n / max(1, n - k)
+        cov = bread @ S @ bread * np.outer(sc, sc) * fixed_b_scale(L, n / len(segments))
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
         d = np.diag(jtj)
         weak = d <= 1e-12 * max(float(np.max(d)), 1e-300)

@@ -8,7 +8,7 @@ pen = ln(N_eff) / N_eff; the best one is added when that is >= 0 (its gain per a
 clears `min_relative_gain`) and (with --holdout) it does not increase the held-out error.
 After the loop every accepted effect of a channel is refitted jointly; `joint` reports the covariance and
 correlation matrix of all parameters of both channels and names the pairs that trade off. The loop stops
-when both channels are white, nothing gains enough, or `max_effects` (per channel) is reached. A non-white residual
+when both channels' residuals are negligible, nothing gains enough, or `max_effects` (per channel) is reached. A non-white residual
 that no candidate explains is reported as an `unexplained` entry (with where it lives).
 With one fit recording the CV falls back to in-sample SSE with the same penalty.
 """
@@ -44,16 +44,20 @@ class Stopwatch:
     def __init__(self, log):
         self.log = log
         self.t0 = self.t = time.perf_counter()
+        self.c0 = self.c = time.process_time()     # CPU time of this process: the cost on a shared host
         self.stages = {}
+        self.stages_cpu = {}
 
     def lap(self, name):
-        now = time.perf_counter()
+        now, cpu = time.perf_counter(), time.process_time()
         self.stages[name] = self.stages.get(name, 0.0) + now - self.t
-        self.log(f'[stage] {name}: {now - self.t:.2f} s (total {now - self.t0:.1f} s)')
-        self.t = now
+        self.stages_cpu[name] = self.stages_cpu.get(name, 0.0) + cpu - self.c
+        self.log(f'[stage] {name}: {now - self.t:.2f} s, cpu {cpu - self.c:.2f} s (total {now - self.t0:.1f} s)')
+        self.t, self.c = now, cpu
 
     def summary(self):
-        return {'stages_s': dict(self.stages), 'total_s': time.perf_counter() - self.t0}
+        return {'stages_s': dict(self.stages), 'total_s': time.perf_counter() - self.t0,
+                'stages_cpu_s': dict(self.stages_cpu), 'total_cpu_s': time.process_time() - self.c0}
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,10 @@ class ValidationSettings:
     fit_decimation: int = 5
     negligible_nrmse: float = 0.02      # a residual below 2 % of the force variation counts as explained
     hydraulic_channel: bool = True      # also fit the HydraulicActuator on the actuator channel
+    # what the hydraulic channel's candidate search and joint refit compare (hydraulic_channel.CRITERIA): the
+    # chamber pressures p_A, p_B (output error; the force confounds the supply droop with the changeover)
+    hydraulic_search_criterion: str = 'pressures'
+    hydraulic_refit_criterion: str = 'pressures'
 
     def __post_init__(self):
         if not 0.0 <= self.min_relative_gain < 1.0:
@@ -76,6 +84,9 @@ class ValidationSettings:
             raise AnalysisError(f'max_effects must be in 1..16, got {self.max_effects}')
         if self.fit_decimation < 1 or self.whiteness_decimation < 1:
             raise AnalysisError('decimations must be >= 1')
+        for c in (self.hydraulic_search_criterion, self.hydraulic_refit_criterion):
+            if c not in ('pressures', 'force'):      # hydraulic_channel.CRITERIA
+                raise AnalysisError(f"hydraulic criterion must be 'pressures' or 'force', got {c!r}")
 
 
 def _load(recs, spec):
@@ -119,6 +130,56 @@ def _cv_sse(preps, spec, channel, effects, dec):
     return total
 
 
+def _simplify(preps, spec, channel, effects, lib, dec, settings, n_tot, log):
+    """After the greedy loop: an accepted supermodel or a pair of look-alikes is replaced by the simpler model
+    (`candidates.REDUCTIONS`: Stribeck -> Coulomb friction of the crosshead; a stretch of friction on both
+    bodies' coordinates -> the one on either body) when its cross-validated gain over that simpler model
+    (refitted) does not pay for its extra parameters (the acceptance rule: k (min_relative_gain + pen)).
+    A greedy loop adds effects against a model that still lacks the later ones, so a Stribeck peak can stand in
+    for a mass error not yet added, and the second stretch takes half of one patch once the rest is refitted.
+    Returns (effects, [{'replaced', 'by', 'cv_gain_over_simpler', 'cost'}])."""
+    n_eff = max(10.0, n_tot / max(1, settings.whiteness_decimation))
+    pen = settings.bic_weight * math.log(n_eff) / n_eff
+    by_name = {c.name: c for c in lib}
+    done = []
+    changed = True
+    while changed:
+        changed = False
+        names = [c.name for c, _ in effects]
+        full = None
+        best = None
+        for old, new in cand_mod.REDUCTIONS:
+            if not all(o in names for o in old) or new not in by_name or by_name[new].channel != channel:
+                continue
+            keep = [(c, th) for c, th in effects if c.name not in old]
+            if new in old or new in names:   # -> a member of the pair / the simpler model already accepted
+                repl = [(c, th) for c, th in effects if c.name == new and c.name in old]
+            else:
+                repl = [(by_name[new], np.asarray(by_name[new].x0, dtype=float))]
+            simpler = keep + repl
+            k_extra = sum(c.n_params for c, _ in effects) - sum(c.n_params for c, _ in simpler)
+            if full is None:
+                full = _cv_sse(preps, spec, channel, effects, dec)
+            try:
+                sse = _cv_sse(preps, spec, channel, simpler, dec)
+            except (FitError, ValueError, FloatingPointError):
+                continue
+            gain = 1.0 - full / sse if sse > 0 else 0.0
+            net = gain - k_extra * (settings.min_relative_gain + pen)
+            if net < 0.0 and (best is None or net < best[0]):
+                best = (net, old, new, simpler, gain, k_extra)
+        if best is not None:
+            net, old, new, simpler, gain, k_extra = best
+            log(f'simplified ({channel}): {" + ".join(old)} -> {new} (CV gain of the larger model {gain:+.4f} '
+                f'does not pay for its {k_extra} extra parameters)')
+            eff, _ = _refit(preps, spec, channel, simpler, dec)
+            effects = eff
+            done.append({'replaced': list(old), 'by': new, 'cv_gain_over_simpler': float(gain),
+                         'cost': float(k_extra * (settings.min_relative_gain + pen))})
+            changed = True
+    return effects, done
+
+
 def _prune(preps, spec, channel, effects, dec, settings, n_tot, log):
     """Backward elimination after the greedy loop: an accepted effect whose cross-validated gain in the final
     model (against the model without it, refitted) no longer pays for its parameters (the acceptance rule)
@@ -159,8 +220,15 @@ def _where(preps, res_by_rec):
     worst_phase = max(phases, key=lambda k: phases[k]['rms_n'])
     rms_bins = [x if x is not None else -1.0 for x in pos['rms_n']]
     i = int(np.argmax(rms_bins))
+    # when: the time bin (from each recording's start, 12 bins over the longest) with the largest RMS
+    t = np.concatenate([(p.t_s - p.t_s[0])[p.mask] for p in preps])
+    t_edges = np.linspace(0.0, float(np.max(t)) + 1e-9, 13)
+    tb = np.clip(np.digitize(t, t_edges) - 1, 0, 11)
+    t_rms = [rms(r[tb == b]) if np.any(tb == b) else -1.0 for b in range(12)]
+    k = int(np.argmax(t_rms))
     return {'phase': worst_phase, 'phase_rms_n': phases[worst_phase]['rms_n'],
             'position_m': [pos['edges_m'][i], pos['edges_m'][i + 1]], 'position_rms_n': rms_bins[i],
+            'time_s': [float(t_edges[k]), float(t_edges[k + 1])], 'time_rms_n': float(t_rms[k]),
             'by_phase': phases}
 
 
@@ -225,18 +293,22 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     sw.lap('baseline')
     try:
         while any(len(model[ch]) < settings.max_effects for ch in CHANNELS):    # max_effects per channel
-            white_now = {}
+            # stop early only when both residuals are negligible; a residual that merely passes the whiteness
+            # test is scored on (the gain threshold decides): decimated to 20 Hz, a 2 s stroke leaves ~40
+            # samples, whose 99 % band (+-0.41) passes a 9 kN residual of a missed mass error as 'white'
+            negligible = {}
             for ch in CHANNELS:
                 cs = channel_summary(preps, _channel_residuals(preps, spec, ch, model[ch]), ch, **wkw)
-                white_now[ch] = cs['white'] or cs['nrmse'] < settings.negligible_nrmse
-            if all(white_now.values()):
-                log('residuals of both channels are white: stop')
+                negligible[ch] = cs['nrmse'] < settings.negligible_nrmse
+            if all(negligible.values()):
+                log('residuals of both channels are negligible: stop')
                 break
             used = {c.name for ch in CHANNELS for c, _ in model[ch]} | set(rejected)
             scores = []
             for c in lib:
-                if c.name in used or len(model[c.channel]) >= settings.max_effects:
-                    continue                 # a 'white' channel is still scored: the gain threshold decides
+                if c.name in used or len(model[c.channel]) >= settings.max_effects or negligible[c.channel]:
+                    continue                 # a 'white' channel is still scored (the gain threshold decides); a
+                    # negligible one is not: a relative gain on a residual of nothing would be noise-fitting
                 trial = model[c.channel] + [(c, np.asarray(c.x0, dtype=float))]
                 try:
                     sse = _cv_sse(preps, spec, c.channel, trial, dec)
@@ -320,6 +392,19 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         interrupted = True
         log('interrupted: summarising what was finished')
 
+    simplified = []
+    for ch in CHANNELS:          # a supermodel or a look-alike pair the data do not need -> the simpler model
+        if not interrupted and model[ch]:
+            model[ch], done = _simplify(preps, spec, ch, model[ch], lib, dec, settings, n_tot, log)
+            for d in done:
+                simplified.append(d)
+                into = next(c for c, _ in model[ch] if c.name == d['by'])
+                first = next(i for i, a in enumerate(added) if a['name'] in d['replaced'])
+                if all(a['name'] != d['by'] for a in added):   # the supermodel's entry becomes the simpler one's
+                    a = added[first]
+                    a.update(name=into.name, category=into.category, units=dict(zip(into.param_names, into.units)),
+                             simplified_from=d['replaced'])
+                added = [a for a in added if not (a['name'] in d['replaced'] and a['name'] != d['by'])]
     pruned = []
     for ch in CHANNELS:          # backward check: an effect the joint model no longer needs is dropped
         if not interrupted:
@@ -344,7 +429,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             added.append({'name': f'unexplained_{ch}', 'category': 'unexplained', 'channel': ch,
                           'parameters': {'dominant_phase': where['phase'], 'phase_rms_n': where['phase_rms_n'],
                                          'dominant_position_m': where['position_m'],
-                                         'position_rms_n': where['position_rms_n']},
+                                         'position_rms_n': where['position_rms_n'],
+                                         'dominant_time_s': where['time_s'], 'time_rms_n': where['time_rms_n']},
                           'rms_force_residual_n': final['mechanics']['rms_n'],
                           'rms_residual_n': final[ch]['rms_n'], 'explained_fraction': 0.0,
                           'actuator_model': 'thesis' if ch == 'actuator' else None})
@@ -372,6 +458,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
         'ranking': ranking_log,
         'rejected': rejected,
         'pruned': pruned,
+        'simplified': simplified,
         'interrupted': interrupted,
         'machine_id': machine_id,
         'excitation': excitations,
@@ -413,7 +500,7 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             vals = np.concatenate([np.asarray(th, float) for _, th in model[ch]])
             blocks.append((ch, 'thesis' if ch == 'actuator' else None, names, vals, chan_fit[ch].cov))
     if settings.hydraulic_channel and not interrupted and all(p.p_a_pa is not None for p in preps + hpreps):
-        hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw)
+        hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw, settings)
         if hb is not None:
             blocks.append(hb)
     summary['joint'] = joint_report(blocks)
@@ -452,30 +539,39 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     return json.loads(json.dumps(summary, default=_json_default))
 
 
-def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=None):
+def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=None,
+                     settings: ValidationSettings | None = None):
     """Actuator channel with the plant's HydraulicActuator replayed on the measured motion and valve
     command (clamp_analysis.hydraulic_channel; recordings with chamber pressures only): its parameters are
-    selected greedily, then refitted jointly (all accepted parameters together, bounded least squares).
-    The actuator channel's `after` is the better of the two actuator models; the thesis-actuator figures
-    stay under `actuator_thesis`. Every hydraulic effect is listed in `effects_added` (channel 'actuator',
-    actuator_model 'hydraulic'). Returns the joint block for `joint_report` (None when nothing was added)."""
+    selected greedily, then refitted jointly (all accepted parameters together, bounded least squares), both
+    on the criterion of `settings` (default: the chamber pressures p_A and p_B, output error in bar; the force
+    F = p_A A_A - p_B A_B confounds the supply droop with the differential changeover, hydraulic_channel.CRITERIA).
+    The actuator channel's `after` is the better of the two actuator models (force RMS, N, as before); the
+    thesis-actuator figures stay under `actuator_thesis`. Every hydraulic effect is listed in `effects_added`
+    (channel 'actuator', actuator_model 'hydraulic', its criterion). `hydraulic_pressures` holds the chamber
+    pressure RMS per recording and over the held-out recordings, untuned vs fitted. Returns the joint block for
+    `joint_report` (None when nothing was added)."""
     from . import hydraulic_channel
     from .candidates import covariance
-    from .residuals import rms
+    settings = settings or ValidationSettings()
+    crit_s, crit_j = settings.hydraulic_search_criterion, settings.hydraulic_refit_criterion
     try:
-        res = hydraulic_channel.search(preps, hpreps, spec, log=log)
+        res = hydraulic_channel.search(preps, hpreps, spec, log=log, criterion=crit_s)
         if sw is not None:
-            sw.lap('hydraulic channel: greedy search')
+            sw.lap(f'hydraulic channel: greedy search ({crit_s})')
         block = None
         if res['theta']:
-            theta, names, J, r = hydraulic_channel.joint_fit(preps, spec, res['theta'])
-            cov, se = covariance(J, r, [np.subtract(*hydraulic_channel.bounds_of(k)[::-1]) for k in names])
+            theta, names, J, r, segs = hydraulic_channel.joint_fit(preps, spec, res['theta'], criterion=crit_j)
+            cov, se = covariance(J, r, [np.subtract(*hydraulic_channel.bounds_of(k)[::-1]) for k in names],
+                                 segments=segs if sum(segs) == r.size else None)
             res['theta_greedy'] = dict(res['theta'])
             res['theta'] = theta
-            fit_rms = rms(np.concatenate(hydraulic_channel.channel_sse(preps, spec, theta)[2]))
-            hold_rms = (rms(np.concatenate(hydraulic_channel.channel_sse(hpreps, spec, theta)[2]))
-                        if hpreps else None)
-            res['final'] = {'fit_rms_n': fit_rms, 'holdout_rms_n': hold_rms}
+            fit_f = hydraulic_channel.figures(preps, spec, theta)
+            hold_f = hydraulic_channel.figures(hpreps, spec, theta) if hpreps else None
+            res['final'] = {'fit_rms_n': fit_f['force_rms_n'], 'holdout_rms_n': hold_f['force_rms_n'] if hpreps else None,
+                            'fit_pressure_rms_bar': fit_f['pressure_rms_bar'],
+                            'holdout_pressure_rms_bar': hold_f['pressure_rms_bar'] if hpreps else None,
+                            'fit_figures': fit_f, 'holdout_figures': hold_f}
             sed = dict(zip(names, se))
             for e in res['effects']:
                 (key, _), = e['parameters'].items()
@@ -484,14 +580,17 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
                 e['parameters'] = {key: x}
                 e['stderr'] = {key: _fin(sx)}
                 e['ci95'] = {key: [x - 1.96 * sx, x + 1.96 * sx] if math.isfinite(sx) else None}
+                e['joint_refit_criterion'] = crit_j
             units = {k: u for _, _, k, u, _ in hydraulic_channel.HYDRAULIC_CANDIDATES}
             ename = {k: n for n, _, k, _, _ in hydraulic_channel.HYDRAULIC_CANDIDATES}
             block = ('actuator', 'hydraulic', [(ename[k], k, units[k]) for k in names],
                      np.array([theta[k] for k in names]), cov)
             if sw is not None:
-                sw.lap('hydraulic channel: joint refit')
-            log(f'hydraulic joint refit: ' + ', '.join(f'{k} = {theta[k]:.4g} +- {1.96 * sed[k]:.2g}' for k in names)
-                + f'; RMS {fit_rms:.4g} N' + (f', held out {hold_rms:.4g} N' if hpreps else ''))
+                sw.lap(f'hydraulic channel: joint refit ({crit_j})')
+            log(f'hydraulic joint refit ({crit_j}): '
+                + ', '.join(f'{k} = {theta[k]:.4g} +- {1.96 * sed[k]:.2g}' for k in names)
+                + f'; RMS {fit_f["force_rms_n"]:.4g} N, p_A/p_B {fit_f["pressure_rms_bar"]:.3g} bar'
+                + (f'; held out {hold_f["force_rms_n"]:.4g} N, {hold_f["pressure_rms_bar"]:.3g} bar' if hpreps else ''))
     except KeyboardInterrupt:
         log('hydraulic channel interrupted; the thesis-actuator channel stands')
         summary['interrupted'] = True
@@ -500,29 +599,46 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
     ch = summary['channels']
     ch['actuator_thesis'] = dict(ch['actuator'])
     hyd = {'unit': 'N', 'model': 'hydraulic', 'before': ch['actuator']['before'],
-           'after': res['final']['fit_rms_n'], 'untuned_hydraulic': res['baseline']['fit_rms_n']}
+           'after': res['final']['fit_rms_n'], 'untuned_hydraulic': res['baseline']['fit_rms_n'],
+           'criterion': {'search': crit_s, 'joint_refit': crit_j},
+           'pressure_rms_bar': {'untuned_hydraulic': res['baseline']['fit_pressure_rms_bar'],
+                                'after': res['final']['fit_pressure_rms_bar']}}
     if hpreps:
         hyd.update(holdout_before=ch['actuator'].get('holdout_before'), holdout_after=res['final']['holdout_rms_n'],
                    holdout_untuned_hydraulic=res['baseline']['holdout_rms_n'])
+        hyd['pressure_rms_bar'].update(holdout_untuned_hydraulic=res['baseline']['holdout_pressure_rms_bar'],
+                                       holdout_after=res['final']['holdout_pressure_rms_bar'])
     if hyd['after'] < ch['actuator']['after']:
         ch['actuator'] = hyd          # the headline actuator figure is the hydraulic model's
     base_rms = summary['final']['rms_force_residual_n']
-    ref = res['baseline']['fit_rms_n']
-    before = ref
+    # explained fraction (the contract's, of the force residual, as before) and of the chamber pressures' residual
+    # (what the channel fits by default), effect by effect as the greedy search added them
+    frac = lambda b, a, r: float((b ** 2 - a ** 2) / r ** 2) if r and r > 0 else 0.0
+    ref, ref_p = res['baseline']['fit_rms_n'], res['baseline']['fit_pressure_rms_bar']
+    before, before_p = ref, ref_p
     for e in res['effects']:
-        after = e['rms_residual_n']
+        after, after_p = e['rms_residual_n'], e['rms_pressure_residual_bar']
         summary['effects_added'].append({**e, 'actuator_model': 'hydraulic', 'rms_force_residual_n': base_rms,
-                                         'explained_fraction': float((before ** 2 - after ** 2) / ref ** 2)
-                                         if ref > 0 else 0.0})
-        before = after
+                                         'explained_fraction': frac(before, after, ref),
+                                         'explained_fraction_pressures': frac(before_p, after_p, ref_p)})
+        before, before_p = after, after_p
     summary['hydraulic_effects'] = res['effects']
     summary['hydraulic_untuned'] = res['baseline']
     cmp = hpreps or preps          # the replay compared on both chamber pressures, untuned vs fitted
-    summary['hydraulic_pressures'] = {'recordings': [p.recording_id for p in cmp], 'held_out': bool(hpreps),
-                                      'untuned': hydraulic_channel.pressure_errors(cmp, spec, {}),
-                                      'fitted': hydraulic_channel.pressure_errors(cmp, spec, res['theta'])}
+    summary['hydraulic_pressures'] = {
+        'recordings': [p.recording_id for p in cmp], 'held_out': bool(hpreps),
+        'criterion': {'search': crit_s, 'joint_refit': crit_j},
+        'untuned': hydraulic_channel.pressure_errors(cmp, spec, {}),
+        'fitted': hydraulic_channel.pressure_errors(cmp, spec, res['theta']),
+        # over all compared recordings' fit masks, [bar]: p_A, p_B and sqrt(mean of the two mean squares)
+        'rms_bar': {'untuned': res['baseline']['holdout_figures' if hpreps else 'fit_figures'],
+                    'fitted': res['final']['holdout_figures' if hpreps else 'fit_figures']}}
     log(f'actuator (hydraulic) RMS {res["baseline"]["fit_rms_n"]:.4g} -> {res["final"]["fit_rms_n"]:.4g} N'
         + (f'; held out {res["baseline"]["holdout_rms_n"]:.4g} -> {res["final"]["holdout_rms_n"]:.4g} N' if hpreps else ''))
+    rb = summary['hydraulic_pressures']['rms_bar']
+    log(f'hydraulic chamber pressures{" (held out)" if hpreps else ""}: p_A {rb["untuned"]["p_a_rms_bar"]:.3g} -> '
+        f'{rb["fitted"]["p_a_rms_bar"]:.3g} bar, p_B {rb["untuned"]["p_b_rms_bar"]:.3g} -> '
+        f'{rb["fitted"]["p_b_rms_bar"]:.3g} bar RMS')
     return block
 
 
