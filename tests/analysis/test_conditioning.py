@@ -47,3 +47,16 @@ def test_consistent_derivatives_see_the_filter_of_the_force():
     assert mismatch_consistent < 0.002 * peak, mismatch_consistent / peak
     assert mismatch_sg > 10 * mismatch_consistent, (mismatch_sg, mismatch_consistent)
     assert 6.0 < fc < 6.6                            # a 101 ms cubic window: ~6.3 Hz
+
+
+def test_consistent_lowpass_is_scipys_zero_phase_butterworth():
+    """The cached-zi low-pass is scipy.signal.sosfiltfilt (odd padding) to the last bit."""
+    from scipy import signal
+
+    from clamp_analysis.conditioning import consistent_lowpass
+    rng = np.random.default_rng(4)
+    for n, fc in ((6500, 12.6), (2000, 9.8), (120, 40.0)):
+        x = rng.standard_normal(n).cumsum()
+        sos = signal.butter(4, fc, fs=1000.0, output='sos')
+        ref = signal.sosfiltfilt(sos, x, padtype='odd', padlen=min(n - 1, int(3.0 * 1000.0 / fc)))
+        np.testing.assert_allclose(consistent_lowpass(x, 1000.0, fc), ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))

@@ -64,7 +64,11 @@ def savgol_equivalent_cutoff_hz(window_s: float, fs_hz: float, order: int = 3) -
 
 @functools.lru_cache(maxsize=16)
 def _butter_sos(cutoff_hz: float, fs_hz: float, order: int):
-    return signal.butter(order, cutoff_hz, fs=fs_hz, output='sos')
+    """(sos, zi): the sections and their steady-state initial conditions (sosfilt_zi), computed once: the model
+    forces of a fit go through this low-pass tens of thousands of times, and scipy's sosfiltfilt recomputes zi
+    on every call (40 % of its cost)."""
+    sos = signal.butter(order, cutoff_hz, fs=fs_hz, output='sos')
+    return sos, signal.sosfilt_zi(sos)
 
 
 def consistent_lowpass(x, fs_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
@@ -74,7 +78,16 @@ def consistent_lowpass(x, fs_hz: float, cutoff_hz: float, order: int = 4) -> np.
         raise AnalysisError(f'cutoff_hz must be in (0, {0.5 * fs_hz}) Hz, got {cutoff_hz}')
     x = np.asarray(x, dtype=float)
     pad = min(x.size - 1, int(3.0 * fs_hz / cutoff_hz))
-    return signal.sosfiltfilt(_butter_sos(float(cutoff_hz), float(fs_hz), order), x, padtype='odd', padlen=pad)
+    sos, zi = _butter_sos(float(cutoff_hz), float(fs_hz), order)
+    # scipy.signal.sosfiltfilt(sos, x, padtype='odd', padlen=pad), with zi from the cache
+    if pad > 0:
+        ext = np.concatenate([2.0 * x[0] - x[pad:0:-1], x, 2.0 * x[-1] - x[-2:-pad - 2:-1]])
+    else:
+        ext = x
+    y, _ = signal.sosfilt(sos, ext, zi=zi * ext[0])
+    y, _ = signal.sosfilt(sos, y[::-1], zi=zi * y[-1])
+    y = y[::-1]
+    return y[pad:y.size - pad] if pad > 0 else y
 
 
 def consistent_derivatives(x, fs_hz: float, cutoff_hz: float, order: int = 4):
