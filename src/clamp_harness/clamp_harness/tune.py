@@ -335,6 +335,8 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
     rng = np.random.default_rng(seed)
     history = {n: [] for n in names}
     rows, converged_at, interrupted = [], None, False
+    coupled = CoupledLP(names, target, rule, time_weights(base_values['reference'], names), tol_m) \
+        if len(names) > 1 else None
     corner = _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, names)
     if corner is not None and not corner['safe']:
         log(f'  the start points fail the band corners (worst margins {_mm(corner["margins_m"])}); '
@@ -372,8 +374,14 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
                 break
             if c == cycles - 1:
                 break
+            back = coupled.judge(history, points) if coupled is not None else None
+            if back is not None:            # the margin jumped: the last good points again, smaller trust region
+                log(f'  {coupled.events[-1]}')
+                points = back
+                corner = _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, names)
+                continue
             points, corner = _checked_step(scenario, opts, points, corner, history, target, rule, base_values,
-                                           band, end_position_m, open_limit_mps, names, log)
+                                           band, end_position_m, open_limit_mps, names, log, coupled)
     except KeyboardInterrupt:
         interrupted = True
         log('interrupted: returning the finished cycles')
@@ -434,95 +442,288 @@ def _corner_check(scenario, opts, points, band, end_position_m, open_limit_mps, 
 
 
 def _checked_step(scenario, opts, points, corner, history, target, rule, base_values, band, end_position_m,
-                  open_limit_mps, names, log):
+                  open_limit_mps, names, log, coupled=None):
     """The next points: the step rule's proposal, checked at the band corners before it is taken;
     a step towards a zone whose corner runs violate or leave less than the guard is halved (3 times),
-    then refused (the point stays). Moves away from the zones are always taken."""
-    proposal = _next_points(points, history, target, rule, base_values, log)
+    then refused (the point stays). Moves away from the zones are always taken. With several points (``coupled``, a
+    CoupledLP) the step is the linear programme in its trust region: a candidate the corners refuse, or whose corner
+    margins jump below the goals (CoupledLP.judge_candidate), halves the trust region and is solved again."""
+    proposal = _next_points(points, history, target, rule, base_values, log, coupled)
     if band is None:
         return proposal, None
     for attempt in range(4):
-        cand = {n: points[n] + (proposal[n] - points[n]) * 0.5 ** attempt for n in names}
+        if coupled is None:
+            cand = {n: points[n] + (proposal[n] - points[n]) * 0.5 ** attempt for n in names}
+        else:
+            cand = proposal
         if attempt == 3:
             cand = {n: (proposal[n] if POINTS[n][1] * (proposal[n] - points[n]) < 0.0 else points[n])
                     for n in names}
         chk = _corner_check(scenario, opts, cand, band, end_position_m, open_limit_mps, names)
         later = [n for n in names if POINTS[n][1] * (cand[n] - points[n]) > 0.0]
-        # every zone's corner margin, not only the moved point's own: a move can erode another zone (coupled_moves)
+        # every zone's corner margin, not only the moved point's own: a move can erode another zone (coupled step)
         ok = chk['safe'] and (not later or all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in names))
+        if ok and later and coupled is not None and attempt < 3:
+            ok = coupled.judge_candidate(history, chk['margins_m'])
+            if not ok:
+                log(f'  band corners: {coupled.events[-1]}')
         if ok or not later:
             if attempt:
                 log(f'  band corners: step {"halved" if attempt < 3 else "refused"} '
                     f'(worst corner margins {_mm(chk["margins_m"])})')
+            if coupled is not None:
+                coupled.taken(points, cand)
             return cand, chk
+        if coupled is not None and attempt < 2:     # solved again in the smaller trust region
+            if not (chk['safe'] and all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in names)):
+                coupled.radius_m = max(0.5 * coupled.radius_m, rule.min_distinct_m)      # (else judge_candidate did)
+                log(f'  band corners: {chk["violations"]} violations, worst corner margins {_mm(chk["margins_m"])}: '
+                    f'trust region {1e3 * coupled.radius_m:.1f} mm')
+            proposal = _next_points(points, history, target, rule, base_values, log, coupled)
     return cand, chk
 
 
-def coupled_jacobian(history: dict, names, rule: StepRule) -> np.ndarray:
+def coupled_jacobian(history: dict, names, rule: StepRule, skip=()) -> np.ndarray:
     """dm/dd of the margins of ``names`` over their displacements towards the zones (d_j = later_j q_j), from the
     cycles so far: the prior -prior_slope on the diagonal, nothing across, then one Broyden update per pair of
     consecutive cycles whose points differ by at least min_distinct_m (diagonal clamped to [-max_slope,
-    -min_slope], the cross terms to [-max_slope, 0]). A point's move can change another zone's margin: on the hydraulic
-    plant the differential goes off where the deceleration to v_dk starts (q_dec2), and the speed surge after it
-    sets the mold-protection margin."""
+    -min_slope], the cross terms to [-max_slope, 0]); the pairs (cycle indices i of the pair i-1 -> i) in ``skip``
+    are left out (a judged jump of the margin: not a slope, CoupledLP). A point's move can change another zone's
+    margin: on the hydraulic plant the differential goes off where the deceleration to v_dk starts (q_dec2), and the
+    speed surge after it sets the mold-protection margin."""
     k = len(names)
-    # prior: a point moved towards the zones lowers every margin (monotone: the crosshead arrives faster), its own
-    # zone's by prior_slope, the other zone's by half of it (learned from the cycles)
-    jac = -rule.prior_slope * (0.5 * np.ones((k, k)) + 0.5 * np.eye(k))
+    # prior: a point moved towards the zones lowers every margin of its motion (monotone: the crosshead arrives
+    # faster), its own zone's by prior_slope, the other zone's by half of it (learned from the cycles); nothing
+    # across the closing and the opening (a closing point cannot move the opening's margin, nor back)
+    same = np.array([[(a == 'q_open_dec') == (b == 'q_open_dec') for b in names] for a in names], float)
+    jac = -rule.prior_slope * (0.5 * same + 0.5 * np.eye(k))
     d = np.array([[POINTS[n][1] * q for q, _ in history[n]] for n in names]).T       # cycles x k
     m = np.array([[mm for _, mm in history[n]] for n in names]).T
     for i in range(1, len(d)):
         dd, dm = d[i] - d[i - 1], m[i] - m[i - 1]
-        if float(np.linalg.norm(dd)) < rule.min_distinct_m:
+        if float(np.linalg.norm(dd)) < rule.min_distinct_m or i in skip:
             continue
         jac = jac + np.outer(dm - jac @ dd, dd) / float(dd @ dd)
         for a in range(k):
             for b in range(k):
-                lo, hi = (-rule.max_slope, -rule.min_slope) if a == b else (-rule.max_slope, 0.0)
+                lo, hi = (-rule.max_slope, -rule.min_slope) if a == b else (-rule.max_slope * same[a, b], 0.0)
                 jac[a, b] = min(max(jac[a, b], lo), hi)
     return jac
 
 
-def coupled_moves(history: dict, names, target: dict, rule: StepRule, log=None, tol_m: float = 0.002) -> dict:
-    """The step of several points at once (signed dq per point): J d = target - margin (least squares), each
-    component at most max_step_m. While any zone is below its target less ``tol_m`` no point moves towards its zone:
-    the smallest moves away (bounded least squares) that bring those zones to their targets. Pessimistic prediction per zone: m + sum_j J_ij d_j f_ij with f = 1 + slope_uncertainty for a term
-    that lowers the margin, 1 / (1 + slope_uncertainty) for one that raises it, less k_sigma sigma; the step is
-    halved (up to 7 times, then refused) until every zone's prediction stays >= guard_m (a zone already below the
-    guard: >= its margin now); a step that moves every point away from its zone is taken."""
-    jac = coupled_jacobian(history, names, rule)
-    m = np.array([history[n][-1][1] for n in names])
-    sigma = np.array([local_model(history[n], POINTS[n][1], rule).sigma_m for n in names])
-    goal = np.array([target[n] for n in names])
-    low = m < goal - tol_m
-    if np.any(low):              # retreat only: the smallest moves away that bring the low zones to their targets
-        from scipy.optimize import lsq_linear
-        a = np.vstack([jac[low], 1e-2 * np.eye(len(names))])
-        b = np.concatenate([(goal - m)[low], np.zeros(len(names))])
-        want = lsq_linear(a, b, bounds=(-rule.max_step_m, 0.0)).x
-    else:
-        want = np.linalg.lstsq(jac, goal - m, rcond=None)[0]
-    d = np.clip(want, -rule.max_step_m, rule.max_step_m)
-    u = 1.0 + rule.slope_uncertainty
-    step = np.zeros(len(names))
-    for attempt in range(8):
-        trial = d * 0.5 ** attempt
-        terms = jac * trial[None, :]
-        pess = m + np.where(terms < 0.0, terms * u, terms / u).sum(axis=1) - rule.k_sigma * sigma
-        if np.all(trial <= 0.0) or np.all(pess >= np.minimum(rule.guard_m, m)):     # away from the zones: safe
-            step = trial
+def coupled_scatter(history: dict, names, rule: StepRule) -> np.ndarray:
+    """Cycle-to-cycle scatter of every zone's margin for the coupled step: the spread of the cycles run at the
+    setting of the last cycle (every point the same; at most the last 4), at least sigma_floor_m. (The scalar rule's
+    residuals of one point's model mean nothing when the other point moved.)"""
+    last = [history[n][-1][0] for n in names]
+    same = []
+    for i in range(len(history[names[0]]) - 1, -1, -1):
+        if any(abs(history[n][i][0] - q) > 1e-9 for n, q in zip(names, last)) or len(same) == 4:
             break
-    if log is not None:
-        log('  coupled step ' + ', '.join(f'{n} {1e3 * x:+.1f} mm' for n, x in zip(names, step)) + ' towards the zones'
-            + (' (wanted ' + ', '.join(f'{1e3 * x:+.1f}' for x in want) + ' mm)' if not np.allclose(step, want) else '')
-            + '; dm/dd ' + np.array2string(jac, precision=2, suppress_small=True).replace('\n', ''))
-    return {n: POINTS[n][1] * float(x) for n, x in zip(names, step)}
+        same.append([history[n][i][1] for n in names])
+    spread = np.std(np.array(same), axis=0) if len(same) >= 2 else np.zeros(len(names))
+    return np.maximum(spread, rule.sigma_floor_m)
 
 
-def _next_points(points, history, target, rule, base_values, log) -> dict:
+def time_weights(reference: dict, names) -> np.ndarray:
+    """Seconds a point saves per metre it moves towards its zone: the stretch it moves over is run at the speed
+    before the deceleration instead of the one after it (q_dec1: 1/v_mp - 1/v_fast, q_dec2: 1/v_dk - 1/v_mp,
+    q_open_dec: 1/v_open_low - 1/v_open). The coupled step's objective: "as late as possible" in time, not in metres
+    (per metre q_dec2 is worth ~5 x q_dec1 on the sidecar profile)."""
+    r = reference
+    per = {'q_dec1': 1.0 / r['v_mp'] - 1.0 / r['v_fast'], 'q_dec2': 1.0 / r['v_dk'] - 1.0 / r['v_mp'],
+           'q_open_dec': 1.0 / r['v_open_low'] - 1.0 / r['v_open']}
+    return np.array([max(per[n], 1e-3) for n in names])
+
+
+def lp_step(margins_m, jac, goal_m, sigma_m, radius_m, rule: StepRule, weights=None,
+            retreat_only: bool = False, may_retreat=None) -> tuple[np.ndarray, dict]:
+    """The coupled step as a linear programme in a trust region (scipy.optimize.linprog): displacements d towards
+    the zones (|d_j| <= radius_m) that maximise sum w_j d_j (as late as possible) subject to
+
+      every predicted margin  m_i + sum_j J_ij d_j >= goal_i                       (nominal, the linear model)
+      every pessimistic one   m_i + sum_j J_ij d_j f_ij - k_sigma sigma_i >= min(guard, m_i)
+                              (f = 1 + slope_uncertainty on a term that lowers the margin, 1 / (1 + ...) on one
+                               that raises it: d = p - n, p, n >= 0, split so the programme stays linear)
+
+    A zone below its goal makes its first constraint pull the points away (the smallest weighted retreat that
+    reaches it); where the trust region cannot reach a goal the shortfall is a slack variable with a large cost
+    (the programme is always feasible; the slack says by how much it is missed). ``retreat_only`` (a zone below its
+    goal less the tolerance, CoupledLP.step): no point moves towards its zone at all (p = 0); ``may_retreat`` (a bool
+    per point; None: all): the points that may move away (n_j = 0 for the others; CoupledLP: only a point whose own
+    zone is at its goal, within the tolerance, may be traded for another; the least-squares step of before moved
+    q_dec2 away from the die-kiss zone while that margin was far above its target). Returns (d, info)."""
+    from scipy.optimize import linprog
+    m = np.asarray(margins_m, float)
+    k = len(m)
+    w = np.ones(k) if weights is None else np.asarray(weights, float)
+    w = w / float(np.max(w))
+    u = 1.0 + rule.slope_uncertainty
+    jac = np.asarray(jac, float)
+    big = 1e3
+    # x = [p (k), n (k), s_nominal (k), s_pessimistic (k)]
+    c = np.concatenate([-w, w, big * np.ones(k), big * np.ones(k)])
+    a_nom = np.hstack([-jac, jac, -np.eye(k), np.zeros((k, k))])
+    b_nom = m - np.asarray(goal_m, float)
+    lo_terms, hi_terms = np.where(jac < 0.0, jac * u, jac / u), np.where(-jac < 0.0, -jac * u, -jac / u)
+    a_pes = np.hstack([-lo_terms, -hi_terms, np.zeros((k, k)), -np.eye(k)])
+    b_pes = m - rule.k_sigma * np.asarray(sigma_m, float) - np.minimum(rule.guard_m, m)
+    away = np.ones(k, bool) if may_retreat is None else np.asarray(may_retreat, bool)
+    bounds = [(0.0, 0.0 if retreat_only else radius_m)] * k + [(0.0, radius_m if a else 0.0) for a in away] \
+        + [(0.0, None)] * (2 * k)
+    res = linprog(c, A_ub=np.vstack([a_nom, a_pes]), b_ub=np.concatenate([b_nom, b_pes]), bounds=bounds,
+                  method='highs')
+    if res.status != 0:                      # should not happen (slack keeps it feasible): no step
+        return np.zeros(k), {'status': res.message, 'slack_m': np.full(k, math.nan)}
+    x = res.x
+    d = x[:k] - x[k:2 * k]
+    return d, {'status': 'ok', 'slack_m': x[2 * k:3 * k], 'predicted_m': m + jac @ d}
+
+
+class CoupledLP:
+    """The coupled step of several points (closing: q_dec1, q_dec2) and its trust region, judged cycle by cycle.
+
+    * model: dm/dd learned by Broyden updates from the cycles (coupled_jacobian, monotone prior), the step lp_step;
+    * the outcome of every step is judged against its prediction (``judge``): within ``agree_m`` + 30 % of the
+      predicted change on every zone -> the trust region doubles (at most max_step_m); worse -> it halves; a JUMP
+      (a zone that met its goal before the step falls below goal - tol although the step was predicted to keep it,
+      and by more than ``jump_m`` below the prediction: the margin is discontinuous there, e.g. the surge after the
+      differential switch crosses the zone limit or not) -> back off to the last points whose margins all met the
+      goals, the trust region to half the step that jumped, and the pair left out of the Broyden updates;
+    * a candidate is also judged before it is run (``judge_candidate``, on the twin's band corners): a corner margin
+      that jumps below the goal less tol shrinks the trust region and the step is solved again (tune._checked_step),
+      so the machine rarely runs a jump at all; a corner that violates or falls below the guard is refused as
+      before (zero violations while tuning)."""
+
+    def __init__(self, names, target: dict, rule: StepRule, weights, tol_m: float = 0.002, agree_m: float = 0.003,
+                 jump_m: float = 0.010):
+        self.names, self.rule, self.tol_m, self.agree_m, self.jump_m = list(names), rule, tol_m, agree_m, jump_m
+        self.goal = np.array([target[n] for n in self.names])
+        self.weights = np.asarray(weights, float)
+        self.radius_m = rule.max_step_m
+        self.skip: set[int] = set()          # Broyden pairs left out (cycle index of the pair's second cycle)
+        self.pending = None                  # (index of the cycle the step started from, margins, predicted)
+        self.good = None                     # (points, margins) of the last cycle whose margins met the goals
+        self.events: list[str] = []
+
+    def _met(self, m) -> bool:
+        return bool(np.all(np.asarray(m) >= self.goal - self.tol_m))
+
+    def judge(self, history: dict, points: dict) -> dict | None:
+        """Judge the last cycle (the outcome of the last step). Returns the points to back off to, or None."""
+        n_cyc = len(history[self.names[0]])
+        m = np.array([history[n][-1][1] for n in self.names])
+        back = None
+        if self.pending is not None:
+            m0, pred = self.pending
+            change, pred_change = m - m0, pred - m0
+            jumped = [i for i in range(len(m)) if m0[i] >= self.goal[i] - self.tol_m and
+                      m[i] < self.goal[i] - self.tol_m and m[i] < pred[i] - self.jump_m]
+            if jumped and self.good is not None:
+                self.skip.update({n_cyc - 1, n_cyc})     # the jump and the way back: no slope
+                step = max(abs(points[n] - self.good[0][n]) for n in self.names)
+                self.radius_m = max(0.5 * step, self.rule.min_distinct_m)
+                back = dict(self.good[0])
+                self.events.append(f'cycle {n_cyc}: jump on {[self.names[i] for i in jumped]} (margins '
+                                   f'{_mm_list(m)} mm, predicted {_mm_list(pred)} mm): back to {_pts(back)}, trust '
+                                   f'region {1e3 * self.radius_m:.1f} mm')
+            elif np.all(np.abs(change - pred_change) <= self.agree_m + 0.3 * np.abs(pred_change)):
+                self.radius_m = min(2.0 * self.radius_m, self.rule.max_step_m)
+            else:
+                self.radius_m = max(0.5 * self.radius_m, self.rule.min_distinct_m)
+            self.pending = None
+        if self._met(m):
+            self.good = (dict(points), m)
+        return back
+
+    def step(self, history: dict, log=None) -> dict:
+        """The next step (signed dq per point) from the last cycle's margins."""
+        jac = coupled_jacobian(history, self.names, self.rule, self.skip)
+        m = np.array([history[n][-1][1] for n in self.names])
+        sigma = coupled_scatter(history, self.names, self.rule)
+        low = bool(np.any(m < self.goal - self.tol_m))
+        d, info = lp_step(m, jac, self.goal, sigma, self.radius_m, self.rule, self.weights,
+                          retreat_only=low, may_retreat=None if low else m <= self.goal + self.tol_m)
+        probe = ''
+        excess = m - self.goal
+        if np.max(np.abs(d)) < self.rule.min_distinct_m and not np.any(excess < -self.tol_m) \
+                and np.max(excess) > 3.0 * self.tol_m:
+            d, probe = self._probe(m, jac, sigma, excess), ' (probe: the cross terms block every step)'
+        self.pending = (m, m + jac @ d)
+        self._jac = jac
+        if log is not None and probe:
+            log('  ' + probe.strip(' ()'))
+        if log is not None:
+            log('  coupled LP step ' + ', '.join(f'{n} {1e3 * x:+.1f} mm' for n, x in zip(self.names, d))
+                + f' towards the zones (trust region {1e3 * self.radius_m:.1f} mm; predicted margins '
+                + _mm_list(m + jac @ d) + ' mm' + (f', short of the goals by {_mm_list(info["slack_m"])} mm'
+                                                   if np.any(info['slack_m'] > 1e-6) else '')
+                + '); dm/dd ' + np.array2string(jac, precision=2, suppress_small=True).replace('\n', ''))
+        return {n: POINTS[n][1] * float(x) for n, x in zip(self.names, d)}
+
+    def _probe(self, m, jac, sigma, excess) -> np.ndarray:
+        """A stall: every zone at or above its goal, one well above it, and the programme takes no step because the
+        learned (or prior) cross terms say any move would take a zone at its goal below it. The point of the zone
+        with the most (time-weighted) excess moves towards its zone by half what its own slope allows, shortened so
+        that every zone's pessimistic prediction keeps the guard; the cycle then measures the cross term (Broyden)
+        and a zone that fell below its goal makes the next step a retreat. The band corners still judge it."""
+        j = int(np.argmax(np.where(excess > 3.0 * self.tol_m, excess * self.weights, -np.inf)))
+        x = min(self.radius_m, 0.5 * excess[j] / max(-jac[j, j], self.rule.min_slope))
+        u = 1.0 + self.rule.slope_uncertainty
+        for _ in range(12):
+            d = np.zeros(len(m))
+            d[j] = x
+            pess = m + u * (jac @ d) - self.rule.k_sigma * sigma
+            if np.all(pess >= np.minimum(self.rule.guard_m, m)):
+                return d
+            x *= 0.5
+        return np.zeros(len(m))
+
+    def taken(self, points: dict, cand: dict) -> None:
+        """The step actually taken (the band corners may have shortened or refused the programme's): its prediction
+        is what the next cycle is judged against."""
+        if self.pending is not None:
+            d = np.array([POINTS[n][1] * (cand[n] - points[n]) for n in self.names])
+            self.pending = (self.pending[0], self.pending[0] + self._jac @ d)
+
+    def judge_candidate(self, history: dict, cand_margins: dict) -> bool:
+        """Before a step is run: False when a zone that meets its goal now falls below goal - tol at the band corners
+        of the candidate and more than jump_m below the prediction (then the trust region is halved)."""
+        if self.pending is None:
+            return True
+        m0, pred = self.pending
+        mc = np.array([cand_margins[POINTS[n][0]] for n in self.names])
+        bad = [i for i in range(len(mc)) if m0[i] >= self.goal[i] - self.tol_m and
+               mc[i] < self.goal[i] - self.tol_m and mc[i] < pred[i] - self.jump_m]
+        if bad:
+            self.radius_m = max(0.5 * self.radius_m, self.rule.min_distinct_m)
+            self.events.append(f'candidate: corner margins {_mm_list(mc)} mm against predicted {_mm_list(pred)} mm: '
+                               f'trust region {1e3 * self.radius_m:.1f} mm')
+        return not bad
+
+
+def coupled_moves(history: dict, names, target: dict, rule: StepRule, log=None, tol_m: float = 0.002,
+                  reference: dict | None = None) -> dict:
+    """One coupled step (signed dq per point) from ``history`` alone: a fresh CoupledLP (trust region max_step_m,
+    the time weights of ``reference``, equal weights without it), the Jacobian learned from every cycle."""
+    weights = time_weights(reference, names) if reference else np.ones(len(names))
+    return CoupledLP(names, target, rule, weights, tol_m).step(history, log)
+
+
+def _mm_list(x) -> str:
+    return '/'.join(f'{1e3 * float(v):.1f}' for v in x)
+
+
+def _pts(points: dict) -> str:
+    return ', '.join(f'{n} {q:.4f}' for n, q in points.items())
+
+
+def _next_points(points, history, target, rule, base_values, log, coupled=None) -> dict:
     moves = {}
-    if len(points) > 1:                      # several points: one coupled step (coupled_moves)
-        moves = coupled_moves(history, list(points), target, rule, log)
+    if len(points) > 1:                      # several points: one coupled step (CoupledLP, lp_step)
+        if coupled is None:
+            coupled = CoupledLP(list(points), target, rule, time_weights(base_values['reference'], list(points)))
+        moves = coupled.step(history, log)
     for n, (_, later) in ((n, POINTS[n]) for n in (points if len(points) == 1 else ())):
         model = local_model(history[n], later, rule)
         p = propose(model, target[n], rule)
