@@ -476,16 +476,17 @@ def _checked_step(scenario, opts, points, corner, history, target, rule, base_va
             return cand, chk
         if coupled is not None and attempt < 2:     # solved again in the smaller trust region
             if not (chk['safe'] and all(chk['margins_m'][POINTS[n][0]] >= rule.guard_m for n in names)):
-                coupled.radius_m = max(0.5 * coupled.radius_m, rule.min_distinct_m)      # (else judge_candidate did)
+                failed = [POINTS[n][0] for n in names if not chk['margins_m'][POINTS[n][0]] >= rule.guard_m]
+                coupled.shrink(failed)                       # (else judge_candidate did)
                 log(f'  band corners: {chk["violations"]} violations, worst corner margins {_mm(chk["margins_m"])}: '
-                    f'trust region {1e3 * coupled.radius_m:.1f} mm')
+                    f'trust region {coupled.region()} mm')
             proposal = _next_points(points, history, target, rule, base_values, log, coupled)
     return cand, chk
 
 
 def coupled_jacobian(history: dict, names, rule: StepRule, skip=()) -> np.ndarray:
     """dm/dd of the margins of ``names`` over their displacements towards the zones (d_j = later_j q_j), from the
-    cycles so far: the prior -prior_slope on the diagonal, nothing across, then one Broyden update per pair of
+    cycles so far: the prior -prior_slope on the diagonal, a quarter of it across (within one motion), then one Broyden update per pair of
     consecutive cycles whose points differ by at least min_distinct_m (diagonal clamped to [-max_slope,
     -min_slope], the cross terms to [-max_slope, 0]); the pairs (cycle indices i of the pair i-1 -> i) in ``skip``
     are left out (a judged jump of the margin: not a slope, CoupledLP). A point's move can change another zone's
@@ -493,10 +494,11 @@ def coupled_jacobian(history: dict, names, rule: StepRule, skip=()) -> np.ndarra
     speed surge after it sets the mold-protection margin."""
     k = len(names)
     # prior: a point moved towards the zones lowers every margin of its motion (monotone: the crosshead arrives
-    # faster), its own zone's by prior_slope, the other zone's by half of it (learned from the cycles); nothing
+    # faster), its own zone's by prior_slope, the other zone's by a quarter of it (learned from the cycles; with half
+    # of it the first steps on the twin moved q_dec2 only and the cross term of q_dec1 stayed unlearned); nothing
     # across the closing and the opening (a closing point cannot move the opening's margin, nor back)
     same = np.array([[(a == 'q_open_dec') == (b == 'q_open_dec') for b in names] for a in names], float)
-    jac = -rule.prior_slope * (0.5 * same + 0.5 * np.eye(k))
+    jac = -rule.prior_slope * (0.25 * same + 0.75 * np.eye(k))
     d = np.array([[POINTS[n][1] * q for q, _ in history[n]] for n in names]).T       # cycles x k
     m = np.array([[mm for _, mm in history[n]] for n in names]).T
     for i in range(1, len(d)):
@@ -569,7 +571,9 @@ def lp_step(margins_m, jac, goal_m, sigma_m, radius_m, rule: StepRule, weights=N
     a_pes = np.hstack([-lo_terms, -hi_terms, np.zeros((k, k)), -np.eye(k)])
     b_pes = m - rule.k_sigma * np.asarray(sigma_m, float) - np.minimum(rule.guard_m, m)
     away = np.ones(k, bool) if may_retreat is None else np.asarray(may_retreat, bool)
-    bounds = [(0.0, 0.0 if retreat_only else radius_m)] * k + [(0.0, radius_m if a else 0.0) for a in away] \
+    r = np.broadcast_to(np.asarray(radius_m, float), (k,))
+    bounds = [(0.0, 0.0 if retreat_only else float(x)) for x in r] + [(0.0, float(x) if a else 0.0)
+                                                                       for x, a in zip(r, away)] \
         + [(0.0, None)] * (2 * k)
     res = linprog(c, A_ub=np.vstack([a_nom, a_pes]), b_ub=np.concatenate([b_nom, b_pes]), bounds=bounds,
                   method='highs')
@@ -600,11 +604,19 @@ class CoupledLP:
         self.names, self.rule, self.tol_m, self.agree_m, self.jump_m = list(names), rule, tol_m, agree_m, jump_m
         self.goal = np.array([target[n] for n in self.names])
         self.weights = np.asarray(weights, float)
-        self.radius_m = rule.max_step_m
+        self.radius_m = np.full(len(self.names), rule.max_step_m)     # per point: a zone that fails shrinks its own
         self.skip: set[int] = set()          # Broyden pairs left out (cycle index of the pair's second cycle)
         self.pending = None                  # (index of the cycle the step started from, margins, predicted)
         self.good = None                     # (points, margins) of the last cycle whose margins met the goals
         self.events: list[str] = []
+
+    def shrink(self, zones) -> None:
+        """Halve the trust region of the points whose own zones ``zones`` failed (all points when none is named)."""
+        mine = np.array([POINTS[n][0] in zones for n in self.names]) if zones else np.ones(len(self.names), bool)
+        self.radius_m = np.where(mine, np.maximum(0.5 * self.radius_m, self.rule.min_distinct_m), self.radius_m)
+
+    def region(self) -> str:
+        return '/'.join(f'{1e3 * r:.1f}' for r in self.radius_m)
 
     def _met(self, m) -> bool:
         return bool(np.all(np.asarray(m) >= self.goal - self.tol_m))
@@ -621,16 +633,19 @@ class CoupledLP:
                       m[i] < self.goal[i] - self.tol_m and m[i] < pred[i] - self.jump_m]
             if jumped and self.good is not None:
                 self.skip.update({n_cyc - 1, n_cyc})     # the jump and the way back: no slope
-                step = max(abs(points[n] - self.good[0][n]) for n in self.names)
-                self.radius_m = max(0.5 * step, self.rule.min_distinct_m)
+                step = np.array([abs(points[n] - self.good[0][n]) for n in self.names])
+                mine = np.isin(np.arange(len(m)), jumped)
+                self.radius_m = np.where(mine, np.maximum(np.minimum(self.radius_m, 0.5 * step),
+                                                          self.rule.min_distinct_m), self.radius_m)
                 back = dict(self.good[0])
                 self.events.append(f'cycle {n_cyc}: jump on {[self.names[i] for i in jumped]} (margins '
                                    f'{_mm_list(m)} mm, predicted {_mm_list(pred)} mm): back to {_pts(back)}, trust '
-                                   f'region {1e3 * self.radius_m:.1f} mm')
+                                   f'region {self.region()} mm')
             elif np.all(np.abs(change - pred_change) <= self.agree_m + 0.3 * np.abs(pred_change)):
-                self.radius_m = min(2.0 * self.radius_m, self.rule.max_step_m)
+                self.radius_m = np.minimum(2.0 * self.radius_m, self.rule.max_step_m)
             else:
-                self.radius_m = max(0.5 * self.radius_m, self.rule.min_distinct_m)
+                self.shrink([POINTS[n][0] for i, n in enumerate(self.names)
+                             if abs(change[i] - pred_change[i]) > self.agree_m + 0.3 * abs(pred_change[i])])
             self.pending = None
         if self._met(m):
             self.good = (dict(points), m)
@@ -655,7 +670,7 @@ class CoupledLP:
             log('  ' + probe.strip(' ()'))
         if log is not None:
             log('  coupled LP step ' + ', '.join(f'{n} {1e3 * x:+.1f} mm' for n, x in zip(self.names, d))
-                + f' towards the zones (trust region {1e3 * self.radius_m:.1f} mm; predicted margins '
+                + f' towards the zones (trust region {self.region()} mm; predicted margins '
                 + _mm_list(m + jac @ d) + ' mm' + (f', short of the goals by {_mm_list(info["slack_m"])} mm'
                                                    if np.any(info['slack_m'] > 1e-6) else '')
                 + '); dm/dd ' + np.array2string(jac, precision=2, suppress_small=True).replace('\n', ''))
@@ -668,7 +683,7 @@ class CoupledLP:
         that every zone's pessimistic prediction keeps the guard; the cycle then measures the cross term (Broyden)
         and a zone that fell below its goal makes the next step a retreat. The band corners still judge it."""
         j = int(np.argmax(np.where(excess > 3.0 * self.tol_m, excess * self.weights, -np.inf)))
-        x = min(self.radius_m, 0.5 * excess[j] / max(-jac[j, j], self.rule.min_slope))
+        x = min(self.radius_m[j], 0.5 * excess[j] / max(-jac[j, j], self.rule.min_slope))
         u = 1.0 + self.rule.slope_uncertainty
         for _ in range(12):
             d = np.zeros(len(m))
@@ -696,9 +711,9 @@ class CoupledLP:
         bad = [i for i in range(len(mc)) if m0[i] >= self.goal[i] - self.tol_m and
                mc[i] < self.goal[i] - self.tol_m and mc[i] < pred[i] - self.jump_m]
         if bad:
-            self.radius_m = max(0.5 * self.radius_m, self.rule.min_distinct_m)
+            self.shrink([POINTS[self.names[i]][0] for i in bad])
             self.events.append(f'candidate: corner margins {_mm_list(mc)} mm against predicted {_mm_list(pred)} mm: '
-                               f'trust region {1e3 * self.radius_m:.1f} mm')
+                               f'trust region {self.region()} mm')
         return not bad
 
 
