@@ -486,7 +486,7 @@ def _checked_step(scenario, opts, points, corner, history, target, rule, base_va
 
 def coupled_jacobian(history: dict, names, rule: StepRule, skip=()) -> np.ndarray:
     """dm/dd of the margins of ``names`` over their displacements towards the zones (d_j = later_j q_j), from the
-    cycles so far: the prior -prior_slope on the diagonal, a quarter of it across (within one motion), then one Broyden update per pair of
+    cycles so far: the prior -prior_slope on the diagonal, nothing across, then one Broyden update per pair of
     consecutive cycles whose points differ by at least min_distinct_m (diagonal clamped to [-max_slope,
     -min_slope], the cross terms to [-max_slope, 0]); the pairs (cycle indices i of the pair i-1 -> i) in ``skip``
     are left out (a judged jump of the margin: not a slope, CoupledLP). A point's move can change another zone's
@@ -494,11 +494,13 @@ def coupled_jacobian(history: dict, names, rule: StepRule, skip=()) -> np.ndarra
     speed surge after it sets the mold-protection margin."""
     k = len(names)
     # prior: a point moved towards the zones lowers every margin of its motion (monotone: the crosshead arrives
-    # faster), its own zone's by prior_slope, the other zone's by a quarter of it (learned from the cycles; with half
-    # of it the first steps on the twin moved q_dec2 only and the cross term of q_dec1 stayed unlearned); nothing
-    # across the closing and the opening (a closing point cannot move the opening's margin, nor back)
+    # faster), its own zone's by prior_slope, the other zones' by nothing until a cycle measures it (with a prior
+    # cross term of 1/2 or 1/4 of the diagonal the programme moved q_dec2 alone on the split-A twin for cycles, q_dec1
+    # waiting for the cross term it was blocked by to be learned; the learned ones came out ~0 there); the band corners
+    # judge every candidate before it runs (a coupling that erodes another zone shows there); nothing across the
+    # closing and the opening, ever (a closing point cannot move the opening's margin, nor back)
     same = np.array([[(a == 'q_open_dec') == (b == 'q_open_dec') for b in names] for a in names], float)
-    jac = -rule.prior_slope * (0.25 * same + 0.75 * np.eye(k))
+    jac = -rule.prior_slope * np.eye(k)
     d = np.array([[POINTS[n][1] * q for q, _ in history[n]] for n in names]).T       # cycles x k
     m = np.array([[mm for _, mm in history[n]] for n in names]).T
     for i in range(1, len(d)):
@@ -611,8 +613,13 @@ class CoupledLP:
         self.events: list[str] = []
 
     def shrink(self, zones) -> None:
-        """Halve the trust region of the points whose own zones ``zones`` failed (all points when none is named)."""
+        """Halve the trust region of the points whose own zones ``zones`` failed (all points when none is named);
+        a failed zone whose own point did not move towards it in the pending step failed through another point (a
+        coupling): then every point that moved towards its zone."""
         mine = np.array([POINTS[n][0] in zones for n in self.names]) if zones else np.ones(len(self.names), bool)
+        moved = self._moved if getattr(self, '_moved', None) is not None else np.ones(len(self.names), bool)
+        if np.any(mine & ~moved):
+            mine = mine | moved
         self.radius_m = np.where(mine, np.maximum(0.5 * self.radius_m, self.rule.min_distinct_m), self.radius_m)
 
     def region(self) -> str:
@@ -665,7 +672,7 @@ class CoupledLP:
                 and np.max(excess) > 3.0 * self.tol_m:
             d, probe = self._probe(m, jac, sigma, excess), ' (probe: the cross terms block every step)'
         self.pending = (m, m + jac @ d)
-        self._jac = jac
+        self._jac, self._moved = jac, d > 1e-9
         if log is not None and probe:
             log('  ' + probe.strip(' ()'))
         if log is not None:
