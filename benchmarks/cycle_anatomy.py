@@ -11,10 +11,11 @@ model; the flow-valve controller's feed-forward = the same file):
 * ``stock``: the sidecar stock controller replica with M01's sidecar gains and profile (benchmarks/standin_deploy.py
   stock_overrides: the stand-in's "stock" and the twin's own stock cycle);
 * ``fv_sidecar``: the flow-valve controller with the sidecar profile (the profile block of M01 as it is);
-* ``fv_hyd_main``: the flow-valve controller with the hydraulic profile as main had it (edbe441:
-  v_fast 1.1, t_dec1 0.35, q_dec1 0.85, v_clamp 0.4, d_pos_lock 0.5 mm);
-* ``fv_hyd``: the flow-valve controller with today's hydraulic profile (scenarios.HYDRAULIC_PROFILE), the stock
-  deceleration points: the baseline of must-show 4;
+* ``fv_hyd``: the flow-valve controller with the hydraulic profile (scenarios.HYDRAULIC_PROFILE: v_fast 1.1,
+  t_dec1 0.35, q_dec1 0.85, v_clamp 0.4, d_pos_lock 0.5 mm), the stock deceleration points: the baseline of
+  must-show 4;
+* ``fv_hyd_fast``: as fv_hyd with the faster clamping tried and NOT taken (v_clamp 0.45, d_pos_lock 1.5 mm: the
+  clamping and hold stretches' 5-30 Hz RMS above must-show 3's 5 mm/s; the column ``worst stretch`` shows it);
 * ``fv_tuned``: as fv_hyd with the deceleration points C2C reached (``--tuned``: the closing and opening pieces of
   benchmarks/hydraulic_c2c.py, runs/c2c_{closing,opening}_<mold>t.json, their deployed points), if they exist.
 
@@ -39,11 +40,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'benchmarks'))
 DEFAULT_MODEL = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'
-#: the hydraulic profile of main edbe441 (before this change of scenarios.HYDRAULIC_PROFILE)
-HYDRAULIC_PROFILE_MAIN = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.4, 'd_pos_lock': 0.0005}
+#: the faster clamping tried on top of scenarios.HYDRAULIC_PROFILE and not taken (must-show 3's ripple)
+FAST_CLAMPING = {'v_clamp': 0.45, 'd_pos_lock': 0.0015}
 PHASES = ('closing fast', 'closing mp zone', 'closing dk approach', 'clamping', 'hold', 'easing', 'opening fast',
           'opening decel', 'opening final pos')
-CONFIGS = ('stock', 'fv_sidecar', 'fv_hyd_main', 'fv_hyd', 'fv_tuned')
+CONFIGS = ('stock', 'fv_sidecar', 'fv_hyd', 'fv_hyd_fast', 'fv_tuned')
 
 
 def log(msg: str) -> None:
@@ -57,8 +58,8 @@ def overrides(config: str, mold_kg: float, tuned: Path | None) -> dict | None:
         return stock_overrides()
     if config == 'fv_sidecar':
         return {'reference': from_sidecar_profile(_sidecar()['profile'])}
-    if config == 'fv_hyd_main':
-        return {'reference': dict(HYDRAULIC_PROFILE_MAIN)}
+    if config == 'fv_hyd_fast':
+        return {'reference': dict(FAST_CLAMPING)}
     if config == 'fv_hyd':
         return {}
     points = {}
@@ -102,8 +103,12 @@ def run(config: str, mold_kg: float, model: Path, tuned: Path | None) -> dict | 
     result = run_in_process('cycle', RunOptions(actuator='hydraulic', fitted_model=str(model), mold_mass_kg=mold_kg,
                                                 overrides=ov, max_duration_s=12.0))
     s = measure(result, None)
+    from clamp_harness.tracking import tracking_report
+    t = tracking_report(result)
+    ws = t.get('worst_stretch') or {}
     ref = result.values['reference']
-    return {'config': config, 'mold_kg': mold_kg, 'duration_s': s['duration_s'],
+    return {'worst_stretch_rms_mps': t['worst_band_rms_mps'], 'worst_stretch_phase': ws.get('phase', ''),
+            'config': config, 'mold_kg': mold_kg, 'duration_s': s['duration_s'],
             'phases_s': {k: float(v) for k, v in anatomy(result, s['duration_s']).items()},
             'violations': len(s['limit_violations']), 'violation_kinds': sorted({v.get('kind', '?') for v in
                                                                                  s['limit_violations']}),
@@ -158,8 +163,8 @@ def write(a, rows, complete, load0, load1) -> None:
           'Durations in s; the last columns: the cycle against the stock controller\'s cycle at the same mold '
           '(+ = faster than stock).', '',
           '| mold t | configuration | ' + ' | '.join(PHASES) + ' | cycle s | vs stock % | violations | margins mp / dk / '
-          'open mm | lock mm | points q_dec1 / q_dec2 / q_open_dec m |',
-          '|' + '---|' * (len(PHASES) + 8)]
+          'open mm | lock mm | worst 5-30 Hz stretch mm/s | points q_dec1 / q_dec2 / q_open_dec m |',
+          '|' + '---|' * (len(PHASES) + 9)]
     for mold in a.molds:
         stock = next((r for r in rows if r['mold_kg'] == mold and r['config'] == 'stock'), None)
         for r in (r for r in rows if r['mold_kg'] == mold):
@@ -169,7 +174,8 @@ def write(a, rows, complete, load0, load1) -> None:
             pts = ' / '.join(f'{r["points_m"][k]:.3f}' for k in ('q_dec1', 'q_dec2', 'q_open_dec'))
             md.append(f'| {mold / 1000:g} | {r["config"]} | ' + ' | '.join(f'{r["phases_s"][p]:.3f}' for p in PHASES)
                       + f' | {r["duration_s"]:.4f} | {vs:+.2f} | {r["violations"]} | {mg} | '
-                      f'{1e3 * r["lock_position_m"]:.3f} | {pts} |')
+                      f'{1e3 * r["lock_position_m"]:.3f} | {1e3 * r["worst_stretch_rms_mps"]:.2f} '
+                      f'({r["worst_stretch_phase"]}) | {pts} |')
     md += ['', 'Profiles (v_fast, t_dec1, v_clamp, d_pos_lock, t_ease, k_lock): '
            + '; '.join(f'{c}: ' + ', '.join(f'{v:g}' for v in r['profile'].values())
                        for c, r in {r['config']: r for r in rows}.items())]

@@ -51,13 +51,12 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
 # it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin.
 # Clamping at 0.4 m/s: the clamp-force build-up compresses chamber A (~2.4 l/s) on top of A_A v, and at 0.6 m/s
 # (13.6 l/s) the demand met the pump's 15 l/s: the crosshead sagged to 0.45 and overshot to 0.70 m/s (14 mm/s of
-# 5-30 Hz error); 0.45 m/s (10.2 + 2.4 = 12.6 l/s, 84 % of the pump) keeps 16 % of the pump for its -5 % band and the
-# compressibility flow (c2c3, benchmarks/cycle_anatomy.py: 0.4 m/s cost 0.04 s of clamping against 0.45). The lock
-# hold from 1.5 mm before the lock (the sidecar: 3): the hold's reference is 0 where the lock law still moves the
-# crosshead at k_lock d_pos_lock (60 mm/s at 3 mm, 35 mm/s of 5-30 Hz in its first 100 ms); at 0.5 mm the clamping
-# phase waited 0.08 s longer in the lock law's exponential tail (k_lock 8 /s) for the last millimetre, at 1.5 mm the
-# lock lands 0.85-1.04 mm (limit 1.0 +- 0.25) on the split-A twin, 0 / 15 t, 100 / 60 %
-HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.45, 'd_pos_lock': 0.0015}
+# 5-30 Hz error, 3 at 0.4). The lock hold from 0.5 mm before the lock (not 3): the hold's reference is 0 where the
+# lock law still moves the crosshead at k_lock d_pos_lock (60 mm/s at 3 mm, 35 mm/s of 5-30 Hz in its first 100 ms).
+# Faster settings tried (c2c3, the cycle anatomy, reports/cycle_anatomy/): v_clamp 0.45 / d_pos_lock 1.5 mm saved
+# 0.12 s of clamping but the hold's stretch rose to 8.7-10.5 mm/s and the clamping one to 5.3-5.7 (limit 5, nominal
+# and split-A twin), d_pos_lock 1.0 mm: hold 5.5-7.3, v_clamp 0.45 alone: clamping 5.08 on the twin: not taken
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.4, 'd_pos_lock': 0.0005}
 
 
 @dataclass
