@@ -4,6 +4,7 @@ flow-valve controller; an ideal follower at the same margins; a Monte-Carlo of t
 
     nice .venv/bin/python benchmarks/hydraulic_c2c.py [--fitted-model reports/validation/split_A/fitted_model.json]
         [--molds 0 5000 10000 15000] [--cycles 10] [--mc 50] [--out reports/hydraulic_tune] [--fresh]
+        [--scenarios closing opening] [--band full|reduced|hydraulic] [--mc-from I --mc-step N]
 
 Per mold and scenario (closing, opening):
 * baseline: one nominal run (no variation) of the sidecar profile as the hydraulic runs plan it
@@ -213,6 +214,9 @@ def main(argv=None) -> int:
                     help='robust band corners: full = friction +-10 %% x mass +-5 %% x supply +-2 %% (8, the project '
                          'definition); reduced = without the supply axis (4); hydraulic = friction x mass x valve flow '
                          '+-10 %% (8, the supply axis replaced by the valve flow)')
+    ap.add_argument('--scenarios', nargs='+', choices=SCENARIOS, default=list(SCENARIOS),
+                    help='the scenarios this process tunes (split over processes; the ideal follower and the '
+                         'Monte-Carlo need both: run them in a process with both once the pieces exist)')
     ap.add_argument('--mc-from', type=int, default=0, help='first Monte-Carlo cycle (index) this process runs')
     ap.add_argument('--mc-step', type=int, default=1, help='run every N-th Monte-Carlo cycle (split over processes)')
     a = ap.parse_args(argv)
@@ -224,7 +228,7 @@ def main(argv=None) -> int:
     pieces = {}
     try:
         for mold in a.molds:
-            for sc in SCENARIOS:
+            for sc in a.scenarios:
                 tag = f'{sc}_{mold / 1000:.0f}t'
                 for kind, fn in (('baseline', lambda: baseline(sc, mold, model)),
                                  ('c2c', lambda: c2c(sc, mold, model, a.cycles, a.out / 'params' / f'{tag}.yaml', a.band))):
@@ -240,7 +244,7 @@ def main(argv=None) -> int:
                     else:
                         log(f'{kind} {tag}: done before ({path.name})')
                     pieces[(kind, sc, mold)] = done
-        for sc in SCENARIOS:
+        for sc in a.scenarios:
             path = runs / f'ideal_{sc}.json'
             done = None if a.fresh else _done(path)
             if done is None:
@@ -253,7 +257,7 @@ def main(argv=None) -> int:
                 f'(gain {done["gain_s"]:.4f} s), points {done["tuned"]["points"]}')
         mc_rows, mc_folder = [], runs / 'mc'
         mc_folder.mkdir(exist_ok=True)
-        for i in range(a.mc_from, a.mc, a.mc_step):
+        for i in range(a.mc_from, a.mc if len(a.scenarios) == len(SCENARIOS) else 0, a.mc_step):
             mold = a.molds[i % len(a.molds)]
             path = mc_folder / f'cycle_{i + 1:03d}.json'
             done = None if a.fresh else _done(path)

@@ -194,3 +194,24 @@ def test_varied_model_file_scales_the_twins_hydraulics(tmp_path):
         1.3 * meta0['hydraulic_parameters']['spool_time_constant_s'])
     from clamp_plant.hydraulics import HydraulicParams      # split A does not fit the bulk modulus: the default
     assert meta1['hydraulic_parameters']['bulk_modulus_pa'] == pytest.approx(0.7 * HydraulicParams().bulk_modulus_pa)
+
+
+def test_the_cycle_scenario_steps_all_three_points_with_no_coupling_across_the_motions():
+    from clamp_harness.tune import CoupledLP, time_weights
+    from clamp_reference.params import profile_values
+    from clamp_reference.profile import ProfileParams
+    names = ['q_dec1', 'q_dec2', 'q_open_dec']
+    p = ProfileParams.from_values(profile_values({}))
+    ref = {k: getattr(p, k) for k in ('v_fast', 'v_mp', 'v_dk', 'v_open', 'v_open_low')}
+    w = time_weights(ref, names)
+    assert w == pytest.approx([1 / ref['v_mp'] - 1 / ref['v_fast'], 1 / ref['v_dk'] - 1 / ref['v_mp'],
+                               1 / ref['v_open_low'] - 1 / ref['v_open']])
+    h = {'q_dec1': [(0.85, 0.190)], 'q_dec2': [(0.50, 0.090)], 'q_open_dec': [(1.35, 0.075)]}
+    target = {'q_dec1': 0.030, 'q_dec2': 0.020, 'q_open_dec': 0.020}
+    jac = coupled_jacobian(h, names, RULE)
+    assert jac[2, :2] == pytest.approx([0.0, 0.0]) and jac[:2, 2] == pytest.approx([0.0, 0.0])
+    lp = CoupledLP(names, target, RULE, w)
+    moves = lp.step(h)
+    assert moves['q_dec1'] < 0.0 and moves['q_dec2'] < 0.0 and moves['q_open_dec'] > 0.0   # all towards their zones
+    for n in names:
+        assert abs(moves[n]) <= RULE.max_step_m + 1e-12
