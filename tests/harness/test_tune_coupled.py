@@ -215,3 +215,15 @@ def test_the_cycle_scenario_steps_all_three_points_with_no_coupling_across_the_m
     assert moves['q_dec1'] < 0.0 and moves['q_dec2'] < 0.0 and moves['q_open_dec'] > 0.0   # all towards their zones
     for n in names:
         assert abs(moves[n]) <= RULE.max_step_m + 1e-12
+
+
+def test_a_zone_failing_through_another_point_shrinks_that_points_trust_region():
+    from clamp_harness.tune import CoupledLP
+    lp = CoupledLP(NAMES, TARGET, RULE, [1.0, 4.4])
+    lp._d = np.array([0.060, 0.0005])          # q_dec1 +60 mm, q_dec2 +0.5 mm; the die-kiss corner failed
+    lp.shrink(['die_kiss'])
+    assert lp.radius_m == pytest.approx([0.030, 0.030])
+    lp = CoupledLP(NAMES, TARGET, RULE, [1.0, 4.4])
+    lp._d = np.array([0.060, 0.010])           # the mold-protection zone failed, its own point moved most
+    lp.shrink(['mold_protection'])
+    assert lp.radius_m == pytest.approx([0.030, 0.060])

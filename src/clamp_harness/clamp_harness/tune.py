@@ -613,13 +613,15 @@ class CoupledLP:
         self.events: list[str] = []
 
     def shrink(self, zones) -> None:
-        """Halve the trust region of the points whose own zones ``zones`` failed (all points when none is named);
-        a failed zone whose own point did not move towards it in the pending step failed through another point (a
-        coupling): then every point that moved towards its zone."""
+        """Halve the trust region of the points whose own zones ``zones`` failed (all points when none is named),
+        and of every point whose pending move towards its zone was larger than the failed zone's own point's: the
+        zone may have failed through it (a coupling; on the split-A twin at 15 t q_dec1 +60 mm took the die-kiss
+        corner margin from 26 to -5 mm while q_dec2 moved 0.5 mm)."""
         mine = np.array([POINTS[n][0] in zones for n in self.names]) if zones else np.ones(len(self.names), bool)
-        moved = self._moved if getattr(self, '_moved', None) is not None else np.ones(len(self.names), bool)
-        if np.any(mine & ~moved):
-            mine = mine | moved
+        d = getattr(self, '_d', None)
+        if d is not None and np.any(mine):
+            own = float(np.min(np.where(mine, np.maximum(d, 0.0), np.inf)))
+            mine = mine | (d > own + 1e-9)
         self.radius_m = np.where(mine, np.maximum(0.5 * self.radius_m, self.rule.min_distinct_m), self.radius_m)
 
     def region(self) -> str:
@@ -672,7 +674,7 @@ class CoupledLP:
                 and np.max(excess) > 3.0 * self.tol_m:
             d, probe = self._probe(m, jac, sigma, excess), ' (probe: the cross terms block every step)'
         self.pending = (m, m + jac @ d)
-        self._jac, self._moved = jac, d > 1e-9
+        self._jac, self._d = jac, d
         if log is not None and probe:
             log('  ' + probe.strip(' ()'))
         if log is not None:
