@@ -217,6 +217,9 @@ def main(argv=None) -> int:
     ap.add_argument('--scenarios', nargs='+', choices=SCENARIOS, default=list(SCENARIOS),
                     help='the scenarios this process tunes (split over processes; the ideal follower and the '
                          'Monte-Carlo need both: run them in a process with both once the pieces exist)')
+    ap.add_argument('--no-tune', action='store_true',
+                    help='run no missing baseline / C2C piece (use the finished ones: e.g. the Monte-Carlo cycles of '
+                         'the molds whose tunings are done while another mold still tunes)')
     ap.add_argument('--mc-from', type=int, default=0, help='first Monte-Carlo cycle (index) this process runs')
     ap.add_argument('--mc-step', type=int, default=1, help='run every N-th Monte-Carlo cycle (split over processes)')
     a = ap.parse_args(argv)
@@ -234,6 +237,9 @@ def main(argv=None) -> int:
                                  ('c2c', lambda: c2c(sc, mold, model, a.cycles, a.out / 'params' / f'{tag}.yaml', a.band))):
                     path = runs / f'{kind}_{tag}.json'
                     done = None if a.fresh else _done(path)
+                    if done is None and a.no_tune:
+                        log(f'{kind} {tag}: not done, not run (--no-tune)')
+                        continue
                     if done is None:
                         log(f'{kind} {tag} ...')
                         done = fn()
@@ -247,6 +253,8 @@ def main(argv=None) -> int:
         for sc in a.scenarios:
             path = runs / f'ideal_{sc}.json'
             done = None if a.fresh else _done(path)
+            if done is None and a.no_tune:
+                continue
             if done is None:
                 base = pieces[('baseline', sc, a.molds[0])]['reference']
                 tuned = pieces[('c2c', sc, a.molds[0])].get('reference') or {**base, 'dec1_overlap': 1.0}
@@ -262,7 +270,7 @@ def main(argv=None) -> int:
             path = mc_folder / f'cycle_{i + 1:03d}.json'
             done = None if a.fresh else _done(path)
             if done is None:
-                c, o = pieces[('c2c', 'closing', mold)], pieces[('c2c', 'opening', mold)]
+                c, o = pieces.get(('c2c', 'closing', mold), {}), pieces.get(('c2c', 'opening', mold), {})
                 if 'provenance' not in c or 'provenance' not in o:
                     log(f'mc {i + 1}: no deployable tuning at {mold:.0f} kg; skipped')
                     continue
