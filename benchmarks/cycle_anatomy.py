@@ -205,8 +205,9 @@ def plot(a, rows) -> None:
         ax.set_title(f'mold {mold / 1000:g} t: cycle phases on the twin', fontsize=10)
         ax.set_xlim(0, 7.4)
     axes[-1, 0].set_xlabel('time [s]')
-    axes[0, 0].legend(ncol=5, fontsize=7, loc='lower right')
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, ncol=5, fontsize=8, loc='upper center')
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.savefig(a.out / 'anatomy.png', dpi=100)
     plt.close(fig)
 

@@ -17,6 +17,11 @@ is reached within a safe margin before the configured start of a safety zone". H
   last two cycles: margin(d) = m_last - s d, d = displacement towards the zone, s > 0 the margin
   lost per metre (prior ``StepRule.prior_slope`` until two distinct points exist; clamped to
   [min_slope, max_slope] against noise). Step d = (m_last - target) / s, at most ``max_step_m``.
+* several points (closing: q_dec1, q_dec2; cycle: + q_open_dec) take one coupled step (``CoupledLP``): a linear
+  programme in a per-point trust region on a Broyden-learned dm/dd (``lp_step``: as late as possible in time subject
+  to every predicted margin >= its target and every pessimistic one >= the guard), each step judged against its
+  prediction on the band corners before it runs and on the cycle after (jumps backed off; docs/tuning.md). The
+  scalar rule below is the single point's (opening).
 * never unsafe (``is_step_safe``): a step is taken only if the PESSIMISTIC prediction
   m_last - s (1 + slope_uncertainty) d - k_sigma sigma stays >= ``guard_m`` (sigma: the cycle-to-cycle
   scatter of the margin, at least ``sigma_floor_m``); else the step is shortened to the largest safe
