@@ -61,18 +61,18 @@ def _done(path: Path) -> dict | None:
     return data if data.get('complete') else None
 
 
-def _opts(mold_kg: float, model: Path, reference: dict | None = None):
+def _opts(mold_kg: float, model: Path, reference: dict | None = None, profile: dict | None = None):
     from clamp_harness.scenarios import RunOptions
     return RunOptions(actuator='hydraulic', fitted_model=str(model), mold_mass_kg=mold_kg,
-                      overrides={'reference': dict(reference or {})})
+                      overrides={'reference': {**(profile or {}), **(reference or {})}})
 
 
 # ------------------------------------------------------------------------------------- real runs
-def baseline(scenario: str, mold_kg: float, model: Path) -> dict:
+def baseline(scenario: str, mold_kg: float, model: Path, profile: dict | None = None) -> dict:
     from clamp_harness.loop import run_in_process
     from clamp_harness.tune import measure
     t0 = time.perf_counter()
-    result = run_in_process(scenario, _opts(mold_kg, model))
+    result = run_in_process(scenario, _opts(mold_kg, model, profile=profile))
     s = measure(result, None)
     ref = result.values['reference']
     return {'duration_s': s['duration_s'], 'violations': len(s['limit_violations']), 'margins_m': s['margins_m'],
@@ -80,10 +80,11 @@ def baseline(scenario: str, mold_kg: float, model: Path) -> dict:
             'reference': dict(ref), 'wall_s': time.perf_counter() - t0}
 
 
-def c2c(scenario: str, mold_kg: float, model: Path, cycles: int, params_out: Path, band_kind: str = 'full') -> dict:
+def c2c(scenario: str, mold_kg: float, model: Path, cycles: int, params_out: Path, band_kind: str = 'full',
+        profile: dict | None = None) -> dict:
     from clamp_harness.tune import RobustBand, tune, tuned_params, tuning_profile, write_tuned_params, TuneError
     from clamp_harness.scenarios import PROVENANCE_SECTION
-    opts = _opts(mold_kg, model, tuning_profile(mold_kg, 'hydraulic'))
+    opts = _opts(mold_kg, model, tuning_profile(mold_kg, 'hydraulic'), profile)
     t0 = time.perf_counter()
     band = {'full': RobustBand(), 'reduced': RobustBand(gain_fraction=0.0),           # reduced: 4 corners, not 8
             'hydraulic': RobustBand(gain_fraction=0.0, valve_flow_fraction=0.10)}[band_kind]
@@ -217,12 +218,26 @@ def main(argv=None) -> int:
     ap.add_argument('--scenarios', nargs='+', choices=SCENARIOS, default=list(SCENARIOS),
                     help='the scenarios this process tunes (split over processes; the ideal follower and the '
                          'Monte-Carlo need both: run them in a process with both once the pieces exist)')
+    ap.add_argument('--profile', nargs='+', default=[], metavar='KEY=VALUE',
+                    help='reference profile settings on top of the hydraulic profile for the baseline and the tuning '
+                         '(not deceleration points; e.g. t_dec1=0.28)')
     ap.add_argument('--no-tune', action='store_true',
                     help='run no missing baseline / C2C piece (use the finished ones: e.g. the Monte-Carlo cycles of '
                          'the molds whose tunings are done while another mold still tunes)')
     ap.add_argument('--mc-from', type=int, default=0, help='first Monte-Carlo cycle (index) this process runs')
     ap.add_argument('--mc-step', type=int, default=1, help='run every N-th Monte-Carlo cycle (split over processes)')
     a = ap.parse_args(argv)
+    profile = {}
+    for item in a.profile:
+        key, _, value = item.partition('=')
+        try:
+            profile[key] = float(value)
+        except ValueError:
+            print(f'--profile {item!r}: expected KEY=NUMBER', file=sys.stderr)
+            return 2
+        if key in ('q_dec1', 'q_dec2', 'q_open_dec'):
+            print(f'--profile {key}: a deceleration point is what C2C moves, not a profile setting', file=sys.stderr)
+            return 2
     runs = a.out / 'runs'
     runs.mkdir(parents=True, exist_ok=True)
     (a.out / 'params').mkdir(exist_ok=True)
@@ -233,8 +248,9 @@ def main(argv=None) -> int:
         for mold in a.molds:
             for sc in a.scenarios:
                 tag = f'{sc}_{mold / 1000:.0f}t'
-                for kind, fn in (('baseline', lambda: baseline(sc, mold, model)),
-                                 ('c2c', lambda: c2c(sc, mold, model, a.cycles, a.out / 'params' / f'{tag}.yaml', a.band))):
+                for kind, fn in (('baseline', lambda: baseline(sc, mold, model, profile)),
+                                 ('c2c', lambda: c2c(sc, mold, model, a.cycles, a.out / 'params' / f'{tag}.yaml', a.band,
+                                                     profile))):
                     path = runs / f'{kind}_{tag}.json'
                     done = None if a.fresh else _done(path)
                     if done is None and a.no_tune:
@@ -275,7 +291,7 @@ def main(argv=None) -> int:
                     log(f'mc {i + 1}: no deployable tuning at {mold:.0f} kg; skipped')
                     continue
                 points = {**c['provenance']['decel_points_m'], **o['provenance']['decel_points_m']}
-                done = mc_cycle(i, mold, points, {'dec1_overlap': 1.0}, model, a.seed, mc_folder)
+                done = mc_cycle(i, mold, points, {**profile, 'dec1_overlap': 1.0}, model, a.seed, mc_folder)
                 _write(path, done, True)
             mc_rows.append(done)
             log(f'mc {i + 1}/{a.mc}: {mold / 1000:.0f} t, {done["duration_s"]:.4f} s, violations {done["violations"]}, '
@@ -337,7 +353,9 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
                          'dropped)',
               'hydraulic': '8 (friction +-10 % x mass +-5 % x valve flow +-10 %: the supply +-2 % axis of the project '
                            'definition replaced by the valve flow)'}[a.band] + '; per-cycle variation friction +-5 %, supply +-2 %, '
-          'position noise 0.1 mm. Twin: the split-A fitted model (plant and feed-forward).', '',
+          'position noise 0.1 mm. Twin: the split-A fitted model (plant and feed-forward).'
+          + (f' Profile settings on top of the hydraulic profile (baseline and tuning): {a.profile}.' if a.profile
+             else ''), '',
           '| scenario | mold t | baseline s | tuned s | cut s | reduction % | ideal cut s | cut / ideal | cycles '
           '| violations (tuning) | points stock -> tuned [m] | stock margins, nominal [mm] | tuned margins, robust [mm] '
           '| tune wall s | pass |',
