@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.745080699277258
+    q_dec1: 0.74125
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5447743311062666
+    q_dec2: 0.4740262226235301
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -71,6 +71,7 @@ reference:
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
+    hold_by_controller: 0.0
     t_settle: 0.3
     machine_spec: ''
 controller:
@@ -158,6 +159,9 @@ controller:
     stock_ti_pos_open_s: 0.1
     stock_tau_pos_bias_s: 0.03
     stock_tau_soft_stop_s: 0.02
+    stock_t_lock_lead_s: 0.02
+    stock_q_lock_m: 0.001
+    stock_d_lock_lead_m: 9.56e-05
     stock_dac_bits: 12
     actuator: hydraulic
     fv_loop_gain: 0.5
@@ -196,32 +200,32 @@ tuning_provenance:
       machine_id: A
     fitted_model:
       path: ../../validation/split_A/fitted_model.json
-      sha256: 80857317048df6e0b9d7070baab331f8d33c0a8a57b41233973029cdbe567877
+      sha256: 1790630d5f02d27e1caf6eb8fcba80888828de5e508baff4da1388713dd97e04
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.07096249426660856
-      die_kiss: 0.02643239127016489
+      mold_protection: 0.06825028557601293
+      die_kiss: 0.019180324892502487
     margins_measured_m:
-      mold_protection: 0.08729924711997183
-      die_kiss: 0.10734248073818609
+      mold_protection: 0.08371084882148366
+      die_kiss: 0.058987018073287545
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.745080699277258
-      q_dec2: 0.5447743311062666
-    deployed_cycle: 8
-    tuned_cycle_duration_s: 2.953240233358668
-    cycles_run: 8
+      q_dec1: 0.74125
+      q_dec2: 0.4740262226235301
+    deployed_cycle: 7
+    tuned_cycle_duration_s: 2.8380754687072187
+    cycles_run: 10
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:27:10+00:00'
+    date: '2026-12-22T13:00:36+00:00'
     clamp_version: 0.1.0
-    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
+    clamp_commit: b02945798083a52701bf69cbdc2c300a3c3d756d
     complete: true
-    nominal_duration_s: 2.943471810889831
+    nominal_duration_s: 2.8378759901061126
     nominal_violations: 0

@@ -65,12 +65,13 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.5190939548348017
+    q_open_dec: 1.518907390840039
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
+    hold_by_controller: 0.0
     t_settle: 0.3
     machine_spec: ''
 controller:
@@ -158,6 +159,9 @@ controller:
     stock_ti_pos_open_s: 0.1
     stock_tau_pos_bias_s: 0.03
     stock_tau_soft_stop_s: 0.02
+    stock_t_lock_lead_s: 0.02
+    stock_q_lock_m: 0.001
+    stock_d_lock_lead_m: 9.56e-05
     stock_dac_bits: 12
     actuator: hydraulic
     fv_loop_gain: 0.5
@@ -196,28 +200,28 @@ tuning_provenance:
       machine_id: A
     fitted_model:
       path: ../../validation/split_A/fitted_model.json
-      sha256: 80857317048df6e0b9d7070baab331f8d33c0a8a57b41233973029cdbe567877
+      sha256: 1790630d5f02d27e1caf6eb8fcba80888828de5e508baff4da1388713dd97e04
     margin_definition: project
     robust: true
     margins_reached_m:
-      opening: 0.02066880147040351
+      opening: 0.019322592487012402
     margins_measured_m:
-      opening: 0.02958131332638292
+      opening: 0.02904653552758152
     targets_m:
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_open_dec: 1.5190939548348017
+      q_open_dec: 1.518907390840039
     deployed_cycle: 8
-    tuned_cycle_duration_s: 2.312894123884884
+    tuned_cycle_duration_s: 2.3006292112331455
     cycles_run: 8
     converged: true
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:29:15+00:00'
+    date: '2026-12-22T12:46:28+00:00'
     clamp_version: 0.1.0
-    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
+    clamp_commit: c876e95d8d6137e03b325ebcc84b63bbda32fe87
     complete: true
-    nominal_duration_s: 2.3144792664189136
+    nominal_duration_s: 2.306247987710057
     nominal_violations: 0
