@@ -2,10 +2,10 @@
 residual cut on the mechanics channel (target >= 75 %) and on the actuator channel against the untuned
 hydraulic model (target >= 60 %), and whether the parameters both splits fitted agree within their joint
 intervals (|a - b| <= 1.96 sqrt(se_a^2 + se_b^2), the standard errors of each split's `joint` covariance).
-Writes reports/validation/must_show3.json and .md. Not here: the noise floor of a synthetic recording with the
+Writes must_show3.json and .md into the --reports folder. Not here: the noise floor of a synthetic recording with the
 sidecars' quantisation and noise (not built).
 
-    .venv/bin/python benchmarks/must_show3.py [--reports reports/validation]
+    .venv/bin/python benchmarks/must_show3.py [--reports reports/validation_current]
 """
 import argparse
 import json
@@ -16,7 +16,7 @@ from pathlib import Path
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument('--reports', default='reports/validation')
+    ap.add_argument('--reports', default='reports/validation_current')
     a = ap.parse_args(argv)
     d = Path(a.reports)
     splits = {}
