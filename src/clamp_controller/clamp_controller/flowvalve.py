@@ -55,6 +55,8 @@ from clamp_controller.supervisor import Supervisor
 
 _LEAD_FILTER_S = 0.003       # the dynamic plan's opening rate, low-passed: the 0.49 mm position steps in the clamp load
 _FOLLOW_MIN_V = 0.3           # fv_integral_follows_ff: only while the feed-forward's opening is at least this
+_FREEZE_SHOWN_FRACTION = 0.25  # MotionWitness: a reading that shows less than this of the pressures' displacement is frozen
+_WITNESS_SWITCH_OFF = 0.01    # MotionWitness judges once the changeover model is back at the tank to this
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
 
@@ -395,6 +397,142 @@ def scheduled_kp(loop_gain: float, du_dv: float, kp_min: float, kp_max: float) -
     return min(kp_max, max(kp_min, loop_gain * du_dv))
 
 
+class MotionWitness:
+    """Evidence that the crosshead moves which the position sensor does not give: the chambers' mass balances.
+
+    The valve command sent (delayed by the I/O delay, through the spool's first-order lag: the spool opening x)
+    and the measured chamber pressures give each chamber's net flow through the metering edges (the plant's own
+    orifice law, clamp_plant.hydraulics.orifice_flow; closing x > 0: P->A and B->T, opening x < 0: P->B and A->T,
+    the pump line at the supply setting less the compensator droop). Oil that enters a chamber and does not show
+    as its pressure rise (V / beta dp, the oil column's compressibility) moved the piston:
+
+        A:  A_A dq = C_A dp_A - Q_A,net dt        B:  A_B dq = Q_B,net dt - C_B dp_B        (C = V / beta)
+
+    (dV_A/dt = -A_A v, dV_B/dt = A_B v). Both are summed from an anchor; the displacement both chambers agree on
+    (the smaller, same sign; a cavitating A or a relief flow makes its own chamber's figure too small, never
+    too large) is the witness's. Once it reaches ``displacement_m`` the position reading's change since the
+    anchor is compared: less than ``_FREEZE_SHOWN_FRACTION`` of it (and of the reference's direction) -> frozen;
+    else the anchor moves on. A crosshead that truly stands (an obstacle, a stall) turns the valve's flow into
+    pressure, which the balance subtracts: no evidence. Judged only while the reference asks for at least
+    ``min_reference_mps`` (where the valve is nearly closed the model's flow error would add up over a stand
+    still) and without the differential (B's edge then goes to the unmeasured pump line: above 0.3 m/s the
+    supervisor's speed rule is there)."""
+
+    def __init__(self, actuator: HydraulicActuator, sample_time_s: float, displacement_m: float,
+                 min_reference_mps: float, delay_ticks: int = 2):
+        self.actuator = actuator
+        self.sample_time_s = float(sample_time_s)
+        self.displacement_m = float(displacement_m)
+        self.min_reference_mps = float(min_reference_mps)
+        self._gain = min(1.0, self.sample_time_s / actuator.params.spool_time_constant_s)
+        self._sent = [0.0] * (max(0, int(delay_ticks)) + 1)
+        self.reset(math.nan)
+
+    def reset(self, q_m: float):
+        self._x = 0.0
+        self._sent = [0.0] * len(self._sent)
+        self._anchor = None          # (q_meas, p_A, p_B) at the window's start
+        self._dq = [0.0, 0.0]        # A's and B's displacement since the anchor [m]
+
+    def _restart(self, q_m, p_a, p_b):
+        self._anchor = (q_m, p_a, p_b)
+        self._dq = [0.0, 0.0]
+
+    def step(self, valve_sent_v: float, q_meas_m: float, p_a_pa: float, p_b_pa: float, v_ref_mps: float,
+             differential_on: bool) -> float:
+        """One tick; ``valve_sent_v`` the command sent on the previous tick. Returns the displacement [m] the
+        pressures show while the reading shows less than a quarter of it (the frozen sensor), else 0."""
+        a = self.actuator
+        dt = self.sample_time_s
+        sent = self._sent
+        sent.append(float(valve_sent_v))
+        u = sent.pop(0)
+        self._x += self._gain * (max(-1.0, min(1.0, u / a.full_opening_v)) - self._x)
+        if abs(v_ref_mps) < self.min_reference_mps or differential_on or self._anchor is None:
+            self._restart(q_meas_m, p_a_pa, p_b_pa)
+            return 0.0
+        x = self._x
+        ps, pt = a.supply_pressure_pa, a.tank_pressure_pa
+        band, q_max = a.params.compensator_band_pa, a.pump_max_flow_m3s
+        if x >= 0.0:              # P->A, B->T
+            q_in = orifice_flow(a.k_pa, x, max(ps - p_a_pa, 0.0), a.dp_lam2)
+            p_p = ps - band * min(1.0, q_in / q_max)
+            q_a = min(q_max, orifice_flow(a.k_pa, x, max(p_p - p_a_pa, 0.0), a.dp_lam2))
+            q_b = -orifice_flow(a.k_bt, x, max(p_b_pa - pt, 0.0), a.dp_lam2)
+        else:                     # P->B, A->T
+            q_in = orifice_flow(a.k_pb, -x, max(ps - p_b_pa, 0.0), a.dp_lam2)
+            p_p = ps - band * min(1.0, q_in / q_max)
+            q_b = min(q_max, orifice_flow(a.k_pb, -x, max(p_p - p_b_pa, 0.0), a.dp_lam2))
+            q_a = -orifice_flow(a.k_at, -x, max(p_a_pa - pt, 0.0), a.dp_lam2)
+        v_a, v_b = a.chamber_volumes_m3(q_meas_m)
+        q0, pa0, pb0 = self._anchor
+        # the compressibility terms from the anchor (a difference of measured pressures: no differentiated noise)
+        self._dq[0] += -q_a * dt / a.area_a_m2
+        self._dq[1] += q_b * dt / a.area_b_m2
+        da = self._dq[0] + v_a / a.beta * (p_a_pa - pa0) / a.area_a_m2
+        db = self._dq[1] - v_b / a.beta * (p_b_pa - pb0) / a.area_b_m2
+        d = 0.0 if da * db <= 0.0 else math.copysign(min(abs(da), abs(db)), da)
+        if abs(d) < self.displacement_m:
+            return 0.0
+        shown = q_meas_m - q0
+        self._restart(q_meas_m, p_a_pa, p_b_pa)
+        if d * v_ref_mps > 0.0 and shown * d < _FREEZE_SHOWN_FRACTION * d * d:
+            return d
+        return 0.0
+
+
+class ForceObserver:
+    """The crosshead's speed and position after the position sensor failed, from the measured cylinder force and the
+    rigid-body model (eq. 4.3 reduced model, controller.Feedforward: F_q = M(q) a + C(q) v^2 + c1 v + F0(q) = -F_cyl):
+
+        a = -(F_meas + F_q(q, v, 0)) / M(q),   v += a T,   q += v T
+
+    started at the last tick whose reading still moved (the freeze's start; a ring of the last ``history`` ticks'
+    reading, speed estimate and force) with the speed estimate of that tick, and run over the ticks since up to now:
+    the freeze is detected 15-46 ms after it starts, the estimate then already decayed. No valve model and no
+    position sensor; its error is the force model's (friction, mass: 5 % of the mass is 5 % of the speed lost)."""
+
+    def __init__(self, force_model, sample_time_s: float, history: int = 200):
+        self.force_model = force_model
+        self.sample_time_s = float(sample_time_s)
+        self._ring = []
+        self._n = int(history)
+        self.v = math.nan
+        self.q = math.nan
+
+    def record(self, q_meas_m: float, v_est_mps: float, force_n: float):
+        ring = self._ring
+        ring.append((q_meas_m, v_est_mps, force_n))
+        if len(ring) > self._n:
+            del ring[0]
+
+    def _accel(self, q, v, force_n):
+        # F_cyl = -F_q(q, v, a) (eq. 4.3; F_cyl > 0 pushes the closing, v < 0): a = -(F_cyl + F_q(q, v, 0)) / M
+        f_q0 = self.force_model.terms(q, v, 0.0, False).force_n
+        m = self.force_model.terms(q, v, 1.0, False).force_n - f_q0
+        return -(force_n + f_q0) / m if m > 0.0 else 0.0
+
+    def start(self):
+        """Reconstruct (v, q) now from the ring: from the last tick whose reading differed from the one before."""
+        ring = self._ring
+        k0 = len(ring) - 1
+        while k0 > 0 and ring[k0][0] == ring[k0 - 1][0]:
+            k0 -= 1
+        q, v = ring[k0][0], ring[k0][1]
+        dt = self.sample_time_s
+        for _, _, f in ring[k0 + 1:]:
+            v += self._accel(q, v, f) * dt
+            q += v * dt
+        self.q, self.v = q, v
+        return k0
+
+    def step(self, force_n: float):
+        dt = self.sample_time_s
+        self.v += self._accel(self.q, self.v, force_n) * dt
+        self.q += self.v * dt
+        return self.v
+
+
 class FlowValveController:
     """``FlowValveController(params, flow_ff, force_model=None)``; ``step(t_s, q, reference, p_a_pa, p_b_pa)``.
 
@@ -442,6 +580,12 @@ class FlowValveController:
         self._diff_held = False      # the differential kept on after the reference dropped it (:meth:`_differential`)
         act = flow_ff.actuator
         self._pump_cap_mps = act.pump_max_flow_m3s / act.area_a_m2    # closing without the differential
+        self.fault_observer = (ForceObserver(force_model, p.sample_time_s)
+                               if force_model is not None and p.fv_fault_stop_decel_mps2 > 0.0 else None)
+        self._fault_braking = None   # the sensor-fault brake: None before it, True braking, False handed to the null law
+        self.motion_witness = (MotionWitness(act, p.sample_time_s, p.fv_freeze_displacement_m,
+                                             p.fv_freeze_min_reference_mps)
+                               if p.fv_freeze_displacement_m > 0.0 else None)
 
     # ---- state ------------------------------------------------------------------------------
     def reset(self, position_m: float):
@@ -457,6 +601,8 @@ class FlowValveController:
         self.step_position.reset(float(position_m))
         self._last_v_set = 0.0
         self._ramp = None
+        if self.motion_witness is not None:
+            self.motion_witness.reset(float(position_m))
         self._initialised = True
 
     def reset_stop(self, t_s: float, position_m: float):
@@ -464,6 +610,7 @@ class FlowValveController:
         self._stop_v = None
         self._stop_hold = False
         self._standstill_s = 0.0
+        self._fault_braking = None
         return self.supervisor.reset_stop(int(round(t_s / self.params.sample_time_s)), t_s, position_m)
 
     @property
@@ -494,7 +641,18 @@ class FlowValveController:
         q_fine = self.step_position.step(q, self._last_v_set)
         force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
         u_damp = -p.fv_force_feedback_v_per_n * self.force_hp.step(force)
-        events = self.supervisor.step(int(round(t_s / dt)), t_s, dt, q, v_est, v_ref, phase, force)
+        tick = int(round(t_s / dt))
+        if self.fault_observer is not None and not self.supervisor.stopped:
+            self.fault_observer.record(q, v_est, force)
+        events = self.supervisor.step(tick, t_s, dt, q, v_est, v_ref, phase, force)
+        if self.motion_witness is not None and not self.supervisor.stopped:
+            # the frozen sensor below the supervisor's 0.3 m/s: the chambers' mass balances show a motion the
+            # reading does not (MotionWitness)
+            # (B into the pump line while the feed-forward's model of the changeover is not back at the tank)
+            diff = self._last_switch is not None and self._last_switch > _WITNESS_SWITCH_OFF
+            moved = self.motion_witness.step(self._last_valve_v, q, p_a_pa, p_b_pa, v_ref, diff)
+            if moved != 0.0:
+                events = tuple(events) + self.supervisor.trip('sensor_fault', tick, t_s, q, moved)
         segment = segment_for(phase, q, p.mold_protection_start_m)
 
         if self.supervisor.stopped:
@@ -691,8 +849,24 @@ class FlowValveController:
         p_B <= p_s/4 without cavitation), F < 0 opens P->A and B->T until the cavity is refilled and B vented,
         so B does not push the crosshead back onto A's cavity (what a centred spool does: the 75 mm rebound)."""
         p = self.params
-        self.velocity_pid.disable()
         force = p_a * self.area_a_m2 - p_b * self.area_b_m2
+        obs = self.fault_observer
+        if obs is not None and self._fault_braking is not False:
+            if self._fault_braking is None:
+                obs.start()
+                self._fault_braking = True
+                self._stop_v = obs.v
+            else:
+                obs.step(force)
+            step = p.fv_fault_stop_decel_mps2 * p.sample_time_s
+            v = self._stop_v
+            self._stop_v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
+            a_set = 0.0 if self._stop_v == 0.0 else -math.copysign(p.fv_fault_stop_decel_mps2, v)
+            cmd = self._loop_step(obs.q, obs.v, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events, True)
+            if self._stop_v == 0.0 and abs(obs.v) < p.fv_fault_handover_mps:
+                self._fault_braking = False
+            return cmd
+        self.velocity_pid.disable()
         static = 0.0 if self.force_model is None else -self.force_model.terms(q, 0.0, 0.0, False).force_n
         u = -p.fv_fault_force_gain_v_per_n * (force - static)
         self._last_v_set = 0.0

@@ -224,6 +224,16 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('fv_fault_force_gain_v_per_n', float, 1.0e-5, 'V/N', 'sensor-fault stop (no position signal): the valve '
           'nulls the measured cylinder force against the static load, u = -k (F - F_static) (acceleration feedback: '
           'the speed decays with k M dv/du; at rest the chambers balance, a cavity in A is refilled)', 0.0, 1.0e-3),
+    Param('fv_fault_stop_decel_mps2', float, 0.0, 'm/s^2', 'sensor-fault stop: the velocity loop brakes the speed of '
+          'the force observer (flowvalve.ForceObserver: the measured force through the rigid-body model) along this '
+          'deceleration, then hands over to the force-null law (0: the force-null law from the start)', 0.0, 100.0),
+    Param('fv_fault_handover_mps', float, 0.01, 'm/s', 'sensor-fault stop: the observer\'s speed below which the '
+          'braking hands over to the force-null law', 0.0, 1.0),
+    Param('fv_freeze_displacement_m', float, 2.0e-3, 'm', 'frozen position sensor below the supervisor\'s 0.3 m/s '
+          '(flowvalve.MotionWitness): once the chambers\' mass balances (valve flow less V/beta dp) show this much '
+          'motion and the reading less than a quarter of it, a sensor fault (0: off)', 0.0, 0.1),
+    Param('fv_freeze_min_reference_mps', float, 0.05, 'm/s', 'the frozen-sensor witness judges only while the '
+          'reference asks for at least this speed', 0.0, 2.0),
     Param('fv_open_loop_ramp_s', float, 0.08, 's', 'stop without a usable measurement (watchdog safe state): '
           'the last valve command ramps linearly to 0 V, open loop, over the time the last set point '
           'needs to brake at fv_stop_decel_mps2, at least this long (a flow valve: the speed follows the command; an '

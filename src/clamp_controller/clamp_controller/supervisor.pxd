@@ -16,4 +16,5 @@ cdef class Supervisor:
                    over=cython.bint, in_dk=cython.bint, guarded=cython.bint)
     cpdef step(self, tick, t_s, double dt_s, double position_m, double v_est_mps, double v_ref_mps, phase,
                double measured_force_n)
+    cpdef trip(self, reason, tick, t_s, position_m, value)
     cpdef _latch(self, reason)

@@ -14,7 +14,8 @@ the plant's true speed). Zones (crosshead position q, closing = q decreasing):
   and a latched STOP;
 * plausibility (frozen position sensor): |v_ref| > 0.3 m/s but |v_est| < ``plausibility_min_speed_mps``
   for longer than 20 ms -> event ``sensor_fault`` and a latched STOP (with the estimator's decay a freeze at
-  1.25 m/s is detected after 46 ms: within the 50 ms of issue 6).
+  1.25 m/s is detected after 46 ms: within the 50 ms of issue 6). Below 0.3 m/s the flow-valve controller adds a
+  check on evidence the position sensor does not give (flowvalve.MotionWitness, :meth:`Supervisor.trip`).
 
 Because a force rise below x_dk is taken as the die-kiss contact, an obstacle is only recognised
 between x_mp and the contact; the reference's phase (which knows the mold height) is the primary
@@ -149,6 +150,17 @@ class Supervisor:
             self._latch('sensor_fault')
             events.append(Event(tick, t_s, position_m, 'sensor_fault', float(speed)))
         return tuple(events) if events else ()
+
+    def trip(self, reason: str, tick: int, t_s: float, position_m: float, value: float) -> tuple[Event, ...]:
+        """Latch a stop that a check outside this module found (the flow-valve controller's motion witness,
+        flowvalve.MotionWitness: the frozen sensor at low reference speed); the event as the supervisor's own.
+        Already stopped: nothing."""
+        if reason not in STOP_KINDS:
+            raise SupervisorError(f'stop reason {reason!r} is not one of {STOP_KINDS}')
+        if self.stopped:
+            return ()
+        self._latch(reason)
+        return (Event(tick, t_s, position_m, reason, float(value)),)
 
     def _latch(self, reason: str):
         self.stopped = True
