@@ -56,6 +56,7 @@ from clamp_controller.supervisor import Supervisor
 _LEAD_FILTER_S = 0.003       # the dynamic plan's opening rate, low-passed: the 0.49 mm position steps in the clamp load
 _FOLLOW_MIN_V = 0.3           # fv_integral_follows_ff: only while the feed-forward's opening is at least this
 _FREEZE_SHOWN_FRACTION = 0.25  # MotionWitness: a reading that shows less than this of the pressures' displacement is frozen
+_FAULT_VENT_MAX_S = 0.05     # the sensor-fault stop's venting (the valve wide open) lasts at most this
 _WITNESS_SWITCH_OFF = 0.01    # MotionWitness judges once the changeover model is back at the tank to this
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
@@ -855,17 +856,35 @@ class FlowValveController:
             if self._fault_braking is None:
                 obs.start()
                 self._fault_braking = True
+                self._fault_vent = None
                 self._stop_v = obs.v
             else:
                 obs.step(force)
-            step = p.fv_fault_stop_decel_mps2 * p.sample_time_s
-            v = self._stop_v
-            self._stop_v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
-            a_set = 0.0 if self._stop_v == 0.0 else -math.copysign(p.fv_fault_stop_decel_mps2, v)
-            cmd = self._loop_step(obs.q, obs.v, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events, True)
-            if self._stop_v == 0.0 and abs(obs.v) < p.fv_fault_handover_mps:
-                self._fault_braking = False
-            return cmd
+            if self._fault_vent is None and abs(obs.v) <= p.fv_fault_vent_mps:
+                self._fault_vent = -math.copysign(1.0, obs.v)      # the spool side that vents the braking chamber
+                self._fault_vent_ticks = 0
+            if self._fault_vent is not None:
+                # the braking chamber (B closing, A opening) vented through the edge that brakes it, the other
+                # chamber's cavity fed from the pump: at rest nothing pushes back
+                braking_pa = p_b if self._fault_vent > 0.0 else p_a
+                self._fault_vent_ticks += 1
+                if braking_pa <= p.fv_fault_vent_end_pa or self._fault_vent_ticks * p.sample_time_s > _FAULT_VENT_MAX_S:
+                    # the force high pass starts from the vented state: the venting's force step (the braking
+                    # force gone in ~20 ms) through it is a command that re-pressurises the vented chamber
+                    self.force_hp.reset(force)
+                    u_damp = 0.0
+                    self._fault_braking = False
+                if self._fault_braking is not False:
+                    self.velocity_pid.disable()
+                    self._last_v_set = 0.0
+                    return self._damped_stop(self._fault_vent * p.fv_fault_vent_v, 0.0, obs.v, segment, events)
+            else:
+                step = p.fv_fault_stop_decel_mps2 * p.sample_time_s
+                v = self._stop_v
+                self._stop_v = 0.0 if abs(v) <= step else v - math.copysign(step, v)
+                a_set = 0.0 if self._stop_v == 0.0 else -math.copysign(p.fv_fault_stop_decel_mps2, v)
+                return self._loop_step(obs.q, obs.v, self._stop_v, a_set, p_a, p_b, u_damp, False, segment, events,
+                                       True)
         self.velocity_pid.disable()
         static = 0.0 if self.force_model is None else -self.force_model.terms(q, 0.0, 0.0, False).force_n
         u = -p.fv_fault_force_gain_v_per_n * (force - static)

@@ -227,8 +227,13 @@ PARAMS: tuple[Param, ...] = tuple([
     Param('fv_fault_stop_decel_mps2', float, 0.0, 'm/s^2', 'sensor-fault stop: the velocity loop brakes the speed of '
           'the force observer (flowvalve.ForceObserver: the measured force through the rigid-body model) along this '
           'deceleration, then hands over to the force-null law (0: the force-null law from the start)', 0.0, 100.0),
-    Param('fv_fault_handover_mps', float, 0.01, 'm/s', 'sensor-fault stop: the observer\'s speed below which the '
-          'braking hands over to the force-null law', 0.0, 1.0),
+    Param('fv_fault_vent_mps', float, 0.07, 'm/s', 'sensor-fault stop: below this observed speed the braking '
+          'chamber is vented (the valve at fv_fault_vent_v to the side that opens it to the tank) until its pressure '
+          'is below fv_fault_vent_end_pa, then the force-null law', 0.0, 2.0),
+    Param('fv_fault_vent_v', float, 10.0, 'V', 'sensor-fault stop: the valve command that vents the braking chamber',
+          0.0, 10.0),
+    Param('fv_fault_vent_end_pa', float, 20.0e5, 'Pa', 'sensor-fault stop: the venting ends below this pressure of '
+          'the braking chamber', 0.0, 400.0e5),
     Param('fv_freeze_displacement_m', float, 2.0e-3, 'm', 'frozen position sensor below the supervisor\'s 0.3 m/s '
           '(flowvalve.MotionWitness): once the chambers\' mass balances (valve flow less V/beta dp) show this much '
           'motion and the reading less than a quarter of it, a sensor fault (0: off)', 0.0, 0.1),
