@@ -4,8 +4,8 @@ Loop analysis (must-show 2): clamp_controller.loop_analysis.HydraulicLoop at 5 p
 stroke (the planned speeds; where the valve cannot deliver one, the largest it can): oil-column mode open and closed
 loop, crossover, phase and gain margin with the 2 ms I/O delay and the velocity estimator -> loop_table.md/.json,
 loop_bode.png. Runs (must-show 3): closing, opening and cycle in process, molds 0/5/10/15 t x clamp 100 / 60 %, the
-criteria from the true plant signals (clamp_harness.summary, clamp_harness.tracking), and stops (obstacle, frozen
-position sensor) with the time to rest -> runs.md/.json.
+criteria from the true plant signals (clamp_harness.summary, clamp_harness.tracking), and stops (obstacle; frozen
+position sensor at the fast stroke and on the die-kiss approach) with the time to rest -> runs.md/.json.
 
 Diagnosis (--part diagnose, also in all): where the 5-30 Hz content of v - v_ref sits, per constant-reference
 stretch of one cycle (0 t, 100 %): the literal figure (the run's error band-passed, RMS over the stretch), the same
@@ -31,6 +31,9 @@ LIMITS = {'mold_protection_mps': 0.68, 'die_kiss_mps': 0.24, 'lock_m': (0.75e-3,
           'peak_max': 1.02, 'band_rms_mps': 5e-3, 'rest_s': 0.2, 'damping': 0.3, 'pm_deg': 45.0, 'gm_db': 6.0}
 NOMINAL_CLAMP_N = 12.0e6
 SENSOR_FAULT = {'io_rack': {'fault_position_freeze_start_tick': 700, 'fault_position_freeze_ticks': 200}}
+# frozen at 1.7 s on the die-kiss approach (q 0.32 m, v_ref 0.225 m/s: below the supervisor's 0.3 m/s plausibility
+# speed; flowvalve.MotionWitness finds it)
+SENSOR_FAULT_DIE_KISS = {'io_rack': {'fault_position_freeze_start_tick': 1700, 'fault_position_freeze_ticks': 200}}
 
 
 def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[dict]:
@@ -240,13 +243,16 @@ def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
                       flush=True)
     for name, mold, ov in (('obstacle', 0.0, {'plant': {'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02}}),
                            ('obstacle', 15000.0, {'plant': {'obstacle_stiffness_n_per_m': 50e6, 'obstacle_gap_m': 0.02}}),
-                           ('sensor_fault', 0.0, SENSOR_FAULT)):
+                           ('sensor_fault', 0.0, SENSOR_FAULT),
+                           ('sensor_fault_die_kiss', 0.0, SENSOR_FAULT_DIE_KISS)):
         _, s, t, wall = run_one('closing', mold, 100.0, fitted_model, ov, max_duration_s=3.0)
         ok = math.isfinite(t['rest_after_stop_s']) and t['rest_after_stop_s'] <= LIMITS['rest_s']
+        stopped = 'obstacle' if name == 'obstacle' else 'sensor_fault'
         rows.append({'model': label, 'scenario': f'stop:{name}', 'mold_mass_kg': mold, 'clamp_percent': 100.0,
                      'stop_t_s': t['stop_t_s'], 'rest_after_stop_s': t['rest_after_stop_s'],
                      'limit_violations': len(s['limit_violations']), 'events': s['controller_events'], 'wall_s': wall,
-                     'criteria': {'rest': ok, 'zones': not s['limit_violations']}})
+                     'criteria': {'stopped': stopped in s['controller_events'], 'rest': ok,
+                                  'zones': not s['limit_violations']}})
         print(f"{label:>7} stop:{name:<13} mold {mold:6.0f}: stop at {t['stop_t_s']:.3f} s, |v| < 1 mm/s after "
               f"{t['rest_after_stop_s']:.3f} s (limit {LIMITS['rest_s']} s) {'ok' if ok else 'FAIL'}; "
               f"violations {len(s['limit_violations'])}", flush=True)

@@ -392,3 +392,62 @@ def test_the_settled_opening_runs_at_the_hold_gain():
     # column (5.3 mm/s); at the lock hold's gain 0.15 the stretch meets the 5 mm/s
     assert _stretch_rms('opening', 15000.0, 60.0, 'opening', last=True) < 5e-3
     assert _stretch_rms('opening', 15000.0, 60.0, 'opening', last=True, fv_settle_uses_hold_gain=False) > 5e-3
+
+
+def _witness_case(kind, n_ticks=1000):
+    """The MotionWitness fed a crosshead at q = 0.25 m (die-kiss zone) with the valve at 10 % closing: 'healthy' (the
+    reading moves, 0.49 mm ADC steps, at the speed the valve's flow gives), 'frozen' (the reading stands while it
+    moves), 'stall' (it truly stands: the valve's flow compresses A and decompresses B instead). Returns the tick of
+    the trip or None."""
+    from clamp_controller.flowvalve import MotionWitness
+    from clamp_plant.build import load_machine, make_actuator
+    from clamp_plant.hydraulics import orifice_flow
+    machine = {'fitted_model': '', 'machine_spec': '', 'mold_mass_kg': 0.0, 'lsp_mass_scale': 1.0,
+               'actuator': 'hydraulic'}
+    spec, _, meta = load_machine(machine, None)
+    act = make_actuator('hydraulic', spec, 1.0, meta)
+    w = MotionWitness(act, 1e-3, 2.0e-3, 0.05)
+    x, q, p_a, p_b = 0.1, 0.25, 30.0e5, 30.0e5
+    step = 0.4883e-3
+    for k in range(n_ticks):
+        q_a = orifice_flow(act.k_pa, x, act.supply_pressure_pa - act.params.compensator_band_pa - p_a, act.dp_lam2)
+        q_b = orifice_flow(act.k_bt, x, p_b - act.tank_pressure_pa, act.dp_lam2)
+        v = -min(q_a / act.area_a_m2, q_b / act.area_b_m2)            # the chambers' flows, the piston's speed
+        if kind == 'stall':
+            v_a, v_b = act.chamber_volumes_m3(q)
+            p_a += act.beta * q_a * 1e-3 / v_a
+            p_b = max(1.0e5, p_b - act.beta * q_b * 1e-3 / v_b)
+        else:
+            q += v * 1e-3
+        reading = 0.25 if kind in ('frozen', 'stall') else round(q / step) * step
+        if w.step(x * act.full_opening_v, reading, p_a, p_b, -0.2, False) != 0.0:
+            return k, v
+    return None, v
+
+
+def test_motion_witness_trips_on_a_frozen_reading_only():
+    # the evidence is the oil: the valve's flow less the compressibility of the chambers; a healthy reading never
+    # trips it (1 s at ~0.2 m/s), a stalled crosshead neither (its flow shows as pressure), a frozen one does once
+    # the oil has moved the piston 2 mm (10-20 ms at this speed, plus the spool's lag)
+    k, v = _witness_case('healthy')
+    assert k is None and -0.4 < v < -0.05
+    assert _witness_case('stall')[0] is None
+    k, v = _witness_case('frozen')
+    assert k is not None and k * 1e-3 < 2.0e-3 / abs(v) + 0.03
+
+
+def test_position_freeze_in_the_die_kiss_zone_is_a_sensor_fault_and_stops_within_the_zone_limit():
+    # frozen at 1.7 s, v_ref 0.225 m/s: below the supervisor's 0.3 m/s plausibility speed. Without the motion witness
+    # no sensor fault: the PI winds up on the frozen estimate and the crosshead enters the die-kiss zone at 0.52 m/s
+    freeze = {'fault_position_freeze_start_tick': 1700, 'fault_position_freeze_ticks': 200}
+    r, s, t = _run('closing', 0.0, 100.0, max_duration_s=3.0, io_rack=freeze)
+    faults = [p for _, p in r.recording.rows['/supervisor/events'] if p['event'] == 'sensor_fault']
+    assert len(faults) == 1 and 0 < int(faults[0]['tick']) - 1700 <= 30
+    from clamp_harness.summary import run_trace
+    tr = run_trace(r)
+    # frozen at q = 0.32 m on the die-kiss approach: it stops before the zone (0.27 m), never faster than its limit
+    assert s['limit_violations'] == [] and tr.q_m.min() > 0.27 and np.abs(tr.v_mps[1700:]).max() <= 0.24
+    assert t['rest_after_stop_s'] <= 0.2
+    _, s_off, _ = _run('closing', 0.0, 100.0, max_duration_s=3.0, io_rack=freeze,
+                       controller={'fv_freeze_displacement_m': 0.0})
+    assert 'sensor_fault' not in s_off['controller_events'] and s_off['limit_violations']
