@@ -57,6 +57,8 @@ _LEAD_FILTER_S = 0.003       # the dynamic plan's opening rate, low-passed: the 
 _FOLLOW_MIN_V = 0.3           # fv_integral_follows_ff: only while the feed-forward's opening is at least this
 _FREEZE_SHOWN_FRACTION = 0.25  # MotionWitness: a reading that shows less than this of the pressures' displacement is frozen
 _FAULT_VENT_MAX_S = 0.05     # the sensor-fault stop's venting (the valve wide open) lasts at most this
+_WITNESS_MIN_WINDOW_S = 0.01  # MotionWitness: judged over at least this (a measurement lost for the watchdog's 5 ms
+#                               reaches the controller as the last one held: a stale reading, the watchdog's to handle)
 _WITNESS_SWITCH_OFF = 0.01    # MotionWitness judges once the changeover model is back at the tank to this
 _MIN_DP_PA = 1.0e5            # a metering edge with less drop than this is taken as this (no division by ~0)
 
@@ -411,7 +413,7 @@ class MotionWitness:
 
     (dV_A/dt = -A_A v, dV_B/dt = A_B v). Both are summed from an anchor; the displacement both chambers agree on
     (the smaller, same sign; a cavitating A or a relief flow makes its own chamber's figure too small, never
-    too large) is the witness's. Once it reaches ``displacement_m`` the position reading's change since the
+    too large) is the witness's. Once it reaches ``displacement_m`` (over at least ``_WITNESS_MIN_WINDOW_S``) the position reading's change since the
     anchor is compared: less than ``_FREEZE_SHOWN_FRACTION`` of it (and of the reference's direction) -> frozen;
     else the anchor moves on. A crosshead that truly stands (an obstacle, a stall) turns the valve's flow into
     pressure, which the balance subtracts: no evidence. Judged only while the reference asks for at least
@@ -438,6 +440,7 @@ class MotionWitness:
     def _restart(self, q_m, p_a, p_b):
         self._anchor = (q_m, p_a, p_b)
         self._dq = [0.0, 0.0]
+        self._ticks = 0
 
     def step(self, valve_sent_v: float, q_meas_m: float, p_a_pa: float, p_b_pa: float, v_ref_mps: float,
              differential_on: bool) -> float:
@@ -473,7 +476,8 @@ class MotionWitness:
         da = self._dq[0] + v_a / a.beta * (p_a_pa - pa0) / a.area_a_m2
         db = self._dq[1] - v_b / a.beta * (p_b_pa - pb0) / a.area_b_m2
         d = 0.0 if da * db <= 0.0 else math.copysign(min(abs(da), abs(db)), da)
-        if abs(d) < self.displacement_m:
+        self._ticks += 1
+        if abs(d) < self.displacement_m or self._ticks * dt < _WITNESS_MIN_WINDOW_S:
             return 0.0
         shown = q_meas_m - q0
         self._restart(q_meas_m, p_a_pa, p_b_pa)
