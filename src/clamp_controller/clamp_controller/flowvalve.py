@@ -34,7 +34,9 @@ position loop for the final positioning, Fig. 4-4 / 4-9) with three changes:
   flow, but an instant 0 V leaves the oil-column mode ringing with friction as its only damping), then the
   valve decays to 0 V and the trapped oil holds the crosshead. A sensor-fault stop (position frozen, pressures
   valid) nulls the measured cylinder force against the static load (acceleration feedback on a flow valve: it
-  brakes without a speed signal and at rest balances the chambers, refilling a cavity in A). Without any usable
+  brakes without a speed signal and at rest balances the chambers, refilling a cavity in A). A freeze below the
+  supervisor's 0.3 m/s plausibility speed is found from the chambers' mass balances (:class:`MotionWitness`: the
+  valve's flow less the oil's compression moved the piston, the reading did not). Without any usable
   measurement (the watchdog's safe state, lockstep.py) the last command ramps down to 0 V open loop over
   ``fv_open_loop_ramp_s``.
 
