@@ -70,3 +70,17 @@ def test_limits_validate():
         SupervisorLimits(mold_protection_force_n=-1.0)
     with pytest.raises(SupervisorError, match='die_kiss_position_m'):
         SupervisorLimits(die_kiss_position_m=0.5)
+
+
+def test_trip_latches_a_stop_found_outside_the_supervisor_once():
+    # the flow-valve controller's motion witness (a frozen sensor below the 0.3 m/s plausibility speed) latches its
+    # sensor fault here: one event, the stop latched until the operator's reset, and no second event meanwhile
+    sup = Supervisor()
+    events = sup.trip('sensor_fault', 1711, 1.711, 0.32, -0.002)
+    assert [(e.kind, e.tick, e.value) for e in events] == [('sensor_fault', 1711, -0.002)]
+    assert sup.stopped and sup.stop_reason == 'sensor_fault'
+    assert sup.trip('sensor_fault', 1712, 1.712, 0.32, -0.002) == ()
+    assert sup.step(1713, 1.713, 0.001, 0.32, 0.0, -0.225, 'closing', 0.0) == ()
+    assert sup.reset_stop(2000, 2.0, 0.32)[0].kind == 'stop_reset' and not sup.stopped
+    with pytest.raises(SupervisorError, match='stop reason'):
+        sup.trip('watchdog', 2001, 2.001, 0.32, 0.0)
