@@ -451,3 +451,22 @@ def test_position_freeze_in_the_die_kiss_zone_is_a_sensor_fault_and_stops_within
     _, s_off, _ = _run('closing', 0.0, 100.0, max_duration_s=3.0, io_rack=freeze,
                        controller={'fv_freeze_displacement_m': 0.0})
     assert 'sensor_fault' not in s_off['controller_events'] and s_off['limit_violations']
+
+
+def test_force_observer_tracks_the_true_speed_through_the_sensor_fault_braking():
+    # the option fv_fault_stop_decel_mps2 (off by default: the crosshead creeps after it, docs/hydraulic_control.md):
+    # its speed is dead-reckoned from the measured cylinder force through the eq. 4.3 model, with no position signal;
+    # while the braking runs (true |v| from 1.13 down to 0.1 m/s) its error is the model's: within 5 mm/s at the start
+    # (the estimate of the freeze's last moving tick, replayed) and within 5 % of the speed lost since (the eq. 4.3
+    # model's deceleration is ~4 % high here: 46 mm/s at 0.1 m/s, too much for the end of the stop)
+    from clamp_harness.summary import run_trace
+    r, s, t = _run('closing', 0.0, 100.0, max_duration_s=1.5, controller={'fv_fault_stop_decel_mps2': 8.0},
+                   io_rack={'fault_position_freeze_start_tick': 700, 'fault_position_freeze_ticks': 200})
+    tr = run_trace(r)
+    k0 = int(round(t['stop_t_s'] * 1000))
+    k1 = k0 + int(np.argmax(np.abs(tr.v_mps[k0:]) < 0.1))
+    assert k1 - k0 > 100                                      # the braking lasts > 0.1 s
+    v = tr.v_at_tick_mps[k0 + 1:k1]
+    err = tr.v_est_mps[k0 + 1:k1] - v
+    assert abs(err[0]) < 0.005
+    assert np.all(np.abs(err) < 0.005 + 0.05 * np.abs(v - v[0])), (np.abs(err) / np.abs(v - v[0] + 1e-9)).max()
