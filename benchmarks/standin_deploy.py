@@ -2,46 +2,53 @@
 """Issue 13 must-show 5: record -> fit -> tune -> deploy on a machine that is not the twin.
 
     nice .venv/bin/python benchmarks/standin_deploy.py [--quick] [--out reports/standin] [--fresh]
-        [--tune-cycles 6] [--online-cycles 3] [--molds KG ...]
+        [--tune-cycles 6] [--online-cycles 3] [--molds KG ...] [--jobs N]
         [--stages NAME ...]
 
 The machine is the stand-in of tests/standin/standin_plant.py (the split-A twin with friction +20 %, masses
-+10 %, valve flow -15 %, spool lag +50 %, bulk modulus -40 %, and a laminar seal leak A <-> B that the candidate
-library does not have), attached through the plant interface only. Stages (each one's output written atomically
-under OUT/stages/ with its `complete` flag, reused on a rerun; --fresh redoes them; --stages runs only the named
-ones, using what the others left):
++10 %, valve flow -15 %, spool lag +50 %, bulk modulus -40 %, a laminar seal leak A <-> B (since then a library
+effect: piston_leakage) and a spool hysteresis (play 3 % of the full opening) that the candidate library does not
+have), attached through the plant interface only. Stages (each one's output written atomically under OUT/stages/
+with its `complete` flag and the digest of its inputs; reused on a rerun when that digest is unchanged, redone
+when it is not; --fresh redoes them; --stages runs only the named ones, using what the others left):
 
 record       the sidecar stock controller replica (clamp_controller.stock, M01's sidecar gains and profile) on the
              stand-in: cycles at 0 / 5 / 10 / 15 t, 100 %, and 10 t at 60 % -> OUT/recordings/S0*.csv + .json (the
              measurement format of data/measurements: ADC position and pressures, the DAC command, the reference,
              differential and phase per 1 ms row). These runs are also the stand-in's STOCK cycles.
 validate     `clamp validate` (the CLI, as a user) on them -> OUT/val/fitted_model.json (fit S01 S03 S04 S05,
-             hold out S02; --quick: fit both recordings).
+             hold out S02; --quick: fit both recordings). Keyed on the recordings' bytes and the fit's code: a
+             rerun whose recordings came out the same reuses it.
 per mold M:
   twin_stock_M  the stock controller and profile on the fitted twin (the twin's own stock cycle).
+  stock_standin_M  the stand-in's stock cycle with the reference's contact at the stand-in's own (the cut's base).
   tune_M        `clamp tune cycle --actuator hydraulic --fitted-model OUT/val/fitted_model.json --mold-mass M
                 --cycles N --write-params OUT/params/cycle_<M>t.yaml` (project margins): one params file per mold
                 (it carries the mold's tuned points and mold mass).
   twin_trace_M  the written file on the twin (`clamp simulate cycle --params FILE` in process), for the figure.
   deploy_M      the written params file loaded (scenarios.node_values with params_file: the provenance checks of
-                `clamp simulate --params`) on the stand-in: one run at the deployed points (the figure's), then
-                online C2C (clamp_harness.tune.tune with plant_factory = the stand-in, no injected variation;
-                the band corners and step checks on the twin, as deployed) for --online-cycles cycles; every
-                cycle judged (no violation, zone maxima of the true speed, lock 1.0 +- 0.25 mm, clamp force
-                +- 2 %, peak <= 102 %).
-record_no_leak, validate_no_leak  (full run) the same stand-in without the seal leak, recorded and fitted the same
-             way: what the leak does to the fit.
+                `clamp simulate --params`) on the stand-in: one run at the deployed points (the figure's and the
+                per-phase times'), then online C2C (clamp_harness.tune.tune with plant_factory = the stand-in, no
+                injected variation; the band corners and step checks on the twin, as deployed) for --online-cycles
+                cycles; every cycle judged (no violation, zone maxima of the true speed, lock 1.0 +- 0.25 mm, clamp
+                force +- 2 %, peak <= 102 %).
+record_no_play, validate_no_play  (full run) the same stand-in without the spool play, recorded and fitted the same
+             way: what the hysteresis does to the fit (the leak-free control of the earlier run is not repeated: the
+             leak is now a library effect, judged against its truth instead).
 directions   (full run) each deviation alone and its opposite on the split-A twin, closing at 10 t, the
              flow-valve controller with the hydraulic profile: do they erode the margins as the table claims?
 report       OUT/report.md, OUT/report.json, OUT/velocity_vs_position.png from the stage files that exist.
 
---quick: molds 0 t only (recordings 0 t 100 % and 10 t 60 %), tune 4 cycles, 1 online cycle, no directions.
+--jobs N (default 1): the per-mold chains (and the controls) in N worker processes of this script (--molds M
+--stages ...), after record and validate; each worker writes its own stage files, the report is assembled from
+them. --quick: molds 0 t only (recordings 0 t 100 % and 10 t 60 %), tune 4 cycles, 1 online cycle, no controls.
 Ctrl-C: the finished stages stay; the report is written from what exists (complete: false).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -104,6 +111,35 @@ def _running_elsewhere(marker: Path) -> bool:
     return True
 
 
+def _digest(*parts) -> str:
+    """The digest of a stage's inputs (JSON-able parts; Paths by their bytes)."""
+    h = hashlib.sha256()
+    for x in parts:
+        if isinstance(x, Path):
+            h.update(x.read_bytes() if x.exists() else b'<missing>')
+        else:
+            h.update(json.dumps(x, sort_keys=True, default=str).encode())
+    return h.hexdigest()[:16]
+
+
+_SRC_CACHE: dict = {}
+
+
+def src_digest(*packages: str) -> str:
+    """The code a stage ran (committed tree of src/<package> and of the stand-in, plus any uncommitted change of
+    them): a merge or an edit of that code makes the stages that used it stale. This script's own stage code is
+    not in it (an edit of the report would redo every tuning): after changing a stage, rerun it with --stages NAME
+    --fresh."""
+    key = packages or ('',)
+    if key not in _SRC_CACHE:
+        paths = [f'src/{p}' if p else 'src' for p in key] + ['tests/standin/standin_plant.py']
+        git = lambda *a: subprocess.run(['git', '-C', str(ROOT), *a], capture_output=True, text=True).stdout  # noqa: E731
+        trees = [git('rev-parse', f'HEAD:{x}').strip() for x in paths]
+        dirty = git('diff', 'HEAD', '--', *paths)
+        _SRC_CACHE[key] = _digest(trees, dirty)
+    return _SRC_CACHE[key]
+
+
 def _sidecar() -> dict:
     return json.loads(SIDECAR.read_text())
 
@@ -140,6 +176,28 @@ def _trace(result) -> dict:
     return {'q_m': tr.q_m[closing][::5].tolist(), 'v_mps': tr.v_mps[closing][::5].tolist()}
 
 
+def phase_times(result) -> dict:
+    """Where the cycle's time goes: seconds per reference phase from the closing command to the open end, the
+    closing split at the zone starts (fast stroke to the mold-protection start, the mold-protection zone, the
+    die-kiss zone to contact = the end of the closing phase)."""
+    from clamp_harness.summary import run_trace
+    from clamp_plant.spec import MachineSpec
+    tr = run_trace(result)
+    prof = MachineSpec.load().profile
+    t_of = {}
+    for ph in ('closing', 'clamping', 'hold', 'easing', 'opening'):
+        t_of[ph] = 1e-3 * int(np.count_nonzero(tr.phase == ph))
+    closing = np.nonzero(tr.phase == 'closing')[0]
+    out = {'phases_s': t_of}
+    if closing.size:
+        q = tr.q_m[closing]
+        x_mp, x_dk = prof.mold_protection_start_m, prof.die_kiss_position_m
+        out['closing_split_s'] = {'to_mold_protection': 1e-3 * int(np.count_nonzero(q > x_mp)),
+                                  'mold_protection_zone': 1e-3 * int(np.count_nonzero((q <= x_mp) & (q > x_dk))),
+                                  'die_kiss_zone': 1e-3 * int(np.count_nonzero(q <= x_dk))}
+    return out
+
+
 # ----------------------------------------------------------------------------------------------- stages
 def stage_directions(machine_folder: Path) -> dict:
     """Each deviation alone (and its opposite) on the split-A twin, closing 10 t, flow-valve controller."""
@@ -153,6 +211,11 @@ def stage_directions(machine_folder: Path) -> dict:
         cases[f'{name} x{factor:g}'] = dataclasses.replace(base, **{name: factor})
         cases[f'{name} x{2 - factor:g} (opposite)'] = dataclasses.replace(base, **{name: 2.0 - factor})
     cases['leak only'] = dataclasses.replace(base, leak_m3_per_s_pa=sp.NOMINAL.leak_m3_per_s_pa)
+    cases[f'spool play {100 * sp.NOMINAL.spool_play:g} % only'] = dataclasses.replace(base,
+                                                                                  spool_play=sp.NOMINAL.spool_play)
+    cases[f'spool play {200 * sp.NOMINAL.spool_play:g} % only'] = dataclasses.replace(
+        base, spool_play=2.0 * sp.NOMINAL.spool_play)
+    cases['all but the spool play'] = dataclasses.replace(sp.NOMINAL, spool_play=0.0)
     cases['all (the stand-in)'] = sp.NOMINAL
     rows = {}
     import tempfile
@@ -165,7 +228,8 @@ def stage_directions(machine_folder: Path) -> dict:
         t0 = time.perf_counter()
         s = measure(run_in_process('closing', opts, plant=m.plant(10000.0, 100.0)), None)
         rows[name] = {'margins_m': s['margins_m'], 'violations': len(s['limit_violations']),
-                      'duration_s': s['duration_s'], 'v_mp_max_mps': s['speed_at_mold_protection_mps'],
+                      'duration_s': s['duration_s'], 'lock_position_m': s.get('lock_position_m'),
+                      'v_mp_max_mps': s['speed_at_mold_protection_mps'],
                       'v_dk_max_mps': s['speed_at_die_kiss_mps'], 'wall_s': time.perf_counter() - t0}
         log(f'  directions {name}: margins mp {1e3 * s["margins_m"]["mold_protection"]:.1f} / dk '
             f'{1e3 * s["margins_m"]["die_kiss"]:.1f} mm, violations {len(s["limit_violations"])}')
@@ -230,7 +294,7 @@ def stage_record(out: Path, conditions, scenario: str = 'cycle', dev=None, folde
                      'stock_closing_s': s.get('closing_duration_s'), 'failure': result.failure,
                      'stock_violations': s['limit_violations'], 'stock_margins_m': s['margins_m'],
                      'stock_judged': judge(s, clamp), 'leak_volume_l': 1e3 * plant.leak_volume_m3,
-                     'trace': _trace(result), 'wall_s': time.perf_counter() - t0, **rec}
+                     'trace': _trace(result), 'wall_s': time.perf_counter() - t0, **phase_times(result), **rec}
         log(f'  record {rid} ({mold / 1000:g} t, {clamp:g} %): stock cycle {s["duration_s"]:.4f} s, violations '
             f'{len(s["limit_violations"])}, leak {1e3 * plant.leak_volume_m3:.2f} l, {rows[rid]["wall_s"]:.0f} s wall')
     return {'recordings': rows, 'machine_model_file': str(machine.model_file), 'deviations': machine.dev.__dict__}
@@ -252,7 +316,7 @@ def stage_stock_standin(out: Path, mold: float) -> dict:
         f'violations {len(s["limit_violations"])}')
     return {'mold_mass_kg': mold, 'q_contact_m': ov['reference']['q_contact'], 'duration_s': s['duration_s'],
             'violations': s['limit_violations'], 'margins_m': s['margins_m'], 'judged': judge(s, 100.0),
-            'trace': _trace(result), 'failure': result.failure}
+            'trace': _trace(result), 'failure': result.failure, **phase_times(result)}
 
 
 def _cli(args: list[str], what: str) -> dict:
@@ -312,10 +376,11 @@ def stage_twin_stock(out: Path, molds, model: str) -> dict:
     for mold in molds:
         ov = stock_overrides()
         ov['plant'] = {'fitted_model': model}
-        s = measure(run_in_process('cycle', RunOptions(actuator='hydraulic', mold_mass_kg=mold, overrides=ov,
-                                                       max_duration_s=12.0)), None)
+        result = run_in_process('cycle', RunOptions(actuator='hydraulic', mold_mass_kg=mold, overrides=ov,
+                                                    max_duration_s=12.0))
+        s = measure(result, None)
         rows[f'{mold:.0f}'] = {'duration_s': s['duration_s'], 'violations': s['limit_violations'],
-                               'margins_m': s['margins_m']}
+                               'margins_m': s['margins_m'], **phase_times(result)}
         log(f'  twin stock {mold / 1000:g} t: {s["duration_s"]:.4f} s, violations {len(s["limit_violations"])}')
     return {'rows': rows}
 
@@ -368,7 +433,8 @@ def stage_deploy(out: Path, mold: float, params_file: str, online_cycles: int) -
                        'margins_m': r['margins_m'], 'robust_margins_m': r['robust_margins_m'],
                        'violations': r['violation_details'], **j})
     return {'loaded': loaded, 'first_run': {'duration_s': s_first['duration_s'], **judge(s_first, clamp),
-                                            'violations': s_first['limit_violations'], 'margins_m': s_first['margins_m']},
+                                            'violations': s_first['limit_violations'], 'margins_m': s_first['margins_m'],
+                                            **phase_times(first)},
             'trace_first': traces[0], 'online': cycles, 'converged': summary.get('converged'),
             'interrupted': summary.get('interrupted', False)}
 
@@ -376,10 +442,55 @@ def stage_deploy(out: Path, mold: float, params_file: str, online_cycles: int) -
 def twin_trace(params_file: str) -> dict:
     from clamp_harness.loop import run_in_process
     from clamp_harness.scenarios import RunOptions
-    return _trace(run_in_process('cycle', RunOptions(params_file=params_file, max_duration_s=12.0)))
+    result = run_in_process('cycle', RunOptions(params_file=params_file, max_duration_s=12.0))
+    return {**_trace(result), **phase_times(result)}
 
 
 # ----------------------------------------------------------------------------------------------- main
+MOLD_STAGES = ('twin_stock', 'stock_standin', 'tune', 'twin_trace', 'deploy')
+CONTROL_STAGES = ('record_no_play', 'validate_no_play', 'directions')
+
+
+def _workers(a, out: Path, jobs: list[list[str]], n: int) -> None:
+    """Run the job argument lists as worker invocations of this script, n at a time (their progress prefixed)."""
+    import threading
+    base = [sys.executable, str(Path(__file__).resolve()), '--out', str(out)]
+    for flag, val in (('--tune-cycles', a.tune_cycles), ('--online-cycles', a.online_cycles)):
+        if val:
+            base += [flag, str(val)]
+    if a.quick:
+        base.append('--quick')
+    if a.fresh:
+        base.append('--fresh')
+    pending, running = list(jobs), []
+
+    def pump(proc, tag):
+        for line in proc.stderr:
+            print(f'[{tag}] {line.rstrip()}', file=sys.stderr, flush=True)
+    try:
+        while pending or running:
+            while pending and len(running) < n:
+                job = pending.pop(0)
+                tag = ' '.join(job)
+                log(f'worker start: {tag}')
+                proc = subprocess.Popen(base + job + ['--no-report'], stderr=subprocess.PIPE,
+                                        stdout=subprocess.DEVNULL, text=True)
+                th = threading.Thread(target=pump, args=(proc, tag[-40:]), daemon=True)
+                th.start()
+                running.append((proc, th, tag))
+            for item in list(running):
+                if item[0].poll() is not None:
+                    item[1].join()
+                    log(f'worker done (exit {item[0].returncode}): {item[2]}')
+                    running.remove(item)
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        log('interrupted: waiting for the workers to keep their finished stages')
+        for proc, th, _ in running:        # the workers got the same SIGINT (one process group): wait for them
+            proc.wait()
+            th.join()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='one mold (0 t), 2 recordings, 1 tuning and 1 online cycle')
@@ -389,7 +500,11 @@ def main(argv=None) -> int:
     ap.add_argument('--online-cycles', type=int, default=None, help='online C2C cycles on the stand-in (3; quick 1)')
     ap.add_argument('--molds', type=float, nargs='+', default=None, help='molds to tune and deploy [kg]')
     ap.add_argument('--stages', nargs='+', default=None, help='run only these stages (the others must exist)')
+    ap.add_argument('--jobs', type=int, default=1, help='worker processes for the per-mold chains (default 1)')
+    ap.add_argument('--no-report', action='store_true', help=argparse.SUPPRESS)     # a worker of --jobs
     a = ap.parse_args(argv)
+    if a.jobs < 1:
+        ap.error(f'--jobs must be >= 1, got {a.jobs}')
     out = (a.out or (ROOT / 'reports' / 'standin' / ('quick' if a.quick else ''))).resolve()
     conditions = QUICK_CONDITIONS if a.quick else FULL_CONDITIONS
     molds = tuple(a.molds) if a.molds else ((0.0,) if a.quick else FULL_MOLDS)
@@ -401,10 +516,19 @@ def main(argv=None) -> int:
     load_before = os.getloadavg()
     res: dict = {}
     want = lambda name: a.stages is None or name in a.stages   # noqa: E731
+    reused, redone = [], []
 
-    def stage(name, fn):
+    def stage(name, fn, key: str):
+        """Run stage ``name`` unless its file is complete with the same input digest ``key``."""
         path = st / f'{name}.json'
         done = None if (a.fresh and want(name)) else _done(path, False)
+        if done is not None and done.get('inputs_digest') != key:
+            if want(name):
+                log(f'stage {name}: its inputs changed since it ran (digest {done.get("inputs_digest")} -> {key}): '
+                    'redone')
+                done = None
+            else:
+                log(f'stage {name}: STALE (its inputs changed; not among --stages): used as it is')
         marker = st / f'{name}.running'
         if done is None and want(name) and _running_elsewhere(marker):
             log(f'stage {name}: running in another process ({marker.read_text().strip()}); skipped here')
@@ -417,47 +541,98 @@ def main(argv=None) -> int:
             finally:
                 marker.unlink(missing_ok=True)
             done['stage_wall_s'] = time.perf_counter() - t0
+            done['inputs_digest'] = key
+            done['ran_at_utc'] = time.strftime('%Y-%m-%d %H:%M', time.gmtime())
+            done['load_average'] = os.getloadavg()
             _write(path, done, True)
+            redone.append(name)
             log(f'stage {name}: done in {done["stage_wall_s"]:.0f} s -> {_rel(path)}')
         elif done is not None:
-            log(f'stage {name}: done before ({_rel(path)})')
+            reused.append(name)
+            log(f'stage {name}: done before, inputs unchanged ({_rel(path)})')
         res[name] = done
         return done
+
+    def recordings_key(folder: str) -> str:
+        rec = out / folder
+        return _digest(sorted(str(x.name) for x in rec.glob('S0*')) if rec.exists() else [],
+                       *[x for x in sorted(rec.glob('S0*'))] if rec.exists() else [],
+                       src_digest('clamp_analysis', 'clamp_plant'))
+
+    dev = sp.NOMINAL.__dict__
+    record_key = lambda d: _digest(d, conditions, POSITION_NOISE_M, SIDECAR, src_digest())   # noqa: E731
     complete = True
     try:
-        stage('record', lambda: stage_record(out, conditions))
-        val = stage('validate', lambda: stage_validate(out, conditions, a.quick))
-        model = val['fitted_model']
+        stage('record', lambda: stage_record(out, conditions), record_key(dev))
+        val = stage('validate', lambda: stage_validate(out, conditions, a.quick), recordings_key('recordings'))
+        model = val['fitted_model'] if val else None
+        model_key = _digest(Path(model)) if model else None
+        jobs = []
         for mold in molds:
             tag = f'{mold / 1000:.0f}t'
-            stage(f'twin_stock_{tag}', lambda: stage_twin_stock(out, (mold,), model))
-            stage(f'stock_standin_{tag}', lambda: stage_stock_standin(out, mold))
-            tuned = stage(f'tune_{tag}', lambda: _tune_one(out, mold, tune_cycles, model))
+            mold_stages = [f'{n}_{tag}' for n in MOLD_STAGES]
+            if a.jobs > 1 and any(want(n) for n in mold_stages):
+                jobs.append(['--molds', f'{mold:g}', '--stages', *[n for n in mold_stages if want(n)]])
+                continue
+            if model is None:
+                break
+            stage(f'twin_stock_{tag}', lambda: stage_twin_stock(out, (mold,), model),
+                  _digest(model_key, mold, SIDECAR, src_digest()))
+            stage(f'stock_standin_{tag}', lambda: stage_stock_standin(out, mold), _digest(dev, mold, SIDECAR,
+                                                                                           src_digest()))
+            tuned = stage(f'tune_{tag}', lambda: _tune_one(out, mold, tune_cycles, model),
+                          _digest(model_key, mold, tune_cycles, src_digest()))
             if not tuned or not tuned.get('params_file'):
                 log(f'  no params file written at {tag}: nothing to deploy')
                 continue
-            stage(f'twin_trace_{tag}', lambda: twin_trace(tuned['params_file']))
-            stage(f'deploy_{tag}', lambda: stage_deploy(out, mold, tuned['params_file'], online_cycles))
+            params_key = _digest(Path(tuned['params_file']), src_digest())
+            stage(f'twin_trace_{tag}', lambda: twin_trace(tuned['params_file']), params_key)
+            stage(f'deploy_{tag}', lambda: stage_deploy(out, mold, tuned['params_file'], online_cycles),
+                  _digest(params_key, dev, online_cycles))
         if not a.quick:
-            # control: the same stand-in without the seal leak, recorded and fitted the same way (what the leak
-            # does to the fit: the fitted parameters with and without it)
-            no_leak = dataclasses.replace(sp.NOMINAL, leak_m3_per_s_pa=0.0)
-            stage('record_no_leak', lambda: stage_record(out, conditions, dev=no_leak, folder='recordings_no_leak'))
-            stage('validate_no_leak', lambda: stage_validate(out, conditions, False, 'recordings_no_leak',
-                                                             'val_no_leak'))
-            stage('directions', lambda: stage_directions(out / 'machine'))
+            # control: the same stand-in without the spool play, recorded and fitted the same way (what the
+            # hysteresis does to the fit: the fitted parameters with and without it)
+            no_play = dataclasses.replace(sp.NOMINAL, spool_play=0.0)
+            if a.jobs > 1 and any(want(n) for n in CONTROL_STAGES):
+                jobs.insert(0, ['--molds', *[f'{m:g}' for m in molds], '--stages',
+                                *[n for n in CONTROL_STAGES if want(n)]])
+            else:
+                stage('record_no_play', lambda: stage_record(out, conditions, dev=no_play, folder='recordings_no_play'),
+                      record_key(no_play.__dict__))
+                stage('validate_no_play', lambda: stage_validate(out, conditions, False, 'recordings_no_play',
+                                                                 'val_no_play'), recordings_key('recordings_no_play'))
+                stage('directions', lambda: stage_directions(out / 'machine'), _digest(dev, src_digest()))
+        if jobs:
+            _workers(a, out, jobs, a.jobs)
+            a.stages, a.jobs, a.fresh = ['report'], 1, False     # read what the workers wrote (no stage runs)
+            return main_report(a, out, conditions, molds, tune_cycles, online_cycles, load_before, t_start, argv)
     except KeyboardInterrupt:
         log('interrupted: the finished stages are kept; the report holds what exists')
         complete = False
+    if a.no_report:
+        return 0 if complete else 1
+    log(f'stages reused: {", ".join(reused) or "none"}; run here: {", ".join(redone) or "none"}')
     from standin_report import write_report
-    ok = write_report(out, res, molds, conditions, {'quick': a.quick, 'tune_cycles': tune_cycles,
-                                                    'online_cycles': online_cycles, 'load_before': load_before,
-                                                    'load_after': os.getloadavg(),
-                                                    'wall_s': time.perf_counter() - t_start,
-                                                    'command': 'nice .venv/bin/python benchmarks/standin_deploy.py '
-                                                               + ' '.join(sys.argv[1:] if argv is None else argv)},
-                      complete)
+    meta = {'quick': a.quick, 'tune_cycles': tune_cycles, 'online_cycles': online_cycles, 'load_before': load_before,
+            'load_after': os.getloadavg(), 'wall_s': time.perf_counter() - t_start,
+            'command': 'nice .venv/bin/python benchmarks/standin_deploy.py '
+                       + ' '.join(sys.argv[1:] if argv is None else argv)}
+    meta.update(json.loads(os.environ.pop('STANDIN_RUN_META', '{}')))    # after --jobs: the whole run's
+    ok = write_report(out, res, molds, conditions, meta, complete)
     return 0 if ok and complete else 1
+
+
+def main_report(a, out, conditions, molds, tune_cycles, online_cycles, load_before, t_start, argv) -> int:
+    """After the workers: every stage file read back (none run), the report written with the whole run's wall."""
+    args = ['--out', str(out), '--stages', 'report', '--molds', *[f'{m:g}' for m in molds]]
+    if a.quick:
+        args.append('--quick')
+    for flag, val in (('--tune-cycles', tune_cycles), ('--online-cycles', online_cycles)):
+        args += [flag, str(val)]
+    os.environ['STANDIN_RUN_META'] = json.dumps({'load_before': load_before, 'wall_s': time.perf_counter() - t_start,
+                                                 'command': 'nice .venv/bin/python benchmarks/standin_deploy.py '
+                                                            + ' '.join(sys.argv[1:] if argv is None else argv)})
+    return main(args)
 
 
 if __name__ == '__main__':

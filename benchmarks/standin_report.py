@@ -13,8 +13,10 @@ import numpy as np
 import standin_plant as sp
 
 FIRST_CUT_MIN = 0.05
-LEAK_NOTE = ("(not in the candidate library when these runs were made; the piston leakage of the plant and its candidate "
-             "piston_leakage came later the same day, so must-show 5 needs another effect outside the library)")
+EFFECTS_NOTE = ("a laminar seal leak A <-> B (when the stand-in was made outside the library; since then the plant's "
+                "piston leakage, candidate piston_leakage, has the same law: a recall check) and a spool hysteresis "
+                "(play 3 % of the full opening, spring-centred: full from |u| >= 1 V, 0 at 0 V; outside the candidate "
+                "library: no candidate has memory in the command path)")
 
 
 def _f(x, fmt='.4f'):
@@ -27,8 +29,10 @@ def _mm(m: dict | None) -> str:
     return ' / '.join(_f(1e3 * v, '.1f') if v is not None else '-' for v in m.values())
 
 
-def _truth_and_fit(machine_model: str | None, fitted: list | None) -> list[dict]:
-    """Hydraulic and mechanical quantities: the stand-in's truth against what the fit found."""
+def _truth_and_fit(machine_model: str | None, fitted: list | None, dev: dict | None = None) -> list[dict]:
+    """Hydraulic and mechanical quantities: the stand-in's truth against what the fit found (the wrapper's own
+    effects from the deviations ``dev``: the leak against the fitted piston leakage, the play against what a
+    memoryless command-path candidate could take of it)."""
     rows = []
     if not machine_model or not fitted:
         return rows
@@ -42,6 +46,17 @@ def _truth_and_fit(machine_model: str | None, fitted: list | None) -> list[dict]
         rows.append({'quantity': k, 'stand-in': v, 'fitted': fit_h.get(k)})
     for k in ('hydraulics.valve_flow_scale', 'hydraulics.pump_max_flow_m3s'):
         rows.append({'quantity': k, 'stand-in': dev['spec_changes'].get(k), 'fitted': fit_s.get(k)})
+    if dev_wrapper := (dev or {}):
+        rows.append({'quantity': 'seal leak C_L / leakage_conductance_m3_per_s_pa [m^3/(s Pa)]',
+                     'stand-in': dev_wrapper.get('leak_m3_per_s_pa'),
+                     'fitted': fit_h.get('leakage_conductance_m3_per_s_pa')})
+        play_v = 10.0 * dev_wrapper.get('spool_play', 0.0)
+        rows.append({'quantity': 'spool play [V] (no candidate; deadband_v of spool_overlap is the nearest, memoryless)',
+                     'stand-in': play_v, 'fitted': next((e['parameters'].get('deadband_v') for e in fitted
+                                                         if 'deadband_v' in (e.get('parameters') or {})), None)})
+        rows.append({'quantity': 'extra command delay [s] (command_delay: what a lagging spool could look like)',
+                     'stand-in': 0.0, 'fitted': next((e['parameters'].get('extra_delay_s') for e in fitted
+                                                      if 'extra_delay_s' in (e.get('parameters') or {})), None)})
     return rows
 
 
@@ -102,15 +117,46 @@ def write_report(out: Path, res: dict, molds, conditions, meta: dict, complete: 
               'all_criteria_met': bool(all_ok and not missing), 'deviations': sp.NOMINAL.__dict__,
               'directions': (res.get('directions') or {}).get('rows'),
               'recordings': {k: {kk: vv for kk, vv in v.items() if kk != 'trace'} for k, v in rec.items()},
-              'validate': val, 'validate_no_leak': res.get('validate_no_leak'),
-              'recordings_no_leak': {k: {kk: vv for kk, vv in v.items() if kk != 'trace'}
-                                     for k, v in ((res.get('record_no_leak') or {}).get('recordings') or {}).items()},
-              'truth_vs_fit': _truth_and_fit((res.get('record') or {}).get('machine_model_file'), val.get('effects'))}
+              'validate': val, 'validate_no_play': res.get('validate_no_play'),
+              'recordings_no_play': {k: {kk: vv for kk, vv in v.items() if kk != 'trace'}
+                                     for k, v in ((res.get('record_no_play') or {}).get('recordings') or {}).items()},
+              'truth_vs_fit': _truth_and_fit((res.get('record') or {}).get('machine_model_file'), val.get('effects'),
+                                             (res.get('record') or {}).get('deviations')),
+              'truth_vs_fit_no_play': _truth_and_fit((res.get('record_no_play') or {}).get('machine_model_file'),
+                                                     (res.get('validate_no_play') or {}).get('effects'),
+                                                     (res.get('record_no_play') or {}).get('deviations')),
+              'phase_times': _phase_rows(res, molds),
+              'stage_walls_s': {k: v.get('stage_wall_s') for k, v in res.items() if isinstance(v, dict)}}
     from clamp_harness.outputs import write_json
     write_json(out / 'report.json', report, report['complete'], force=True, what='report')
     _markdown(out, report)
     _plot(out, res, molds)
     return report['all_criteria_met']
+
+
+def _phase_rows(res: dict, molds) -> dict:
+    """Per mold: seconds per phase of the stand-in's stock cycle, the twin's stock and tuned cycles and the first
+    deployed cycle on the stand-in (where a slower or faster cycle spends its time)."""
+    out = {}
+    for mold in molds:
+        tag = f'{mold / 1000:.0f}t'
+        cols = {'stand-in stock': res.get(f'stock_standin_{tag}'),
+                'twin stock': ((res.get(f'twin_stock_{tag}') or {}).get('rows') or {}).get(f'{mold:.0f}'),
+                'twin tuned': res.get(f'twin_trace_{tag}'),
+                'stand-in tuned (1st)': (res.get(f'deploy_{tag}') or {}).get('first_run')}
+        table = {}
+        for name, c in cols.items():
+            if not c or 'phases_s' not in c:
+                continue
+            split = c.get('closing_split_s') or {}
+            table[name] = {'closing: to MP zone': split.get('to_mold_protection'),
+                           'closing: MP zone': split.get('mold_protection_zone'),
+                           'closing: DK zone to contact': split.get('die_kiss_zone'),
+                           **{ph: c['phases_s'].get(ph) for ph in ('clamping', 'hold', 'easing', 'opening')},
+                           'cycle (duration_s)': c.get('duration_s')}
+        if table:
+            out[tag] = table
+    return out
 
 
 def _markdown(out: Path, rep: dict) -> None:
@@ -126,11 +172,11 @@ def _markdown(out: Path, rep: dict) -> None:
           + f'`clamp tune cycle --cycles {m["tune_cycles"]}`, {m["online_cycles"]} online C2C cycles per mold.', '',
           '## The stand-in (tests/standin/standin_plant.py)', '',
           'The split-A twin (reports/validation/split_A/fitted_model.json) with these deviations, set before any fit, '
-          'plus a laminar seal leak A <-> B ' + LEAK_NOTE + ' and 0.15 bar pressure-sensor noise; attached '
+          'plus ' + EFFECTS_NOTE + ' and 0.15 bar pressure-sensor noise; attached '
           'through the plant interface only (the project plant is composed, not edited).', '',
           '| quantity | factor | Monte-Carlo band |', '|---|---|---|']
     md += [f'| {r["quantity"]} | {r["factor"]:g} | {r["band"]} |' for r in sp.NOMINAL.table()]
-    for key in ('validate', 'validate_no_leak'):        # the actuator model of each entry, from the fit's summary
+    for key in ('validate', 'validate_no_play'):        # the actuator model of each entry, from the fit's summary
         v = rep.get(key)
         if v:
             try:
@@ -144,11 +190,13 @@ def _markdown(out: Path, rep: dict) -> None:
         md += ['', '### Do the deviations erode the margin? (stage directions: closing, 10 t, flow-valve controller '
                'with the hydraulic profile, controller on the split-A model; each deviation alone and its opposite)', '',
                '| case | mold-protection margin mm | die-kiss margin mm | v max in MP zone | v max in DK zone | '
-               'violations | closing s |', '|---|---|---|---|---|---|---|']
+               'violations | closing s | lock mm |', '|---|---|---|---|---|---|---|---|']
         for name, r in rep['directions'].items():
+            lock = r.get('lock_position_m')
             md.append(f'| {name} | {_f(1e3 * r["margins_m"]["mold_protection"], ".1f")} | '
                       f'{_f(1e3 * r["margins_m"]["die_kiss"], ".1f")} | {_f(r["v_mp_max_mps"], ".3f")} | '
-                      f'{_f(r["v_dk_max_mps"], ".3f")} | {r["violations"]} | {_f(r["duration_s"])} |')
+                      f'{_f(r["v_dk_max_mps"], ".3f")} | {r["violations"]} | {_f(r["duration_s"])} | '
+                      f'{"-" if lock is None else _f(1e3 * lock, ".2f")} |')
     md += ['', '## Recordings (sidecar stock controller, M01\'s gains and profile, on the stand-in) = the stand-in\'s '
            'stock cycles', '', '| id | mold t | clamp % | rows | stock cycle s | stock closing s | violations | '
            'margins MP / DK / opening mm | leak A->B l |', '|---|---|---|---|---|---|---|---|---|']
@@ -174,27 +222,33 @@ def _markdown(out: Path, rep: dict) -> None:
                    '|---|---|---|']
             md += [f'| {r["quantity"]} | {_f(r["stand-in"], ".4g")} | '
                    f'{"not found" if r["fitted"] is None else _f(r["fitted"], ".4g")} |' for r in rep['truth_vs_fit']]
-    v0 = rep.get('validate_no_leak')
+    v0 = rep.get('validate_no_play')
     if v and v0:
-        md += ['', '### What the seal leak does to the fit (the same stand-in without the leak, recorded and fitted the '
-               'same way: `' + v0['run']['command'] + '`)', '',
-               '| effect | parameter | fitted with the leak | fitted without the leak |', '|---|---|---|---|']
-        with_leak = {e['name']: e.get('parameters') or {} for e in v['effects_added']}
+        md += ['', '### What the spool hysteresis does to the fit (the same stand-in without the play, recorded and '
+               'fitted the same way: `' + v0['run']['command'] + '`)', '',
+               '| effect | parameter | fitted with the play | fitted without the play |', '|---|---|---|---|']
+        with_play = {e['name']: e.get('parameters') or {} for e in v['effects_added']}
         without = {e['name']: e.get('parameters') or {} for e in v0['effects_added']}
-        for name in list(with_leak) + [n for n in without if n not in with_leak]:
-            a, b = with_leak.get(name, {}), without.get(name, {})
+        for name in list(with_play) + [n for n in without if n not in with_play]:
+            a, b = with_play.get(name, {}), without.get(name, {})
             for k in list(a) + [k for k in b if k not in a]:
                 fa, fb = a.get(k), b.get(k)
                 if isinstance(fa, (list, str)) or isinstance(fb, (list, str)):
                     continue
-                md.append(f'| {name} | {k} | {_f(fa, ".4g") if name in with_leak else "not found"} | '
+                md.append(f'| {name} | {k} | {_f(fa, ".4g") if name in with_play else "not found"} | '
                           f'{_f(fb, ".4g") if name in without else "not found"} |')
+        if rep.get('truth_vs_fit_no_play'):
+            tv = {r['quantity']: r['fitted'] for r in rep['truth_vs_fit_no_play']}
+            md += ['', 'Without the play, truth vs fitted: ' + '; '.join(
+                f'{q.split(" (")[0]} {_f(r["stand-in"], ".4g")} vs '
+                f'{"not found" if tv.get(q) is None else _f(tv.get(q), ".4g")}'
+                for q, r in ((r['quantity'], r) for r in rep['truth_vs_fit']) if q in tv) + '.']
         ho, ho0 = v.get('holdout') or {}, v0.get('holdout') or {}
         hp = ((v.get('hydraulic_pressures') or {}).get('fitted') or {})
         hp0 = ((v0.get('hydraulic_pressures') or {}).get('fitted') or {})
-        md += ['', f'Held-out force residual (S02): with the leak {_f(ho.get("rms_force_residual_after_n"), ".0f")} N, '
+        md += ['', f'Held-out force residual (S02): with the play {_f(ho.get("rms_force_residual_after_n"), ".0f")} N, '
                f'without {_f(ho0.get("rms_force_residual_after_n"), ".0f")} N. Held-out chamber pressures, fitted twin '
-               'replayed on S02 (RMS p_A / p_B): with the leak '
+               'replayed on S02 (RMS p_A / p_B): with the play '
                + ', '.join(f'{_f(x["p_a_rms_pa"] / 1e5, ".2f")} / {_f(x["p_b_rms_pa"] / 1e5, ".2f")} bar' for x in hp.values())
                + ', without ' + ', '.join(f'{_f(x["p_a_rms_pa"] / 1e5, ".2f")} / {_f(x["p_b_rms_pa"] / 1e5, ".2f")} bar'
                                           for x in hp0.values()) + '.']
@@ -233,38 +287,40 @@ def _markdown(out: Path, rep: dict) -> None:
                   f'{ {k: round(x, 4) for k, x in r["points_deployed"].items()} }; online cycle durations '
                   f'{", ".join(f"{d:.4f}" for d in r["online_durations_s"])} s, measured margins '
                   + '; '.join(', '.join(f'{k} {x:.1f}' for k, x in mm.items()) for mm in r['margins_online_mm']) + ' mm.')
+    if rep.get('phase_times'):
+        md += ['', '## Where the cycle time goes (seconds per phase; closing split at the zone starts)', '',
+               'Phases of the reference (phase_code), counted in 1 ms ticks; the duration (closing command to the open '
+               'end) also holds the part of the opening after the open end tolerance, so the phases sum close to, not '
+               'exactly to, it. Stand-in stock: stage stock_standin; twin stock / tuned: stages twin_stock / twin_trace; '
+               'stand-in tuned: the first deployed run.', '']
+        for tag, table in rep['phase_times'].items():
+            names = list(table)
+            keys = list(next(iter(table.values())))
+            md += [f'**{tag}**', '', '| phase | ' + ' | '.join(names) + ' | tuned - stock on the stand-in |',
+                   '|---|' + '---|' * (len(names) + 1)]
+            for k in keys:
+                vals = [table[n].get(k) for n in names]
+                a, b = table.get('stand-in stock', {}).get(k), table.get('stand-in tuned (1st)', {}).get(k)
+                d = '-' if a is None or b is None else f'{b - a:+.3f}'
+                md.append(f'| {k} | ' + ' | '.join(_f(x, '.3f') for x in vals) + f' | {d} |')
+            md.append('')
+    walls = rep.get('stage_walls_s') or {}
     md += ['', f'All criteria met: {"yes" if rep["all_criteria_met"] else "NO"}.', '',
            '![velocity vs position](velocity_vs_position.png)', '',
            'Grey: the stand-in\'s stock cycle (the recording run); blue: the tuned file on the fitted twin; orange '
            'dashed: the same file on the stand-in (the first deployed run); red: the zone limits from their starts.', '',
            '## Notes and limits', '',
-           '* The recordings (and the recording runs\' stock durations in brackets) ran with the reference\'s '
-           'contact position of the nominal spec (0.1846 m at 100 %), the stand-in\'s mold touches at 0.1750 m: the '
-           'stock controller\'s clamping phase started ~13 mm before contact instead of 3 mm. The stock baseline of '
-           'the cut is therefore the stage stock_standin (the same controller and profile with the stand-in\'s own '
-           'contact position); the fit was made on the recordings as they are. The deployed runs take the contact '
-           'from the tuned file\'s twin (0.1749 m).',
-           '* The stock controller on the stand-in: zone violations at 10 t and 15 t (and 10 t / 60 %), and its hold '
-           '(soft stop, no position loop, sidecar rule 9) lets the seal leak push the crosshead through the lock '
-           '(lock -3.7 to -3.8 mm at 100 % with the leak, stage stock_standin and the recordings; -0.35 to -0.46 mm '
-           'in the leak-free control recordings). The flow-valve controller\'s position loop holds it (lock column '
-           'of the deploy table).',
-           '* C2C cycles: `clamp tune cycle --cycles 6` per mold; online, 2 cycles per mold (the shared host was at a '
-           'load average of 12-20 for most of the run: a 6-cycle tuning took 45 min wall). Molds listed as missing had '
-           'no deployable tuned file when the run was assembled.',
-           '* The stages were run by several invocations of the benchmark in parallel (--molds, --stages); the '
-           'report is assembled from the stage files (each with its wall time). In one process the same is '
-           '`nice .venv/bin/python benchmarks/standin_deploy.py --online-cycles 2`. This run (2026-12-22): '
-           '`--molds 0 5000` (record, validate, twin_stock_0t, tune_0t) and `--molds 10000 15000` (twin_stock_10t, '
-           'tune_10t), each stopped after its tuning; `--stages record_no_leak validate_no_leak directions`; '
-           '`--molds M --online-cycles 2 --stages twin_trace_Mt deploy_Mt` for 0 and 10 t; `--stages stock_standin_* '
-           'directions --fresh` and `--molds 0 --stages directions --fresh` (directions with the split-A twin\'s '
-           'contact and feed-forward: the first directions run had the nominal contact); `--molds M --online-cycles 2 '
-           '--stages tune_Mt twin_trace_Mt deploy_Mt --fresh` for 5 and 15 t (their first tunings were interrupted '
-           'after 2 cycles at a load average of 16-20 and had no deployable cycle); then `--stages report`.',
+           '* The recordings ran with the reference\'s contact position of the nominal spec (0.1846 m at 100 %); the '
+           'stand-in\'s mold touches ~10 mm later. The stock baseline of the cut is therefore the stage stock_standin '
+           '(the same controller and profile with the stand-in\'s own contact position); the fit was made on the '
+           'recordings as they are.',
+           f'* C2C: `clamp tune cycle --cycles {m["tune_cycles"]}` per mold on the fitted twin; online, '
+           f'{m["online_cycles"]} cycles per mold on the stand-in (band corners and step checks on the twin).',
+           '* Stage wall times (s, each run once; reused stages keep theirs, with their load average in stages/*.json): '
+           + ', '.join(f'{k} {v:.0f}' for k, v in walls.items() if isinstance(v, (int, float))) + '.',
            '* The small version of the chain is the test tests/standin/test_standin_deploy.py (closing recordings at '
            '0 t / 100 % and 10 t / 60 %, `clamp validate`, `clamp tune closing --margins thesis --cycles 3`, the '
-           'written file on the stand-in).', '']
+           'written file on the stand-in) and its check that the spool play acts.', '']
     (out / 'report.md').write_text('\n'.join(md) + '\n')
 
 

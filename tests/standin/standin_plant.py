@@ -2,14 +2,33 @@
 through the plant interface (clamp_plant.interface: ``dt_s``, ``output``, ``step(valve_v, differential_on)``).
 
 It composes the project's hydraulic plant (clamp_plant.build.build_plant on a deviated copy of the split-A
-fitted-model file, the twin of the measured machine A) and adds what the project's plant does not have:
+fitted-model file, the twin of the measured machine A) and adds, around it:
 
+* spool hysteresis (play): a play of width ``spool_play`` (a fraction of the full opening, u_full =
+  cylinder.input_limit_v = 10 V: 3 % = 0.3 V) between the valve command and the spool: the command the spool
+  follows, u_s, moves only once the command u has left the band u_s +- b(u)/2, u_s <- clip(u_s, u - b(u)/2,
+  u + b(u)/2), u clipped to +-u_full (the spool's stroke) first; the project's spool lag then acts on u_s. A
+  reversing command therefore moves the spool only after it has travelled the play. The width is full from
+  |u| >= ``play_knee_v`` (1 V, 10 % opening) and falls linearly to 0 at 0 V, b(u) = b min(1, |u| / u_knee): the
+  spool is spring-centred (a proportional solenoid's force hysteresis grows with its current; at no current the
+  centring springs hold the spool in the middle). A constant play down to 0 V would leave the critically lapped
+  spool open by b/2 at "0 V": measured, the sidecar stock controller's hold (no position loop) then pushes the
+  crosshead out of the plant's range (-15 mm) already at 1 % play and to a lock of -5.6 mm at 0.2 %, so the
+  stock controller could not have run that machine; the recordings come from it. Applied to the command handed to
+  the plant's ``step`` (the interface's input): the project plant is not edited. OUTSIDE the candidate library:
+  clamp_analysis/candidates.py (force-gain channel: deadband, delay, lag, gain, pressure-flow, pump limit,
+  compliance; clearance_backlash is the APL's mechanical play in the clamp chain, not the valve) and
+  hydraulic_channel.HYDRAULIC_CANDIDATES (spool lag, command delay, spool overlap = a memoryless deadband, oil
+  compliance, valve flow, pump flow, changeover, pump droop, piston leakage) have no hysteresis, no memory in the
+  command path;
 * a laminar seal leak across the piston, A <-> B: Q_leak = C_L (p_A - p_B) [m^3/s] taken out of chamber A and
   put into chamber B, dp_A = -beta / V_A Q_leak dt, dp_B = +beta / V_B Q_leak dt (the chamber mass balances of
   clamp_plant.hydraulics with one more flow). It is applied between the plant's periods (Lie splitting over the
   1 ms period, the exact relaxation of the two-volume exchange: unconditionally stable), on the plant's public
-  state list ``x`` (spool, p_A, p_B, ... from ``n_base``). The project's plant is not edited and does not know it;
-  the effect is NOT in the candidate library (clamp_analysis/candidates.py has no cross-piston leak);
+  state list ``x`` (spool, p_A, p_B, ... from ``n_base``). The project's plant is not edited and does not know it.
+  Since the stand-in was made, the project plant has a piston leakage (HydraulicParams
+  leakage_conductance_m3_per_s_pa, Q = G (p_A - p_B): the same law) and the library its candidate
+  `piston_leakage`: for the leak the fit is a recall check (is it found, with what G against C_L);
 * pressure-sensor noise (Gaussian, 0.15 bar, the sample-to-sample scatter of M01's hold: 0.16 / 0.18 bar) on the
   sampled chamber pressures; the cylinder force it reports is p_A A_A - p_B A_B of the noisy pressures (what a
   machine with pressure transducers measures). Position, velocity and the forces are the true ones (the summaries
@@ -26,7 +45,8 @@ comparison; "eroding" = the direction that costs safety margin against the zones
 | spool time constant | +50 % | +-30 % | the valve follows the deceleration command later | 163.1 / 73.7 mm: does NOT erode (adds DK margin; the opposite x0.5 gives 165.1 / 45.8) |
 | bulk modulus | -40 % | -30 / +20 % | a softer oil column: lower frequency, less damping, a larger surge at the differential switch | 166.1 / 70.6 mm: does NOT erode (opposite x1.4: 162.5 / 57.7) |
 | pump flow | 0 % | +-5 % | not changed (a smaller pump flow slows the pump-limited stroke: it would add margin) | - |
-| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library when made (since then the plant's piston leakage has the candidate `piston_leakage`: replace it by an effect still outside, e.g. spool hysteresis) | 162.0 / 59.0 mm (about neutral); it lets the stock controller's hold (no position loop) drift through the lock |
+| seal leak A <-> B (laminar) | C_L = 1.0e-11 m^3/(s Pa): 0.1 l/s at 100 bar | not modelled | outside the candidate library when made; now the library's `piston_leakage` (a recall check) | 162.0 / 59.0 mm (about neutral); it lets the stock controller's hold (no position loop) drift through the lock |
+| spool hysteresis (play) | 3 % of the full opening: 0.3 V (from 1 V on; 0 at 0 V) | not modelled (outside the library) | a reversing (braking) command reaches the spool 0.3 V later: the meter-out edge opens later at each deceleration | stage `directions` (reports/standin/report.md) |
 | all together | | | | 1.0 / -44.2 mm, 2 violations (the split-A-tuned flow-valve controller, no refit) |
 
 The last column: `benchmarks/standin_deploy.py` stage `directions` (reports/standin/report.md), the flow-valve
@@ -65,6 +85,8 @@ class Deviations:
     pump_flow: float = 1.00
     leak_m3_per_s_pa: float = 1.0e-11
     pressure_noise_pa: float = 0.15 * BAR
+    spool_play: float = 0.03          # play (hysteresis width) between command and spool, fraction of full opening
+    play_knee_v: float = 1.0          # the play's full width from this |command| on; 0 at 0 V (spring-centred)
 
     def table(self) -> list[dict]:
         """The deviations as rows (for the report), with the Monte-Carlo band they exceed."""
@@ -74,11 +96,13 @@ class Deviations:
                 {'quantity': 'spool time constant', 'factor': self.spool_lag, 'band': '+-30 %'},
                 {'quantity': 'bulk modulus', 'factor': self.bulk_modulus, 'band': '-30 / +20 %'},
                 {'quantity': 'pump flow', 'factor': self.pump_flow, 'band': '+-5 %'},
-                {'quantity': 'seal leak A<->B [m^3/(s Pa)]', 'factor': self.leak_m3_per_s_pa, 'band': 'none'}]
+                {'quantity': 'seal leak A<->B [m^3/(s Pa)]', 'factor': self.leak_m3_per_s_pa, 'band': 'none'},
+                {'quantity': 'spool play (hysteresis) [fraction of full opening]', 'factor': self.spool_play,
+                 'band': 'none'}]
 
 
 NOMINAL = Deviations()
-NONE = Deviations(1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0)     # the base twin itself, through the same wrapper
+NONE = Deviations(1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0)     # the base twin itself, through the same wrapper
 
 
 def deviated_model_doc(base_model: Path, dev: Deviations, mold_mass_kg: float = 0.0) -> dict:
@@ -160,7 +184,8 @@ class StandinMachine:
 
 
 class StandinPlant:
-    """The in-process plant interface around a project hydraulic plant plus the seal leak and pressure noise."""
+    """The in-process plant interface around a project hydraulic plant plus the spool play, the seal leak and the
+    pressure noise."""
 
     def __init__(self, inner, dev: Deviations, rng: np.random.Generator):
         self._inner = inner
@@ -173,6 +198,10 @@ class StandinPlant:
         self._i_pb = m.n_base + self._act.state_names.index('p_b_pa')
         self._beta = self._act.params.bulk_modulus_pa
         self._floor = self._act.params.cavitation_pressure_pa
+        self._i_spool = m.n_base + self._act.state_names.index('spool')
+        self.full_opening_v = self._act.full_opening_v
+        self.play_v = dev.spool_play * self.full_opening_v       # the backlash width b [V]
+        self.spool_command_v = 0.0           # u_s: the command the spool follows (at rest: centred)
         self.leak_volume_m3 = 0.0            # oil passed A -> B so far (for the report)
         self.output = self._sensed(inner.output)
 
@@ -200,8 +229,23 @@ class StandinPlant:
         self._inner.x = x
         self.leak_volume_m3 += volume
 
+    @property
+    def spool_opening(self) -> float:
+        """The spool's opening x in [-1, 1] (the project plant's state: what the play acts on)."""
+        return float(self._inner.x[self._i_spool])
+
+    def _played(self, valve_v: float) -> float:
+        """The play: u_s <- clip(u_s, u - b(u)/2, u + b(u)/2), b(u) = b min(1, |u| / u_knee), u clipped to the
+        spool's stroke first."""
+        if self.play_v <= 0.0 or not math.isfinite(valve_v):
+            return valve_v                    # (a non-finite command: the project plant refuses it)
+        u = min(max(valve_v, -self.full_opening_v), self.full_opening_v)
+        half = 0.5 * self.play_v * min(1.0, abs(u) / self._dev.play_knee_v)
+        self.spool_command_v = min(max(self.spool_command_v, u - half), u + half)
+        return self.spool_command_v
+
     def step(self, valve_v: float, differential_on: bool = False):
         self._leak()
-        out = self._inner.step(valve_v, differential_on)
+        out = self._inner.step(self._played(valve_v), differential_on)
         self.output = self._sensed(out)
         return self.output

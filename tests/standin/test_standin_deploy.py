@@ -53,6 +53,34 @@ def test_the_standin_meets_the_interface_and_lies_beyond_the_monte_carlo_band(tm
     assert abs(q0 - leak_free.output.crosshead_position_m) < 1e-6
 
 
+def test_the_standins_spool_play_acts(tmp_path):
+    """The spool hysteresis: above the knee (1 V) the spool trails a reversing command by the play b (3 % of the
+    full opening, 0.3 V); back at 0 V it is centred (spring-centred); without the play it follows at once."""
+    import dataclasses
+    machine = sp.StandinMachine(tmp_path)
+    plant = machine.plant(5000.0)
+    b_v = sp.NOMINAL.spool_play * plant.full_opening_v
+    assert b_v == pytest.approx(0.3) and sp.NOMINAL.play_knee_v == 1.0
+
+    def hold(p, u, n=200):                     # 200 ms: 16 spool time constants (the stand-in's 12 ms)
+        for _ in range(n):
+            p.step(u, False)
+        return p.spool_opening
+    u_full = plant.full_opening_v
+    x_up = hold(plant, 3.0)
+    assert x_up == pytest.approx((3.0 - b_v / 2) / u_full, abs=1e-5)     # trailing the rising command by b/2
+    assert hold(plant, 3.0 - 0.8 * b_v) == pytest.approx(x_up, abs=1e-5)  # reversed by less than b: no motion
+    assert hold(plant, 3.0 - b_v - 0.2) == pytest.approx(x_up - 0.2 / u_full, abs=1e-5)   # beyond b: follows
+    assert hold(plant, 3.0 - b_v) == pytest.approx(x_up - 0.2 / u_full, abs=1e-5)  # reversed upwards inside b
+    assert hold(plant, 0.0) == pytest.approx(0.0, abs=1e-5)                # at 0 V: centred
+    x_dn = hold(plant, -2.0)
+    assert x_dn == pytest.approx((-2.0 + b_v / 2) / u_full, abs=1e-5)    # the same play on the other side
+    assert hold(plant, -2.0 + 0.8 * b_v) == pytest.approx(x_dn, abs=1e-5)
+    no_play = sp.StandinMachine(tmp_path, dataclasses.replace(sp.NOMINAL, spool_play=0.0)).plant(5000.0)
+    assert hold(no_play, 3.0) == pytest.approx(3.0 / u_full, abs=1e-5)
+    assert hold(no_play, 3.0 - 0.8 * b_v) == pytest.approx((3.0 - 0.8 * b_v) / u_full, abs=1e-5)
+
+
 def _clamp(*args, cwd):
     return subprocess.run([CLAMP, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
