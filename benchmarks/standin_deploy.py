@@ -125,14 +125,14 @@ def _digest(*parts) -> str:
 _SRC_CACHE: dict = {}
 
 
-def src_digest(*packages: str) -> str:
+def src_digest(*packages: str, standin: bool = True) -> str:
     """The code a stage ran (committed tree of src/<package> and of the stand-in, plus any uncommitted change of
     them): a merge or an edit of that code makes the stages that used it stale. This script's own stage code is
     not in it (an edit of the report would redo every tuning): after changing a stage, rerun it with --stages NAME
     --fresh."""
-    key = packages or ('',)
+    key = (packages or ('',)) + (standin,)
     if key not in _SRC_CACHE:
-        paths = [f'src/{p}' if p else 'src' for p in key] + ['tests/standin/standin_plant.py']
+        paths = [f'src/{p}' if p else 'src' for p in key[:-1]] + (['tests/standin/standin_plant.py'] if standin else [])
         git = lambda *a: subprocess.run(['git', '-C', str(ROOT), *a], capture_output=True, text=True).stdout  # noqa: E731
         trees = [git('rev-parse', f'HEAD:{x}').strip() for x in paths]
         dirty = git('diff', 'HEAD', '--', *paths)
@@ -516,13 +516,14 @@ def main(argv=None) -> int:
     load_before = os.getloadavg()
     res: dict = {}
     want = lambda name: a.stages is None or name in a.stages   # noqa: E731
-    reused, redone = [], []
+    reused, redone, stale_used = [], [], []
 
     def stage(name, fn, key: str):
         """Run stage ``name`` unless its file is complete with the same input digest ``key``."""
         path = st / f'{name}.json'
         done = None if (a.fresh and want(name)) else _done(path, False)
-        if done is not None and done.get('inputs_digest') != key:
+        stale = done is not None and done.get('inputs_digest') != key
+        if stale:
             if want(name):
                 log(f'stage {name}: its inputs changed since it ran (digest {done.get("inputs_digest")} -> {key}): '
                     'redone')
@@ -547,9 +548,11 @@ def main(argv=None) -> int:
             _write(path, done, True)
             redone.append(name)
             log(f'stage {name}: done in {done["stage_wall_s"]:.0f} s -> {_rel(path)}')
-        elif done is not None:
+        elif done is not None and not stale:
             reused.append(name)
             log(f'stage {name}: done before, inputs unchanged ({_rel(path)})')
+        elif done is not None:
+            stale_used.append(name)
         res[name] = done
         return done
 
@@ -557,7 +560,7 @@ def main(argv=None) -> int:
         rec = out / folder
         return _digest(sorted(str(x.name) for x in rec.glob('S0*')) if rec.exists() else [],
                        *[x for x in sorted(rec.glob('S0*'))] if rec.exists() else [],
-                       src_digest('clamp_analysis', 'clamp_plant'))
+                       src_digest('clamp_analysis', 'clamp_plant', standin=False))   # the machine: in the bytes
 
     dev = sp.NOMINAL.__dict__
     record_key = lambda d: _digest(d, conditions, POSITION_NOISE_M, SIDECAR, src_digest())   # noqa: E731
@@ -611,10 +614,11 @@ def main(argv=None) -> int:
         complete = False
     if a.no_report:
         return 0 if complete else 1
-    log(f'stages reused: {", ".join(reused) or "none"}; run here: {", ".join(redone) or "none"}')
+    log(f'stages reused: {", ".join(reused) or "none"}; run here: {", ".join(redone) or "none"}'
+        + (f'; STALE, used as they are: {", ".join(stale_used)}' if stale_used else ''))
     from standin_report import write_report
     meta = {'quick': a.quick, 'tune_cycles': tune_cycles, 'online_cycles': online_cycles, 'load_before': load_before,
-            'load_after': os.getloadavg(), 'wall_s': time.perf_counter() - t_start,
+            'load_after': os.getloadavg(), 'wall_s': time.perf_counter() - t_start, 'stale_stages': stale_used,
             'command': 'nice .venv/bin/python benchmarks/standin_deploy.py '
                        + ' '.join(sys.argv[1:] if argv is None else argv)}
     meta.update(json.loads(os.environ.pop('STANDIN_RUN_META', '{}')))    # after --jobs: the whole run's

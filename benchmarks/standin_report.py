@@ -29,9 +29,9 @@ def _mm(m: dict | None) -> str:
     return ' / '.join(_f(1e3 * v, '.1f') if v is not None else '-' for v in m.values())
 
 
-def _truth_and_fit(machine_model: str | None, fitted: list | None, dev: dict | None = None) -> list[dict]:
+def _truth_and_fit(machine_model: str | None, fitted: list | None, deviations: dict | None = None) -> list[dict]:
     """Hydraulic and mechanical quantities: the stand-in's truth against what the fit found (the wrapper's own
-    effects from the deviations ``dev``: the leak against the fitted piston leakage, the play against what a
+    effects from the ``deviations``: the leak against the fitted piston leakage, the play against what a
     memoryless command-path candidate could take of it)."""
     rows = []
     if not machine_model or not fitted:
@@ -46,7 +46,7 @@ def _truth_and_fit(machine_model: str | None, fitted: list | None, dev: dict | N
         rows.append({'quantity': k, 'stand-in': v, 'fitted': fit_h.get(k)})
     for k in ('hydraulics.valve_flow_scale', 'hydraulics.pump_max_flow_m3s'):
         rows.append({'quantity': k, 'stand-in': dev['spec_changes'].get(k), 'fitted': fit_s.get(k)})
-    if dev_wrapper := (dev or {}):
+    if dev_wrapper := (deviations or {}):
         rows.append({'quantity': 'seal leak C_L / leakage_conductance_m3_per_s_pa [m^3/(s Pa)]',
                      'stand-in': dev_wrapper.get('leak_m3_per_s_pa'),
                      'fitted': fit_h.get('leakage_conductance_m3_per_s_pa')})
@@ -168,7 +168,7 @@ def _markdown(out: Path, rep: dict) -> None:
           f'Written {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; this invocation {m["wall_s"]:.0f} s wall on the '
           f'shared 2-core host, load average before {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f}, after '
           f'{lb[0]:.1f} / {lb[1]:.1f} / {lb[2]:.1f} (stages reused from earlier invocations keep their own wall times '
-          'in stages/*.json). ' + ('QUICK run (one mold). ' if m['quick'] else '')
+          'in stages/*.json). ' + (f'**STALE stages used (their inputs changed since they ran): {", ".join(m["stale_stages"])}.** ' if m.get('stale_stages') else '') + ('QUICK run (one mold). ' if m['quick'] else '')
           + f'`clamp tune cycle --cycles {m["tune_cycles"]}`, {m["online_cycles"]} online C2C cycles per mold.', '',
           '## The stand-in (tests/standin/standin_plant.py)', '',
           'The split-A twin (reports/validation/split_A/fitted_model.json) with these deviations, set before any fit, '
@@ -243,6 +243,25 @@ def _markdown(out: Path, rep: dict) -> None:
                 f'{q.split(" (")[0]} {_f(r["stand-in"], ".4g")} vs '
                 f'{"not found" if tv.get(q) is None else _f(tv.get(q), ".4g")}'
                 for q, r in ((r['quantity'], r) for r in rep['truth_vs_fit']) if q in tv) + '.']
+        moved = []
+        for name in with_play:
+            for k, fa in with_play[name].items():
+                fb = without.get(name, {}).get(k)
+                if isinstance(fa, (int, float)) and isinstance(fb, (int, float)) and fa > 0 and fb > 0:
+                    moved.append((abs(math.log(fa / fb)), name, k, fa, fb))
+        moved.sort(reverse=True)
+        only_with = [n for n in with_play if n not in without]
+        only_without = [n for n in without if n not in with_play]
+        unexplained = [e for e in v['effects_added'] if e.get('category') == 'unexplained']
+        md += ['', 'Read from the two fits: effects only with the play: ' + (', '.join(only_with) or 'none')
+               + '; only without it: ' + (', '.join(only_without) or 'none') + '; the parameters that moved most '
+               '(with / without): ' + '; '.join(f'{n}.{k} {fa:.4g} / {fb:.4g} ({100 * (fa / fb - 1):+.0f} %)'
+                                                  for _, n, k, fa, fb in moved[:5]) + '. Named unexplained: '
+               + (', '.join(f'{e["name"]} (channel {e.get("channel")}, model {e.get("actuator_model") or "-"}, '
+                            f'dominant phase {(e.get("parameters") or {}).get("dominant_phase")})' for e in unexplained)
+                  or 'nothing')
+               + ' (validate names unexplained residual for the equation-error channels only; the hydraulic replay '
+               'has no unexplained entry).']
         ho, ho0 = v.get('holdout') or {}, v0.get('holdout') or {}
         hp = ((v.get('hydraulic_pressures') or {}).get('fitted') or {})
         hp0 = ((v0.get('hydraulic_pressures') or {}).get('fitted') or {})
