@@ -442,8 +442,11 @@ def stage_deploy(out: Path, mold: float, params_file: str, online_cycles: int) -
 def twin_trace(params_file: str) -> dict:
     from clamp_harness.loop import run_in_process
     from clamp_harness.scenarios import RunOptions
+    from clamp_harness.tune import measure
     result = run_in_process('cycle', RunOptions(params_file=params_file, max_duration_s=12.0))
-    return {**_trace(result), **phase_times(result)}
+    s = measure(result, None)
+    return {**_trace(result), **phase_times(result), 'duration_s': s['duration_s'],
+            'violations': s['limit_violations']}
 
 
 # ----------------------------------------------------------------------------------------------- main

@@ -104,16 +104,11 @@ def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
                '--report', str(val), cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-1500:]
     model = json.loads((val / 'fitted_model.json').read_text())
-    hyd = {}
-    for e in model['effects']:
-        hyd.update(e.get('hydraulic_parameters') or {})
-        hyd.update(e.get('spec_changes') or {})
-    # the fit does not put the seal leak into the valve flow: the valve flow found is the stand-in's (0.85 x split
-    # A's 0.998) within 5 %. (The leak was outside the candidate library when the stand-in was made; the plant's
-    # piston leakage and its candidate `piston_leakage` came later, so whether validate names it is not judged here.)
-    truth = json.loads(sp.StandinMachine(tmp_path / 'machine').model_file.read_text())['effects'][-1]
-    true_flow = truth['spec_changes']['hydraulics.valve_flow_scale']
-    assert abs(hyd['hydraulics.valve_flow_scale'] / true_flow - 1.0) < 0.05
+    assert model['effects'], 'clamp validate wrote a model without effects'
+    # The stand-in's spool play has no candidate (nothing in the library has memory in the command path): the fit
+    # cannot be judged parameter by parameter against the truth (reports/standin: the play moves the fitted valve
+    # flow and oil compliance). What the twin is worth is judged where it is used: step 4, its closing duration at
+    # the deployed points against the stand-in's (the leak, now a library effect, is judged in the report).
     # 3. tune on the twin and write the params file
     out = tmp_path / 'closing.yaml'
     p = _clamp('tune', 'closing', '--actuator', 'hydraulic', '--fitted-model', str(val / 'fitted_model.json'),
@@ -136,3 +131,7 @@ def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
     assert j['checks'] == {'no_violation': True, 'zones': True, 'lock': True, 'force': True, 'peak': True}, j
     assert math.isfinite(s['duration_s'])
     assert np.isfinite(j['lock_mm'])
+    # the twin-to-machine gap: the fitted twin's closing duration at these points (the tuned file's nominal run)
+    # within 3 % of the stand-in's (must-show 1's criterion for the replica's durations on a twin)
+    twin_s = prov.get('nominal_duration_s', prov['tuned_cycle_duration_s'])
+    assert abs(s['duration_s'] / twin_s - 1.0) < 0.03, (s['duration_s'], twin_s)
