@@ -336,7 +336,9 @@ def _cli(args: list[str], what: str) -> dict:
     if proc.returncode not in (0, 1):
         raise RuntimeError(f'{what}: clamp exited {proc.returncode}: {"".join(err).strip()[-500:]}')
     return {'command': 'clamp ' + ' '.join(args), 'exit': proc.returncode, 'wall_s': wall, 'last_line': tail,
-            'stderr_tail': ''.join(err)[-3000:]}
+            'stderr_tail': ''.join(err)[-3000:],
+            # the hydraulic candidate search as logged (each round's trial value and gains of every candidate)
+            'hydraulic_search_log': [x.strip() for x in err if 'hydraulic candidate' in x or 'added hydraulic' in x]}
 
 
 def _rel(p: Path) -> str:

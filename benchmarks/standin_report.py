@@ -238,11 +238,16 @@ def _markdown(out: Path, rep: dict) -> None:
                 md.append(f'| {name} | {k} | {_f(fa, ".4g") if name in with_play else "not found"} | '
                           f'{_f(fb, ".4g") if name in without else "not found"} |')
         if rep.get('truth_vs_fit_no_play'):
-            tv = {r['quantity']: r['fitted'] for r in rep['truth_vs_fit_no_play']}
             md += ['', 'Without the play, truth vs fitted: ' + '; '.join(
-                f'{q.split(" (")[0]} {_f(r["stand-in"], ".4g")} vs '
-                f'{"not found" if tv.get(q) is None else _f(tv.get(q), ".4g")}'
-                for q, r in ((r['quantity'], r) for r in rep['truth_vs_fit']) if q in tv) + '.']
+                f'{r["quantity"].split(" (")[0]} {_f(r["stand-in"], ".4g")} vs '
+                f'{"not found" if r["fitted"] is None else _f(r["fitted"], ".4g")}'
+                for r in rep['truth_vs_fit_no_play']) + '.']
+        for label, vv in (('with the play', v), ('without the play', v0)):
+            trials = [x for x in (vv['run'].get('hydraulic_search_log') or []) if 'piston_leakage' in x]
+            if trials:
+                md += ['', f'The leak (recall), {label}: the hydraulic search\'s piston_leakage trials, one per round '
+                       '(`clamp validate` stderr): ' + '; '.join('`' + t.split('piston_leakage', 1)[1].strip() + '`'
+                                                                  for t in trials) + '.']
         moved = []
         for name in with_play:
             for k, fa in with_play[name].items():
