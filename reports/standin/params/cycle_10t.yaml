@@ -2,7 +2,7 @@
 plant:
   ros__parameters:
     machine_spec: ''
-    fitted_model: /work/wt/standin/reports/standin/val/fitted_model.json
+    fitted_model: ../val/fitted_model.json
     actuator: hydraulic
     mold_mass_kg: 10000.0
     clamp_percent: 100.0
@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8925143902501622
+    q_dec1: 0.7968753515507194
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5053432715684439
+    q_dec2: 0.5227276812614241
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,12 +65,13 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.3528676296814073
+    q_open_dec: 1.378862137660936
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
+    hold_by_controller: 0.0
     t_settle: 0.3
     machine_spec: ''
 controller:
@@ -158,6 +159,9 @@ controller:
     stock_ti_pos_open_s: 0.1
     stock_tau_pos_bias_s: 0.03
     stock_tau_soft_stop_s: 0.02
+    stock_t_lock_lead_s: 0.02
+    stock_q_lock_m: 0.001
+    stock_d_lock_lead_m: 9.56e-05
     stock_dac_bits: 12
     actuator: hydraulic
     fv_loop_gain: 0.5
@@ -170,13 +174,17 @@ controller:
     fv_compressibility_ff: true
     fv_ff_lead_s: 0.012
     fv_pressure_correction_hz: 1.0
+    fv_dynamic_pressure_plan: true
+    fv_plan_lead_s: 0.015
+    fv_diff_off_pump_fraction: 0.75
+    fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
     fv_fault_force_gain_v_per_n: 1.0e-05
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
-    ff_model_file: /work/wt/standin/reports/standin/val/fitted_model.json
+    ff_model_file: ../val/fitted_model.json
     ff_mold_mass_kg: 10000.0
     watchdog_periods: 5
     fault_bad_command_tick: -1
@@ -191,37 +199,37 @@ tuning_provenance:
       spec_sha256: d137322273366f15d7bac7414aea937d350f2bb7f91b09b3fc88efe651200b9c
       machine_id: standin
     fitted_model:
-      path: /work/wt/standin/reports/standin/val/fitted_model.json
-      sha256: 7ff078b3a4192d5fdf1d78545307c8b661e24c57459fb67aeb2091db8f027f7a
+      path: ../val/fitted_model.json
+      sha256: d6b0d7a27b532003f37c08dafe6df398d4dfc71df41aa3b57f0b6db516defe71
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.13867021162873688
-      die_kiss: 0.03989716688572181
-      opening: 0.060967455248661206
+      mold_protection: 0.0896414799251784
+      die_kiss: 0.020638072854643363
+      opening: 0.044156896665012324
     margins_measured_m:
-      mold_protection: 0.16105882003434274
-      die_kiss: 0.07318288631532727
-      opening: 0.06309515312705538
+      mold_protection: 0.10260282944292848
+      die_kiss: 0.04678591699277057
+      opening: 0.08515987186808727
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8925143902501622
-      q_dec2: 0.5053432715684439
-      q_open_dec: 1.3528676296814073
+      q_dec1: 0.7968753515507194
+      q_dec2: 0.5227276812614241
+      q_open_dec: 1.378862137660936
     deployed_cycle: 6
-    tuned_cycle_duration_s: 6.68459538684837
+    tuned_cycle_duration_s: 6.599571030695899
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 10000.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:04:02+00:00'
+    date: '2026-12-22T12:40:44+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 4d1dd9509753268a99f4ea13d09c201a9cb56cd8
+    clamp_commit: 156ae3e9b9f865df1fd73ccc7996d763e8484a01
     complete: true
-    nominal_duration_s: 6.689187071116284
+    nominal_duration_s: 6.607121206379098
     nominal_violations: 0
