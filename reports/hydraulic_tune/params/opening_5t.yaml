@@ -4,7 +4,7 @@ plant:
     machine_spec: ''
     fitted_model: ../../validation/split_A/fitted_model.json
     actuator: hydraulic
-    mold_mass_kg: 15000.0
+    mold_mass_kg: 5000.0
     clamp_percent: 100.0
     substeps: 0
     sample_period_s: 0.001
@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.745080699277258
+    q_dec1: 0.85
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5447743311062666
+    q_dec2: 0.5
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,12 +65,13 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.35
+    q_open_dec: 1.5409485422059472
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
+    hold_by_controller: 0.0
     t_settle: 0.3
     machine_spec: ''
 controller:
@@ -158,6 +159,9 @@ controller:
     stock_ti_pos_open_s: 0.1
     stock_tau_pos_bias_s: 0.03
     stock_tau_soft_stop_s: 0.02
+    stock_t_lock_lead_s: 0.02
+    stock_q_lock_m: 0.001
+    stock_d_lock_lead_m: 9.56e-05
     stock_dac_bits: 12
     actuator: hydraulic
     fv_loop_gain: 0.5
@@ -181,7 +185,7 @@ controller:
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
     ff_model_file: ../../validation/split_A/fitted_model.json
-    ff_mold_mass_kg: 15000.0
+    ff_mold_mass_kg: 5000.0
     watchdog_periods: 5
     fault_bad_command_tick: -1
     fault_bad_command_value: not_a_number
@@ -189,39 +193,35 @@ tuning_provenance:
   ros__parameters:
     format: clamp-tuned-params
     version: 1
-    scenario: closing
+    scenario: opening
     actuator: hydraulic
     machine:
       spec_sha256: d137322273366f15d7bac7414aea937d350f2bb7f91b09b3fc88efe651200b9c
       machine_id: A
     fitted_model:
       path: ../../validation/split_A/fitted_model.json
-      sha256: 80857317048df6e0b9d7070baab331f8d33c0a8a57b41233973029cdbe567877
+      sha256: 1790630d5f02d27e1caf6eb8fcba80888828de5e508baff4da1388713dd97e04
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.07096249426660856
-      die_kiss: 0.02643239127016489
+      opening: 0.018519282587876607
     margins_measured_m:
-      mold_protection: 0.08729924711997183
-      die_kiss: 0.10734248073818609
+      opening: 0.02405353969403734
     targets_m:
-      mold_protection: 0.03
-      die_kiss: 0.02
+      opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.745080699277258
-      q_dec2: 0.5447743311062666
-    deployed_cycle: 8
-    tuned_cycle_duration_s: 2.953240233358668
-    cycles_run: 8
-    converged: false
+      q_open_dec: 1.5409485422059472
+    deployed_cycle: 6
+    tuned_cycle_duration_s: 2.2763950593654068
+    cycles_run: 6
+    converged: true
     violations_while_tuning: 0
-    mold_mass_kg: 15000.0
+    mold_mass_kg: 5000.0
     clamp_percent: 100.0
-    date: '2026-12-22T10:27:10+00:00'
+    date: '2026-12-22T12:41:16+00:00'
     clamp_version: 0.1.0
-    clamp_commit: aa0db6943d9dbb7d08b404f6e89e9960a144f8b7
+    clamp_commit: c876e95d8d6137e03b325ebcc84b63bbda32fe87
     complete: true
-    nominal_duration_s: 2.943471810889831
+    nominal_duration_s: 2.27883640819545
     nominal_violations: 0
