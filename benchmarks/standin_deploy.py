@@ -602,8 +602,8 @@ def main(argv=None) -> int:
             # hysteresis does to the fit: the fitted parameters with and without it)
             no_play = dataclasses.replace(sp.NOMINAL, spool_play=0.0)
             if a.jobs > 1 and any(want(n) for n in CONTROL_STAGES):
-                jobs.insert(0, ['--molds', *[f'{m:g}' for m in molds], '--stages',
-                                *[n for n in CONTROL_STAGES if want(n)]])
+                jobs.append(['--molds', *[f'{m:g}' for m in molds], '--stages',      # after the molds: the
+                             *[n for n in CONTROL_STAGES if want(n)]])                # tunings are the long part
             else:
                 stage('record_no_play', lambda: stage_record(out, conditions, dev=no_play, folder='recordings_no_play'),
                       record_key(no_play.__dict__))
