@@ -244,6 +244,11 @@ def _markdown(out: Path, rep: dict) -> None:
                 for r in rep['truth_vs_fit_no_play']) + '.']
         for label, vv in (('with the play', v), ('without the play', v0)):
             trials = [x for x in (vv['run'].get('hydraulic_search_log') or []) if 'piston_leakage' in x]
+            if 'hydraulic_search_log' not in vv['run']:
+                md += ['', f'The leak (recall), {label}: this validate stage ran before the benchmark kept the '
+                       'hydraulic search log; its stderr (every piston_leakage trial) is in the log of the invocation '
+                       'that ran it (reports/standin/logs/*.stderr.txt, the stage ran at '
+                       f'{vv.get("ran_at_utc", "?")} UTC).']
             if trials:
                 md += ['', f'The leak (recall), {label}: the hydraulic search\'s piston_leakage trials, one per round '
                        '(`clamp validate` stderr): ' + '; '.join('`' + t.split('piston_leakage', 1)[1].strip() + '`'

@@ -4,7 +4,9 @@ standin_plant.py (not the twin; attached through the plant interface only).
 The full run is benchmarks/standin_deploy.py (every mold, the project margins, online C2C; reports/standin/).
 Here, to stay well under 90 s: closing-only recordings at 0 t / 100 % and 10 t / 60 %, `clamp validate` on them,
 `clamp tune closing --margins thesis` (the margins of the cycle itself: no band-corner runs) at 0 t, then the
-written params file loaded on the stand-in (closing, 0 t)."""
+written params file loaded on the stand-in (closing, 0 t), judged by its safety checks and by the twin-to-machine
+gap of the closing duration. Beside it: the stand-in meets the plant interface and lies beyond the Monte-Carlo
+band, its seal leak acts, and its spool play (the effect outside the candidate library) acts."""
 from __future__ import annotations
 
 import json
