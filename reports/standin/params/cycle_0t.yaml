@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8342315089750256
+    q_dec1: 0.8110735368225815
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.4838355084831755
+    q_dec2: 0.47333091475458766
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4540569436112107
+    q_open_dec: 1.5100837827826388
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -166,6 +166,7 @@ controller:
     actuator: hydraulic
     fv_loop_gain: 0.5
     fv_hold_loop_gain: 0.15
+    fv_settle_uses_hold_gain: true
     fv_tau_i_s: 0.1
     fv_kp_min_v_per_mps: 1.0
     fv_kp_max_v_per_mps: 20.0
@@ -176,6 +177,8 @@ controller:
     fv_pressure_correction_hz: 1.0
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
+    fv_clamp_load_lead_s: 0.006
+    fv_easing_plan_lead_s: 0.008
     fv_diff_off_pump_fraction: 0.75
     fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
@@ -204,32 +207,32 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.04269991681767288
-      die_kiss: 0.030372338523474707
-      opening: 0.05577436293707594
+      mold_protection: 0.03324934301150173
+      die_kiss: 0.02103616976554218
+      opening: 0.030191094601277113
     margins_measured_m:
-      mold_protection: 0.1658447581299886
-      die_kiss: 0.032460104467160356
-      opening: 0.05751099626521117
+      mold_protection: 0.14617697872466368
+      die_kiss: 0.022813102738209023
+      opening: 0.033999392793983896
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8342315089750256
-      q_dec2: 0.4838355084831755
-      q_open_dec: 1.4540569436112107
+      q_dec1: 0.8110735368225815
+      q_dec2: 0.47333091475458766
+      q_open_dec: 1.5100837827826388
     deployed_cycle: 6
-    tuned_cycle_duration_s: 6.309823548507451
+    tuned_cycle_duration_s: 6.1753303025901465
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T12:20:29+00:00'
+    date: '2026-12-22T13:09:16+00:00'
     clamp_version: 0.1.0
-    clamp_commit: f22c9fb74d6daf51e90f6c8589a8084236efea69
+    clamp_commit: 34e4bedad08cb37b0e248c986f234907bdbd6465
     complete: true
-    nominal_duration_s: 6.311937187592676
+    nominal_duration_s: 6.181935810930317
     nominal_violations: 0

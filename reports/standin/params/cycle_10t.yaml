@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.7968753515507194
+    q_dec1: 0.7915461186734596
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5227276812614241
+    q_dec2: 0.5080244821630718
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.378862137660936
+    q_open_dec: 1.3767278518207602
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -166,6 +166,7 @@ controller:
     actuator: hydraulic
     fv_loop_gain: 0.5
     fv_hold_loop_gain: 0.15
+    fv_settle_uses_hold_gain: true
     fv_tau_i_s: 0.1
     fv_kp_min_v_per_mps: 1.0
     fv_kp_max_v_per_mps: 20.0
@@ -176,6 +177,8 @@ controller:
     fv_pressure_correction_hz: 1.0
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
+    fv_clamp_load_lead_s: 0.006
+    fv_easing_plan_lead_s: 0.008
     fv_diff_off_pump_fraction: 0.75
     fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
@@ -204,32 +207,32 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.0896414799251784
-      die_kiss: 0.020638072854643363
-      opening: 0.044156896665012324
+      mold_protection: 0.08605629534118642
+      die_kiss: 0.03323738901242723
+      opening: 0.04465419933142334
     margins_measured_m:
-      mold_protection: 0.10260282944292848
-      die_kiss: 0.04678591699277057
-      opening: 0.08515987186808727
+      mold_protection: 0.09841448326976893
+      die_kiss: 0.03915778883792004
+      opening: 0.08602310525153256
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.7968753515507194
-      q_dec2: 0.5227276812614241
-      q_open_dec: 1.378862137660936
+      q_dec1: 0.7915461186734596
+      q_dec2: 0.5080244821630718
+      q_open_dec: 1.3767278518207602
     deployed_cycle: 6
-    tuned_cycle_duration_s: 6.599571030695899
+    tuned_cycle_duration_s: 6.537539970938074
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 10000.0
     clamp_percent: 100.0
-    date: '2026-12-22T12:40:44+00:00'
+    date: '2026-12-22T13:17:46+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 156ae3e9b9f865df1fd73ccc7996d763e8484a01
+    clamp_commit: 34e4bedad08cb37b0e248c986f234907bdbd6465
     complete: true
-    nominal_duration_s: 6.607121206379098
+    nominal_duration_s: 6.555036536119462
     nominal_violations: 0

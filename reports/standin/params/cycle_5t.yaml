@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.775
+    q_dec1: 0.8469704537203273
     v_mp: 0.64
     t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.5482830390432089
+    q_dec2: 0.4823730710077756
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,7 +65,7 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.3508727708716997
+    q_open_dec: 1.3725
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
@@ -166,6 +166,7 @@ controller:
     actuator: hydraulic
     fv_loop_gain: 0.5
     fv_hold_loop_gain: 0.15
+    fv_settle_uses_hold_gain: true
     fv_tau_i_s: 0.1
     fv_kp_min_v_per_mps: 1.0
     fv_kp_max_v_per_mps: 20.0
@@ -176,6 +177,8 @@ controller:
     fv_pressure_correction_hz: 1.0
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
+    fv_clamp_load_lead_s: 0.006
+    fv_easing_plan_lead_s: 0.008
     fv_diff_off_pump_fraction: 0.75
     fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
@@ -204,32 +207,32 @@ tuning_provenance:
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.09353210076542345
-      die_kiss: 0.021169769146712702
-      opening: 0.05978313504692334
+      mold_protection: 0.02852271177561766
+      die_kiss: 0.024435565047800645
+      opening: 0.05442312524259485
     margins_measured_m:
-      mold_protection: 0.10226175022309053
-      die_kiss: 0.025329961390865408
-      opening: 0.06164751102736399
+      mold_protection: 0.15913633903101482
+      die_kiss: 0.02667005300344283
+      opening: 0.08663280826669828
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.775
-      q_dec2: 0.5482830390432089
-      q_open_dec: 1.3508727708716997
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 6.614603682809761
+      q_dec1: 0.8469704537203273
+      q_dec2: 0.4823730710077756
+      q_open_dec: 1.3725
+    deployed_cycle: 5
+    tuned_cycle_duration_s: 6.5189393203189505
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 5000.0
     clamp_percent: 100.0
-    date: '2026-12-22T12:34:14+00:00'
+    date: '2026-12-22T13:17:38+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 156ae3e9b9f865df1fd73ccc7996d763e8484a01
+    clamp_commit: 34e4bedad08cb37b0e248c986f234907bdbd6465
     complete: true
-    nominal_duration_s: 6.562520932464837
+    nominal_duration_s: 6.464023662399559
     nominal_violations: 0
