@@ -626,7 +626,18 @@ def main(argv=None) -> int:
             'load_after': os.getloadavg(), 'wall_s': time.perf_counter() - t_start, 'stale_stages': stale_used,
             'command': 'nice .venv/bin/python benchmarks/standin_deploy.py '
                        + ' '.join(sys.argv[1:] if argv is None else argv)}
-    meta.update(json.loads(os.environ.pop('STANDIN_RUN_META', '{}')))    # after --jobs: the whole run's
+    run_meta = os.environ.pop('STANDIN_RUN_META', None)
+    if run_meta:                                   # after --jobs: the whole run's
+        meta.update(json.loads(run_meta))
+    elif a.stages == ['report'] and not redone:    # only the report redrawn: keep the run that made the stages
+        try:
+            before = json.loads((out / 'report.json').read_text())['meta']
+        except (OSError, ValueError, KeyError):
+            before = None
+        if before:
+            meta = {**before, 'stale_stages': stale_used,
+                    'regenerated_by': meta['command'], 'regenerated_at_utc': time.strftime('%Y-%m-%d %H:%M',
+                                                                                           time.gmtime())}
     ok = write_report(out, res, molds, conditions, meta, complete)
     return 0 if ok and complete else 1
 

@@ -113,6 +113,7 @@ def write_report(out: Path, res: dict, molds, conditions, meta: dict, complete: 
              'params_file': tuned.get('params_file'), 'tune_wall_s': tuned['run']['wall_s']}
         all_ok &= r['all_cycles_ok'] and r['first_faster_5pct']
         rows.append(r)
+    meta.setdefault('written_utc', time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()))
     report = {'complete': complete and not missing, 'meta': meta, 'rows': rows, 'missing': missing,
               'all_criteria_met': bool(all_ok and not missing), 'deviations': sp.NOMINAL.__dict__,
               'directions': (res.get('directions') or {}).get('rows'),
@@ -165,7 +166,11 @@ def _markdown(out: Path, rep: dict) -> None:
     md = ['# Must-show 5: deploy on a machine that is not the twin (stand-in)', '',
           f'`{m["command"]}`' + ('' if rep['complete'] else '  **INCOMPLETE** (missing: '
                                   + ', '.join(rep['missing'] or ['interrupted']) + ')'), '',
-          f'Written {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; this invocation {m["wall_s"]:.0f} s wall on the '
+          (f'Report and plot redrawn from the stage files by `{m["regenerated_by"]}` at {m["regenerated_at_utc"]} UTC '
+           '(no stage run); the run that made them: ' if m.get('regenerated_by') else '')
+          + f'Written {m.get("written_utc") or time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; '
+          f'{"that" if m.get("regenerated_by") else "this"} invocation '
+          f'{m["wall_s"]:.0f} s wall on the '
           f'shared 2-core host, load average before {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f}, after '
           f'{lb[0]:.1f} / {lb[1]:.1f} / {lb[2]:.1f} (stages reused from earlier invocations keep their own wall times '
           'in stages/*.json). ' + (f'**STALE stages used (their inputs changed since they ran): {", ".join(m["stale_stages"])}.** ' if m.get('stale_stages') else '') + ('QUICK run (one mold). ' if m['quick'] else '')
@@ -337,7 +342,9 @@ def _markdown(out: Path, rep: dict) -> None:
     md += ['', f'All criteria met: {"yes" if rep["all_criteria_met"] else "NO"}.', '',
            '![velocity vs position](velocity_vs_position.png)', '',
            'Grey: the stand-in\'s stock cycle (the recording run); blue: the tuned file on the fitted twin; orange '
-           'dashed: the same file on the stand-in (the first deployed run); red: the zone limits from their starts.', '',
+           'dashed: the same file on the stand-in (the first deployed run); red: the zone limits over their zones (mold '
+           'protection to the die-kiss start, die kiss to the contact); dotted: the stand-in\'s contact, after it the '
+           'clamping stroke (no zone limit).', '',
            '## Notes and limits', '',
            '* The recordings ran with the reference\'s contact position of the nominal spec (0.1846 m at 100 %); the '
            'stand-in\'s mold touches ~10 mm later. The stock baseline of the cut is therefore the stage stock_standin '
@@ -372,8 +379,16 @@ def _plot(out: Path, res: dict, molds) -> None:
         if dep:
             ax.plot(dep['trace_first']['q_m'], np.abs(dep['trace_first']['v_mps']), lw=1.0, ls='--',
                     label='stand-in, tuned file')
-        ax.plot([0.41, 0.0], [0.68, 0.68], color='r', lw=1.2, label='zone limits')
-        ax.plot([0.27, 0.0], [0.24, 0.24], color='r', lw=1.2)
+        # the zones apply to the closing movement up to the contact (clamp_harness.summary): mold protection from
+        # its start to the die-kiss start, die kiss from there to the contact (after it: the clamping stroke)
+        from clamp_plant.spec import MachineSpec
+        prof = MachineSpec.load().profile
+        x_mp, x_dk = prof.mold_protection_start_m, prof.die_kiss_position_m
+        contact = (res.get(f'stock_standin_{tag}') or {}).get('q_contact_m', 0.0)
+        ax.plot([x_mp, x_dk], [prof.mold_protection_speed_mps] * 2, color='r', lw=1.2, label='zone limits')
+        ax.plot([x_dk, contact], [prof.die_kiss_speed_mps] * 2, color='r', lw=1.2)
+        if contact:
+            ax.axvline(contact, color='0.3', lw=0.6, ls=':', label='contact (stand-in)')
         ax.set_xlim(1.0, 0.0)
         ax.set_ylim(0.0, 1.3)
         ax.set_xlabel('crosshead position q [m]')
