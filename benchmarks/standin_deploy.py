@@ -550,6 +550,7 @@ def main(argv=None) -> int:
             done['inputs_digest'] = key
             done['ran_at_utc'] = time.strftime('%Y-%m-%d %H:%M', time.gmtime())
             done['load_average'] = os.getloadavg()
+            done['command'] = 'benchmarks/standin_deploy.py ' + ' '.join(sys.argv[1:] if argv is None else argv)
             _write(path, done, True)
             redone.append(name)
             log(f'stage {name}: done in {done["stage_wall_s"]:.0f} s -> {_rel(path)}')
