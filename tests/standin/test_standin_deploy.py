@@ -4,7 +4,9 @@ standin_plant.py (not the twin; attached through the plant interface only).
 The full run is benchmarks/standin_deploy.py (every mold, the project margins, online C2C; reports/standin/).
 Here, to stay well under 90 s: closing-only recordings at 0 t / 100 % and 10 t / 60 %, `clamp validate` on them,
 `clamp tune closing --margins thesis` (the margins of the cycle itself: no band-corner runs) at 0 t, then the
-written params file loaded on the stand-in (closing, 0 t)."""
+written params file loaded on the stand-in (closing, 0 t), judged by its safety checks and by the twin-to-machine
+gap of the closing duration. Beside it: the stand-in meets the plant interface and lies beyond the Monte-Carlo
+band, its seal leak acts, and its spool play (the effect outside the candidate library) acts."""
 from __future__ import annotations
 
 import json
@@ -53,6 +55,34 @@ def test_the_standin_meets_the_interface_and_lies_beyond_the_monte_carlo_band(tm
     assert abs(q0 - leak_free.output.crosshead_position_m) < 1e-6
 
 
+def test_the_standins_spool_play_acts(tmp_path):
+    """The spool hysteresis: above the knee (1 V) the spool trails a reversing command by the play b (3 % of the
+    full opening, 0.3 V); back at 0 V it is centred (spring-centred); without the play it follows at once."""
+    import dataclasses
+    machine = sp.StandinMachine(tmp_path)
+    plant = machine.plant(5000.0)
+    b_v = sp.NOMINAL.spool_play * plant.full_opening_v
+    assert b_v == pytest.approx(0.3) and sp.NOMINAL.play_knee_v == 1.0
+
+    def hold(p, u, n=200):                     # 200 ms: 16 spool time constants (the stand-in's 12 ms)
+        for _ in range(n):
+            p.step(u, False)
+        return p.spool_opening
+    u_full = plant.full_opening_v
+    x_up = hold(plant, 3.0)
+    assert x_up == pytest.approx((3.0 - b_v / 2) / u_full, abs=1e-5)     # trailing the rising command by b/2
+    assert hold(plant, 3.0 - 0.8 * b_v) == pytest.approx(x_up, abs=1e-5)  # reversed by less than b: no motion
+    assert hold(plant, 3.0 - b_v - 0.2) == pytest.approx(x_up - 0.2 / u_full, abs=1e-5)   # beyond b: follows
+    assert hold(plant, 3.0 - b_v) == pytest.approx(x_up - 0.2 / u_full, abs=1e-5)  # reversed upwards inside b
+    assert hold(plant, 0.0) == pytest.approx(0.0, abs=1e-5)                # at 0 V: centred
+    x_dn = hold(plant, -2.0)
+    assert x_dn == pytest.approx((-2.0 + b_v / 2) / u_full, abs=1e-5)    # the same play on the other side
+    assert hold(plant, -2.0 + 0.8 * b_v) == pytest.approx(x_dn, abs=1e-5)
+    no_play = sp.StandinMachine(tmp_path, dataclasses.replace(sp.NOMINAL, spool_play=0.0)).plant(5000.0)
+    assert hold(no_play, 3.0) == pytest.approx(3.0 / u_full, abs=1e-5)
+    assert hold(no_play, 3.0 - 0.8 * b_v) == pytest.approx((3.0 - 0.8 * b_v) / u_full, abs=1e-5)
+
+
 def _clamp(*args, cwd):
     return subprocess.run([CLAMP, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
@@ -76,16 +106,11 @@ def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
                '--report', str(val), cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-1500:]
     model = json.loads((val / 'fitted_model.json').read_text())
-    hyd = {}
-    for e in model['effects']:
-        hyd.update(e.get('hydraulic_parameters') or {})
-        hyd.update(e.get('spec_changes') or {})
-    # the fit does not put the seal leak into the valve flow: the valve flow found is the stand-in's (0.85 x split
-    # A's 0.998) within 5 %. (The leak was outside the candidate library when the stand-in was made; the plant's
-    # piston leakage and its candidate `piston_leakage` came later, so whether validate names it is not judged here.)
-    truth = json.loads(sp.StandinMachine(tmp_path / 'machine').model_file.read_text())['effects'][-1]
-    true_flow = truth['spec_changes']['hydraulics.valve_flow_scale']
-    assert abs(hyd['hydraulics.valve_flow_scale'] / true_flow - 1.0) < 0.05
+    assert model['effects'], 'clamp validate wrote a model without effects'
+    # The stand-in's spool play has no candidate (nothing in the library has memory in the command path): the fit
+    # cannot be judged parameter by parameter against the truth (reports/standin: the play moves the fitted valve
+    # flow and oil compliance). What the twin is worth is judged where it is used: step 4, its closing duration at
+    # the deployed points against the stand-in's (the leak, now a library effect, is judged in the report).
     # 3. tune on the twin and write the params file
     out = tmp_path / 'closing.yaml'
     p = _clamp('tune', 'closing', '--actuator', 'hydraulic', '--fitted-model', str(val / 'fitted_model.json'),
@@ -108,3 +133,7 @@ def test_small_chain_record_fit_tune_deploy_on_the_standin(tmp_path):
     assert j['checks'] == {'no_violation': True, 'zones': True, 'lock': True, 'force': True, 'peak': True}, j
     assert math.isfinite(s['duration_s'])
     assert np.isfinite(j['lock_mm'])
+    # the twin-to-machine gap: the fitted twin's closing duration at these points (the tuned file's nominal run)
+    # within 3 % of the stand-in's (must-show 1's criterion for the replica's durations on a twin)
+    twin_s = prov.get('nominal_duration_s', prov['tuned_cycle_duration_s'])
+    assert abs(s['duration_s'] / twin_s - 1.0) < 0.03, (s['duration_s'], twin_s)
