@@ -118,14 +118,19 @@ def test_a_closing_of_user_started_nodes_is_the_simulated_closing_sample_for_sam
         assert f'on_done {on_done}' in text and 'Traceback' not in text, (exe, text[-1200:])
     assert run['alive'] == {exe: on_done == 'hold' for _, exe in NODES}, run['alive']
     assert run['codes'] == {exe: 0 for _, exe in NODES}, run['codes']
+    assert_same_as_simulated_closing(tmp_path / 'attached', tmp_path / 'sim', run['result']['ticks'])
+
+
+def assert_same_as_simulated_closing(attached_bag: Path, sim_bag: Path, ticks: int) -> None:
+    """`clamp simulate closing` with the same params file, then `clamp compare` against the attached graph's bag:
+    identical in every signal, one valve sample per tick of the attached run."""
     clamp = [sys.executable, '-m', 'clamp_harness.cli']
-    sim = subprocess.run(clamp + ['simulate', 'closing', '--params', str(PARAMS), '--bag', str(tmp_path / 'sim'),
-                                  '--json'], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    sim = subprocess.run(clamp + ['simulate', 'closing', '--params', str(PARAMS), '--bag', str(sim_bag), '--json'],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert sim.returncode == 0, sim.stderr[-1500:]
-    cmp = subprocess.run(clamp + ['compare', str(tmp_path / 'sim'), str(tmp_path / 'attached'), '--json'],
+    cmp = subprocess.run(clamp + ['compare', str(sim_bag), str(attached_bag), '--json'],
                          capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert cmp.returncode == 0, cmp.stderr[-1500:]
     result = json.loads(cmp.stdout)
-    differing = {k: v for k, v in result['signals'].items() if v.get('max_abs')}
-    assert result['identical'], differing
-    assert result['signals']['/io/valve/valve_v']['samples'] == run['result']['ticks']
+    assert result['identical'], {k: v for k, v in result['signals'].items() if v.get('max_abs')}
+    assert result['signals']['/io/valve/valve_v']['samples'] == ticks

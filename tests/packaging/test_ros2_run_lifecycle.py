@@ -13,7 +13,7 @@ import time
 from clamp_harness.launcher import reserved_domain_id
 from clamp_io import cdr, topics
 
-from test_ros2_run import NODES, PARAMS, ROOT, sourced_environment
+from test_ros2_run import NODES, PARAMS, ROOT, assert_same_as_simulated_closing, sourced_environment
 
 NAMESPACE = '/m1'
 NAMESPACED_TOPICS = (topics.IO_VALVE, topics.IO_MEASUREMENT, topics.PLANT_ANALOG, topics.REFERENCE_SETPOINT,
@@ -176,7 +176,6 @@ def test_namespaced_lockstep_graph_clocked_by_the_clock_master_there_is_the_simu
     `ros2 run clamp_harness clock --namespace /m1`: the clock master finds them there, clocks them on /m1/clock and
     records a full closing that `clamp compare` finds identical to `clamp simulate closing` (the bag keeps the
     table's names); nothing of the graph is in the root namespace."""
-    import sys
     with reserved_domain_id() as domain_id:
         env = sourced_environment(colcon_install, domain_id)
         probe = Probe(domain_id, env)
@@ -203,13 +202,4 @@ def test_namespaced_lockstep_graph_clocked_by_the_clock_master_there_is_the_simu
     assert result['stopped_by'] == '/reference/setpoint:done' and result['ticks'] > 2000, result
     assert f'{NAMESPACE}/clock' in names and topics.IO_VALVE.name not in names, sorted(names)
     assert codes == {exe: 0 for _, exe in NODES}, codes
-    clamp = [sys.executable, '-m', 'clamp_harness.cli']
-    sim = subprocess.run(clamp + ['simulate', 'closing', '--params', str(PARAMS), '--bag', str(tmp_path / 'sim'),
-                                  '--json'], capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert sim.returncode == 0, sim.stderr[-1500:]
-    cmp = subprocess.run(clamp + ['compare', str(tmp_path / 'sim'), str(tmp_path / 'attached'), '--json'],
-                         capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert cmp.returncode == 0, cmp.stderr[-1500:]
-    compared = json.loads(cmp.stdout)
-    assert compared['identical'], {k: v for k, v in compared['signals'].items() if v.get('max_abs')}
-    assert compared['signals']['/io/valve/valve_v']['samples'] == result['ticks']
+    assert_same_as_simulated_closing(tmp_path / 'attached', tmp_path / 'sim', result['ticks'])
