@@ -610,9 +610,14 @@ def actuator_force(prep, spec, effects):
     cyl = spec.cylinder
     u = delayed(prep.valve_v, prep.command_delay).astype(float)
     effects = sorted(effects, key=lambda e: e[0].stage)
-    for c, th in effects:
-        if c.stage < 3:
-            u = c.command(prep, u, th)
+    chain = [(c, np.asarray(th, dtype=float)) for c, th in effects if c.stage < 3]
+    if chain:                # the command chain, kept per exact parameters (`whole_series_delta`'s reasons)
+
+        def command(u=u):
+            for c, th in chain:
+                u = c.command(prep, u, th)
+            return u
+        u = prep.memo(('command chain',) + tuple((c, th.tobytes()) for c, th in chain), command)
     gain = np.where(delayed(prep.differential_on, prep.command_delay), cyl.gain_differential_n_per_v,
                     cyl.gain_n_per_v)
     for c, th in effects:
@@ -626,11 +631,30 @@ def actuator_force(prep, spec, effects):
     return prep.smooth(f)          # the same zero-phase smoothing as the measured force
 
 
+def whole_series_delta(prep, c, theta):
+    """c.delta(prep, theta) of a whole-series (not pointwise) candidate, kept on the recording per exact theta
+    (`Prepared.memo`): a fit's finite-difference Jacobian steps every other effect's parameters with this one's
+    unchanged, and a new candidate's fit starts from the current model's values; the low-pass of the Stribeck and
+    stretch regressors and the APL's integration are then run once per distinct theta, not once per evaluation.
+    A hit is the very array the call would return (the key is theta's bytes)."""
+    th = np.asarray(theta, dtype=float)
+    return prep.memo((c, th.tobytes()), lambda: c.delta(prep, th))
+
+
+def mechanics_force_at(prep, sub, idx, effects):
+    """model_force(prep, .., 'mechanics', effects)[idx], with the pointwise effects evaluated on `sub`
+    (prep.subset(idx), primed) alone: the same sum, term by term in the same order, at those samples."""
+    f = sub.force_model_n.copy()
+    for c, th in effects:
+        f = f + (c.delta(sub, th) if c.pointwise else whole_series_delta(prep, c, th)[idx])
+    return f
+
+
 def model_force(prep, spec, channel, effects):
     if channel == 'mechanics':
         f = prep.force_model_n.copy()
         for c, th in effects:
-            f = f + c.delta(prep, th)
+            f = f + (c.delta(prep, th) if c.pointwise or prep.extra.get('subset') else whole_series_delta(prep, c, th))
         return f
     return actuator_force(prep, spec, effects)
 
@@ -648,8 +672,11 @@ class FitResult:
     segments: tuple = ()      # rows per recording in `resid`
 
 
-def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) -> FitResult:
-    """Joint bounded least squares of all parameters of `effects` [(candidate, theta0)] on `preps`."""
+def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60,
+        split_pointwise: bool = True) -> FitResult:
+    """Joint bounded least squares of all parameters of `effects` [(candidate, theta0)] on `preps`.
+    `split_pointwise`: in a mechanics fit with whole-series effects, evaluate the pointwise ones at the fit
+    samples alone (the same values; False: every effect on the whole recording, the reference path)."""
     if not effects:
         raise FitError('fit needs at least one effect')
     cands = [c for c, _ in effects]
@@ -665,12 +692,21 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     n = sum(s.size for s in sel)
     if n < 10 * x0.size:
         raise FitError(f'only {n} samples for {x0.size} parameters')
+    mixed = None                   # per recording: its fit samples alone, for the pointwise effects of a mixed fit
     if channel == 'mechanics' and all(c.pointwise for c in cands):     # evaluate on the fit samples only
         for p in preps:
             for c in cands:
                 c.prime(p)
         preps = [p.subset(s) for p, s in zip(preps, sel)]
         sel = [np.arange(s.size) for s in sel]
+    elif channel == 'mechanics' and split_pointwise:
+        # the pointwise effects' deltas at the fit samples alone, the others' on the whole recording taken there:
+        # each sample's value is the one of the whole-recording evaluation (`mechanics_force_at`)
+        for p in preps:
+            for c in cands:
+                if c.pointwise:
+                    c.prime(p)
+        mixed = [p.subset(s) for p, s in zip(preps, sel)]
 
     def split(x):
         out, k = [], 0
@@ -682,9 +718,12 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60) 
     def resid(x):
         th = split(x)
         parts = []
-        for p, s in zip(preps, sel):
-            f = model_force(p, spec, channel, list(zip(cands, th)))
-            parts.append((p.force_n - f)[s])
+        for i, (p, s) in enumerate(zip(preps, sel)):
+            if mixed is not None:
+                parts.append(mixed[i].force_n - mechanics_force_at(p, mixed[i], s, list(zip(cands, th))))
+            else:
+                f = model_force(p, spec, channel, list(zip(cands, th)))
+                parts.append((p.force_n - f)[s])
         return np.concatenate(parts) * 1e-3        # kN: better conditioned
 
     last = cands[-1]

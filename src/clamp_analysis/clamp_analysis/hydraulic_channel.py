@@ -115,11 +115,33 @@ def _check_criterion(criterion):
         raise ValueError(f'hydraulic channel criterion must be one of {CRITERIA}, got {criterion!r}')
 
 
+REPLAY_CACHE_SIZE = 32
+
+
+def cached_replay(p, spec, theta: dict):
+    """replay(p, spec, **theta), kept on the recording for the last `REPLAY_CACHE_SIZE` parameter sets: the
+    search scores a candidate's optimum again on the fit recordings (its curvature, the summaries) at values the
+    1-D minimisation already replayed. The key is the exact parameter values (and the spec object), so a hit is
+    the replay it stands for."""
+    cache = p.extra.setdefault('replay_cache', {})
+    key = (id(spec), tuple(sorted((k, float(v)) for k, v in theta.items())))
+    hit = cache.get(key)
+    if hit is not None and hit[0] is spec:
+        return hit[1]
+    params, kw = _kwargs(theta)
+    out = replay(p, spec, params, **kw)
+    for a in out:
+        a.flags.writeable = False
+    if len(cache) >= REPLAY_CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = (spec, out)
+    return out
+
+
 def recording_residuals(p, spec, theta: dict):
     """(force residual [N], p_A residual [bar], p_B residual [bar]) of one Prepared recording over its fit mask,
     measured - replayed, from one replay."""
-    params, kw = _kwargs(theta)
-    f, pa, pb = replay(p, spec, params, **kw)
+    f, pa, pb = cached_replay(p, spec, theta)
     m = p.mask
     return ((p.force_n - p.smooth(f))[m], ((p.p_a_pa - pa) / PRESSURE_UNIT_PA)[m],
             ((p.p_b_pa - pb) / PRESSURE_UNIT_PA)[m])

@@ -59,6 +59,23 @@ class Prepared:
         measured one goes through it too (the fit mask leaves the filter's edge transients out)."""
         return consistent_lowpass(x, self.fs_hz, self.extra['cutoff_hz'])
 
+    MEMO_SIZE = 24
+
+    def memo(self, key, make):
+        """make(), kept on this recording for the last `MEMO_SIZE` keys used (least recently used dropped): for
+        the whole-series values a fit evaluates again and again at the same parameters
+        (`candidates.whole_series_delta`). The key must hold everything the value depends on beyond this
+        recording; the value is returned read-only."""
+        cache = self.extra.setdefault('memo', {})
+        x = cache.pop(key, None)
+        if x is None:
+            x = np.asarray(make())
+            x.flags.writeable = False
+            if len(cache) >= self.MEMO_SIZE:
+                cache.pop(next(iter(cache)))
+        cache[key] = x
+        return x
+
     def subset(self, idx):
         """The recording at the samples `idx` only (all of them used): for effects that act sample by sample
         (`Candidate.pointwise`), a fit on it is the fit on those samples of the whole, at their cost only."""
@@ -70,7 +87,8 @@ class Prepared:
                        p_b_pa=take(self.p_b_pa), comps={k: (np.asarray(v)[idx] if np.ndim(v) else v)
                                                         for k, v in self.comps.items()},
                        force_model_n=take(self.force_model_n), force_actuator_n=take(self.force_actuator_n),
-                       mask=np.ones(len(idx), dtype=bool), extra={**self.extra, 'subset': True})
+                       mask=np.ones(len(idx), dtype=bool),
+                       extra={**{k: v for k, v in self.extra.items() if k != 'memo'}, 'subset': True})
 
     @property
     def residual_mechanics_n(self):
