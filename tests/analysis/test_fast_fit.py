@@ -100,3 +100,47 @@ def test_the_cached_replay_is_the_replay(setup):
         np.testing.assert_array_equal(b, c)
     other = hc.recording_residuals(p, spec, {**theta, 'compensator_band_pa': 6.0e5})   # not a stale hit
     assert np.max(np.abs(other[1] - first[1])) > 0.0
+
+
+def test_clamp_validate_of_one_recording_is_the_reference_run(setup, monkeypatch):
+    """The whole loop (selection, simplification, pruning, joint refit, hydraulic search and refit) on M01 with
+    M02 held out: the same effects, fitted values, intervals and residuals as with every value recomputed."""
+    import json
+    from functools import partial
+
+    from clamp_analysis.validate import run_validation
+    spec, _ = setup
+    keys = ('effects_added', 'fitted_effects', 'joint', 'final', 'holdout', 'channels', 'hydraulic_effects')
+
+    def run():
+        s = run_validation([DATA / 'M01.csv'], [DATA / 'M02.csv'], log=lambda m: None, spec=spec)
+        return json.dumps({k: s.get(k) for k in keys}, sort_keys=True, default=str)
+    fast = run()
+    replays = []
+
+    def replay_every_time(p, spec_, theta):
+        replays.append(1)
+        params, kw = hc._kwargs(theta)
+        return hc.replay(p, spec_, params, **kw)
+    _no_memo(monkeypatch)
+    monkeypatch.setattr(cm, 'fit', partial(cm.fit, split_pointwise=False))
+    monkeypatch.setattr(hc, 'cached_replay', replay_every_time)
+    ref = run()
+    assert replays                      # the reference run did replay through the patched path
+    assert '"effects_added": [{' in fast
+    assert fast == ref
+
+
+def test_the_lowpass_is_scipys_sosfilt_bit_for_bit():
+    from scipy import signal
+
+    from clamp_analysis import conditioning as cd
+    rng = np.random.default_rng(3)
+    sos, zi = cd._butter_sos(12.6, 1000.0, 4)
+    for n in (50, 6539):
+        x = np.cumsum(rng.normal(size=n))
+        ref = signal.sosfilt(sos, x, zi=zi * x[0])[0]
+        np.testing.assert_array_equal(cd._sosfilt_1d(sos, x, zi * x[0]), ref)
+        np.testing.assert_array_equal(cd._sosfilt_1d(sos, x[::-1], zi * x[-1]),
+                                      signal.sosfilt(sos, x[::-1], zi=zi * x[-1])[0])
+    assert cd._SOSFILT is not None          # the fast routine is the one in use

@@ -84,10 +84,29 @@ def consistent_lowpass(x, fs_hz: float, cutoff_hz: float, order: int = 4) -> np.
         ext = np.concatenate([2.0 * x[0] - x[pad:0:-1], x, 2.0 * x[-1] - x[-2:-pad - 2:-1]])
     else:
         ext = x
-    y, _ = signal.sosfilt(sos, ext, zi=zi * ext[0])
-    y, _ = signal.sosfilt(sos, y[::-1], zi=zi * y[-1])
+    y = _sosfilt_1d(sos, ext, zi * ext[0])
+    y = _sosfilt_1d(sos, y[::-1], zi * y[-1])
     y = y[::-1]
     return y[pad:y.size - pad] if pad > 0 else y
+
+
+def _sosfilt_1d(sos, x, zi):
+    """scipy.signal.sosfilt(sos, x, zi=zi)[0] of a 1-D float series: the same compiled routine on the same
+    arrays (a C-ordered copy of x, one of zi, filtered in place), without sosfilt's axis and dtype handling,
+    which cost 60 % of a 6500-sample call and is called ~50 000 times by `clamp validate`. Bit-for-bit
+    scipy's (tests/analysis/test_fast_fit.py); scipy.signal.sosfilt itself where its private routine is missing."""
+    if _SOSFILT is None:
+        return signal.sosfilt(sos, x, zi=zi)[0]
+    y = np.array(x, dtype=float, order='C').reshape(1, -1)
+    z = np.array(zi, dtype=float, order='C').reshape(1, -1, 2)
+    _SOSFILT(np.asarray(sos, dtype=float), y, z)
+    return y[0]
+
+
+try:
+    from scipy.signal._sosfilt import _sosfilt as _SOSFILT
+except ImportError:                    # another scipy layout: the public function
+    _SOSFILT = None
 
 
 def consistent_derivatives(x, fs_hz: float, cutoff_hz: float, order: int = 4):
