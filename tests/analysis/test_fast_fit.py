@@ -144,3 +144,28 @@ def test_the_lowpass_is_scipys_sosfilt_bit_for_bit():
         np.testing.assert_array_equal(cd._sosfilt_1d(sos, x[::-1], zi * x[-1]),
                                       signal.sosfilt(sos, x[::-1], zi=zi * x[-1])[0])
     assert cd._SOSFILT is not None          # the fast routine is the one in use
+
+
+def test_the_hydraulic_search_without_the_losers_selects_and_fits_the_same(setup, monkeypatch):
+    """drop_loss: a candidate that lost on the held-out recording by more than 5 % is not tried again; here
+    (the differential changeover, the spool lag and two that lose on M01 / M02) the selected effects and their
+    fitted values are those of trying every candidate every round, with fewer replays."""
+    spec, _ = setup
+    rows = [r for r in hc.HYDRAULIC_CANDIDATES
+            if r[0] in ('differential_changeover', 'spool_lag', 'command_delay', 'piston_leakage')]
+    counts = {}
+    orig = hc.replay
+
+    def counted(*a, **k):
+        counts[key] = counts.get(key, 0) + 1
+        return orig(*a, **k)
+    monkeypatch.setattr(hc, 'replay', counted)
+    out = {}
+    for key, drop in (('all', None), ('drop', 0.05)):
+        out[key] = hc.search([_prep(setup)], [prepare(load_measurement(DATA / 'M02.csv', spec), spec)], spec,
+                             log=lambda s: None, max_effects=3, candidates=rows, drop_loss=drop)
+    assert out['drop']['not_retried']                        # something was dropped ...
+    assert counts['drop'] < counts['all']                    # ... and replays were saved
+    assert [e['name'] for e in out['drop']['effects']] == [e['name'] for e in out['all']['effects']]
+    assert out['drop']['theta'] == out['all']['theta']
+    assert out['drop']['final'] == out['all']['final']

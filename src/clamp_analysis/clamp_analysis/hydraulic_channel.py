@@ -184,13 +184,15 @@ def figures(preps, spec, theta: dict) -> dict:
 
 
 def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: int = 4,
-           criterion: str = 'pressures', candidates=HYDRAULIC_CANDIDATES):
+           criterion: str = 'pressures', candidates=HYDRAULIC_CANDIDATES, drop_loss: float | None = None):
     """Forward selection of hydraulic parameters: each candidate's parameter is fitted (bounded 1-D
     minimisation of the fit-recording SSE of `criterion`, the accepted ones held), the best is added when it
     lowers the held-out SSE (fit SSE without hold-out recordings) by more than `min_gain`; 95 % CIs from the SSE
     curvature, s^2 inflated by N / N_eff (residual autocorrelation). The result's `baseline` / `final` and each
     effect carry the force RMS [N] and the chamber pressure RMS [bar] whatever the criterion. `candidates`: rows
-    of HYDRAULIC_CANDIDATES (default all)."""
+    of HYDRAULIC_CANDIDATES (default all). `drop_loss`: a candidate whose held-out gain (the selection's
+    criterion) was below -drop_loss in a round is not tried in the later rounds (None: every round tries every
+    candidate; each candidate's fit is independent of the others', so the rest are fitted exactly as without)."""
     from scipy import optimize
     from .residuals import effective_sample_size
 
@@ -214,10 +216,11 @@ def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: 
         f'{base["fit_rms_n"]:.4g} N, p_A/p_B {base["fit_pressure_rms_bar"]:.3g} bar'
         + (f'; held out {base["holdout_rms_n"]:.4g} N, {base["holdout_pressure_rms_bar"]:.3g} bar' if hpreps else ''))
     added = []
+    dropped = set()
     while len(added) < max_effects:
         trials = []
         for name, cat, key, u, (lo, hi) in candidates:
-            if key in theta:
+            if key in theta or name in dropped:
                 continue
             fun = lambda x, key=key: sse_of(preps, {**theta, key: float(x)})[0]
             res = optimize.minimize_scalar(fun, bounds=(lo, hi), method='bounded',
@@ -230,6 +233,11 @@ def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: 
             trials.append((gain, name, cat, key, u, float(res.x), res.fun, sc, (lo, hi)))
         if not trials:
             break
+        if drop_loss is not None:
+            for t in trials:
+                if t[0] < -drop_loss:
+                    dropped.add(t[1])
+                    log(f'  hydraulic candidate {t[1]} not tried again: held-out gain {t[0]:+.4f} < {-drop_loss:+.4f}')
         trials.sort(key=lambda t: -t[0])
         gain, name, cat, key, u, x, sse_fit, sc, (lo, hi) = trials[0]
         if gain < min_gain:
@@ -260,7 +268,7 @@ def search(preps, hpreps, spec, log=print, min_gain: float = 0.02, max_effects: 
             f'p_A/p_B {now["fit_pressure_rms_bar"]:.3g} bar'
             + (f'; held out {now["holdout_rms_n"]:.4g} N, {now["holdout_pressure_rms_bar"]:.3g} bar' if hpreps else ''))
     return {'baseline': base, 'final': summary_of(theta), 'effects': added, 'theta': theta, 'criterion': criterion,
-            'unit': unit}
+            'unit': unit, 'not_retried': sorted(dropped)}
 
 
 def model_file_entries(result) -> list:

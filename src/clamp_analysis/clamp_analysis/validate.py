@@ -76,6 +76,10 @@ class ValidationSettings:
     # chamber pressures p_A, p_B (output error; the force confounds the supply droop with the changeover)
     hydraulic_search_criterion: str = 'pressures'
     hydraulic_refit_criterion: str = 'pressures'
+    # the hydraulic search does not try again a candidate whose held-out gain was below -this in a round
+    # (hydraulic_channel.search's drop_loss; None: every candidate every round). On M01-M05 the selection and every
+    # fitted value are those of trying all (docs/validation.md, Speed)
+    hydraulic_drop_loss: float | None = 0.05
 
     def __post_init__(self):
         if not 0.0 <= self.min_relative_gain < 1.0:
@@ -84,6 +88,8 @@ class ValidationSettings:
             raise AnalysisError(f'max_effects must be in 1..16, got {self.max_effects}')
         if self.fit_decimation < 1 or self.whiteness_decimation < 1:
             raise AnalysisError('decimations must be >= 1')
+        if self.hydraulic_drop_loss is not None and not self.hydraulic_drop_loss >= 0.0:
+            raise AnalysisError(f'hydraulic_drop_loss must be None or >= 0, got {self.hydraulic_drop_loss}')
         for c in (self.hydraulic_search_criterion, self.hydraulic_refit_criterion):
             if c not in ('pressures', 'force'):      # hydraulic_channel.CRITERIA
                 raise AnalysisError(f"hydraulic criterion must be 'pressures' or 'force', got {c!r}")
@@ -556,7 +562,8 @@ def _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw=Non
     settings = settings or ValidationSettings()
     crit_s, crit_j = settings.hydraulic_search_criterion, settings.hydraulic_refit_criterion
     try:
-        res = hydraulic_channel.search(preps, hpreps, spec, log=log, criterion=crit_s)
+        res = hydraulic_channel.search(preps, hpreps, spec, log=log, criterion=crit_s,
+                                       drop_loss=settings.hydraulic_drop_loss)
         if sw is not None:
             sw.lap(f'hydraulic channel: greedy search ({crit_s})')
         block = None
