@@ -673,10 +673,12 @@ class FitResult:
 
 
 def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60,
-        split_pointwise: bool = True) -> FitResult:
+        split_pointwise: bool = True, uncertainty: bool = True) -> FitResult:
     """Joint bounded least squares of all parameters of `effects` [(candidate, theta0)] on `preps`.
     `split_pointwise`: in a mechanics fit with whole-series effects, evaluate the pointwise ones at the fit
-    samples alone (the same values; False: every effect on the whole recording, the reference path)."""
+    samples alone (the same values; False: every effect on the whole recording, the reference path).
+    `uncertainty` False: no covariance (cov and stderr NaN; the fitted values the same), for the cross-validation
+    fits, which keep only the values."""
     if not effects:
         raise FitError('fit needs at least one effect')
     cands = [c for c, _ in effects]
@@ -747,7 +749,10 @@ def fit(preps, spec, channel, effects, decimation: int = 5, max_nfev: int = 60,
         scale = np.maximum(np.abs(x0), 1e-3 * span)
     res = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, method='trf',
                                  max_nfev=max_nfev * x0.size, diff_step=1e-4)
-    cov, se = covariance(res.jac, res.fun, segments=[x.size for x in sel])
+    if uncertainty:
+        cov, se = covariance(res.jac, res.fun, segments=[x.size for x in sel])
+    else:
+        cov, se = np.full((x0.size, x0.size), np.nan), np.full(x0.size, np.nan)
     xs, ses, k = [], [], 0
     perm = []
     for c, n in zip(cands, sizes):

@@ -114,10 +114,10 @@ def _n(preps):
     return sum(int(p.mask.sum()) for p in preps)
 
 
-def _refit(preps, spec, channel, effects, dec):
+def _refit(preps, spec, channel, effects, dec, uncertainty=True):
     if not effects:
         return [], None
-    res = cand_mod.fit(preps, spec, channel, effects, decimation=dec)
+    res = cand_mod.fit(preps, spec, channel, effects, decimation=dec, uncertainty=uncertainty)
     return list(zip([c for c, _ in effects], res.thetas)), res
 
 
@@ -126,12 +126,12 @@ def _cv_sse(preps, spec, channel, effects, dec):
     if not effects:
         return _sse(preps, spec, channel, [])
     if len(preps) < 2:
-        eff, _ = _refit(preps, spec, channel, effects, dec)
+        eff, _ = _refit(preps, spec, channel, effects, dec, uncertainty=False)
         return _sse(preps, spec, channel, eff)
     total = 0.0
     for i, p in enumerate(preps):
         others = preps[:i] + preps[i + 1:]
-        eff, _ = _refit(others, spec, channel, effects, dec)
+        eff, _ = _refit(others, spec, channel, effects, dec, uncertainty=False)   # the values only
         total += _sse([p], spec, channel, eff)
     return total
 
