@@ -175,7 +175,8 @@ class StribeckCrosshead(Candidate):
     def delta(self, prep, theta):
         fc, fs, vs = theta
         v = prep.v_mps
-        return prep.smooth(-(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.tanh(prep.comps['v_sign_mps'] / V_EPS_MPS))
+        sign = prep.memo(('tanh', 'crosshead'), lambda: np.tanh(prep.comps['v_sign_mps'] / V_EPS_MPS))
+        return prep.smooth(-(fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * sign)
 
     def to_effect(self, theta, mold_mass_kg, spec):
         return {'class': 'StribeckFriction', 'parameters': {
@@ -224,7 +225,9 @@ class StretchFrictionCandidate(Candidate):
         from clamp_plant.effects import stretch_window
         x, vb, lever = self.coord(prep)
         w = stretch_window(x, theta[1], theta[2], self.edge_m, tanh=np.tanh)
-        return prep.smooth(-theta[0] * w * np.tanh(vb / V_EPS_MPS) * lever)
+        # the sign term does not depend on theta: made once per recording (the same values)
+        sign = prep.memo(('tanh', self.coordinate), lambda: np.tanh(vb / V_EPS_MPS))
+        return prep.smooth(-theta[0] * w * sign * lever)
 
     def params_dict(self, theta):
         lo, hi = sorted((float(theta[1]), float(theta[2])))
