@@ -2,7 +2,7 @@
 
 Runs clamp_analysis.validate.run_validation (what `clamp validate` runs) on M01, M03, M05 (fit) with M02, M04
 held out, `--repeat` times, and prints the wall time of every stage of the loop (the `[stage]` progress lines
-of the run; `timing` of its summary) with the load average before and after: the machine is shared, a figure
+of the run; `timing` of its summary, wall and CPU) with the load average before and after: the machine is shared, a figure
 without the load says little. Writes reports/validation_speed/speed.json (staged, with `complete`).
 
     nice .venv/bin/python benchmarks/validate_speed.py [--data DIR] [--out reports/validation_speed] [--repeat 1]
@@ -39,13 +39,15 @@ def main(argv=None):
             cpu = time.process_time() - cpu0
             load1 = os.getloadavg()
             runs.append({'wall_s': wall, 'cpu_s': cpu, 'stages_s': s['timing']['stages_s'],
+                         'stages_cpu_s': s['timing'].get('stages_cpu_s'),
                          'loadavg_before': load0, 'loadavg_after': load1,
                          'holdout_mechanics_n': s['holdout']['rms_force_residual_after_n'],
                          'holdout_actuator_n': s['channels']['actuator'].get('holdout_after')})
             print(f'run {i + 1}: {wall:.1f} s wall, {cpu:.1f} s CPU; load average {load0[0]:.2f} before, '
                   f'{load1[0]:.2f} after', flush=True)
+            cpu_st = s['timing'].get('stages_cpu_s', {})
             for k, v in s['timing']['stages_s'].items():
-                print(f'  {k:45s} {v:7.2f} s')
+                print(f'  {k:45s} {v:7.2f} s wall, {cpu_st.get(k, float("nan")):7.2f} s CPU')
         complete = True
     except KeyboardInterrupt:
         print('interrupted: writing the runs finished so far', file=sys.stderr)
