@@ -13,7 +13,7 @@ from clamp_harness.scenarios import RunOptions, node_values
 from clamp_io import topics
 from clamp_reference.params import from_sidecar_profile
 from clamp_reference.setpoint import SETPOINT_FIELDS
-from project_data import MEASUREMENTS
+from project_data import MEASUREMENTS, load_benchmark
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL_A = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'     # fitted on M01, M03, M05
@@ -109,16 +109,6 @@ def test_stock_params_file_sets_up_the_recordings_machine(tmp_path, capsys):
     assert 'unknown key' in err and '\n' not in err
 
 
-def _benchmark(name):
-    import importlib.util
-    import sys
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    spec = importlib.util.spec_from_file_location(name, ROOT / 'benchmarks' / f'{name}.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_changeover_time_constant_fits_the_switch_and_the_model_copy_sets_it_exactly():
     """reports/stock_replica/closed_loop/diagnosis.md, finding 4: the twin with the differential changeover time
     (split A's model, fitted ~0.06 s) follows the recorded chamber pressures after the differential switch (open
@@ -126,7 +116,7 @@ def test_changeover_time_constant_fits_the_switch_and_the_model_copy_sets_it_exa
     switch); stock_closed_loop.with_changeover at the fitted value is the fitted twin sample for sample."""
     from clamp_analysis.measurement import load_measurement
     from clamp_plant.build import build_plant
-    diag = _benchmark('stock_closed_loop_diagnosis')
+    diag = load_benchmark('stock_closed_loop_diagnosis')
     meas = load_measurement(MEASUREMENTS / 'M02.csv')                  # held out from split A's fit
     pv = diag.plant_values(meas, MODEL_A)
     rows = np.flatnonzero(diag.segments(meas.phase, meas.differential_on) == 'closing diff off')

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from clamp_plant.model_file import load_fitted_model
-from project_data import MEASUREMENTS
+from project_data import MEASUREMENTS, load_benchmark
 
 ROOT = Path(__file__).resolve().parents[2]
 REFIT = ROOT / 'reports' / 'stock_replica' / 'pressure_twin'
@@ -17,16 +17,6 @@ VALIDATE = ROOT / 'reports' / 'validation'
 KEY_TAU = 'differential_changeover_time_constant_s'
 KEY_BAND = 'compensator_band_pa'
 SPEED_TOLERANCE_MPS = 0.02                                                      # issue 13, must-show 1
-
-
-def _benchmark(name):
-    import importlib.util
-    import sys
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    spec = importlib.util.spec_from_file_location(name, ROOT / 'benchmarks' / f'{name}.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _hydraulic(doc):
@@ -66,10 +56,10 @@ def test_pressure_fit_recovers_known_parameters_from_a_synthetic_recording():
     from clamp_analysis.measurement import load_measurement
     from clamp_analysis.residuals import prepare
     from clamp_plant.spec import MachineSpec
-    refit = _benchmark('twin_pressure_refit')
+    refit = load_benchmark('twin_pressure_refit')
     spec = MachineSpec.load()
     p = prepare(load_measurement(MEASUREMENTS / 'M04.csv', spec), spec)
-    theta0 = _benchmark('twin_high_flow_evidence').theta_of(VALIDATE / 'split_B' / 'fitted_model.json')
+    theta0 = load_benchmark('twin_high_flow_evidence').theta_of(VALIDATE / 'split_B' / 'fitted_model.json')
     truth = {**theta0, KEY_TAU: 0.045, KEY_BAND: 9.0e5}
     params, kw = hc._kwargs(truth)
     _, pa, pb = hc.replay(p, spec, params, **kw)
@@ -88,8 +78,8 @@ def test_held_out_pressures_after_the_differential_switch_follow_the_refit_twin(
     from clamp_analysis.measurement import load_measurement
     from clamp_analysis.residuals import prepare
     from clamp_plant.spec import MachineSpec
-    refit = _benchmark('twin_pressure_refit')
-    theta_of = _benchmark('twin_high_flow_evidence').theta_of
+    refit = load_benchmark('twin_pressure_refit')
+    theta_of = load_benchmark('twin_high_flow_evidence').theta_of
     spec = MachineSpec.load()
     p = prepare(load_measurement(MEASUREMENTS / 'M03.csv', spec), spec)
     before = refit.switch_window(spec, p, theta_of(VALIDATE / 'split_B' / 'fitted_model.json'))
@@ -105,7 +95,7 @@ def test_closed_loop_speeds_at_the_zone_starts_on_the_refit_twin(rid):
     the speeds when passing 0.41 and 0.27 m within the issue's 0.02 m/s of the recording's (on validate's twins:
     M02 +0.0285 and M03 +0.0254 m/s at 0.41 m)."""
     from clamp_analysis.measurement import load_measurement
-    cl = _benchmark('stock_closed_loop')
+    cl = load_benchmark('stock_closed_loop')
     meas = load_measurement(MEASUREMENTS / f'{rid}.csv')
     margin = cl.lock_lead_fits({rid: meas})[rid][0]['stock_d_lock_lead_m']
     model = cl.MODEL_B if rid in cl.FITTED_ON_A else cl.MODEL_A
@@ -126,7 +116,7 @@ def test_same_tick_reference_diagnostic_moves_the_controllers_reference_one_tick
     from dataclasses import replace
     from clamp_analysis.measurement import load_measurement
     from clamp_harness.loop import run_in_process
-    cl = _benchmark('stock_closed_loop')
+    cl = load_benchmark('stock_closed_loop')
     meas = load_measurement(MEASUREMENTS / 'M01.csv')
     opts = replace(cl.run_options(meas, cl.MODEL_B), max_duration_s=0.03)
     proj = cl.loop_columns(run_in_process('cycle', opts).recording)
