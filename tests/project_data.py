@@ -15,3 +15,15 @@ def load_benchmark(name: str):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def cut_recording(dst: Path, rec: str, n: int, src: Path = MEASUREMENTS) -> str:
+    """The first n rows of recording `rec` (from `src`) written to `dst` with a consistent sidecar (n_samples n): a
+    short validate run for the tests. Returns the CSV's path."""
+    import json
+    lines = (src / f'{rec}.csv').read_text().splitlines()[:n + 1]
+    (dst / f'{rec}.csv').write_text('\n'.join(lines) + '\n')
+    side = json.loads((src / f'{rec}.json').read_text())
+    side['n_samples'] = n
+    (dst / f'{rec}.json').write_text(json.dumps(side))
+    return str(dst / f'{rec}.csv')

@@ -22,7 +22,7 @@ from clamp_analysis.residuals import delayed, prepare
 from clamp_analysis.validate import ValidationSettings
 from clamp_analysis.errors import AnalysisError
 from clamp_plant.spec import MachineSpec
-from project_data import MEASUREMENTS
+from project_data import MEASUREMENTS, cut_recording
 
 TAU = 'differential_changeover_time_constant_s'
 BAND = 'compensator_band_pa'
@@ -127,17 +127,6 @@ def test_the_criterion_is_checked():
     assert ValidationSettings().hydraulic_refit_criterion == 'pressures'
 
 
-def _cut(dst, rec, n):
-    """The first n rows of a shipped recording with a consistent sidecar (a short validate run)."""
-    import json
-    lines = (MEASUREMENTS / f'{rec}.csv').read_text().splitlines()[:n + 1]
-    (dst / f'{rec}.csv').write_text('\n'.join(lines) + '\n')
-    side = json.loads((MEASUREMENTS / f'{rec}.json').read_text())
-    side['n_samples'] = n
-    (dst / f'{rec}.json').write_text(json.dumps(side))
-    return str(dst / f'{rec}.csv')
-
-
 def test_validate_fits_the_hydraulic_channel_on_the_pressures(tmp_path):
     """run_validation on 3 s of M01 (held out: 3 s of M02): the hydraulic stage's progress lines name the
     criterion, every hydraulic effect in effects_added has channel 'actuator' and criterion 'pressures', and the
@@ -145,7 +134,7 @@ def test_validate_fits_the_hydraulic_channel_on_the_pressures(tmp_path):
     chambers: p_B's untuned RMS on the recordings is ~11 bar, the differential changeover's signature)."""
     from clamp_analysis.validate import run_validation
     lines = []
-    s = run_validation([_cut(tmp_path, 'M01', 3000)], [_cut(tmp_path, 'M02', 3000)], log=lines.append,
+    s = run_validation([cut_recording(tmp_path, 'M01', 3000)], [cut_recording(tmp_path, 'M02', 3000)], log=lines.append,
                        settings=ValidationSettings(max_effects=2))
     assert any(m.startswith('[stage] hydraulic channel: greedy search (pressures)') for m in lines)
     assert any(m.startswith('[stage] hydraulic channel: joint refit (pressures)') for m in lines)

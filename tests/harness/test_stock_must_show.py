@@ -2,21 +2,12 @@
 met, and refuses a diagnostic closed-loop run or a missing result in one line."""
 import copy
 import json
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _module():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location('stock_must_show', ROOT / 'benchmarks' / 'stock_must_show.py')
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from project_data import load_benchmark
 
 
 def test_a_check_not_met_is_marked_and_clears_the_all_met_flag():
-    mod = _module()
+    mod = load_benchmark('stock_must_show')
     open_doc = json.loads(mod.OPEN.read_text())
     closed_doc = json.loads(mod.CLOSED.read_text())
     bad = copy.deepcopy(closed_doc)
@@ -33,7 +24,7 @@ def test_a_check_not_met_is_marked_and_clears_the_all_met_flag():
 
 
 def test_a_diagnostic_or_missing_result_is_refused_in_one_line(tmp_path, capsys, monkeypatch):
-    mod = _module()
+    mod = load_benchmark('stock_must_show')
     doc = json.loads(mod.CLOSED.read_text())
     diag = tmp_path / 'closed_loop.json'
     diag.write_text(json.dumps({**doc, 'diagnostic': 'differential changeover tau 0.06 s'}))

@@ -6,24 +6,15 @@ import pytest
 
 from clamp_analysis.validate import ValidationSettings, run_validation
 from clamp_harness.plots import residual_waterfall
+from project_data import cut_recording
 from robust_helpers import SRC
-
-
-def _cut(dst, rec, n):
-    """The first n rows of a shared recording (a consistent sidecar): a short fit for the tests."""
-    lines = (SRC / f'{rec}.csv').read_text().splitlines()[:n + 1]
-    (dst / f'{rec}.csv').write_text('\n'.join(lines) + '\n')
-    side = json.loads((SRC / f'{rec}.json').read_text())
-    side['n_samples'] = n
-    (dst / f'{rec}.json').write_text(json.dumps(side))
-    return str(dst / f'{rec}.csv')
 
 
 def test_sigint_in_the_hydraulic_stage_is_recorded_in_the_model_file(tmp_path):
     def log(msg):
         if msg.startswith('hydraulic actuator channel'):
             raise KeyboardInterrupt          # what SIGINT raises in the main thread
-    s = run_validation([_cut(tmp_path, 'M01', 3000)], [], model_out=tmp_path / 'fm.json', log=log,
+    s = run_validation([cut_recording(tmp_path, 'M01', 3000, SRC)], [], model_out=tmp_path / 'fm.json', log=log,
                        settings=ValidationSettings(max_effects=2))
     prov = json.loads((tmp_path / 'fm.json').read_text())['provenance']
     assert s['interrupted'] is True and s['complete'] is False
@@ -32,7 +23,7 @@ def test_sigint_in_the_hydraulic_stage_is_recorded_in_the_model_file(tmp_path):
 
 
 def test_effects_added_carry_the_parameters_of_the_model_file(tmp_path):
-    s = run_validation([_cut(tmp_path, 'M01', 3000)], [_cut(tmp_path, 'M02', 3000)], model_out=tmp_path / 'fm.json',
+    s = run_validation([cut_recording(tmp_path, 'M01', 3000, SRC)], [cut_recording(tmp_path, 'M02', 3000, SRC)], model_out=tmp_path / 'fm.json',
                        log=lambda m: None, settings=ValidationSettings(max_effects=3))
     doc = json.loads((tmp_path / 'fm.json').read_text())
     in_file = {(e['name'], e.get('actuator', 'thesis')): e['fitted_parameters'] for e in doc['effects']}
