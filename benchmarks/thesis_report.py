@@ -1,17 +1,18 @@
 """The thesis's chapter-4 tables and figures reproduced like for like (issue 19) -> reports/thesis/.
 
-    .venv/bin/python benchmarks/thesis_report.py [--fresh] [--only tables,figs,c2c,s0212010,linkage,errata]
+    .venv/bin/python benchmarks/thesis_report.py [--fresh] [--only tables,switches,figs,c2c,s0212010,linkage,errata]
 
 One command writes reports/thesis/report.md (every table: thesis value, project value, difference) and the
 figures reports/thesis/fig4_*.png. Every run is in process on the thesis actuator; each computed row is cached
 as reports/thesis/cache/<key>.json, so an interrupted run resumes where it stopped (--fresh deletes the cache;
-progress on stderr). Total time from an empty cache: 76 s on the shared 2-core host on 2026-12-22 (about 120
-in-process runs, C2C tuning without the robust band; allow 1-4 minutes); with the cache, seconds.
+progress on stderr). Total time from an empty cache: 156 s on the shared 2-core host on 2026-12-22
+14:31 UTC, load average 12 (about 130 in-process runs, C2C tuning without the robust band; allow 1-5 minutes); with the cache, seconds.
 
 Settings of every "thesis" row (the departures are listed in the report itself):
 * controller ``control_law = thesis`` (clamp_controller.params.thesis_law): fixed segment gains, no
-  model-scheduled Kp, eq. 4.3-4.4 only with use_ff, no clamp-load term without it. The project's controller
-  (``control_law = project``) is reported beside it in its own column, same profile, same tuner.
+  model-scheduled Kp, eq. 4.3-4.4 only with use_ff, no clamp-load term without it, no PID rescale at the
+  differential switch; one Kp (the criterion's) in every segment. The project's controller (``control_law =
+  project``) is reported beside it in its own column, same profile, same tuner.
 * Tables 4-2 / 4-4: one change per row (PID -> +FF -> +FF+C2C); the project's stock profile (the parameter
   table defaults; the thesis gives only the zone limits and the start / end positions), 12-bit ADC (section
   2.6.2), the stock estimator; C2C to the thesis's margins: closing 30 / 20 mm, opening 45 mm.
@@ -45,6 +46,7 @@ from clamp_io.paramtable import table_by_name
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from control_report import align_delay_s, cached as report_cached, log  # noqa: E402  (one definition each)
 
+U_MAX_V = table_by_name(CONTROLLER_PARAMS)['u_max_v'].default
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / 'reports' / 'thesis'
 CACHE = OUT / 'cache'
@@ -110,7 +112,13 @@ def table_gains() -> dict:
     est = table_by_name(CONTROLLER_PARAMS)['estimator'].default
     hz = table_by_name(CONTROLLER_PARAMS)['svf_hz'].default
     kp = cached('kp_tables', lambda: criterion_kp(est, hz, 0.0))['kp']
-    return {'closing_kp': kp, 'mold_protection_kp': kp, 'opening_kp': kp}
+    return segment_kps(kp)
+
+
+def segment_kps(kp: float) -> dict:
+    """One Kp (the criterion's) in every segment of the thesis mode: closing, mold protection, clamping, opening
+    (the integral times stay the parameter table's: 0.25 s, clamping 0.05 s)."""
+    return {f'{seg}_kp': kp for seg in ('closing', 'mold_protection', 'clamping', 'opening')}
 
 
 def open_limit_mps() -> float:
@@ -121,7 +129,12 @@ def summary_row(result, end_m) -> dict:
     s = measure(result, end_m, open_limit_mps() if result.scenario == 'opening' else None)
     keep = ('duration_s', 'margins_m', 'rms_velocity_error_mps', 'max_velocity_error_mps', 'rms_pid_v', 'rms_ff_v',
             'limit_violations', 'failure', 'speed_at_mold_protection_mps', 'speed_at_die_kiss_mps')
-    return {k: s.get(k) for k in keep}
+    row = {k: s.get(k) for k in keep}
+    tr = run_trace(result)
+    row['min_position_m'] = float(np.min(tr.q_m))                 # the lock overshoot (plant range ends at -15 mm)
+    row['final_position_m'] = float(tr.q_m[-1])
+    row['valve_saturated_ticks'] = int(np.sum(np.abs(tr.valve_v) >= 0.999 * U_MAX_V))
+    return row
 
 
 def c2c_row(scenario, law, start_m, end_m, open_to_m=None, mold_kg=0.0) -> dict:
@@ -160,12 +173,19 @@ def _mm(margins: dict) -> str:
     return ', '.join(f'{k.replace("_", " ")} {1e3 * v:.0f}' for k, v in (margins or {}).items())
 
 
+def _pos(row) -> str:
+    """Lowest and end crosshead position of a run [mm] (closing: the lock overshoot; the plant's range ends at
+    -15 mm)."""
+    return f'{1e3 * row["min_position_m"]:.2f} / {1e3 * row["final_position_m"]:.2f}'
+
+
 def movement_table(out, title, thesis_s, rows, figure_names):
     out.append(f'### {title}\n')
     out.append('| situation | thesis [s] | thesis profit (from its durations) | project, thesis mode [s] | profit | difference to the '
                'thesis [s] | project controller [s] | profit | zone violations (thesis mode / project) | '
-               'margins [mm] (thesis mode) |')
-    out.append('|---|---|---|---|---|---|---|---|---|---|')
+               'margins [mm] (thesis mode) | lowest / end position [mm] (thesis mode) | valve saturated [ticks] (thesis '
+               'mode / project) |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|---|---|')
     base = {law: rows[law]['pid']['duration_s'] for law in LAWS}
     failures = []
     for i, (key, name) in enumerate((('pid', 'PID only'), ('ff', '+ FF'), ('c2c', '+ FF + C2C'))):
@@ -181,7 +201,8 @@ def movement_table(out, title, thesis_s, rows, figure_names):
             failures.append(f'{name}: ' + '; '.join(fails))
         out.append(f'| {name} ({figure_names[i]}) | {th_txt} | {th_p} | {r["thesis"]["duration_s"]:.4f} | '
                    f'{p["thesis"]} | {diff} | {r["project"]["duration_s"]:.4f} | {p["project"]} | {viol} | '
-                   f'{_mm(r["thesis"]["margins_m"])} |')
+                   f'{_mm(r["thesis"]["margins_m"])} | {_pos(r["thesis"])} | '
+                   f'{r["thesis"]["valve_saturated_ticks"]} / {r["project"]["valve_saturated_ticks"]} |')
     if failures:
         out.append('\nRuns that failed after the timed end position (the duration is to the end position; the '
                    'failure is listed, not hidden): ' + ' | '.join(failures))
@@ -231,6 +252,54 @@ def section_s0212010(out):
     rows = movement_rows('t43', 'closing', lim, S10_TO_M)
     movement_table(out, f'Table 4-3, closing {lim} -> {S10_TO_M} m (nearest to S0212010)',
                    (THESIS_T43[0], math.nan, THESIS_T43[1]), rows, ('Fig 4-24', '-', 'Fig 4-26'))
+
+
+def _rescaled(opts: RunOptions) -> RunOptions:
+    """The same thesis-mode run with the project's rescale of the PID output at the circuit switch: control_law
+    project with thesis_law's other switches set by hand (no scheduled Kp, clamp-load term only with FF)."""
+    ctl = {**opts.overrides['controller'], 'control_law': 'project', 'velocity_crossover_rad_s': 0.0,
+           'clamp_ff': bool(opts.use_ff), 'force_continuous_switch': True}
+    return replace(opts, overrides={**opts.overrides, 'controller': ctl})
+
+
+def section_switches(out):
+    """The differential circuit in thesis mode, measured: Table 4-2's PID-only and +FF rows with Kp fixed in volts
+    (kp_differential_factor 1, the thesis to the letter) and with the project's PID rescale at the switch."""
+    out.append('## The differential circuit in thesis mode, measured (Table 4-2, closing S0212003)\n')
+    out.append('The tables run the thesis mode with Kp x 2.22 while the differential circuit is on and no rescaling of '
+               'the PID output at the switch (departures above). Here the rows of Table 4-2 with Kp fixed in volts '
+               '(`kp_differential_factor` 1: the thesis to the letter) and with the project\'s rescale '
+               '(`force_continuous_switch` on, which the report used before). Same criterion gains, same stock '
+               'profile.\n')
+    out.append('| variant | PID only [s] | margins [mm] | zone violations | lowest / end [mm] | failure | + FF [s] | '
+               'margins [mm] | zone violations | FF profit |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|')
+    variants = (('as the tables: Kp x 2.22 while on, no rescale', {}, False),
+                ('Kp fixed in volts (the thesis to the letter)', {'kp_differential_factor': 1.0}, False),
+                ('Kp x 2.22 while on + the project\'s rescale', {}, True),
+                ('Kp fixed in volts + the project\'s rescale', {'kp_differential_factor': 1.0}, True))
+    for i, (name, ctl, rescale) in enumerate(variants):
+        rows = {}
+        for ff in (False, True):
+            key = f't42_thesis_{"ff" if ff else "pid"}' if i == 0 else f'circuit{i}_{"ff" if ff else "pid"}'
+
+            def one(ff=ff, ctl=ctl, rescale=rescale):
+                opts = options('closing', 'thesis', ff, CLOSE_FROM_M, controller=ctl)
+                return summary_row(run_in_process('closing', _rescaled(opts) if rescale else opts), CLOSE_TO_M)
+            rows[ff] = cached(key, one)
+        p, f = rows[False], rows[True]
+        nviol = {ff: sum(v['kind'] != 'run_failed' for v in rows[ff]['limit_violations']) for ff in rows}
+        out.append(f'| {name} | {p["duration_s"]:.4f} | {_mm(p["margins_m"])} | {nviol[False]} | {_pos(p)} | '
+                   f'{p["failure"] or "-"} | {f["duration_s"]:.4f} | {_mm(f["margins_m"])} | {nviol[True]} | '
+                   f'{"%.1f ms / %.2f %%" % profit(p["duration_s"], f["duration_s"])} |')
+    out.append('\nA negative margin: the crosshead reached the zone\'s speed that far inside the zone (a violation; nan: '
+               'never reached before the zone\'s end). With Kp fixed in volts the loop gain halves while the circuit is '
+               'on (the fast stroke), and the crosshead overshoots the plateau as the mass seen at the cylinder falls; '
+               'the thesis\'s feedback-only run (Fig 4-20) reaches the lower speeds "very early", so its loop was not '
+               'this one with these gains (the thesis gives no gains). The rescale makes the PID force continuous at '
+               'the switch (0.45 m, 40 mm before the mold-protection zone); without it the volts stay and the force '
+               'steps by 31300 / 14100 = 2.2, with it the feedback-only crosshead arrives earlier and FF no longer '
+               'saves time: the previous report\'s negative FF profit came from it.\n')
 
 
 # ------------------------------------------------------------------------------------ Fig 4-16, Table 4-1
@@ -361,7 +430,7 @@ def fig_run(fig):
     kp = cached(f'kp_{fig}', lambda: criterion_kp(est, hz, mold, scale))
     return run_in_process('closing', options(
         'closing', 'thesis', False, CLOSE_FROM_M, plant=plant,
-        controller={'closing_kp': kp['kp'], 'mold_protection_kp': kp['kp'], **loop_gains(scale)},
+        controller={**segment_kps(kp['kp']), **loop_gains(scale)},
         adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold)), kp
 
 
@@ -399,7 +468,9 @@ def fig_numbers(fig) -> dict:
             'delay_est_s': align_delay_s(tr.v_at_tick_mps, tr.v_est_mps, closing),
             'max_error_plateau_mps': float(np.max(np.abs(err[plateau]))) if plateau.any() else math.nan,
             'rms_error_mps': s['rms_velocity_error_mps'], 'max_error_mps': s['max_velocity_error_mps'],
-            'duration_s': s['duration_s'], 'violations': len(s['limit_violations'])}
+            'duration_s': s['duration_s'], 'violations': len(s['limit_violations']),
+            'min_position_m': float(np.min(tr.q_m)), 'final_position_m': float(tr.q_m[-1]), 'failure': result.failure,
+            'stopped': bool(s.get('stopped')), 'controller_events': list(s.get('controller_events') or [])}
 
 
 def section_figs(out, figs_dir):
@@ -417,11 +488,13 @@ def section_figs(out, figs_dir):
                'and of the first deceleration ramp ((v_fast + v_mp) / 2), as read off the thesis\'s plots; aligned = the '
                'time shift that best aligns the true velocity with the reference (least squares) over all acceleration '
                'and over all deceleration ramps of the stroke (it also weighs the overshoot before the ramp). Estimate '
-               'lag = estimate behind the true velocity. Errors: true velocity minus reference.\n')
+               'lag = estimate behind the true velocity. Errors: true velocity minus reference. The same Kp in every '
+               'segment (clamping included).\n')
     out.append('| figure | estimator | ADC bits | mold [kg] | Kp [V/(m/s)] (min PM / GM) | thesis | mid-ramp delay acc / '
                'dec [ms] | aligned delay acc / dec [ms] | estimate lag [ms] | max error on the plateau [mm/s] | RMS error [mm/s] | duration [s] '
-               '| violations |')
-    out.append('|---|---|---|---|---|---|---|---|---|---|---|---|---|')
+               '| violations | lowest / end position [mm] |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|---|---|---|---|')
+    notes = []
     for fig, (est, hz, bits, mold, thesis, plant) in FIGS.items():
         r = cached(f'fig{fig}', lambda: fig_numbers(fig))
         k = r['kp']
@@ -429,8 +502,20 @@ def section_figs(out, figs_dir):
                    f'{k["min_gm_db"]:.1f} dB) | {thesis} | {1e3 * r["cross_acc_s"]:.1f} / {1e3 * r["cross_dec_s"]:.1f} | '
                    f'{1e3 * r["delay_acc_s"]:.1f} / {1e3 * r["delay_dec_s"]:.1f} | '
                    f'{1e3 * r["delay_est_s"]:.1f} | {1e3 * r["max_error_plateau_mps"]:.1f} | '
-                   f'{1e3 * r["rms_error_mps"]:.1f} | {r["duration_s"]:.4f} | {r["violations"]} |')
+                   f'{1e3 * r["rms_error_mps"]:.1f} | {r["duration_s"]:.4f} | {r["violations"]} | {_pos(r)} |')
+        if r.get('failure'):
+            stop = (f'the supervisor stopped it ({", ".join(r["controller_events"])}) at q = '
+                    f'{r["final_position_m"]:.3f} m; ' if r.get('stopped') else '')
+            notes.append(f'Fig {fig}: {stop}{r["failure"]}. The delays and errors above are measured before the stop '
+                         '(nan: after it).')
         _plot_fig(figs_dir, fig, r)
+    for n in notes:
+        out.append(f'\n{n} With the 10 Hz estimator the criterion allows Kp 4.5 only; the crosshead overshoots the '
+                   'plateau as the mass seen at the cylinder falls (the thesis: "the velocity ... can wander away from the '
+                   'reference velocity"), the PID brakes hard, and the braking force doubles when the differential circuit '
+                   'switches off at 0.45 m without the rescale: the crosshead reverses, and the supervisor\'s plausibility '
+                   'check (reference above 0.3 m/s, estimate below 0.02 m/s for 20 ms) stops the run as a sensor fault. '
+                   'The thesis has no supervisor; this run shows what its structure does with this estimator and gain.')
     k7, k8 = (cached(f'fig{f}', lambda: fig_numbers(f))['kp']['kp'] for f in ('4-7', '4-8'))
     out.append(f'\nThe Kp cut of Fig 4-8 by the criterion: svf2 100 Hz -> 50 Hz lowers Kp from {k7:.1f} to {k8:.1f} '
                f'V/(m/s) ({100 * (k8 - k7) / k7:+.0f} %); the thesis says "a little lower" and gives no number.')
@@ -488,12 +573,12 @@ def _pyplot():
         return None
 
 
-SECTIONS = ('tables', 'figs', 'c2c', 's0212010', 'linkage', 'errata')
+SECTIONS = ('tables', 'switches', 'figs', 'c2c', 's0212010', 'linkage', 'errata')
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                 epilog='About 1-4 min from an empty cache (shared 2-core host); resumable: '
+                                 epilog='About 1-5 min from an empty cache (shared 2-core host); resumable: '
                                         'cached rows in reports/thesis/cache are reused.')
     ap.add_argument('--fresh', action='store_true', help='delete the cache first')
     ap.add_argument('--only', default=','.join(SECTIONS), help=f'sections, comma separated: {",".join(SECTIONS)} '
@@ -514,15 +599,18 @@ def main(argv=None) -> int:
            'this project\'s value in the thesis mode of the controller, their difference, and the project\'s own '
            'controller beside it.\n']
     section_departures(out)
-    run = {'tables': section_tables, 's0212010': section_s0212010, 'c2c': lambda o: section_c2c(o, OUT),
+    run = {'tables': section_tables, 'switches': section_switches, 's0212010': section_s0212010, 'c2c': lambda o: section_c2c(o, OUT),
            'figs': lambda o: section_figs(o, OUT), 'linkage': section_linkage, 'errata': section_errata}
-    for name in ('tables', 's0212010', 'c2c', 'figs', 'linkage', 'errata'):     # the report's order
+    for name in ('tables', 'switches', 's0212010', 'c2c', 'figs', 'linkage', 'errata'):     # the report's order
         if name in sections:
             run[name](out)
     out.append(f'(assembled in {time.time() - t0:.0f} s wall, cached rows reused)')
     text = '\n'.join(out)
     if set(sections) == set(SECTIONS):
-        (OUT / 'report.md').write_text(text + '\n')
+        tmp = OUT / 'report.md.tmp'
+        tmp.write_text(text + '\n')
+        tmp.replace(OUT / 'report.md')
+        write_readme_block(readme_linkage_text(cached('linkage', linkage_numbers)))
     else:
         log('--only: a partial report, printed only (reports/thesis/report.md is written by a run of every section)')
     print(text)
@@ -537,13 +625,23 @@ def section_departures(out):
         f'* **Controller, thesis mode** (`control_law: thesis`, `clamp_controller.params.thesis_law`): the segment PID '
         f'with fixed gains (no Kp scheduled from m_act(q)), eq. 4.3-4.4 only with use_ff, no clamp-load term without '
         f'it. The thesis gives no velocity-loop gains: Kp = {g["closing_kp"]:.1f} V/(m/s) (closing, mold protection, '
-        f'opening) from the stated criterion (Figs section), tau_i = {c["closing_tau_i_s"].default} s (the chapter-3 '
-        f'loop\'s), tau_d = 0 (the thesis: "a little bit of D"), beta = {c["closing_beta"].default}; clamping segment '
-        f'as the table (Kp {c["clamping_kp"].default}, tau_i {c["clamping_tau_i_s"].default} s). Kept from the project '
-        f'in every row (the thesis says nothing of them): Kp x {c["kp_differential_factor"].default:.3f} while the '
-        f'differential circuit is on (`kp_differential_factor`), the PID output rescaled at the circuit switch '
-        f'(`force_continuous_switch` {c["force_continuous_switch"].default}), anti-windup '
-        f'`{c["anti_windup"].default}`, the position loops of the lock and the opening, the supervisor.\n'
+        f'opening and clamping: one Kp in every segment) from the stated criterion (Figs section), tau_i = '
+        f'{c["closing_tau_i_s"].default} s (the chapter-3 loop\'s; clamping {c["clamping_tau_i_s"].default} s, the '
+        f'table\'s), tau_d = 0 (the thesis: "a little bit of D"), beta = {c["closing_beta"].default}. The clamping '
+        f'segment had the table\'s Kp {c["clamping_kp"].default} before: feedback only, the PI then carried the whole '
+        f'chain load in its integral, and when the load collapsed at the stretched toggle it drove the crosshead through '
+        f'the lock out of the plant\'s range (-15 mm) after the timed end; with the criterion\'s Kp every thesis-mode '
+        f'row ends at the lock (the lowest position and the end position of each run are in the tables).\n'
+        f'* **The differential circuit in thesis mode**: no rescaling of the PID output at the circuit switch '
+        f'(`force_continuous_switch` off: not in the thesis, whose PID "adjusts the valve opening", Fig 4-4). Kept, an '
+        f'argued gain choice: Kp x {c["kp_differential_factor"].default:.3f} while the circuit is on '
+        f'(`kp_differential_factor`): the thesis gives no loop gains and models the circuit as a change of the cylinder '
+        f'gain (section 2.5, Table 2-2; eq. 4.4 divides the feed-forward by 14100 or 31300 N/V), so the gain chosen is '
+        f'the loop gain Kp x cylinder gain, the same in both circuit states. Measured in the section "The '
+        f'differential circuit in thesis mode": with Kp fixed in volts too (the letter) the feedback-only closing '
+        f'violates both zones, where the thesis\'s Fig 4-20 reaches the lower speeds early. Also kept, not in the '
+        f'thesis: anti-windup `{c["anti_windup"].default}` (valve saturated ticks are in the tables), the position '
+        f'loops of the lock and the opening, the supervisor.\n'
         '* **Profile**: the thesis gives only the zone limits (0.41 m / 0.68 m/s, 0.27 m / 0.24 m/s) and the start '
         'and end positions; every other value is the project\'s stock profile (the reference parameter table\'s '
         'defaults, `docs/parameters.md`), unchanged between rows except the tuned deceleration points: '
@@ -687,6 +785,44 @@ def section_linkage(out):
     out.append('')
     _plot_linkage(r)
     out.append('![clamp force with the Table 3-1 dampers](linkage_clamp_force.png)\n')
+
+
+README_BEGIN = '<!-- generated by benchmarks/thesis_report.py (the linkage statement): begin -->'
+README_END = '<!-- generated by benchmarks/thesis_report.py: end -->'
+
+
+def readme_linkage_text(r: dict) -> str:
+    """README's statement of the rigid-linkage simplification with its measured effect (must-show 5), from the
+    numbers of :func:`linkage_numbers` (written into README by this script, never by hand: must-show 7)."""
+    b, n, cl = r['bearing'], r['negligible'], r['closed_loop']
+    return (f'**The linkage is rigid** except for the clamp chain\'s springs (tie bars, toggle bars in x, the die-kiss '
+            f'contact), measured in [reports/thesis/](reports/thesis/report.md): the Table 3-1 dampers of that chain '
+            f'would change the clamp force, and with it the APL force (the APL carries the chain force when clamped), '
+            f'only while it builds up ({r["max_diff_n"] / 1e3:+.0f} kN, {100 * r["max_diff_rel_to_force"]:.1f} % of the '
+            f'force at that instant; none at rest); the APL bearing\'s y spring lowers both by '
+            f'{-b["change_percent"]:.1f} % at a given mold height ({b["force_n"] / 1e3:.0f} instead of '
+            f'{r["clamp_set_n"] / 1e3:.0f} kN), which the mold height adjustment takes back (then die-kiss comes '
+            f'{1e3 * (cl["bearing"]["contact_q_m"] - cl["rigid"]["contact_q_m"]):.0f} mm of crosshead earlier, the peak '
+            f'cylinder force while clamping rises from {cl["rigid"]["peak_cylinder_clamping_n"] / 1e3:.0f} to '
+            f'{cl["bearing"]["peak_cylinder_clamping_n"] / 1e3:.0f} kN); the bars\' y springs '
+            f'({1e6 * n["bar_transverse_deflection_m"]:.1f} um) and the die-kiss damping '
+            f'({n["die_kiss_damper_force_n"]:.0f} N) are negligible.')
+
+
+def write_readme_block(text: str, readme: Path = ROOT / 'README.md') -> bool:
+    """Replace the generated block of README.md (between README_BEGIN and README_END); False if the markers are
+    missing (README left as it is)."""
+    old = readme.read_text()
+    i, j = old.find(README_BEGIN), old.find(README_END)
+    if i < 0 or j < i:
+        log(f'{readme}: no generated block ({README_BEGIN!r}): not updated')
+        return False
+    new = old[:i + len(README_BEGIN)] + '\n' + text + '\n' + old[j:]
+    if new != old:
+        tmp = readme.with_suffix('.md.tmp')
+        tmp.write_text(new)
+        tmp.replace(readme)
+    return True
 
 
 def _plot_linkage(r):

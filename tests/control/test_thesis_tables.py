@@ -44,3 +44,30 @@ def test_feed_forward_is_what_makes_the_opening_follow_the_reference(report, mon
                                                           report.OPEN_TO_M))
         rms[ff] = report.summary_row(result, None)['rms_velocity_error_mps']
     assert rms[True] < 0.7 * rms[False]
+
+
+def test_thesis_mode_feedback_only_closing_ends_at_the_lock_inside_the_plant_range(report, monkeypatch):
+    """Issue 19: the thesis-mode PID-only row of Table 4-2 (no feed-forward, no clamp-load term) with the report's
+    gains (the loop criterion's Kp in every segment, computed here, the report's cache neither read nor written)
+    must not push the crosshead through the lock out of the plant's range after the timed end (with the table's
+    clamping Kp it left at -15 mm): it ends at the lock position, within 1 mm, and never below the stretched end
+    q = 0."""
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.summary import run_trace
+    monkeypatch.setattr(report, 'cached', lambda key, fn: fn())
+    result = run_in_process('closing', report.options('closing', 'thesis', False, report.CLOSE_FROM_M))
+    assert result.failure is None
+    tr = run_trace(result)
+    q_lock = result.values['reference']['q_lock']
+    assert abs(tr.q_m[-1] - q_lock) < 1e-3
+    assert tr.q_m.min() > 0.0
+
+
+def test_readme_linkage_statement_is_the_generated_one(report):
+    """Must-show 7: README's rigid-linkage statement is the block thesis_report.py writes from its measured numbers
+    (reports/thesis/cache/linkage.json), not a hand copy."""
+    import json
+    text = (report.ROOT / 'README.md').read_text()
+    i, j = text.index(report.README_BEGIN), text.index(report.README_END)
+    numbers = json.loads((report.CACHE / 'linkage.json').read_text())
+    assert text[i + len(report.README_BEGIN):j].strip() == report.readme_linkage_text(numbers)

@@ -56,3 +56,19 @@ def test_thesis_law_switches_and_project_identity():
 def test_unknown_control_law_is_refused_naming_it():
     with pytest.raises(ControllerParamError, match='control_law'):
         ControllerParams({'control_law': 'stock'})
+
+
+
+def test_thesis_law_drops_the_rescale_at_the_circuit_switch_and_keeps_the_loop_gain_choice():
+    """The thesis's PID has no rescaling of its output at the differential switch (force_continuous_switch off in
+    thesis mode, whatever is given); kp_differential_factor, the argued gain choice (the loop gain Kp x cylinder
+    gain the same in both circuit states), is left as given, so the report can run Kp fixed in volts too."""
+    t = thesis_law(ControllerParams({'control_law': 'thesis', 'force_continuous_switch': True}))
+    assert t.force_continuous_switch is False
+    g_on, g_off = t.cylinder_gain_differential_n_per_v, t.cylinder_gain_n_per_v
+    assert t.segment_gains('closing', differential_on=True).kp * g_on == pytest.approx(
+        t.segment_gains('closing').kp * g_off)
+    letter = thesis_law(ControllerParams({'control_law': 'thesis', 'kp_differential_factor': 1.0}))
+    assert letter.segment_gains('closing', differential_on=True).kp == letter.segment_gains('closing').kp
+    p = ControllerParams({'control_law': 'project'})
+    assert thesis_law(p).force_continuous_switch is True

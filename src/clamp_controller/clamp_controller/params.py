@@ -126,7 +126,8 @@ PARAMS: tuple[Param, ...] = tuple([
     # ---- control law: the project's controller or the replica of the sidecar stock controller (stock.py) ----
     Param('control_law', str, 'project', '-', "controller structure: 'project' (this package's controller, "
           "controller.py: mass-scheduled Kp, clamp-load compensation); 'thesis' (section 4.5/4.6 and nothing more: "
-          "fixed segment gains, no model-scheduled Kp, no clamp-load term unless use_ff; see thesis_law); "
+          "fixed segment gains, no model-scheduled Kp, no clamp-load term unless use_ff, no PID rescaling at the "
+          "differential switch; see thesis_law); "
           "'sidecar_stock' (the replica of the recordings' stock controller, stock.py, parameters stock_*, loaded "
           "from a sidecar by clamp_controller.stock.sidecar_values)", choices=CONTROL_LAWS),
     Param('stock_kp_diff', float, 20.0, 'V/(m/s)', 'stock: Kp cap, closing with the differential on (Kp_diff)',
@@ -264,10 +265,18 @@ def thesis_law(params: 'ControllerParams') -> 'ControllerParams':
     """The switches the ``control_law`` value sets (issue 19; one place): 'thesis' is the thesis's velocity loop
     (Figs. 4-4, 4-9): the segment PID with its FIXED gains (velocity_crossover_rad_s = 0: no Kp scheduled from the
     reduced model's m_act(q)) plus, only when use_ff, eq. 4.3-4.4; the clamp-load compensation (not in the thesis)
-    only with use_ff, so that PID -> PID+FF changes one thing. 'project' leaves every parameter as given."""
+    only with use_ff, so that PID -> PID+FF changes one thing; no rescaling of the PID output at the differential
+    circuit's switch (force_continuous_switch off: the thesis's PID "adjusts the valve opening", Fig. 4-4, and has
+    no such term). 'project' leaves every parameter as given.
+
+    Left as given, an argued gain choice (reports/thesis/report.md measures it): ``kp_differential_factor`` (Kp x
+    31300/14100 while the differential circuit is on). The thesis gives no velocity-loop gains and models the
+    circuit as a change of the cylinder gain (section 2.5, Table 2-2; eq. 4.4 divides the feed-forward by the
+    circuit's gain): the gain chosen is the loop gain Kp x cylinder gain, the same in both circuit states."""
     if params.control_law != 'thesis':
         return params
-    return params.replace(velocity_crossover_rad_s=0.0, clamp_ff=bool(params.clamp_ff and params.use_ff))
+    return params.replace(velocity_crossover_rad_s=0.0, clamp_ff=bool(params.clamp_ff and params.use_ff),
+                          force_continuous_switch=False)
 
 
 class ControllerParams:
