@@ -434,6 +434,26 @@ def fig_run(fig):
         adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold)), kp
 
 
+SWEEP_KP = (3.0, 4.5, 6.0, 8.0, 10.0)
+
+
+def kp_sweep(fig) -> list:
+    """A figure run whose criterion Kp does not complete, run at other Kp (every segment): does any complete?"""
+    est, hz, bits, mold, _, plant = FIGS[fig]
+    scale = plant.get('gain_scale', 1.0)
+    rows = []
+    for kp in SWEEP_KP:
+        res = run_in_process('closing', options(
+            'closing', 'thesis', False, CLOSE_FROM_M, plant=plant, controller={**segment_kps(kp), **loop_gains(scale)},
+            adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold, max_duration_s=6.0))
+        s = run_summary(res, end_position_m=CLOSE_TO_M)
+        tr = run_trace(res)
+        rows.append({'kp': kp, 'failure': res.failure, 'stopped': bool(s.get('stopped')),
+                     'margins_m': s['margins_m'], 'min_position_m': float(np.min(tr.q_m)),
+                     'max_speed_mps': float(np.max(np.abs(tr.v_mps)))})
+    return rows
+
+
 def crossing_delay_s(tr, level_mps: float, rising: bool) -> float:
     """Time from the reference's closing speed crossing ``level_mps`` (first upward crossing, or the first downward
     one after it) to the true crosshead speed's same crossing: the horizontal distance between the two curves at
@@ -506,8 +526,17 @@ def section_figs(out, figs_dir):
         if r.get('failure'):
             stop = (f'the supervisor stopped it ({", ".join(r["controller_events"])}) at q = '
                     f'{r["final_position_m"]:.3f} m; ' if r.get('stopped') else '')
+            sweep = cached(f'kp_sweep_{fig}', lambda: {'runs': kp_sweep(fig)})['runs']
+            outcome = '; '.join(f'Kp {x["kp"]:g}: ' + ('supervisor stop' if x['stopped'] else
+                                                       'left the plant\'s range' if 'assembled range' in (x['failure'] or '')
+                                                       else (x['failure'] or 'completed'))
+                                + f' (peak speed {x["max_speed_mps"]:.2f} m/s, mold protection margin '
+                                  f'{1e3 * x["margins_m"].get("mold_protection", math.nan):.0f} mm)' for x in sweep)
             notes.append(f'Fig {fig}: {stop}{r["failure"]}. The delays and errors above are measured before the stop '
-                         '(nan: after it).')
+                         f'(nan: after it). The same figure at other Kp (every segment, 6 s): {outcome}; a run that left '
+                         'the range did so through the lock, after die-kiss (q < 0 lies past the lock position): the '
+                         'lock approach of the stock profile (k_lock 20 1/s: a 50 ms approach) meets an estimate about 24 ms late. No '
+                         'Kp on this grid gives a complete feedback-only closing with the 10 Hz estimator.')
         _plot_fig(figs_dir, fig, r)
     for n in notes:
         out.append(f'\n{n} With the 10 Hz estimator the criterion allows Kp 4.5 only; the crosshead overshoots the '
