@@ -203,6 +203,16 @@ def movement_table(out, title, thesis_s, rows, figure_names):
                    f'{p["thesis"]} | {diff} | {r["project"]["duration_s"]:.4f} | {p["project"]} | {viol} | '
                    f'{_mm(r["thesis"]["margins_m"])} | {_pos(r["thesis"])} | '
                    f'{r["thesis"]["valve_saturated_ticks"]} / {r["project"]["valve_saturated_ticks"]} |')
+    for law in LAWS:
+        pid, ff = rows[law]['pid'], rows[law]['ff']
+        if ff['duration_s'] > pid['duration_s']:
+            dm = {k: 1e3 * (ff['margins_m'][k] - pid['margins_m'].get(k, math.nan)) for k in ff['margins_m']}
+            out.append(f'\n{law} controller: + FF is {1e3 * (ff["duration_s"] - pid["duration_s"]):.1f} ms slower than PID '
+                       f'only; with FF the crosshead reaches the low speed earlier ('
+                       + ', '.join(f'{k.replace("_", " ")} margin {v:+.0f} mm' for k, v in dm.items())
+                       + ' against PID only: the feedback-only crosshead lags the deceleration and arrives sooner), '
+                       f'while FF tracks better (RMS velocity error {ff["rms_velocity_error_mps"]:.4f} against '
+                       f'{pid["rms_velocity_error_mps"]:.4f} m/s).')
     if failures:
         out.append('\nRuns that failed after the timed end position (the duration is to the end position; the '
                    'failure is listed, not hidden): ' + ' | '.join(failures))
