@@ -128,3 +128,10 @@ def test_keyboard_interrupt_returns_the_finished_cycles():
     opts = RunOptions(overrides={'plant': {'initial_position_m': 0.00512}, 'reference': {'q_open': 1.61178}})
     out = tune('opening', opts, 5, log=log, variation=CycleVariation(0.0, 0.0, 0.0, 0.0), band=None)
     assert out['interrupted'] and len(out['cycles']) == 2 and out['violations'] == 0
+
+
+def test_tune_refuses_a_profile_whose_zone_rules_are_waived():
+    """allow_zone_violation (the override for running a deliberately bad profile, Table 4-1 run 3) is never a
+    tuning start: refused before any cycle runs, naming the parameter."""
+    with pytest.raises(TuneError, match='allow_zone_violation'):
+        tune('closing', RunOptions(overrides={'reference': {'allow_zone_violation': 1.0}}), 1, log=lambda m: None)

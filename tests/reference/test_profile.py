@@ -186,3 +186,52 @@ def test_unknown_scenario_and_key(stock, limits):
         ProfileGenerator(stock, 'sideways')
     with pytest.raises(ProfileError, match='v_fats'):
         ProfileParams.from_values({'v_fats': 1.0}, limits)
+
+
+# ---------------------------------------------------------------- the zone rules: one rule for both zones, an override
+def _speed_at(trace, position_m) -> float:
+    """|v_ref| of an ideally followed closing at the first tick whose measured position is at or past position_m."""
+    return next(abs(ref.v_ref_mps) for _, q, ref in trace if q <= position_m)
+
+
+def test_die_kiss_ramp_may_finish_inside_the_zone_when_the_reference_is_at_the_limit_there(limits):
+    """The die-kiss zone limits the speed from x_dk on (section 2.2.2), as the mold protection zone does: a
+    ramp to v_dk that ends a little inside the zone is accepted when the ideally followed reference is at or
+    below 0.24 m/s at 0.27 m, and refused (naming t_dec2) when it is above."""
+    q_dec2 = 0.4177                    # (v_mp + v_dk) / 2 t_dec2 = 155.7 mm: the ramp ends 2 mm inside the zone
+    accepted = ProfileParams(limits=limits, q_dec1=0.5945, q_dec2=q_dec2)
+    trace = follow_ideally(accepted, 'closing', 1.62)
+    assert q_dec2 - 0.5 * (0.64 + 0.225) * 0.36 < limits.x_dk_m                # the ramp is unfinished at the zone
+    assert _speed_at(trace, limits.x_dk_m) <= limits.v_dk_limit_mps + 2e-3     # one tick of the ideal follower
+    late = 0.405
+    trace_late = follow_ideally(ProfileParams(limits=limits, q_dec1=0.5945, q_dec2=late, allow_zone_violation=1.0),
+                                'closing', 1.62)
+    assert _speed_at(trace_late, limits.x_dk_m) > limits.v_dk_limit_mps       # this one really is too fast there
+    with pytest.raises(ProfileError) as info:
+        ProfileParams(limits=limits, q_dec1=0.5945, q_dec2=late)
+    assert info.value.parameter == 't_dec2'
+
+
+def test_the_ramp_to_v_dk_must_still_end_before_the_clamping_trigger(limits):
+    """Waived zone rules keep the physics: the ramp to v_dk must fit before q_contact + clamp_margin."""
+    with pytest.raises(ProfileError) as info:      # 0.2595 m needed, 0.5 - 0.1781 = 0.3219 m to the trigger
+        ProfileParams(limits=limits, t_dec2=0.8, allow_zone_violation=1.0)
+    assert info.value.parameter == 't_dec2'
+
+
+def test_zone_override_is_off_by_default_and_lets_a_late_profile_run_into_both_zones(limits):
+    """Table 4-1 run 3 ("deceleration started too late"): refused unless allow_zone_violation = 1; with it the
+    ideally followed reference itself enters both zones above their limits."""
+    late = {'q_dec1': 0.5645, 'q_dec2': 0.3957}     # the tuned points (30 / 20 mm) moved 30 mm later
+    assert ProfileParams(limits=limits).allow_zone_violation == 0.0
+    with pytest.raises(ProfileError):
+        ProfileParams(limits=limits, **late)
+    bad = ProfileParams(limits=limits, allow_zone_violation=1.0, **late)
+    trace = follow_ideally(bad, 'closing', 1.62)
+    assert _speed_at(trace, limits.x_mp_m) > limits.v_mp_limit_mps
+    assert _speed_at(trace, limits.x_dk_m) > limits.v_dk_limit_mps
+    assert trace[-1][2].done                        # the bad profile still runs to its end
+    for inside in ({'q_dec1': 0.40, 'q_dec2': 0.35}, {'q_dec2': 0.26, 't_dec2': 0.1}):   # points inside the zones
+        with pytest.raises(ProfileError):
+            ProfileParams(limits=limits, **inside)
+        assert ProfileParams(limits=limits, allow_zone_violation=1.0, **inside).q_dec2 == inside['q_dec2']

@@ -27,7 +27,8 @@ is reached within a safe margin before the configured start of a safety zone". H
   scatter of the margin, at least ``sigma_floor_m``); else the step is shortened to the largest safe
   one or refused. A measured margin below the guard moves the point back (earlier).
 * a moved profile is re-validated (ProfileParams: zones, ramp distances); a step the profile
-  refuses is halved until it is accepted.
+  refuses is halved until it is accepted. A profile with the zone rules waived (reference parameter
+  ``allow_zone_violation``) is refused.
 * stop when every margin is within ``tol_m`` (2 mm) of its target: the last cycle's margin, or when
   the point has not moved, the mean over the cycles at that point (cycle-to-cycle scatter).
 * robust by construction (``RobustBand``): every candidate point is first run on the digital twin
@@ -330,6 +331,9 @@ def tune(scenario: str, opts: RunOptions, cycles: int, log=stderr_printer, seed:
             opts = replace(opts, mold_mass_kg=centre_kg)
     target = {n: definition.target(POINTS[n][0]) for n in POINTS}
     base_values = node_values(scenario, opts)
+    if base_values['reference'].get('allow_zone_violation', 0.0) > 0.5:
+        raise TuneError('reference parameter allow_zone_violation = 1 waives the zone rules; the tuner moves the '
+                        'points only inside them (set it to 0)')
     if open_limit_mps is None:
         open_limit_mps = definition.opening_limit_mps(base_values['reference']['v_open_low'])
     profile = _profile(base_values)

@@ -86,6 +86,11 @@ PROFILE_TABLE: tuple[Param, ...] = (
           'velocity estimate, the machine\'s rule; docs/stock_controller.md), the hold time counted from the '
           'controller\'s tick; q <= q_lock is then the only position trigger (fallback); 0: at q - q_lock <= '
           'd_pos_lock (a request of the controller is followed as well)', 0.0, 1.0),
+    Param('allow_zone_violation', float, 0.0, '-', '1: the zone rules of the profile check are waived (a deceleration '
+          'point inside or after the zone it protects, the reference above a zone\'s limit speed where the zone starts: '
+          'accepted); only to run a deliberately bad profile on purpose, the thesis\'s Table 4-1 run 3 ("too late", a '
+          'limit violated), whose violation the supervisor and the run summary then show; refused by the tuner; '
+          '0: every zone rule applies (the default of simulate, launch and tune)', 0.0, 1.0),
     Param('t_settle', float, 0.3, 's', 'time at the final position (q_open, or lock in the closing scenario) '
           'before done', 0.001, 60.0),
 )

@@ -108,7 +108,8 @@ class MachineLimits:
 _TIMES = ('t_acc', 't_dec1', 't_dec2', 't_clamp_acc', 't_hold', 't_ease', 't_acc_open', 't_settle')
 _SPEEDS = ('v_fast', 'v_mp', 'v_dk', 'v_clamp', 'v_ease1', 'v_open', 'v_open_low')
 _POSITIVE = ('k_lock', 'd_pos_lock', 'd_pos_open', 'q_contact', 'q_open', 'pos_tolerance')
-_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap', 'hold_by_controller')
+_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap', 'hold_by_controller',
+                'allow_zone_violation')
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,12 @@ class ProfileParams:
     Speeds are magnitudes [m/s], positions crosshead q [m], times [s]. Construction raises
     :class:`ProfileError` naming the parameter when the profile cannot be met. ``limits=None``
     loads the machine spec shipped with clamp_plant.
+
+    The zone rules (each zone's deceleration point before the zone it protects, the reference down to the zone's
+    limit speed where the zone starts: :meth:`_check_zone_rules`) are one rule for both zones; they are waived only
+    with ``allow_zone_violation`` = 1, the explicit override for running a deliberately bad profile (the thesis's
+    Table 4-1 run 3, whose violation the supervisor and the run summary then show). Every other check (pump flow,
+    ordering, geometry, the ramps fitting before the next trigger) stays.
     """
 
     v_fast: float = 1.25
@@ -151,6 +158,7 @@ class ProfileParams:
     t_settle: float = 0.3
     dec1_overlap: float = 0.0   # 1: an unfinished dec1 keeps acting after q_dec2 (params.py)
     hold_by_controller: float = 0.0   # 1: hold at the controller's request only (fallback q <= q_lock; params.py)
+    allow_zone_violation: float = 0.0   # 1: the zone rules are waived (a deliberately bad profile; params.py)
     limits: MachineLimits | None = None
 
     def __post_init__(self):
@@ -186,12 +194,13 @@ class ProfileParams:
             raise ProfileError('q_open', f'{self.q_open} m is beyond the cylinder stroke {lim.stroke_m} m')
         if not self.q_dec1 < self.q_open:
             raise ProfileError('q_dec1', f'{self.q_dec1} m must be below the open position q_open = {self.q_open} m')
-        if self.q_dec1 <= lim.x_mp_m:
-            raise ProfileError('q_dec1', f'deceleration point {self.q_dec1} m lies inside the mold protection zone '
-                                         f'it must protect (starts at {lim.x_mp_m} m)')
-        if self.q_dec2 <= lim.x_dk_m:
-            raise ProfileError('q_dec2', f'deceleration point {self.q_dec2} m lies at/after the die-kiss position '
-                                         f'{lim.x_dk_m} m it must protect')
+        if self.allow_zone_violation <= 0.5:       # the zone rules (with _check_zone_rules)
+            if self.q_dec1 <= lim.x_mp_m:
+                raise ProfileError('q_dec1', f'deceleration point {self.q_dec1} m lies inside the mold protection zone '
+                                             f'it must protect (starts at {lim.x_mp_m} m)')
+            if self.q_dec2 <= lim.x_dk_m:
+                raise ProfileError('q_dec2', f'deceleration point {self.q_dec2} m lies at/after the die-kiss position '
+                                             f'{lim.x_dk_m} m it must protect')
         if self.q_dec2 >= self.q_dec1:
             raise ProfileError('q_dec2', f'{self.q_dec2} m must be below q_dec1 = {self.q_dec1} m (closing order)')
         if self.q_diff_off < lim.x_mp_m:
@@ -244,9 +253,10 @@ class ProfileParams:
         checks = (
             ('t_acc', self.v_fast / 2.0 * self.t_acc, self.q_open - self.q_dec1,
              f'the acceleration to v_fast must end before q_dec1 = {self.q_dec1} m'),
-            ('t_dec2', (self.v_mp + self.v_dk) / 2.0 * self.t_dec2, self.q_dec2 - lim.x_dk_m,
-             f'the deceleration to v_dk starting at q_dec2 = {self.q_dec2} m must end before the die-kiss '
-             f'position {lim.x_dk_m} m'),
+            ('t_dec2', (self.v_mp + self.v_dk) / 2.0 * self.t_dec2,
+             self.q_dec2 - (self.q_contact + self.clamp_margin),
+             f'the deceleration to v_dk starting at q_dec2 = {self.q_dec2} m must end before the clamping trigger '
+             f'q_contact + clamp_margin = {self.q_contact + self.clamp_margin:.4f} m'),
             ('t_clamp_acc', (self.v_dk + self.v_clamp) / 2.0 * self.t_clamp_acc,
              self.q_contact + self.clamp_margin - (self.q_lock + self.d_pos_lock),
              'the clamping acceleration must end before the lock band q_lock + d_pos_lock'),
@@ -260,16 +270,18 @@ class ProfileParams:
         for name, needed_m, available_m, what in checks:
             if needed_m > available_m:
                 raise ProfileError(name, f'{what}: the ramp needs {needed_m:.4f} m, only {available_m:.4f} m available')
-        self._check_reference_at_zone()
+        if self.allow_zone_violation <= 0.5:
+            self._check_zone_rules()
 
-    def _reference_speed_at_zone(self, interrupt: bool, dt_s: float = 1e-3) -> float:
-        """|v_ref| at the mold protection zone start when the reference is followed ideally from q_dec1
-        at v_fast (q' = -v_ref(t), 1 ms steps); ``interrupt``: q_dec2 starts the ramp to v_dk from the
-        current value, as the generator does."""
+    def _reference_speed_at_zone(self, interrupt: bool, zone_m: float | None = None, dt_s: float = 1e-3) -> float:
+        """|v_ref| at the zone start ``zone_m`` (default the mold protection zone's) when the reference is
+        followed ideally from q_dec1 at v_fast (q' = -v_ref(t), 1 ms steps); ``interrupt``: q_dec2 starts the
+        ramp to v_dk from the current value, as the generator does."""
         lim = self.limits
+        zone_m = lim.x_mp_m if zone_m is None else zone_m
         dec1 = TimeRamp(0.0, self.t_dec1, self.v_fast, self.v_mp)
         ramp, q_m, t_s, v = dec1, self.q_dec1, 0.0, self.v_fast
-        while q_m > lim.x_mp_m:
+        while q_m > zone_m:
             if interrupt and ramp is dec1 and q_m <= self.q_dec2:
                 ramp = TimeRamp(t_s, self.t_dec2, v, self.v_dk)
             v = ramp.at(t_s)[0]
@@ -279,11 +291,16 @@ class ProfileParams:
             t_s += dt_s
         return v
 
-    def _check_reference_at_zone(self):
-        """The reference must be down to the zone limit v_mp_limit when the mold protection zone starts
-        (the ramp to v_mp may still be finishing there, between v_mp and the limit); q_dec2 may interrupt
-        the unfinished dec1 ramp (the generator then ramps from the current value to v_dk, as the stock
-        controller does) and must not leave the reference above the limit at the zone either."""
+    def _check_zone_rules(self):
+        """One rule for both zones: each deceleration point lies before the zone it protects (_check_zones), and
+        the reference must be down to the zone's limit speed when the zone starts (the ramp to v_mp or v_dk may
+        still be finishing there, between the target speed and the limit): the zone limits are speed limits from
+        the zone's start (section 2.2.2; the supervisor judges the crosshead against the same limits). Mold
+        protection: the ramp to v_mp alone, and with q_dec2 interrupting an unfinished dec1 ramp (the generator
+        then ramps from the current value to v_dk, as the stock controller does). Die-kiss: the ramp to v_dk
+        (until 2026-12-22 the rule was that it ENDS before x_dk, stricter than the zone's speed limit and than
+        the mold protection rule; it kept the tuned die-kiss margin at 24 mm against the thesis's 20,
+        reports/thesis). The ramps' fitting before the clamping trigger is checked with the distances."""
         lim = self.limits
         v = self._reference_speed_at_zone(interrupt=False)
         if v > lim.v_mp_limit_mps + 1e-9:
@@ -296,6 +313,11 @@ class ProfileParams:
                 raise ProfileError('q_dec2', f'{self.q_dec2} m interrupts the deceleration to v_mp so early that the '
                                              f'reference is still {v:.4f} m/s > the limit {lim.v_mp_limit_mps} m/s at '
                                              f'the mold protection zone ({lim.x_mp_m} m)')
+        v = self._reference_speed_at_zone(interrupt=True, zone_m=lim.x_dk_m)
+        if v > lim.v_dk_limit_mps + 1e-9:
+            raise ProfileError('t_dec2', f'the deceleration to v_dk starting at q_dec2 = {self.q_dec2} m leaves the '
+                                         f'reference at {v:.4f} m/s > the limit {lim.v_dk_limit_mps} m/s at the die-kiss '
+                                         f'zone ({lim.x_dk_m} m)')
 
     # ---- construction helpers ----
     @classmethod
