@@ -41,6 +41,7 @@ from clamp_harness.tune import NO_VARIATION, OPEN_LIMIT_FACTOR, measure, tune
 from clamp_controller.params import PARAMS as CONTROLLER_PARAMS
 from clamp_reference.params import PARAM_TABLE as REFERENCE_PARAMS, PROFILE_TABLE, profile_values
 from clamp_reference.profile import ProfileParams
+from clamp_io.converters import MAX_BITS
 from clamp_io.paramtable import table_by_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -67,7 +68,8 @@ CLOSE_TARGETS_M = (0.030, 0.020)                       # section 4.8.1: "changed
 OPEN_TARGET_M = 0.045                                  # section 4.8.2: "still reached 45 mm too early"
 OPEN_REACHED_TOLERANCE = OPEN_LIMIT_FACTOR - 1.0              # "reached" = |v| <= 1.5 v_open_low (tune.OPEN_LIMIT_FACTOR)
 C2C_CYCLES = 12
-LATE_SHIFT_M = 0.04                                    # Table 4-1 run 3: the tuned points moved this much later
+LATE_SHIFTS_M = (0.03, 0.04, 0.05, 0.06, 0.08)         # Table 4-1 run 3: the tuned points moved later by the first
+                                                       # of these that violates a zone limit (the thesis gives none)
 
 FIGS = {   # figure -> (estimator, svf_hz, adc_bits, mold_kg, thesis delay text, extra plant / options)
     '4-5': ('svf2', 200.0, 24, 15000.0, 'velocity error <= 1.4 mm/s (0.14 %)', {'gain_scale': 2.0}),
@@ -243,10 +245,43 @@ def section_tables(out):
     closing = movement_rows('t42', 'closing', CLOSE_FROM_M, CLOSE_TO_M)
     movement_table(out, f'Table 4-2, closing {CLOSE_FROM_M} -> {CLOSE_TO_M} m (S0212003)', THESIS_T42, closing,
                    ('Fig 4-20', 'Fig 4-21', 'Fig 4-22'))
+    die_kiss_rule(out, closing['thesis']['c2c'])
     opening = movement_rows('t44', 'opening', OPEN_FROM_M, None, OPEN_TO_M)
     movement_table(out, f'Table 4-4, opening {OPEN_FROM_M} -> {OPEN_TO_M} m (S0212005)', THESIS_T44, opening,
                    ('Fig 4-29', 'Fig 4-30', 'Fig 4-31'))
     return closing
+
+
+def die_kiss_rule(out, c2c):
+    """Round one's C2C stopped at a 24 mm die-kiss margin at a rule of the profile check: which rule, and the
+    bound on q_dec2 (at the tuned q_dec1) of the old rule, of today's rule and of the physics (the ramp fitting
+    before the clamping trigger)."""
+    base = node_values('closing', options('closing', 'thesis', True, CLOSE_FROM_M))['reference']
+    v_mp, v_dk, t_dec2 = base['v_mp'], base['v_dk'], base['t_dec2']
+    ramp_m = 0.5 * (v_mp + v_dk) * t_dec2
+    lim = ProfileParams.from_values(profile_values(base)).limits
+    trigger_m = base['q_contact'] + base['clamp_margin']
+
+    def accepted(q):
+        try:
+            ProfileParams.from_values(profile_values({**base, 'q_dec1': c2c['points']['q_dec1'], 'q_dec2': q}))
+            return True
+        except ValueError:
+            return False
+    qs = np.arange(lim.x_dk_m + ramp_m, trigger_m, -1e-4)          # from the old bound down (later)
+    bound = next((float(qs[i - 1]) for i, q in enumerate(qs) if i and not accepted(q)), math.nan)
+    out.append(f'**The die-kiss bound of the profile check** (round one: the thesis-mode C2C stopped at a 24 mm die-kiss '
+               f'margin against 20 +- 2). The rule that stopped it was `t_dec2` of ProfileParams\' distance checks: the '
+               f'ramp to v_dk must END before the die-kiss position, (v_mp + v_dk) / 2 t_dec2 = {1e3 * ramp_m:.1f} mm <= '
+               f'q_dec2 - {lim.x_dk_m} m, i.e. q_dec2 >= {lim.x_dk_m + ramp_m:.4f} m, where the tuner had put it. That is '
+               f'a project convention, not physics: the zone is a speed limit ({lim.v_dk_limit_mps} m/s from '
+               f'{lim.x_dk_m} m, section 2.2.2; the reference ends at v_dk = {v_dk} m/s, below it), the mold protection '
+               f'zone\'s rule already allowed its ramp to finish inside the zone at or below the limit, and the '
+               f'physical bound, the ramp fitting before the clamping trigger q_contact + clamp_margin = {trigger_m:.4f} '
+               f'm, is q_dec2 >= {trigger_m + ramp_m:.4f} m. The rule is now one rule for both zones (the reference at '
+               f'or below the zone\'s limit speed where the zone starts) plus that physical bound; at the tuned q_dec1 '
+               f'= {c2c["points"]["q_dec1"]:.4f} m the check now accepts q_dec2 down to {bound:.4f} m '
+               f'({1e3 * (lim.x_dk_m + ramp_m - bound):.1f} mm later than before). The C2C rows above ran with it.\n')
 
 
 def section_s0212010(out):
@@ -329,20 +364,9 @@ def time_to_s(result, position_m) -> float:
 
 
 def later_points(points: dict, shift_m: float) -> dict:
-    """The closing points moved later (towards the zones), each by the largest amount up to ``shift_m`` (1 mm
-    steps) that the profile validation (ProfileParams: every ramp ends before its zone) still accepts."""
-    base = node_values('closing', options('closing', 'thesis', True, F416_FROM_M))['reference']
-    out = dict(points)
-    for name in ('q_dec1', 'q_dec2'):
-        for s in np.arange(round(shift_m * 1e3), -1, -1) * 1e-3:
-            cand = {**out, name: points[name] - s}
-            try:
-                ProfileParams.from_values(profile_values({**base, **cand}))
-            except ValueError:
-                continue
-            out = cand
-            break
-    return out
+    """The closing points moved later (towards the zones) by ``shift_m`` each, with the zone rules of the profile
+    check waived (reference ``allow_zone_violation`` = 1, the explicit override: refused otherwise)."""
+    return {**{k: v - shift_m for k, v in points.items()}, 'allow_zone_violation': 1.0}
 
 
 def section_c2c(out, figs_dir):
@@ -352,34 +376,54 @@ def section_c2c(out, figs_dir):
                '"the limitation level is reached too early"), run 2 = the C2C-tuned points (30 / 20 mm), run 3 = '
                f'the tuned points moved later (the low speed reached too late).\n')
     tuned = cached('t41_tune', lambda: c2c_row('closing', 'thesis', F416_FROM_M, F416_TO_M))
-    pts = {'run 1': None, 'run 2': tuned['points'], 'run 3': later_points(tuned['points'], LATE_SHIFT_M)}
-    traces = {}
-    rows = {}
-    for name, p in pts.items():
-        def one(p=p):
-            res = run_in_process('closing', options('closing', 'thesis', True, F416_FROM_M, reference=p))
-            r = summary_row(res, F416_TO_M)
-            r['time_to_2mm_s'] = time_to_s(res, F416_TO_M)
-            r['points'] = p
-            return r
-        rows[name] = cached(f't41_{name.replace(" ", "")}', one)
-        traces[name] = rows[name]
-    shift = {k: 1e3 * (tuned['points'][k] - v) for k, v in pts['run 3'].items()}
-    out.append(f'Run 3 = run 2 moved later by {shift["q_dec1"]:.0f} mm (q_dec1) and {shift["q_dec2"]:.0f} mm (q_dec2): '
-               f'the most (up to {1e3 * LATE_SHIFT_M:.0f} mm) the profile validation accepts. The thesis\'s run 3 '
-               '(the low speed reached too late, a limit violated) cannot be run here: clamp_reference.profile.'
-               'ProfileParams refuses a reference whose ramp to v_mp or v_dk ends inside its zone, and the tuned '
-               'points already sit at that bound (the crosshead, not the reference, leaves the 30 / 20 mm). Run 3 is '
-               'the nearest run, not the thesis\'s.\n')
+    def one(p):
+        res = run_in_process('closing', options('closing', 'thesis', True, F416_FROM_M, reference=p))
+        r = summary_row(res, F416_TO_M)
+        r['time_to_2mm_s'] = time_to_s(res, F416_TO_M)
+        r['points'] = p
+        return r
+    pts = {'run 1': None, 'run 2': tuned['points']}
+    rows = {name: cached(f't41_{name.replace(" ", "")}', lambda: one(p)) for name, p in pts.items()}
+    tried = []
+    for shift in LATE_SHIFTS_M:                 # run 3: the first shift that violates a zone limit
+        p = later_points(tuned['points'], shift)
+        r = cached(f't41_run3_{1e3 * shift:.0f}mm', lambda: one(p))
+        tried.append((shift, r))
+        if r['limit_violations']:
+            break
+    pts['run 3'], rows['run 3'] = p, r
+    shift_m = tried[-1][0]
+    base = node_values('closing', options('closing', 'thesis', True, F416_FROM_M))['reference']
+    late = {k: v for k, v in pts['run 3'].items() if k != 'allow_zone_violation'}
+    try:
+        ProfileParams.from_values(profile_values({**base, **late}))
+        refused = 'accepted them (the override was not needed)'
+    except ValueError as exc:
+        refused = f'refuses them: "{exc}"'
+    earlier = '; '.join(f'{1e3 * sh:.0f} mm: margins {_mm(r["margins_m"])} mm, {len(r["limit_violations"])} violations'
+                        for sh, r in tried[:-1])
+    out.append(f'Run 3 = run 2\'s points each moved {1e3 * shift_m:.0f} mm later, the first shift of '
+               f'{", ".join(f"{1e3 * x:.0f}" for x in LATE_SHIFTS_M)} mm that violates a zone limit'
+               + (f' ({earlier}: with FF the crosshead leads the reference, so a margin falls by less than the shift)'
+                  if earlier else '') + ', run with the zone rules of the profile check waived: '
+               'reference parameter `allow_zone_violation` = 1, the explicit override for a deliberately bad profile '
+               f'(default 0 in simulate and launch, refused by tune). Without it clamp_reference.profile.ProfileParams '
+               f'{refused}. The thesis does not give by how much its run 3 was late.\n')
     out.append('| run | thesis [ms] | project, thesis mode [ms] | difference [ms] | q_dec1 / q_dec2 [m] | margins '
                '[mm] | violations |')
     out.append('|---|---|---|---|---|---|---|')
     for i, (name, r) in enumerate(rows.items()):
         p = r['points'] or {'q_dec1': ref_default('q_dec1'), 'q_dec2': ref_default('q_dec2')}
-        out.append(f'| {name} | {THESIS_T41_MS[i]:.3f} | {1e3 * r["time_to_2mm_s"]:.1f} | '
+        waived = ' (allow_zone_violation = 1)' if p.get('allow_zone_violation') else ''
+        kinds = ', '.join(f'{v["kind"]} {v["speed_mps"]:.3f} m/s > {v["limit_mps"]:.2f} from q = {v["position_m"]:.3f} m'
+                          if 'speed_mps' in v else v['kind'] for v in r['limit_violations'])
+        out.append(f'| {name}{waived} | {THESIS_T41_MS[i]:.3f} | {1e3 * r["time_to_2mm_s"]:.1f} | '
                    f'{1e3 * r["time_to_2mm_s"] - THESIS_T41_MS[i]:+.1f} | {p["q_dec1"]:.4f} / {p["q_dec2"]:.4f} | '
-                   f'{_mm(r["margins_m"])} | {len(r["limit_violations"])} |')
+                   f'{_mm(r["margins_m"])} | {len(r["limit_violations"])}{": " + kinds if kinds else ""} |')
     d12 = 1e3 * (rows['run 1']['time_to_2mm_s'] - rows['run 2']['time_to_2mm_s'])
+    d23 = 1e3 * (rows['run 2']['time_to_2mm_s'] - rows['run 3']['time_to_2mm_s'])
+    out.append(f'\nThesis: run 2 -> 3 saves {THESIS_T41_MS[1] - THESIS_T41_MS[2]:.1f} ms at the price of the violation; '
+               f'here {d23:.1f} ms.')
     out.append(f'\nThesis: run 1 -> 2 saves {THESIS_T41_MS[0] - THESIS_T41_MS[1]:.1f} ms; here {d12:.1f} ms (the '
                'stock points are much earlier than the thesis\'s run 1, which was "a little too early"). Fig 4-16: '
                f'thesis {THESIS_F416_S} s, here run 1 {rows["run 1"]["time_to_2mm_s"]:.4f} s.\n')
@@ -445,6 +489,33 @@ def fig_run(fig):
 
 
 SWEEP_KP = (3.0, 4.5, 6.0, 8.0, 10.0)
+NO_STOP_S = table_by_name(CONTROLLER_PARAMS)['plausibility_time_s'].high
+
+
+def no_plausibility_stop(fig) -> dict:
+    """The figure's run (criterion Kp) with the supervisor's plausibility stop out of reach (plausibility_time_s at
+    its table maximum): what the thesis's structure, which has no supervisor, does after the stall."""
+    est, hz, bits, mold, _, plant = FIGS[fig]
+    scale = plant.get('gain_scale', 1.0)
+    kp = cached(f'kp_{fig}', lambda: criterion_kp(est, hz, mold, scale))['kp']
+    res = run_in_process('closing', options(
+        'closing', 'thesis', False, CLOSE_FROM_M, plant=plant,
+        controller={**segment_kps(kp), **loop_gains(scale), 'plausibility_time_s': NO_STOP_S},
+        adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold, max_duration_s=8.0))
+    s = run_summary(res, end_position_m=CLOSE_TO_M)
+    tr = run_trace(res)
+    return {'failure': res.failure, 'duration_s': s['duration_s'], 'margins_m': s['margins_m'],
+            'violations': len(s['limit_violations']), 'min_position_m': float(np.min(tr.q_m)),
+            'stopped': bool(s.get('stopped')), **stall_ms(tr)}
+
+
+def no_stop_text(r) -> str:
+    where = ('then left the plant\'s range through the lock (lowest position '
+             f'{1e3 * r["min_position_m"]:.1f} mm; the lock approach meets the late estimate)'
+             if 'assembled range' in (r['failure'] or '') else (r['failure'] or 'completed'))
+    return (f'the crosshead recovers from the stall and reaches the end position after {r["duration_s"]:.4f} s '
+            f'(margins {_mm(r["margins_m"])} mm, {r["violations"]} zone violations), {where}.'
+            if math.isfinite(r['duration_s']) else f'it does not reach the end position: {r["failure"]}.')
 
 
 def kp_sweep(fig) -> list:
@@ -458,7 +529,7 @@ def kp_sweep(fig) -> list:
             adc_bits=bits, velocity_estimator=est, svf_hz=hz, mold_mass_kg=mold, max_duration_s=6.0))
         s = run_summary(res, end_position_m=CLOSE_TO_M)
         tr = run_trace(res)
-        rows.append({'kp': kp, 'failure': res.failure, 'stopped': bool(s.get('stopped')),
+        rows.append({'kp': kp, 'failure': res.failure, 'stopped': bool(s.get('stopped')), **stall_ms(tr),
                      'margins_m': s['margins_m'], 'min_position_m': float(np.min(tr.q_m)),
                      'max_speed_mps': float(np.max(np.abs(tr.v_mps)))})
     return rows
@@ -481,6 +552,68 @@ def crossing_delay_s(tr, level_mps: float, rising: bool) -> float:
     return times[1] - times[0]
 
 
+PLAUSIBILITY = {n: table_by_name(CONTROLLER_PARAMS)[n].default
+                for n in ('plausibility_reference_speed_mps', 'plausibility_min_speed_mps', 'plausibility_time_s')}
+
+
+def _longest_run(mask) -> int:
+    best = cur = 0
+    for m in mask:
+        cur = cur + 1 if m else 0
+        best = max(best, cur)
+    return best
+
+
+def stall_ms(tr) -> dict:
+    """The supervisor's plausibility condition (|v_ref| above its reference speed, speed below its minimum: the
+    controller parameter table's values) held on the ESTIMATE (what the supervisor sees) and on the TRUE crosshead
+    speed (what a lag-free estimator would see): the longest stretch of each [ms, 1 ms ticks]."""
+    asks = np.abs(tr.v_ref_mps) > PLAUSIBILITY['plausibility_reference_speed_mps']
+    low = PLAUSIBILITY['plausibility_min_speed_mps']
+    return {'stall_estimate_ms': _longest_run(asks & (np.abs(tr.v_est_mps) < low)),
+            'stall_true_ms': _longest_run(asks & (np.abs(tr.v_at_tick_mps) < low))}
+
+
+def decel_offset(tr) -> dict:
+    """The crosshead's excess speed over the reference where the first deceleration ramp starts, and its share of
+    the decelerating delay: excess / the ramp's peak slope (2 (v_fast - v_mp) / t_dec1, the slope at mid-ramp)."""
+    speed = np.abs(tr.v_ref_mps)
+    falling = np.nonzero((tr.phase == 'closing') & (np.gradient(speed) < -1e-6) & (np.arange(tr.n) > np.argmax(speed)))[0]
+    if not falling.size:
+        return {'dec_excess_mps': math.nan, 'dec_excess_delay_s': math.nan}
+    i = int(falling[0]) - 1
+    excess = float(np.abs(tr.v_at_tick_mps[i]) - speed[i])
+    slope = 2.0 * (ref_default('v_fast') - ref_default('v_mp')) / ref_default('t_dec1')
+    return {'dec_excess_mps': excess, 'dec_excess_delay_s': excess / slope}
+
+
+def fig_variant(fig, use_ff=False, kp_factor=1.0, io=None) -> dict:
+    """The figure's closing with one change: FF on (same Kp), Kp x ``kp_factor``, or I/O rack values ``io``."""
+    est, hz, bits, mold, _, plant = FIGS[fig]
+    scale = plant.get('gain_scale', 1.0)
+    kp = cached(f'kp_{fig}', lambda: criterion_kp(est, hz, mold, scale))['kp'] * kp_factor
+    opts = options('closing', 'thesis', use_ff, CLOSE_FROM_M, plant=plant,
+                   controller={**segment_kps(kp), **loop_gains(scale)}, adc_bits=bits, velocity_estimator=est,
+                   svf_hz=hz, mold_mass_kg=mold, max_duration_s=6.0)
+    if io:
+        opts = replace(opts, overrides={**opts.overrides, 'io_rack': dict(io)})
+    res = run_in_process('closing', opts)
+    tr = run_trace(res)
+    s = run_summary(res, end_position_m=CLOSE_TO_M)
+    dspeed = np.gradient(np.abs(tr.v_ref_mps))
+    plateau = (tr.phase == 'closing') & (np.abs(dspeed) <= 1e-9) & (np.abs(tr.v_ref_mps) > 0.5)   # as fig_numbers
+    err = tr.v_at_tick_mps - tr.v_ref_mps
+    pts = margin_table(controller_values={'control_law': 'thesis', 'estimator': est, 'svf_hz': hz, 'closing_kp': kp,
+                                          'mold_protection_kp': kp, **loop_gains(scale)},
+                       positions=CRITERION_POSITIONS_M, molds=(mold,))
+    return {'kp': kp, 'failure': res.failure, 'duration_s': s['duration_s'],
+            'min_pm_deg': min(p.phase_margin_deg for p in pts), 'min_gm_db': min(p.gain_margin_db for p in pts),
+            'cross_acc_s': crossing_delay_s(tr, 0.5 * ref_default('v_fast'), rising=True),
+            'cross_dec_s': crossing_delay_s(tr, 0.5 * (ref_default('v_fast') + ref_default('v_mp')), rising=False),
+            'max_error_plateau_mps': float(np.max(np.abs(err[plateau]))) if plateau.any() else math.nan,
+            'valve_saturated_ticks': int(np.sum(np.abs(tr.valve_v) >= 0.999 * U_MAX_V)), **decel_offset(tr)}
+
+
 def fig_numbers(fig) -> dict:
     result, kp = fig_run(fig)
     tr = run_trace(result)
@@ -491,7 +624,7 @@ def fig_numbers(fig) -> dict:
     err = tr.v_at_tick_mps - tr.v_ref_mps
     s = run_summary(result, end_position_m=CLOSE_TO_M)
     v_fast, v_mp = ref_default('v_fast'), ref_default('v_mp')
-    return {'kp': kp, 'cross_acc_s': crossing_delay_s(tr, 0.5 * v_fast, rising=True),
+    return {'kp': kp, **stall_ms(tr), **decel_offset(tr), 'cross_acc_s': crossing_delay_s(tr, 0.5 * v_fast, rising=True),
             'cross_dec_s': crossing_delay_s(tr, 0.5 * (v_fast + v_mp), rising=False),
             'delay_acc_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, acc),
             'delay_dec_s': align_delay_s(tr.v_ref_mps, tr.v_at_tick_mps, dec),
@@ -541,8 +674,24 @@ def section_figs(out, figs_dir):
                                                        'left the plant\'s range' if 'assembled range' in (x['failure'] or '')
                                                        else (x['failure'] or 'completed'))
                                 + f' (peak speed {x["max_speed_mps"]:.2f} m/s, mold protection margin '
-                                  f'{1e3 * x["margins_m"].get("mold_protection", math.nan):.0f} mm)' for x in sweep)
-            notes.append(f'Fig {fig}: {stop}{r["failure"]}. The delays and errors above are measured before the stop '
+                                  f'{1e3 * x["margins_m"].get("mold_protection", math.nan):.0f} mm, plausibility '
+                                  f'condition held {x["stall_estimate_ms"]} ms on the estimate / {x["stall_true_ms"]} ms '
+                                  f'on the true speed)' for x in sweep)
+            free = cached(f'no_stop_{fig}', lambda: no_plausibility_stop(fig))
+            stall = (f'The stop is not a false trip of the estimator\'s lag: the plausibility condition (|v_ref| > '
+                     f'{PLAUSIBILITY["plausibility_reference_speed_mps"]} m/s, speed < '
+                     f'{PLAUSIBILITY["plausibility_min_speed_mps"]} m/s, trips after '
+                     f'{1e3 * PLAUSIBILITY["plausibility_time_s"]:.0f} ms) held {r["stall_estimate_ms"]} ms on the '
+                     f'estimate and {r["stall_true_ms"]} ms on the TRUE crosshead speed: the crosshead really stood '
+                     '(it had reversed and crept back at 0.01-0.03 m/s, valve near 0 V: the PI\'s integral, wound up '
+                     'by the overshoot, cancelled the proportional part) while the reference asked for 0.3-0.45 m/s, so '
+                     'a lag-free estimator trips as well; widening the window by the estimator\'s lag (2 zeta / w = '
+                     f'{1e3 * 1.4 / (2 * math.pi * FIGS[fig][1]):.0f} ms) would not have kept it ({r["stall_estimate_ms"]} '
+                     f'ms > {1e3 * PLAUSIBILITY["plausibility_time_s"] + 1e3 * 1.4 / (2 * math.pi * FIGS[fig][1]):.0f} '
+                     'ms). The supervisor is left as it is: it stopped a machine that did not follow. '
+                     f'The same run without that stop (controller plausibility_time_s = {NO_STOP_S:g} s, the table\'s '
+                     'maximum; the thesis has no supervisor): ' + no_stop_text(free) + ' ')
+            notes.append(f'Fig {fig}: {stop}{r["failure"]}. {stall}The delays and errors above are measured before the stop '
                          f'(nan: after it). The same figure at other Kp (every segment, 6 s): {outcome}; a run that left '
                          'the range did so through the lock, after die-kiss (q < 0 lies past the lock position): the '
                          'lock approach of the stock profile (k_lock 20 1/s: a 50 ms approach) meets an estimate about 24 ms late. No '
@@ -558,6 +707,30 @@ def section_figs(out, figs_dir):
     k7, k8 = (cached(f'fig{f}', lambda: fig_numbers(f))['kp']['kp'] for f in ('4-7', '4-8'))
     out.append(f'\nThe Kp cut of Fig 4-8 by the criterion: svf2 100 Hz -> 50 Hz lowers Kp from {k7:.1f} to {k8:.1f} '
                f'V/(m/s) ({100 * (k8 - k7) / k7:+.0f} %); the thesis says "a little lower" and gives no number.')
+    out.append('\n### Why the decelerating delay is longer than the accelerating one (Fig 4-8: thesis 12 ms)\n')
+    out.append('The crosshead enters the first deceleration ramp faster than the reference (feedback only: on the '
+               'plateau the PI at the criterion\'s Kp cannot hold off the inertia force of the falling M(q), the '
+               'plateau errors above). That excess speed has to be braked off before the crosshead crosses mid-ramp: '
+               'at the ramp\'s mid-ramp slope 2 (v_fast - v_mp) / t_dec1 = '
+               f'{2 * (ref_default("v_fast") - ref_default("v_mp")) / ref_default("t_dec1"):.2f} m/s^2 it costs '
+               'excess / slope on top of the loop\'s own lag, measured by the accelerating delay. Then the same '
+               'figure with FF on (eq. 4.3-4.4, same Kp): the model-known forces no longer reach the PI.\n')
+    out.append('| figure | Kp | excess speed at the ramp start [mm/s] | excess / slope [ms] | mid-ramp delay acc [ms] | '
+               'acc + excess / slope [ms] | mid-ramp delay dec, measured [ms] | with FF: excess [mm/s] | with FF: delay '
+               'acc / dec [ms] | thesis |')
+    out.append('|---|---|---|---|---|---|---|---|---|---|')
+    for fig in ('4-7', '4-8'):
+        r = cached(f'fig{fig}', lambda: fig_numbers(fig))
+        f = cached(f'fig{fig}_ff', lambda: fig_variant(fig, use_ff=True))
+        out.append(f'| {fig} | {r["kp"]["kp"]:.1f} | {1e3 * r["dec_excess_mps"]:+.1f} | {1e3 * r["dec_excess_delay_s"]:.1f} | '
+                   f'{1e3 * r["cross_acc_s"]:.1f} | {1e3 * (r["cross_acc_s"] + r["dec_excess_delay_s"]):.1f} | '
+                   f'{1e3 * r["cross_dec_s"]:.1f} | {1e3 * f["dec_excess_mps"]:+.1f} | {1e3 * f["cross_acc_s"]:.1f} / '
+                   f'{1e3 * f["cross_dec_s"]:.1f} | {FIGS[fig][4]} |')
+    out.append('\nThe decelerating delay is the loop\'s lag plus the plateau excess braked off at the ramp\'s slope '
+               '(the sum is within a few ms of the measured delay); the thesis\'s 12 ms (shorter than its 30 ms '
+               'accelerating) needs a crosshead at or below the reference when the ramp starts, which a feedback-only '
+               'loop with this plant and these gains does not give; with FF the excess and the delays vanish. Not '
+               'reproduced, explained.\n')
     out.append('\nFig 4-5 departures: the thesis\'s controller knows the true velocity at once and its hydraulics '
                'have no force limit. Here the 1 + 1 ms I/O delay stays (DESIGN tick schedule), the velocity comes '
                'from svf2 at 200 Hz (group delay 2 zeta / omega = 1.1 ms; the forward-Euler SVF2 is unstable above 2 zeta / (2 pi T) = 223 Hz) on a 24-bit ADC, and the actuator gain '
@@ -566,6 +739,36 @@ def section_figs(out, figs_dir):
                'maximum 15 t (thesis: "maximum LSP weight"). The doubled gain does not buy tracking: the criterion halves Kp '
                'for it, since what limits the loop gain is the phase margin at the light die-kiss end of the stroke, set '
                'by the 1 + 1 ms I/O delay and the estimator, not the valve.\n')
+    variants = (('as the figure (24-bit ADC, 12-bit DAC)', {}, 1.0),
+                (f'+ {MAX_BITS}-bit DAC (no quantisation)', {'dac_bits': MAX_BITS}, 1.0),
+                (f'+ {MAX_BITS}-bit DAC, rack sample_rate_hz 10 kHz', {'dac_bits': MAX_BITS, 'sample_rate_hz': 1e4}, 1.0),
+                (f'+ {MAX_BITS}-bit DAC, Kp x 2', {'dac_bits': MAX_BITS}, 2.0),
+                (f'+ {MAX_BITS}-bit DAC, Kp x 4', {'dac_bits': MAX_BITS}, 4.0))
+    rows = [cached(f'fig4-5_io{i}', lambda: fig_variant('4-5', kp_factor=factor, io=io))
+            for i, (_, io, factor) in enumerate(variants)]
+    same = ('the same run to the last digit' if all(rows[1][k] == rows[2][k] for k in
+                                                     ('duration_s', 'max_error_plateau_mps', 'valve_saturated_ticks'))
+            else 'it differs')
+    out.append('### Fig 4-5 with the rack\'s ideal options\n')
+    out.append('The thesis\'s Fig 4-5 is a loop without I/O effects. The rack\'s options for that: ADC and DAC at '
+               f'their maximum resolution ({MAX_BITS} bits; no quantisation to speak of); a delay option it has not: '
+               'the 1 + 1 ms is the tick schedule (DESIGN), and the in-process loop runs at the plant\'s period, so '
+               f'the rack\'s sample_rate_hz is not a way around it (row 3: {same}). The rows: '
+               'the report\'s Fig 4-5 run, each with one change.\n')
+    out.append('| variant | Kp [V/(m/s)] | min PM / GM of the linearised loop (1 + 1 ms delay, estimator) | max error on '
+               'the plateau [mm/s] | duration [s] | valve saturated [ticks] | failure |')
+    out.append('|---|---|---|---|---|---|---|')
+    for (name, _, _), r in zip(variants, rows):
+        out.append(f'| {name} | {r["kp"]:.1f} | {r["min_pm_deg"]:.0f} deg / {r["min_gm_db"]:.1f} dB | '
+                   f'{1e3 * r["max_error_plateau_mps"]:.1f} | {r["duration_s"]:.4f} | '
+                   f'{r["valve_saturated_ticks"]} | {r["failure"] or "-"} |')
+    out.append(f'\nNo quantisation changes the plateau error ({1e3 * rows[0]["max_error_plateau_mps"]:.1f} -> '
+               f'{1e3 * rows[1]["max_error_plateau_mps"]:.1f} mm/s): it is the PI\'s answer to the inertia force of '
+               'the falling M(q), which falls with the loop gain (Kp x 2: '
+               f'{1e3 * rows[3]["max_error_plateau_mps"]:.1f} mm/s), and the loop gain is bounded by the 1 + 1 ms '
+               f'delay and the estimator (Kp x 4: gain margin {rows[4]["min_gm_db"]:.1f} dB, '
+               f'{rows[4]["failure"] or "completes"}, valve saturated {rows[4]["valve_saturated_ticks"]} ticks). The thesis\'s 1.4 mm/s is a loop without that delay (and, in its words, the velocity known at '
+               'once): it cannot be built from the rack\'s options. Not reproduced, the reason measured.\n')
     for fig in FIGS:
         out.append(f'![Fig {fig}](fig{fig.replace("-", "_")}.png)')
     out.append('')

@@ -71,3 +71,20 @@ def test_readme_linkage_statement_is_the_generated_one(report):
     i, j = text.index(report.README_BEGIN), text.index(report.README_END)
     numbers = json.loads((report.CACHE / 'linkage.json').read_text())
     assert text[i + len(report.README_BEGIN):j].strip() == report.readme_linkage_text(numbers)
+
+
+def test_table_4_1_run_3_runs_only_with_the_override_and_shows_its_zone_violation(report, monkeypatch):
+    """Table 4-1 run 3 ("deceleration started too late", a limit violated): points later than the zone rules allow
+    are refused by default, and with the explicit override allow_zone_violation = 1 the closing runs and the run
+    summary reports a zone violation (judged on the true crosshead speed against the zone limits). Stock criterion
+    gains replaced by the parameter table's (the report's cache neither read nor written)."""
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.summary import run_summary
+    monkeypatch.setattr(report, 'table_gains', dict)
+    late = {'q_dec1': 0.5945 - 0.06, 'q_dec2': 0.4257 - 0.06}      # the C2C-tuned points (30 / 24 mm) 60 mm later
+    with pytest.raises(ValueError, match='q_dec|t_dec'):
+        run_in_process('closing', report.options('closing', 'thesis', True, report.F416_FROM_M, reference=late))
+    result = run_in_process('closing', report.options('closing', 'thesis', True, report.F416_FROM_M,
+                                                      reference={**late, 'allow_zone_violation': 1.0}))
+    kinds = {v['kind'] for v in run_summary(result, end_position_m=report.F416_TO_M)['limit_violations']}
+    assert kinds & {'mold_protection', 'die_kiss'}, kinds
