@@ -5,8 +5,9 @@
 One command writes reports/thesis/report.md (every table: thesis value, project value, difference) and the
 figures reports/thesis/fig4_*.png. Every run is in process on the thesis actuator; each computed row is cached
 as reports/thesis/cache/<key>.json, so an interrupted run resumes where it stopped (--fresh deletes the cache;
-progress on stderr). Total time from an empty cache: 156 s on the shared 2-core host on 2026-12-22
-14:31 UTC, load average 12 (about 130 in-process runs, C2C tuning without the robust band; allow 1-5 minutes); with the cache, seconds.
+progress on stderr). Total time from an empty cache: 137 s wall on the shared 2-core host on 2026-12-22
+14:56 UTC, load average 18 (about 150 in-process runs, C2C tuning without the robust band; allow 1-5 minutes); with the
+cache, seconds.
 
 Settings of every "thesis" row (the departures are listed in the report itself):
 * controller ``control_law = thesis`` (clamp_controller.params.thesis_law): fixed segment gains, no
