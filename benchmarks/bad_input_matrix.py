@@ -40,7 +40,8 @@ class Case:
     text: str = ''                           # must appear in the message (error) or the outcome line (failed/ok)
     setup: Callable[[Path], None] | None = None
     check: Callable[[Path, str], str | None] | None = None     # ok cases: None when right, else what is wrong
-    signal_after: str | None = None          # send SIGINT when stderr shows this text
+    signal_after: str | None = None          # send `send` (SIGINT) when stderr shows this text
+    send: int = signal.SIGINT
     issue: str = ''                          # the failure of issue 16 it covers, if any
     concurrent: int = 1                      # run the command this many times at once
     result: dict = field(default_factory=dict)
@@ -69,6 +70,26 @@ def cut(d: Path, rec: str, n: int) -> Path:
     return measurement(d, rec, side=lambda sc: sc.update(n_samples=n), lines=lambda L: L[:n + 1])
 
 
+def force_only(d: Path, rec: str, n: int) -> Path:
+    """The first n rows of a recording with its chamber pressures replaced by the cylinder force
+    F = p_A A_A - p_B A_B (eq. 2.5), as a thesis-actuator recording has it: no pressures to fit on."""
+    sc = json.loads((MEAS / f'{rec}.json').read_text())
+    area_a, area_b = sc['cylinder']['area_A_m2'], sc['cylinder']['area_B_m2']
+    text = (MEAS / f'{rec}.csv').read_text().splitlines()[:n + 1]
+    hdr = text[0].split(',')
+    ia, ib = hdr.index('p_a_bar'), hdr.index('p_b_bar')
+    keep = [i for i in range(len(hdr)) if i not in (ia, ib)]
+    rows = [','.join([hdr[i] for i in keep] + ['cylinder_force_n'])]
+    for line in text[1:]:
+        c = line.split(',')
+        rows.append(','.join([c[i] for i in keep] + [repr((float(c[ia]) * area_a - float(c[ib]) * area_b) * 1e5)]))
+    sc.update(n_samples=n, columns=[c for c in sc['columns'] if c['name'] not in ('p_a_bar', 'p_b_bar')]
+              + [{'name': 'cylinder_force_n', 'unit': 'N'}])
+    (d / f'{rec}.json').write_text(json.dumps(sc))
+    (d / f'{rec}.csv').write_text('\n'.join(rows) + '\n')
+    return d / f'{rec}.csv'
+
+
 def unit(col, u):
     def edit(sc):
         for c in sc['columns']:
@@ -79,7 +100,9 @@ def unit(col, u):
 
 def one_cell(row, col, value):
     """The edit of one CSV cell (the fault tests' helper: one definition)."""
-    sys.path.insert(0, str(REPO / 'tests' / 'faults'))
+    for folder in (REPO / 'tests', REPO / 'tests' / 'faults'):     # the test module imports tests/project_data
+        if str(folder) not in sys.path:
+            sys.path.insert(0, str(folder))
     from test_faults_bad_input import _cell  # noqa: PLC0415
     return _cell(row, col, value)
 
@@ -88,6 +111,18 @@ def params(d: Path, sections: dict) -> Path:
     path = d / 'p.yaml'
     path.write_text(yaml.safe_dump({n: {'ros__parameters': v} for n, v in sections.items()}))
     return path
+
+
+def fitted_model_copy(dst: Path, src: str, edit) -> Path:
+    doc = json.loads(Path(src).read_text())
+    edit(doc)
+    dst.write_text(json.dumps(doc))
+    return dst
+
+
+def heavier_crosshead(doc: dict) -> None:
+    """A fitted model of another machine: the spec copy's crosshead 1.5 times as heavy."""
+    doc['machine_spec']['copy']['bodies']['crosshead']['mass'] *= 1.5
 
 
 def truncated(d: Path, src: Path, name: str = 'cut') -> Path:
@@ -170,6 +205,67 @@ def validation_agrees(report: str, interrupted: bool) -> Callable[[Path, str], s
 def two_bags(d: Path, _out: str):
     found = sorted(p.name for p in (d / 'bags').iterdir()) if (d / 'bags').is_dir() else []
     return None if len(found) == 2 else f'bags {found}'
+
+
+def plot_json(png: str, overlay: bool = False, tuning: bool = False) -> Callable[[Path, str], str | None]:
+    """The figure and its JSON beside it: `complete`, every panel with a title, axis labels and series of equal
+    x/y length; a run's first panel speed vs position with the zone limits, an overlay's last the difference."""
+    def check(d: Path, _out: str):
+        fig_png, fig_json = d / png, (d / png).with_suffix('.json')
+        if not fig_png.is_file() or not fig_json.is_file():
+            return f'missing {[p.name for p in (fig_png, fig_json) if not p.exists()]}'
+        doc = json.loads(fig_json.read_text())
+        if doc.get('complete') is not True:
+            return f'plot JSON complete = {doc.get("complete")!r}'
+        for panel in doc['panels']:
+            if not (panel.get('title') and panel.get('xlabel') and panel.get('ylabel') and panel['series']):
+                return f'panel without title/labels/series: {panel.get("title")!r}'
+            if any(len(x['x']) != len(x['y']) or not x['x'] for x in panel['series']):
+                return f'{panel["title"]}: a series with unequal or no points'
+        if tuning:
+            return None if 'duration' in doc['panels'][0]['title'] else 'no duration panel'
+        first = doc['panels'][0]
+        if 'speed vs position' not in first['title'] or not first['limits']:
+            return 'first panel is not speed vs position with the zone limits'
+        if overlay and 'difference' not in doc['panels'][-1]['title']:
+            return 'no difference panel'
+        return None
+    return check
+
+
+def result_file(name: str, complete: bool) -> Callable[[Path, str], str | None]:
+    def check(d: Path, _out: str):
+        path = d / name
+        if not path.is_file():
+            return f'{name} not written'
+        got = json.loads(path.read_text()).get('complete')
+        return None if got is complete else f'{name} complete = {got!r}'
+    return check
+
+
+def no_failure_none(d: Path, out: str):
+    """A failed command's summary does not say `failure: None`."""
+    return 'stdout says failure: None' if 'failure: None' in out else None
+
+
+def mat_integers(name: str) -> Callable[[Path, str], str | None]:
+    def check(d: Path, _out: str):
+        import scipy.io  # noqa: PLC0415
+        valve = scipy.io.loadmat(d / name)['io__valve']
+        kinds = {n: valve[n][0, 0].dtype.kind for n in ('t_s', 'stamp_ns', 'tick', 'valve_v')}
+        want = {'t_s': 'f', 'stamp_ns': 'i', 'tick': 'i', 'valve_v': 'f'}
+        return None if kinds == want else f'io__valve dtypes {kinds}'
+    return check
+
+
+def csv_integers(path: str, column: str) -> Callable[[Path, str], str | None]:
+    def check(d: Path, _out: str):
+        import csv  # noqa: PLC0415
+        with open(d / path, newline='') as handle:
+            rows = list(csv.DictReader(handle))
+        bad = [r[column] for r in rows if not r[column].lstrip('-').isdigit()]
+        return f'{column} not integers: {bad[:3]}' if bad else None
+    return check
 
 
 def all_of(*checks):
@@ -275,6 +371,11 @@ def cases(fx: dict) -> list[Case]:
     add(Case('SIGINT in the hydraulic stage of validate', lambda d: ['validate', d / 'M01.csv', '--report', d / 'rep'],
              'failed', 'interrupted', lambda d: cut(d, 'M01', 3000), signal_after='hydraulic actuator channel',
              check=validation_agrees('rep', True), issue='interrupted: True but provenance.interrupted: false'))
+    add(Case('validate a recording without chamber pressures', lambda d: ['validate', d / 'M01.csv', '--report', d / 'rep'],
+             'ok', 'hydraulic channel not fitted', lambda d: force_only(d, 'M01', 3000),
+             check=lambda d, _o: None if 'cannot be identified' in json.loads((d / 'rep' / 'summary.json').read_text())
+             .get('hydraulic_channel_not_fitted', '') else 'summary does not say the hydraulic channel was not fitted',
+             issue='a recording that cannot identify a parameter says so'))
     # --- bags: truncated, missing, overwrite, export forms
     add(Case('compare a truncated bag', lambda d: ['compare', d / 'cut', run], 'error', 'clamp reindex',
              lambda d: truncated(d, run), issue='"File end magic is invalid" without a hint'))
@@ -375,6 +476,101 @@ def cases(fx: dict) -> list[Case]:
     add(Case('kinematics at an impossible position', lambda d: ['kinematics', '--at', '5.0'], 'error', 'cannot assemble'))
     add(Case('kinematics position not a number', lambda d: ['kinematics', '--at', 'abc'], 'error', 'invalid float'))
     add(Case('kinematics table', lambda d: ['kinematics', '--at', '1.59', '0.89'], 'ok', 'rows 2'))
+    # --- added with the audit (reports/bad_input/audit.md): the commands and options added since the first
+    # matrix, plots on every command that makes or reads a run, interrupts of launch / play and SIGTERM
+    run2 = fx['run2']
+    model_a = str(REPO / 'reports' / 'validation' / 'split_A' / 'fitted_model.json')
+    tune2 = ['tune', 'closing', '--cycles', '2']
+    add(Case('tune --bag (tune records no bag: refused, not ignored)', lambda d: [*tune2, '--bag', d / 'b'], 'error',
+             'unrecognized arguments: --bag'))
+    add(Case('tune --plot not .png', lambda d: [*tune2, '--plot', d / 't.jpg'], 'error', 'FILE.png'))
+    add(Case('tune --margins unknown', lambda d: [*tune2, '--margins', 'bogus'], 'error', 'invalid choice'))
+    add(Case('tune --fitted-model missing', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',
+                                                       d / 'none.json'], 'error', 'does not exist'))
+    add(Case('tune --fitted-model not a model file', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',
+                                                                d / 'm.json'], 'error', "missing key 'machine_spec'",
+             lambda d: (d / 'm.json').write_text('{"effects": 3}')))
+    add(Case('tune --fitted-model of another machine', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',
+                                                                  d / 'm.json'], 'error', 'another machine',
+             lambda d: fitted_model_copy(d / 'm.json', model_a, heavier_crosshead), issue='tune on another machine'))
+    add(Case('tune --write-params not .yaml', lambda d: [*tune2, '--write-params', d / 't.txt'], 'error', 'FILE.yaml'))
+    add(Case('tune --write-params onto an existing file', lambda d: [*tune2, '--write-params', d / 't.yaml'], 'error',
+             'exists already', lambda d: (d / 't.yaml').write_text('old')))
+    add(Case('tune --write-params into a read-only folder', lambda d: [*tune2, '--write-params', f'{READ_ONLY}/t.yaml'],
+             'error', 'not writable'))
+    add(Case('a tuned params file whose provenance lacks keys', lambda d: ['simulate', 'closing', '--params', d / 'p.yaml'],
+             'error', 'provenance lacks', lambda d: params(d, {'tuning_provenance': {'format': 'clamp-tuned-params'}})))
+    add(Case('tune with --plot and --result', lambda d: [*tune2, '--plot', d / 't.png', '--result', d / 'r.json'], 'ok',
+             'cycles', check=all_of(plot_json('t.png', tuning=True), result_file('r.json', True), lines_at_most(60)),
+             issue='no plot of a tuning'))
+    add(Case('simulate --actuator unknown', lambda d: ['simulate', 'closing', '--actuator', 'bogus'], 'error',
+             'invalid choice'))
+    add(Case('simulate into a bag folder that is a file', lambda d: ['simulate', 'closing', '--bag', d / 'f' / 'b'], 'error',
+             'is not a folder', lambda d: (d / 'f').write_text('x')))
+    add(Case('SIGTERM during simulate', lambda d: ['simulate', 'cycle', '--bag', d / 'run'], 'failed', 'interrupted',
+             signal_after='tick 1000', send=signal.SIGTERM, check=bag_complete('run', False),
+             issue='SIGINT exit codes differ'))
+    add(Case('--result into a read-only folder', lambda d: ['kinematics', '--result', f'{READ_ONLY}/r.json'], 'error',
+             'not writable'))
+    # launch
+    add(Case('launch --namespace without a leading /', lambda d: ['launch', 'closing', '--namespace', 'm1'], 'error',
+             '--namespace'))
+    add(Case('launch --domain-id 233', lambda d: ['launch', 'closing', '--domain-id', '233'], 'error', '--domain-id'))
+    add(Case('launch --domain-id not a number', lambda d: ['launch', 'closing', '--domain-id', 'x'], 'error',
+             '--domain-id'))
+    add(Case('launch --kill of an unknown node', lambda d: ['launch', 'closing', '--kill', 'gripper:1.0'], 'error',
+             "unknown node 'gripper'"))
+    add(Case('launch --kill time not a number', lambda d: ['launch', 'closing', '--kill', 'plant:x'], 'error',
+             'is not a number'))
+    add(Case('launch --kill with an unknown signal', lambda d: ['launch', 'closing', '--kill', 'plant:1.0:SIGHUP'],
+             'error', 'fault signal must be one of'))
+    add(Case('launch --kill-linger negative', lambda d: ['launch', 'closing', '--kill-linger', '-1'], 'error',
+             '--kill-linger'))
+    add(Case('launch --design composed in lockstep', lambda d: ['launch', 'closing', '--design', 'composed'], 'error',
+             'real-time design'))
+    add(Case('launch --plot not .png', lambda d: ['launch', 'closing', '--plot', d / 'x.jpg'], 'error', 'FILE.png'))
+    add(Case('launch into a read-only folder', lambda d: ['launch', 'closing', '--bag', f'{READ_ONLY}/b'], 'error',
+             'not writable', issue='read-only --bag lost a computed run'))
+    add(Case('launch lockstep with --plot and --result', lambda d: ['launch', 'closing', '--bag', d / 'run', '--plot',
+                                                                    d / 'run.png', '--result', d / 'r.json'], 'ok',
+             'duration_s', check=all_of(plot_json('run.png'), bag_complete('run', True), result_file('r.json', True),
+                                        lines_at_most(60)), issue='no plot of a launch'))
+    add(Case('SIGINT during launch', lambda d: ['launch', 'closing', '--bag', d / 'run', '--result', d / 'r.json'],
+             'failed', 'interrupted', signal_after='graph matched',
+             check=all_of(bag_complete('run', False), result_file('r.json', False)),
+             issue='SIGINT gave exit 1 for launch, 0 for tune'))
+    add(Case('a failing real-time run ends with one summary', lambda d: ['launch', 'closing', '--mode', 'realtime',
+                                                                         '--kill', 'plant:1.0', '--bag', d / 'run'],
+             'failed', '', check=all_of(lines_at_most(80), no_failure_none, bag_complete('run', False)),
+             issue='7205 lines, failure: None at exit 1'))
+    # play
+    add(Case('play a topic the bag lacks', lambda d: ['play', run, '--topics', '/nope', '--record', d / 'rec'], 'error',
+             'not in bag'))
+    add(Case('play --record onto an existing bag', lambda d: ['play', run, '--record', d / 'rec'], 'error',
+             'exists already', lambda d: (d / 'rec').mkdir()))
+    add(Case('play --fitted-model not a model file', lambda d: ['play', run, '--record', d / 'rec', '--fitted-model',
+                                                                d / 'm.json'], 'error', '--fitted-model',
+             lambda d: (d / 'm.json').write_text('{}')))
+    add(Case('play --plot not .png', lambda d: ['play', run, '--record', d / 'rec', '--plot', d / 'x.jpg'], 'error',
+             'FILE.png'))
+    add(Case('play with --plot', lambda d: ['play', run, '--record', d / 'rec', '--plot', d / 'p.png'], 'ok', 'messages',
+             check=all_of(plot_json('p.png', overlay=True), bag_complete('rec', True)), issue='no plot of a play'))
+    add(Case('SIGINT during play', lambda d: ['play', run, '--record', d / 'rec'], 'failed', 'interrupted',
+             signal_after='graph matched', check=bag_complete('rec', False)))
+    # compare, export, plot: what they write
+    add(Case('compare with --plot', lambda d: ['compare', run, run2, '--plot', d / 'c.png'], 'ok', 'identical False',
+             check=all_of(plot_json('c.png', overlay=True), lines_at_most(40)), issue='no plot of a compare'))
+    add(Case('compare --plot onto an existing figure', lambda d: ['compare', run, run2, '--plot', d / 'c.png'], 'error',
+             'exists already', lambda d: (d / 'c.png').write_text('old')))
+    add(Case('export to CSV: counters and ticks as integers', lambda d: ['export', run, '--csv', d / 'out'], 'ok',
+             'files', check=all_of(csv_integers('out/io__valve.csv', 'tick'), csv_integers('out/io__valve.csv',
+                                                                                            'stamp_ns'))))
+    add(Case('export to MATLAB: t_s float, ticks integer', lambda d: ['export', run, '--mat', d / 'r.mat'], 'ok',
+             'files 1', check=mat_integers('r.mat')))
+    add(Case('plot: the series, axes and labels as JSON beside the PNG', lambda d: ['plot', run, '--out', d / 'p.png'],
+             'ok', 'panels', check=plot_json('p.png')))
+    add(Case('plot two runs: the difference panel in the JSON', lambda d: ['plot', run, run2, '--out', d / 'p.png'],
+             'ok', 'panels', check=plot_json('p.png', overlay=True)))
     return C
 
 
@@ -383,7 +579,7 @@ def _listing(d: Path) -> set:
     return {str(p.relative_to(d)) for p in d.rglob('*')}
 
 
-def _clamp(argv, cwd: Path, signal_after: str | None):
+def _clamp(argv, cwd: Path, signal_after: str | None, send: int = signal.SIGINT):
     cmd = [str(REPO / '.venv' / 'bin' / 'python'), '-m', 'clamp_harness.cli', *map(str, argv)]
     if signal_after is None:
         proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=900)
@@ -396,7 +592,7 @@ def _clamp(argv, cwd: Path, signal_after: str | None):
             break
         seen.append(line)
         if signal_after in line:
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(send)
             break
     out, err = proc.communicate(timeout=900)
     return proc.returncode, out, ''.join(seen) + err
@@ -417,7 +613,7 @@ def run_case(case: Case, root: Path, index: int) -> dict:
         code = max(p.returncode for p in procs)
         out, err = outs[0][0], outs[0][1]
     else:
-        code, out, err = _clamp(case.argv(d), d, case.signal_after)
+        code, out, err = _clamp(case.argv(d), d, case.signal_after, case.send)
     wall = time.monotonic() - start
     written = sorted(p for p in _listing(d) - before if '/' not in p)
     errs = [line for line in err.splitlines() if line.strip() and ': error: ' in line]
@@ -461,11 +657,12 @@ def fixtures(root: Path) -> dict:
     """A recorded closing run and a measurement bag, made once through the command."""
     fx = root / '_fixtures'
     fx.mkdir()
-    for argv in (['simulate', 'closing', '--bag', fx / 'run'], ['import', MEAS / 'M01.csv', '--out', fx / 'M01']):
+    for argv in (['simulate', 'closing', '--bag', fx / 'run'], ['import', MEAS / 'M01.csv', '--out', fx / 'M01'],
+                 ['simulate', 'closing', '--mold-mass', '5000', '--bag', fx / 'run2']):
         code, _, err = _clamp(argv, fx, None)
         if code != 0:
             raise SystemExit(f'fixture {argv} failed: {err}')
-    return {'run': fx / 'run', 'mbag': fx / 'M01'}
+    return {'run': fx / 'run', 'mbag': fx / 'M01', 'run2': fx / 'run2'}
 
 
 def _md(rows: list, cmd: str, host: str) -> str:
@@ -490,23 +687,26 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out', type=Path, default=REPO / 'reports' / 'bad_input', help='report folder')
     ap.add_argument('--only', default=None, help='run the cases whose name contains this text')
+    ap.add_argument('--start', type=int, default=1, help='run the cases from this number on (1 = all)')
     args = ap.parse_args()
     root = Path(tempfile.mkdtemp(prefix='clamp-bad-input-'))
     try:
         fx = fixtures(root)
         rows = []
         for index, case in enumerate(cases(fx)):
-            if args.only and args.only not in case.name:
+            if (args.only and args.only not in case.name) or index + 1 < args.start:
                 continue
             row = run_case(case, root, index)
             rows.append(row)
-            print(f'{row["verdict"][:4]:4s} exit {row["exit"]} {row["wall_s"]:6.1f} s  {case.name}', flush=True)
+            print(f'{row["verdict"][:4]:4s} exit {row["exit"]} {row["wall_s"]:6.1f} s  {case.name}'
+                  + ('' if row['verdict'] == 'pass' else f'\n     {row["verdict"]}; stderr {row["message"][:200]!r}; '
+                                                         f'last line {row["outcome"][:200]!r}'), flush=True)
     finally:
         shutil.rmtree(root, ignore_errors=True)
     args.out.mkdir(parents=True, exist_ok=True)
     cmd = '.venv/bin/python benchmarks/bad_input_matrix.py'
     host = f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, {os.cpu_count()} CPUs shared with other jobs'
-    if not args.only:
+    if not args.only and args.start == 1:
         (args.out / 'matrix.json').write_text(json.dumps({'command': cmd, 'host': host, 'cases': rows}, indent=2) + '\n')
         (args.out / 'matrix.md').write_text(_md(rows, cmd, host))
     bad = [r for r in rows if r['verdict'] != 'pass']

@@ -206,8 +206,18 @@ def test_the_plot_json_holds_what_was_drawn_from_the_bag(run_bag):
     vq = fig['panels'][0]
     assert vq['xlabel'] == 'crosshead position q [m]' and vq['ylabel'] == 'closing speed -dq/dt [m/s]'
     pl = MachineSpec.load().profile
-    assert vq['limits'][0]['x'] == [pl.mold_protection_start_m, pl.die_kiss_position_m, 0.0]
+    # the die-kiss limit ends at die-kiss contact (the first clamp force > 0: where the run summary stops applying
+    # it), not at q = 0: from there the toggle stretches the clamp chain at clamping speed, under no zone limit
+    raw = bags.topic_table(d / 'closing', ['/plant/state', '/plant/forces'])
+    force = raw['/plant/forces']
+    first = int(np.flatnonzero(force['columns']['clamp_force_n'] > 0.0)[0])
+    contact_q = float(np.interp(force['stamps_ns'][first], raw['/plant/state']['stamps_ns'],
+                                raw['/plant/state']['columns']['crosshead/position']))
+    assert 0.05 < contact_q < pl.die_kiss_position_m
+    assert vq['limits'][0]['x'] == pytest.approx([pl.mold_protection_start_m, pl.die_kiss_position_m, contact_q],
+                                                 abs=1e-12)
     assert vq['limits'][0]['y'] == [pl.mold_protection_speed_mps, pl.die_kiss_speed_mps, pl.die_kiss_speed_mps]
+    assert f'until die-kiss contact at {contact_q:.3f} m' in vq['limits'][0]['label']
     # the drawn speed series is the bag's true state on the closing stroke, at the stated stride
     state = bags.topic_table(d / 'closing', ['/plant/state'])['/plant/state']['columns']
     q, v = state['crosshead/position'], state['crosshead/velocity']

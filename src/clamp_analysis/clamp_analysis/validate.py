@@ -505,7 +505,13 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             names = [(c.name, n, u) for c, _ in model[ch] for n, u in zip(c.param_names, c.units)]
             vals = np.concatenate([np.asarray(th, float) for _, th in model[ch]])
             blocks.append((ch, 'thesis' if ch == 'actuator' else None, names, vals, chan_fit[ch].cov))
-    if settings.hydraulic_channel and not interrupted and all(p.p_a_pa is not None for p in preps + hpreps):
+    no_pressures = [p.recording_id for p in preps + hpreps if p.p_a_pa is None]
+    if settings.hydraulic_channel and not interrupted and no_pressures:     # cannot identify it: said, not fitted
+        summary['hydraulic_channel_not_fitted'] = (f'{", ".join(no_pressures)} record(s) no chamber pressures '
+                                                   '(cylinder_force_n only): the hydraulic actuator channel cannot be '
+                                                   'identified and is not fitted')
+        log(summary['hydraulic_channel_not_fitted'])
+    if settings.hydraulic_channel and not interrupted and not no_pressures:
         hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw, settings)
         if hb is not None:
             blocks.append(hb)

@@ -97,7 +97,9 @@ def _table_note(option: str) -> str:
     return f'{unit}{span} (default {default}; node {node}, parameter {name})'
 
 
-def _run_options(parser: argparse.ArgumentParser) -> None:
+def _run_options(parser: argparse.ArgumentParser, records_one_run: bool = True) -> None:
+    """The options of a run. `records_one_run` False (tune: many cycles, no bag; its --plot is the tuning's own
+    figure): no --bag, and --plot is added by the caller."""
     parser.add_argument('scenario', choices=SCENARIOS, help='closing, opening or cycle (close, clamp, hold, ease, open)')
     # an option not given leaves the params file's value, else the parameter table's default (in the help)
     parser.add_argument('--mold-mass', type=_positive(float, '--mold-mass', True), default=None,
@@ -120,11 +122,13 @@ def _run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--actuator', choices=ACTUATORS, default=None,
                         help='the plant\'s actuator and the controller built for it: thesis (force source, the thesis '
                              'controller) or hydraulic (flow valve, the flow-valve controller)' + _table_note('actuator'))
-    parser.add_argument('--bag', type=Path, default=None, metavar='DIR',
-                        help='record the run there (default bags/<scenario>-<YYYYmmdd-HHMMSS>, -2, -3 ... when '
-                             'taken)')
-    parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
-                        help='also draw the run (clamp plot) into FILE.png, its data into FILE.json (default: no plot)')
+    if records_one_run:
+        parser.add_argument('--bag', type=Path, default=None, metavar='DIR',
+                            help='record the run there (default bags/<scenario>-<YYYYmmdd-HHMMSS>, -2, -3 ... when '
+                                 'taken)')
+        parser.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
+                            help='also draw the run (clamp plot) into FILE.png, its data into FILE.json '
+                                 '(default: no plot)')
     _force_flag(parser)
 
 
@@ -153,7 +157,9 @@ EXAMPLES = {
     'compare': 'clamp compare bags/A bags/B --plot a_vs_b.png',
     'import': 'clamp import ../shared/measurements/M01.csv --out bags/M01',
     'validate': 'clamp validate M01.csv M03.csv --holdout M02.csv --report reports/val',
-    'tune': 'clamp tune closing --cycles 10 --mold-mass 5000',
+    'tune': 'clamp tune closing --cycles 10 --mold-mass 5000 --plot tuning.png\n  '
+            'clamp tune opening --actuator hydraulic --fitted-model reports/val/fitted_model.json --cycles 6 '
+            '--write-params tuned.yaml',
     'plot': 'clamp plot bags/A --out A.png\n  clamp plot bags/A bags/B --out A_vs_B.png',
 }
 
@@ -218,8 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = _sub(sub, 'export', 'every topic of a bag as CSV (t_s, stamp_ns, named columns) or one MATLAB file')
     p.add_argument('bag', type=Path, metavar='BAG', help='the bag (a folder)')
     target = p.add_mutually_exclusive_group(required=True)
-    target.add_argument('--csv', type=Path, metavar='DIR', help='one CSV per topic into this new folder')
-    target.add_argument('--mat', type=Path, metavar='FILE.mat', help='one MATLAB file, a struct per topic')
+    target.add_argument('--csv', type=Path, metavar='DIR',
+                        help='one CSV per topic into this new folder (required: --csv or --mat)')
+    target.add_argument('--mat', type=Path, metavar='FILE.mat',
+                        help='one MATLAB file, a struct per topic (required: --csv or --mat)')
     _force_flag(p)
     _json_flag(p)
 
@@ -239,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _sub(sub, 'import', 'measurement (CSV + JSON sidecar) to a bag')
     p.add_argument('file', type=Path, metavar='FILE.csv', help='the measurement; its sidecar FILE.json beside it')
-    p.add_argument('--out', type=Path, required=True, metavar='BAG', help='the bag folder to write (new)')
+    p.add_argument('--out', type=Path, required=True, metavar='BAG', help='the bag folder to write (new; required)')
     _force_flag(p)
     _json_flag(p)
 
@@ -254,7 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
     _json_flag(p)
 
     p = _sub(sub, 'tune', 'cycle-to-cycle tuning of the deceleration points')
-    _run_options(p)
+    _run_options(p, records_one_run=False)
+    p.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
+                   help='draw the duration and each deceleration point\'s margin per cycle into FILE.png, its data '
+                        'into FILE.json (default: no plot)')
     p.add_argument('--cycles', type=_positive(int, '--cycles'), required=True, metavar='N',
                    help='at most this many cycles (required)')
     p.add_argument('--fitted-model', type=Path, default=None, metavar='FILE',
@@ -272,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = _sub(sub, 'plot', 'velocity vs position with the zone limits, the signals vs time, two runs overlaid')
     p.add_argument('bags', type=Path, nargs='+', metavar='BAG', help='one bag, or two to overlay')
     p.add_argument('--out', type=Path, required=True, metavar='FILE.png',
-                   help='the figure; the series, axes and labels drawn go to FILE.json beside it')
+                   help='the figure; the series, axes and labels drawn go to FILE.json beside it (required)')
     _force_flag(p)
     _json_flag(p)
     return parser
@@ -380,13 +391,14 @@ def launch_config(args: argparse.Namespace, values: dict | None = None, bag: Pat
 
 def cmd_launch(args: argparse.Namespace) -> dict:
     from .launcher import run_graph  # noqa: PLC0415
-    _scenario_values(args.scenario, run_options(args))      # refused before anything is made
+    import dataclasses  # noqa: PLC0415
+    values = _scenario_values(args.scenario, run_options(args))      # refused before anything is made
     plot_out = _plot_target(args)
+    # the whole launch (faults, namespace, nodes) is checked before a default bag name is reserved
+    config = launch_config(args, values, bag=args.bag or Path('bags') / f'{args.scenario}-unnamed')
     bag = _bag_target(args)
-    try:
-        config = launch_config(args, bag=bag)
-    finally:
-        outputs.release(bag)    # a default name's reservation: the recorder makes the folder itself
+    config = dataclasses.replace(config, bag=bag)
+    outputs.release(bag)    # a default name's reservation: the recorder makes the folder itself
     if bag.exists():        # --force: the old bag goes only now, the graph records live into the named folder
         import shutil  # noqa: PLC0415
         shutil.rmtree(bag)
@@ -400,7 +412,7 @@ def cmd_launch(args: argparse.Namespace) -> dict:
         out.update(faults_seen(recording_from_bag(result.bag).rows))
     except ImportError as exc:
         out['summary_error'] = f'run summary unavailable: {exc}'
-    out.update(bag=result.bag, timing=result.timing, ticks=result.ticks, stopped_by=result.stopped_by,
+    out.update(bag=result.bag, mode=result.mode, timing=result.timing, ticks=result.ticks, stopped_by=result.stopped_by,
                messages=result.messages, complete=True)
     if result.mode == 'realtime':
         from .rt_cause import classify_run  # noqa: PLC0415
@@ -561,24 +573,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _BadUsage as exc:
         return _refused(exc.prog, argparse.Namespace(json='--json' in argv), str(exc), outcome.EXIT_BAD_INPUT)
     prog = f'{PROG} {args.command}'
+    result_checked = False
     try:
-        if getattr(args, 'result', None) is not None:
-            outputs.check_target(args.result, getattr(args, 'force', False), '--result')
-        result = COMMANDS[args.command](args)
+        with _sigterm_as_interrupt():
+            if getattr(args, 'result', None) is not None:
+                outputs.check_target(args.result, getattr(args, 'force', False), '--result')
+                result_checked = True
+            result = COMMANDS[args.command](args)
     except (Interrupted, KeyboardInterrupt) as exc:
         return _refused(prog, args, f'interrupted ({exc or "SIGINT"}); what was finished is written with '
-                                    'complete: false', outcome.EXIT_FAILED)
+                                    'complete: false', outcome.EXIT_FAILED, result_checked, interrupted=True)
     except RunFailed as exc:
-        return _refused(prog, args, str(exc), outcome.EXIT_FAILED)
+        return _refused(prog, args, str(exc), outcome.EXIT_FAILED, result_checked)
     except (ValueError, FileNotFoundError) as exc:   # every package's bad-input error is a ValueError
         return _refused(prog, args, str(exc), outcome.EXIT_BAD_INPUT)
     except OSError as exc:                           # a write failed after the checks (the message names where
-        return _refused(prog, args, str(exc), outcome.EXIT_FAILED)    # the computed result was kept)
+        return _refused(prog, args, str(exc), outcome.EXIT_FAILED, result_checked)  # the computed result was kept)
     except Exception as exc:                         # a bug: one line all the same, the traceback on request
         if os.environ.get('CLAMP_TRACEBACK'):
             raise
         return _refused(prog, args, f'internal error {type(exc).__name__}: {exc} (CLAMP_TRACEBACK=1 shows where)',
-                        outcome.EXIT_FAILED)
+                        outcome.EXIT_FAILED, result_checked)
     if not isinstance(result, dict):
         result = {'result': result}
     _mark_safety_stops(result)
@@ -588,22 +603,65 @@ def main(argv: Sequence[str] | None = None) -> int:
     result['outcome'] = line
     result.setdefault('complete', not result.get('interrupted'))
     if getattr(args, 'result', None) is not None:
-        outputs.write_json(args.result, result, bool(result['complete']), getattr(args, 'force', False), '--result')
+        try:
+            outputs.write_json(args.result, result, bool(result['complete']), getattr(args, 'force', False),
+                               '--result')
+        except OSError as exc:       # after the work: the result still goes to stdout, the run counts as failed
+            jsonout.error(prog, f'--result {args.result} not written ({exc}); the result follows on stdout')
+            code = max(code, outcome.EXIT_FAILED)
     if args.json:
         jsonout.emit(result, True)
     else:
-        view = outcome.terminal_view({k: v for k, v in result.items() if k != 'outcome'})
+        view = outcome.terminal_view({k: v for k, v in result.items()     # an ok run's `failure: None` is noise
+                                      if k != 'outcome' and not (k == 'failure' and v is None)})
         jsonout.emit(view, False)
         print(line, flush=True)
     return code
 
 
-def _refused(prog: str, args: argparse.Namespace, message: str, code: int) -> int:
-    """One line on stderr; without --json the outcome line on stdout as well."""
+def _refused(prog: str, args: argparse.Namespace, message: str, code: int, write_result: bool = False,
+             interrupted: bool = False) -> int:
+    """One line on stderr; without --json the outcome line on stdout as well. A command that failed after its
+    checks (exit 1, `write_result`) still writes its --result file: the failure, `complete: false` (bad input,
+    exit 2, writes nothing)."""
+    first = message.strip().splitlines()[0] if message.strip() else 'unknown error'
     jsonout.error(prog, message)
+    if write_result and getattr(args, 'result', None) is not None:
+        try:
+            outputs.write_json(args.result, {'command': prog, 'outcome': f'FAILED: {first}', 'failure': first,
+                                             'interrupted': interrupted}, False, getattr(args, 'force', False),
+                               '--result')
+        except OSError as exc:
+            jsonout.error(prog, f'--result {args.result} not written ({exc})')
     if not getattr(args, 'json', False):
-        print(f'FAILED: {message.strip().splitlines()[0] if message.strip() else "unknown error"}', flush=True)
+        print(f'FAILED: {first}', flush=True)
     return code
+
+
+class _sigterm_as_interrupt:
+    """SIGTERM as SIGINT for the whole command (KeyboardInterrupt: exit 1, `interrupted`), so that a command
+    without a run loop of its own (export, compare, plot, import, ...) ends as the run loops do instead of
+    dying with the signal's code and a temporary output left behind. A run loop's SignalGuard takes both
+    signals over while it runs and gives them back."""
+
+    def __enter__(self):
+        import signal  # noqa: PLC0415
+        import threading  # noqa: PLC0415
+        self._saved = None
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            self._saved = signal.signal(signal.SIGTERM, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum, _frame):
+        raise KeyboardInterrupt('SIGTERM')
+
+    def __exit__(self, *exc):
+        if self._saved is not None:
+            import signal  # noqa: PLC0415
+            signal.signal(signal.SIGTERM, self._saved)
+        return False
 
 
 def _mark_safety_stops(result: dict) -> None:

@@ -17,6 +17,7 @@ from typing import Any, Mapping
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 LIST_HEAD = 5           # a list with more entries is summarised in the terminal
 SIGNALS_SHOWN = 10      # a comparison shows at most this many differing signals
+COUNTS_SHOWN = 10       # a table of counters with more entries shows its nonzero ones (or their total)
 
 
 def failure_reason(result: Mapping[str, Any]) -> str | None:
@@ -62,8 +63,8 @@ def key_figures(command: str, result: Mapping[str, Any]) -> str:
     if command in ('simulate', 'launch'):
         figs = [_fig(result, 'duration_s', '.4f'), _fig(result, 'speed_at_mold_protection_mps', '.4f'),
                 _fig(result, 'speed_at_die_kiss_mps', '.4f'), _fig(result, 'peak_clamp_force_n', '.4g')]
-        timing = result.get('timing') or {}
-        if isinstance(timing, Mapping) and timing.get('late_ticks') is not None:
+        timing = result.get('timing') or {}     # late ticks mean something on the wall clock only
+        if result.get('mode') == 'realtime' and isinstance(timing, Mapping) and timing.get('late_ticks') is not None:
             figs.append(f'late_ticks {timing["late_ticks"]}/{timing.get("ticks")}')
     elif command == 'tune':
         figs = [_fig(result, 'baseline_duration_s', '.4f'), _fig(result, 'final_duration_s', '.4f'),
@@ -82,6 +83,8 @@ def key_figures(command: str, result: Mapping[str, Any]) -> str:
         if isinstance(hold, Mapping):
             figs.append(f'holdout {hold.get("rms_force_residual_before_n", math.nan):.4g} -> '
                         f'{hold.get("rms_force_residual_after_n", math.nan):.4g} N')
+        if result.get('hydraulic_channel_not_fitted'):
+            figs.append('hydraulic channel not fitted (no chamber pressures)')
     elif command in ('import', 'play', 'reindex'):
         figs = [_fig(result, 'samples', 'd'), _fig(result, 'messages', 'd')]
     elif command == 'export':
@@ -124,6 +127,8 @@ def terminal_view(value: Any, key: str = '') -> Any:
         for k, v in value.items():
             if k == 'signals' and isinstance(v, Mapping) and all(isinstance(e, Mapping) for e in v.values()):
                 out[k] = _signals_view(v)
+            elif _is_counts(v):
+                out[k] = _counts_view(v)
             else:
                 out[k] = terminal_view(v, str(k))
         return out
@@ -140,9 +145,30 @@ def _signals_view(signals: Mapping[str, Mapping]) -> dict:
     worst = sorted(differing.items(), key=lambda kv: -_finite_or_inf(kv[1].get('max_abs')))[:SIGNALS_SHOWN]
     view: dict[str, Any] = {'compared': len(signals), 'equal': len(signals) - len(differing),
                             'differing': len(differing)}
-    if worst:
-        view['largest_differences'] = {k: {'rms': v.get('rms'), 'max_abs': v.get('max_abs')} for k, v in worst}
+    if worst:       # one line per signal; an infinite max_abs is a NaN in one bag where the other has a value
+        view['largest_differences'] = {
+            k: f'rms {_num(v.get("rms"))}, max_abs '
+               + ('NaN in one bag only' if v.get('max_abs') is None or not math.isfinite(float(v['max_abs']))
+                  else _num(v['max_abs'])) for k, v in worst}
     return view
+
+
+def _num(x: Any) -> str:
+    return 'nan' if x is None else f'{float(x):.6g}'
+
+
+def _is_counts(value: Any) -> bool:
+    return (isinstance(value, Mapping) and len(value) > COUNTS_SHOWN
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in value.values()))
+
+
+def _counts_view(counts: Mapping[str, int]) -> dict:
+    """A long table of counters in the terminal: its nonzero entries, or (when those are many) their total."""
+    nonzero = {k: v for k, v in counts.items() if v}
+    note = f'{len(counts)} entries; all with --json or --result FILE.json'
+    if len(nonzero) <= LIST_HEAD:
+        return {**nonzero, 'zero': f'the other {len(counts) - len(nonzero)}', 'note': note}
+    return {'entries': len(counts), 'nonzero': len(nonzero), 'total': sum(nonzero.values()), 'note': note}
 
 
 def _finite_or_inf(x: Any) -> float:

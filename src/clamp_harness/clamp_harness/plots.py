@@ -88,13 +88,20 @@ def plot_panels(bags: Sequence[str | Path], spec=None) -> dict[str, Any]:
     sigs = [bag_signals(b) for b in bags]
     label = (lambda i: Path(names[i]).name) if len(bags) > 1 else (lambda i: '')
     panels: list[dict] = []
-    zone = {'x': [pl.mold_protection_start_m, pl.die_kiss_position_m, 0.0],     # drawn as steps ('post')
+    # the die-kiss limit applies until die-kiss contact (summary.die_kiss_contact_index, of the first bag with a
+    # clamp force); after contact the toggle stretches the clamp chain and no zone limit applies
+    contact_q = next((q for q in (_contact_position(s) for s in sigs) if q is not None), None)
+    end_q = contact_q if contact_q is not None and contact_q < pl.die_kiss_position_m else 0.0
+    zone = {'x': [pl.mold_protection_start_m, pl.die_kiss_position_m, end_q],     # drawn as steps ('post')
             'y': [pl.mold_protection_speed_mps, pl.die_kiss_speed_mps, pl.die_kiss_speed_mps]}
+    until = (f'until die-kiss contact at {contact_q:.3f} m' if contact_q is not None
+             else 'to the end (no clamp force recorded: contact unknown)')
     vq = {'title': 'crosshead speed vs position (closing) with the zone limits', 'xlabel': 'crosshead position q [m]',
           'ylabel': 'closing speed -dq/dt [m/s]', 'invert_x': True, 'series': [],
+          'die_kiss_contact_m': contact_q,
           'limits': [{'label': f'mold protection <= {pl.mold_protection_speed_mps:g} m/s from '
                                f'{pl.mold_protection_start_m:g} m; die kiss <= {pl.die_kiss_speed_mps:g} m/s from '
-                               f'{pl.die_kiss_position_m:g} m', 'x': zone['x'], 'y': zone['y']}]}
+                               f'{pl.die_kiss_position_m:g} m {until}', 'x': zone['x'], 'y': zone['y']}]}
     for i, s in enumerate(sigs):
         tq, q = s['position_m']
         tv, v = s['velocity_mps']
@@ -153,6 +160,19 @@ def plot_panels(bags: Sequence[str | Path], spec=None) -> dict[str, Any]:
     return {'bags': names, 'panels': panels, 'sources': {n: s['_source'] for n, s in zip(names, sigs)},
             'complete': all(s['_complete'] is not False for s in sigs),
             'bags_complete': {n: s['_complete'] for n, s in zip(names, sigs)}}
+
+
+def _contact_position(sig: dict) -> float | None:
+    """Crosshead position at die-kiss contact of one bag (None: the bag records no clamp force)."""
+    from .summary import die_kiss_contact_index  # noqa: PLC0415
+    if 'clamp_force_n' not in sig:
+        return None
+    tf, f = sig['clamp_force_n']
+    i = die_kiss_contact_index(f)
+    if i >= f.size:
+        return None
+    tq, q = sig['position_m']
+    return float(np.interp(tf[i], tq, q))
 
 
 def _closing_mask(q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -141,8 +141,7 @@ def run_summary(result, end_position_m: float = CLOSING_END_M, open_position_m: 
 
     # closing stroke: from the start until die-kiss contact (first clamp force > 0)
     summary = {'scenario': scenario, 'failure': getattr(result, 'failure', None)}
-    contact = np.nonzero(tr.clamp_force_n > 0.0)[0]
-    i_contact = int(contact[0]) if contact.size else tr.n
+    i_contact = die_kiss_contact_index(tr.clamp_force_n)
     has_closing = scenario in ('closing', 'cycle')
     violations = []
     if has_closing:
@@ -216,3 +215,10 @@ def run_summary(result, end_position_m: float = CLOSING_END_M, open_position_m: 
 def _first_index(phase, name) -> int:
     idx = np.nonzero(phase == name)[0]
     return int(idx[0]) if idx.size else len(phase)
+
+
+def die_kiss_contact_index(clamp_force_n: np.ndarray) -> int:
+    """Die-kiss contact: the first sample with a clamp force > 0 (len when there is none); the die-kiss zone's
+    speed limit applies from x_dk until here (the one definition; the plots draw the limit to it too)."""
+    contact = np.nonzero(np.asarray(clamp_force_n) > 0.0)[0]
+    return int(contact[0]) if contact.size else int(np.asarray(clamp_force_n).size)
