@@ -181,3 +181,20 @@ def test_the_committed_matrix_report_is_of_these_cases_and_every_case_is_as_decl
     assert [r['case'] for r in report['cases']] == [c.name for c in cases]
     assert [r['case'] for r in report['cases'] if r['verdict'] != 'pass'] == []
     assert report['command'] == '.venv/bin/python benchmarks/bad_input_matrix.py'
+
+
+def test_the_residual_waterfall_ends_at_the_headline_figure_of_the_channel():
+    from clamp_harness.plots import residual_waterfall
+    summary = {'channels': {'mechanics': {'before': 100.0, 'after': 40.0},
+                            'actuator': {'model': 'hydraulic', 'before': 500.0, 'untuned_hydraulic': 90.0,
+                                         'after': 20.0}},
+               'effects_added': [{'name': 'friction', 'channel': 'mechanics', 'rms_residual_n': 40.0},
+                                 {'name': 'gain', 'channel': 'actuator', 'actuator_model': 'thesis',
+                                  'rms_residual_n': 300.0},
+                                 {'name': 'lag', 'channel': 'actuator', 'actuator_model': 'hydraulic',
+                                  'rms_residual_n': 30.0}]}
+    mech, act = residual_waterfall(summary)['panels']
+    assert mech['series'][0]['x'] == ['baseline', 'friction'] and mech['series'][0]['y'] == [100.0, 40.0]
+    assert 'hydraulic actuator: the headline figure' in act['title']
+    assert act['series'][0]['x'] == ['untuned hydraulic', 'lag', 'joint refit (headline)']   # no thesis effect
+    assert act['series'][0]['y'] == [90.0, 30.0, 20.0]
