@@ -488,7 +488,7 @@ def cases(fx: dict) -> list[Case]:
     add(Case('tune --fitted-model missing', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',
                                                        d / 'none.json'], 'error', 'does not exist'))
     add(Case('tune --fitted-model not a model file', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',
-                                                                d / 'm.json'], 'error', "missing key 'machine_spec'",
+                                                                d / 'm.json'], 'error', 'model file: missing key',
              lambda d: (d / 'm.json').write_text('{"effects": 3}')))
     add(Case('tune --fitted-model of another machine', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',
                                                                   d / 'm.json'], 'error', 'another machine',
