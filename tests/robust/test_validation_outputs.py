@@ -41,3 +41,22 @@ def test_effects_added_carry_the_parameters_of_the_model_file(tmp_path):
     assert mech['y'][0] == s['channels']['mechanics']['before']
     model = s['channels']['actuator'].get('model', 'thesis')
     assert model in fig['panels'][1]['title'] or model == 'thesis'
+
+
+def test_the_actuator_plots_draw_the_hydraulic_model_the_headline_figure_comes_from(tmp_path, monkeypatch):
+    from clamp_analysis import report
+    drawn = {}
+    real = report.write_plots
+
+    def spy(*args, **kwargs):
+        drawn.update(kwargs)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(report, 'write_plots', spy)
+    s = run_validation([cut_recording(tmp_path, 'M01', 3000, SRC)], [], report_dir=tmp_path / 'rep',
+                       log=lambda m: None, settings=ValidationSettings(max_effects=2))
+    assert s['channels']['actuator'].get('model') == 'hydraulic'       # the recordings' headline model
+    assert drawn['actuator_headline'] == 'hydraulic'
+    theta = drawn['hydraulic_theta']
+    # the parameters drawn are those of the hydraulic effects after the joint refit (what the headline RMS is of)
+    assert theta and {k: v for e in s['hydraulic_effects'] for k, v in e['parameters'].items()} == theta
+    assert (tmp_path / 'rep' / 'M01_actuator.png').stat().st_size > 10_000

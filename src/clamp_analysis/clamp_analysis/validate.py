@@ -511,10 +511,12 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                                                    '(cylinder_force_n only): the hydraulic actuator channel cannot be '
                                                    'identified and is not fitted')
         log(summary['hydraulic_channel_not_fitted'])
+    hydraulic_theta = None          # the jointly refitted hydraulic parameters (the report plots draw that model)
     if settings.hydraulic_channel and not interrupted and not no_pressures:
         hb = _hydraulic_stage(summary, effects_for_file, preps, hpreps, spec, log, sw, settings)
         if hb is not None:
             blocks.append(hb)
+            hydraulic_theta = {key: float(value) for (_, key, _), value in zip(hb[2], hb[3])}
     summary['joint'] = joint_report(blocks)
     for pair in summary['joint']['trade_offs']:
         ja, jb = pair['joint_ci95'][pair['a']], pair['joint_ci95'][pair['b']]
@@ -534,8 +536,9 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
             model_out = report_dir / 'fitted_model.json'
         try:
             from . import report
-            report.write_plots(report_dir, preps, hpreps, spec, model, log=log,
-                               actuator_headline=summary['channels']['actuator'].get('model', 'thesis'))
+            headline = summary['channels']['actuator'].get('model', 'thesis')
+            report.write_plots(report_dir, preps, hpreps, spec, model, log=log, actuator_headline=headline,
+                               hydraulic_theta=hydraulic_theta if headline == 'hydraulic' else None)
         except Exception as exc:     # plots are a convenience; never lose the summary for them
             log(f'plots failed: {exc}')
         sw.lap('plots')

@@ -280,10 +280,11 @@ def residual_waterfall(summary: dict) -> dict[str, Any]:
         start = info.get('untuned_hydraulic') if model == 'hydraulic' else info.get('before')
         labels = ['baseline' if model != 'hydraulic' else 'untuned hydraulic'] + [e['name'] for e in steps]
         values = [start] + [e.get('rms_residual_n') for e in steps]
-        after = info.get('after')       # the headline figure: after the final (joint) refit of the effects added
+        after = info.get('after')       # the headline figure: after the final (joint) refit of the effects added;
+        #                                  a bar of its own when it differs visibly (0.1 %) from the last effect's
         if isinstance(after, (int, float)) and values[-1] is not None and not math.isclose(after, values[-1],
-                                                                                            rel_tol=1e-9):
-            labels.append('joint refit (headline)')
+                                                                                            rel_tol=1e-3):
+            labels.append('joint refit (headline)' if model == 'hydraulic' else 'final refit (headline)')
             values.append(after)
         title = f'{ch} channel' + (f' ({model} actuator: the headline figure)' if model else '')
         panels.append({'title': f'residual waterfall, {title}', 'xlabel': 'effect added (in order)',
