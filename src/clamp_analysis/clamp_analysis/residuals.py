@@ -159,6 +159,50 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
                     comps, f_model, f_act, mask, fs, {'window_s': window_s, 'order': order, 'cutoff_hz': fc})
 
 
+def quantisation_step(x) -> float:
+    """A quantised signal's step, read off the data: its smallest non-zero sample-to-sample change (0 when
+    constant). For recordings whose sidecar does not declare its ADC steps (the synthetic ones)."""
+    dx = np.abs(np.diff(np.asarray(x, dtype=float)))
+    dx = dx[dx > 0.0]
+    return float(dx.min()) if dx.size else 0.0
+
+
+def sensor_steps(meas) -> dict:
+    """The ADC steps of a recording's sensors [SI]: `position_m`, and `p_a_pa`, `p_b_pa` (recordings with chamber
+    pressures) or `force_n`. From the sidecar's `sensors` block where it declares them, else from the data."""
+    sc = (meas.sidecar or {}).get('sensors', {}) if isinstance(meas.sidecar, dict) else {}
+    pos = sc.get('position', {}).get('adc_step_m')
+    out = {'position_m': float(pos) if pos else quantisation_step(meas.crosshead_position_m)}
+    if meas.p_a_pa is not None:
+        for key, sensor, x in (('p_a_pa', 'pressure_A', meas.p_a_pa), ('p_b_pa', 'pressure_B', meas.p_b_pa)):
+            st = sc.get(sensor, {}).get('adc_step_bar')
+            out[key] = float(st) * 1e5 if st else quantisation_step(x)
+    else:
+        out['force_n'] = quantisation_step(meas.cylinder_force_n)
+    return out
+
+
+def requantised(meas, seed: int = 0):
+    """`meas` with one more independent draw of its sensors' quantisation error added (uniform +-step / 2 on the
+    position and on the force, or on both chamber pressures and the force made from them, eq. 2.5; steps:
+    `sensor_steps`). Prepared like the recording, the difference of its residual from the recording's is the
+    residual a quantisation error of that size makes through the conditioning: the recording's own noise floor
+    (`validate`: a residual several times it is no noise, white or not). White uniform error is an upper bound for
+    a slowly moving signal's (whose quantisation error is smaller and correlated)."""
+    from dataclasses import replace
+    rng = np.random.default_rng(seed)
+    st = sensor_steps(meas)
+    n = meas.n_samples
+    u = lambda step: rng.uniform(-0.5 * step, 0.5 * step, n)
+    q = meas.crosshead_position_m + u(st['position_m'])
+    if meas.p_a_pa is not None:
+        pa, pb = meas.p_a_pa + u(st['p_a_pa']), meas.p_b_pa + u(st['p_b_pa'])
+        return replace(meas, crosshead_position_m=q, p_a_pa=pa, p_b_pa=pb,
+                       cylinder_force_n=pa * meas.area_a_m2 - pb * meas.area_b_m2, extra={})
+    return replace(meas, crosshead_position_m=q, cylinder_force_n=meas.cylinder_force_n + u(st['force_n']),
+                   extra={})
+
+
 # ---------------------------------------------------------------------------------------------- statistics
 def rms(x) -> float:
     x = np.asarray(x, dtype=float)

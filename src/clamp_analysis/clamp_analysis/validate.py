@@ -28,7 +28,8 @@ from . import candidates as cand_mod
 from .errors import AnalysisError, FitError
 from .measurement import Measurement, check_excitation, check_same_machine, load_measurement
 from .params import DEFAULTS
-from .residuals import by_phase, by_position, channel_summary, prepare, regressor_correlations, rms, whiteness
+from .residuals import (by_phase, by_position, channel_summary, prepare, regressor_correlations, requantised, rms,
+                        whiteness)
 
 CHANNELS = ('mechanics', 'actuator')
 
@@ -71,6 +72,12 @@ class ValidationSettings:
     whiteness_fraction: float = 0.1
     fit_decimation: int = 5
     negligible_nrmse: float = 0.02      # a residual below 2 % of the force variation counts as explained
+    # a final residual this many times the recordings' own quantisation floor (residuals.requantised) is reported
+    # as unexplained even when the whiteness test passes it (None: the whiteness test alone). The 20 Hz whiteness
+    # test is blind to a 4.6-4.9 Hz burst (its autocorrelation ~0 at odd lags: 2 of 20 lags outside the band, within
+    # the 10 % allowed); over the recovery study's machines the ratio is <= 1.09 on the null machines, <= 1.7 on the
+    # library ones after their fit, >= 2.69 with the outside-library ripple (docs/validation.md)
+    unexplained_floor_ratio: float | None = 2.0
     hydraulic_channel: bool = True      # also fit the HydraulicActuator on the actuator channel
     # what the hydraulic channel's candidate search and joint refit compare (hydraulic_channel.CRITERIA): the
     # chamber pressures p_A, p_B (output error; the force confounds the supply droop with the changeover)
@@ -86,6 +93,8 @@ class ValidationSettings:
             raise AnalysisError(f'min_relative_gain must be in [0, 1), got {self.min_relative_gain}')
         if not 1 <= self.max_effects <= 16:
             raise AnalysisError(f'max_effects must be in 1..16, got {self.max_effects}')
+        if self.unexplained_floor_ratio is not None and not self.unexplained_floor_ratio > 0.0:
+            raise AnalysisError(f'unexplained_floor_ratio must be None or > 0, got {self.unexplained_floor_ratio}')
         if self.fit_decimation < 1 or self.whiteness_decimation < 1:
             raise AnalysisError('decimations must be >= 1')
         if self.hydraulic_drop_loss is not None and not self.hydraulic_drop_loss >= 0.0:
@@ -236,6 +245,21 @@ def _where(preps, res_by_rec):
             'position_m': [pos['edges_m'][i], pos['edges_m'][i + 1]], 'position_rms_n': rms_bins[i],
             'time_s': [float(t_edges[k]), float(t_edges[k + 1])], 'time_rms_n': float(t_rms[k]),
             'by_phase': phases}
+
+
+def _quantisation_floor(fit_m, preps, spec, model, settings) -> dict:
+    """Per channel, the RMS residual [N] that one more draw of the recordings' quantisation error makes through the
+    conditioning and the final model (residuals.requantised, recording i with seed i): the fit recordings' own noise
+    floor, against which `unexplained` judges a residual the whiteness test passes. {} when switched off."""
+    if settings.unexplained_floor_ratio is None:
+        return {}
+    qpreps = [prepare(requantised(m, seed=i), spec, settings.savgol_window_s) for i, m in enumerate(fit_m)]
+    out = {}
+    for ch in CHANNELS:
+        r0 = _channel_residuals(preps, spec, ch, model[ch])
+        r1 = _channel_residuals(qpreps, spec, ch, model[ch])
+        out[ch] = rms(np.concatenate([(r1[p.recording_id] - r0[p.recording_id])[p.mask] for p in preps]))
+    return out
 
 
 def _fin(x):
@@ -429,14 +453,20 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
     final = {ch: channel_summary(preps, _channel_residuals(preps, spec, ch, model[ch]), ch, **wkw) for ch in CHANNELS}
     hfinal = ({ch: channel_summary(hpreps, _channel_residuals(hpreps, spec, ch, model[ch]), ch, **wkw)
                for ch in CHANNELS} if hpreps else None)
+    floor = _quantisation_floor(fit_m, preps, spec, model, settings)
     for ch in CHANNELS:
-        if not final[ch]['white'] and final[ch]['nrmse'] >= settings.negligible_nrmse:
+        above = floor.get(ch) is not None and final[ch]['rms_n'] >= settings.unexplained_floor_ratio * floor[ch]
+        if (not final[ch]['white'] or above) and final[ch]['nrmse'] >= settings.negligible_nrmse:
             where = _where(preps, _channel_residuals(preps, spec, ch, model[ch]))
             added.append({'name': f'unexplained_{ch}', 'category': 'unexplained', 'channel': ch,
                           'parameters': {'dominant_phase': where['phase'], 'phase_rms_n': where['phase_rms_n'],
                                          'dominant_position_m': where['position_m'],
                                          'position_rms_n': where['position_rms_n'],
-                                         'dominant_time_s': where['time_s'], 'time_rms_n': where['time_rms_n']},
+                                         'dominant_time_s': where['time_s'], 'time_rms_n': where['time_rms_n'],
+                                         'why': ('not white' if not final[ch]['white'] else '')
+                                         + (' and ' if above and not final[ch]['white'] else '')
+                                         + (f"{final[ch]['rms_n'] / floor[ch]:.2f} x the quantisation floor "
+                                            f"({floor[ch]:.4g} N)" if above else '')},
                           'rms_force_residual_n': final['mechanics']['rms_n'],
                           'rms_residual_n': final[ch]['rms_n'], 'explained_fraction': 0.0,
                           'actuator_model': 'thesis' if ch == 'actuator' else None})
@@ -458,7 +488,8 @@ def run_validation(recordings, holdout=(), report_dir=None, log=print_to_stderr,
                   'residual_white': bool(final['mechanics']['white'])},
         'channels': {ch: {'before': base[ch]['rms_n'], 'after': final[ch]['rms_n'], 'unit': 'N',
                           'nrmse_before': base[ch]['nrmse'], 'nrmse_after': final[ch]['nrmse'],
-                          'white_after': final[ch]['white']} for ch in CHANNELS},
+                          'white_after': final[ch]['white'],
+                          'quantisation_floor_n': floor.get(ch)} for ch in CHANNELS},
         'recordings': [m.recording_id for m in fit_m],
         'holdout_recordings': [m.recording_id for m in hold_m],
         'ranking': ranking_log,
