@@ -71,7 +71,8 @@ def make_measurement(rid, effects=(), mold_mass_kg=0.0, v_fast=0.8, **kw) -> Mea
                        valve_command_v=u, reference_velocity_mps=v_ref, differential_on=np.zeros(n, bool),
                        phase=np.array(['closing'] * n), p_a_pa=None, p_b_pa=None, cylinder_force_n=f,
                        mold_mass_kg=mold_mass_kg, clamp_percent=100.0, area_a_m2=SPEC.cylinder.area_a_m2,
-                       area_b_m2=SPEC.cylinder.area_b_m2, sample_rate_hz=1000.0)
+                       area_b_m2=SPEC.cylinder.area_b_m2, sample_rate_hz=1000.0,
+                       force_is_period_mean=True)      # f_rows[k]: the thesis actuator's force over the last period
 
 
 CONDITIONS = ((0.0, 0.6), (5000.0, 0.9), (15000.0, 0.75), (10000.0, 0.7))   # (mold kg, v_fast); last = holdout

@@ -63,6 +63,11 @@ class Measurement:
     output_delay_periods: int = 1
     input_delay_periods: int = 1
     extra: dict = field(default_factory=dict)
+    # True: row k's force is the force held over the period [t_{k-1}, t_k] (a force-source actuator's, as our plant
+    # reports it: /plant/analog tick k is the output after the step that ends at t_k), centred half a period before
+    # the position sample it sits beside; `residuals.prepare` then takes the motion at t_k - dt / 2. False: the force
+    # (or the chamber pressures it is made of) is sampled at t_k like the position (load_measurement's recordings)
+    force_is_period_mean: bool = False
 
     @property
     def n_samples(self) -> int:

@@ -129,8 +129,14 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     if meas.n_samples < 4 * int(window_s * fs):
         raise AnalysisError(f'recording {meas.recording_id}: {meas.n_samples} samples is too short')
     fc = savgol_equivalent_cutoff_hz(window_s, fs, order)
-    _, v, a = consistent_derivatives(meas.crosshead_position_m, fs, fc)
     q = meas.crosshead_position_m.astype(float)
+    if meas.force_is_period_mean:
+        # the force of row k is that of the period [t_{k-1}, t_k]: the motion it balances is the one at its middle,
+        # (q_{k-1} + q_k) / 2 (half a sample back; left as it is, the half-sample lag between the force and the
+        # acceleration biased a fitted LSP mass error by -1 % on a noise-free machine, -45 kg on 3.4-5.1 t,
+        # reports/validation_recovery/mass_bias.md)
+        q = np.concatenate([q[:1], 0.5 * (q[1:] + q[:-1])])
+    _, v, a = consistent_derivatives(q, fs, fc)
     f_s = consistent_lowpass(meas.cylinder_force_n, fs, fc)
     inv = InverseModel(spec, meas.mold_mass_kg, meas.clamp_percent)
     comps = inv.components(q, v, a)
@@ -141,8 +147,7 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     # phase, ~1 / (2 f_c)), so sign(S v) switches too early and S(sign(S v)) misses the measured S(sign v) by
     # the friction force over ~50 ms at every start and stop; a wider low-pass follows the breakaway closer,
     # its larger noise at rest averages out in S (candidates: S(tanh(v_sign / v_eps)))
-    comps['v_sign_mps'] = consistent_derivatives(meas.crosshead_position_m, fs,
-                                                 min(SIGN_BANDWIDTH_FACTOR * fc, 0.45 * fs))[1]
+    comps['v_sign_mps'] = consistent_derivatives(q, fs, min(SIGN_BANDWIDTH_FACTOR * fc, 0.45 * fs))[1]
     # the clamp term is a nonlinear function of the (raw) position: the force it adds to the measured one went
     # through S with it, so the model's goes through S too (the linear inertia and velocity terms take the
     # filtered motion: S commutes with them up to the slow variation of M(q))
