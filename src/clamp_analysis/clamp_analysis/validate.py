@@ -75,8 +75,8 @@ class ValidationSettings:
     # a final residual this many times the recordings' own quantisation floor (residuals.requantised) is reported
     # as unexplained even when the whiteness test passes it (None: the whiteness test alone). The 20 Hz whiteness
     # test is blind to a 4.6-4.9 Hz burst (its autocorrelation ~0 at odd lags: 2 of 20 lags outside the band, within
-    # the 10 % allowed); over the recovery study's machines the ratio is <= 1.09 on the null machines, <= 1.7 on the
-    # library ones after their fit, >= 2.69 with the outside-library ripple (docs/validation.md)
+    # the 10 % allowed); over the recovery study's machines the ratio is <= 1.11 on the null machines, <= 1.66 on the
+    # library ones after their fit, >= 2.68 with the outside-library ripple (reports/validation_recovery/floor_ratios.md)
     unexplained_floor_ratio: float | None = 2.0
     hydraulic_channel: bool = True      # also fit the HydraulicActuator on the actuator channel
     # what the hydraulic channel's candidate search and joint refit compare (hydraulic_channel.CRITERIA): the
