@@ -129,8 +129,14 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     if meas.n_samples < 4 * int(window_s * fs):
         raise AnalysisError(f'recording {meas.recording_id}: {meas.n_samples} samples is too short')
     fc = savgol_equivalent_cutoff_hz(window_s, fs, order)
-    _, v, a = consistent_derivatives(meas.crosshead_position_m, fs, fc)
     q = meas.crosshead_position_m.astype(float)
+    if meas.force_is_period_mean:
+        # the force of row k is that of the period [t_{k-1}, t_k]: the motion it balances is the one at its middle,
+        # (q_{k-1} + q_k) / 2 (half a sample back; left as it is, the half-sample lag between the force and the
+        # acceleration biased a fitted LSP mass error by -1 % on a noise-free machine, -45 kg on 3.4-5.1 t,
+        # reports/validation_recovery/mass_bias.md)
+        q = np.concatenate([q[:1], 0.5 * (q[1:] + q[:-1])])
+    _, v, a = consistent_derivatives(q, fs, fc)
     f_s = consistent_lowpass(meas.cylinder_force_n, fs, fc)
     inv = InverseModel(spec, meas.mold_mass_kg, meas.clamp_percent)
     comps = inv.components(q, v, a)
@@ -141,8 +147,7 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     # phase, ~1 / (2 f_c)), so sign(S v) switches too early and S(sign(S v)) misses the measured S(sign v) by
     # the friction force over ~50 ms at every start and stop; a wider low-pass follows the breakaway closer,
     # its larger noise at rest averages out in S (candidates: S(tanh(v_sign / v_eps)))
-    comps['v_sign_mps'] = consistent_derivatives(meas.crosshead_position_m, fs,
-                                                 min(SIGN_BANDWIDTH_FACTOR * fc, 0.45 * fs))[1]
+    comps['v_sign_mps'] = consistent_derivatives(q, fs, min(SIGN_BANDWIDTH_FACTOR * fc, 0.45 * fs))[1]
     # the clamp term is a nonlinear function of the (raw) position: the force it adds to the measured one went
     # through S with it, so the model's goes through S too (the linear inertia and velocity terms take the
     # filtered motion: S commutes with them up to the slow variation of M(q))
@@ -157,6 +162,50 @@ def prepare(meas, spec, window_s: float = 0.051, order: int = 3, edge_s: float =
     return Prepared(meas.recording_id, meas.t_s, q, v, a, f_s, meas.valve_command_v, meas.differential_on,
                     meas.phase, meas.p_a_pa, meas.p_b_pa, meas.mold_mass_kg, meas.clamp_percent, d, inv,
                     comps, f_model, f_act, mask, fs, {'window_s': window_s, 'order': order, 'cutoff_hz': fc})
+
+
+def quantisation_step(x) -> float:
+    """A quantised signal's step, read off the data: its smallest non-zero sample-to-sample change (0 when
+    constant). For recordings whose sidecar does not declare its ADC steps (the synthetic ones)."""
+    dx = np.abs(np.diff(np.asarray(x, dtype=float)))
+    dx = dx[dx > 0.0]
+    return float(dx.min()) if dx.size else 0.0
+
+
+def sensor_steps(meas) -> dict:
+    """The ADC steps of a recording's sensors [SI]: `position_m`, and `p_a_pa`, `p_b_pa` (recordings with chamber
+    pressures) or `force_n`. From the sidecar's `sensors` block where it declares them, else from the data."""
+    sc = (meas.sidecar or {}).get('sensors', {}) if isinstance(meas.sidecar, dict) else {}
+    pos = sc.get('position', {}).get('adc_step_m')
+    out = {'position_m': float(pos) if pos else quantisation_step(meas.crosshead_position_m)}
+    if meas.p_a_pa is not None:
+        for key, sensor, x in (('p_a_pa', 'pressure_A', meas.p_a_pa), ('p_b_pa', 'pressure_B', meas.p_b_pa)):
+            st = sc.get(sensor, {}).get('adc_step_bar')
+            out[key] = float(st) * 1e5 if st else quantisation_step(x)
+    else:
+        out['force_n'] = quantisation_step(meas.cylinder_force_n)
+    return out
+
+
+def requantised(meas, seed: int = 0):
+    """`meas` with one more independent draw of its sensors' quantisation error added (uniform +-step / 2 on the
+    position and on the force, or on both chamber pressures and the force made from them, eq. 2.5; steps:
+    `sensor_steps`). Prepared like the recording, the difference of its residual from the recording's is the
+    residual a quantisation error of that size makes through the conditioning: the recording's own noise floor
+    (`validate`: a residual several times it is no noise, white or not). White uniform error is an upper bound for
+    a slowly moving signal's (whose quantisation error is smaller and correlated)."""
+    from dataclasses import replace
+    rng = np.random.default_rng(seed)
+    st = sensor_steps(meas)
+    n = meas.n_samples
+    u = lambda step: rng.uniform(-0.5 * step, 0.5 * step, n)
+    q = meas.crosshead_position_m + u(st['position_m'])
+    if meas.p_a_pa is not None:
+        pa, pb = meas.p_a_pa + u(st['p_a_pa']), meas.p_b_pa + u(st['p_b_pa'])
+        return replace(meas, crosshead_position_m=q, p_a_pa=pa, p_b_pa=pb,
+                       cylinder_force_n=pa * meas.area_a_m2 - pb * meas.area_b_m2, extra={})
+    return replace(meas, crosshead_position_m=q, cylinder_force_n=meas.cylinder_force_n + u(st['force_n']),
+                   extra={})
 
 
 # ---------------------------------------------------------------------------------------------- statistics
