@@ -60,3 +60,17 @@ def test_wall_clock_ticks_run_each_tick_once_at_its_time_and_skip_to_the_one_due
     assert ticks.due(1_004_500_000) == 4                    # woke 3.45 ms late: ticks 2 and 3 are skipped
     assert ticks.wake_ns() == 1_005_050_000
     assert abs(ticks.lateness_s(4, 1_004_500_000) - 0.5e-3) < 1e-12
+
+
+def test_the_tick_chain_holds_every_loop_link_once_each_after_the_link_it_answers():
+    from clamp_io.schedule import TICK_CHAIN
+    from clamp_io.topics import LOOP_NODES, loop_links, topic
+    inputs = sorted((n, t.name) for n in LOOP_NODES for t, _ in loop_links(n)[1])
+    assert sorted(TICK_CHAIN) == inputs and len(set(TICK_CHAIN)) == len(TICK_CHAIN)
+    # a message is taken after the message its publisher answers: the publisher of each link takes (one of) its own
+    # inputs earlier in the chain, or it is the rack, whose tick starts the chain
+    for i, (node, name) in enumerate(TICK_CHAIN):
+        publisher = topic(name).publisher
+        assert publisher == 'io_rack' or any(n == publisher for n, _ in TICK_CHAIN[:i]), (node, name)
+    # the controller computes U_{k+1} from M_k and R_k: it takes the measurement before the reference's R_{k+1}
+    assert TICK_CHAIN.index(('controller', '/io/measurement')) < TICK_CHAIN.index(('controller', '/reference/setpoint'))

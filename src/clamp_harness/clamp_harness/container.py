@@ -6,10 +6,15 @@ topics, but one executor and one thread.
     (clamp launch --mode realtime --design composed starts it so; PARAMS.yaml has a section per node)
 
 The one thread runs the I/O rack's tick itself when it is due (schedule.WallClockTicks through
-IoRackNode.run_due_tick) and the executor's callbacks between ticks, one at a time; so the tick's chain -- the
-rack publishes M_k and V_k, the plant integrates V_k and answers Y_{k+1}, the reference and the controller answer
-R_{k+1} and U_{k+1} -- runs within the period in that one thread, and nothing waits for the GIL (no clock thread)
-or for another process to be scheduled (four Python processes on two CPUs). The recorder stays in the harness's
+IoRackNode.run_due_tick) and, right after it, the tick's chain in causal order (schedule.TICK_CHAIN through
+runtime.take_chain): the rack publishes M_k and V_k, the plant integrates V_k and answers Y_{k+1}, the reference and
+the controller answer R_{k+1} and U_{k+1}, the rack stores Y_{k+1} and U_{k+1} -- each message taken from its
+subscription as soon as it is there (intra-process delivery within publish()), in one pass. Between ticks the
+executor runs the rest (timers, /graph/done, parameters). Nothing waits for the GIL (no clock thread) or for another
+process to be scheduled (four Python processes on two CPUs), and nothing of tick k waits in the executor's queue
+behind older work: with the chain left to the executor's FIFO queue, a queue that fell behind (the first ticks'
+first-call costs, a stall) stayed behind at ~75 % load and the watchdogs tripped on "lost" messages that were only
+queued (reports/realtime/NOTES-rtwarm-2026-12-22.md). A chain longer than the period makes the next tick late. The recorder stays in the harness's
 process, on the other CPU, fed by DDS: off the loop. Lockstep is not composed (the launcher refuses it): a
 lockstep graph is the processes' round trip by design.
 """
@@ -22,6 +27,7 @@ import threading
 
 from clamp_io import runtime
 from clamp_io.lifecycle import CONTAINER_NODE
+from clamp_io.schedule import TICK_CHAIN
 
 # real time: one OS process per node ('processes'), or the four loop nodes in this one process ('composed').
 # Lockstep and runs with injected faults (a fault kills a node's own process) are 'processes'.
@@ -41,10 +47,11 @@ def build_nodes():
     return rack, [rack, PlantNode(), ReferenceNode(), ControllerNode()]
 
 
-def spin_composed(executor, rack, keep_going) -> None:
-    """The composed loop: the rack's tick when due, else the executor's next callback (waiting at most until the
+def spin_composed(executor, rack, nodes, keep_going) -> None:
+    """The composed loop: the rack's tick when due and right after it the tick's chain in causal order
+    (schedule.TICK_CHAIN through runtime.take_chain), else the executor's next callback (waiting at most until the
     tick): clamp_io.runtime.spin, the loop every node process runs."""
-    runtime.spin(executor, keep_going, rack)
+    runtime.spin(executor, keep_going, rack, runtime.chain_links(nodes, TICK_CHAIN))
 
 
 def main(args=None) -> int:
@@ -75,7 +82,7 @@ def main(args=None) -> int:
         # the scenario, on_done 'exit' ends it once every node may leave (clamp_io.lifecycle)
         runtime.realtime_setup(CONTAINER_NODE, rack.done_watch.values, False, rack.get_logger())
         watches = [n.done_watch for n in nodes]
-        spin_composed(executor, rack, lambda: rclpy.ok() and not stop.is_set()
+        spin_composed(executor, rack, nodes, lambda: rclpy.ok() and not stop.is_set()
                       and not all(w.finished for w in watches))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

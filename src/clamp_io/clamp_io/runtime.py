@@ -151,10 +151,46 @@ def _threads() -> list[int]:
         return [0]
 
 
-def spin(executor, keep_going, ticker=None) -> None:
+def chain_links(nodes, chain) -> list[tuple]:
+    """The subscriptions of ``chain`` (schedule.TICK_CHAIN: (node name, topic) in causal order) among ``nodes`` (the
+    nodes of this process), as (take, message type, raw, callback) in that order; a link whose node or subscription
+    is not in this process is left out (its messages come through the executor)."""
+    from clamp_io.endpoints import node_topic_name
+    by_name = {n.get_name(): n for n in nodes}
+    links = []
+    for node_name, topic_name in chain:
+        node = by_name.get(node_name)
+        if node is None:
+            continue
+        resolved = node.resolve_topic_name(node_topic_name(topic_name))
+        for sub in node.subscriptions:
+            if sub.topic_name == resolved:
+                links.append((sub.handle.take_message, sub.msg_type, sub.raw, sub.callback))
+                break
+    return links
+
+
+def take_chain(links) -> int:
+    """Every message waiting on the chain's subscriptions, link by link in the chain's order, each handed to its
+    subscription's callback (what the executor would do later: its own event for a message taken here finds the
+    subscription empty and does nothing). A message a callback publishes on a later link of this process is waiting
+    there by then (intra-process delivery within publish()), so one pass runs the tick's chain to its end. Returns
+    how many messages were taken."""
+    taken = 0
+    for take, msg_type, raw, callback in links:
+        while (info := take(msg_type, raw)) is not None:
+            callback(info[0])
+            taken += 1
+    return taken
+
+
+def spin(executor, keep_going, ticker=None, chain=()) -> None:
     """THE spin loop of a node process: the rack's tick when it is due (``ticker``: an IoRackNode whose ticks this
     thread runs -- schedule.WallClockTicks through run_due_tick), else the executor's next callback, waiting at most
-    until the tick. Without a ticker (or before its epoch), spin_once with POLL_S."""
+    until the tick. Without a ticker (or before its epoch), spin_once with POLL_S. ``chain`` (chain_links: the
+    composed loop, all four nodes in this process): right after each tick, take_chain runs the tick's chain -- plant,
+    reference, controller, the rack's inputs -- so tick k's answers are in before tick k+1 whatever the executor's
+    queue holds; a chain longer than the period makes the next tick late (counted), never a queue that grows."""
     while keep_going():
         next_ns = None if ticker is None else ticker.next_tick_ns
         if next_ns is None:
@@ -164,5 +200,7 @@ def spin(executor, keep_going, ticker=None) -> None:
         if wait_ns <= 0:
             if not ticker.run_due_tick(time.time_ns()):
                 return
+            if chain:
+                take_chain(chain)
             continue
         executor.spin_once(timeout_sec=min(POLL_S, wait_ns * 1e-9))

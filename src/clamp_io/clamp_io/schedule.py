@@ -215,3 +215,17 @@ class GraphFormation:
     @property
     def complete(self) -> bool:
         return not self.waiting() and self.mismatch() is None
+
+
+# The chain of one real-time tick, in causal order: (receiving node, topic) for every loop link between the four nodes.
+# The rack's tick k publishes V_k and M_k; the plant answers V_k with Y_{k+1}; the reference answers M_k with R_{k+1};
+# the controller answers M_k with U_{k+1} (from R_k: it takes R_{k+1} only after U_{k+1} is out, as lockstep's
+# U_{k+1} = ctrl(M_k, R_k)); then the rack stores Y_{k+1} and U_{k+1} for its next ticks, and the reference sees U_{k+1}.
+# The composed loop (clamp_io.runtime.spin with a chain) takes these inputs in this order right after the rack's tick,
+# so the whole chain of tick k runs within tick k in one pass -- the order a free executor queue has too when it is not
+# behind -- instead of waiting in the executor's queue behind older work. Every loop link of topics.loop_links is here
+# once (tests/io/test_tick_rules.py).
+TICK_CHAIN = (('plant', topics.IO_VALVE.name), ('reference', topics.IO_MEASUREMENT.name),
+              ('controller', topics.IO_MEASUREMENT.name), ('io_rack', topics.PLANT_ANALOG.name),
+              ('controller', topics.REFERENCE_SETPOINT.name), ('io_rack', topics.CONTROLLER_COMMAND.name),
+              ('reference', topics.CONTROLLER_COMMAND.name))
