@@ -101,6 +101,40 @@ def test_real_time_stepper_holds_a_late_reference():
         assert [t for t, _, _ in out] == [k], k
 
 
+def _run_at_constant_speed(lost: range, v_mps=-0.224, q0=0.26, ticks=120):
+    """Real time: the crosshead moves at a constant speed and M_j arrives every tick except for j in ``lost`` (the
+    rack's lost marker: every value NaN); (tick, velocity estimate, valve command) of every command."""
+    st = _stepper()
+    out = []
+    for k in range(1, ticks):
+        j = k - 1
+        q = q0 + v_mps * j * 1e-3
+        st.on_reference(ref(j, v=v_mps))
+        st.on_measurement(meas(j, math.nan, math.nan, math.nan, math.nan) if j in lost else meas(j, q))
+        out += [(t, cmd.v_est_mps, cmd.valve_v) for t, _, cmd in st.on_clock(k, wait=False)]
+    return out
+
+
+def test_lost_measurements_do_not_stop_the_crosshead_for_the_velocity_estimator():
+    """A burst of lost markers (a late real-time tick) in the die-kiss approach: the controller carries the last good
+    position forward with its velocity estimate instead of holding it, so the estimate stays at the true speed and the
+    valve command does not jump (held, the position stood still for the estimator: the estimate fell, the PID opened
+    the valve and the true speed overshot the 0.24 m/s die-kiss limit once the samples came back)."""
+    v = -0.224
+    steady = _run_at_constant_speed(range(0))
+    burst = _run_at_constant_speed(range(80, 84), v)
+    assert [t for t, _, _ in burst] == [t for t, _, _ in steady]       # a command every tick, burst or not
+    for (t, v_steady, u_steady), (_, v_burst, u_burst) in zip(steady, burst):
+        if t >= 60:                                                     # the estimator has settled on the speed
+            assert v_steady == pytest.approx(v, rel=0.01)
+            assert v_burst == pytest.approx(v, rel=0.01), t              # during the burst and after it
+            assert u_burst == pytest.approx(u_steady, abs=0.01), t
+    st = _stepper()                                # no good measurement yet: nothing to carry forward, at rest 0 V
+    st.on_reference(ref(0))
+    st.on_measurement(meas(0, math.nan, math.nan, math.nan, math.nan))
+    assert [cmd.valve_v for _, _, cmd in st.on_clock(1, wait=False)] == [0.0]
+
+
 def test_rclpy_node_publishes_a_command_for_a_clock_tick():
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

@@ -27,5 +27,6 @@ cdef class ControllerStepper:
     @cython.locals(t_s=cython.double, events=list)
     cdef _compute(self, k, bint exact)
     cdef _usable_measurement(self, k, double t_s, m, r, bint exact, list events)
+    cdef _position_for(self, k, m)
     cdef _forget_before(self, tick)
     cdef _safe_valve_v(self)

@@ -116,6 +116,7 @@ class ControllerStepper:
             m = self._usable_measurement(k, t_s, m, r, exact, events)
         self._last_good = m
         self._stale_run = k if m is None else k - 1 - m.tick          # age of the measurement used
+        q = math.nan if m is None else self._position_for(k, m)
         if not self.faulted and self._stale_run >= self.watchdog_periods:
             self.faulted = True
             events.append(Event(k, t_s, math.nan if m is None else m.crosshead_position_m, 'watchdog_trip',
@@ -123,10 +124,10 @@ class ControllerStepper:
         if m is None:                                      # nothing usable yet: at rest, 0 V
             cmd = replace(IDLE_COMMAND, events=tuple(events))
         elif self._pressures:                              # the flow-valve controller (clamp_controller.flowvalve)
-            cmd = self.controller.step(t_s, m.crosshead_position_m, r, m.p_a_pa, m.p_b_pa)
+            cmd = self.controller.step(t_s, q, r, m.p_a_pa, m.p_b_pa)
             cmd = replace(cmd, events=tuple(events) + cmd.events) if events else cmd
         else:
-            cmd = self.controller.step(t_s, m.crosshead_position_m, r, m.cylinder_force_n)
+            cmd = self.controller.step(t_s, q, r, m.cylinder_force_n)
             cmd = replace(cmd, events=tuple(events) + cmd.events) if events else cmd
         if self.faulted:                                   # latched safe state
             cmd = replace(cmd, valve_v=self._safe_valve_v(), differential_on=False)
@@ -136,6 +137,17 @@ class ControllerStepper:
         if k == self.fault_bad_command_tick:               # injected corrupt command telegram
             data[2] = self._bad_value
         return [(k, data, cmd)]
+
+    def _position_for(self, k: int, m) -> float:
+        """The position U_k is computed from: M_{k-1}'s own, or -- when the measurement used is older (M_{k-1} lost,
+        late or unusable: real time, a late tick's lost marker) -- the last good one carried forward over the
+        missing periods with the last velocity estimate, q_j + v_est (k-1-j) T. Held as it was, the position stood
+        still for the velocity estimator: its estimate fell, the PID opened the valve and the true speed rose once
+        the samples came back (a burst of lost markers in the die-kiss approach: 0.224 -> 0.233 m/s, the 0.24 m/s
+        limit crossed with a longer burst; reports/realtime/NOTES-rtwarm-2026-12-22.md)."""
+        if m.tick >= k - 1 or self.last_command is None:
+            return m.crosshead_position_m
+        return m.crosshead_position_m + self.last_command.v_est_mps * (k - 1 - m.tick) * self.sample_time_s
 
     def _safe_valve_v(self) -> float:
         """The valve command of the latched safe state: 0 V; the flow-valve controller ramps its last command down
