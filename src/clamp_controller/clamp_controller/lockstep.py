@@ -9,7 +9,8 @@ the newest telegrams of ticks <= k-1 (a lost telegram: hold the last value, coun
 Unusable measurements: a telegram whose position is not finite -- the rack's lockstep lost marker
 (clamp_io.rack.lost_marker: every value NaN) or a corrupted one -- is taken as "M_{k-1} arrived and
 cannot be used": the newest finite measurement of a tick <= k-1 (a telegram delayed by jitter
-counts once it is in) is held (``stale_ticks``; ``rejected_nonfinite`` counts the corrupted ones); a
+counts once it is in) is used (``stale_ticks``; ``rejected_nonfinite`` counts the corrupted ones), its position
+carried forward over the missing periods with the last velocity estimate (``_position_for``); a
 non-finite value never reaches the controller core. Each such tick adds an event
 'measurement_lost' / 'measurement_rejected_nonfinite' to the command (real time: a seq gap is a
 'measurement_lost' too).
