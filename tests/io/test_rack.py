@@ -268,6 +268,24 @@ def test_a_rack_held_up_itself_keeps_measuring():
         assert out.measurement is not None and not out.events, k
 
 
+def test_after_the_rack_was_held_up_the_plants_answer_to_its_last_valve_telegram_is_fresh():
+    # real time: the rack's thread held off 7 and 6 periods (a host hold); the plant has answered every V the rack
+    # sent (Y_{j+1} for V_j, j the last executed tick), so it is not behind: measured, no lost marker, no event
+    rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=0))
+    y = analog_vector(1.0, 10e5, 20e5)
+    ticks = list(range(20)) + [27, 28, 35, 36, 37]
+    last = None
+    for k in ticks:
+        answer = k if last is None else last + 1        # Y of the tick after the last executed one
+        out = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None, analog_tick=answer)
+        assert out.measurement is not None and out.measurement.seq == k and not out.events, k
+        last = k
+    # while a plant that stopped answering after the hold is still caught by the analog watchdog
+    outs = [rack.step(k, y, make_command(k - 1, k - 1, 1.0, False), analog_tick=38) for k in range(45, 52)]
+    assert [o.measurement is not None for o in outs[:1]] == [True]    # Y_38 answers V_37: fresh once
+    assert ['analog_watchdog_trip' in o.events for o in outs].index(True) == 5
+
+
 def test_a_plant_slower_than_real_time_falls_behind_and_trips_the_analog_watchdog():
     rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=0))
     y = analog_vector(1.0, 10e5, 20e5)

@@ -184,6 +184,7 @@ class IoRack:
         self._last_k: int | None = None
         self._last_analog_k: int | None = None   # tick of the newest analog sample seen (analog watchdog)
         self._periods_without_analog = 0
+        self._recent_ticks: list[int] = []       # the last executed ticks (analog_watchdog_periods + 1 of them)
         self._analog_fresh_run = 0
         self._analog_armed = False
         self._hold_from_k: int | None = None     # after the scenario: the first tick held at 0 V (hold())
@@ -266,18 +267,30 @@ class IoRack:
     def _analog_watchdog(self, k: int, analog, analog_tick: int | None, events: list[str]) -> bool:
         """Whether the analog sample can be measured at tick k, and the analog watchdog. A period is fresh when a
         new sample came in since the last executed one (its tick j advanced; real time, None = taken at k) and
-        j is at most analog_watchdog_periods behind k. Measured while at most analog_max_age_periods executed
-        periods in a row were not fresh; analog_watchdog_periods of them latch the safe state: a dead plant
-        (its samples stop) or one slower than real time (they fall behind). Periods the rack itself skipped
-        do not count, and the plant catches up on them."""
+        it is at most analog_watchdog_periods of the rack's executed periods behind: Y_j answers V_{j-1}, and
+        the periods counted are the ones the rack executed (sent a V in) from j on, before k. Measured while at
+        most analog_max_age_periods executed periods in a row were not fresh; analog_watchdog_periods of them latch
+        the safe state: a dead plant (its samples stop) or one slower than real time (they fall behind). Periods the
+        rack itself skipped do not count, and the plant catches up on them: after the rack was held up for more
+        than analog_watchdog_periods periods, the plant's answer to its last V is fresh (counted in ticks, it was
+        stale, and the next M_k went out as a lost marker that tripped the controller's watchdog)."""
         previous = self._last_analog_k
         if analog is not None:
             tick = k if analog_tick is None else int(analog_tick)
             last = self._last_analog_k
             self._last_analog_k = tick if last is None or tick > last else last     # the newest tick
-        max_lag = self.config.analog_watchdog_periods or k + 1
+        max_lag = self.config.analog_watchdog_periods
+        recent = self._recent_ticks              # the rack's last executed ticks before k, oldest first
+        behind = 0
+        if self._last_analog_k is not None:
+            for e in recent:
+                if e >= self._last_analog_k:
+                    behind += 1
         fresh = (self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
-                 and k - self._last_analog_k <= max_lag)
+                 and (max_lag == 0 or behind <= max_lag))
+        recent.append(k)
+        if len(recent) > max_lag + 1:
+            del recent[0]
         self._analog_fresh_run = self._analog_fresh_run + 1 if fresh else 0
         self._periods_without_analog = 0 if fresh else self._periods_without_analog + 1
         if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
