@@ -74,3 +74,13 @@ def test_the_tick_chain_holds_every_loop_link_once_each_after_the_link_it_answer
         assert publisher == 'io_rack' or any(n == publisher for n, _ in TICK_CHAIN[:i]), (node, name)
     # the controller computes U_{k+1} from M_k and R_k: it takes the measurement before the reference's R_{k+1}
     assert TICK_CHAIN.index(('controller', '/io/measurement')) < TICK_CHAIN.index(('controller', '/reference/setpoint'))
+
+
+def test_a_thread_held_past_the_next_tick_by_more_than_half_a_period_held_that_tick():
+    from clamp_io.schedule import WallClockTicks
+    ticks = WallClockTicks(t0_ns=0, period_ns=1_000_000, phase_ns=50_000)
+    assert ticks.due(60_000) == 0                            # tick 0 ran; tick 1 is due at 1.05 ms
+    assert ticks.periods_held(900_000) == 0                  # the chain ended before tick 1's time
+    assert ticks.periods_held(1_549_999) == 0                # within half a period: a late tick, inputs in time
+    assert ticks.periods_held(1_550_000) == 1                # tick 1's time passed by half a period
+    assert ticks.periods_held(3_600_000) == 3                # ticks 1, 2 (and 3, 0.55 ms ago) were held

@@ -172,6 +172,15 @@ class IoRackNode(Node):
             if not self.run_due_tick(time.time_ns()):
                 return
 
+    def after_chain(self, now_ns: int) -> None:
+        """Composed (clamp_io.runtime.spin): the tick's chain ended at now_ns; if it held the next tick past its time
+        (schedule.WallClockTicks.periods_held), the rack counts those periods' inputs as not in time
+        (IoRack.inputs_late)."""
+        periods = 0 if self._ticks is None else self._ticks.periods_held(now_ns)
+        if periods:
+            with self._lock:
+                self._rack.inputs_late(periods)
+
     @property
     def next_tick_ns(self) -> int | None:
         """Real time: the wall time [ns] the next tick is due (None: the epoch is not set yet)."""

@@ -188,6 +188,7 @@ class IoRack:
         self._analog_fresh_run = 0
         self._analog_armed = False
         self._hold_from_k: int | None = None     # after the scenario: the first tick held at 0 V (hold())
+        self._late_periods = 0                   # periods the next tick was held past its time by its peers (composed)
         self._held = False
 
     # ---- public state ----
@@ -221,6 +222,14 @@ class IoRack:
         and neither watchdog counts (nothing more is expected); telegrams are still received, counted and measured.
         Not a fault: no event, no trip counted."""
         self._hold_from_k = int(from_k)
+
+    def inputs_late(self, periods: int) -> None:
+        """Real time, composed (clamp_io.runtime.spin): the tick's chain -- the peers' work in the rack's own thread --
+        ran ``periods`` periods past the next tick's time, so that tick's inputs were not in time and the periods
+        it skipped were the peers' (not the rack's own hold, which does not count): the next step counts them, and
+        itself, as periods without a fresh analog sample. A peer slower than real time then trips the analog
+        watchdog as it does in its own process; one chain over the period costs one lost marker."""
+        self._late_periods += int(periods)
 
     @property
     def holding(self) -> bool:
@@ -286,13 +295,15 @@ class IoRack:
             for e in recent:
                 if e >= self._last_analog_k:
                     behind += 1
-        fresh = (self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
-                 and (max_lag == 0 or behind <= max_lag))
+        late = self._late_periods                # the peers held this tick past its time (inputs_late)
+        self._late_periods = 0
+        fresh = (late == 0 and self._last_analog_k is not None
+                 and (previous is None or self._last_analog_k > previous) and (max_lag == 0 or behind <= max_lag))
         recent.append(k)
         if len(recent) > max_lag + 1:
             del recent[0]
         self._analog_fresh_run = self._analog_fresh_run + 1 if fresh else 0
-        self._periods_without_analog = 0 if fresh else self._periods_without_analog + 1
+        self._periods_without_analog = 0 if fresh else self._periods_without_analog + max(1, late)
         if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
             self._analog_armed = True
         measurable = analog is not None and self._periods_without_analog <= self.config.analog_max_age_periods

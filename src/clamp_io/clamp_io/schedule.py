@@ -158,6 +158,13 @@ class WallClockTicks:
         self.next_k = k + 1
         return k
 
+    def periods_held(self, now_ns: int) -> int:
+        """How many tick times the thread was held past the next tick's time at now_ns: the ticks whose time passed
+        more than half a period ago (0: on time, or within the half period a late tick is allowed). The composed
+        loop asks after the tick's chain: held by its peers' work, the next tick's inputs were not in time."""
+        late_ns = now_ns - self.wake_ns() + self.period_ns // 2
+        return max(0, late_ns // self.period_ns)
+
     def lateness_s(self, k: int, now_ns: int) -> float:
         """How long after t_k the tick runs [s] (the phase included)."""
         return (now_ns - (self.t0_ns + k * self.period_ns)) * 1e-9
