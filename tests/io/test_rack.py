@@ -309,24 +309,21 @@ def test_split_due_keeps_a_command_of_tick_k_for_the_next_tick():
     assert [c.tick for c in due] == [4, 5] and waiting == []
 
 
-def test_ticks_held_by_the_peers_in_the_racks_thread_count_against_the_analog_watchdog():
-    # composed: the tick's chain (plant, reference, controller in the rack's thread) ran past the next tick's time.
-    # Once: that tick's M goes out as a lost marker, then measuring goes on; every tick: a peer slower than real time,
-    # the analog watchdog latches although each sample answers the rack's last valve telegram
+def test_peers_behind_real_time_in_the_racks_thread_trip_the_analog_watchdog_at_its_periods():
+    # composed: the tick's chain (plant, reference, controller in the rack's thread) is behind real time by the
+    # periods inputs_late says; under analog_watchdog_periods the rack measures on, at it the watchdog latches
     rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=0))
     y = analog_vector(1.0, 10e5, 20e5)
     for k in range(20):
         out = rack.step(k, y, make_command(k - 1, k - 1, 1.0, False) if k else None, analog_tick=k)
-    rack.inputs_late(1)
+    rack.inputs_late(4.9)
     out = rack.step(20, y, make_command(19, 19, 1.0, False), analog_tick=20)
-    assert out.measurement is None and not out.events           # one tick not in time: a lost marker, no trip
+    assert out.measurement is not None and not out.events         # behind, but less than the watchdog's periods
+    rack.inputs_late(5.0)
     out = rack.step(21, y, make_command(20, 20, 1.0, False), analog_tick=21)
-    assert out.measurement is not None and not out.events
-    trips, k = [], 22
-    while not trips and k < 60:
-        rack.inputs_late(1)                                     # every chain over the period: skipped ticks
-        out = rack.step(k + 1, y, make_command(k, k, 1.0, False), analog_tick=k)   # Y answers the last V
-        trips += ['analog_watchdog_trip'] if 'analog_watchdog_trip' in out.events else []
-        k += 2
-    assert trips == ['analog_watchdog_trip'] and k - 22 <= 2 * 5
-    assert out.valve_v == 0.0
+    assert 'analog_watchdog_trip' in out.events and out.valve_v == 0.0
+    # and from the first ticks, before the analog stream is established (a peer slow from the start)
+    rack = IoRack(RackConfig(analog_watchdog_periods=5, analog_max_age_periods=0))
+    rack.inputs_late(5.0)
+    out = rack.step(3, y, None, analog_tick=3)
+    assert 'analog_watchdog_trip' in out.events

@@ -76,11 +76,20 @@ def test_the_tick_chain_holds_every_loop_link_once_each_after_the_link_it_answer
     assert TICK_CHAIN.index(('controller', '/io/measurement')) < TICK_CHAIN.index(('controller', '/reference/setpoint'))
 
 
-def test_a_thread_held_past_the_next_tick_by_more_than_half_a_period_held_that_tick():
+def test_the_chains_behind_real_time_pile_up_when_slow_and_are_paid_back_by_the_slack():
     from clamp_io.schedule import WallClockTicks
     ticks = WallClockTicks(t0_ns=0, period_ns=1_000_000, phase_ns=50_000)
     assert ticks.due(60_000) == 0                            # tick 0 ran; tick 1 is due at 1.05 ms
-    assert ticks.periods_held(900_000) == 0                  # the chain ended before tick 1's time
-    assert ticks.periods_held(1_549_999) == 0                # within half a period: a late tick, inputs in time
-    assert ticks.periods_held(1_550_000) == 1                # tick 1's time passed by half a period
-    assert ticks.periods_held(3_600_000) == 3                # ticks 1, 2 (and 3, 0.55 ms ago) were held
+    assert ticks.after_chain(700_000) == 0.0                 # ended 0.35 ms before tick 1: nothing behind
+    assert ticks.after_chain(3_050_000) == 2.0               # a chain held 2 ms past tick 1's time
+    assert ticks.due(3_060_000) == 3                         # ticks 1 and 2 skipped
+    assert ticks.after_chain(3_550_000) == 1.5               # the next chain ended 0.5 ms before tick 4: paid back
+    late = WallClockTicks(t0_ns=0, period_ns=1_000_000, phase_ns=50_000)
+    behind = []
+    now = 50_000
+    for _ in range(6):                                       # a peer 2 ms a tick: 1 ms behind real time each tick
+        k = late.due(now)
+        now += 2_000_000
+        behind.append(late.after_chain(now))
+        assert k is not None
+    assert behind == sorted(behind) and behind[-1] >= 5.0

@@ -173,13 +173,12 @@ class IoRackNode(Node):
                 return
 
     def after_chain(self, now_ns: int) -> None:
-        """Composed (clamp_io.runtime.spin): the tick's chain ended at now_ns; if it held the next tick past its time
-        (schedule.WallClockTicks.periods_held), the rack counts those periods' inputs as not in time
-        (IoRack.inputs_late)."""
-        periods = 0 if self._ticks is None else self._ticks.periods_held(now_ns)
-        if periods:
+        """Composed (clamp_io.runtime.spin): the tick's chain ended at now_ns; how far the peers' work in this thread is
+        behind real time (schedule.WallClockTicks.after_chain) goes to the rack's analog watchdog (IoRack.inputs_late)."""
+        if self._ticks is not None:
+            behind = self._ticks.after_chain(now_ns)
             with self._lock:
-                self._rack.inputs_late(periods)
+                self._rack.inputs_late(behind)
 
     @property
     def next_tick_ns(self) -> int | None:

@@ -9,7 +9,7 @@ cdef class IoRack:
     cdef public bint _position_faults
     cdef public dict _count
     cdef public list _recent_ticks
-    cdef public long _late_periods
+    cdef public double _late_periods
     cdef public double _valve_v
     cdef public bint _differential_on, _faulted, _analog_armed, _held
     cdef public object _hold_from_k
@@ -18,8 +18,8 @@ cdef class IoRack:
 
     @cython.locals(events=list, stuck=long)
     cpdef step(self, k, analog, command, analog_tick=*)
-    cpdef inputs_late(self, long periods)
-    @cython.locals(fresh=bint, measurable=bint, max_lag=long, behind=long, recent=list, late=long)
+    cpdef inputs_late(self, double periods)
+    @cython.locals(fresh=bint, measurable=bint, max_lag=long, behind=long, recent=list, behind_real_time=bint)
     cdef bint _analog_watchdog(self, long k, analog, analog_tick, list events) except -1
     @cython.locals(rejected=bint)
     cdef _command_path(self, long k, command, list events)

@@ -188,7 +188,7 @@ class IoRack:
         self._analog_fresh_run = 0
         self._analog_armed = False
         self._hold_from_k: int | None = None     # after the scenario: the first tick held at 0 V (hold())
-        self._late_periods = 0                   # periods the next tick was held past its time by its peers (composed)
+        self._late_periods = 0.0                 # periods its peers in its thread are behind real time (composed)
         self._held = False
 
     # ---- public state ----
@@ -223,13 +223,13 @@ class IoRack:
         Not a fault: no event, no trip counted."""
         self._hold_from_k = int(from_k)
 
-    def inputs_late(self, periods: int) -> None:
-        """Real time, composed (clamp_io.runtime.spin): the tick's chain -- the peers' work in the rack's own thread --
-        ran ``periods`` periods past the next tick's time, so that tick's inputs were not in time and the periods
-        it skipped were the peers' (not the rack's own hold, which does not count): the next step counts them, and
-        itself, as periods without a fresh analog sample. A peer slower than real time then trips the analog
-        watchdog as it does in its own process; one chain over the period costs one lost marker."""
-        self._late_periods += int(periods)
+    def inputs_late(self, periods: float) -> None:
+        """Real time, composed (clamp_io.runtime.spin): how many periods the peers' work in the rack's own thread -- the
+        tick's chain -- is behind real time (schedule.WallClockTicks.after_chain: its time past the next tick's,
+        paid back by the slack of the chains that end early). At analog_watchdog_periods of it the next tick latches
+        the analog watchdog, as a plant process analog_watchdog_periods behind the rack's ticks does: a peer slower
+        than real time trips it instead of slowing the loop down unseen; a late chain now and then does not."""
+        self._late_periods = float(periods)
 
     @property
     def holding(self) -> bool:
@@ -295,21 +295,23 @@ class IoRack:
             for e in recent:
                 if e >= self._last_analog_k:
                     behind += 1
-        late = self._late_periods                # the peers held this tick past its time (inputs_late)
-        self._late_periods = 0
-        fresh = (late == 0 and self._last_analog_k is not None
-                 and (previous is None or self._last_analog_k > previous) and (max_lag == 0 or behind <= max_lag))
+        fresh = (self._last_analog_k is not None and (previous is None or self._last_analog_k > previous)
+                 and (max_lag == 0 or behind <= max_lag))
         recent.append(k)
         if len(recent) > max_lag + 1:
             del recent[0]
         self._analog_fresh_run = self._analog_fresh_run + 1 if fresh else 0
-        self._periods_without_analog = 0 if fresh else self._periods_without_analog + max(1, late)
+        self._periods_without_analog = 0 if fresh else self._periods_without_analog + 1
+        behind_real_time = max_lag > 0 and self._late_periods >= max_lag      # the peers in this thread (inputs_late)
         if self._analog_fresh_run >= WATCHDOG_ARM_COMMANDS:      # armed on an established analog stream
             self._analog_armed = True
         measurable = analog is not None and self._periods_without_analog <= self.config.analog_max_age_periods
-        if not self._analog_armed or self._faulted or self._held or self.config.analog_watchdog_periods == 0:
+        if self._faulted or self._held or self.config.analog_watchdog_periods == 0:
             return measurable
-        if self._periods_without_analog >= self.config.analog_watchdog_periods:   # rack periods, as above
+        # the peers' lag is measured, not inferred from the samples: it needs no established stream (a peer slow from
+        # the first tick: its catch-up of the skipped periods made the rack skip ever more, 13 ticks in 3 s)
+        if ((self._analog_armed and self._periods_without_analog >= self.config.analog_watchdog_periods)
+                or behind_real_time):
             self._faulted = True
             self._count['watchdog_trips'] += 1
             events.append('analog_watchdog_trip')

@@ -190,9 +190,9 @@ def spin(executor, keep_going, ticker=None, chain=()) -> None:
     until the tick. Without a ticker (or before its epoch), spin_once with POLL_S. ``chain`` (chain_links: the
     composed loop, all four nodes in this process): right after each tick, take_chain runs the tick's chain -- plant,
     reference, controller, the rack's inputs -- so tick k's answers are in before tick k+1 whatever the executor's
-    queue holds; a chain that ran past the next tick's time (``ticker.after_chain``: schedule.WallClockTicks.
-    periods_held) makes that tick late and counts against the rack's analog watchdog, so a peer slower than real
-    time trips it instead of slowing the loop down unseen."""
+    queue holds; a chain that runs past the next tick's time makes that tick late, and how far the chains are behind
+    real time (``ticker.after_chain``: schedule.WallClockTicks.after_chain) goes to the rack's analog watchdog, so
+    a peer slower than real time trips it instead of slowing the loop down unseen."""
     while keep_going():
         next_ns = None if ticker is None else ticker.next_tick_ns
         if next_ns is None:

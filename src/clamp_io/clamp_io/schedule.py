@@ -145,6 +145,7 @@ class WallClockTicks:
     def __init__(self, t0_ns: int, period_ns: int, phase_ns: int):
         self.t0_ns, self.period_ns, self.phase_ns = int(t0_ns), int(period_ns), int(phase_ns)
         self.next_k = 0
+        self.behind_periods = 0.0       # the composed loop's chain behind real time (after_chain)
 
     def wake_ns(self) -> int:
         """When the next tick is due."""
@@ -158,12 +159,13 @@ class WallClockTicks:
         self.next_k = k + 1
         return k
 
-    def periods_held(self, now_ns: int) -> int:
-        """How many tick times the thread was held past the next tick's time at now_ns: the ticks whose time passed
-        more than half a period ago (0: on time, or within the half period a late tick is allowed). The composed
-        loop asks after the tick's chain: held by its peers' work, the next tick's inputs were not in time."""
-        late_ns = now_ns - self.wake_ns() + self.period_ns // 2
-        return max(0, late_ns // self.period_ns)
+    def after_chain(self, now_ns: int) -> float:
+        """The composed loop, after the tick's chain ended at now_ns: how many periods the chain -- the peers' work in
+        the rack's thread -- is behind real time. Its end past the next tick's time adds to it, a chain that ends
+        before pays it back by its slack, never below 0: a peer slower than real time piles it up (as a plant process
+        falls behind the rack's ticks), a late chain now and then is paid back within a few ticks."""
+        self.behind_periods = max(0.0, self.behind_periods + (now_ns - self.wake_ns()) / self.period_ns)
+        return self.behind_periods
 
     def lateness_s(self, k: int, now_ns: int) -> float:
         """How long after t_k the tick runs [s] (the phase included)."""
