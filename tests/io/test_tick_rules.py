@@ -60,3 +60,36 @@ def test_wall_clock_ticks_run_each_tick_once_at_its_time_and_skip_to_the_one_due
     assert ticks.due(1_004_500_000) == 4                    # woke 3.45 ms late: ticks 2 and 3 are skipped
     assert ticks.wake_ns() == 1_005_050_000
     assert abs(ticks.lateness_s(4, 1_004_500_000) - 0.5e-3) < 1e-12
+
+
+def test_the_tick_chain_holds_every_loop_link_once_each_after_the_link_it_answers():
+    from clamp_io.schedule import TICK_CHAIN
+    from clamp_io.topics import LOOP_NODES, loop_links, topic
+    inputs = sorted((n, t.name) for n in LOOP_NODES for t, _ in loop_links(n)[1])
+    assert sorted(TICK_CHAIN) == inputs and len(set(TICK_CHAIN)) == len(TICK_CHAIN)
+    # a message is taken after the message its publisher answers: the publisher of each link takes (one of) its own
+    # inputs earlier in the chain, or it is the rack, whose tick starts the chain
+    for i, (node, name) in enumerate(TICK_CHAIN):
+        publisher = topic(name).publisher
+        assert publisher == 'io_rack' or any(n == publisher for n, _ in TICK_CHAIN[:i]), (node, name)
+    # the controller computes U_{k+1} from M_k and R_k: it takes the measurement before the reference's R_{k+1}
+    assert TICK_CHAIN.index(('controller', '/io/measurement')) < TICK_CHAIN.index(('controller', '/reference/setpoint'))
+
+
+def test_the_chains_behind_real_time_pile_up_when_slow_and_are_paid_back_by_the_slack():
+    from clamp_io.schedule import WallClockTicks
+    ticks = WallClockTicks(t0_ns=0, period_ns=1_000_000, phase_ns=50_000)
+    assert ticks.due(60_000) == 0                            # tick 0 ran; tick 1 is due at 1.05 ms
+    assert ticks.after_chain(700_000) == 0.0                 # ended 0.35 ms before tick 1: nothing behind
+    assert ticks.after_chain(3_050_000) == 2.0               # a chain held 2 ms past tick 1's time
+    assert ticks.due(3_060_000) == 3                         # ticks 1 and 2 skipped
+    assert ticks.after_chain(3_550_000) == 1.5               # the next chain ended 0.5 ms before tick 4: paid back
+    late = WallClockTicks(t0_ns=0, period_ns=1_000_000, phase_ns=50_000)
+    behind = []
+    now = 50_000
+    for _ in range(6):                                       # a peer 2 ms a tick: 1 ms behind real time each tick
+        k = late.due(now)
+        now += 2_000_000
+        behind.append(late.after_chain(now))
+        assert k is not None
+    assert behind == sorted(behind) and behind[-1] >= 5.0

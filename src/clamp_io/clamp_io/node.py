@@ -172,6 +172,14 @@ class IoRackNode(Node):
             if not self.run_due_tick(time.time_ns()):
                 return
 
+    def after_chain(self, now_ns: int) -> None:
+        """Composed (clamp_io.runtime.spin): the tick's chain ended at now_ns; how far the peers' work in this thread is
+        behind real time (schedule.WallClockTicks.after_chain) goes to the rack's analog watchdog (IoRack.inputs_late)."""
+        if self._ticks is not None:
+            behind = self._ticks.after_chain(now_ns)
+            with self._lock:
+                self._rack.inputs_late(behind)
+
     @property
     def next_tick_ns(self) -> int | None:
         """Real time: the wall time [ns] the next tick is due (None: the epoch is not set yet)."""

@@ -145,6 +145,7 @@ class WallClockTicks:
     def __init__(self, t0_ns: int, period_ns: int, phase_ns: int):
         self.t0_ns, self.period_ns, self.phase_ns = int(t0_ns), int(period_ns), int(phase_ns)
         self.next_k = 0
+        self.behind_periods = 0.0       # the composed loop's chain behind real time (after_chain)
 
     def wake_ns(self) -> int:
         """When the next tick is due."""
@@ -157,6 +158,14 @@ class WallClockTicks:
         k = max(self.next_k, (now_ns - self.t0_ns - self.phase_ns) // self.period_ns)
         self.next_k = k + 1
         return k
+
+    def after_chain(self, now_ns: int) -> float:
+        """The composed loop, after the tick's chain ended at now_ns: how many periods the chain -- the peers' work in
+        the rack's thread -- is behind real time. Its end past the next tick's time adds to it, a chain that ends
+        before pays it back by its slack, never below 0: a peer slower than real time piles it up (as a plant process
+        falls behind the rack's ticks), a late chain now and then is paid back within a few ticks."""
+        self.behind_periods = max(0.0, self.behind_periods + (now_ns - self.wake_ns()) / self.period_ns)
+        return self.behind_periods
 
     def lateness_s(self, k: int, now_ns: int) -> float:
         """How long after t_k the tick runs [s] (the phase included)."""
@@ -215,3 +224,17 @@ class GraphFormation:
     @property
     def complete(self) -> bool:
         return not self.waiting() and self.mismatch() is None
+
+
+# The chain of one real-time tick, in causal order: (receiving node, topic) for every loop link between the four nodes.
+# The rack's tick k publishes V_k and M_k; the plant answers V_k with Y_{k+1}; the reference answers M_k with R_{k+1};
+# the controller answers M_k with U_{k+1} (from R_k: it takes R_{k+1} only after U_{k+1} is out, as lockstep's
+# U_{k+1} = ctrl(M_k, R_k)); then the rack stores Y_{k+1} and U_{k+1} for its next ticks, and the reference sees U_{k+1}.
+# The composed loop (clamp_io.runtime.spin with a chain) takes these inputs in this order right after the rack's tick,
+# so the whole chain of tick k runs within tick k in one pass -- the order a free executor queue has too when it is not
+# behind -- instead of waiting in the executor's queue behind older work. Every loop link of topics.loop_links is here
+# once (tests/io/test_tick_rules.py).
+TICK_CHAIN = (('plant', topics.IO_VALVE.name), ('reference', topics.IO_MEASUREMENT.name),
+              ('controller', topics.IO_MEASUREMENT.name), ('io_rack', topics.PLANT_ANALOG.name),
+              ('controller', topics.REFERENCE_SETPOINT.name), ('io_rack', topics.CONTROLLER_COMMAND.name),
+              ('reference', topics.CONTROLLER_COMMAND.name))
