@@ -14,6 +14,7 @@ ramps around it), the spectral peak, the mean error, and which command term carr
 ripple_diagnosis.md, ripple_diagnosis.png.
 
 Usage: .venv/bin/python benchmarks/hydraulic_control.py [--part loop|runs|diagnose|all] [--fitted-model FILE]
+       (default FILE: reports/validation_current/split_A/fitted_model.json, today's `clamp validate` twin)
        [--part stopbound]: the sensor-fault stop against the fastest stop the circuit allows -> stop_bound.md/.png
        [--molds 0 5000 10000 15000] [--clamp 100 60] [--out reports/hydraulic_control]
 """
@@ -47,8 +48,13 @@ def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[
             f"{'PM [deg]':>8} {'GM [dB]':>7} {'max |z|':>7} ok")
     print(head)
     curves = []
+    from clamp_harness.scenarios import HYDRAULIC_PROFILE, RunOptions, profile_plan
     for m in ANALYSIS_MOLDS_KG:
+        # the fast plateau at the speed the run plans for this mold (clamp_controller.flowvalve_plan, nominal model)
+        fast = profile_plan('closing', RunOptions(actuator='hydraulic', mold_mass_kg=m)).plateaus[0]
         for q, v_plan, diff in HYDRAULIC_STROKE:
+            if diff and v_plan == -HYDRAULIC_PROFILE['v_fast']:
+                v_plan = -fast.planned_mps
             v = feasible_speed(loop, q, v_plan, m, diff)
             r = loop.point(q, v, m, diff)
             ok = (r.oil_closed_damping >= LIMITS['damping'] and r.phase_margin_deg >= LIMITS['pm_deg']
@@ -206,7 +212,9 @@ def run_one(scenario, mold, cp, fitted_model=None, overrides=None, max_duration_
     r = run_in_process(scenario, RunOptions(mold_mass_kg=mold, clamp_percent=cp, actuator='hydraulic',
                                             max_duration_s=max_duration_s, overrides=ov))
     wall = time.perf_counter() - t0
-    return r, run_summary(r), tracking_report(r), wall
+    s = run_summary(r)
+    s['planned_plateaus_mps'] = {k: r.values['reference'][k] for k in ('v_fast', 'v_open')}   # flowvalve_plan
+    return r, s, tracking_report(r), wall
 
 
 def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
@@ -229,7 +237,7 @@ def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
                        'peak_clamp_force_ratio': s['peak_clamp_force_n'] / target,
                        'limit_violations': len(s['limit_violations']), 'failure': s.get('failure'),
                        'worst_band_rms_mps': t['worst_band_rms_mps'], 'worst_stretch': ws, 'stretches': t['stretches'],
-                       'wall_s': wall, 'criteria': c}
+                       'planned_plateaus_mps': s['planned_plateaus_mps'], 'wall_s': wall, 'criteria': c}
                 rows.append(row)
                 fr = row['clamp_force_ratio']
                 lock = s.get('lock_position_m')
@@ -261,18 +269,22 @@ def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
 
 def write_runs(out: Path, rows: list[dict]) -> None:
     (out / 'runs.json').write_text(json.dumps(rows, indent=1, default=str) + '\n')
-    lines = ['| model | run | mold [kg] | clamp [%] | duration [s] | v_mp max | v_dk max | lock [mm] | F / F_set | '
-             'peak | 5-30 Hz RMS [mm/s] (worst stretch) | rest after stop [s] | criteria |', '|' + '---|' * 13]
+    lines = ['Plateaus planned from the model (clamp_controller.flowvalve_plan: the steady speed at 95 % of the valve '
+             'opening, least over the plateau; requested v_fast 1.1, v_open 1.0 m/s)', '',
+             '| model | run | mold [kg] | clamp [%] | v_fast / v_open planned [m/s] | duration [s] | v_mp max | '
+             'v_dk max | lock [mm] | F / F_set | peak | 5-30 Hz RMS [mm/s] (worst stretch) | rest after stop [s] | '
+             'criteria |', '|' + '---|' * 14]
     for r in rows:
         crit = ', '.join(f'{k} {"ok" if v else ("-" if v is None else "FAIL")}' for k, v in r['criteria'].items())
         if r['scenario'].startswith('stop:'):
-            lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | 100 | | | | | | | | "
+            lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | 100 | | | | | | | | | "
                          f"{r['rest_after_stop_s']:.3f} | {crit} |")
             continue
         lock = r['lock_position_m']
         ws = r['worst_stretch']
+        pl = r['planned_plateaus_mps']
         lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | {r['clamp_percent']:.0f} | "
-                     f"{r['duration_s']:.3f} | {r['speed_at_mold_protection_mps']:.3f} | {r['speed_at_die_kiss_mps']:.3f} | "
+                     f"{pl['v_fast']:.3f} / {pl['v_open']:.3f} | {r['duration_s']:.3f} | {r['speed_at_mold_protection_mps']:.3f} | {r['speed_at_die_kiss_mps']:.3f} | "
                      f"{'' if lock is None or not math.isfinite(lock) else '%.3f' % (lock * 1e3)} | "
                      f"{'' if r['clamp_force_ratio'] is None else '%.4f' % r['clamp_force_ratio']} | "
                      f"{r['peak_clamp_force_ratio']:.4f} | {r['worst_band_rms_mps'] * 1e3:.2f}"
@@ -370,7 +382,9 @@ def stop_bound_part(out: Path, fitted_model=None) -> dict:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--part', choices=('loop', 'runs', 'diagnose', 'stopbound', 'all'), default='all')
-    ap.add_argument('--fitted-model', default=None, help='also run on the twin this fitted-model file describes')
+    ap.add_argument('--fitted-model', default='reports/validation_current/split_A/fitted_model.json',
+                    help="also run on the twin this fitted-model file describes (default: today's clamp validate "
+                         "split-A twin; '' for the nominal plant only)")
     ap.add_argument('--molds', type=float, nargs='+', default=[0.0, 5000.0, 10000.0, 15000.0])
     ap.add_argument('--clamp', type=float, nargs='+', default=[100.0, 60.0])
     ap.add_argument('--out', default='reports/hydraulic_control')
@@ -391,7 +405,9 @@ def main():
         write_runs(out, rows)
         met = sum(all(v is not False for v in r['criteria'].values()) for r in rows)
         print(f'runs: {met}/{len(rows)} meet every criterion that applies to them')
-    print(f'wrote {out} in {time.perf_counter() - t0:.0f} s (host shared with three other jobs)')
+    import os
+    print(f'wrote {out} in {time.perf_counter() - t0:.0f} s wall, load average at the end '
+          f'{" / ".join("%.1f" % x for x in os.getloadavg())} (1 / 5 / 15 min; a shared host)')
 
 
 if __name__ == '__main__':

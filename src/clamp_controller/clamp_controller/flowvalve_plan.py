@@ -149,7 +149,8 @@ class SteadySpeeds:
 
     def acceleration(self, q_m: float, speed_mps: float, opening: float, closing: bool, differential_on: bool):
         """(a [m/s^2] signed with the motion: > 0 the crosshead speeds up, the steady pressures (p_A, p_B, p_P)) of
-        the motion at |v| = speed_mps with the pressures that make the chambers and the pump line steady."""
+        the motion at |v| = speed_mps with the pressures that make the chambers and the pump line steady; (-inf,
+        None) where none exist (the speed cannot be held)."""
         from scipy.optimize import fsolve
         from clamp_plant.plant import plant_rhs
         m = self.model
@@ -185,8 +186,9 @@ class SteadySpeeds:
 
         z, _, ier, msg = fsolve(res, [p_a / scale, p_b / scale, p_p / scale], full_output=True, xtol=1e-12)
         if max(abs(r) for r in res(z)) > 1e-6:
-            raise PlanError(f'plateau plan: no steady pressures at q = {q_m:.3f} m, |v| = {speed_mps:.3f} m/s '
-                            f'({msg.strip()})')
+            # no steady pressures: the drops the speed needs are more than the circuit has (the meter-in chamber
+            # below its cavitation floor): the motion cannot be held, the crosshead slows
+            return -math.inf, None
         d = plant_rhs(0.0, state(z), u, m)
         return sign * d[1], (z[0] * scale, z[1] * scale, z[2] * scale)
 
@@ -207,6 +209,9 @@ class SteadySpeeds:
                     lo = mid
                 else:
                     hi = mid
+            if lo <= _SPEED_TOL_MPS:
+                raise PlanError(f'plateau plan: no steady motion at q = {q:.3f} m at {100 * opening:.0f} % of the '
+                                f'valve opening ({"closing" if closing else "opening"})')
             out = (lo, 'valve')
         self._memo[key] = out
         return out
