@@ -114,3 +114,17 @@ def test_the_simulate_output_says_what_it_planned_and_the_twins_fast_plateau_is_
     sel = (tr.t_s >= st.start_s + 0.05) & (tr.t_s <= st.end_s)
     assert np.max(np.abs(tr.valve_v[sel])) < 10.0 - 1e-6
     assert st.band_rms_mps < 5e-3
+
+
+def test_a_planned_profile_planned_again_is_itself_and_moved_points_keep_it():
+    # a tuned file holds the planned speeds and C2C moves the deceleration points: the plan must not move them again
+    opts = RunOptions(actuator='hydraulic', mold_mass_kg=15000.0, fitted_model=str(TWIN))
+    ref = node_values('closing', opts)['reference']
+    planned = {k: ref[k] for k in ('v_fast', 'v_mp', 'v_dk', 'v_open')}
+    assert planned['v_fast'] < HYDRAULIC_PROFILE['v_fast']
+    again = node_values('closing', RunOptions(actuator='hydraulic', mold_mass_kg=15000.0, fitted_model=str(TWIN),
+                                              overrides={'reference': dict(planned)}))['reference']
+    assert {k: again[k] for k in planned} == planned
+    moved = node_values('closing', RunOptions(actuator='hydraulic', mold_mass_kg=15000.0, fitted_model=str(TWIN),
+                                              overrides={'reference': {'q_dec1': 0.80, 'q_dec2': 0.47}}))['reference']
+    assert moved['v_fast'] == planned['v_fast']

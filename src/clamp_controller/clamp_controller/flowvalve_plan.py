@@ -19,8 +19,8 @@ For each speed the pressures are solved on plant_rhs (dp_A/dt = dp_B/dt = dp_P/d
 x = ``PLAN_VALVE_FRACTION``), and the speed is bisected on the sign of the acceleration the rhs gives: above the
 deliverable speed the crosshead decelerates. At the pump's cap (0.999 of it) no steady pump line exists: a speed
 still accelerating there is ``limited_by: pump``, else ``valve``. The deliverable speed of a plateau is the least
-over its positions (a 0.02 m grid and both ends: the plateau of the closing stroke is longest and the toggle's
-M'(q) v^2 load largest near its j maximum).
+over its positions (the multiples of 0.02 m inside it: the toggle's M'(q) v^2 load is largest near its j maximum,
+inside the fast plateaus).
 
 The rule (one place, :func:`plan_profile`): a plateau speed is planned at min(requested, deliverable), the
 deliverable taken at ``PLAN_VALVE_FRACTION`` of the full opening, so that ``1 - PLAN_VALVE_FRACTION`` of the valve
@@ -217,9 +217,13 @@ class SteadySpeeds:
         return out
 
     def least(self, plateau: Plateau, opening: float) -> tuple[float, float, str]:
-        """(speed, position, limited by) of the least steady speed over the plateau's positions."""
-        n = max(1, int(math.ceil((plateau.q_high_m - plateau.q_low_m) / PLAN_GRID_M)))
-        qs = [plateau.q_low_m + (plateau.q_high_m - plateau.q_low_m) * i / n for i in range(n + 1)]
+        """(speed, position, limited by) of the least steady speed over the plateau's positions: the multiples of
+        PLAN_GRID_M inside it (a fixed grid: a plateau whose ends move a little - the tuner's deceleration points, the
+        acceleration's end at another v_fast - is judged at the same positions, so that a planned speed planned
+        again is itself), or its middle when it is shorter than one step."""
+        k0 = int(math.ceil(plateau.q_low_m / PLAN_GRID_M - 1e-9))
+        k1 = int(math.floor(plateau.q_high_m / PLAN_GRID_M + 1e-9))
+        qs = [k * PLAN_GRID_M for k in range(k0, k1 + 1)] or [0.5 * (plateau.q_low_m + plateau.q_high_m)]
         best = None
         for q in qs:
             v, why = self.speed(q, opening, plateau.closing, plateau.differential_on)
