@@ -285,7 +285,8 @@ def deceleration_time_s(mold_mass_kg: float) -> float:
 def tuning_profile(mold_mass_kg: float, actuator: str = 'thesis') -> dict:
     """Reference parameters the tuner works with: an unfinished ramp to v_mp keeps acting after q_dec2
     (dec1_overlap), and on the thesis actuator the deceleration time for the mold mass (the hydraulic actuator keeps
-    the profile planned with its pump and circuit, scenarios.HYDRAULIC_PROFILE: its t_dec1 0.35 s for every mold)."""
+    the profile planned with its pump and circuit, scenarios.HYDRAULIC_PROFILE and its t_dec1 per mold mass,
+    scenarios.hydraulic_t_dec1_s)."""
     if actuator == 'hydraulic':
         return {'dec1_overlap': 1.0}
     return {'dec1_overlap': 1.0, 't_dec1': deceleration_time_s(mold_mass_kg)}
