@@ -16,7 +16,7 @@ planned peak braking force from q_dec1 = q_ref stays within ``reserve`` x F_cap.
 harder than the deployed ones). A shorter t_dec1 finishes the ramp to v_mp before q_dec2 at the band corners, so the
 die-kiss margin no longer follows q_dec1 (reports/hydraulic_tune/t_dec1_scan_*.md, benchmarks/c2c_dk_coupling.py).
 
-Writes OUT (markdown) and OUT with .json; prints the chosen values (scenarios.HYDRAULIC_T_DEC1_S holds them).
+Writes OUT (markdown) and OUT with .json; prints the chosen values (tune.HYDRAULIC_T_DEC1_S holds them: the tuning profile, tune.tuning_profile).
 """
 from __future__ import annotations
 

@@ -1,13 +1,13 @@
-"""The hydraulic profile's first deceleration time per mold mass (scenarios.HYDRAULIC_T_DEC1_S, hydraulic_t_dec1_s):
-where a run takes it from, and that the table is the braking-force rule of benchmarks/t_dec1_braking.py on the twin
-the C2C benchmark tunes on."""
+"""The hydraulic tuning profile's first deceleration time per mold mass (tune.HYDRAULIC_T_DEC1_S,
+hydraulic_deceleration_time_s): where a tuning takes it from, that the stock runs keep theirs, and that the table is
+the braking-force rule of benchmarks/t_dec1_braking.py on the twin the C2C benchmark tunes on."""
 import json
 from pathlib import Path
 
 import pytest
 
-from clamp_harness.scenarios import (HYDRAULIC_PROFILE, HYDRAULIC_T_DEC1_S, RunOptions, hydraulic_t_dec1_s,
-                                     node_values)
+from clamp_harness.scenarios import HYDRAULIC_PROFILE, RunOptions, node_values
+from clamp_harness.tune import HYDRAULIC_T_DEC1_S, hydraulic_deceleration_time_s as hydraulic_t_dec1_s, tuning_profile
 from project_data import load_benchmark
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,7 +21,7 @@ def test_the_table_is_monotone_in_the_mold_mass_and_not_shorter_than_the_machine
     assert masses == sorted(masses) and masses[0] == 0.0 and masses[-1] == 15000.0
     assert times == sorted(times)                          # a heavier mold never brakes in a shorter ramp
     assert min(times) >= SIDECAR_T_DEC1_S == 0.25
-    assert 't_dec1' not in HYDRAULIC_PROFILE              # one place for the fact
+    assert max(times) < HYDRAULIC_PROFILE['t_dec1']        # the stock profile's ramp is the longer one
 
 
 def test_between_the_table_masses_the_time_is_interpolated_and_rounded_up_to_10_ms():
@@ -34,26 +34,33 @@ def test_between_the_table_masses_the_time_is_interpolated_and_rounded_up_to_10_
     assert hydraulic_t_dec1_s(20000.0) == HYDRAULIC_T_DEC1_S[-1][1]
 
 
-def test_a_hydraulic_run_takes_it_for_its_mold_mass_and_a_given_value_wins(tmp_path):
+class _Seen(Exception):
+    """Raised by the stand-in tuner: the options `clamp tune` would tune with, no cycle run."""
+
+
+def test_a_hydraulic_tuning_takes_it_for_its_mold_mass_the_stock_runs_keep_theirs_and_a_file_value_wins(
+        tmp_path, monkeypatch):
     for mold in (0.0, 10000.0, 15000.0):
-        ref = node_values('closing', RunOptions(actuator='hydraulic', mold_mass_kg=mold))['reference']
-        assert ref['t_dec1'] == hydraulic_t_dec1_s(mold)
-    # the mold mass set as a plant override (the tuner's band corners, the Monte-Carlo) counts too
-    ref = node_values('closing', RunOptions(actuator='hydraulic', overrides={'plant': {'mold_mass_kg': 15000.0}}))
-    assert ref['reference']['t_dec1'] == HYDRAULIC_T_DEC1_S[-1][1]
-    given = node_values('closing', RunOptions(actuator='hydraulic', mold_mass_kg=15000.0,
-                                              overrides={'reference': {'t_dec1': 0.4}}))['reference']
-    assert given['t_dec1'] == 0.4
+        assert tuning_profile(mold, 'hydraulic') == {'dec1_overlap': 1.0, 't_dec1': hydraulic_t_dec1_s(mold)}
+        stock = node_values('closing', RunOptions(actuator='hydraulic', mold_mass_kg=mold))['reference']
+        assert stock['t_dec1'] == HYDRAULIC_PROFILE['t_dec1']     # `clamp simulate` without a params file
+    # what `clamp tune` runs: the tuning profile, unless the params file sets the value (cli.cmd_tune)
+    import clamp_harness.tune as tune_mod
+    from clamp_harness import cli
+
+    def seen(scenario, opts, cycles, log=None, definition=None):
+        raise _Seen(opts.overrides.get('reference', {}))
+    monkeypatch.setattr(tune_mod, 'tune', seen)
     params = tmp_path / 'p.yaml'
     params.write_text('reference:\n  ros__parameters:\n    t_dec1: 0.33\n')
-    from_file = node_values('closing', RunOptions(actuator='hydraulic', params_file=str(params),
-                                                  mold_mass_kg=0.0))['reference']
-    assert from_file['t_dec1'] == 0.33
-    # the thesis actuator keeps the reference's own default
-    from clamp_io.paramtable import table_by_name
-    from clamp_reference.params import PARAM_TABLE
-    thesis = node_values('closing', RunOptions(actuator='thesis', mold_mass_kg=15000.0))['reference']
-    assert thesis['t_dec1'] == table_by_name(PARAM_TABLE)['t_dec1'].default
+    got = []
+    for extra in ([], ['--params', str(params)]):
+        with pytest.raises(_Seen) as exc:
+            cli.cmd_tune(cli.build_parser().parse_args(['tune', 'closing', '--actuator', 'hydraulic',
+                                                        '--mold-mass', '10000', '--cycles', '1', *extra]))
+        got.append(exc.value.args[0])
+    assert got[0]['t_dec1'] == hydraulic_t_dec1_s(10000.0) == 0.26
+    assert 't_dec1' not in got[1]                               # the file's 0.33 s stays
 
 
 def test_the_table_is_the_braking_force_rule_on_the_current_twin():

@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from clamp_harness.cli import main
-from clamp_harness.scenarios import PROVENANCE_SECTION, file_sha256, hydraulic_t_dec1_s
+from clamp_harness.scenarios import PROVENANCE_SECTION, file_sha256
+from clamp_harness.tune import hydraulic_deceleration_time_s
 from clamp_io.paramtable import load_yaml_params
 from clamp_plant.spec import MachineSpec
 
@@ -116,4 +117,5 @@ def test_tune_continues_online_from_the_deployed_points(tuned, capsys):
     online = _json(capsys)
     assert online['cycles'][0]['decel_points_m'] == pytest.approx(prov['decel_points_m'])
     assert online['violations'] == 0
-    assert doc['reference']['ros__parameters']['t_dec1'] == hydraulic_t_dec1_s(prov['mold_mass_kg'])   # kept
+    # the tuning profile's t_dec1 (tune.tuning_profile), kept: not the stock profile's (scenarios.HYDRAULIC_PROFILE)
+    assert doc['reference']['ros__parameters']['t_dec1'] == hydraulic_deceleration_time_s(prov['mold_mass_kg'])

@@ -45,11 +45,10 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
 
 # the profile of a hydraulic-actuator run where the params file sets none (docs/hydraulic_control.md): the stock
 # top speed of the sidecars (1.25 m/s needs the valve fully open at the 20 bar meter-in drop the differential leaves)
-# and the first deceleration per mold mass (hydraulic_t_dec1_s: with the differential on B brakes against the 140 bar
-# pump line, 110 bar to the 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap,
-# lets A cavitate. It starts at 0.85 m so that it has reached v_mp (below that cap) where the differential goes off
-# (q_dec2 0.5 m): from 0.75 m (t_dec1 0.35 s) it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at
-# the mold-protection zone on the fitted twin.
+# and a longer first deceleration: with the differential on B brakes against the 140 bar pump line (110 bar to the
+# 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate. It starts
+# at 0.85 m so that it has reached v_mp (below that cap) where the differential goes off (q_dec2 0.5 m): from 0.75 m
+# it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin.
 # Clamping at 0.4 m/s: the clamp-force build-up compresses chamber A (~2.4 l/s) on top of A_A v, and at 0.6 m/s
 # (13.6 l/s) the demand met the pump's 15 l/s: the crosshead sagged to 0.45 and overshot to 0.70 m/s (14 mm/s of
 # 5-30 Hz error, 3 at 0.4). The lock hold from 0.5 mm before the lock (not 3): the hold's reference is 0 where the
@@ -57,29 +56,7 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
 # Faster settings tried (c2c3, the cycle anatomy, reports/cycle_anatomy/): v_clamp 0.45 / d_pos_lock 1.5 mm saved
 # 0.12 s of clamping but the hold's stretch rose to 8.7-10.5 mm/s and the clamping one to 5.3-5.7 (limit 5, nominal
 # and split-A twin), d_pos_lock 1.0 mm: hold 5.5-7.3, v_clamp 0.45 alone: clamping 5.08 on the twin: not taken
-HYDRAULIC_PROFILE = {'v_fast': 1.1, 'q_dec1': 0.85, 'v_clamp': 0.4, 'd_pos_lock': 0.0005}
-# t_dec1 [s] of a hydraulic run (the deceleration v_fast -> v_mp) at these mold masses [kg], linear in between and
-# rounded up to 10 ms (hydraulic_t_dec1_s). Chosen from the fitted model (benchmarks/t_dec1_braking.py,
-# reports/hydraulic_tune/t_dec1_braking.md, split-A twin of reports/validation_current): the shortest ramp, not shorter
-# than the sidecar profile's 0.25 s, whose planned peak braking force (LSP + mold mass +5 %) from q_dec1 = 0.70 m
-# (where C2C's points end) stays within 0.9 x the 125 kN B has to the relief. Before: 0.35 s for every mold: at the
-# band's weak-valve corners the ramp was unfinished at q_dec2 once C2C moved q_dec1 below ~0.72 m, so the die-kiss
-# margin followed q_dec1 and bound the closing C2C at 5-9 % (reports/hydraulic_tune/dk_coupling.md); with 0.25 s at
-# 0 t the worst corner's die-kiss margin stays 18.8-20.3 mm for q_dec1 0.76-0.66 m (t_dec1_scan_0t.md).
-HYDRAULIC_T_DEC1_S = ((0.0, 0.25), (5000.0, 0.25), (10000.0, 0.26), (15000.0, 0.29))
-
-
-def hydraulic_t_dec1_s(mold_mass_kg: float) -> float:
-    """The first deceleration time of a hydraulic run for a mold mass (HYDRAULIC_T_DEC1_S)."""
-    import math
-    masses = [m for m, _ in HYDRAULIC_T_DEC1_S]
-    times = [t for _, t in HYDRAULIC_T_DEC1_S]
-    m = min(max(float(mold_mass_kg), masses[0]), masses[-1])
-    for (m0, t0), (m1, t1) in zip(HYDRAULIC_T_DEC1_S, HYDRAULIC_T_DEC1_S[1:]):
-        if m <= m1:
-            t = t0 + (t1 - t0) * (m - m0) / (m1 - m0)
-            return math.ceil(round(t * 100.0, 9)) / 100.0
-    return times[-1]
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.4, 'd_pos_lock': 0.0005}
 
 
 @dataclass
@@ -196,8 +173,6 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         if n not in TABLES:
             raise ScenarioError(f'override for unknown node {n!r}')
         values[n].update(d)
-    if values['plant'].get('actuator') == 'hydraulic':   # after the overrides: the mold mass the plant runs
-        values['reference'].setdefault('t_dec1', hydraulic_t_dec1_s(values['plant'].get('mold_mass_kg', 0.0)))
     _one_machine_spec(values)
     provenance = tuned_provenance(opts.params_file) if opts.params_file else None
     if opts.fitted_model or provenance is not None:      # the twin and the deployed setting must be one machine's
