@@ -189,6 +189,21 @@ def ideal(reference_stock: dict, reference_tuning: dict, scenario: str) -> dict:
     return {'stock': stock, 'tuned': tuned, 'gain_s': stock['time_to_end_s'] - tuned['time_to_end_s']}
 
 
+# ------------------------------------------------------------------------ the written file, nominal
+def deployed_stretches(scenario: str, params_file: str) -> dict:
+    """The written params file run once as `clamp simulate SCENARIO --params FILE` does: must-show 3's tracking
+    criterion (every constant-reference stretch >= 100 ms: 5-30 Hz RMS of v - v_ref < 5 mm/s) on the tuned setting."""
+    from clamp_harness.loop import run_in_process
+    from clamp_harness.scenarios import RunOptions
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    r = run_in_process(scenario, RunOptions(params_file=params_file))
+    st = constant_reference_stretches(run_trace(r))
+    return {'stretches': [{'phase': x.phase, 'start_s': x.start_s, 'end_s': x.end_s, 'band_rms_mps': x.band_rms_mps}
+                          for x in st],
+            'worst_band_rms_mps': max((x.band_rms_mps for x in st), default=0.0), 'limit_mps': 5e-3}
+
+
 # ---------------------------------------------------------------------------------- Monte-Carlo
 def mc_cycle(i: int, mold_kg: float, points: dict, reference: dict, model: Path, seed: int, folder: Path) -> dict:
     from clamp_harness.loop import run_in_process
@@ -297,6 +312,18 @@ def main(argv=None) -> int:
                 log(f'ideal follower {tag}: {done["stock"]["time_to_end_s"]:.4f} -> '
                     f'{done["tuned"]["time_to_end_s"]:.4f} s (gain {done["gain_s"]:.4f} s), points '
                     f'{done["tuned"]["points"]}')
+        for mold in a.molds:            # must-show 3's ripple criterion on each written file (one nominal run)
+            for sc in a.scenarios:
+                tag = f'{sc}_{mold / 1000:.0f}t'
+                c = pieces.get(('c2c', sc, mold)) or {}
+                path = runs / f'ripple_{tag}.json'
+                done = None if a.fresh else _done(path)
+                if done is None and 'params_file' in c and not a.no_tune:
+                    done = deployed_stretches(sc, c['params_file'])
+                    _write(path, done, True)
+                if done is not None:
+                    pieces[('ripple', sc, mold)] = done
+                    log(f'ripple {tag}: worst stretch {1e3 * done["worst_band_rms_mps"]:.2f} mm/s')
         mc_rows, mc_folder = [], runs / 'mc'
         mc_folder.mkdir(exist_ok=True)
         for i in range(a.mc_from, a.mc if len(a.scenarios) == len(SCENARIOS) else 0, a.mc_step):
@@ -347,9 +374,13 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
                                               == tuned_ref.get(k))
                                          for k in IDEAL_PROFILE_KEYS if k != 'dec1_overlap')
             ok_all &= all(passes.values())
+            rip = pieces.get(('ripple', sc, mold))
+            if rip is not None:
+                passes['ripple'] = rip['worst_band_rms_mps'] < rip['limit_mps']
             plain_s = (b.get('stock_profile_run') or {}).get('duration_s', math.nan)
             rows.append({'scenario': sc, 'mold_kg': mold, 'baseline_s': b['duration_s'], 'tuned_s': tuned_s,
                          'stock_profile_s': plain_s,
+                         'worst_stretch_band_rms_mps': rip['worst_band_rms_mps'] if rip else math.nan,
                          'reduction_vs_stock_profile_percent': 100.0 * (plain_s - tuned_s) / plain_s,
                          't_dec1_s': (c.get('reference') or {}).get('t_dec1'),
                          'cut_s': cut, 'reduction_percent': pct, 'ideal_gain_s': ideal_gain,
@@ -389,8 +420,9 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
              else ''), '',
           '| scenario | mold t | t_dec1 s | baseline s | tuned s | cut s | reduction % | ideal cut s | cut / ideal | '
           'cycles | violations (tuning) | points stock -> tuned [m] | stock margins, nominal [mm] | tuned margins, '
-          'robust [mm] | tune wall s | pass | stock-profile run s (reduction %) |',
-          '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+          'robust [mm] | tune wall s | pass | stock-profile run s (reduction %) | written file: worst 5-30 Hz stretch '
+          'mm/s |',
+          '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         pts = ', '.join(f'{k} {r["baseline_points_m"][k]:.3f}->{v:.3f}' for k, v in (r['tuned_points_m'] or {}).items())
         mg = ', '.join(f'{1e3 * v:.1f}' for v in (r['margins_reached_m'] or {}).values())
@@ -400,14 +432,17 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
                   f'{r["cut_s"]:.4f} | {r["reduction_percent"]:.2f} | {r["ideal_gain_s"]:.4f} | '
                   f'{r["ideal_fraction"]:.2f} | {r["cycles"]} | {r["violations_while_tuning"]} | {pts} | {mb} | {mg} | '
                   f'{r["tune_wall_s"]:.0f} | {"yes" if all(r["passes"].values()) else "NO " + str([k for k, v in r["passes"].items() if not v])} | '
-                  f'{r["stock_profile_s"]:.4f} ({r["reduction_vs_stock_profile_percent"]:.2f}) |')
+                  f'{r["stock_profile_s"]:.4f} ({r["reduction_vs_stock_profile_percent"]:.2f}) | '
+                  f'{1e3 * r["worst_stretch_band_rms_mps"]:.2f} |')
     md += ['', f'Criteria: closing reduction >= {CLOSING_MIN_PERCENT:.0f} % and cut >= {IDEAL_FRACTION} x the ideal '
            f'follower\'s cut; opening >= {OPENING_MIN_PERCENT:.0f} %; zero violations in the tuning cycles and in the '
            'nominal run of the written file. Baseline and tuned: nominal runs (no variation) of the stock points and '
            'the written settings, on one profile (the tuning profile: t_dec1 per mold mass, '
            'tune.hydraulic_deceleration_time_s; pass "same_profile" checks baseline, tuning and ideal follower share '
            'it). Last column: the stock points on the stock profile (t_dec1 0.35 s, `clamp simulate` without a params '
-           'file) and the tuned setting\'s reduction against it (not the criterion).', '']
+           'file) and the tuned setting\'s reduction against it (not the criterion). Written file: the params file run '
+           'once as `clamp simulate SCENARIO --params FILE` (nominal twin), must-show 3\'s criterion: every '
+           'constant-reference stretch >= 100 ms below 5 mm/s of 5-30 Hz RMS of v - v_ref (pass "ripple").', '']
     for sc, mold in ((sc, m) for m in a.molds for sc in SCENARIOS):
         idl = pieces.get(('ideal', sc, mold))
         if idl:
