@@ -2,7 +2,7 @@
 """The hydraulic profile's first deceleration time t_dec1 per mold mass, chosen from the fitted model's braking force.
 
     nice .venv/bin/python benchmarks/t_dec1_braking.py [--fitted-model reports/validation_current/split_A/fitted_model.json]
-        [--q-ref 0.70] [--reserve 0.9] [--out reports/hydraulic_tune/t_dec1_braking.md]
+        [--q-ref 0.75] [--reserve 0.9] [--out reports/hydraulic_tune/t_dec1_braking.md]
 
 The deceleration v_fast -> v_mp (the cycloidal time ramp of clamp_reference.profile) from q_dec1 needs, at every
 instant, the cylinder to pull with the force the twin's motion model says (clamp_plant.model_file
@@ -10,8 +10,9 @@ FittedFeedforwardModel.force: M(q) a + the velocity and friction terms; the LSP 
 corner). With the differential on, chamber B brakes against the pump line: the braking force it has before B reaches
 the port relief is F_cap = (p_relief - p_supply) A_B (~125 kN; docs/hydraulic_control.md). The rule: the shortest
 t_dec1 on a 10 ms grid, not shorter than the machine's own setting (the recordings' sidecar profile t_dec1), whose
-planned peak braking force from q_dec1 = q_ref stays within ``reserve`` x F_cap. q_ref: where the tuned q_dec1 ends
-(C2C's points on the twin 0.66-0.77 m); the mass the toggle reflects onto the crosshead falls steeply with q (0 t:
+planned peak braking force from q_dec1 = q_ref stays within ``reserve`` x F_cap. q_ref 0.75 m: the sidecar profile's
+own q_dec1 (C2C's points on the twin end at 0.64-0.80 m; with 0.70 m the heavy molds got 0.26 / 0.29 s, and their
+heavy band corners could not follow the ramp from the points C2C passes on its way); the mass the toggle reflects onto the crosshead falls steeply with q (0 t:
 ~33 t at 0.85 m, ~19 t at 0.70 m), so the stock point 0.85 m needs more (the table shows it: the stock cycles brake
 harder than the deployed ones). A shorter t_dec1 finishes the ramp to v_mp before q_dec2 at the band corners, so the
 die-kiss margin no longer follows q_dec1 (reports/hydraulic_tune/t_dec1_scan_*.md, benchmarks/c2c_dk_coupling.py).
@@ -57,7 +58,7 @@ def peak_braking_force_n(ff, q_dec1_m: float, t_dec1_s: float, v_fast: float, v_
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--fitted-model', type=Path, default=DEFAULT_MODEL)
-    ap.add_argument('--q-ref', type=float, default=0.70)
+    ap.add_argument('--q-ref', type=float, default=0.75)
     ap.add_argument('--reserve', type=float, default=0.9)
     ap.add_argument('--out', type=Path, default=ROOT / 'reports' / 'hydraulic_tune' / 't_dec1_braking.md')
     a = ap.parse_args(argv)

@@ -21,7 +21,6 @@ def test_the_table_is_monotone_in_the_mold_mass_and_not_shorter_than_the_machine
     assert masses == sorted(masses) and masses[0] == 0.0 and masses[-1] == 15000.0
     assert times == sorted(times)                          # a heavier mold never brakes in a shorter ramp
     assert min(times) >= SIDECAR_T_DEC1_S == 0.25
-    assert max(times) < HYDRAULIC_PROFILE['t_dec1']        # the stock profile's ramp is the longer one
 
 
 def test_between_the_table_masses_the_time_is_interpolated_and_rounded_up_to_10_ms():
@@ -59,12 +58,12 @@ def test_a_hydraulic_tuning_takes_it_for_its_mold_mass_the_stock_runs_keep_their
             cli.cmd_tune(cli.build_parser().parse_args(['tune', 'closing', '--actuator', 'hydraulic',
                                                         '--mold-mass', '10000', '--cycles', '1', *extra]))
         got.append(exc.value.args[0])
-    assert got[0]['t_dec1'] == hydraulic_t_dec1_s(10000.0) == 0.26
+    assert got[0]['t_dec1'] == hydraulic_t_dec1_s(10000.0) == HYDRAULIC_T_DEC1_S[2][1]
     assert 't_dec1' not in got[1]                               # the file's 0.33 s stays
 
 
 def test_the_table_is_the_braking_force_rule_on_the_current_twin():
-    """Each table value: the planned peak braking force of the ramp from q_dec1 0.70 m (fitted model, mass +5 %) is
+    """Each table value: the planned peak braking force of the ramp from q_dec1 0.75 m (fitted model, mass +5 %) is
     within 0.9 x (p_relief - p_supply) A_B, and 10 ms shorter it is not (unless the value is the sidecar floor)."""
     bench = load_benchmark('t_dec1_braking')
     from clamp_io.paramtable import table_by_name
@@ -80,6 +79,6 @@ def test_the_table_is_the_braking_force_rule_on_the_current_twin():
     for mold, t in HYDRAULIC_T_DEC1_S:
         centre = min(mold, spec.bodies.mold_max_on_lsp_kg / 1.05)
         ff = fitted_feedforward_model(str(MODEL), centre, 'hydraulic')
-        assert bench.peak_braking_force_n(ff, 0.70, t, v_fast, v_mp) <= cap, mold
+        assert bench.peak_braking_force_n(ff, 0.75, t, v_fast, v_mp) <= cap, mold
         if t > SIDECAR_T_DEC1_S + 1e-9:
-            assert bench.peak_braking_force_n(ff, 0.70, round(t - 0.01, 2), v_fast, v_mp) > cap, mold
+            assert bench.peak_braking_force_n(ff, 0.75, round(t - 0.01, 2), v_fast, v_mp) > cap, mold

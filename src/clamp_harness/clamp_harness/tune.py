@@ -286,15 +286,17 @@ def deceleration_time_s(mold_mass_kg: float) -> float:
 #: between and rounded up to 10 ms (hydraulic_deceleration_time_s). Chosen from the fitted model
 #: (benchmarks/t_dec1_braking.py, reports/hydraulic_tune/t_dec1_braking.md, the split-A twin of
 #: reports/validation_current): the shortest ramp, not shorter than the sidecar profile's 0.25 s, whose planned peak
-#: braking force (LSP + mold mass +5 %) from q_dec1 = 0.70 m (where C2C's points end) stays within 0.9 x the 125 kN
-#: chamber B has to the relief with the differential on. With the stock profile's 0.35 s (scenarios.HYDRAULIC_PROFILE)
+#: braking force (LSP + mold mass +5 %) from q_dec1 = 0.75 m (the sidecar profile's own q_dec1; C2C's points end at
+#: 0.64-0.80 m) stays within 0.9 x the 125 kN chamber B has to the relief with the differential on (q_dec1 0.70 m
+#: gave 0.26 / 0.29 s at 10 / 15 t: there the heavy band corners could not follow the ramp from the points C2C passes
+#: on its way, robust mold-protection margin 34-41 mm at q_dec1 0.79-0.82 m, and bound the tuning early). With the stock profile's 0.35 s (scenarios.HYDRAULIC_PROFILE)
 #: the ramp was unfinished at q_dec2 at the band's weak-valve corners once C2C moved q_dec1 below ~0.72 m, so the
 #: die-kiss margin followed q_dec1 and bound the closing C2C at 5-9 % (reports/hydraulic_tune/dk_coupling.md); with
 #: 0.25 s at 0 t the worst corner's die-kiss margin stays 18.8-20.3 mm for q_dec1 0.76-0.66 m
 #: (reports/hydraulic_tune/t_dec1_scan_0t.md). The stock runs keep 0.35 s: from the stock q_dec1 0.85 m a 0.25 s ramp
 #: leaves a ~200 ms v_mp plateau before q_dec2 whose 5-30 Hz tracking error is 6.7 mm/s at 0 t (must-show 3: < 5);
 #: at the tuned points the ramp ends at q_dec2 (no such plateau).
-HYDRAULIC_T_DEC1_S = ((0.0, 0.25), (5000.0, 0.25), (10000.0, 0.26), (15000.0, 0.29))
+HYDRAULIC_T_DEC1_S = ((0.0, 0.25), (5000.0, 0.26), (10000.0, 0.31), (15000.0, 0.36))
 
 
 def hydraulic_deceleration_time_s(mold_mass_kg: float) -> float:
