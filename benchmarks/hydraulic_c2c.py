@@ -48,6 +48,8 @@ SCENARIOS = ('closing', 'opening')
 CLOSING_MIN_PERCENT, OPENING_MIN_PERCENT, IDEAL_FRACTION = 10.0, 5.0, 0.8
 #: the profile values the ideal follower and the real tuning share (shown per row)
 IDEAL_PROFILE_KEYS = ('v_fast', 't_dec1', 'v_mp', 't_dec2', 'v_dk', 'dec1_overlap', 'v_open', 'v_open_low')
+#: the ones each scenario's run uses (checked per row: baseline, tuning and ideal follower the same)
+SCENARIO_PROFILE_KEYS = {'closing': ('v_fast', 't_dec1', 'v_mp', 't_dec2', 'v_dk'), 'opening': ('v_open', 'v_open_low')}
 
 
 def log(msg: str) -> None:
@@ -372,7 +374,7 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
             passes['same_profile'] = all(b['reference'].get(k) == tuned_ref.get(k, b['reference'].get(k))
                                          and (idl is None or idl.get('profile', {}).get(k, tuned_ref.get(k))
                                               == tuned_ref.get(k))
-                                         for k in IDEAL_PROFILE_KEYS if k != 'dec1_overlap')
+                                         for k in SCENARIO_PROFILE_KEYS[sc])
             ok_all &= all(passes.values())
             rip = pieces.get(('ripple', sc, mold))
             if rip is not None:
