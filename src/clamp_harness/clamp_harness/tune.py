@@ -289,7 +289,7 @@ def deceleration_time_s(mold_mass_kg: float) -> float:
 #: braking force (LSP + mold mass +5 %) from q_dec1 = 0.75 m (the sidecar profile's own q_dec1; C2C's points end at
 #: 0.64-0.80 m) stays within 0.9 x the 125 kN chamber B has to the relief with the differential on (q_dec1 0.70 m
 #: gave 0.26 / 0.29 s at 10 / 15 t: there the heavy band corners could not follow the ramp from the points C2C passes
-#: on its way, robust mold-protection margin 34-41 mm at q_dec1 0.79-0.82 m, and bound the tuning early). With the stock profile's 0.35 s (scenarios.HYDRAULIC_PROFILE)
+#: on its way, robust mold-protection margin 34-41 mm at q_dec1 0.79-0.83 m, and bound the tuning early). With the stock profile's 0.35 s (scenarios.HYDRAULIC_PROFILE)
 #: the ramp was unfinished at q_dec2 at the band's weak-valve corners once C2C moved q_dec1 below ~0.72 m, so the
 #: die-kiss margin followed q_dec1 and bound the closing C2C at 5-9 % (reports/hydraulic_tune/dk_coupling.md); with
 #: 0.25 s at 0 t the worst corner's die-kiss margin stays 18.8-20.3 mm for q_dec1 0.76-0.66 m
