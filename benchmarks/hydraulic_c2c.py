@@ -2,24 +2,20 @@
 """Must-show 4 of issue 13: C2C on the hydraulic plant (the fitted twin) against the sidecar profile, on the
 flow-valve controller; an ideal follower at the same margins; a Monte-Carlo of the tuned settings.
 
-    nice .venv/bin/python benchmarks/hydraulic_c2c.py [--fitted-model reports/validation_current/split_A/fitted_model.json]
+    nice .venv/bin/python benchmarks/hydraulic_c2c.py [--fitted-model reports/validation/split_A/fitted_model.json]
         [--molds 0 5000 10000 15000] [--cycles 10] [--mc 50] [--out reports/hydraulic_tune] [--fresh]
         [--scenarios closing opening] [--band full|reduced|hydraulic] [--mc-from I --mc-step N]
 
 Per mold and scenario (closing, opening):
 * baseline: one nominal run (no variation) of the sidecar profile as the hydraulic runs plan it
-  (clamp_reference defaults + scenarios.HYDRAULIC_PROFILE: v_fast 1.1, q_dec1 0.85, q_dec2 0.5, q_open_dec 1.35; the
-  sidecars' q_dec1 0.75 rang to 0.70 m/s at the mold-protection zone on an earlier twin) with the tuning profile on
-  top (tune.tuning_profile: t_dec1 for the mold mass, tune.hydraulic_deceleration_time_s, and dec1_overlap), so that
-  baseline, tuning and ideal follower share every profile value; the stock-profile run (t_dec1 0.35 s, what
-  `clamp simulate` runs without a params file) is recorded beside it and shown;
+  (clamp_reference defaults + scenarios.HYDRAULIC_PROFILE: v_fast 1.1, t_dec1 0.35, q_dec1 0.85, q_dec2 0.5,
+  q_open_dec 1.35; the sidecars' q_dec1 0.75 rang to 0.70 m/s at the mold-protection zone on this twin);
 * C2C: `clamp_harness.tune.tune` as `clamp tune SCENARIO --actuator hydraulic --fitted-model FILE --cycles N` runs
   it (project margins: 30 / 20 / 20 mm on the worst of the cycle and the band corners), the tuned params file
   written (`tune.tuned_params`: the deployed cycle, its nominal run);
 * ideal follower: the same reference generator driven by a perfect tracker (q_k = q_{k-1} + v_ref T, no lag,
   no delay), its points solved so that its margins (the same definition, on its v = v_ref) are exactly the targets.
-  Solved per mold, on that mold's profile (its t_dec1), the values the baseline and the tuning run (checked per row:
-  pass 'same_profile'). Its gain = the stock points' time to the end of the decelerations (closing: clamping starts at q_contact +
+  Its gain = the stock points' time to the end of the decelerations (closing: clamping starts at q_contact +
   clamp_margin; opening: the final positioning at q_open - d_pos_open) minus the solved points' time; after that
   both runs are the same.
 Criteria (printed with the figures): closing reduction >= 10 % and real cut >= 0.8 x the ideal cut (seconds),
@@ -43,13 +39,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_MODEL = ROOT / 'reports' / 'validation_current' / 'split_A' / 'fitted_model.json'   # today's clamp validate twin
+DEFAULT_MODEL = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'
 SCENARIOS = ('closing', 'opening')
 CLOSING_MIN_PERCENT, OPENING_MIN_PERCENT, IDEAL_FRACTION = 10.0, 5.0, 0.8
-#: the profile values the ideal follower and the real tuning share (shown per row)
-IDEAL_PROFILE_KEYS = ('v_fast', 't_dec1', 'v_mp', 't_dec2', 'v_dk', 'dec1_overlap', 'v_open', 'v_open_low')
-#: the ones each scenario's run uses (checked per row: baseline, tuning and ideal follower the same)
-SCENARIO_PROFILE_KEYS = {'closing': ('v_fast', 't_dec1', 'v_mp', 't_dec2', 'v_dk'), 'opening': ('v_open', 'v_open_low')}
 
 
 def log(msg: str) -> None:
@@ -77,22 +69,15 @@ def _opts(mold_kg: float, model: Path, reference: dict | None = None, profile: d
 
 # ------------------------------------------------------------------------------------- real runs
 def baseline(scenario: str, mold_kg: float, model: Path, profile: dict | None = None) -> dict:
-    """The stock points on the profile the tuning runs (tune.tuning_profile: t_dec1 for the mold mass, dec1_overlap)
-    -- the criterion's baseline: the same profile values as the tuning and the ideal follower; and, for the record,
-    the stock run as `clamp simulate SCENARIO --actuator hydraulic` makes it (scenarios.HYDRAULIC_PROFILE)."""
     from clamp_harness.loop import run_in_process
-    from clamp_harness.tune import measure, tuning_profile
+    from clamp_harness.tune import measure
     t0 = time.perf_counter()
-    result = run_in_process(scenario, _opts(mold_kg, model, tuning_profile(mold_kg, 'hydraulic'), profile))
+    result = run_in_process(scenario, _opts(mold_kg, model, profile=profile))
     s = measure(result, None)
     ref = result.values['reference']
-    plain = measure(run_in_process(scenario, _opts(mold_kg, model, profile=profile)), None)
     return {'duration_s': s['duration_s'], 'violations': len(s['limit_violations']), 'margins_m': s['margins_m'],
             'decel_points_m': {k: ref[k] for k in ('q_dec1', 'q_dec2', 'q_open_dec')},
-            'reference': dict(ref), 'stock_profile_run': {'duration_s': plain['duration_s'],
-                                                           'violations': len(plain['limit_violations']),
-                                                           'margins_m': plain['margins_m']},
-            'wall_s': time.perf_counter() - t0}
+            'reference': dict(ref), 'wall_s': time.perf_counter() - t0}
 
 
 def c2c(scenario: str, mold_kg: float, model: Path, cycles: int, params_out: Path, band_kind: str = 'full',
@@ -191,21 +176,6 @@ def ideal(reference_stock: dict, reference_tuning: dict, scenario: str) -> dict:
     return {'stock': stock, 'tuned': tuned, 'gain_s': stock['time_to_end_s'] - tuned['time_to_end_s']}
 
 
-# ------------------------------------------------------------------------ the written file, nominal
-def deployed_stretches(scenario: str, params_file: str) -> dict:
-    """The written params file run once as `clamp simulate SCENARIO --params FILE` does: must-show 3's tracking
-    criterion (every constant-reference stretch >= 100 ms: 5-30 Hz RMS of v - v_ref < 5 mm/s) on the tuned setting."""
-    from clamp_harness.loop import run_in_process
-    from clamp_harness.scenarios import RunOptions
-    from clamp_harness.summary import run_trace
-    from clamp_harness.tracking import constant_reference_stretches
-    r = run_in_process(scenario, RunOptions(params_file=params_file))
-    st = constant_reference_stretches(run_trace(r))
-    return {'stretches': [{'phase': x.phase, 'start_s': x.start_s, 'end_s': x.end_s, 'band_rms_mps': x.band_rms_mps}
-                          for x in st],
-            'worst_band_rms_mps': max((x.band_rms_mps for x in st), default=0.0), 'limit_mps': 5e-3}
-
-
 # ---------------------------------------------------------------------------------- Monte-Carlo
 def mc_cycle(i: int, mold_kg: float, points: dict, reference: dict, model: Path, seed: int, folder: Path) -> dict:
     from clamp_harness.loop import run_in_process
@@ -296,36 +266,19 @@ def main(argv=None) -> int:
                     else:
                         log(f'{kind} {tag}: done before ({path.name})')
                     pieces[(kind, sc, mold)] = done
-        for mold in a.molds:            # per mold: the profile (t_dec1) follows the mold mass
-            for sc in a.scenarios:
-                tag = f'{sc}_{mold / 1000:.0f}t'
-                path = runs / f'ideal_{tag}.json'
-                done = None if a.fresh else _done(path)
-                if done is None and (a.no_tune or ('baseline', sc, mold) not in pieces
-                                     or ('c2c', sc, mold) not in pieces):
-                    continue
-                if done is None:
-                    base = pieces[('baseline', sc, mold)]['reference']
-                    tuned = pieces[('c2c', sc, mold)].get('reference') or {**base, 'dec1_overlap': 1.0}
-                    done = ideal(base, tuned, sc)
-                    done['profile'] = {k: tuned.get(k) for k in IDEAL_PROFILE_KEYS}
-                    _write(path, done, True)
-                pieces[('ideal', sc, mold)] = done
-                log(f'ideal follower {tag}: {done["stock"]["time_to_end_s"]:.4f} -> '
-                    f'{done["tuned"]["time_to_end_s"]:.4f} s (gain {done["gain_s"]:.4f} s), points '
-                    f'{done["tuned"]["points"]}')
-        for mold in a.molds:            # must-show 3's ripple criterion on each written file (one nominal run)
-            for sc in a.scenarios:
-                tag = f'{sc}_{mold / 1000:.0f}t'
-                c = pieces.get(('c2c', sc, mold)) or {}
-                path = runs / f'ripple_{tag}.json'
-                done = None if a.fresh else _done(path)
-                if done is None and 'params_file' in c and not a.no_tune:
-                    done = deployed_stretches(sc, c['params_file'])
-                    _write(path, done, True)
-                if done is not None:
-                    pieces[('ripple', sc, mold)] = done
-                    log(f'ripple {tag}: worst stretch {1e3 * done["worst_band_rms_mps"]:.2f} mm/s')
+        for sc in a.scenarios:
+            path = runs / f'ideal_{sc}.json'
+            done = None if a.fresh else _done(path)
+            if done is None and a.no_tune:
+                continue
+            if done is None:
+                base = pieces[('baseline', sc, a.molds[0])]['reference']
+                tuned = pieces[('c2c', sc, a.molds[0])].get('reference') or {**base, 'dec1_overlap': 1.0}
+                done = ideal(base, tuned, sc)
+                _write(path, done, True)
+            pieces[('ideal', sc)] = done
+            log(f'ideal follower {sc}: {done["stock"]["time_to_end_s"]:.4f} -> {done["tuned"]["time_to_end_s"]:.4f} s '
+                f'(gain {done["gain_s"]:.4f} s), points {done["tuned"]["points"]}')
         mc_rows, mc_folder = [], runs / 'mc'
         mc_folder.mkdir(exist_ok=True)
         for i in range(a.mc_from, a.mc if len(a.scenarios) == len(SCENARIOS) else 0, a.mc_step):
@@ -338,8 +291,7 @@ def main(argv=None) -> int:
                     log(f'mc {i + 1}: no deployable tuning at {mold:.0f} kg; skipped')
                     continue
                 points = {**c['provenance']['decel_points_m'], **o['provenance']['decel_points_m']}
-                deployed = {k: c['reference'][k] for k in ('t_dec1', 'dec1_overlap')}   # the closing file's profile
-                done = mc_cycle(i, mold, points, {**profile, **deployed}, model, a.seed, mc_folder)
+                done = mc_cycle(i, mold, points, {**profile, 'dec1_overlap': 1.0}, model, a.seed, mc_folder)
                 _write(path, done, True)
             mc_rows.append(done)
             log(f'mc {i + 1}/{a.mc}: {mold / 1000:.0f} t, {done["duration_s"]:.4f} s, violations {done["violations"]}, '
@@ -355,7 +307,7 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
     rows, ok_all = [], True
     for mold in a.molds:
         for sc in SCENARIOS:
-            b, c, idl = pieces.get(('baseline', sc, mold)), pieces.get(('c2c', sc, mold)), pieces.get(('ideal', sc, mold))
+            b, c, idl = pieces.get(('baseline', sc, mold)), pieces.get(('c2c', sc, mold)), pieces.get(('ideal', sc))
             if b is None or c is None:
                 continue
             prov = c.get('provenance') or {}
@@ -368,23 +320,8 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
             passes = {'reduction': pct >= need, 'violations': s['violations'] == 0 and prov.get('nominal_violations') == 0}
             if sc == 'closing':
                 passes['ideal'] = cut >= IDEAL_FRACTION * ideal_gain
-            # baseline, tuning and ideal follower on one profile (only the deceleration points and dec1_overlap,
-            # which the tuner sets, may differ)
-            tuned_ref = c.get('reference') or {}
-            passes['same_profile'] = all(b['reference'].get(k) == tuned_ref.get(k, b['reference'].get(k))
-                                         and (idl is None or idl.get('profile', {}).get(k, tuned_ref.get(k))
-                                              == tuned_ref.get(k))
-                                         for k in SCENARIO_PROFILE_KEYS[sc])
             ok_all &= all(passes.values())
-            rip = pieces.get(('ripple', sc, mold))
-            if rip is not None:
-                passes['ripple'] = rip['worst_band_rms_mps'] < rip['limit_mps']
-            plain_s = (b.get('stock_profile_run') or {}).get('duration_s', math.nan)
             rows.append({'scenario': sc, 'mold_kg': mold, 'baseline_s': b['duration_s'], 'tuned_s': tuned_s,
-                         'stock_profile_s': plain_s,
-                         'worst_stretch_band_rms_mps': rip['worst_band_rms_mps'] if rip else math.nan,
-                         'reduction_vs_stock_profile_percent': 100.0 * (plain_s - tuned_s) / plain_s,
-                         't_dec1_s': (c.get('reference') or {}).get('t_dec1'),
                          'cut_s': cut, 'reduction_percent': pct, 'ideal_gain_s': ideal_gain,
                          'ideal_fraction': cut / ideal_gain if ideal_gain else math.nan,
                          'cycles': len(s['cycles']), 'converged': s['converged'],
@@ -402,8 +339,7 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
                            for k in ('mold_protection', 'die_kiss', 'opening')} if mc_rows else {}}
     ok_all &= mc['violations'] == 0 and mc['n'] == a.mc
     out = {'fitted_model': str(a.fitted_model), 'molds_kg': a.molds, 'cycles': a.cycles, 'rows': rows,
-           'ideal': {f'{sc}_{m / 1000:.0f}t': pieces.get(('ideal', sc, m)) for m in a.molds for sc in SCENARIOS},
-           'monte_carlo': mc,
+           'ideal': {sc: pieces.get(('ideal', sc)) for sc in SCENARIOS}, 'monte_carlo': mc,
            'wall_s_this_invocation': wall_s, 'all_criteria_met': bool(ok_all),
            'command': 'nice .venv/bin/python benchmarks/hydraulic_c2c.py ' + ' '.join(sys.argv[1:])}
     from clamp_harness.outputs import write_json
@@ -420,36 +356,26 @@ def report(a, pieces, mc_rows, wall_s, complete) -> int:
           'position noise 0.1 mm. Twin: the split-A fitted model (plant and feed-forward).'
           + (f' Profile settings on top of the hydraulic profile (baseline and tuning): {a.profile}.' if a.profile
              else ''), '',
-          '| scenario | mold t | t_dec1 s | baseline s | tuned s | cut s | reduction % | ideal cut s | cut / ideal | '
-          'cycles | violations (tuning) | points stock -> tuned [m] | stock margins, nominal [mm] | tuned margins, '
-          'robust [mm] | tune wall s | pass | stock-profile run s (reduction %) | written file: worst 5-30 Hz stretch '
-          'mm/s |',
-          '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+          '| scenario | mold t | baseline s | tuned s | cut s | reduction % | ideal cut s | cut / ideal | cycles '
+          '| violations (tuning) | points stock -> tuned [m] | stock margins, nominal [mm] | tuned margins, robust [mm] '
+          '| tune wall s | pass |',
+          '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         pts = ', '.join(f'{k} {r["baseline_points_m"][k]:.3f}->{v:.3f}' for k, v in (r['tuned_points_m'] or {}).items())
         mg = ', '.join(f'{1e3 * v:.1f}' for v in (r['margins_reached_m'] or {}).values())
         mb = ', '.join(f'{1e3 * v:.1f}' for v in (r['baseline_margins_m'] or {}).values())
-        md.append(f'| {r["scenario"]} | {r["mold_kg"] / 1000:.0f} | '
-                  f'{r["t_dec1_s"] if r["scenario"] == "closing" else "-"} | {r["baseline_s"]:.4f} | {r["tuned_s"]:.4f} | '
+        md.append(f'| {r["scenario"]} | {r["mold_kg"] / 1000:.0f} | {r["baseline_s"]:.4f} | {r["tuned_s"]:.4f} | '
                   f'{r["cut_s"]:.4f} | {r["reduction_percent"]:.2f} | {r["ideal_gain_s"]:.4f} | '
                   f'{r["ideal_fraction"]:.2f} | {r["cycles"]} | {r["violations_while_tuning"]} | {pts} | {mb} | {mg} | '
-                  f'{r["tune_wall_s"]:.0f} | {"yes" if all(r["passes"].values()) else "NO " + str([k for k, v in r["passes"].items() if not v])} | '
-                  f'{r["stock_profile_s"]:.4f} ({r["reduction_vs_stock_profile_percent"]:.2f}) | '
-                  f'{1e3 * r["worst_stretch_band_rms_mps"]:.2f} |')
+                  f'{r["tune_wall_s"]:.0f} | {"yes" if all(r["passes"].values()) else "NO " + str([k for k, v in r["passes"].items() if not v])} |')
     md += ['', f'Criteria: closing reduction >= {CLOSING_MIN_PERCENT:.0f} % and cut >= {IDEAL_FRACTION} x the ideal '
            f'follower\'s cut; opening >= {OPENING_MIN_PERCENT:.0f} %; zero violations in the tuning cycles and in the '
-           'nominal run of the written file. Baseline and tuned: nominal runs (no variation) of the stock points and '
-           'the written settings, on one profile (the tuning profile: t_dec1 per mold mass, '
-           'tune.hydraulic_deceleration_time_s; pass "same_profile" checks baseline, tuning and ideal follower share '
-           'it). Last column: the stock points on the stock profile (t_dec1 0.35 s, `clamp simulate` without a params '
-           'file) and the tuned setting\'s reduction against it (not the criterion). Written file: the params file run '
-           'once as `clamp simulate SCENARIO --params FILE` (nominal twin), must-show 3\'s criterion: every '
-           'constant-reference stretch >= 100 ms below 5 mm/s of 5-30 Hz RMS of v - v_ref (pass "ripple").', '']
-    for sc, mold in ((sc, m) for m in a.molds for sc in SCENARIOS):
-        idl = pieces.get(('ideal', sc, mold))
+           'nominal run of the written file. Baseline and tuned: nominal runs (no variation) of the stock and the '
+           'written settings.', '']
+    for sc in SCENARIOS:
+        idl = pieces.get(('ideal', sc))
         if idl:
-            md.append(f'Ideal follower {sc} {mold / 1000:.0f} t (profile {idl.get("profile")}): stock points '
-                      f'{idl["stock"]["points"]}, margins '
+            md.append(f'Ideal follower {sc}: stock points {idl["stock"]["points"]}, margins '
                       f'{ {k: round(1e3 * v, 1) for k, v in idl["stock"]["margins_m"].items()} } mm -> points '
                       f'{ {k: round(v, 4) for k, v in idl["tuned"]["points"].items()} }, margins '
                       f'{ {k: round(1e3 * v, 1) for k, v in idl["tuned"]["margins_m"].items()} } mm; time to the end '

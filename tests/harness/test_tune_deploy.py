@@ -12,7 +12,6 @@ import yaml
 
 from clamp_harness.cli import main
 from clamp_harness.scenarios import PROVENANCE_SECTION, file_sha256
-from clamp_harness.tune import hydraulic_deceleration_time_s
 from clamp_io.paramtable import load_yaml_params
 from clamp_plant.spec import MachineSpec
 
@@ -117,5 +116,4 @@ def test_tune_continues_online_from_the_deployed_points(tuned, capsys):
     online = _json(capsys)
     assert online['cycles'][0]['decel_points_m'] == pytest.approx(prov['decel_points_m'])
     assert online['violations'] == 0
-    # the tuning profile's t_dec1 (tune.tuning_profile), kept: not the stock profile's (scenarios.HYDRAULIC_PROFILE)
-    assert doc['reference']['ros__parameters']['t_dec1'] == hydraulic_deceleration_time_s(prov['mold_mass_kg'])
+    assert doc['reference']['ros__parameters']['t_dec1'] == 0.35      # scenarios.HYDRAULIC_PROFILE, kept

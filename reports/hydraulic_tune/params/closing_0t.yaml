@@ -2,7 +2,7 @@
 plant:
   ros__parameters:
     machine_spec: ''
-    fitted_model: ../../validation_current/split_A/fitted_model.json
+    fitted_model: ../../validation/split_A/fitted_model.json
     actuator: hydraulic
     mold_mass_kg: 0.0
     clamp_percent: 100.0
@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.6316344349894801
+    q_dec1: 0.7168143373317675
     v_mp: 0.64
-    t_dec1: 0.25
+    t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.44167595735355586
+    q_dec2: 0.4435158749962705
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -166,7 +166,6 @@ controller:
     actuator: hydraulic
     fv_loop_gain: 0.5
     fv_hold_loop_gain: 0.15
-    fv_settle_uses_hold_gain: true
     fv_tau_i_s: 0.1
     fv_kp_min_v_per_mps: 1.0
     fv_kp_max_v_per_mps: 20.0
@@ -177,23 +176,15 @@ controller:
     fv_pressure_correction_hz: 1.0
     fv_dynamic_pressure_plan: true
     fv_plan_lead_s: 0.015
-    fv_clamp_load_lead_s: 0.006
-    fv_easing_plan_lead_s: 0.008
     fv_diff_off_pump_fraction: 0.75
     fv_integral_follows_ff: true
     fv_zone_margin_mps: 0.02
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
     fv_fault_force_gain_v_per_n: 1.0e-05
-    fv_fault_stop_decel_mps2: 0.0
-    fv_fault_vent_mps: 0.07
-    fv_fault_vent_v: 10.0
-    fv_fault_vent_end_pa: 2000000.0
-    fv_freeze_displacement_m: 0.002
-    fv_freeze_min_reference_mps: 0.05
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
-    ff_model_file: ../../validation_current/split_A/fitted_model.json
+    ff_model_file: ../../validation/split_A/fitted_model.json
     ff_mold_mass_kg: 0.0
     watchdog_periods: 5
     fault_bad_command_tick: -1
@@ -208,33 +199,33 @@ tuning_provenance:
       spec_sha256: d137322273366f15d7bac7414aea937d350f2bb7f91b09b3fc88efe651200b9c
       machine_id: A
     fitted_model:
-      path: ../../validation_current/split_A/fitted_model.json
-      sha256: 4b93138d06119fe37caa45ca4779c09e15c610925f91014498b41425483fde4c
+      path: ../../validation/split_A/fitted_model.json
+      sha256: 1790630d5f02d27e1caf6eb8fcba80888828de5e508baff4da1388713dd97e04
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.0434599207828843
-      die_kiss: 0.019130678577823135
+      mold_protection: 0.05408270504029661
+      die_kiss: 0.018844783155310296
     margins_measured_m:
-      mold_protection: 0.05010123631602431
-      die_kiss: 0.0333038242725025
+      mold_protection: 0.06349675893623302
+      die_kiss: 0.03657787777454208
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.6316344349894801
-      q_dec2: 0.44167595735355586
+      q_dec1: 0.7168143373317675
+      q_dec2: 0.4435158749962705
     deployed_cycle: 10
-    tuned_cycle_duration_s: 2.675916880595935
+    tuned_cycle_duration_s: 2.707435162882729
     cycles_run: 10
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T15:08:48+00:00'
+    date: '2026-12-22T12:52:37+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 9bedb0dfab1ba719b74e03e75061c9dabfdb3cb2
+    clamp_commit: 50d27bcaa0399e6ab94e49de441c95b1334f34e3
     complete: true
-    nominal_duration_s: 2.6678140729114803
+    nominal_duration_s: 2.6982618332413337
     nominal_violations: 0

@@ -283,39 +283,12 @@ def deceleration_time_s(mold_mass_kg: float) -> float:
     return 0.21 if mold_mass_kg <= 10000.0 else 0.35
 
 
-#: t_dec1 [s] of the hydraulic tuning profile (the deceleration v_fast -> v_mp) at these mold masses [kg], linear in
-#: between and rounded up to 10 ms (hydraulic_deceleration_time_s). Chosen from the fitted model
-#: (benchmarks/t_dec1_braking.py, reports/hydraulic_tune/t_dec1_braking.md, the split-A twin of
-#: reports/validation_current): the shortest ramp, not shorter than the sidecar profile's 0.25 s, whose planned peak
-#: braking force (LSP + mold mass +5 %) from q_dec1 = 0.75 m (the sidecar profile's own q_dec1; C2C's points end at
-#: 0.64-0.80 m) stays within 0.9 x the 125 kN chamber B has to the relief with the differential on (q_dec1 0.70 m
-#: gave 0.26 / 0.29 s at 10 / 15 t: there the heavy band corners could not follow the ramp from the points C2C passes
-#: on its way, robust mold-protection margin 34-41 mm at q_dec1 0.79-0.83 m, and bound the tuning early). With the stock profile's 0.35 s (scenarios.HYDRAULIC_PROFILE)
-#: the ramp was unfinished at q_dec2 at the band's weak-valve corners once C2C moved q_dec1 below ~0.72 m, so the
-#: die-kiss margin followed q_dec1 and bound the closing C2C at 5-9 % (reports/hydraulic_tune/dk_coupling.md); with
-#: 0.25 s at 0 t the worst corner's die-kiss margin stays 18.8-20.3 mm for q_dec1 0.76-0.66 m
-#: (reports/hydraulic_tune/t_dec1_scan_0t.md). The stock runs keep 0.35 s: from the stock q_dec1 0.85 m a 0.25 s ramp
-#: leaves a ~200 ms v_mp plateau before q_dec2 whose 5-30 Hz tracking error is 6.7 mm/s at 0 t (must-show 3: < 5);
-#: at the tuned points the ramp ends at q_dec2 (no such plateau).
-HYDRAULIC_T_DEC1_S = ((0.0, 0.25), (5000.0, 0.26), (10000.0, 0.31), (15000.0, 0.36))
-
-
-def hydraulic_deceleration_time_s(mold_mass_kg: float) -> float:
-    """t_dec1 of the hydraulic tuning profile for a mold mass (HYDRAULIC_T_DEC1_S)."""
-    m = min(max(float(mold_mass_kg), HYDRAULIC_T_DEC1_S[0][0]), HYDRAULIC_T_DEC1_S[-1][0])
-    for (m0, t0), (m1, t1) in zip(HYDRAULIC_T_DEC1_S, HYDRAULIC_T_DEC1_S[1:]):
-        if m <= m1:
-            return math.ceil(round((t0 + (t1 - t0) * (m - m0) / (m1 - m0)) * 100.0, 9)) / 100.0
-    return HYDRAULIC_T_DEC1_S[-1][1]
-
-
 def tuning_profile(mold_mass_kg: float, actuator: str = 'thesis') -> dict:
     """Reference parameters the tuner works with: an unfinished ramp to v_mp keeps acting after q_dec2
-    (dec1_overlap) and the deceleration time for the mold mass (thesis actuator: deceleration_time_s; hydraulic
-    actuator: hydraulic_deceleration_time_s, on top of the rest of the profile planned with its pump and circuit,
-    scenarios.HYDRAULIC_PROFILE). What a params file sets is not replaced (cli.cmd_tune)."""
+    (dec1_overlap), and on the thesis actuator the deceleration time for the mold mass (the hydraulic actuator keeps
+    the profile planned with its pump and circuit, scenarios.HYDRAULIC_PROFILE: its t_dec1 0.35 s for every mold)."""
     if actuator == 'hydraulic':
-        return {'dec1_overlap': 1.0, 't_dec1': hydraulic_deceleration_time_s(mold_mass_kg)}
+        return {'dec1_overlap': 1.0}
     return {'dec1_overlap': 1.0, 't_dec1': deceleration_time_s(mold_mass_kg)}
 
 
