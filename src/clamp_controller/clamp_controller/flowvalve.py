@@ -642,8 +642,10 @@ class FlowValveController:
         if not self._initialised:
             self.reset(q)
         v_est = self.estimator.step(q)
-        # the lock hold, and any reference that stands at its position target (the settled opening): the hold's gain
-        self._hold = phase == 'hold' or (p.fv_settle_uses_hold_gain and has_target and v_ref == 0.0)
+        # the lock hold, and any reference that stands at its position target (the settled opening): the hold's gain;
+        # not while the hold's reference still moves (profile d_lock_law_end: the lock law in the hold runs at the loop
+        # gain, as in the clamping before it)
+        self._hold = (phase == 'hold' and v_ref == 0.0) or (p.fv_settle_uses_hold_gain and has_target and v_ref == 0.0)
         self._phase = phase
         q_fine = self.step_position.step(q, self._last_v_set)
         force = p_a_pa * self.area_a_m2 - p_b_pa * self.area_b_m2           # eq. 2.5, measured pressures
@@ -667,7 +669,10 @@ class FlowValveController:
         if p.hold_valve_zero and phase in _ZERO_VALVE_PHASES and not has_target:
             return self._decay_step(v_est, segment, events, False, differential_on)
         v_set = v_ref
-        if has_target:
+        # in the hold the position loop starts where the reference stands: while the lock law still moves it (profile
+        # d_lock_law_end) the approach is the clamping's, with no position loop (an integral built over the law's
+        # ~0.1 s pulled the lock to 0.65-0.92 mm in the closing's 0.3 s hold)
+        if has_target and not (phase == 'hold' and v_ref != 0.0):
             # while the reference moves towards the target its final law is the position loop's P part (v_ref =
             # k (q_target - q)); a flow valve follows v_set, so a second P term would jump v_set where the target
             # appears (0.2 -> 0.31 m/s at the opening: an overshoot of the open position). There only the integral

@@ -49,14 +49,23 @@ OPTION_PARAMS = {'mold_mass_kg': ('plant', 'mold_mass_kg'), 'clamp_percent': ('p
 # 250 bar relief, about 125 kN); switching it off earlier, above the pump's 0.66 m/s cap, lets A cavitate. It starts
 # at 0.85 m so that it has reached v_mp (below that cap) where the differential goes off (q_dec2 0.5 m): from 0.75 m
 # it was still at 0.71 m/s there and the switch rang up to 0.70 m/s at the mold-protection zone on the fitted twin.
-# Clamping at 0.4 m/s: the clamp-force build-up compresses chamber A (~2.4 l/s) on top of A_A v, and at 0.6 m/s
+# Clamping at 0.42 m/s: the clamp-force build-up compresses chamber A (~2.4 l/s) on top of A_A v, and at 0.6 m/s
 # (13.6 l/s) the demand met the pump's 15 l/s: the crosshead sagged to 0.45 and overshot to 0.70 m/s (14 mm/s of
-# 5-30 Hz error, 3 at 0.4). The lock hold from 0.5 mm before the lock (not 3): the hold's reference is 0 where the
-# lock law still moves the crosshead at k_lock d_pos_lock (60 mm/s at 3 mm, 35 mm/s of 5-30 Hz in its first 100 ms).
-# Faster settings tried (c2c3, the cycle anatomy, reports/cycle_anatomy/): v_clamp 0.45 / d_pos_lock 1.5 mm saved
-# 0.12 s of clamping but the hold's stretch rose to 8.7-10.5 mm/s and the clamping one to 5.3-5.7 (limit 5, nominal
-# and split-A twin), d_pos_lock 1.0 mm: hold 5.5-7.3, v_clamp 0.45 alone: clamping 5.08 on the twin: not taken
-HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.4, 'd_pos_lock': 0.0005}
+# 5-30 Hz error); below it the feed-forward's planned pressures lag the build-up and the crosshead undershoots, then
+# overshoots the plateau by ~7 % of v_clamp (current split-A twin, 0 t: clamping stretch 2.2 / 3.1 / 5.8 / 6.7 mm/s at
+# 0.40 / 0.42 / 0.45 / 0.50 m/s; 0.42 at 60 %: 3.9-4.2). The lock (fvc5): declared at the stock's d_pos_lock 3 mm while
+# the lock law goes on in the hold down to 0.5 mm (d_lock_law_end; the approach the hold from 0.5 mm had, without its
+# 0.12 s: v_ref 0 at 3 mm while the lock law still moved the crosshead at 60 mm/s was 35 mm/s of 5-30 Hz in the hold's
+# first 100 ms). k_lock stays 20 1/s (25: the closing's 0.3 s hold 5.3-5.4 mm/s at 60 % on the twin; 23: 4.6-4.7 and
+# 5 ms). A hold reference planned in time (q_lock + D exp(-k t), smooth v_ref) was tried: without the law's position
+# feedback the crosshead stalled 1-1.2 mm short on the nominal plant (lock 1.41 mm in the closing's 0.3 s hold). The
+# final opening positioning at k_open_pos 20 1/s (v_open_low to 10 mm before q_open, then the exponential; the
+# linear law's 16.7 1/s from 12 mm took 0.09-0.12 s to the cycle's 2 mm end, the stock 0.05 s; 25: the nominal 15 t
+# opening stretch 6.9-7.1 mm/s, 30: the 15 t twin on the tuned points overshot q_open by 0.5 mm and rang, 22 mm/s).
+# The easing ramp in 0.3 s (0.35: the stock's; 0.3 / 0.27: the easing stretch at most 3.9 / 4.4 mm/s over nominal and
+# twin, 0 / 15 t, 100 / 60 %, 15-30 ms shorter).
+HYDRAULIC_PROFILE = {'v_fast': 1.1, 't_dec1': 0.35, 'q_dec1': 0.85, 'v_clamp': 0.42, 'd_pos_lock': 0.003,
+                     'd_lock_law_end': 0.0005, 'k_open_pos': 20.0, 't_ease': 0.3}
 
 
 @dataclass

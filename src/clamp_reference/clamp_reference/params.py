@@ -71,8 +71,8 @@ PROFILE_TABLE: tuple[Param, ...] = (
     Param('q_open_dec', float, 1.35, 'm', 'position where the opening deceleration starts (S-curve in position, '
           'tunable)', 0.0, 2.0),
     Param('v_open_low', float, 0.2, 'm/s', 'speed at the end of the opening S-curve', 0.001, 3.0),
-    Param('d_pos_open', float, 0.012, 'm', 'last distance before q_open: |v_ref| = v_open_low (q_open - q) / d_pos_open, '
-          'target_position_m = q_open (PI position loop)', 1e-5, 0.5),
+    Param('d_pos_open', float, 0.012, 'm', 'last distance before q_open: |v_ref| = v_open_low (q_open - q) / d_pos_open '
+          '(k_open_pos: another gain), target_position_m = q_open (PI position loop)', 1e-5, 0.5),
     Param('q_open', float, 1.62, 'm', 'configured opening (final open position)', 0.1, 2.0),
     Param('pos_tolerance', float, 0.0002, 'm', 'final opening positioning counts as arrived at q >= q_open - '
           'pos_tolerance (M01: arrival recorded at the first ADC sample >= q_open, 0.37 mm short did not count; '
@@ -86,6 +86,13 @@ PROFILE_TABLE: tuple[Param, ...] = (
           'velocity estimate, the machine\'s rule; docs/stock_controller.md), the hold time counted from the '
           'controller\'s tick; q <= q_lock is then the only position trigger (fallback); 0: at q - q_lock <= '
           'd_pos_lock (a request of the controller is followed as well)', 0.0, 1.0),
+    Param('d_lock_law_end', float, 0.0, 'm', 'the lock law goes on in the hold: from the hold start (at d_pos_lock) '
+          'v_ref = -k_lock (q - q_lock), target_position_m q_lock, until q - q_lock <= d_lock_law_end, then v_ref 0 (no '
+          'step of v_ref at the switch; the lock declared at d_pos_lock while the approach goes on as the lock law: '
+          'the flow-valve chain, docs/hydraulic_control.md); 0: v_ref 0 from the hold start (stock); < d_pos_lock',
+          0.0, 0.1),
+    Param('k_open_pos', float, 0.0, '1/s', 'final opening positioning from q_open - d_pos_open: |v_ref| = '
+          'min(v_open_low, k_open_pos (q_open - q)); 0: v_open_low / d_pos_open (the linear law, stock)', 0.0, 1000.0),
     Param('t_settle', float, 0.3, 's', 'time at the final position (q_open, or lock in the closing scenario) '
           'before done', 0.001, 60.0),
 )

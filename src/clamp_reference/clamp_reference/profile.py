@@ -12,7 +12,10 @@ Closing (A -> B -> C -> D, section 2.2.2)::
     clamping: at q <= q_contact + clamp_margin (or a contact flag): -> -v_clamp in t_clamp_acc
               (cycloid), then lock approach |v| = min(v_clamp, k_lock (q - q_lock))
     hold    : at q - q_lock <= d_pos_lock: v = 0, target_position_m = q_lock (the controller's PI
-              position loop finishes the stroke), for t_hold; or when the controller asks for it
+              position loop finishes the stroke), for t_hold; with ``d_lock_law_end`` > 0 the lock law
+              goes on in the hold, v = -k_lock (q - q_lock) (no step at the switch), until q - q_lock <=
+              d_lock_law_end, then as above (the lock declared at d_pos_lock, the approach unchanged); or when the
+              controller asks for it
               (:meth:`ProfileGenerator.request_hold`, the command telegram's hold_request: the sidecar stock
               replica's lock lead trigger), the hold time then counted from the controller's tick; with
               ``hold_by_controller`` = 1 only then (the position trigger kept as a fallback at q <= q_lock)
@@ -21,7 +24,8 @@ Opening (D -> C -> A, section 2.2.3)::
     easing  : v_ease0 -> v_ease1 in t_ease (linear in time: releases the clamp force), constant
     opening : at q >= q_contact + release_margin: -> v_open in t_acc_open (cycloid), constant,
               at q >= q_open_dec: S-curve IN POSITION -> v_open_low, reached at q_open - d_pos_open;
-              then v = v_open_low (q_open - q) / d_pos_open with target_position_m = q_open;
+              then v = min(v_open_low, k_open_pos (q_open - q)) with target_position_m = q_open
+              (k_open_pos = 0: v_open_low / d_pos_open, the linear law from q_open - d_pos_open);
               at q >= q_open - pos_tolerance: v = 0 for t_settle
     done    : v = 0, the last target kept
 
@@ -108,7 +112,8 @@ class MachineLimits:
 _TIMES = ('t_acc', 't_dec1', 't_dec2', 't_clamp_acc', 't_hold', 't_ease', 't_acc_open', 't_settle')
 _SPEEDS = ('v_fast', 'v_mp', 'v_dk', 'v_clamp', 'v_ease1', 'v_open', 'v_open_low')
 _POSITIVE = ('k_lock', 'd_pos_lock', 'd_pos_open', 'q_contact', 'q_open', 'pos_tolerance')
-_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap', 'hold_by_controller')
+_NONNEGATIVE = ('v_ease0', 'q_lock', 'clamp_margin', 'release_margin', 'dec1_overlap', 'hold_by_controller',
+                'd_lock_law_end', 'k_open_pos')
 
 
 @dataclass(frozen=True)
@@ -151,6 +156,8 @@ class ProfileParams:
     t_settle: float = 0.3
     dec1_overlap: float = 0.0   # 1: an unfinished dec1 keeps acting after q_dec2 (params.py)
     hold_by_controller: float = 0.0   # 1: hold at the controller's request only (fallback q <= q_lock; params.py)
+    d_lock_law_end: float = 0.0   # > 0: the lock law goes on in the hold down to this distance from q_lock (params.py)
+    k_open_pos: float = 0.0     # final opening positioning gain [1/s]; 0: v_open_low / d_pos_open (params.py)
     limits: MachineLimits | None = None
 
     def __post_init__(self):
@@ -204,6 +211,9 @@ class ProfileParams:
         if self.q_contact <= self.q_lock + self.d_pos_lock:
             raise ProfileError('q_contact', f'{self.q_contact} m must be above q_lock + d_pos_lock = '
                                             f'{self.q_lock + self.d_pos_lock} m')
+        if self.d_lock_law_end >= self.d_pos_lock:
+            raise ProfileError('d_lock_law_end', f'{self.d_lock_law_end} m must be below d_pos_lock = {self.d_pos_lock} m '
+                                                 f'(the lock law goes on in the hold from d_pos_lock down to it)')
         if self.pos_tolerance >= self.d_pos_open:
             raise ProfileError('pos_tolerance', f'{self.pos_tolerance} m must be below d_pos_open = {self.d_pos_open} m')
         if not self.q_open_dec < self.q_open - self.d_pos_open:
@@ -432,6 +442,7 @@ class ProfileGenerator:
         self._t_phase_s = 0.0       # start of hold / settle timers
         self._t_last_s = -math.inf
         self._hold_request_s = math.inf   # earliest tick time at which the controller asked for the hold
+        self._lock_law = False      # d_lock_law_end: the lock law still acts in the hold
 
     def request_hold(self, t_s: float) -> None:
         """The controller switched to hold at tick time ``t_s`` (its command telegram's hold_request): while
@@ -492,6 +503,7 @@ class ProfileGenerator:
             if requested or q_m - p.q_lock <= distance_m:
                 self._phase, self._segment, self._ramp = 'hold', 'hold', None
                 self._target_m, self._t_phase_s = p.q_lock, min(t_s, self._hold_request_s)
+                self._lock_law = p.d_lock_law_end > 0.0
         if self._phase != 'clamping':
             self._hold_request_s = math.inf
         if self._phase == 'hold':
@@ -521,14 +533,20 @@ class ProfileGenerator:
     def _output(self, t_s: float, q_m: float) -> tuple[float, float]:
         p = self.params
         seg = self._segment
+        if self._phase == 'hold' and self._lock_law:
+            # the lock law goes on in the hold (d_lock_law_end) until the measurement is within d_lock_law_end
+            if q_m - p.q_lock > p.d_lock_law_end:
+                v_lock = -p.k_lock * (q_m - p.q_lock)
+                return v_lock, -p.k_lock * v_lock
+            self._lock_law = False
         if self._phase in ('hold', 'done', 'idle') or seg == 'settle':
             return 0.0, 0.0
         if seg == 'dec':
             return self._curve.at(q_m)
         if seg == 'position':
-            gain = p.v_open_low / p.d_pos_open
-            v = gain * max(p.q_open - q_m, 0.0)
-            return v, -gain * v
+            gain = p.k_open_pos if p.k_open_pos > 0.0 else p.v_open_low / p.d_pos_open
+            v = min(p.v_open_low, gain * max(p.q_open - q_m, 0.0))
+            return v, (-gain * v if v < p.v_open_low else 0.0)
         v, a = self._ramp.at(t_s)
         if seg == 'dec2' and self._pending_dec1 is not None:
             v1, a1 = self._pending_dec1.at(t_s)
