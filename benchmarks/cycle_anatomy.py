@@ -2,7 +2,7 @@
 """Cycle anatomy on the fitted twin (issue 13, must-shows 4 / 5): where the flow-valve chain loses or wins time
 against the sidecar stock controller, phase by phase.
 
-    nice .venv/bin/python benchmarks/cycle_anatomy.py [--fitted-model reports/validation/split_A/fitted_model.json]
+    nice .venv/bin/python benchmarks/cycle_anatomy.py [--fitted-model reports/validation_current/split_A/fitted_model.json]
         [--molds 0 5000 10000 15000] [--tuned reports/hydraulic_tune] [--out reports/cycle_anatomy]
 
 One nominal run (no variation) of scenario ``cycle`` per configuration and mold, on the twin (plant = the fitted
@@ -12,12 +12,14 @@ model; the flow-valve controller's feed-forward = the same file):
   stock_overrides: the stand-in's "stock" and the twin's own stock cycle);
 * ``fv_sidecar``: the flow-valve controller with the sidecar profile (the profile block of M01 as it is);
 * ``fv_hyd``: the flow-valve controller with the hydraulic profile (scenarios.HYDRAULIC_PROFILE: v_fast 1.1,
-  t_dec1 0.35, q_dec1 0.85, v_clamp 0.4, d_pos_lock 0.5 mm), the stock deceleration points: the baseline of
-  must-show 4;
-* ``fv_hyd_fast``: as fv_hyd with the faster clamping tried and NOT taken (v_clamp 0.45, d_pos_lock 1.5 mm: the
-  clamping and hold stretches' 5-30 Hz RMS above must-show 3's 5 mm/s; the column ``worst stretch`` shows it);
+  t_dec1 0.35, q_dec1 0.85, v_clamp 0.42, the lock declared at d_pos_lock 3 mm with the lock law going on in the hold
+  to d_lock_law_end 0.5 mm, the final opening positioning at k_open_pos 20 1/s, t_ease 0.3 s), the stock deceleration
+  points: the baseline of must-show 4;
+* ``fv_hyd_c2c3``: as fv_hyd with the hydraulic profile before fvc5 (:data:`PROFILE_C2C3`: v_clamp 0.4, the hold from
+  0.5 mm, the linear final opening law, t_ease 0.35 s);
 * ``fv_tuned``: as fv_hyd with the deceleration points C2C reached (``--tuned``: the closing and opening pieces of
-  benchmarks/hydraulic_c2c.py, runs/c2c_{closing,opening}_<mold>t.json, their deployed points), if they exist.
+  benchmarks/hydraulic_c2c.py, runs/c2c_{closing,opening}_<mold>t.json, their deployed points), if they exist;
+* ``fv_tuned_c2c3``: the same points with the profile before fvc5.
 
 Phases (durations in s, on the reference's phase and the TRUE position): closing split at the mold-protection zone
 start (0.41 m) and the die-kiss zone start (0.27 m): fast stroke, mold-protection zone, die-kiss approach; clamping
@@ -39,12 +41,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'benchmarks'))
-DEFAULT_MODEL = ROOT / 'reports' / 'validation' / 'split_A' / 'fitted_model.json'
-#: the faster clamping tried on top of scenarios.HYDRAULIC_PROFILE and not taken (must-show 3's ripple)
-FAST_CLAMPING = {'v_clamp': 0.45, 'd_pos_lock': 0.0015}
+DEFAULT_MODEL = ROOT / 'reports' / 'validation_current' / 'split_A' / 'fitted_model.json'
+#: the hydraulic profile's clamping, hold and opening end before fvc5 (on top of scenarios.HYDRAULIC_PROFILE)
+PROFILE_C2C3 = {'v_clamp': 0.4, 'd_pos_lock': 0.0005, 'd_lock_law_end': 0.0, 'k_open_pos': 0.0, 't_ease': 0.35}
 PHASES = ('closing fast', 'closing mp zone', 'closing dk approach', 'clamping', 'hold', 'easing', 'opening fast',
           'opening decel', 'opening final pos')
-CONFIGS = ('stock', 'fv_sidecar', 'fv_hyd', 'fv_hyd_fast', 'fv_tuned')
+PROFILE_KEYS = ('v_fast', 't_dec1', 'v_clamp', 'd_pos_lock', 'd_lock_law_end', 'k_lock', 'k_open_pos', 't_ease')
+CONFIGS = ('stock', 'fv_sidecar', 'fv_hyd_c2c3', 'fv_hyd', 'fv_tuned_c2c3', 'fv_tuned')
 
 
 def log(msg: str) -> None:
@@ -58,11 +61,11 @@ def overrides(config: str, mold_kg: float, tuned: Path | None) -> dict | None:
         return stock_overrides()
     if config == 'fv_sidecar':
         return {'reference': from_sidecar_profile(_sidecar()['profile'])}
-    if config == 'fv_hyd_fast':
-        return {'reference': dict(FAST_CLAMPING)}
+    if config == 'fv_hyd_c2c3':
+        return {'reference': dict(PROFILE_C2C3)}
     if config == 'fv_hyd':
         return {}
-    points = {}
+    points = dict(PROFILE_C2C3) if config == 'fv_tuned_c2c3' else {}
     for sc in ('closing', 'opening'):
         path = (tuned or Path('/nonexistent')) / 'runs' / f'c2c_{sc}_{mold_kg / 1000:.0f}t.json'
         try:
@@ -115,7 +118,7 @@ def run(config: str, mold_kg: float, model: Path, tuned: Path | None) -> dict | 
             'margins_m': s['margins_m'], 'lock_position_m': s.get('lock_position_m', math.nan),
             'clamp_force_settled_n': s.get('clamp_force_settled_n', math.nan),
             'points_m': {k: ref[k] for k in ('q_dec1', 'q_dec2', 'q_open_dec')},
-            'profile': {k: ref[k] for k in ('v_fast', 't_dec1', 'v_clamp', 'd_pos_lock', 't_ease', 'k_lock')},
+            'profile': {k: ref[k] for k in PROFILE_KEYS},
             'wall_s': time.perf_counter() - t0}
 
 
@@ -176,7 +179,7 @@ def write(a, rows, complete, load0, load1) -> None:
                       + f' | {r["duration_s"]:.4f} | {vs:+.2f} | {r["violations"]} | {mg} | '
                       f'{1e3 * r["lock_position_m"]:.3f} | {1e3 * r["worst_stretch_rms_mps"]:.2f} '
                       f'({r["worst_stretch_phase"]}) | {pts} |')
-    md += ['', 'Profiles (v_fast, t_dec1, v_clamp, d_pos_lock, t_ease, k_lock): '
+    md += ['', f'Profiles ({", ".join(PROFILE_KEYS)}): '
            + '; '.join(f'{c}: ' + ', '.join(f'{v:g}' for v in r['profile'].values())
                        for c, r in {r['config']: r for r in rows}.items())]
     (a.out / 'anatomy.md').write_text('\n'.join(md) + '\n')

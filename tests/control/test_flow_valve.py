@@ -470,3 +470,46 @@ def test_force_observer_tracks_the_true_speed_through_the_sensor_fault_braking()
     err = tr.v_est_mps[k0 + 1:k1] - v
     assert abs(err[0]) < 0.005
     assert np.all(np.abs(err) < 0.005 + 0.05 * np.abs(v - v[0])), (np.abs(err) / np.abs(v - v[0] + 1e-9)).max()
+
+
+# ---- fvc5: the lock declared at the stock's 3 mm, the lock law going on in the hold ------------------------------------
+def _hold_switch(r):
+    from clamp_harness.summary import run_trace
+    tr = run_trace(r)
+    i = int(np.argmax(tr.phase == 'hold'))
+    return tr, i
+
+
+def test_the_lock_is_declared_at_3_mm_and_the_lock_law_goes_on_in_the_hold():
+    # nominal plant, 0 t, 100 %, the hydraulic profile (d_pos_lock 3 mm, d_lock_law_end 0.5 mm): the hold starts ~3 mm
+    # before the lock with no step of v_ref beyond one ADC level of the law (k_lock x 0.49 mm = 9.8 mm/s), every
+    # stretch meets the 5 mm/s, the lock is reached within the tolerance; the hold's v_ref 0 from 3 mm (the law ended
+    # at the switch) steps by the whole lock-law speed and leaves the hold's stretch above 5 mm/s
+    from clamp_harness.summary import run_trace
+    from clamp_harness.tracking import constant_reference_stretches
+    r, s, t = _run('closing', 0.0, 100.0)
+    tr, i = _hold_switch(r)
+    assert 2.0e-3 <= tr.q_m[i] - 1.0e-3 <= 4.0e-3
+    assert abs(tr.v_ref_mps[i] - tr.v_ref_mps[i - 1]) <= 20.0 * 0.4883e-3 + 1e-9
+    assert tr.v_ref_mps[i] < -0.04                                 # the law still moves the reference
+    assert 0.75e-3 <= s['lock_position_m'] <= 1.25e-3 and s['limit_violations'] == []
+    assert all(st.band_rms_mps < 5e-3 for st in constant_reference_stretches(tr)), t['worst_band_rms_mps']
+    r0, s0, _ = _run('closing', 0.0, 100.0, reference={'d_lock_law_end': 0.0})
+    tr0, i0 = _hold_switch(r0)
+    assert tr0.v_ref_mps[i0] == 0.0 and tr0.v_ref_mps[i0 - 1] < -0.04
+    hold0 = [st.band_rms_mps for st in constant_reference_stretches(run_trace(r0)) if st.phase == 'hold']
+    assert max(hold0) > 5e-3
+
+
+def test_the_early_lock_shortens_the_cycle_and_keeps_the_approach():
+    # the same run with the hold declared at 0.5 mm (the profile before fvc5): the easing starts t_hold after the hold,
+    # at least ln(6) / k_lock = 90 ms later for an ideal follower of the law (125 ms measured here: the crosshead lags
+    # the law and the last ADC level holds it), with the lock within the tolerance in both (the approach is the same law)
+    r, s, _ = _run('cycle', 0.0, 100.0)
+    late, s_late, _ = _run('cycle', 0.0, 100.0, reference={'d_pos_lock': 0.0005, 'd_lock_law_end': 0.0})
+    tr, i = _hold_switch(r)
+    tr_late, i_late = _hold_switch(late)
+    assert 0.08 <= (i_late - i) * 1e-3 <= 0.2
+    assert s_late['duration_s'] - s['duration_s'] >= 0.07
+    for summary in (s, s_late):
+        assert 0.75e-3 <= summary['lock_position_m'] <= 1.25e-3 and summary['limit_violations'] == []
