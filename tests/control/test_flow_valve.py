@@ -513,3 +513,20 @@ def test_the_early_lock_shortens_the_cycle_and_keeps_the_approach():
     assert s_late['duration_s'] - s['duration_s'] >= 0.07
     for summary in (s, s_late):
         assert 0.75e-3 <= summary['lock_position_m'] <= 1.25e-3 and summary['limit_violations'] == []
+
+
+def test_a_sidecar_profile_keeps_the_stock_laws_on_the_hydraulic_plant():
+    # scenarios.HYDRAULIC_PROFILE fills what a params file / override leaves unset; a sidecar's profile block (the
+    # stock reference: the stock replica's runs, the stand-in's recordings) names neither d_lock_law_end nor
+    # k_open_pos, so from_sidecar_profile sets their stock values (the v_ref 0 hold, the linear final law): before,
+    # the stock recordings on the stand-in carried the flow-valve profile's lock law in their hold
+    import json
+    from clamp_reference.params import from_sidecar_profile
+    from clamp_harness.scenarios import HYDRAULIC_PROFILE
+    sidecar = json.loads((Path(__file__).resolve().parents[2] / 'data' / 'measurements' / 'M01.json').read_text())
+    stock = node_values('cycle', RunOptions(actuator='hydraulic',
+                                            overrides={'reference': from_sidecar_profile(sidecar['profile'])}))
+    plain = node_values('cycle', RunOptions(actuator='hydraulic'))
+    for key in ('d_lock_law_end', 'k_open_pos'):
+        assert HYDRAULIC_PROFILE[key] > 0.0 and plain['reference'][key] == HYDRAULIC_PROFILE[key]
+        assert stock['reference'][key] == 0.0

@@ -124,11 +124,18 @@ def profile_values(values: Mapping[str, Any]) -> dict[str, float]:
     return {k: float(values[k]) for k in PROFILE_KEYS if k in values}
 
 
+#: the reference's own laws that a sidecar's profile block does not name, at the stock's value (the table's default): a
+#: sidecar profile is the stock reference, whatever another actuator's planned profile sets (scenarios.HYDRAULIC_PROFILE)
+STOCK_LAW_KEYS = ('d_lock_law_end', 'k_open_pos')
+
+
 def from_sidecar_profile(block: Mapping[str, Any], hold_by_controller: bool = False) -> dict[str, float]:
-    """The profile keys of a measurement sidecar's ``profile`` block (other keys dropped). ``hold_by_controller``:
-    the hold at the controller's request (the block's t_lock_lead is the controller's trigger; for a run with the
-    sidecar stock replica, which makes that request)."""
-    values = {k: float(v) for k, v in block.items() if k in PROFILE_KEYS}
+    """The profile keys of a measurement sidecar's ``profile`` block (other keys dropped), with :data:`STOCK_LAW_KEYS`
+    at the stock's value. ``hold_by_controller``: the hold at the controller's request (the block's t_lock_lead is the
+    controller's trigger; for a run with the sidecar stock replica, which makes that request)."""
+    defaults = {p.name: p.default for p in PROFILE_TABLE}
+    values = {k: float(defaults[k]) for k in STOCK_LAW_KEYS}
+    values.update({k: float(v) for k, v in block.items() if k in PROFILE_KEYS})
     if hold_by_controller:
         values['hold_by_controller'] = 1.0
     return values
