@@ -129,7 +129,10 @@ def main(argv=None) -> int:
     ap.add_argument('--tuned', type=Path, default=ROOT / 'reports' / 'hydraulic_tune',
                     help='folder of a benchmarks/hydraulic_c2c.py run (its runs/c2c_*.json: the tuned points)')
     ap.add_argument('--out', type=Path, default=ROOT / 'reports' / 'cycle_anatomy')
+    ap.add_argument('--render', action='store_true', help='redraw OUT/anatomy.md and .png from OUT/anatomy.json (no run)')
     a = ap.parse_args(argv)
+    if a.render:
+        return render(a)
     if not a.fitted_model.is_file():
         print(f'--fitted-model {a.fitted_model}: no such file', file=sys.stderr)
         return 2
@@ -153,14 +156,42 @@ def main(argv=None) -> int:
     return 0 if complete else 1
 
 
+def render(a) -> int:
+    """OUT/anatomy.md and .png again from OUT/anatomy.json (the run's command, model, rows and load kept)."""
+    try:
+        doc = json.loads((a.out / 'anatomy.json').read_text())
+    except (OSError, ValueError) as exc:
+        print(f'--render: cannot read {a.out / "anatomy.json"} ({exc})', file=sys.stderr)
+        return 2
+    words = doc['command'].split()
+    given = words[words.index('--tuned') + 1] if '--tuned' in words[:-1] else str(ROOT / 'reports' / 'hydraulic_tune')
+    a.fitted_model, a.tuned = Path(doc['fitted_model']), doc.get('tuned') or given
+    a.molds = sorted({r['mold_kg'] for r in doc['rows']})
+    write_md(a, doc['rows'], bool(doc.get('complete')), doc['load_average_before'], doc['load_average_after'],
+             doc['command'])
+    return 0
+
+
 def write(a, rows, complete, load0, load1) -> None:
     from clamp_harness.outputs import write_json
     cmd = 'nice .venv/bin/python benchmarks/cycle_anatomy.py ' + ' '.join(sys.argv[1:])
-    write_json(a.out / 'anatomy.json', {'command': cmd, 'fitted_model': str(a.fitted_model), 'rows': rows,
-                                        'load_average_before': load0, 'load_average_after': load1},
+    write_json(a.out / 'anatomy.json', {'command': cmd, 'fitted_model': str(a.fitted_model), 'tuned': str(a.tuned),
+                                        'rows': rows, 'load_average_before': load0, 'load_average_after': load1},
                complete, force=True, what='cycle anatomy')
-    md = [f'# Cycle anatomy on the twin ({a.fitted_model.parent.name}/{a.fitted_model.name}), scenario cycle, nominal',
+    write_md(a, rows, complete, load0, load1, cmd)
+
+
+def _shown(path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def write_md(a, rows, complete, load0, load1, cmd) -> None:
+    md = [f'# Cycle anatomy on the twin ({_shown(a.fitted_model)}), scenario cycle, nominal',
           '', f'`{cmd}`' + ('' if complete else ' (INCOMPLETE: interrupted)'), '',
+          f'Tuned points (fv_tuned, fv_tuned_c2c3): {_shown(a.tuned)}/runs/c2c_{{closing,opening}}_<mold>t.json.', '',
           f'Load average before {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}, after {load1[0]:.1f} / '
           f'{load1[1]:.1f} / {load1[2]:.1f} (shared 2-core host; durations are simulated time, not wall).', '',
           'Durations in s; the last columns: the cycle against the stock controller\'s cycle at the same mold '
