@@ -45,33 +45,35 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.7915461186734596
+    q_dec1: 0.8305584464487039
     v_mp: 0.64
-    t_dec1: 0.35
+    t_dec1: 0.31
     q_diff_off: 0.45
-    q_dec2: 0.5080244821630718
+    q_dec2: 0.4626575561783575
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
-    v_clamp: 0.4
+    v_clamp: 0.42
     t_clamp_acc: 0.1
     k_lock: 20.0
     q_lock: 0.001
-    d_pos_lock: 0.0005
+    d_pos_lock: 0.003
     t_hold: 1.0
     v_ease0: 0.02
     v_ease1: 0.5
-    t_ease: 0.35
+    t_ease: 0.3
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.3767278518207602
+    q_open_dec: 1.419078157644575
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
     hold_by_controller: 0.0
+    d_lock_law_end: 0.0005
+    k_open_pos: 20.0
     t_settle: 0.3
     machine_spec: ''
 controller:
@@ -185,6 +187,12 @@ controller:
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
     fv_fault_force_gain_v_per_n: 1.0e-05
+    fv_fault_stop_decel_mps2: 0.0
+    fv_fault_vent_mps: 0.07
+    fv_fault_vent_v: 10.0
+    fv_fault_vent_end_pa: 2000000.0
+    fv_freeze_displacement_m: 0.002
+    fv_freeze_min_reference_mps: 0.05
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
     ff_model_file: ../val/fitted_model.json
@@ -203,36 +211,36 @@ tuning_provenance:
       machine_id: standin
     fitted_model:
       path: ../val/fitted_model.json
-      sha256: d6b0d7a27b532003f37c08dafe6df398d4dfc71df41aa3b57f0b6db516defe71
+      sha256: 51cbaf73bfbc270893ea953a8ae1caca07ee1003072f63f2697eb82a11ade2fd
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.08605629534118642
-      die_kiss: 0.03323738901242723
-      opening: 0.04465419933142334
+      mold_protection: 0.03217048171214987
+      die_kiss: 0.04671729245728895
+      opening: 0.06658971122675528
     margins_measured_m:
-      mold_protection: 0.09841448326976893
-      die_kiss: 0.03915778883792004
-      opening: 0.08602310525153256
+      mold_protection: 0.16162300485920728
+      die_kiss: 0.04799429588227139
+      opening: 0.069198659264607
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.7915461186734596
-      q_dec2: 0.5080244821630718
-      q_open_dec: 1.3767278518207602
+      q_dec1: 0.8305584464487039
+      q_dec2: 0.4626575561783575
+      q_open_dec: 1.419078157644575
     deployed_cycle: 6
-    tuned_cycle_duration_s: 6.537539970938074
+    tuned_cycle_duration_s: 6.2263750907600155
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 10000.0
     clamp_percent: 100.0
-    date: '2026-12-22T13:17:46+00:00'
+    date: '2026-12-22T15:29:26+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 34e4bedad08cb37b0e248c986f234907bdbd6465
+    clamp_commit: 7cbd12c7500fb6231bc7c5fc65aefacfaba83921
     complete: true
-    nominal_duration_s: 6.555036536119462
+    nominal_duration_s: 6.224567785824969
     nominal_violations: 0

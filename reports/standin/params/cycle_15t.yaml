@@ -45,33 +45,35 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.7894641610251383
+    q_dec1: 0.7722602543979699
     v_mp: 0.64
-    t_dec1: 0.35
+    t_dec1: 0.36
     q_diff_off: 0.45
-    q_dec2: 0.5005961231420561
+    q_dec2: 0.47191231830291847
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
-    v_clamp: 0.4
+    v_clamp: 0.42
     t_clamp_acc: 0.1
     k_lock: 20.0
     q_lock: 0.001
-    d_pos_lock: 0.0005
+    d_pos_lock: 0.003
     t_hold: 1.0
     v_ease0: 0.02
     v_ease1: 0.5
-    t_ease: 0.35
+    t_ease: 0.3
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.384917605251586
+    q_open_dec: 1.392633478208783
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
     hold_by_controller: 0.0
+    d_lock_law_end: 0.0005
+    k_open_pos: 20.0
     t_settle: 0.3
     machine_spec: ''
 controller:
@@ -185,6 +187,12 @@ controller:
     fv_zone_lead_m: 0.0
     fv_stop_decel_mps2: 5.0
     fv_fault_force_gain_v_per_n: 1.0e-05
+    fv_fault_stop_decel_mps2: 0.0
+    fv_fault_vent_mps: 0.07
+    fv_fault_vent_v: 10.0
+    fv_fault_vent_end_pa: 2000000.0
+    fv_freeze_displacement_m: 0.002
+    fv_freeze_min_reference_mps: 0.05
     fv_open_loop_ramp_s: 0.08
     machine_spec: ''
     ff_model_file: ../val/fitted_model.json
@@ -203,36 +211,36 @@ tuning_provenance:
       machine_id: standin
     fitted_model:
       path: ../val/fitted_model.json
-      sha256: d6b0d7a27b532003f37c08dafe6df398d4dfc71df41aa3b57f0b6db516defe71
+      sha256: 51cbaf73bfbc270893ea953a8ae1caca07ee1003072f63f2697eb82a11ade2fd
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.06524412189937268
-      die_kiss: 0.019634091200260828
-      opening: 0.03320840654424706
+      mold_protection: 0.06627294421518115
+      die_kiss: 0.02069686734704279
+      opening: 0.07481771888298461
     margins_measured_m:
-      mold_protection: 0.07859167728630256
-      die_kiss: 0.02675152967113209
-      opening: 0.037555268767203165
+      mold_protection: 0.07653929111337382
+      die_kiss: 0.027346276388185653
+      opening: 0.07812170310508249
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.7894641610251383
-      q_dec2: 0.5005961231420561
-      q_open_dec: 1.384917605251586
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 6.483430484865732
+      q_dec1: 0.7722602543979699
+      q_dec2: 0.47191231830291847
+      q_open_dec: 1.392633478208783
+    deployed_cycle: 3
+    tuned_cycle_duration_s: 6.26593684007653
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T13:17:48+00:00'
+    date: '2026-12-22T15:28:26+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 34e4bedad08cb37b0e248c986f234907bdbd6465
+    clamp_commit: 7cbd12c7500fb6231bc7c5fc65aefacfaba83921
     complete: true
-    nominal_duration_s: 6.4855410131802635
+    nominal_duration_s: 6.264051616772422
     nominal_violations: 0
