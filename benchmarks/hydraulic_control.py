@@ -14,9 +14,7 @@ ramps around it), the spectral peak, the mean error, and which command term carr
 ripple_diagnosis.md, ripple_diagnosis.png.
 
 Usage: .venv/bin/python benchmarks/hydraulic_control.py [--part loop|runs|diagnose|all] [--fitted-model FILE]
-       (default FILE: reports/validation_current/split_A/fitted_model.json, today's `clamp validate` twin)
-       [--part stopbound]: the sensor-fault stop against the fastest stop the circuit allows -> stop_bound.md/.png,
-       and what a stop within 0.2 s needs (A kept filled; the stop law with a healthy sensor) -> stop_ends.md
+       [--part stopbound]: the sensor-fault stop against the fastest stop the circuit allows -> stop_bound.md/.png
        [--molds 0 5000 10000 15000] [--clamp 100 60] [--out reports/hydraulic_control]
 """
 from __future__ import annotations
@@ -49,13 +47,8 @@ def loop_part(out: Path, controller_values=None, hydraulic_params=None) -> list[
             f"{'PM [deg]':>8} {'GM [dB]':>7} {'max |z|':>7} ok")
     print(head)
     curves = []
-    from clamp_harness.scenarios import HYDRAULIC_PROFILE, RunOptions, profile_plan
     for m in ANALYSIS_MOLDS_KG:
-        # the fast plateau at the speed the run plans for this mold (clamp_controller.flowvalve_plan, nominal model)
-        fast = profile_plan('closing', RunOptions(actuator='hydraulic', mold_mass_kg=m)).plateaus[0]
         for q, v_plan, diff in HYDRAULIC_STROKE:
-            if diff and v_plan == -HYDRAULIC_PROFILE['v_fast']:
-                v_plan = -fast.planned_mps
             v = feasible_speed(loop, q, v_plan, m, diff)
             r = loop.point(q, v, m, diff)
             ok = (r.oil_closed_damping >= LIMITS['damping'] and r.phase_margin_deg >= LIMITS['pm_deg']
@@ -213,9 +206,7 @@ def run_one(scenario, mold, cp, fitted_model=None, overrides=None, max_duration_
     r = run_in_process(scenario, RunOptions(mold_mass_kg=mold, clamp_percent=cp, actuator='hydraulic',
                                             max_duration_s=max_duration_s, overrides=ov))
     wall = time.perf_counter() - t0
-    s = run_summary(r)
-    s['planned_plateaus_mps'] = {k: r.values['reference'][k] for k in ('v_fast', 'v_open')}   # flowvalve_plan
-    return r, s, tracking_report(r), wall
+    return r, run_summary(r), tracking_report(r), wall
 
 
 def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
@@ -238,7 +229,7 @@ def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
                        'peak_clamp_force_ratio': s['peak_clamp_force_n'] / target,
                        'limit_violations': len(s['limit_violations']), 'failure': s.get('failure'),
                        'worst_band_rms_mps': t['worst_band_rms_mps'], 'worst_stretch': ws, 'stretches': t['stretches'],
-                       'planned_plateaus_mps': s['planned_plateaus_mps'], 'wall_s': wall, 'criteria': c}
+                       'wall_s': wall, 'criteria': c}
                 rows.append(row)
                 fr = row['clamp_force_ratio']
                 lock = s.get('lock_position_m')
@@ -270,22 +261,18 @@ def runs_part(out: Path, molds, clamps, fitted_model=None) -> list[dict]:
 
 def write_runs(out: Path, rows: list[dict]) -> None:
     (out / 'runs.json').write_text(json.dumps(rows, indent=1, default=str) + '\n')
-    lines = ['Plateaus planned from the model (clamp_controller.flowvalve_plan: the steady speed at 95 % of the valve '
-             'opening, least over the plateau; requested v_fast 1.1, v_open 1.0 m/s)', '',
-             '| model | run | mold [kg] | clamp [%] | v_fast / v_open planned [m/s] | duration [s] | v_mp max | '
-             'v_dk max | lock [mm] | F / F_set | peak | 5-30 Hz RMS [mm/s] (worst stretch) | rest after stop [s] | '
-             'criteria |', '|' + '---|' * 14]
+    lines = ['| model | run | mold [kg] | clamp [%] | duration [s] | v_mp max | v_dk max | lock [mm] | F / F_set | '
+             'peak | 5-30 Hz RMS [mm/s] (worst stretch) | rest after stop [s] | criteria |', '|' + '---|' * 13]
     for r in rows:
         crit = ', '.join(f'{k} {"ok" if v else ("-" if v is None else "FAIL")}' for k, v in r['criteria'].items())
         if r['scenario'].startswith('stop:'):
-            lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | 100 | | | | | | | | | "
+            lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | 100 | | | | | | | | "
                          f"{r['rest_after_stop_s']:.3f} | {crit} |")
             continue
         lock = r['lock_position_m']
         ws = r['worst_stretch']
-        pl = r['planned_plateaus_mps']
         lines.append(f"| {r['model']} | {r['scenario']} | {r['mold_mass_kg']:.0f} | {r['clamp_percent']:.0f} | "
-                     f"{pl['v_fast']:.3f} / {pl['v_open']:.3f} | {r['duration_s']:.3f} | {r['speed_at_mold_protection_mps']:.3f} | {r['speed_at_die_kiss_mps']:.3f} | "
+                     f"{r['duration_s']:.3f} | {r['speed_at_mold_protection_mps']:.3f} | {r['speed_at_die_kiss_mps']:.3f} | "
                      f"{'' if lock is None or not math.isfinite(lock) else '%.3f' % (lock * 1e3)} | "
                      f"{'' if r['clamp_force_ratio'] is None else '%.4f' % r['clamp_force_ratio']} | "
                      f"{r['peak_clamp_force_ratio']:.4f} | {r['worst_band_rms_mps'] * 1e3:.2f}"
@@ -380,113 +367,10 @@ def stop_bound_part(out: Path, fitted_model=None) -> dict:
     return rows
 
 
-def healthy_stop(fitted_model=None, mold=0.0, tick=746):
-    """The controller's own stop law (the obstacle path: the set point brakes at fv_stop_decel_mps2 with the loop
-    closed on the HEALTHY position sensor's speed estimate, then 0 V with the force high pass) tripped at the tick
-    the sensor-fault case trips (the supervisor latched from outside, as the motion witness does): how a stop at the
-    fast stroke ends when the speed IS known. -> dict of the after-stop figures."""
-    import numpy as np
-    from clamp_harness.loop import InProcessGraph, Recording
-    from clamp_harness.scenarios import RunOptions, node_values
-    from clamp_plant.build import die_kiss_position
-    ov = {}
-    if fitted_model:
-        ov = {'plant': {'fitted_model': str(fitted_model)}, 'controller': {'ff_model_file': str(fitted_model)}}
-    opts = RunOptions(actuator='hydraulic', mold_mass_kg=mold, overrides=ov)
-    values = node_values('closing', opts, die_kiss_position(node_values('closing', opts)['plant']))
-    g = InProcessGraph(values)
-    rec = Recording()
-    supervisor = g.controller.controller.supervisor
-    v, pa, pb = [], [], []
-    while g.k < tick + 1200:
-        if g.k == tick:
-            supervisor.trip('obstacle', g.k, g.k * 1e-3, g.plant.output.crosshead_position_m, 0.0)
-        g.tick(rec)
-        if g.k > tick:
-            o = g.plant.output
-            v.append(o.crosshead_velocity_mps)
-            pa.append(o.p_a_pa)
-            pb.append(o.p_b_pa)
-    v, pa, pb = np.array(v), np.array(pa), np.array(pb)
-    moving = np.nonzero(np.abs(v) >= 1e-3)[0]
-    k_zero = int(np.argmax(v >= 0.0))
-    return {'speed_at_stop_mps': float(v[0]), 'first_zero_s': k_zero * 1e-3,
-            'rest_after_stop_s': None if moving.size and moving[-1] >= v.size - 100 else
-            ((moving[-1] + 1) * 1e-3 if moving.size else 0.0),      # still moving in the window's last 0.1 s: not
-            # at rest within it
-            'p_b_at_zero_pa': float(pb[k_zero]), 'p_a_at_zero_pa': float(pa[k_zero]),
-            'min_p_a_braking_pa': float(pa[:k_zero + 1].min()), 'rebound_mps': float(v[k_zero:].max()),
-            'window_s': v.size * 1e-3}
-
-
-def stop_ends_part(out: Path, bound_rows: list[dict], fitted_model=None) -> list[dict]:
-    """What a stop at the fast stroke within 0.2 s needs, and what stops the sensor-fault one (chain5), per model:
-    (1) the fastest braking that keeps chamber A filled: one spool opening for both edges, steady flows, with the
-    differential (B into the pump line, which feeds A): p_A = p_P - rho2 (p_B - p_P - dp_c), rho2 = ((A_A / K_PA) /
-    (A_B / K_BT))^2, p_B at most the relief, p_A at least the floor (without the differential A cannot be filled
-    above Q_max / A_A at all); its braking time v0 M / F after the onset, on the effective mass of stop_bound;
-    (2) :func:`healthy_stop`. -> stop_ends.md / .json."""
-    from clamp_plant.build import load_machine, make_actuator
-    rows = []
-    for b in bound_rows:
-        fm = fitted_model if b['model'] == 'fitted' else None
-        machine = {'fitted_model': str(fm or ''), 'machine_spec': '', 'mold_mass_kg': 0.0, 'lsp_mass_scale': 1.0,
-                   'actuator': 'hydraulic'}
-        spec, _, meta = load_machine(machine, None)
-        a = make_actuator('hydraulic', spec, 1.0, meta)
-        hp = a.params
-        v0 = abs(b['speed_at_stop_mps'])
-        rho2 = ((a.area_a_m2 / a.k_pa) / (a.area_b_m2 / a.k_bt)) ** 2
-        p_p = a.supply_pressure_pa - hp.compensator_band_pa * min(1.0, (a.area_a_m2 - a.area_b_m2) * v0
-                                                                    / a.pump_max_flow_m3s)
-        p_b = hp.relief_pressure_pa
-        p_a = p_p - rho2 * (p_b - p_p - hp.check_valve_cracking_pa)
-        if p_a < a.floor:
-            p_a = a.floor
-            p_b = p_p + hp.check_valve_cracking_pa + (p_p - a.floor) / rho2
-        f_filled = -(p_a * a.area_a_m2 - p_b * a.area_b_m2)
-        t_filled = b['onset_s'] + v0 * b['effective_mass_kg'] / f_filled
-        h = healthy_stop(fm)
-        row = {'model': b['model'], 'speed_at_stop_mps': b['speed_at_stop_mps'],
-               'effective_mass_kg': b['effective_mass_kg'], 'onset_s': b['onset_s'],
-               'bound_cavitated_s': b['bound_s'], 'braking_force_a_filled_n': f_filled,
-               'p_a_filled_pa': p_a, 'p_b_filled_pa': p_b, 'bound_a_filled_s': t_filled,
-               'pump_cap_without_differential_mps': a.pump_max_flow_m3s / a.area_a_m2, 'healthy_stop': h,
-               'sensor_fault_rest_s': b['rest_after_stop_s']}
-        rows.append(row)
-        print(f"{b['model']}: A filled (differential on, B at {p_b / 1e5:.0f} bar, A {p_a / 1e5:.0f} bar): "
-              f"{f_filled / 1e3:.0f} kN, {t_filled:.3f} s (cavitated bound {b['bound_s']:.3f} s); the stop law with "
-              f"the healthy sensor: v = 0 at {h['first_zero_s']:.3f} s with p_B {h['p_b_at_zero_pa'] / 1e5:.0f} / "
-              f"p_A {h['p_a_at_zero_pa'] / 1e5:.0f} bar, rebound {h['rebound_mps']:+.3f} m/s, at rest "
-              f"{h['rest_after_stop_s']} s (None: not within the window of {h['window_s']:.1f} s)", flush=True)
-    (out / 'stop_ends.json').write_text(json.dumps(rows, indent=1) + '\n')
-    lines = ['What a stop at the fast stroke (0 t, 100 %, the sensor-fault tick) within 0.2 s needs; '
-             '`benchmarks/hydraulic_control.py --part stopbound`', '',
-             '| model | v at stop [m/s] | M_eff [t] | bound, A cavitated [s] | braking force, A filled (differential '
-             'on) [kN] | p_B / p_A then [bar] | bound, A filled [s] | pump cap without the differential [m/s] | '
-             'the stop law with the healthy sensor: v = 0 at [s] | p_B / p_A at v = 0 [bar] | rebound [m/s] | at '
-             'rest after [s] | the sensor-fault stop: at rest after [s] |', '|' + '---|' * 13]
-    for r in rows:
-        h = r['healthy_stop']
-        rest = 'not within %.1f s' % h['window_s'] if h['rest_after_stop_s'] is None else \
-            '%.3f' % h['rest_after_stop_s']
-        lines.append(f"| {r['model']} | {r['speed_at_stop_mps']:+.3f} | {r['effective_mass_kg'] / 1e3:.1f} | "
-                     f"{r['bound_cavitated_s']:.3f} | {r['braking_force_a_filled_n'] / 1e3:.0f} | "
-                     f"{r['p_b_filled_pa'] / 1e5:.0f} / {r['p_a_filled_pa'] / 1e5:.0f} | {r['bound_a_filled_s']:.3f} | "
-                     f"{r['pump_cap_without_differential_mps']:.2f} | {h['first_zero_s']:.3f} | "
-                     f"{h['p_b_at_zero_pa'] / 1e5:.0f} / {h['p_a_at_zero_pa'] / 1e5:.0f} | {h['rebound_mps']:+.3f} | "
-                     f"{rest} | {r['sensor_fault_rest_s']:.3f} |")
-    lines += ['', 'complete']
-    (out / 'stop_ends.md').write_text('\n'.join(lines) + '\n')
-    return rows
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--part', choices=('loop', 'runs', 'diagnose', 'stopbound', 'all'), default='all')
-    ap.add_argument('--fitted-model', default='reports/validation_current/split_A/fitted_model.json',
-                    help="also run on the twin this fitted-model file describes (default: today's clamp validate "
-                         "split-A twin; '' for the nominal plant only)")
+    ap.add_argument('--fitted-model', default=None, help='also run on the twin this fitted-model file describes')
     ap.add_argument('--molds', type=float, nargs='+', default=[0.0, 5000.0, 10000.0, 15000.0])
     ap.add_argument('--clamp', type=float, nargs='+', default=[100.0, 60.0])
     ap.add_argument('--out', default='reports/hydraulic_control')
@@ -499,7 +383,7 @@ def main():
     if a.part in ('diagnose', 'all'):
         diagnose_part(out)
     if a.part in ('stopbound', 'all'):
-        stop_ends_part(out, stop_bound_part(out, a.fitted_model), a.fitted_model)
+        stop_bound_part(out, a.fitted_model)
     if a.part in ('runs', 'all'):
         rows = runs_part(out, a.molds, a.clamp)
         if a.fitted_model:
@@ -507,9 +391,7 @@ def main():
         write_runs(out, rows)
         met = sum(all(v is not False for v in r['criteria'].values()) for r in rows)
         print(f'runs: {met}/{len(rows)} meet every criterion that applies to them')
-    import os
-    print(f'wrote {out} in {time.perf_counter() - t0:.0f} s wall, load average at the end '
-          f'{" / ".join("%.1f" % x for x in os.getloadavg())} (1 / 5 / 15 min; a shared host)')
+    print(f'wrote {out} in {time.perf_counter() - t0:.0f} s (host shared with three other jobs)')
 
 
 if __name__ == '__main__':

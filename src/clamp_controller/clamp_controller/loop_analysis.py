@@ -28,7 +28,6 @@ import numpy as np
 
 from clamp_controller.errors import ControllerError
 from clamp_controller.estimators import LowPass1, make_estimator
-from clamp_controller.flowvalve_plan import PLAN_VALVE_FRACTION
 from clamp_controller.params import ControllerParams, thesis_law
 
 
@@ -519,10 +518,8 @@ class ReducedForce:
 HYDRAULIC_STROKE = ((1.5, -1.1, True), (1.2, -1.1, True), (0.9, -1.1, True), (0.6, -0.64, True), (0.3, -0.225, False))
 
 
-def feasible_speed(loop: HydraulicLoop, q_m, v_mps, mold_kg, differential_on,
-                   valve_fraction: float = PLAN_VALVE_FRACTION):
+def feasible_speed(loop: HydraulicLoop, q_m, v_mps, mold_kg, differential_on, valve_fraction: float = 0.95):
     """The planned speed, or where the steady motion needs more than ``valve_fraction`` of the full valve command
-    (flowvalve_plan.PLAN_VALVE_FRACTION: the plateau plan's rule)
     (the valve, not the pump, limits: the heavy mold at j max on the fast stroke) the largest speed in steps of
     2 % below it that does not."""
     u_lim = valve_fraction * loop.actuator.full_opening_v

@@ -404,9 +404,6 @@ def cmd_launch(args: argparse.Namespace) -> dict:
         shutil.rmtree(bag)
     result = run_graph(config)
     out: dict[str, Any] = {'scenario': args.scenario}
-    plan = _load('clamp_harness.scenarios', 'the scenario table').profile_plan(args.scenario, run_options(args))
-    if plan is not None:                        # the plateaus planned from the model (flow-valve controller)
-        out['profile_plan'] = plan.as_dict()
     try:
         from .graph_result import summary_from_bag  # noqa: PLC0415
         out.update(summary_from_bag(result.bag, args.scenario, config.run_config['values']))

@@ -28,7 +28,7 @@ from clamp_plant.spec import MachineSpec
 from clamp_plant.telemetry import analog_row, forces_row, joint_state_from_values, joint_state_values
 from clamp_reference.setpoint import SETPOINT_FIELDS, build_stepper as build_reference
 
-from .scenarios import RunOptions, node_values, profile_plan
+from .scenarios import RunOptions, node_values
 
 PERIOD_NS = 1_000_000
 _DONE = topics.REFERENCE_FIELDS.index('done')
@@ -299,10 +299,6 @@ def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, 
     from .summary import run_summary
     opts = opts or RunOptions()
     from .faults import faults_seen
-    plan = profile_plan(scenario, opts) if values is None else None    # the plateaus planned from the model
-    if plan is not None and log is not None:
-        for line in plan.lines():
-            log(f'profile plan: {line}')
     result = run_in_process(scenario, opts, values=values, log=log, plant=plant, stop_flag=stop_flag)
     interrupted = result.failure == 'interrupted'
     with cyclic_gc_paused():          # ~10^5 acyclic rows, bytes and tuples: ~150 collector passes over them else
@@ -314,7 +310,5 @@ def simulate(scenario: str, opts: RunOptions | None = None, bag=None, log=None, 
             summary['bag'] = str(bag)
     if result.failure:
         summary['failure'] = result.failure
-    if plan is not None:
-        summary['profile_plan'] = plan.as_dict()
     summary.update(interrupted=interrupted, complete=not interrupted)
     return summary

@@ -6,7 +6,6 @@ process (`loop.run_in_process`) and written as the ROS params YAML of the launch
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 
 import yaml
@@ -152,12 +151,9 @@ def fitted_model_actuators(path) -> list:
         raise ScenarioError(f'fitted-model file {path}: {ModelFileError.__name__}: {exc}') from None
 
 
-def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None,
-                plan_plateaus: bool = True) -> dict:
+def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | None = None) -> dict:
     """Validated parameter dicts per node for a scenario (table defaults < params file < options given <
-    explicit overrides). The feed-forward's mold mass follows the plant's unless the file sets its own. A run of the
-    flow-valve controller has its plateaus planned within what its model delivers (:func:`hydraulic_profile_plan`;
-    ``plan_plateaus`` False: the speeds as asked, for :func:`profile_plan`)."""
+    explicit overrides). The feed-forward's mold mass follows the plant's unless the file sets its own."""
     if scenario not in SCENARIOS:
         raise ScenarioError(f'unknown scenario {scenario!r}; choose one of {", ".join(SCENARIOS)}')
     values = _file_values(opts)
@@ -192,68 +188,7 @@ def node_values(scenario: str, opts: RunOptions, die_kiss_position_m: float | No
         check_fitted_model(values, actuator)
     if provenance is not None:
         check_tuned_file(opts.params_file, provenance, values, actuator, opts.fitted_model)
-    out = {n: validate_params(TABLES[n], values[n], ScenarioError) for n in NODES}
-    plan = hydraulic_profile_plan(out) if plan_plateaus else None
-    if plan is not None and plan.planned_values():
-        out['reference'] = validate_params(REFERENCE_PARAMS, {**out['reference'], **plan.planned_values()},
-                                           ScenarioError)
-    return out
-
-
-# ------------------------------------------------------------ plateaus planned from the model (issue 13)
-def hydraulic_profile_plan(values: dict):
-    """The plateau plan (clamp_controller.flowvalve_plan.plan_profile, the one rule) of a run's validated node
-    values, None unless the flow-valve controller runs it (actuator hydraulic, not the sidecar stock replica, which
-    runs the recordings' own profile). The model is the controller's: its ``ff_model_file`` (else the plant's
-    fitted model, else the machine spec) at the mold mass it is told (``ff_mold_mass_kg``)."""
-    ctrl, plant = values['controller'], values['plant']
-    if ctrl['actuator'] != 'hydraulic' or ctrl['control_law'] == 'sidecar_stock':
-        return None
-    from clamp_controller.flowvalve_plan import PlanError, plan_profile
-    model_file = ctrl['ff_model_file'] or plant['fitted_model'] or ''
-    spec = ctrl['machine_spec'] or plant['machine_spec'] or ''
-    mold = float(ctrl['ff_mold_mass_kg'])
-    try:
-        speeds = _steady_speeds(model_file, _file_stamp(model_file), spec, _file_stamp(spec), mold)
-        return plan_profile(values['reference'], speeds, model_file or spec or 'the machine spec', mold)
-    except PlanError as exc:
-        raise ScenarioError(str(exc)) from None
-
-
-def profile_plan(scenario: str, opts: RunOptions):
-    """The plateau plan of a run as asked (the speeds before the plan: what was requested, what the model
-    delivers, what runs; the die-kiss position of the run's plant, as the run's node values have it), None without
-    the flow-valve controller."""
-    from clamp_plant.build import die_kiss_position
-    first = node_values(scenario, opts, plan_plateaus=False)
-    if first['controller']['actuator'] != 'hydraulic':
-        return None
-    return hydraulic_profile_plan(node_values(scenario, opts, die_kiss_position(first['plant']), plan_plateaus=False))
-
-
-def _file_stamp(path: str):
-    """(mtime_ns, size) of a file the plan's model is built from: a rewritten file is a new model."""
-    if not path:
-        return None
-    try:
-        st = Path(path).stat()
-    except OSError:
-        return None
-    return st.st_mtime_ns, st.st_size
-
-
-@lru_cache(maxsize=16)
-def _steady_speeds(model_file: str, _model_stamp, spec: str, _spec_stamp, mold_mass_kg: float):
-    """The steady speeds of one model (memoised per model: simulate, launch and every tuning cycle plan from it)."""
-    from clamp_controller.flowvalve_plan import SteadySpeeds
-    from clamp_plant.build import build_plant
-    from clamp_plant.errors import PlantError
-    try:
-        plant = build_plant({'actuator': 'hydraulic', 'fitted_model': model_file, 'machine_spec': spec,
-                             'mold_mass_kg': mold_mass_kg})
-    except (PlantError, OSError) as exc:
-        raise ScenarioError(f'plateau plan: cannot build the model ({exc})') from None
-    return SteadySpeeds(plant.model)
+    return {n: validate_params(TABLES[n], values[n], ScenarioError) for n in NODES}
 
 
 SPEC_NODES = ('plant', 'reference', 'controller')     # the nodes that read the machine spec (`machine_spec`)

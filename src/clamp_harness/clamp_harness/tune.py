@@ -876,7 +876,7 @@ def tuned_params(scenario: str, opts: RunOptions, summary: dict, definition: Mar
     from importlib import metadata
     from clamp_plant.build import die_kiss_position
     from .scenarios import NODES, PROVENANCE_SECTION, TUNED_FORMAT, TUNED_VERSION, fitted_model_identity, \
-        profile_plan, run_spec_digest
+        run_spec_digest
     row = deployable_cycle(summary, definition)
     if row is None:
         raise TuneError('no tuned cycle reached the margin targets without a violation; nothing to deploy')
@@ -919,9 +919,6 @@ def tuned_params(scenario: str, opts: RunOptions, summary: dict, definition: Mar
             'complete': not summary.get('interrupted')}
     if nominal is not None:
         prov.update(nominal_duration_s=float(nominal['duration_s']), nominal_violations=nominal['violations'])
-    plan = profile_plan(scenario, run_opts)        # the plateaus planned from the model (flow-valve controller)
-    if plan is not None:
-        prov['profile_plan'] = plan.as_dict()
     out[PROVENANCE_SECTION] = {'ros__parameters': prov}
     return out
 
