@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.7505053559240091
+    q_dec1: 0.73
     v_mp: 0.64
-    t_dec1: 0.25
+    t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.43268392340723183
+    q_dec2: 0.43315257419886716
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,13 +65,14 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4344940180687826
+    q_open_dec: 1.426938766903424
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
     hold_by_controller: 0.0
+    allow_zone_violation: 0.0
     d_lock_law_end: 0.0005
     k_open_pos: 20.0
     t_settle: 0.3
@@ -211,36 +212,36 @@ tuning_provenance:
       machine_id: standin
     fitted_model:
       path: ../val/fitted_model.json
-      sha256: 51cbaf73bfbc270893ea953a8ae1caca07ee1003072f63f2697eb82a11ade2fd
+      sha256: 6a552de1df3e7145ff43804abbe49b7ad4fa40692ed8c20ec76ac57a19da931d
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.1395721410971233
-      die_kiss: 0.020214980265168547
-      opening: 0.0626949423465446
+      mold_protection: 0.0664818817576216
+      die_kiss: 0.021516596261099252
+      opening: 0.06483525121547284
     margins_measured_m:
-      mold_protection: 0.1470912358318291
-      die_kiss: 0.023021911785280513
-      opening: 0.06438099235994832
+      mold_protection: 0.07063037135087497
+      die_kiss: 0.02275749968082086
+      opening: 0.06580049718494063
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.7505053559240091
-      q_dec2: 0.43268392340723183
-      q_open_dec: 1.4344940180687826
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 6.009088232909585
+      q_dec1: 0.73
+      q_dec2: 0.43315257419886716
+      q_open_dec: 1.426938766903424
+    deployed_cycle: 5
+    tuned_cycle_duration_s: 5.968873164689919
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 0.0
     clamp_percent: 100.0
-    date: '2026-12-22T15:27:50+00:00'
+    date: '2026-12-22T16:03:30+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 7cbd12c7500fb6231bc7c5fc65aefacfaba83921
+    clamp_commit: 0ca69d4d93cc3f10a631e4119cd5bf77c2196f50
     complete: true
-    nominal_duration_s: 6.018403738844392
+    nominal_duration_s: 5.979595279652302
     nominal_violations: 0

@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.8305584464487039
+    q_dec1: 0.7451811222036114
     v_mp: 0.64
-    t_dec1: 0.31
+    t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.4626575561783575
+    q_dec2: 0.46460672260096764
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,13 +65,14 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.419078157644575
+    q_open_dec: 1.4115027598731467
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
     hold_by_controller: 0.0
+    allow_zone_violation: 0.0
     d_lock_law_end: 0.0005
     k_open_pos: 20.0
     t_settle: 0.3
@@ -211,36 +212,36 @@ tuning_provenance:
       machine_id: standin
     fitted_model:
       path: ../val/fitted_model.json
-      sha256: 51cbaf73bfbc270893ea953a8ae1caca07ee1003072f63f2697eb82a11ade2fd
+      sha256: 6a552de1df3e7145ff43804abbe49b7ad4fa40692ed8c20ec76ac57a19da931d
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.03217048171214987
-      die_kiss: 0.04671729245728895
-      opening: 0.06658971122675528
+      mold_protection: 0.06302781236698063
+      die_kiss: 0.02021918268702172
+      opening: 0.06976929630701245
     margins_measured_m:
-      mold_protection: 0.16162300485920728
-      die_kiss: 0.04799429588227139
-      opening: 0.069198659264607
+      mold_protection: 0.07565411498885466
+      die_kiss: 0.025753016442315035
+      opening: 0.07325770463359782
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.8305584464487039
-      q_dec2: 0.4626575561783575
-      q_open_dec: 1.419078157644575
-    deployed_cycle: 6
-    tuned_cycle_duration_s: 6.2263750907600155
+      q_dec1: 0.7451811222036114
+      q_dec2: 0.46460672260096764
+      q_open_dec: 1.4115027598731467
+    deployed_cycle: 4
+    tuned_cycle_duration_s: 6.132669782586029
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 10000.0
     clamp_percent: 100.0
-    date: '2026-12-22T15:29:26+00:00'
+    date: '2026-12-22T16:10:23+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 7cbd12c7500fb6231bc7c5fc65aefacfaba83921
+    clamp_commit: 0ca69d4d93cc3f10a631e4119cd5bf77c2196f50
     complete: true
-    nominal_duration_s: 6.224567785824969
+    nominal_duration_s: 6.156944936108449
     nominal_violations: 0

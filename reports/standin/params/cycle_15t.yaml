@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.7722602543979699
+    q_dec1: 0.7786260318850575
     v_mp: 0.64
-    t_dec1: 0.36
+    t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.47191231830291847
+    q_dec2: 0.5004730999522878
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,13 +65,14 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.392633478208783
+    q_open_dec: 1.40008219480039
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
     hold_by_controller: 0.0
+    allow_zone_violation: 0.0
     d_lock_law_end: 0.0005
     k_open_pos: 20.0
     t_settle: 0.3
@@ -211,36 +212,36 @@ tuning_provenance:
       machine_id: standin
     fitted_model:
       path: ../val/fitted_model.json
-      sha256: 51cbaf73bfbc270893ea953a8ae1caca07ee1003072f63f2697eb82a11ade2fd
+      sha256: 6a552de1df3e7145ff43804abbe49b7ad4fa40692ed8c20ec76ac57a19da931d
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.06627294421518115
-      die_kiss: 0.02069686734704279
-      opening: 0.07481771888298461
+      mold_protection: 0.07472484036960275
+      die_kiss: 0.03927658922463828
+      opening: 0.07146130763527792
     margins_measured_m:
-      mold_protection: 0.07653929111337382
-      die_kiss: 0.027346276388185653
-      opening: 0.07812170310508249
+      mold_protection: 0.08706590192807845
+      die_kiss: 0.05401807352001836
+      opening: 0.07578243606483803
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.7722602543979699
-      q_dec2: 0.47191231830291847
-      q_open_dec: 1.392633478208783
-    deployed_cycle: 3
-    tuned_cycle_duration_s: 6.26593684007653
+      q_dec1: 0.7786260318850575
+      q_dec2: 0.5004730999522878
+      q_open_dec: 1.40008219480039
+    deployed_cycle: 6
+    tuned_cycle_duration_s: 6.332858359269216
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 15000.0
     clamp_percent: 100.0
-    date: '2026-12-22T15:28:26+00:00'
+    date: '2026-12-22T16:10:32+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 7cbd12c7500fb6231bc7c5fc65aefacfaba83921
+    clamp_commit: 0ca69d4d93cc3f10a631e4119cd5bf77c2196f50
     complete: true
-    nominal_duration_s: 6.264051616772422
+    nominal_duration_s: 6.335953309121494
     nominal_violations: 0

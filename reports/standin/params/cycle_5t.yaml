@@ -45,11 +45,11 @@ reference:
   ros__parameters:
     v_fast: 1.1
     t_acc: 0.25
-    q_dec1: 0.7797452165000395
+    q_dec1: 0.715
     v_mp: 0.64
-    t_dec1: 0.26
+    t_dec1: 0.35
     q_diff_off: 0.45
-    q_dec2: 0.43440478169627555
+    q_dec2: 0.4357009215033477
     v_dk: 0.225
     t_dec2: 0.36
     clamp_margin: 0.003
@@ -65,13 +65,14 @@ reference:
     release_margin: 0.01
     v_open: 1.0
     t_acc_open: 0.3
-    q_open_dec: 1.4306724201580545
+    q_open_dec: 1.449457226467644
     v_open_low: 0.2
     d_pos_open: 0.012
     q_open: 1.62
     pos_tolerance: 0.0002
     dec1_overlap: 1.0
     hold_by_controller: 0.0
+    allow_zone_violation: 0.0
     d_lock_law_end: 0.0005
     k_open_pos: 20.0
     t_settle: 0.3
@@ -211,36 +212,36 @@ tuning_provenance:
       machine_id: standin
     fitted_model:
       path: ../val/fitted_model.json
-      sha256: 51cbaf73bfbc270893ea953a8ae1caca07ee1003072f63f2697eb82a11ade2fd
+      sha256: 6a552de1df3e7145ff43804abbe49b7ad4fa40692ed8c20ec76ac57a19da931d
     margin_definition: project
     robust: true
     margins_reached_m:
-      mold_protection: 0.03408105440997117
-      die_kiss: 0.0203882487631164
-      opening: 0.06381800386432546
+      mold_protection: 0.048509058682516204
+      die_kiss: 0.019777889084542644
+      opening: 0.05652749370820054
     margins_measured_m:
-      mold_protection: 0.15974006049794925
-      die_kiss: 0.02266092824144722
-      opening: 0.06533900954959804
+      mold_protection: 0.056024337313769046
+      die_kiss: 0.022610587014948946
+      opening: 0.058289369605287966
     targets_m:
       mold_protection: 0.03
       die_kiss: 0.02
       opening: 0.02
     tolerance_m: 0.002
     decel_points_m:
-      q_dec1: 0.7797452165000395
-      q_dec2: 0.43440478169627555
-      q_open_dec: 1.4306724201580545
+      q_dec1: 0.715
+      q_dec2: 0.4357009215033477
+      q_open_dec: 1.449457226467644
     deployed_cycle: 6
-    tuned_cycle_duration_s: 6.08461726672278
+    tuned_cycle_duration_s: 5.972582769280678
     cycles_run: 6
     converged: false
     violations_while_tuning: 0
     mold_mass_kg: 5000.0
     clamp_percent: 100.0
-    date: '2026-12-22T15:28:03+00:00'
+    date: '2026-12-22T16:05:06+00:00'
     clamp_version: 0.1.0
-    clamp_commit: 7cbd12c7500fb6231bc7c5fc65aefacfaba83921
+    clamp_commit: 0ca69d4d93cc3f10a631e4119cd5bf77c2196f50
     complete: true
-    nominal_duration_s: 6.080979136981817
+    nominal_duration_s: 5.973757354017568
     nominal_violations: 0
