@@ -481,8 +481,9 @@ def cases(fx: dict) -> list[Case]:
     run2 = fx['run2']
     model_a = str(REPO / 'reports' / 'validation' / 'split_A' / 'fitted_model.json')
     tune2 = ['tune', 'closing', '--cycles', '2']
-    add(Case('tune --bag (tune records no bag: refused, not ignored)', lambda d: [*tune2, '--bag', d / 'b'], 'error',
-             'unrecognized arguments: --bag'))
+    add(Case('tune --bag (the contract\'s run option: records the tuned settings\' run, not ignored)',
+             lambda d: [*tune2, '--bag', d / 'b'], 'ok', '',
+             check=all_of(exists('b/metadata.yaml'), bag_complete('b', True))))
     add(Case('tune --plot not .png', lambda d: [*tune2, '--plot', d / 't.jpg'], 'error', 'FILE.png'))
     add(Case('tune --margins unknown', lambda d: [*tune2, '--margins', 'bogus'], 'error', 'invalid choice'))
     add(Case('tune --fitted-model missing', lambda d: [*tune2, '--actuator', 'hydraulic', '--fitted-model',

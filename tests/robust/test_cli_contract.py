@@ -1,7 +1,7 @@
 """The `clamp` command's contract items of issue 16 that the audit (reports/bad_input/audit.md) found open or
 untested: the help of every option (unit, default, an example per subcommand), SIGTERM ends every command as
 SIGINT does, a command that fails after its checks still writes its --result (complete: false), a refused
-command leaves nothing behind (no `bags/` folder), tune takes no --bag it would ignore, long counter tables and
+command leaves nothing behind (no `bags/` folder), tune --bag records the tuned settings' run, long counter tables and
 NaN differences in the terminal view, and the bad-input matrix itself (its cases, its report)."""
 import argparse
 import json
@@ -95,10 +95,23 @@ def test_a_refused_launch_leaves_no_bags_folder(monkeypatch, capsys, tmp_path, a
     assert list(tmp_path.iterdir()) == []
 
 
-def test_tune_takes_no_bag_it_would_ignore(capsys, tmp_path):
-    assert cli.main(['tune', 'closing', '--cycles', '1', '--bag', str(tmp_path / 'b')]) == outcome.EXIT_BAD_INPUT
-    assert 'unrecognized arguments: --bag' in capsys.readouterr().err
-    assert not (tmp_path / 'b').exists()
+def test_tune_bag_records_one_run_at_the_tuned_points(capsys, tmp_path):
+    # the CLI contract's run option --bag is shared by simulate, launch and tune: tune records one nominal run of
+    # the tuned settings (not the tuning cycles); a load of the tuned file gives the same run
+    import json
+    bag, tuned = tmp_path / 'b', tmp_path / 'tuned.yaml'
+    assert cli.main(['tune', 'closing', '--cycles', '2', '--bag', str(bag), '--write-params', str(tuned),
+                     '--json']) in (outcome.EXIT_OK, outcome.EXIT_FAILED)
+    res = json.loads(capsys.readouterr().out)
+    assert (bag / 'metadata.yaml').is_file() and res['bag'] == str(bag)
+    assert res['bag_points_m'] and set(res['bag_points_m']) <= {'q_dec1', 'q_dec2', 'q_open_dec'}
+    if tuned.exists():      # a deployable cycle: the bag's run is the file's
+        assert res['bag_points_m'] == res['provenance']['decel_points_m']
+        sim = tmp_path / 's'
+        assert cli.main(['simulate', 'closing', '--params', str(tuned), '--bag', str(sim), '--json']) == outcome.EXIT_OK
+        assert json.loads(capsys.readouterr().out)['duration_s'] == res['bag_duration_s']
+    else:
+        assert res['bag_points_from'].startswith('the last cycle')
 
 
 def test_long_counter_tables_show_their_nonzero_entries_and_nan_differences_are_named():

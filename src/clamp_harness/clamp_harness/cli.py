@@ -98,8 +98,8 @@ def _table_note(option: str) -> str:
 
 
 def _run_options(parser: argparse.ArgumentParser, records_one_run: bool = True) -> None:
-    """The options of a run. `records_one_run` False (tune: many cycles, no bag; its --plot is the tuning's own
-    figure): no --bag, and --plot is added by the caller."""
+    """The options of a run. `records_one_run` False (tune: many cycles; its --bag records the tuned settings' run,
+    its --plot is the tuning's own figure): the caller adds --bag and --plot."""
     parser.add_argument('scenario', choices=SCENARIOS, help='closing, opening or cycle (close, clamp, hold, ease, open)')
     # an option not given leaves the params file's value, else the parameter table's default (in the help)
     parser.add_argument('--mold-mass', type=_positive(float, '--mold-mass', True), default=None,
@@ -263,6 +263,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _sub(sub, 'tune', 'cycle-to-cycle tuning of the deceleration points')
     _run_options(p, records_one_run=False)
+    p.add_argument('--bag', type=Path, default=None, metavar='DIR',
+                   help='record there one run of the tuned settings (the deployable cycle\'s points, else the last '
+                        'cycle\'s; nominal, no cycle variation), as clamp simulate records one (default: no bag; the '
+                        'tuning cycles themselves are not recorded)')
     p.add_argument('--plot', type=Path, default=None, metavar='FILE.png',
                    help='draw the duration and each deceleration point\'s margin per cycle into FILE.png, its data '
                         'into FILE.json (default: no plot)')
@@ -526,6 +530,7 @@ def cmd_tune(args: argparse.Namespace) -> dict:
         outputs.check_target(args.write_params, args.force, '--write-params')
     if args.fitted_model is not None and not args.fitted_model.is_file():
         raise ConfigError(f'--fitted-model: file {args.fitted_model} does not exist')
+    bag = outputs.check_target(args.bag, args.force, '--bag') if args.bag is not None else None
     opts = run_options(args, fitted_model=str(args.fitted_model) if args.fitted_model else None)
     opts = scenarios.resolved_options(opts)
     values = _scenario_values(args.scenario, opts)      # refused before any cycle runs (machine, actuator, file)
@@ -548,10 +553,26 @@ def cmd_tune(args: argparse.Namespace) -> dict:
             result['params_file'] = str(args.write_params)
             result['provenance'] = prov
             jsonout.progress(f'tuned params (cycle {prov["deployed_cycle"]}) written to {args.write_params}')
+    if bag is not None and not result.get('interrupted'):
+        result.update(_record_tuned_run(args, opts, result, definition, tune, bag))
     if plot_out is not None:
         from .plots import plot_tuning  # noqa: PLC0415
         result['plot'] = plot_tuning(result, plot_out, args.force)['out']
     return result
+
+
+def _record_tuned_run(args, opts, result: dict, definition, tune, bag: Path) -> dict:
+    """tune --bag: one nominal run of the tuned settings recorded as `clamp simulate` records one."""
+    loop = _load('clamp_harness.loop', 'the in-process loop (clamp_harness.loop)')
+    row = tune.deployable_cycle(result, definition)
+    points = dict(row['decel_points_m']) if row is not None else dict(result.get('final_decel_points_m') or {})
+    which = f'cycle {row["cycle"]} (deployable)' if row is not None else 'the last cycle (none deployable)'
+    run_opts = tune.with_points(opts, points)
+    jsonout.progress(f'recording the tuned settings ({which}) into {bag}')
+    with outputs.staged(bag, args.force, '--bag') as tmp:
+        summary = loop.simulate(args.scenario, run_opts, bag=tmp, log=jsonout.progress)
+    return {'bag': str(bag), 'bag_points_m': points, 'bag_points_from': which,
+            'bag_duration_s': summary.get('duration_s'), 'bag_limit_violations': len(summary.get('limit_violations') or [])}
 
 
 def cmd_plot(args: argparse.Namespace) -> dict:

@@ -843,6 +843,11 @@ SCENARIO_PARAMS = {'plant': ('initial_position_m',), 'reference': ('scenario', '
                    'controller': ('clamp_contact_position_m',)}
 
 
+def with_points(opts: RunOptions, points: dict) -> RunOptions:
+    """The run options of a run at these deceleration points (what a load of the tuned file runs)."""
+    return _merged(opts, {'reference': dict(points)})
+
+
 def deployable_cycle(summary: dict, definition: MarginDefinition = PROJECT_MARGINS) -> dict | None:
     """The cycle whose points a tuning deploys: the last cycle without a violation whose tuned (robust) margins are
     all within the tolerance of the targets or above; None when no cycle is."""
